@@ -1,0 +1,52 @@
+# Two entry points: `make demo` and `make test`. Everything else is set-up
+# that each of them does on its own, once.
+PYTHON  ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+BUILD   := build
+PIP     := $(BIN)/python -m pip --disable-pip-version-check -q
+
+CXX_SOURCES := $(shell find cpp bindings tests/cpp bench cmake -type f \( -name '*.hpp' -o -name '*.cpp' -o -name '*.c' -o -name 'CMakeLists.txt' -o -name '*.cmake' \) 2>/dev/null) CMakeLists.txt
+
+.PHONY: all setup demo test test-cpp test-python bench clean
+all: setup
+
+$(BUILD)/.sysdeps: scripts/sysdeps.sh
+	@mkdir -p $(BUILD)
+	@scripts/sysdeps.sh
+	@touch $@
+
+$(VENV)/.pydeps: pyproject.toml $(BUILD)/.sysdeps
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@$(PIP) install scikit-build-core==1.1.2 pybind11==3.1.0 cmake==4.5.1 ninja==1.13.2
+	@$(PIP) install numpy==2.4.6 pyserial==3.5 matplotlib==3.11.2 tqdm==4.70.1 h5py==3.16.0 \
+	    pytest==9.2.0 pyigtl==0.3.4 scipy==1.17.1
+	@touch $@
+
+# Editable install with a fixed build folder: CMake rebuilds incrementally and
+# Python sources are used in place.
+$(VENV)/.installed: $(VENV)/.pydeps $(CXX_SOURCES) pyproject.toml
+	@echo "oitrack: building (C++ core, oitrack-rt, Python module, tests, benchmarks)"
+	@$(PIP) install --no-build-isolation --no-deps -e . -Cbuild-dir=$(BUILD) -Ccmake.build-type=Release
+	@touch $@
+
+setup: $(VENV)/.installed
+
+demo: setup
+	@$(BIN)/oitrack demo
+
+test: test-cpp test-python
+
+test-cpp: setup
+	@cd $(BUILD) && $(abspath $(BIN))/ctest --output-on-failure --no-tests=error -j2
+
+test-python: setup
+	@$(BIN)/pytest -q
+
+bench: setup
+	@$(BUILD)/oitrack_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
+	    --benchmark_out=$(BUILD)/bench.json --benchmark_out_format=json
+	@$(BIN)/python bench/bench_replay.py
+
+clean:
+	rm -rf $(BUILD) $(VENV)

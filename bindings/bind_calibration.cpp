@@ -1,0 +1,5 @@
+#include "bindings.hpp"
+
+namespace oitrack::py_bind {
+void wrap_calibration(py::module_& m) { (void)m; }
+}  // namespace oitrack::py_bind

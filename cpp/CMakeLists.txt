@@ -1,0 +1,10 @@
+# (b) The real-time executable.
+add_executable(oitrack-rt src/app/main.cpp)
+target_link_libraries(oitrack-rt PRIVATE oitrack::core)
+if(TARGET oitrack::igtl)
+  target_link_libraries(oitrack-rt PRIVATE oitrack::igtl)
+  target_compile_definitions(oitrack-rt PRIVATE OITRACK_WITH_IGTL=1)
+endif()
+if(SKBUILD)
+  install(TARGETS oitrack-rt DESTINATION ${SKBUILD_SCRIPTS_DIR})
+endif()

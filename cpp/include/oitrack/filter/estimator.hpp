@@ -1,0 +1,87 @@
+#pragma once
+// The interface every estimator implements — the RIEKF of the paper and the
+// baselines it is compared with (MEKF, indirect EKF, optical only) — so the
+// tracker, oitrack-rt and oitrack.replay drive any of them the same way.
+#include <string>
+
+#include "oitrack/filter/state.hpp"
+#include "oitrack/model/measurement.hpp"
+#include "oitrack/model/rig.hpp"
+
+namespace oitrack {
+
+/// Noise figures of Q (26) and R_d (41), and the gravity vector in C.
+struct FilterConfig {
+  double accel_noise = 0.018;      // ξa
+  double gyro_noise = 8.7e-4;      // ξω
+  double accel_bias_walk = 1e-3;   // ξab
+  double gyro_bias_walk = 1e-4;    // ξωb
+  double pixel_noise = 0.5;        // ξy
+  Vec3 gravity = Vec3(0.0, 9.81, 0.0);  // C G
+
+  static FilterConfig from_rig(const Rig& rig) {
+    FilterConfig c;
+    c.accel_noise = rig.imu.accel_noise;
+    c.gyro_noise = rig.imu.gyro_noise;
+    c.accel_bias_walk = rig.imu.accel_bias_walk;
+    c.gyro_bias_walk = rig.imu.gyro_bias_walk;
+    c.pixel_noise = rig.camera.pixel_noise;
+    if (rig.gravity) c.gravity = *rig.gravity;
+    return c;
+  }
+};
+
+struct CorrectionResult {
+  int used = 0;         // observations applied
+  int rejected = 0;     // observations the estimator refused (behind a camera, …)
+  double nis = 0.0;     // innovation Eᵀ S⁻¹ E of the batch
+  int dof = 0;          // its degrees of freedom (2 per observation used)
+  bool applied = false;
+};
+
+enum class EstimatorKind { RIEKF, MEKF, IndirectEKF, OpticalOnly };
+
+inline const char* to_string(EstimatorKind k) {
+  switch (k) {
+    case EstimatorKind::RIEKF: return "riekf";
+    case EstimatorKind::MEKF: return "mekf";
+    case EstimatorKind::IndirectEKF: return "indirect";
+    case EstimatorKind::OpticalOnly: return "optical";
+  }
+  return "?";
+}
+
+class Estimator {
+ public:
+  virtual ~Estimator() = default;
+  virtual EstimatorKind kind() const = 0;
+
+  /// Sets state, covariance (in this estimator's own error definition) and time.
+  virtual void initialize(const NavState& x0, const Mat15& P0, double t) = 0;
+
+  /// Integrates (9)–(13) and the Riccati equation over dt ≥ 0 with the input
+  /// held at u. Advances time() by dt.
+  virtual void propagate(const ImuSample& u, double dt) = 0;
+
+  /// Predicted (distorted) image of marker i in camera c and H = ∂ŷ/∂δe
+  /// (2×15, the usual sign: H = −C of the paper's (36)–(37)). False when the
+  /// marker is at or behind that camera.
+  virtual bool predict_observation(int marker, int camera, Vec2* y, Mat2x15* H) const = 0;
+
+  /// Discrete correction with the given associated observations, all taken
+  /// at time(). Applies the invariant group actions (29)–(33) (or the
+  /// estimator's own). Never leaves a non-finite state.
+  virtual CorrectionResult correct(const MarkerObs* obs, int n) = 0;
+
+  virtual const NavState& state() const = 0;
+  virtual const Mat15& covariance() const = 0;
+  virtual double time() const = 0;
+  /// Overwrites state, covariance and time (history re-propagation).
+  virtual void restore(const NavState& x, const Mat15& P, double t) = 0;
+
+  /// The estimation error δe of x̂ against a true state, in this estimator's
+  /// own error definition (for NEES: δeᵀ P⁻¹ δe).
+  virtual Vec15 error(const NavState& truth) const = 0;
+};
+
+}  // namespace oitrack

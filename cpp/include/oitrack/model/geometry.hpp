@@ -1,0 +1,68 @@
+#pragma once
+// Rotations and quaternions as the paper uses them (§II-G). Eigen's
+// Quaterniond product *is* the Hamilton product of (20):
+//   s∗q = [s₀q₀ − s̃·q̃ ; s₀q̃ + q₀s̃ + s̃×q̃],
+// and R(q)a = q∗a∗q⁻¹ is q.toRotationMatrix()·a. Eigen's constructor order is
+// (w, x, y, z); coeffs() stores (x, y, z, w) — the TUM / scipy order.
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cmath>
+
+namespace oitrack {
+
+using Vec2 = Eigen::Vector2d;
+using Vec3 = Eigen::Vector3d;
+using Vec4 = Eigen::Vector4d;
+using Mat2 = Eigen::Matrix2d;
+using Mat3 = Eigen::Matrix3d;
+using Mat23 = Eigen::Matrix<double, 2, 3>;
+using Quat = Eigen::Quaterniond;
+
+/// [a]× with [a]× b = a × b.
+inline Mat3 skew(const Vec3& a) {
+  Mat3 S;
+  S << 0.0, -a.z(), a.y(), a.z(), 0.0, -a.x(), -a.y(), a.x(), 0.0;
+  return S;
+}
+
+/// Quaternion exponential of the pure quaternion [0, u]:
+/// exp(u) = [cos|u|, sin|u|·u/|u|], a rotation by the angle 2|u| about u.
+/// This is the exp of the paper's correction q̂ ← exp(K_q E) ∗ q̂ (29)–(33),
+/// where e_q ≈ [1, δ] makes δ half the rotation vector.
+inline Quat quat_exp(const Vec3& u) {
+  const double n = u.norm();
+  if (n < 1e-8) {
+    // Taylor to second order keeps unit norm to machine precision.
+    const Quat q(1.0 - 0.5 * n * n, u.x(), u.y(), u.z());
+    return q.normalized();
+  }
+  const double s = std::sin(n) / n;
+  return Quat(std::cos(n), s * u.x(), s * u.y(), s * u.z());
+}
+
+/// Inverse of quat_exp on unit quaternions, choosing the shorter rotation
+/// (|result| ≤ π/2).
+inline Vec3 quat_log(const Quat& q_in) {
+  Quat q = q_in.normalized();
+  if (q.w() < 0.0) q.coeffs() = -q.coeffs();
+  const Vec3 v = q.vec();
+  const double n = v.norm();
+  if (n < 1e-12) return v;
+  return (std::atan2(n, q.w()) / n) * v;
+}
+
+/// Rotation vector φ (axis·angle) → unit quaternion: exp(φ/2).
+inline Quat rotvec_to_quat(const Vec3& phi) { return quat_exp(0.5 * phi); }
+
+/// Unit quaternion → rotation vector (axis·angle, angle in [0, π]).
+inline Vec3 quat_to_rotvec(const Quat& q) { return 2.0 * quat_log(q); }
+
+/// Angle of the rotation q, radians in [0, π].
+inline double quat_angle(const Quat& q) { return quat_to_rotvec(q).norm(); }
+
+/// Angle between two attitudes, radians.
+inline double quat_distance(const Quat& a, const Quat& b) { return quat_angle(a * b.conjugate()); }
+
+inline bool all_finite(const Eigen::Ref<const Eigen::MatrixXd>& m) { return m.allFinite(); }
+
+}  // namespace oitrack

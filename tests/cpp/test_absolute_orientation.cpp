@@ -1,0 +1,1 @@
+// Tests for absolute_orientation: to be written.

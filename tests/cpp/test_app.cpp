@@ -1,0 +1,1 @@
+// Tests for app: to be written.

@@ -1,0 +1,1 @@
+// Tests for calibration: to be written.

@@ -1,0 +1,1 @@
+// Tests for riekf: to be written.

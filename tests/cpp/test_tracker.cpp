@@ -1,0 +1,1 @@
+// Tests for tracker: to be written.

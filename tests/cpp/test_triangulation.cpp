@@ -1,0 +1,1 @@
+// Tests for triangulation: to be written.

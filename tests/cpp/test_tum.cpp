@@ -1,0 +1,1 @@
+// Tests for tum: to be written.
