@@ -11,7 +11,10 @@ endif()
 
 option(OITRACK_BUILD_TESTS "Build the gtest suite" ON)
 option(OITRACK_BUILD_BENCH "Build the Google Benchmark executable" ON)
-option(OITRACK_BUILD_PYTHON "Build the pybind11 module" ${SKBUILD})
+option(OITRACK_BUILD_PYTHON "Build the pybind11 module" OFF)
+if(SKBUILD)
+  set(OITRACK_BUILD_PYTHON ON)
+endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.2 REQUIRED)

@@ -5,6 +5,7 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 BUILD   := build
 PIP     := $(BIN)/python -m pip --disable-pip-version-check -q
+export CMAKE_BUILD_PARALLEL_LEVEL ?= 2
 
 CXX_SOURCES := $(shell find cpp bindings tests/cpp bench cmake -type f \( -name '*.hpp' -o -name '*.cpp' -o -name '*.c' -o -name 'CMakeLists.txt' -o -name '*.cmake' \) 2>/dev/null) CMakeLists.txt
 

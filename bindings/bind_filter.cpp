@@ -1,5 +1,305 @@
+// oitrack._core: the estimator side — offline replay of a wire stream through
+// the tracker (one call, no Python per sample), the tracker's options.
+#include <cstring>
+#include <functional>
+#include <map>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
 #include "bindings.hpp"
+#include "oitrack/filter/replay.hpp"
+#include "oitrack/filter/tracker.hpp"
 
 namespace oitrack::py_bind {
-void wrap_filter(py::module_& m) { (void)m; }
+
+namespace {
+
+/// A numpy array that takes over a std::vector (no copy).
+template <class T>
+py::array_t<T> adopt(std::vector<T>&& v, std::vector<py::ssize_t> shape) {
+  auto* holder = new std::vector<T>(std::move(v));
+  py::capsule owner(holder, [](void* p) { delete static_cast<std::vector<T>*>(p); });
+  std::vector<py::ssize_t> strides(shape.size());
+  py::ssize_t s = sizeof(T);
+  for (std::size_t k = shape.size(); k-- > 0;) {
+    strides[k] = s;
+    s *= shape[k];
+  }
+  return py::array_t<T>(shape, strides, holder->data(), owner);
+}
+
+using Setter = std::function<void(TrackerOptions&, const py::handle&)>;
+
+template <class M>
+Setter number(M TrackerOptions::*field) {
+  return [field](TrackerOptions& o, const py::handle& v) {
+    if (!py::isinstance<py::int_>(v) && !py::isinstance<py::float_>(v))
+      throw Error("must be a number, got " + std::string(py::str(py::type::of(v).attr("__name__"))));
+    if constexpr (std::is_same_v<M, int>) {
+      o.*field = v.cast<int>();
+    } else {
+      const double x = v.cast<double>();
+      if (!std::isfinite(x)) throw Error("must be finite");
+      o.*field = x;
+    }
+  };
+}
+
+const std::map<std::string, Setter>& option_setters() {
+  static const std::map<std::string, Setter> m = {
+      {"history_s", number(&TrackerOptions::history_s)},
+      {"max_imu_rate_hz", number(&TrackerOptions::max_imu_rate_hz)},
+      {"max_camera_rate_hz", number(&TrackerOptions::max_camera_rate_hz)},
+      {"gate_chi2", number(&TrackerOptions::gate_chi2)},
+      {"ambiguity_margin", number(&TrackerOptions::ambiguity_margin)},
+      {"batch_prob", number(&TrackerOptions::batch_prob)},
+      {"coast_after_s", number(&TrackerOptions::coast_after_s)},
+      {"lost_after_s", number(&TrackerOptions::lost_after_s)},
+      {"max_track_sigma", number(&TrackerOptions::max_track_sigma)},
+      {"max_nis_failures", number(&TrackerOptions::max_nis_failures)},
+      {"diverge_sigma_p", number(&TrackerOptions::diverge_sigma_p)},
+      {"diverge_sigma_v", number(&TrackerOptions::diverge_sigma_v)},
+      {"rest_duration_s", number(&TrackerOptions::rest_duration_s)},
+      {"rest_gyro_std", number(&TrackerOptions::rest_gyro_std)},
+      {"rest_accel_std", number(&TrackerOptions::rest_accel_std)},
+      {"init_sigma_v", number(&TrackerOptions::init_sigma_v)},
+      {"init_sigma_ba", number(&TrackerOptions::init_sigma_ba)},
+      {"init_sigma_bw", number(&TrackerOptions::init_sigma_bw)},
+      {"pixel_noise", number(&TrackerOptions::pixel_noise)},
+      {"accel_noise", number(&TrackerOptions::accel_noise)},
+      {"gyro_noise", number(&TrackerOptions::gyro_noise)},
+      {"accel_bias_walk", number(&TrackerOptions::accel_bias_walk)},
+      {"gyro_bias_walk", number(&TrackerOptions::gyro_bias_walk)},
+  };
+  return m;
+}
+
+TrackerOptions options_from(const std::string& filter, const py::dict& d) {
+  TrackerOptions o;
+  o.kind = parse_estimator_kind(filter);
+  for (const auto& kv : d) {
+    const std::string key = py::str(kv.first);
+    if (key == "filter" || key == "kind") {
+      o.kind = parse_estimator_kind(py::str(kv.second));
+      continue;
+    }
+    const auto& setters = option_setters();
+    const auto it = setters.find(key);
+    if (it == setters.end()) {
+      std::string known;
+      for (const auto& s : setters) known += (known.empty() ? "" : ", ") + s.first;
+      throw Error("unknown tracker option '" + key + "' (known: " + known + ").");
+    }
+    try {
+      it->second(o, kv.second);
+    } catch (const py::cast_error&) {
+      throw Error("tracker option '" + key + "' must be a number.");
+    } catch (const Error& e) {
+      throw Error("tracker option '" + key + "' " + e.what() + ".");
+    }
+  }
+  return o;
+}
+
+py::dict options_to_dict(const TrackerOptions& o) {
+  py::dict d;
+  d["filter"] = to_string(o.kind);
+  d["history_s"] = o.history_s;
+  d["max_imu_rate_hz"] = o.max_imu_rate_hz;
+  d["max_camera_rate_hz"] = o.max_camera_rate_hz;
+  d["gate_chi2"] = o.gate_chi2;
+  d["ambiguity_margin"] = o.ambiguity_margin;
+  d["batch_prob"] = o.batch_prob;
+  d["coast_after_s"] = o.coast_after_s;
+  d["lost_after_s"] = o.lost_after_s;
+  d["max_track_sigma"] = o.max_track_sigma;
+  d["max_nis_failures"] = o.max_nis_failures;
+  d["diverge_sigma_p"] = o.diverge_sigma_p;
+  d["diverge_sigma_v"] = o.diverge_sigma_v;
+  d["rest_duration_s"] = o.rest_duration_s;
+  d["rest_gyro_std"] = o.rest_gyro_std;
+  d["rest_accel_std"] = o.rest_accel_std;
+  d["init_sigma_v"] = o.init_sigma_v;
+  d["init_sigma_ba"] = o.init_sigma_ba;
+  d["init_sigma_bw"] = o.init_sigma_bw;
+  d["pixel_noise"] = o.pixel_noise;
+  d["accel_noise"] = o.accel_noise;
+  d["gyro_noise"] = o.gyro_noise;
+  d["accel_bias_walk"] = o.accel_bias_walk;
+  d["gyro_bias_walk"] = o.gyro_bias_walk;
+  return d;
+}
+
+py::dict decoder_stats(const DecoderStats& s) {
+  auto counts = [](const FrameCounts& c) {
+    py::dict d;
+    d["imu"] = c.imu;
+    d["camera"] = c.camera;
+    d["resolver"] = c.resolver;
+    d["text"] = c.text;
+    d["unknown"] = c.unknown;
+    return d;
+  };
+  py::dict d;
+  d["bytes"] = s.bytes;
+  d["frames"] = counts(s.frames_by_type);
+  d["crc_errors"] = s.crc_errors;
+  d["malformed"] = s.malformed;
+  d["lost"] = s.lost;
+  d["lost_by_type"] = counts(s.lost_by_type);
+  d["late_dropped"] = s.late_dropped;
+  d["wraps"] = s.wraps;
+  d["garbage_bytes"] = s.garbage_bytes;
+  d["truncated"] = s.truncated;
+  d["clock_resyncs"] = s.clock_resyncs;
+  d["summary"] = s.summary();
+  return d;
+}
+
+py::dict tracker_stats(const TrackerStats& s) {
+  py::dict d;
+  d["imu"] = s.imu;
+  d["camera"] = s.camera;
+  d["resolver"] = s.resolver;
+  d["text"] = s.text;
+  d["imu_out_of_order"] = s.imu_out_of_order;
+  d["imu_invalid"] = s.imu_invalid;
+  d["poses"] = s.poses;
+  d["corrections"] = s.corrections;
+  d["observations_used"] = s.observations_used;
+  d["blobs_rejected"] = s.blobs_rejected;
+  d["ambiguous"] = s.ambiguous;
+  d["nis_removed"] = s.nis_removed;
+  d["batches_rejected"] = s.batches_rejected;
+  d["camera_late"] = s.camera_late;
+  d["camera_too_old"] = s.camera_too_old;
+  d["camera_pending"] = s.camera_pending;
+  d["camera_overflow"] = s.camera_overflow;
+  d["camera_no_markers"] = s.camera_no_markers;
+  d["camera_reapplied"] = s.camera_reapplied;
+  d["identifications"] = s.identifications;
+  d["init_attempts"] = s.init_attempts;
+  d["reinitialisations"] = s.reinitialisations;
+  d["reacquisitions"] = s.reacquisitions;
+  d["divergences"] = s.divergences;
+  d["coasting_samples"] = s.coasting_samples;
+  d["lost_samples"] = s.lost_samples;
+  d["rewinds"] = s.rewinds;
+  d["repropagated_samples"] = s.repropagated_samples;
+  d["init_time"] = s.init_time;
+  d["gravity_estimated"] = s.gravity_estimated;
+  d["gravity"] = std::vector<double>{s.gravity.x(), s.gravity.y(), s.gravity.z()};
+  d["mean_nis_per_dof"] = s.nis_dof > 0 ? s.nis_sum / static_cast<double>(s.nis_dof) : std::nan("");
+  d["summary"] = s.summary();
+  return d;
+}
+
+}  // namespace
+
+void wrap_filter(py::module_& m) {
+  m.attr("FLAG_COASTING") = kCoasting;
+  m.attr("FLAG_JUST_INITIALISED") = kJustInitialised;
+  m.attr("FLAG_REINITIALISED") = kReinitialised;
+  m.attr("FLAG_LOST") = kLost;
+  m.attr("FLAG_CORRECTED") = kCorrected;
+  m.attr("FLAG_LATE_CORRECTION") = kLateCorrection;
+  m.attr("FLAG_DIVERGED") = kDiverged;
+  m.attr("FLAG_BATCH_REJECTED") = kBatchRejected;
+
+  m.def(
+      "tracker_defaults", []() { return options_to_dict(TrackerOptions{}); },
+      "The tracker's default options (TrackerOptions) as a dict; 0 means 'from the rig' where documented.");
+
+  m.def(
+      "replay",
+      [](const std::string& rig_json, py::buffer data, const std::string& filter, const py::dict& options,
+         bool record_associations) {
+        const Rig rig = Rig::from_string(rig_json, "rig");
+        const TrackerOptions opt = options_from(filter, options);
+        const py::buffer_info info = data.request();
+        if (info.ndim > 1 || (info.ndim == 1 && info.strides[0] != info.itemsize))
+          throw Error("replay: the stream must be a contiguous one-dimensional byte buffer.");
+        const auto* bytes = static_cast<const std::uint8_t*>(info.ptr);
+        const std::size_t nbytes = static_cast<std::size_t>(info.size) * static_cast<std::size_t>(info.itemsize);
+        ReplayOptions ro;
+        ro.record_associations = record_associations;
+        ReplayResult r;
+        {
+          py::gil_scoped_release release;
+          r = replay(rig, bytes, nbytes, opt, ro);
+        }
+        const auto n = static_cast<py::ssize_t>(r.n);
+        py::dict out;
+        out["t"] = adopt(std::move(r.t), {n});
+        out["p"] = adopt(std::move(r.p), {n, 3});
+        out["q"] = adopt(std::move(r.q), {n, 4});
+        out["v"] = adopt(std::move(r.v), {n, 3});
+        out["accel_bias"] = adopt(std::move(r.ba), {n, 3});
+        out["gyro_bias"] = adopt(std::move(r.bw), {n, 3});
+        out["w_body"] = adopt(std::move(r.w_body), {n, 3});
+        out["accel"] = adopt(std::move(r.a), {n, 3});
+        out["cov_diag"] = adopt(std::move(r.P_diag), {n, 15});
+        out["flags"] = adopt(std::move(r.flags), {n});
+        const auto nr = static_cast<py::ssize_t>(r.resolver_t.size());
+        out["resolver_t"] = adopt(std::move(r.resolver_t), {nr});
+        out["resolver_um"] = adopt(std::move(r.resolver_um), {nr});
+        if (record_associations) {
+          const auto na = static_cast<py::ssize_t>(r.associations.size());
+          std::vector<double> at(r.associations.size()), apx(2 * r.associations.size());
+          std::vector<std::int32_t> am(r.associations.size()), ac(r.associations.size()), as(r.associations.size());
+          for (std::size_t k = 0; k < r.associations.size(); ++k) {
+            const AssociationRecord& a = r.associations[k];
+            at[k] = a.t;
+            am[k] = a.marker;
+            ac[k] = a.camera;
+            as[k] = a.source;
+            apx[2 * k] = a.px.x();
+            apx[2 * k + 1] = a.px.y();
+          }
+          py::dict ad;
+          ad["t"] = adopt(std::move(at), {na});
+          ad["marker"] = adopt(std::move(am), {na});
+          ad["camera"] = adopt(std::move(ac), {na});
+          ad["px"] = adopt(std::move(apx), {na, 2});
+          ad["source"] = adopt(std::move(as), {na});
+          out["associations"] = ad;
+        }
+        if (r.initialised) {
+          const NavState& x = r.final_state;
+          py::dict fin;
+          fin["t"] = r.final_t;
+          fin["p"] = std::vector<double>{x.p.x(), x.p.y(), x.p.z()};
+          fin["q"] = std::vector<double>{x.q.x(), x.q.y(), x.q.z(), x.q.w()};
+          fin["v"] = std::vector<double>{x.v.x(), x.v.y(), x.v.z()};
+          fin["accel_bias"] = std::vector<double>{x.ba.x(), x.ba.y(), x.ba.z()};
+          fin["gyro_bias"] = std::vector<double>{x.bw.x(), x.bw.y(), x.bw.z()};
+          fin["cov_diag"] = std::vector<double>(r.final_P_diag.data(), r.final_P_diag.data() + 15);
+          out["final"] = fin;
+        } else {
+          out["final"] = py::none();
+        }
+        py::dict stats;
+        stats["decoder"] = decoder_stats(r.decoder);
+        stats["tracker"] = tracker_stats(r.tracker);
+        stats["filter"] = to_string(r.kind);
+        stats["gravity"] = std::vector<double>{r.gravity.x(), r.gravity.y(), r.gravity.z()};
+        out["stats"] = stats;
+        return out;
+      },
+      py::arg("rig_json"), py::arg("data"), py::arg("filter") = "riekf", py::arg("options") = py::dict(),
+      py::arg("record_associations") = false,
+      R"doc(Replay a wire-protocol stream (bytes-like) through the tracker.
+
+rig_json: the rig file's JSON text. filter: riekf, mekf, indirect or optical.
+options: TrackerOptions by name (see tracker_defaults()). Returns a dict of
+numpy arrays, one row per IMU sample after initialisation (exactly the poses
+oitrack-rt prints): t, p (n,3), q (n,4, x y z w), v, accel_bias, gyro_bias,
+w_body, accel (n,3), cov_diag (n,15), flags (n,); resolver_t, resolver_um; with
+record_associations the (marker, camera, px) pairs used in corrections; final:
+the estimator after the last frame (late frames folded in) or None; and stats
+(decoder, tracker). The GIL is released while it runs.)doc");
+}
+
 }  // namespace oitrack::py_bind

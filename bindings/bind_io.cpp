@@ -1,5 +1,267 @@
+// Python access to the wire protocol and TUM files: offline decoding of
+// recordings into numpy arrays, the CRC, and trajectory read/write.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <string>
+#include <utility>
+#include <vector>
+
 #include "bindings.hpp"
+#include "oitrack/io/crc16.hpp"
+#include "oitrack/io/tum.hpp"
+#include "oitrack/io/wire_decoder.hpp"
 
 namespace oitrack::py_bind {
-void wrap_io(py::module_& m) { (void)m; }
+namespace {
+
+// bytes, bytearray, memoryview, or a contiguous 1-D uint8 array.
+struct ByteView {
+  py::buffer_info info;
+  const std::uint8_t* data = nullptr;
+  std::size_t size = 0;
+};
+
+ByteView byte_view(const py::object& obj, const char* name) {
+  if (!PyObject_CheckBuffer(obj.ptr()))
+    throw py::value_error(std::string(name) + " must be bytes, bytearray, memoryview or a uint8 array.");
+  ByteView v;
+  v.info = py::reinterpret_borrow<py::buffer>(obj).request();
+  const bool contiguous = v.info.ndim == 1 && (v.info.shape[0] <= 1 || v.info.strides[0] == 1);
+  if (v.info.itemsize != 1 || !contiguous)
+    throw py::value_error(std::string(name) + " must be a contiguous buffer of single bytes.");
+  v.data = static_cast<const std::uint8_t*>(v.info.ptr);
+  v.size = static_cast<std::size_t>(v.info.shape[0]);
+  return v;
+}
+
+std::string path_arg(const py::object& path) {
+  return py::module_::import("os").attr("fspath")(path).cast<std::string>();
+}
+
+template <class T>
+py::array_t<T> to_array(const std::vector<T>& v, std::vector<py::ssize_t> shape) {
+  py::array_t<T> a(shape);
+  if (!v.empty()) std::memcpy(a.mutable_data(), v.data(), v.size() * sizeof(T));
+  return a;
+}
+
+py::dict counts_dict(const FrameCounts& c) {
+  py::dict d;
+  d["imu"] = c.imu;
+  d["camera"] = c.camera;
+  d["resolver"] = c.resolver;
+  d["text"] = c.text;
+  d["unknown"] = c.unknown;
+  return d;
+}
+
+py::dict stats_dict(const DecoderStats& s) {
+  py::dict d;
+  d["bytes"] = s.bytes;
+  d["frames_by_type"] = counts_dict(s.frames_by_type);
+  d["crc_errors"] = s.crc_errors;
+  d["malformed"] = s.malformed;
+  d["lost"] = s.lost;
+  d["lost_by_type"] = counts_dict(s.lost_by_type);
+  d["late_dropped"] = s.late_dropped;
+  d["wraps"] = s.wraps;
+  d["garbage_bytes"] = s.garbage_bytes;
+  d["truncated"] = s.truncated;
+  d["clock_resyncs"] = s.clock_resyncs;
+  return d;
+}
+
+py::dict decode(const py::object& data, int n_cameras) {
+  if (n_cameras < 1 || static_cast<std::size_t>(n_cameras) > kMaxBlobs)
+    throw py::value_error("n_cameras must be between 1 and " + std::to_string(kMaxBlobs) + ", not " +
+                          std::to_string(n_cameras) + ".");
+  const ByteView in = byte_view(data, "data");
+
+  std::vector<double> imu_t, cam_t, res_t;
+  std::vector<std::uint16_t> imu_seq, cam_seq, res_seq;
+  std::vector<std::int16_t> gyro, accel;
+  std::vector<std::int32_t> res_um;
+  std::vector<std::uint8_t> cam_slots;
+  std::vector<RawBlob> blobs;  // cameras × slots per frame, concatenated
+  std::vector<std::pair<double, std::string>> texts;
+  std::size_t max_slots = 0;
+  DecoderStats stats;
+  {
+    // Pure C++ from here on: let other Python threads run on long recordings.
+    py::gil_scoped_release nogil;
+    Decoder dec(n_cameras);
+    auto on_frame = [&](const Frame& f) {
+      switch (f.type) {
+        case FrameType::Imu:
+          imu_t.push_back(f.t);
+          imu_seq.push_back(f.seq);
+          gyro.insert(gyro.end(), f.imu.gyro.begin(), f.imu.gyro.end());
+          accel.insert(accel.end(), f.imu.accel.begin(), f.imu.accel.end());
+          break;
+        case FrameType::Camera: {
+          cam_t.push_back(f.t);
+          cam_seq.push_back(f.seq);
+          cam_slots.push_back(f.camera.slots);
+          max_slots = std::max<std::size_t>(max_slots, f.camera.slots);
+          const std::size_t n = static_cast<std::size_t>(f.camera.cameras) * f.camera.slots;
+          blobs.insert(blobs.end(), f.camera.blobs.begin(), f.camera.blobs.begin() + static_cast<std::ptrdiff_t>(n));
+          break;
+        }
+        case FrameType::Resolver:
+          res_t.push_back(f.t);
+          res_seq.push_back(f.seq);
+          res_um.push_back(f.resolver_um);
+          break;
+        case FrameType::Text: texts.emplace_back(f.t, std::string(f.text.bytes.data(), f.text.length)); break;
+      }
+    };
+    dec.feed(in.data, in.size, on_frame);
+    dec.finish(on_frame);
+    stats = dec.stats();
+  }
+
+  const auto ni = static_cast<py::ssize_t>(imu_t.size());
+  const auto nc = static_cast<py::ssize_t>(cam_t.size());
+  const auto nr = static_cast<py::ssize_t>(res_t.size());
+  py::dict out;
+  out["imu_t"] = to_array(imu_t, {ni});
+  out["imu_seq"] = to_array(imu_seq, {ni});
+  out["imu_gyro"] = to_array(gyro, {ni, 3});
+  out["imu_accel"] = to_array(accel, {ni, 3});
+  out["camera_t"] = to_array(cam_t, {nc});
+  out["camera_seq"] = to_array(cam_seq, {nc});
+
+  // Frames may differ in slot count; pad to the widest with NaN, the same
+  // marker an empty slot gets.
+  const auto ns = static_cast<py::ssize_t>(max_slots);
+  py::array_t<double> cam({nc, static_cast<py::ssize_t>(n_cameras), ns, py::ssize_t{3}});
+  {
+    double* p = cam.mutable_data();
+    const std::size_t total = static_cast<std::size_t>(nc) * static_cast<std::size_t>(n_cameras) * max_slots * 3;
+    std::fill(p, p + total, std::numeric_limits<double>::quiet_NaN());
+    std::size_t k = 0;
+    for (std::size_t i = 0; i < cam_slots.size(); ++i)
+      for (int c = 0; c < n_cameras; ++c)
+        for (std::size_t s = 0; s < cam_slots[i]; ++s, ++k) {
+          const RawBlob& b = blobs[k];
+          if (b.empty()) continue;
+          double* q = p + ((i * static_cast<std::size_t>(n_cameras) + static_cast<std::size_t>(c)) * max_slots + s) * 3;
+          q[0] = b.x_px();
+          q[1] = b.y_px();
+          q[2] = b.size;
+        }
+  }
+  out["camera_blobs"] = cam;
+  out["resolver_t"] = to_array(res_t, {nr});
+  out["resolver_seq"] = to_array(res_seq, {nr});
+  out["resolver_um"] = to_array(res_um, {nr});
+
+  py::list text;
+  for (const auto& [t, s] : texts) {
+    // Firmware text is not guaranteed to be valid UTF-8.
+    PyObject* u = PyUnicode_DecodeUTF8(s.data(), static_cast<Py_ssize_t>(s.size()), "replace");
+    if (u == nullptr) throw py::error_already_set();
+    text.append(py::make_tuple(t, py::reinterpret_steal<py::str>(u)));
+  }
+  out["text"] = text;
+  out["stats"] = stats_dict(stats);
+  return out;
+}
+
+py::tuple read_tum_py(const py::object& path) {
+  const std::vector<TumPose> poses = read_tum(path_arg(path));
+  const auto n = static_cast<py::ssize_t>(poses.size());
+  py::array_t<double> t(n), p({n, py::ssize_t{3}}), q({n, py::ssize_t{4}});
+  auto tt = t.mutable_unchecked<1>();
+  auto pp = p.mutable_unchecked<2>();
+  auto qq = q.mutable_unchecked<2>();
+  for (py::ssize_t i = 0; i < n; ++i) {
+    const TumPose& s = poses[static_cast<std::size_t>(i)];
+    tt(i) = s.t;
+    for (int k = 0; k < 3; ++k) pp(i, k) = s.p[k];
+    for (int k = 0; k < 4; ++k) qq(i, k) = s.q.coeffs()[k];  // x y z w
+  }
+  return py::make_tuple(t, p, q);
+}
+
+using DArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+DArray numbers(const py::object& obj, const char* name) {
+  DArray a = DArray::ensure(obj);
+  if (!a) {
+    PyErr_Clear();
+    throw py::value_error(std::string(name) + " must be an array of numbers.");
+  }
+  return a;
+}
+
+void write_tum_py(const py::object& path, const py::object& t_obj, const py::object& p_obj, const py::object& q_obj,
+                  const std::string& comment) {
+  const DArray t = numbers(t_obj, "t"), p = numbers(p_obj, "p"), q = numbers(q_obj, "q");
+  if (t.ndim() != 1) throw py::value_error("t must be a 1-D array of times in seconds.");
+  const py::ssize_t n = t.shape(0);
+  if (p.ndim() != 2 || p.shape(0) != n || p.shape(1) != 3)
+    throw py::value_error("p must have shape (" + std::to_string(n) + ", 3) to match t.");
+  if (q.ndim() != 2 || q.shape(0) != n || q.shape(1) != 4)
+    throw py::value_error("q must have shape (" + std::to_string(n) + ", 4), scalar last, to match t.");
+  const auto tt = t.unchecked<1>();
+  const auto pp = p.unchecked<2>();
+  const auto qq = q.unchecked<2>();
+  auto row = [&](py::ssize_t i, double* t_i, Vec3* p_i, Quat* q_i) {
+    *t_i = tt(i);
+    *p_i = Vec3(pp(i, 0), pp(i, 1), pp(i, 2));
+    *q_i = Quat(qq(i, 3), qq(i, 0), qq(i, 1), qq(i, 2));
+  };
+  // Check every row first so a bad one never leaves a half-written file.
+  char buf[TumWriter::kLineCap];
+  for (py::ssize_t i = 0; i < n; ++i) {
+    double ti;
+    Vec3 pi;
+    Quat qi;
+    row(i, &ti, &pi, &qi);
+    if (format_tum_line(buf, sizeof buf, ti, pi, qi) < 0)
+      throw py::value_error("Pose " + std::to_string(i) +
+                            " cannot be written: a value is not finite, out of range, or its quaternion is zero.");
+  }
+  TumWriter w(path_arg(path), false, comment);
+  for (py::ssize_t i = 0; i < n; ++i) {
+    double ti;
+    Vec3 pi;
+    Quat qi;
+    row(i, &ti, &pi, &qi);
+    w.write(ti, pi, qi);
+  }
+  w.close();
+}
+
+}  // namespace
+
+void wrap_io(py::module_& m) {
+  m.def("decode", &decode, py::arg("data"), py::arg("n_cameras"),
+        "Decode a wire-protocol byte stream (wire-protocol.md) for a rig with n_cameras cameras.\n\n"
+        "Returns a dict of numpy arrays: imu_t (n,) s, imu_seq, imu_gyro and imu_accel (n, 3) int16 counts; "
+        "camera_t (m,), camera_seq, camera_blobs (m, cameras, slots, 3) float64 of x_px, y_px, size with NaN for "
+        "empty slots; resolver_t, resolver_seq, resolver_um; text, a list of (t, str); and stats, a dict of the "
+        "decoder's counters.");
+  m.def(
+      "crc16",
+      [](const py::object& data, long crc) {
+        if (crc < 0 || crc > 0xFFFF) throw py::value_error("crc must be between 0 and 0xFFFF.");
+        const ByteView v = byte_view(data, "data");
+        return crc16_ccitt(v.data, v.size, static_cast<std::uint16_t>(crc));
+      },
+      py::arg("data"), py::arg("crc") = 0xFFFF,
+      "CRC-16/CCITT-FALSE of data; pass a previous result as crc to continue. crc16(b'123456789') == 0x29B1.");
+  m.def("read_tum", &read_tum_py, py::arg("path"),
+        "Read a TUM trajectory file. Returns (t (n,), p (n, 3), q (n, 4) unit quaternions, scalar last). "
+        "Raises OSError naming the file and line on a malformed line.");
+  m.def("write_tum", &write_tum_py, py::arg("path"), py::arg("t"), py::arg("p"), py::arg("q"),
+        py::arg("comment") = "",
+        "Write a TUM trajectory file: t (n,) s, p (n, 3) m, q (n, 4) scalar last (normalised, written with "
+        "qw >= 0). comment goes into the '#' header.");
+}
+
 }  // namespace oitrack::py_bind

@@ -3,10 +3,17 @@ Claasen, Martin & Picard (2011), a C++/Eigen engine with a thin Python layer.
 
 Quaternions are Hamilton, **scalar last** (x, y, z, w) everywhere in Python,
 as in TUM files and ``scipy.spatial.transform.Rotation``.
+
+- :func:`replay` runs a recording through an estimator (one call into C++);
+- :mod:`oitrack.sim` simulates streams, rigs and ground truth;
+- :mod:`oitrack.broad` turns BROAD trials into streams;
+- :mod:`oitrack.analysis` holds the metrics, the paper's rail evaluation,
+  figures, experiments and the report.
 """
 from __future__ import annotations
 
 from oitrack import _core
 from oitrack._core import __version__
+from oitrack.replay import Trajectory, replay
 
-__all__ = ["__version__", "_core"]
+__all__ = ["__version__", "_core", "Trajectory", "replay"]

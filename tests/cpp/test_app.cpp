@@ -1,1 +1,1068 @@
-// Tests for app: to be written.
+// The real-time pieces of oitrack-rt (cpp/include/oitrack/app): the SPSC
+// ring and its doorbell, the histogram, options, inputs (file, FIFO, pty),
+// the pose writer, UDP, prediction, the two-thread runtime with a scripted
+// tracker, the no-allocation steady state, and a bounded fuzz of the input
+// path (decoder + tracker) in AppFuzz.*.
+#include <gtest/gtest.h>
+
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <pthread.h>
+#include <signal.h>
+#include <sys/signalfd.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <future>
+#include <new>
+#include <random>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "oitrack/app/input.hpp"
+#include "oitrack/app/options.hpp"
+#include "oitrack/app/pose_output.hpp"
+#include "oitrack/app/rt_stats.hpp"
+#include "oitrack/app/runtime.hpp"
+#include "oitrack/app/spsc_queue.hpp"
+#include "oitrack/app/udp.hpp"
+#include "oitrack/io/tum.hpp"
+#include "oitrack/io/wire_decoder.hpp"
+#include "oitrack/io/wire_encoder.hpp"
+#if __has_include("oitrack/filter/tracker.hpp")
+#include "oitrack/filter/tracker.hpp"
+#define OITRACK_TEST_HAVE_TRACKER 1
+#endif
+
+// ---------------------------------------------------------------------------
+// Allocation counting for the no-heap checks: every global operator new of
+// this test binary goes through here; it counts only while a thread has
+// switched counting on, and otherwise behaves as the default one.
+namespace {
+std::atomic<long> g_allocs{0};
+thread_local bool g_count_allocs = false;
+void* counted_alloc(std::size_t n) {
+  if (g_count_allocs) g_allocs.fetch_add(1, std::memory_order_relaxed);
+  void* p = std::malloc(n != 0 ? n : 1);
+  if (p == nullptr) throw std::bad_alloc();
+  return p;
+}
+void* counted_aligned_alloc(std::size_t n, std::size_t a) {
+  if (g_count_allocs) g_allocs.fetch_add(1, std::memory_order_relaxed);
+  if (a < sizeof(void*)) a = sizeof(void*);
+  void* p = nullptr;
+  if (posix_memalign(&p, a, n != 0 ? n : 1) != 0) throw std::bad_alloc();
+  return p;
+}
+struct CountAllocs {
+  long start;
+  CountAllocs() : start(g_allocs.load()) { g_count_allocs = true; }
+  ~CountAllocs() { g_count_allocs = false; }
+  long count() const { return g_allocs.load() - start; }
+};
+}  // namespace
+
+void* operator new(std::size_t n) { return counted_alloc(n); }
+void* operator new[](std::size_t n) { return counted_alloc(n); }
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
+  try {
+    return counted_alloc(n);
+  } catch (...) {
+    return nullptr;
+  }
+}
+void* operator new[](std::size_t n, const std::nothrow_t&) noexcept {
+  try {
+    return counted_alloc(n);
+  } catch (...) {
+    return nullptr;
+  }
+}
+void* operator new(std::size_t n, std::align_val_t a) { return counted_aligned_alloc(n, static_cast<std::size_t>(a)); }
+void* operator new[](std::size_t n, std::align_val_t a) {
+  return counted_aligned_alloc(n, static_cast<std::size_t>(a));
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+
+namespace {
+
+using namespace oitrack;
+using namespace oitrack::app;
+using Bytes = std::vector<std::uint8_t>;
+
+// A temporary directory removed at the end of the test.
+struct TempDir {
+  std::string path;
+  TempDir() {
+    char tmpl[] = "/tmp/oitrack-app-XXXXXX";
+    path = mkdtemp(tmpl);
+  }
+  ~TempDir() {
+    const std::string cmd = "rm -rf '" + path + "'";
+    if (std::system(cmd.c_str()) != 0) {
+    }
+  }
+  std::string file(const std::string& name) const { return path + "/" + name; }
+};
+
+void write_file(const std::string& path, const Bytes& b) {
+  std::ofstream f(path, std::ios::binary);
+  f.write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
+}
+std::string read_text(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+std::vector<std::string> lines_of(const std::string& s) {
+  std::vector<std::string> out;
+  std::istringstream in(s);
+  std::string l;
+  while (std::getline(in, l)) out.push_back(l);
+  return out;
+}
+
+ImuPayload imu_payload(int k) {
+  ImuPayload p;
+  p.gyro = {static_cast<std::int16_t>(k % 1000), 2, 3};
+  p.accel = {0, 0, 400};
+  return p;
+}
+
+CameraPayload camera_payload() {
+  CameraPayload c;
+  c.cameras = 2;
+  c.slots = 4;
+  for (int cam = 0; cam < 2; ++cam)
+    for (int s = 0; s < 3; ++s) c.blob(cam, s) = RawBlob{static_cast<std::uint16_t>(16 * (400 + 50 * s)), 16 * 380, 3};
+  return c;
+}
+
+// n IMU frames at 4 ms with a CAMERA frame every 10th.
+Bytes make_stream(int n, std::uint32_t t0 = 1000000) {
+  WireWriter w;
+  for (int k = 0; k < n; ++k) {
+    const std::uint32_t t = t0 + static_cast<std::uint32_t>(4000 * k);
+    w.imu(t, imu_payload(k));
+    if (k % 10 == 5) w.camera(t - 2000, camera_payload());
+  }
+  return w.bytes;
+}
+
+// A scripted tracker: one pose per IMU frame, optionally slow or non-finite.
+struct FakeEstimate {
+  double t = 0.0;
+  Vec3 p = Vec3::Zero(), v = Vec3::Zero(), a = Vec3::Zero(), w_body = Vec3::Zero();
+  Quat q = Quat::Identity();
+};
+struct FakeTracker {
+  std::vector<double> imu_t;  // reserved up front: the push path must not allocate
+  std::atomic<std::uint64_t> frames{0};
+  int delay_us = 0;
+  int nan_every = 0;  // every n-th pose non-finite
+  FakeTracker() { imu_t.reserve(1 << 20); }
+  bool push(const Frame& f, FakeEstimate* e) {
+    frames.fetch_add(1, std::memory_order_relaxed);
+    if (delay_us > 0) std::this_thread::sleep_for(std::chrono::microseconds(delay_us));
+    if (f.type != FrameType::Imu) return false;
+    if (imu_t.size() < imu_t.capacity()) imu_t.push_back(f.t);
+    e->t = f.t;
+    e->p = Vec3(f.imu.gyro[0] * 1e-3, 0.25, 1.5);
+    e->v = Vec3(0.1, 0.0, 0.0);
+    e->q = Quat(Eigen::AngleAxisd(0.1, Vec3::UnitZ()));
+    if (nan_every > 0 && imu_t.size() % static_cast<std::size_t>(nan_every) == 0) e->p.x() = std::nan("");
+    return true;
+  }
+};
+
+using FakeRuntime = Runtime<FakeTracker, FakeEstimate>;
+
+// Runs f with a deadline; fails the test (instead of hanging) when it is late.
+template <class F>
+bool finishes_within(std::chrono::seconds limit, F f) {
+  auto fut = std::async(std::launch::async, f);
+  if (fut.wait_for(limit) != std::future_status::ready) {
+    ADD_FAILURE() << "did not finish within " << limit.count() << " s";
+    fut.wait();  // a hang will show as the ctest timeout
+    return false;
+  }
+  fut.get();
+  return true;
+}
+
+// =========================================================== SPSC queue ====
+
+TEST(AppSpscQueue, FifoOrderFullAndEmpty) {
+  SpscQueue<int, 8> q;
+  EXPECT_TRUE(q.empty());
+  int v = -1;
+  EXPECT_FALSE(q.try_pop(&v));
+  for (int i = 0; i < 8; ++i) EXPECT_TRUE(q.try_push(i)) << i;
+  EXPECT_TRUE(q.full());
+  EXPECT_FALSE(q.try_push(99));
+  EXPECT_EQ(q.size(), 8u);
+  EXPECT_EQ(q.high_water(), 8u);
+  for (int i = 0; i < 8; ++i) {
+    ASSERT_TRUE(q.try_pop(&v));
+    EXPECT_EQ(v, i);
+  }
+  EXPECT_TRUE(q.empty());
+  // Wrap the indices many times.
+  for (int i = 0; i < 1000; ++i) {
+    ASSERT_TRUE(q.try_push(i));
+    ASSERT_TRUE(q.try_pop(&v));
+    ASSERT_EQ(v, i);
+  }
+}
+
+TEST(AppSpscQueue, ClaimCommitFrontPop) {
+  SpscQueue<std::uint64_t, 4> q;
+  for (std::uint64_t i = 0; i < 4; ++i) {
+    auto* s = q.claim();
+    ASSERT_NE(s, nullptr);
+    *s = 10 + i;
+    q.commit();
+  }
+  EXPECT_EQ(q.claim(), nullptr);
+  for (std::uint64_t i = 0; i < 4; ++i) {
+    const auto* f = q.front();
+    ASSERT_NE(f, nullptr);
+    EXPECT_EQ(*f, 10 + i);
+    q.pop();
+  }
+  EXPECT_EQ(q.front(), nullptr);
+}
+
+TEST(AppSpscQueue, TwoThreadsKeepEveryValueInOrder) {
+  static SpscQueue<std::uint64_t, 64> q;  // small: forces many full/empty transitions
+  Doorbell data, space;
+  constexpr std::uint64_t kN = 300000;
+  std::atomic<bool> bad{false};
+  std::thread consumer([&] {
+    std::uint64_t expect = 0;
+    while (expect < kN) {
+      const auto* f = q.front();
+      if (f == nullptr) {
+        const auto key = data.prepare_wait();
+        if (q.front() == nullptr) data.wait(key, 50000000);
+        data.done_wait();
+        continue;
+      }
+      if (*f != expect) bad = true;
+      ++expect;
+      q.pop();
+      space.notify();
+    }
+  });
+  for (std::uint64_t i = 0; i < kN;) {
+    if (q.try_push(i)) {
+      ++i;
+      data.notify();
+      continue;
+    }
+    const auto key = space.prepare_wait();
+    if (q.full()) space.wait(key, 50000000);
+    space.done_wait();
+  }
+  consumer.join();
+  EXPECT_FALSE(bad.load());
+  EXPECT_TRUE(q.empty());
+}
+
+TEST(AppDoorbell, WakesASleeperPromptly) {
+  Doorbell bell;
+  std::atomic<int> flag{0};
+  std::atomic<std::int64_t> woke_after{-1};
+  std::thread waiter([&] {
+    const auto t0 = monotonic_ns();
+    while (flag.load() == 0) {
+      const auto key = bell.prepare_wait();
+      if (flag.load() == 0) bell.wait(key, 5000000000LL);
+      bell.done_wait();
+    }
+    woke_after = monotonic_ns() - t0;
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  flag = 1;
+  bell.notify();
+  waiter.join();
+  EXPECT_GE(woke_after.load(), 40000000);
+  EXPECT_LT(woke_after.load(), 2000000000LL);  // not the 5 s timeout
+  EXPECT_EQ(bell.wakeups(), 1u);
+  bell.notify();  // nobody waits: no system call
+  EXPECT_EQ(bell.wakeups(), 1u);
+}
+
+// ============================================================ histogram ====
+
+TEST(AppHistogram, BucketsAreMonotonicAndTight) {
+  for (int i = 0; i + 1 < LatencyHistogram::kBuckets; ++i)
+    ASSERT_LT(LatencyHistogram::lower(i), LatencyHistogram::lower(i + 1)) << i;
+  std::mt19937_64 g(7);
+  for (int k = 0; k < 100000; ++k) {
+    const std::uint64_t v = g() >> (24 + g() % 40);
+    const int i = LatencyHistogram::index(v);
+    ASSERT_LE(LatencyHistogram::lower(i), v);
+    if (i + 1 < LatencyHistogram::kBuckets) {
+      ASSERT_GT(LatencyHistogram::lower(i + 1), v);
+    }
+  }
+}
+
+TEST(AppHistogram, PercentilesWithinTwoPercent) {
+  LatencyHistogram h;
+  std::vector<std::uint64_t> v;
+  std::mt19937_64 g(3);
+  std::lognormal_distribution<double> d(std::log(20000.0), 0.8);
+  for (int i = 0; i < 50000; ++i) {
+    const auto x = static_cast<std::uint64_t>(d(g));
+    v.push_back(x);
+    h.record(static_cast<std::int64_t>(x));
+  }
+  std::sort(v.begin(), v.end());
+  for (double p : {0.5, 0.9, 0.99, 0.999}) {
+    const double exact = static_cast<double>(v[static_cast<std::size_t>(p * (v.size() - 1))]);
+    EXPECT_NEAR(static_cast<double>(h.percentile(p)), exact, 0.02 * exact) << p;
+  }
+  EXPECT_EQ(h.min(), v.front());
+  EXPECT_EQ(h.max(), v.back());
+  EXPECT_EQ(h.count(), v.size());
+  char buf[200];
+  EXPECT_GT(h.format(buf, sizeof buf), 20);
+  EXPECT_NE(std::string(buf).find("p90"), std::string::npos);
+  LatencyHistogram e;
+  EXPECT_EQ(e.percentile(0.5), 0u);
+  e.merge(h);
+  EXPECT_EQ(e.count(), h.count());
+  e.clear();
+  EXPECT_EQ(e.count(), 0u);
+}
+
+// ============================================================== options ====
+
+Options parse(std::vector<std::string> a) {
+  a.insert(a.begin(), "oitrack-rt");
+  std::vector<const char*> argv;
+  for (auto& s : a) argv.push_back(s.c_str());
+  return parse_options(static_cast<int>(argv.size()), argv.data());
+}
+
+TEST(AppOptions, ParsesEverything) {
+  const Options o = parse({"--rig", "r.json", "--input=/dev/ttyUSB0", "--baud", "460800", "--output", "out.tum",
+                           "--filter", "mekf", "--predict", "12.5", "--igtl", "18944", "--udp", "127.0.0.1:5000",
+                           "--stats", "2", "--realtime"});
+  EXPECT_EQ(o.rig, "r.json");
+  EXPECT_EQ(o.input, "/dev/ttyUSB0");
+  EXPECT_EQ(o.baud, 460800);
+  EXPECT_EQ(o.output, "out.tum");
+  EXPECT_EQ(o.filter, EstimatorKind::MEKF);
+  EXPECT_DOUBLE_EQ(o.predict_ms, 12.5);
+  EXPECT_EQ(o.igtl, "18944");
+  EXPECT_EQ(o.udp, "127.0.0.1:5000");
+  EXPECT_DOUBLE_EQ(o.stats_s, 2.0);
+  EXPECT_TRUE(o.realtime);
+}
+
+TEST(AppOptions, DefaultsAndOptionalStatsValue) {
+  Options o = parse({"--rig", "r", "--input", "-"});
+  EXPECT_EQ(o.output, "-");
+  EXPECT_EQ(o.baud, 115200);
+  EXPECT_EQ(o.filter, EstimatorKind::RIEKF);
+  EXPECT_EQ(o.stats_s, 0.0);
+  o = parse({"--rig", "r", "--stats", "--input", "-"});
+  EXPECT_DOUBLE_EQ(o.stats_s, 1.0);
+  o = parse({"--rig", "r", "--input", "-", "--stats"});
+  EXPECT_DOUBLE_EQ(o.stats_s, 1.0);
+  o = parse({"--rig", "r", "--input", "-", "--stats=0.5"});
+  EXPECT_DOUBLE_EQ(o.stats_s, 0.5);
+  EXPECT_EQ(parse({"--filter", "optical", "--rig", "r", "--input", "x"}).filter, EstimatorKind::OpticalOnly);
+  EXPECT_EQ(parse({"--filter", "indirect", "--rig", "r", "--input", "x"}).filter, EstimatorKind::IndirectEKF);
+  EXPECT_TRUE(parse({"--help"}).help);
+  EXPECT_TRUE(parse({"--version"}).version);
+}
+
+TEST(AppOptions, ErrorsNameTheProblem) {
+  auto msg = [](std::vector<std::string> a) -> std::string {
+    try {
+      parse(std::move(a));
+    } catch (const UsageError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_NE(msg({"--input", "x"}).find("--rig"), std::string::npos);
+  EXPECT_NE(msg({"--rig", "r"}).find("--input"), std::string::npos);
+  EXPECT_NE(msg({"--rig", "r", "--input", "x", "--filter", "ukf"}).find("ukf"), std::string::npos);
+  EXPECT_NE(msg({"--rig", "r", "--input", "x", "--baud", "fast"}).find("--baud"), std::string::npos);
+  EXPECT_NE(msg({"--rig", "r", "--input", "x", "--predict", "-3"}).find("--predict"), std::string::npos);
+  EXPECT_NE(msg({"--rig", "r", "--input", "x", "--bogus"}).find("--bogus"), std::string::npos);
+  EXPECT_NE(msg({"--rig", "r", "--input", "x", "stray"}).find("stray"), std::string::npos);
+  EXPECT_NE(msg({"--rig"}).find("--rig"), std::string::npos);
+  EXPECT_NE(msg({"--rig", "r", "--input", "x", "--stats=-1"}).find("--stats"), std::string::npos);
+  EXPECT_NE(std::string(usage_text()).find("--input"), std::string::npos);
+}
+
+// ================================================================ input ====
+
+TEST(AppInput, MissingFileAndDirectoryAreClearErrors) {
+  TempDir d;
+  try {
+    Input::open(d.file("nope.bin"));
+    FAIL();
+  } catch (const IoError& e) {
+    EXPECT_NE(std::string(e.what()).find("nope.bin"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("No such file"), std::string::npos);
+  }
+  EXPECT_THROW(Input::open(d.path), IoError);
+  EXPECT_THROW(Input::open(""), IoError);
+}
+
+TEST(AppInput, KindsOfInput) {
+  TempDir d;
+  write_file(d.file("s.bin"), make_stream(3));
+  Input f = Input::open(d.file("s.bin"));
+  EXPECT_EQ(f.kind(), InputKind::File);
+  EXPECT_FALSE(f.live());
+  ASSERT_EQ(mkfifo(d.file("fifo").c_str(), 0600), 0);
+  Input q = Input::open(d.file("fifo"));  // does not wait for a writer
+  EXPECT_EQ(q.kind(), InputKind::Fifo);
+  EXPECT_TRUE(q.live());
+  Input n = Input::open("/dev/null");
+  EXPECT_EQ(n.kind(), InputKind::Stream);
+}
+
+TEST(AppInput, PtyIsRaw8N1WithoutFlowControl) {
+  const int master = posix_openpt(O_RDWR | O_NOCTTY);
+  ASSERT_GE(master, 0);
+  ASSERT_EQ(grantpt(master), 0);
+  ASSERT_EQ(unlockpt(master), 0);
+  const std::string slave = ptsname(master);
+  {
+    Input in = Input::open(slave, 460800);
+    EXPECT_EQ(in.kind(), InputKind::Tty);
+    termios t;
+    ASSERT_EQ(tcgetattr(in.fd(), &t), 0);
+    EXPECT_EQ(cfgetispeed(&t), static_cast<speed_t>(B460800));
+    EXPECT_EQ(t.c_cflag & CSIZE, static_cast<tcflag_t>(CS8));
+    EXPECT_EQ(t.c_cflag & (PARENB | CSTOPB | CRTSCTS), 0u);
+    EXPECT_NE(t.c_cflag & CLOCAL, 0u);
+    EXPECT_EQ(t.c_lflag & (ICANON | ECHO | ISIG), 0u);
+    EXPECT_EQ(t.c_iflag & (IXON | IXOFF | ICRNL | ISTRIP), 0u);
+    EXPECT_EQ(t.c_oflag & OPOST, 0u);
+    EXPECT_EQ(t.c_cc[VMIN], 1);
+    // Bytes that a cooked terminal would mangle (CR, ^C, ^S, 0xFF) pass.
+    const std::uint8_t probe[] = {0x0D, 0x03, 0x13, 0x11, 0xFF, 0xA5, 0x5A, 0x0A};
+    ASSERT_EQ(write(master, probe, sizeof probe), static_cast<ssize_t>(sizeof probe));
+    std::uint8_t got[16];
+    std::size_t n = 0;
+    for (int tries = 0; tries < 100 && n < sizeof probe; ++tries) {
+      pollfd p{in.fd(), POLLIN, 0};
+      poll(&p, 1, 20);
+      std::size_t k = 0;
+      int err = 0;
+      if (read_some(in.fd(), got + n, sizeof got - n, &k, &err) == ReadResult::Data) n += k;
+    }
+    ASSERT_EQ(n, sizeof probe);
+    EXPECT_EQ(std::memcmp(got, probe, sizeof probe), 0);
+  }
+  try {
+    Input::open(slave, 12345);
+    FAIL();
+  } catch (const IoError& e) {
+    EXPECT_NE(std::string(e.what()).find("12345"), std::string::npos);
+  }
+  close(master);
+}
+
+// ========================================================== pose output ====
+
+TEST(AppPoseWriter, FileAndBufferedFileAndClosedPipe) {
+  TempDir d;
+  char line[160];
+  const int n = format_tum_line(line, sizeof line, 1.5, Vec3(1, 2, 3), Quat::Identity());
+  ASSERT_GT(n, 0);
+  {
+    PoseWriter w;
+    w.open(d.file("a.tum"));
+    for (int i = 0; i < 3; ++i) ASSERT_TRUE(w.write_line(line, static_cast<std::size_t>(n)));
+    EXPECT_EQ(lines_of(read_text(d.file("a.tum"))).size(), 3u);  // unbuffered: there at once
+  }
+  {
+    PoseWriter w;
+    w.open(d.file("b.tum"));
+    w.allow_buffering(true);
+    EXPECT_TRUE(w.buffered());
+    for (int i = 0; i < 10000; ++i) ASSERT_TRUE(w.write_line(line, static_cast<std::size_t>(n)));
+  }
+  EXPECT_EQ(lines_of(read_text(d.file("b.tum"))).size(), 10000u);
+  EXPECT_THROW(PoseWriter().open(d.file("no/such/dir.tum")), IoError);
+
+  int p[2];
+  ASSERT_EQ(pipe(p), 0);
+  close(p[0]);
+  signal(SIGPIPE, SIG_IGN);
+  // A PoseWriter on a pipe whose reader is gone: EPIPE, no crash.
+  const int saved = dup(STDOUT_FILENO);
+  dup2(p[1], STDOUT_FILENO);
+  {
+    PoseWriter w;
+    w.open("-");
+    EXPECT_FALSE(w.write_line(line, static_cast<std::size_t>(n)));
+    EXPECT_EQ(w.failed(), EPIPE);
+  }
+  dup2(saved, STDOUT_FILENO);
+  close(saved);
+  close(p[1]);
+}
+
+TEST(AppPredict, ConstantAccelerationAndBodyRate) {
+  const Vec3 p(0.1, 0.2, 1.0), v(0.5, 0.0, -0.2), a(0.0, 1.0, 0.0), w(0.0, 0.0, 2.0);
+  const Quat q(Eigen::AngleAxisd(0.3, Vec3::UnitX()));
+  Vec3 p2;
+  Quat q2;
+  predict_pose(p, v, a, q, w, 0.02, &p2, &q2);
+  EXPECT_NEAR((p2 - (p + 0.02 * v + 0.5 * 0.0004 * a)).norm(), 0.0, 1e-15);
+  const Quat expect = q * Quat(Eigen::AngleAxisd(0.04, Vec3::UnitZ()));
+  EXPECT_NEAR(quat_distance(q2, expect), 0.0, 1e-12);
+  predict_pose(p, v, a, q, w, 0.0, &p2, &q2);
+  EXPECT_EQ(p2, p);
+  EXPECT_NEAR(quat_distance(q2, q), 0.0, 1e-15);
+}
+
+// ================================================================== UDP ====
+
+TEST(AppUdp, OneDatagramPerPoseEqualToTheLine) {
+  const int rx = socket(AF_INET, SOCK_DGRAM, 0);
+  ASSERT_GE(rx, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(bind(rx, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  socklen_t len = sizeof a;
+  getsockname(rx, reinterpret_cast<sockaddr*>(&a), &len);
+  UdpSender s;
+  s.open("127.0.0.1:" + std::to_string(ntohs(a.sin_port)));
+  char line[160];
+  const int n = format_tum_line(line, sizeof line, 2.25, Vec3(0.1, -0.2, 1.3), Quat(0.9, 0.1, 0.2, 0.3));
+  ASSERT_TRUE(s.send(line, static_cast<std::size_t>(n)));
+  char got[256];
+  pollfd p{rx, POLLIN, 0};
+  ASSERT_EQ(poll(&p, 1, 2000), 1);
+  const ssize_t k = recv(rx, got, sizeof got, 0);
+  ASSERT_EQ(k, n);
+  EXPECT_EQ(std::string(got, static_cast<std::size_t>(k)), std::string(line, static_cast<std::size_t>(n)));
+  EXPECT_EQ(s.sent(), 1u);
+  close(rx);
+
+  std::string h, port;
+  split_host_port("[::1]:9", "--udp", &h, &port);
+  EXPECT_EQ(h, "::1");
+  EXPECT_EQ(port, "9");
+  EXPECT_THROW(split_host_port("localhost", "--udp", &h, &port), Error);
+  EXPECT_THROW(split_host_port("localhost:0", "--udp", &h, &port), Error);
+  EXPECT_THROW(split_host_port(":5", "--udp", &h, &port), Error);
+  UdpSender bad;
+  EXPECT_THROW(bad.open("no.such.host.invalid:5000"), Error);
+}
+
+// ============================================================== runtime ====
+
+struct RunOut {
+  RuntimeResult result;
+  std::vector<std::string> lines;
+};
+
+RunOut run_fake(Input& in, FakeTracker& tr, const std::string& out_path, RuntimeConfig cfg = {}) {
+  PoseWriter w;
+  w.open(out_path);
+  w.allow_buffering(!in.live());
+  RunOut r;
+  {
+    FakeRuntime rt(in, 2, tr, w, PoseSinks{}, cfg);
+    r.result = rt.run();
+  }
+  w.flush();
+  r.lines = lines_of(read_text(out_path));
+  return r;
+}
+
+TEST(AppRuntime, FileInputLosesNothingUnderBackPressure) {
+  TempDir d;
+  const int kImu = 20000;  // 5× the ring: the reader must wait for the slow estimator
+  write_file(d.file("s.bin"), make_stream(kImu));
+  Input in = Input::open(d.file("s.bin"));
+  FakeTracker tr;
+  tr.delay_us = 0;
+  RunOut r;
+  ASSERT_TRUE(finishes_within(std::chrono::seconds(60), [&] { r = run_fake(in, tr, d.file("o.tum")); }));
+  EXPECT_EQ(r.result.reason, StopReason::EndOfInput);
+  EXPECT_EQ(r.result.reader.overflow, 0u);
+  EXPECT_EQ(r.result.counters.imu, static_cast<std::uint64_t>(kImu));
+  EXPECT_EQ(r.result.counters.camera, static_cast<std::uint64_t>(kImu / 10));
+  EXPECT_EQ(r.result.counters.poses, static_cast<std::uint64_t>(kImu));
+  ASSERT_EQ(r.lines.size(), static_cast<std::size_t>(kImu));
+  // In arrival order, one per IMU frame, parseable TUM.
+  std::istringstream all(read_text(d.file("o.tum")));
+  const auto poses = read_tum(all, "o.tum");
+  ASSERT_EQ(poses.size(), static_cast<std::size_t>(kImu));
+  for (int k = 0; k < kImu; ++k) ASSERT_NEAR(poses[static_cast<std::size_t>(k)].t, 1.0 + 0.004 * k, 1e-9) << k;
+  EXPECT_EQ(r.result.processing.count(), r.result.counters.frames);
+  EXPECT_EQ(r.result.latency.count(), r.result.counters.poses);
+}
+
+TEST(AppRuntime, SlowEstimatorBackPressureOnFile) {
+  TempDir d;
+  const int kImu = 6000;
+  write_file(d.file("s.bin"), make_stream(kImu));
+  Input in = Input::open(d.file("s.bin"));
+  FakeTracker tr;
+  tr.delay_us = 20;  // slower than the reader: the ring fills
+  RunOut r;
+  ASSERT_TRUE(finishes_within(std::chrono::seconds(60), [&] { r = run_fake(in, tr, d.file("o.tum")); }));
+  EXPECT_EQ(r.result.reader.overflow, 0u);
+  EXPECT_GT(r.result.reader.backpressure, 0u);
+  EXPECT_EQ(r.result.queue_high_water, kQueueCapacity);
+  EXPECT_EQ(r.lines.size(), static_cast<std::size_t>(kImu));
+}
+
+TEST(AppRuntime, NonFinitePosesAreNeverWritten) {
+  TempDir d;
+  write_file(d.file("s.bin"), make_stream(1000));
+  Input in = Input::open(d.file("s.bin"));
+  FakeTracker tr;
+  tr.nan_every = 7;
+  RunOut r = run_fake(in, tr, d.file("o.tum"));
+  EXPECT_EQ(r.result.counters.non_finite, 1000u / 7);
+  EXPECT_EQ(r.lines.size(), 1000u - 1000u / 7);
+  for (const auto& l : r.lines) EXPECT_EQ(l.find("nan"), std::string::npos) << l;
+}
+
+TEST(AppRuntime, PredictShiftsTimeAndPosition) {
+  TempDir d;
+  write_file(d.file("s.bin"), make_stream(10));
+  Input in = Input::open(d.file("s.bin"));
+  FakeTracker tr;
+  RuntimeConfig cfg;
+  cfg.predict_s = 0.010;
+  RunOut r = run_fake(in, tr, d.file("o.tum"), cfg);
+  std::istringstream all(read_text(d.file("o.tum")));
+  const auto poses = read_tum(all, "o.tum");
+  ASSERT_EQ(poses.size(), 10u);
+  EXPECT_NEAR(poses[0].t, 1.010, 1e-9);
+  EXPECT_NEAR(poses[0].p.x(), 0.0 + 0.1 * 0.010, 1e-9);  // v = 0.1 m/s along x
+}
+
+TEST(AppRuntime, DamagedAndTruncatedFileIsNotFatal) {
+  TempDir d;
+  Bytes s = make_stream(2000);
+  std::mt19937 g(11);
+  for (int k = 0; k < 300; ++k) s[g() % s.size()] ^= static_cast<std::uint8_t>(1u << (g() % 8));
+  s.resize(s.size() - 7);  // cut inside the last frame
+  write_file(d.file("s.bin"), s);
+  Input in = Input::open(d.file("s.bin"));
+  FakeTracker tr;
+  RunOut r = run_fake(in, tr, d.file("o.tum"));
+  EXPECT_EQ(r.result.reason, StopReason::EndOfInput);
+  EXPECT_GT(r.result.decoder.crc_errors, 0u);
+  EXPECT_GT(r.result.decoder.lost, 0u);
+  EXPECT_EQ(r.result.decoder.truncated, 1u);
+  EXPECT_EQ(r.lines.size(), r.result.decoder.frames_by_type.imu);
+  EXPECT_GT(r.lines.size(), 1500u);
+}
+
+TEST(AppRuntime, PtyWhoseMasterClosesEndsTheRun) {
+  TempDir d;
+  const int master = posix_openpt(O_RDWR | O_NOCTTY);
+  ASSERT_GE(master, 0);
+  ASSERT_EQ(grantpt(master), 0);
+  ASSERT_EQ(unlockpt(master), 0);
+  Input in = Input::open(ptsname(master), 115200);
+  FakeTracker tr;
+  const Bytes s = make_stream(500);
+  std::thread device([&] {
+    // In pieces, like a serial line; then the device disappears.
+    for (std::size_t off = 0; off < s.size(); off += 100) {
+      const std::size_t n = std::min<std::size_t>(100, s.size() - off);
+      if (write(master, s.data() + off, n) != static_cast<ssize_t>(n)) break;
+      std::this_thread::sleep_for(std::chrono::microseconds(300));
+    }
+    for (int i = 0; i < 400 && tr.frames.load() < 550; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    close(master);
+  });
+  RunOut r;
+  const bool ok = finishes_within(std::chrono::seconds(20), [&] { r = run_fake(in, tr, d.file("o.tum")); });
+  device.join();
+  ASSERT_TRUE(ok);
+  EXPECT_TRUE(r.result.reason == StopReason::HangUp || r.result.reason == StopReason::EndOfInput)
+      << to_string(r.result.reason);
+  EXPECT_EQ(r.result.counters.imu, 500u);
+  EXPECT_EQ(r.lines.size(), 500u);
+  EXPECT_EQ(r.result.decoder.crc_errors, 0u);
+}
+
+TEST(AppRuntime, FifoWaitsForItsWriterAndEndsWithIt) {
+  TempDir d;
+  const std::string fifo = d.file("fifo");
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  Input in = Input::open(fifo);
+  FakeTracker tr;
+  const Bytes s = make_stream(300);
+  std::thread writer([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));  // reader is polling, no writer yet
+    const int fd = open(fifo.c_str(), O_WRONLY);
+    if (fd < 0) return;
+    if (write(fd, s.data(), s.size()) != static_cast<ssize_t>(s.size())) {
+    }
+    close(fd);
+  });
+  RunOut r;
+  const bool ok = finishes_within(std::chrono::seconds(20), [&] { r = run_fake(in, tr, d.file("o.tum")); });
+  writer.join();
+  ASSERT_TRUE(ok);
+  EXPECT_EQ(r.result.reason, StopReason::EndOfInput);
+  EXPECT_EQ(r.lines.size(), 300u);
+}
+
+TEST(AppRuntime, LiveOverflowIsCounted) {
+  TempDir d;
+  const std::string fifo = d.file("fifo");
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  Input in = Input::open(fifo);
+  FakeTracker tr;
+  tr.delay_us = 50;
+  const int kImu = 20000;
+  const Bytes s = make_stream(kImu);
+  std::thread writer([&] {
+    const int fd = open(fifo.c_str(), O_WRONLY);
+    if (fd < 0) return;
+    if (write(fd, s.data(), s.size()) != static_cast<ssize_t>(s.size())) {
+    }
+    close(fd);
+  });
+  RunOut r;
+  const bool ok = finishes_within(std::chrono::seconds(60), [&] { r = run_fake(in, tr, d.file("o.tum")); });
+  writer.join();
+  ASSERT_TRUE(ok);
+  EXPECT_GT(r.result.reader.overflow, 0u);
+  EXPECT_EQ(r.result.reader.overflow + r.result.counters.frames,
+            r.result.decoder.frames_by_type.imu + r.result.decoder.frames_by_type.camera);
+  EXPECT_EQ(r.lines.size(), r.result.counters.imu);
+}
+
+TEST(AppRuntime, SignalStopsAfterTheCurrentFrame) {
+  TempDir d;
+  const std::string fifo = d.file("fifo");
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  // A signalfd for SIGUSR1, blocked here so the reader thread inherits it.
+  sigset_t set, old;
+  sigemptyset(&set);
+  sigaddset(&set, SIGUSR1);
+  ASSERT_EQ(pthread_sigmask(SIG_BLOCK, &set, &old), 0);
+  const int sfd = signalfd(-1, &set, SFD_CLOEXEC | SFD_NONBLOCK);
+  ASSERT_GE(sfd, 0);
+  Input in = Input::open(fifo);
+  FakeTracker tr;
+  RuntimeConfig cfg;
+  cfg.signal_fd = sfd;
+  const Bytes s = make_stream(100);
+  int wfd = -1;
+  std::thread writer([&] {
+    wfd = open(fifo.c_str(), O_WRONLY);  // and keep it open: the input never ends
+    if (write(wfd, s.data(), s.size()) != static_cast<ssize_t>(s.size())) {
+    }
+    for (int i = 0; i < 400 && tr.frames.load() < 110; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    kill(getpid(), SIGUSR1);
+  });
+  RunOut r;
+  const bool ok = finishes_within(std::chrono::seconds(20), [&] { r = run_fake(in, tr, d.file("o.tum"), cfg); });
+  writer.join();
+  close(wfd);
+  close(sfd);
+  pthread_sigmask(SIG_SETMASK, &old, nullptr);
+  ASSERT_TRUE(ok);
+  EXPECT_EQ(r.result.reason, StopReason::Signal);
+  EXPECT_EQ(r.result.signal, SIGUSR1);
+  EXPECT_EQ(r.lines.size(), 100u);
+}
+
+TEST(AppRuntime, PeriodicStatsLine) {
+  TempDir d;
+  const std::string fifo = d.file("fifo");
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  Input in = Input::open(fifo);
+  FakeTracker tr;
+  int sp[2];
+  ASSERT_EQ(pipe(sp), 0);
+  fcntl(sp[0], F_SETFL, O_NONBLOCK);
+  RuntimeConfig cfg;
+  cfg.stats_period_s = 0.1;
+  cfg.stats_fd = sp[1];
+  const Bytes s = make_stream(50);
+  std::thread writer([&] {
+    const int fd = open(fifo.c_str(), O_WRONLY);
+    if (write(fd, s.data(), s.size()) != static_cast<ssize_t>(s.size())) {
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(450));  // silent device: stats still come
+    close(fd);
+  });
+  RunOut r = run_fake(in, tr, d.file("o.tum"), cfg);
+  writer.join();
+  char buf[8192];
+  const ssize_t k = read(sp[0], buf, sizeof buf);
+  close(sp[0]);
+  close(sp[1]);
+  ASSERT_GT(k, 0);
+  const auto lines = lines_of(std::string(buf, static_cast<std::size_t>(k)));
+  EXPECT_GE(lines.size(), 3u);
+  EXPECT_NE(lines[0].find("poses"), std::string::npos);
+  EXPECT_NE(lines[0].find("p90"), std::string::npos);
+}
+
+// ====================================================== no heap, steady ====
+
+TEST(AppNoAlloc, InputPathAndOutputsDoNotAllocate) {
+  TempDir d;
+  const Bytes s = make_stream(5000);
+  Decoder dec(2);
+  auto q = std::make_unique<FrameQueue>();
+  LatencyHistogram h;
+  PoseWriter w;
+  w.open(d.file("o.tum"));
+  UdpSender udp;
+  {
+    const int rx = socket(AF_INET, SOCK_DGRAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    bind(rx, reinterpret_cast<sockaddr*>(&a), sizeof a);
+    socklen_t len = sizeof a;
+    getsockname(rx, reinterpret_cast<sockaddr*>(&a), &len);
+    udp.open("127.0.0.1:" + std::to_string(ntohs(a.sin_port)));
+    close(rx);  // datagrams now fail (ECONNREFUSED): that path must not allocate either
+  }
+  Doorbell bell;
+  long allocs = 0;
+  std::size_t lines = 0;
+  {
+    CountAllocs count;
+    for (std::size_t off = 0; off < s.size(); off += 61) {
+      dec.feed(s.data() + off, std::min<std::size_t>(61, s.size() - off), [&](const Frame& f) {
+        QueuedFrame* slot = q->claim();
+        slot->frame = f;
+        slot->arrival_ns = monotonic_ns();
+        q->commit();
+        bell.notify();
+      });
+      while (const QueuedFrame* f = q->front()) {
+        if (f->frame.type == FrameType::Imu) {
+          char line[160];
+          Vec3 p;
+          Quat qq;
+          predict_pose(Vec3(1, 2, 3), Vec3::Zero(), Vec3::Zero(), Quat::Identity(), Vec3(0, 0, 1), 0.01, &p, &qq);
+          const int n = format_tum_line(line, sizeof line, f->frame.t, p, qq);
+          w.write_line(line, static_cast<std::size_t>(n));
+          udp.send(line, static_cast<std::size_t>(n));
+          ++lines;
+        }
+        h.record(monotonic_ns() - f->arrival_ns);
+        q->pop();
+      }
+    }
+    allocs = count.count();
+  }
+  EXPECT_EQ(lines, 5000u);
+  EXPECT_EQ(allocs, 0);
+}
+
+TEST(AppNoAlloc, RuntimeSteadyStateDoesNotAllocate) {
+  // The whole two-thread runtime with the scripted tracker: allocations may
+  // happen at start-up (thread, ring); per frame there must be none.
+  TempDir d;
+  auto count_for = [&](int n_imu) {
+    write_file(d.file("s.bin"), make_stream(n_imu));
+    Input in = Input::open(d.file("s.bin"));
+    FakeTracker tr;
+    PoseWriter w;
+    w.open(d.file("o.tum"));
+    CountAllocs count;
+    {
+      FakeRuntime rt(in, 2, tr, w, PoseSinks{}, RuntimeConfig{});
+      rt.run();
+    }
+    return count.count();
+  };
+  // g_count_allocs is per thread; the reader thread does not count, so this
+  // measures the estimator thread (the pose path).
+  EXPECT_EQ(count_for(20000), count_for(200));
+}
+
+#if OITRACK_TEST_HAVE_TRACKER
+// ================================================================ fuzz =====
+// The real tracker behind the decoder, fed randomly damaged streams in random
+// chunks, for a bounded time: no crash, no exception, no non-finite pose.
+
+const char* kFuzzRig = R"({
+  "format": "oitrack-rig/1",
+  "cameras": [
+    {"name": "right", "width": 1024, "height": 768,
+     "K": [[1334.0, 0.0, 511.5], [0.0, 1334.0, 383.5], [0.0, 0.0, 1.0]], "dist": [0.0, 0.0, 0.0, 0.0, 0.0]},
+    {"name": "left", "width": 1024, "height": 768,
+     "K": [[1334.0, 0.0, 511.5], [0.0, 1334.0, 383.5], [0.0, 0.0, 1.0]], "dist": [0.0, 0.0, 0.0, 0.0, 0.0]}
+  ],
+  "stereo": {"R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "T": [-0.25, 0.0, 0.0]},
+  "markers": [[0.06, 0.0, 0.02], [-0.03, 0.05, 0.02], [-0.03, -0.05, 0.02]],
+  "imu": {"rate_hz": 250.0, "gyro_scale": 0.0012786, "accel_scale": 0.024732,
+          "gyro_noise": 8.7e-4, "accel_noise": 0.018, "gyro_bias_walk": 1e-4, "accel_bias_walk": 1e-3},
+  "camera": {"rate_hz": 25.0, "pixel_noise": 0.5},
+  "gravity": [0.0, 9.81, 0.0]
+})";
+
+// A static sensor unit 1 m in front of the cameras, body axes = camera axes:
+// consistent IMU (gravity up in -y of C … the accelerometer reads -g) and
+// exact marker images, so the tracker initialises and runs.
+Bytes make_tracked_stream(const Rig& rig, int n_imu, std::uint32_t t0) {
+  WireWriter w;
+  const Vec3 p(0.02, -0.01, 1.0);
+  const Quat q = Quat::Identity();
+  const Vec3 f_b = q.conjugate() * (-*rig.gravity);  // specific force at rest
+  ImuPayload imu;
+  for (int i = 0; i < 3; ++i) {
+    imu.gyro[i] = 0;
+    imu.accel[i] = static_cast<std::int16_t>(std::lround(f_b[i] / rig.imu.accel_scale));
+  }
+  CameraPayload cam;
+  cam.cameras = 2;
+  cam.slots = 4;
+  for (int c = 0; c < 2; ++c) {
+    for (int m = 0; m < rig.n_markers(); ++m) {
+      const Vec3 X0 = p + q * rig.markers[static_cast<std::size_t>(m)];
+      Vec2 px;
+      rig.cameras[static_cast<std::size_t>(c)].project(rig.extrinsics[static_cast<std::size_t>(c)].apply(X0), &px);
+      cam.blob(c, m) = RawBlob{static_cast<std::uint16_t>(std::lround(px.x() * 16)),
+                               static_cast<std::uint16_t>(std::lround(px.y() * 16)), 4};
+    }
+    cam.blob(c, 3) = RawBlob{};
+  }
+  for (int k = 0; k < n_imu; ++k) {
+    const std::uint32_t t = t0 + static_cast<std::uint32_t>(4000 * k);
+    w.imu(t, imu);
+    if (k % 10 == 9) w.camera(t - 8000, cam);
+  }
+  return w.bytes;
+}
+
+TEST(AppFuzz, DamagedStreamsThroughDecoderAndTracker) {
+  const Rig rig = Rig::from_string(kFuzzRig);
+  std::mt19937_64 g(20240601);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(4500);
+  int rounds = 0;
+  std::uint64_t poses = 0, frames = 0;
+  while (std::chrono::steady_clock::now() < deadline) {
+    ++rounds;
+    // Near a wrap now and then.
+    const std::uint32_t t0 = (g() % 4 == 0) ? 0xFFFFFFFFu - static_cast<std::uint32_t>(g() % 3000000)
+                                            : static_cast<std::uint32_t>(g());
+    Bytes s = make_tracked_stream(rig, 200 + static_cast<int>(g() % 800), t0);
+    const int mutations = static_cast<int>(g() % 60);
+    for (int m = 0; m < mutations && !s.empty(); ++m) {
+      const std::size_t at = g() % s.size();
+      switch (g() % 7) {
+        case 0: s[at] ^= static_cast<std::uint8_t>(1u << (g() % 8)); break;               // bit flip
+        case 1: s[at] = static_cast<std::uint8_t>(g()); break;                            // byte
+        case 2: s.erase(s.begin() + static_cast<std::ptrdiff_t>(at),                      // drop bytes
+                        s.begin() + static_cast<std::ptrdiff_t>(std::min(s.size(), at + 1 + g() % 40)));
+          break;
+        case 3: {  // garbage burst
+          Bytes b(1 + g() % 300);
+          for (auto& x : b) x = static_cast<std::uint8_t>(g());
+          s.insert(s.begin() + static_cast<std::ptrdiff_t>(at), b.begin(), b.end());
+          break;
+        }
+        case 4: {  // false sync with a plausible header
+          const std::uint8_t fs[] = {kSync0, kSync1, static_cast<std::uint8_t>(1 + g() % 4),
+                                     static_cast<std::uint8_t>(g())};
+          s.insert(s.begin() + static_cast<std::ptrdiff_t>(at), fs, fs + 4);
+          break;
+        }
+        case 5: {  // a valid frame with random content (passes the CRC)
+          std::uint8_t payload[255];
+          const std::size_t n = g() % 60;
+          for (std::size_t i = 0; i < n; ++i) payload[i] = static_cast<std::uint8_t>(g());
+          Bytes f;
+          append_frame(f, static_cast<std::uint8_t>(1 + g() % 5), static_cast<std::uint16_t>(g()),
+                       static_cast<std::uint32_t>(g()), payload, n);
+          s.insert(s.begin() + static_cast<std::ptrdiff_t>(at), f.begin(), f.end());
+          break;
+        }
+        default: {  // a valid IMU frame with extreme counts
+          ImuPayload p;
+          for (int i = 0; i < 3; ++i) {
+            p.gyro[i] = static_cast<std::int16_t>(g());
+            p.accel[i] = static_cast<std::int16_t>(g());
+          }
+          Bytes f;
+          append_imu(f, static_cast<std::uint16_t>(g()), t0 + static_cast<std::uint32_t>(g() % 4000000), p);
+          s.insert(s.begin() + static_cast<std::ptrdiff_t>(at), f.begin(), f.end());
+          break;
+        }
+      }
+    }
+    if (g() % 3 == 0 && !s.empty()) s.resize(g() % s.size());  // truncated
+    Decoder dec(rig.n_cameras());
+    Tracker tracker(rig);
+    Estimate est;
+    auto on_frame = [&](const Frame& f) {
+      ++frames;
+      bool have = false;
+      try {
+        have = tracker.push(f, &est);
+      } catch (const std::exception& e) {
+        ADD_FAILURE() << "Tracker::push threw: " << e.what();
+      }
+      if (have) {
+        ++poses;
+        char line[160];
+        // A pose either formats (finite) or is suppressed; never NaN text.
+        const int n = format_tum_line(line, sizeof line, est.t, est.p, est.q);
+        if (n > 0) {
+          ASSERT_EQ(std::string(line).find("nan"), std::string::npos);
+        }
+      }
+    };
+    std::size_t off = 0;
+    while (off < s.size()) {
+      const std::size_t n = std::min<std::size_t>(s.size() - off, 1 + g() % 200);
+      dec.feed(s.data() + off, n, on_frame);
+      off += n;
+    }
+    dec.finish(on_frame);
+  }
+  RecordProperty("rounds", rounds);
+  EXPECT_GT(rounds, 3);
+  EXPECT_GT(frames, 0u);
+  std::printf("[ fuzz     ] %d rounds, %llu frames, %llu poses\n", rounds, static_cast<unsigned long long>(frames),
+              static_cast<unsigned long long>(poses));
+}
+#endif
+
+}  // namespace

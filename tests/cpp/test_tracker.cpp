@@ -1,1 +1,694 @@
-// Tests for tracker: to be written.
+// Tests of the tracker (timing, history, initialisation, gating, coasting,
+// divergence), the association of unlabeled blobs, and the optical-only
+// baseline. Data: the simulator (sim/scenario.hpp) at the paper's rates.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <numeric>
+#include <vector>
+
+#include "oitrack/filter/association.hpp"
+#include "oitrack/filter/optical_only.hpp"
+#include "oitrack/filter/replay.hpp"
+#include "oitrack/filter/tracker.hpp"
+#include "oitrack/io/wire_decoder.hpp"
+#include "oitrack/sim/scenario.hpp"
+
+namespace {
+
+using namespace oitrack;
+
+constexpr double kRad2Deg = 180.0 / 3.14159265358979323846;
+
+struct TrackRun {
+  std::vector<Estimate> est;
+  std::vector<std::size_t> idx;  // truth index of each estimate
+  TrackerStats stats;
+  std::vector<AssociationRecord> assoc;
+  NavState final_state;
+  Mat15 final_P = Mat15::Zero();
+};
+
+std::size_t truth_index(const sim::ScenarioOutput& sc, double t) {
+  auto it = std::lower_bound(sc.t.begin(), sc.t.end(), t - 1e-7);
+  return static_cast<std::size_t>(it - sc.t.begin());
+}
+
+TrackRun run_frames(const sim::ScenarioOutput& sc, const std::vector<Frame>& frames, const TrackerOptions& opt,
+               bool log = false) {
+  TrackRun r;
+  Tracker tr(sc.rig, opt);
+  if (log) tr.set_association_log(&r.assoc);
+  Estimate e;
+  for (const Frame& f : frames)
+    if (tr.push(f, &e)) {
+      r.est.push_back(e);
+      r.idx.push_back(truth_index(sc, e.t));
+    }
+  r.stats = tr.stats();
+  r.final_state = tr.estimator().state();
+  r.final_P = tr.estimator().covariance();
+  return r;
+}
+
+std::vector<Frame> frames_of(const sim::ScenarioOutput& sc) {
+  return decode_all(sc.stream.data(), sc.stream.size(), sc.rig.n_cameras());
+}
+
+TrackRun run(const sim::ScenarioOutput& sc, const TrackerOptions& opt = {}, bool log = false) {
+  return run_frames(sc, frames_of(sc), opt, log);
+}
+
+double pos_rmse(const TrackRun& r, const sim::ScenarioOutput& sc, double t_from) {
+  double s = 0.0;
+  int n = 0;
+  for (std::size_t k = 0; k < r.est.size(); ++k) {
+    if (r.est[k].t - sc.t_start < t_from || r.idx[k] >= sc.t.size()) continue;
+    s += (r.est[k].p - sc.p[r.idx[k]]).squaredNorm();
+    ++n;
+  }
+  return n ? std::sqrt(s / n) : std::nan("");
+}
+
+double ori_rmse_deg(const TrackRun& r, const sim::ScenarioOutput& sc, double t_from) {
+  double s = 0.0;
+  int n = 0;
+  for (std::size_t k = 0; k < r.est.size(); ++k) {
+    if (r.est[k].t - sc.t_start < t_from || r.idx[k] >= sc.t.size()) continue;
+    const double a = quat_distance(r.est[k].q, sc.q[r.idx[k]]);
+    s += a * a;
+    ++n;
+  }
+  return n ? std::sqrt(s / n) * kRad2Deg : std::nan("");
+}
+
+bool all_finite(const TrackRun& r) {
+  for (const Estimate& e : r.est)
+    if (!e.p.allFinite() || !e.v.allFinite() || !e.q.coeffs().allFinite() || !e.P_diag.allFinite() ||
+        !e.ba.allFinite() || !e.bw.allFinite())
+      return false;
+  return true;
+}
+
+sim::ScenarioConfig rail(double duration, std::uint64_t seed = 1) {
+  sim::ScenarioConfig c;
+  c.kind = sim::ScenarioKind::Rail;
+  c.duration = duration;
+  c.seed = seed;
+  return c;
+}
+
+// A fixed test pose facing the cameras at 0.9 m.
+NavState test_pose() {
+  NavState x;
+  x.p = Vec3(-0.05, 0.01, 0.9);
+  x.q = (sim::facing_cameras() * Quat(Eigen::AngleAxisd(0.2, Vec3(0.3, 1.0, 0.2).normalized()))).normalized();
+  return x;
+}
+
+Mat15 small_P(double sp = 1e-3, double sq = 2e-3) {
+  Mat15 P = Mat15::Identity() * 1e-4;
+  P.block<3, 3>(kP, kP) = Mat3::Identity() * sp * sp;
+  P.block<3, 3>(kQ, kQ) = Mat3::Identity() * sq * sq;
+  return P;
+}
+
+/// Predicted blobs of all markers in all cameras for the estimator's state.
+BlobSet predicted_blobs(const Estimator& est, const Rig& rig, double t, Vec2 offset = Vec2::Zero()) {
+  BlobSet b;
+  b.t = t;
+  for (int c = 0; c < rig.n_cameras(); ++c)
+    for (int i = 0; i < rig.n_markers(); ++i) {
+      Vec2 y;
+      if (est.predict_observation(i, c, &y, nullptr)) b.push(c, y + offset);
+    }
+  return b;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------
+// Association
+// ---------------------------------------------------------------------------
+
+TEST(Association, ChiSquareQuantiles) {
+  EXPECT_NEAR(chi2_quantile(2, 0.999), 13.8155, 1e-3);
+  EXPECT_NEAR(chi2_quantile(2, 0.95), 5.9915, 1e-3);
+  EXPECT_NEAR(chi2_quantile(1, 0.999), 10.827566, 1e-5);
+  EXPECT_NEAR(chi2_quantile(6, 0.999), 22.457744, 1e-5);
+  EXPECT_NEAR(chi2_quantile(12, 0.999), 32.909490, 1e-5);
+  EXPECT_NEAR(chi2_quantile(300, 0.975), 349.874469, 1e-4);
+  EXPECT_NEAR(chi2_quantile(300, 0.025), 253.912323, 1e-4);
+  EXPECT_NEAR(gamma_p(3.0, 2.5), 0.4561868841, 1e-9);
+}
+
+TEST(Association, AssignsShuffledBlobsAndRejectsSpurious) {
+  const Rig rig = sim::default_rig();
+  OpticalOnly est(rig, FilterConfig::from_rig(rig));
+  est.initialize(test_pose(), small_P(), 0.0);
+  BlobSet truth = predicted_blobs(est, rig, 0.0);
+  ASSERT_EQ(truth.n, 6);
+  // Reverse the order, add noise-like offsets and two spurious blobs.
+  BlobSet b;
+  b.t = 0.0;
+  b.push(0, Vec2(100.0, 120.0));
+  for (int k = truth.n - 1; k >= 0; --k) b.push(truth.blobs[k].camera, truth.blobs[k].px + Vec2(0.3, -0.2));
+  b.push(1, Vec2(900.0, 50.0));
+  Associator a;
+  const AssociationResult r = a.associate(est, rig, b, 0.5);
+  ASSERT_EQ(r.n, 6);
+  EXPECT_EQ(r.blobs_rejected, 2);
+  EXPECT_FALSE(r.batch_rejected);
+  for (int k = 0; k < r.n; ++k) {
+    Vec2 y;
+    ASSERT_TRUE(est.predict_observation(r.obs[k].marker, r.obs[k].camera, &y, nullptr));
+    EXPECT_LT((r.obs[k].px - y).norm(), 1.0) << "marker " << r.obs[k].marker << " camera " << r.obs[k].camera;
+  }
+}
+
+TEST(Association, DropsAmbiguousPairs) {
+  const Rig rig = sim::default_rig();
+  OpticalOnly est(rig, FilterConfig::from_rig(rig));
+  est.initialize(test_pose(), small_P(), 0.0);
+  BlobSet b = predicted_blobs(est, rig, 0.0);
+  Vec2 y0;
+  ASSERT_TRUE(est.predict_observation(0, 0, &y0, nullptr));
+  b.push(0, y0 + Vec2(0.4, 0.3));  // a reflection right next to marker 0 in camera 0
+  Associator a;
+  const AssociationResult r = a.associate(est, rig, b, 0.5);
+  EXPECT_EQ(r.n, 5);
+  EXPECT_GE(r.ambiguous, 1);
+  for (int k = 0; k < r.n; ++k) EXPECT_FALSE(r.obs[k].marker == 0 && r.obs[k].camera == 0);
+}
+
+TEST(Association, BatchNisRejectsAConsistentOffset) {
+  // Every blob 1.6 px off in the same direction: each passes the χ²(2) gate
+  // (d² ≈ 10), together they do not.
+  const Rig rig = sim::default_rig();
+  OpticalOnly est(rig, FilterConfig::from_rig(rig));
+  est.initialize(test_pose(), small_P(1e-5, 1e-5), 0.0);
+  const BlobSet b = predicted_blobs(est, rig, 0.0, Vec2(1.6, 0.0));
+  Associator a;
+  const AssociationResult r = a.associate(est, rig, b, 0.5);
+  EXPECT_EQ(r.assigned, 6);
+  EXPECT_TRUE(r.batch_rejected);
+  EXPECT_EQ(r.n, 0);
+  EXPECT_EQ(r.blobs_rejected, 6);
+}
+
+TEST(Association, BatchNisMatchesDenseFormula) {
+  const Rig rig = sim::default_rig();
+  OpticalOnly est(rig, FilterConfig::from_rig(rig));
+  Mat15 P = small_P(3e-3, 5e-3);
+  P(kP, kQ + 1) = P(kQ + 1, kP) = 0.3 * 3e-3 * 5e-3;
+  est.initialize(test_pose(), P, 0.0);
+  std::vector<Mat2x15> H;
+  std::vector<Vec2> nu;
+  for (int c = 0; c < 2; ++c)
+    for (int i = 0; i < 3; ++i) {
+      Vec2 y;
+      Mat2x15 h;
+      ASSERT_TRUE(est.predict_observation(i, c, &y, &h));
+      H.push_back(h);
+      nu.push_back(Vec2(0.3 * (i + 1), -0.2 * (c + 1)));
+    }
+  const int n = static_cast<int>(H.size());
+  Eigen::MatrixXd Hs(2 * n, 15);
+  Eigen::VectorXd v(2 * n);
+  for (int k = 0; k < n; ++k) {
+    Hs.middleRows<2>(2 * k) = H[k];
+    v.segment<2>(2 * k) = nu[k];
+  }
+  const Eigen::MatrixXd S = Hs * P * Hs.transpose() + 0.25 * Eigen::MatrixXd::Identity(2 * n, 2 * n);
+  const double dense = v.dot(S.ldlt().solve(v));
+  const double fast = batch_nis(covariance_sqrt(P), 0.25, n, [&](int k, Mat2x15* h, Vec2* e) {
+    *h = H[k];
+    *e = nu[k];
+  });
+  EXPECT_NEAR(fast, dense, 1e-8 * dense);
+}
+
+// ---------------------------------------------------------------------------
+// OpticalOnly
+// ---------------------------------------------------------------------------
+
+TEST(OpticalOnly, FitsThePoseFromExactObservations) {
+  const Rig rig = sim::default_rig();
+  const NavState truth = test_pose();
+  OpticalOnly ref(rig, FilterConfig::from_rig(rig));
+  ref.initialize(truth, small_P(), 0.0);
+  const BlobSet b = predicted_blobs(ref, rig, 0.0);
+  std::vector<MarkerObs> obs;
+  for (int k = 0; k < b.n; ++k) {
+    // Label by nearest prediction (exact here).
+    for (int i = 0; i < rig.n_markers(); ++i) {
+      Vec2 y;
+      if (ref.predict_observation(i, b.blobs[k].camera, &y, nullptr) && (y - b.blobs[k].px).norm() < 1e-9)
+        obs.push_back(MarkerObs{i, b.blobs[k].camera, b.blobs[k].px});
+    }
+  }
+  ASSERT_EQ(obs.size(), 6u);
+  OpticalOnly est(rig, FilterConfig::from_rig(rig));
+  NavState wrong = truth;
+  wrong.p += Vec3(0.02, -0.01, 0.03);
+  wrong.q = (quat_exp(Vec3(0.05, 0.0, 0.02)) * wrong.q).normalized();
+  est.initialize(wrong, small_P(), 0.0);
+  est.propagate(ImuSample{}, 0.04);
+  const CorrectionResult r = est.correct(obs.data(), static_cast<int>(obs.size()));
+  EXPECT_TRUE(r.applied);
+  EXPECT_LT((est.state().p - truth.p).norm(), 1e-7);
+  EXPECT_LT(quat_distance(est.state().q, truth.q), 1e-7);
+  // The pose covariance is positive definite and small (sub-mm, sub-0.1°).
+  const Mat15& P = est.covariance();
+  EXPECT_GT((P.block<3, 3>(kP, kP).llt().matrixL().determinant()), 0.0);
+  EXPECT_LT(std::sqrt(P.block<3, 3>(kP, kP).trace()), 5e-3);
+  // Only one camera: no triangulation, no update.
+  std::vector<MarkerObs> one;
+  for (const MarkerObs& o : obs)
+    if (o.camera == 0) one.push_back(o);
+  const NavState before = est.state();
+  EXPECT_FALSE(est.correct(one.data(), static_cast<int>(one.size())).applied);
+  EXPECT_EQ(est.state().p, before.p);
+}
+
+TEST(OpticalOnly, PropagateOnlyAdvancesTime) {
+  const Rig rig = sim::default_rig();
+  OpticalOnly est(rig, FilterConfig::from_rig(rig));
+  const NavState x = test_pose();
+  est.initialize(x, small_P(), 1.0);
+  ImuSample u;
+  u.accel = Vec3(5.0, -3.0, 20.0);
+  u.gyro = Vec3(1.0, 2.0, -1.0);
+  est.propagate(u, 0.25);
+  EXPECT_DOUBLE_EQ(est.time(), 1.25);
+  EXPECT_EQ(est.state().p, x.p);
+  EXPECT_EQ(est.state().q.coeffs(), x.q.coeffs());
+}
+
+TEST(OpticalOnly, ObservationJacobianMatchesNumeric) {
+  // H = ∂ŷ/∂δe with δe = error(truth): perturb the estimate along each error
+  // coordinate and compare.
+  const Rig rig = sim::default_rig();
+  const NavState truth = test_pose();
+  const FilterConfig cfg = FilterConfig::from_rig(rig);
+  OpticalOnly base(rig, cfg);
+  base.initialize(truth, small_P(), 0.0);
+  for (int c = 0; c < 2; ++c)
+    for (int i = 0; i < 3; ++i) {
+      Vec2 y0;
+      Mat2x15 H;
+      ASSERT_TRUE(base.predict_observation(i, c, &y0, &H));
+      for (int k : {kP, kP + 1, kP + 2, kQ, kQ + 1, kQ + 2}) {
+        const double h = 1e-6;
+        NavState x = truth;
+        Vec3 d = Vec3::Zero();
+        d[k % 3] = h;
+        if (k < kV)
+          x.p += d;
+        else
+          x.q = (rotvec_to_quat(d) * truth.q).normalized();
+        OpticalOnly pert(rig, cfg);
+        pert.initialize(x, small_P(), 0.0);
+        EXPECT_NEAR(pert.error(truth)[k], h, 1e-9);
+        Vec2 y;
+        ASSERT_TRUE(pert.predict_observation(i, c, &y, nullptr));
+        const Vec2 num = (y - y0) / h;
+        EXPECT_LT((num - H.col(k)).norm(), 1e-3 * (1.0 + H.col(k).norm())) << "col " << k;
+      }
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Tracker
+// ---------------------------------------------------------------------------
+
+TEST(Tracker, ErrorJacobianOfTheRiekf) {
+  // The tracker maps P₀ into each estimator's error by J = ∂error/∂δ_std.
+  // For the RIEKF: e_p = δp... δ = −θ/2, e_a = −R(q)δba.
+  const Rig rig = sim::default_rig();
+  Riekf f(rig, FilterConfig::from_rig(rig));
+  NavState x = test_pose();
+  x.ba = Vec3(0.1, -0.2, 0.05);
+  f.initialize(x, Mat15::Identity(), 0.0);
+  const Mat15 J = error_jacobian(f);
+  const Mat3 R = x.q.toRotationMatrix();
+  EXPECT_LT((J.block<3, 3>(kP, kP) + Mat3::Identity()).norm(), 1e-6);
+  EXPECT_LT((J.block<3, 3>(kQ, kQ) + 0.5 * Mat3::Identity()).norm(), 1e-6);
+  EXPECT_LT((J.block<3, 3>(kBA, kBA) + R).norm(), 1e-6);
+}
+
+TEST(Tracker, RailAccuracyRiekf) {
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(20.0));
+  const TrackRun r = run(sc);
+  ASSERT_TRUE(all_finite(r));
+  ASSERT_FALSE(r.est.empty());
+  EXPECT_TRUE(r.est.front().flags & kJustInitialised);
+  const double ep = pos_rmse(r, sc, 3.0), eq = ori_rmse_deg(r, sc, 3.0);
+  std::printf("[rail 20 s riekf] position RMSE %.3f mm, orientation RMSE %.4f deg; %s\n", ep * 1e3, eq,
+              r.stats.summary().c_str());
+  EXPECT_LT(ep, 1.5e-3);
+  EXPECT_LT(eq, 0.3);
+  EXPECT_EQ(r.stats.divergences, 0u);
+  EXPECT_EQ(r.stats.reinitialisations, 0u);
+  // A pose for every IMU frame after the initialisation.
+  EXPECT_EQ(r.stats.poses, r.est.size());
+  EXPECT_GE(r.est.size(), sc.t.size() - 10);
+}
+
+TEST(Tracker, EveryEstimatorKindTracks) {
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(10.0, 3));
+  for (EstimatorKind k : {EstimatorKind::RIEKF, EstimatorKind::MEKF, EstimatorKind::IndirectEKF, EstimatorKind::OpticalOnly}) {
+    TrackerOptions opt;
+    opt.kind = k;
+    const TrackRun r = run(sc, opt);
+    ASSERT_TRUE(all_finite(r)) << to_string(k);
+    ASSERT_GT(r.est.size(), sc.t.size() / 2) << to_string(k);
+    const double ep = pos_rmse(r, sc, 3.0), eq = ori_rmse_deg(r, sc, 3.0);
+    std::printf("[rail 10 s %s] position RMSE %.3f mm, orientation RMSE %.4f deg, corrections %llu\n", to_string(k),
+                ep * 1e3, eq, static_cast<unsigned long long>(r.stats.corrections));
+    EXPECT_LT(ep, k == EstimatorKind::OpticalOnly ? 0.02 : 0.005) << to_string(k);
+    // Optical tracking's attitude from 3 markers 10 cm apart at 0.9 m is noisy (depth σ ≈ 2 mm).
+    EXPECT_LT(eq, k == EstimatorKind::OpticalOnly ? 3.0 : 0.3) << to_string(k);
+  }
+}
+
+TEST(Tracker, LateFramesGiveTheSameStateAsOnTimeFrames) {
+  // Readout 0 (a CAMERA frame right after the IMU frame of its instant) and
+  // 100 ms (after 25 newer IMU frames): the rewind re-propagates, so the
+  // state once every frame is in is the same to rounding.
+  sim::ScenarioConfig c = rail(8.0, 5);
+  c.readout_delay = 0.0;
+  const sim::ScenarioOutput on_time = sim::run_scenario(c);
+  c.readout_delay = 0.1;
+  const sim::ScenarioOutput late = sim::run_scenario(c);
+  const TrackRun a = run(on_time), b = run(late);
+  ASSERT_TRUE(all_finite(a) && all_finite(b));
+  EXPECT_GT(b.stats.camera_late, 150u);
+  EXPECT_EQ(b.stats.camera_too_old, 0u);
+  EXPECT_GT(b.stats.repropagated_samples, 20u * b.stats.camera_late);
+  EXPECT_LT((a.final_state.p - b.final_state.p).norm(), 1e-9);
+  EXPECT_LT(quat_distance(a.final_state.q, b.final_state.q), 1e-9);
+  EXPECT_LT((a.final_P - b.final_P).norm(), 1e-12);
+  // Output at arrival time: the late stream's poses lack the last ≤ 100 ms
+  // of camera data (IMU-only prediction over that time), yet stay close.
+  const double ea = pos_rmse(a, on_time, 3.0), eb = pos_rmse(b, late, 3.0);
+  std::printf("[late frames] RMSE on time %.3f mm, 100 ms late %.3f mm\n", ea * 1e3, eb * 1e3);
+  EXPECT_LT(ea, 1.5e-3);
+  EXPECT_LT(eb, 3.0e-3);
+}
+
+TEST(Tracker, PendingFrameBetweenImuSamplesEqualsLateFrame) {
+  // Exposure between IMU samples (phase 1.3 ms) and a non-integer rate
+  // ratio (250 / 30 Hz). Readout 1 ms: the frame arrives before the next IMU
+  // frame and waits; readout 90 ms: it is late. Same state in the end.
+  sim::ScenarioConfig c = rail(8.0, 7);
+  c.camera_rate = 30.0;
+  c.camera_phase = 0.0013;
+  c.readout_delay = 0.001;
+  const sim::ScenarioOutput early = sim::run_scenario(c);
+  c.readout_delay = 0.09;
+  const sim::ScenarioOutput late = sim::run_scenario(c);
+  const TrackRun a = run(early), b = run(late);
+  // With a 1 ms readout a third of the exposures still have an IMU sample
+  // within 1 ms after them (arrives first: late by < 1 ms).
+  EXPECT_GT(a.stats.camera_pending, 120u);
+  EXPECT_EQ(a.stats.camera_pending + a.stats.camera_late, a.stats.camera);
+  EXPECT_EQ(b.stats.camera_late, b.stats.camera);
+  EXPECT_LT((a.final_state.p - b.final_state.p).norm(), 1e-9);
+  EXPECT_LT(quat_distance(a.final_state.q, b.final_state.q), 1e-9);
+  const double ea = pos_rmse(a, early, 3.0), qa = ori_rmse_deg(a, early, 3.0);
+  std::printf("[30 Hz camera, phase 1.3 ms] position RMSE %.3f mm, orientation %.4f deg\n", ea * 1e3, qa);
+  EXPECT_LT(ea, 1.5e-3);
+  EXPECT_LT(qa, 0.3);
+}
+
+TEST(Tracker, OutputIsCausal) {
+  // CAMERA frames sent 30 ms *before* their exposure time (impossible for a
+  // device, a test of the pending buffer): no pose before t_c may change.
+  sim::ScenarioConfig c = rail(6.0, 9);
+  c.readout_delay = 0.0;
+  const sim::ScenarioOutput sc = sim::run_scenario(c);
+  std::vector<Frame> frames = frames_of(sc);
+  std::vector<Frame> early;
+  std::vector<std::pair<double, Frame>> keyed;
+  for (const Frame& f : frames) keyed.emplace_back(f.type == FrameType::Camera ? f.t - 0.03 : f.t, f);
+  std::stable_sort(keyed.begin(), keyed.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  for (auto& kf : keyed) early.push_back(kf.second);
+  const TrackRun a = run_frames(sc, frames, TrackerOptions{}), b = run_frames(sc, early, TrackerOptions{});
+  // Index b's poses by time.
+  std::size_t checked = 0;
+  std::size_t ib = 0;
+  for (std::size_t ia = 0; ia < a.est.size(); ++ia) {
+    while (ib < b.est.size() && b.est[ib].t < a.est[ia].t) ++ib;
+    if (ib >= b.est.size() || b.est[ib].t != a.est[ia].t) continue;
+    // The last camera exposure at or before this pose: poses strictly before
+    // the next exposure use the same data in both runs, except that in `a`
+    // the frame at exactly t arrives after the pose.
+    const double t = a.est[ia].t - sc.t_start;
+    const double phase = std::fmod(t + 1e-9, 0.04);
+    if (phase < 1e-6) continue;  // an exposure at exactly this IMU instant
+    EXPECT_LT((a.est[ia].p - b.est[ib].p).norm(), 1e-12) << "t = " << t;
+    ++checked;
+  }
+  EXPECT_GT(checked, 1000u);
+  EXPECT_GT(b.stats.camera_pending, 100u);
+}
+
+TEST(Tracker, FramesBeyondTheHistoryAreCountedAndDropped) {
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(8.0, 11));
+  std::vector<Frame> frames = frames_of(sc);
+  // Deliver every 10th CAMERA frame 0.2 s late (beyond history_s = 0.15).
+  std::vector<std::pair<double, Frame>> keyed;
+  int cam = 0, moved = 0;
+  for (const Frame& f : frames) {
+    double key = f.t;
+    if (f.type == FrameType::Camera && (cam++ % 10) == 5) {
+      key += 0.2;
+      ++moved;
+    } else if (f.type == FrameType::Camera) {
+      key += 0.012;
+    }
+    keyed.emplace_back(key, f);
+  }
+  std::stable_sort(keyed.begin(), keyed.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::vector<Frame> reordered;
+  for (auto& kf : keyed) reordered.push_back(kf.second);
+  const TrackRun r = run_frames(sc, reordered, TrackerOptions{});
+  EXPECT_EQ(static_cast<int>(r.stats.camera_too_old), moved);
+  EXPECT_LT(pos_rmse(r, sc, 3.0), 1.5e-3);
+  // A history shorter than the readout delay: nothing can be used.
+  sim::ScenarioConfig c = rail(3.0, 11);
+  c.readout_delay = 0.08;
+  const sim::ScenarioOutput sc2 = sim::run_scenario(c);
+  TrackerOptions opt;
+  opt.history_s = 0.05;
+  const TrackRun r2 = run(sc2, opt);
+  EXPECT_TRUE(r2.est.empty());
+  // All but the exposures in the last 50 ms, which arrive after the last IMU frame.
+  EXPECT_GE(r2.stats.camera_too_old + 2, r2.stats.camera);
+}
+
+TEST(Tracker, CoastsThroughOcclusionAndReacquires) {
+  sim::ScenarioConfig c = rail(16.0, 13);
+  c.occlusions.push_back(sim::Occlusion{8.0, 11.0});  // all markers, all cameras
+  const sim::ScenarioOutput sc = sim::run_scenario(c);
+  const TrackRun r = run(sc);
+  ASSERT_TRUE(all_finite(r));
+  double max_sp_in = 0.0, max_err_after = 0.0, sp_before = 0.0;
+  int coasting_in = 0, in = 0;
+  for (std::size_t k = 0; k < r.est.size(); ++k) {
+    const double t = r.est[k].t - sc.t_start;
+    const double sp = std::sqrt(r.est[k].P_diag[0]);
+    if (t > 7.5 && t < 8.0) sp_before = sp;
+    if (t > 8.2 && t < 11.0) {
+      ++in;
+      coasting_in += (r.est[k].flags & kCoasting) ? 1 : 0;
+      max_sp_in = std::max(max_sp_in, sp);
+    }
+    if (t > 11.5) max_err_after = std::max(max_err_after, (r.est[k].p - sc.p[r.idx[k]]).norm());
+  }
+  std::printf("[occlusion 3 s] position sigma before %.2f mm, max during %.1f mm; max error after 11.5 s %.2f mm; %s\n",
+              sp_before * 1e3, max_sp_in * 1e3, max_err_after * 1e3, r.stats.summary().c_str());
+  EXPECT_EQ(coasting_in, in);
+  EXPECT_GT(max_sp_in, 5.0 * sp_before);
+  EXPECT_LT(max_err_after, 5e-3);
+  EXPECT_GT(r.stats.coasting_samples, 600u);
+}
+
+TEST(Tracker, EstimatesGravityAtRest) {
+  sim::ScenarioConfig c = rail(12.0, 17);
+  c.gravity_in_rig = false;
+  const sim::ScenarioOutput sc = sim::run_scenario(c);
+  ASSERT_FALSE(sc.rig.gravity.has_value());
+  const TrackRun r = run(sc);
+  ASSERT_FALSE(r.est.empty());
+  EXPECT_TRUE(r.stats.gravity_estimated);
+  const double t_init = r.est.front().t - sc.t_start;
+  const double angle = std::acos(std::clamp(r.stats.gravity.normalized().dot(sc.gravity.normalized()), -1.0, 1.0));
+  std::printf("[gravity at rest] first pose at %.3f s, gravity %.3f m/s^2, direction error %.3f deg, RMSE %.3f mm\n",
+              t_init, r.stats.gravity.norm(), angle * kRad2Deg, pos_rmse(r, sc, 3.0) * 1e3);
+  EXPECT_GE(t_init, 0.99);
+  EXPECT_LT(t_init, 1.5);
+  EXPECT_LT(angle * kRad2Deg, 5.0);  // the accelerometer bias (≤ 0.7 m/s²) is folded in
+  EXPECT_LT(pos_rmse(r, sc, 3.0), 1.5e-3);
+}
+
+TEST(Tracker, HandheldWithHiddenMarkerAndSpuriousBlobsAssociatesCorrectly) {
+  sim::ScenarioConfig c;
+  c.kind = sim::ScenarioKind::Handheld;
+  c.duration = 16.0;
+  c.seed = 21;
+  c.spurious_rate = 0.5;
+  c.occlusions.push_back(sim::Occlusion{5.0, 8.0, 1u << 1, 0xFFFFFFFFu});  // marker 1 hidden
+  c.occlusions.push_back(sim::Occlusion{10.0, 12.0, 1u << 2, 1u << 1});    // marker 2 hidden in camera 1
+  const sim::ScenarioOutput sc = sim::run_scenario(c);
+  const TrackRun r = run(sc, TrackerOptions{}, /*log=*/true);
+  ASSERT_TRUE(all_finite(r));
+  int wrong = 0, matched = 0;
+  for (const AssociationRecord& a : r.assoc) {
+    // The labelled observation with this camera and pixel in that frame.
+    const auto it = std::lower_bound(sc.camera_t.begin(), sc.camera_t.end(), a.t - 1e-7);
+    ASSERT_NE(it, sc.camera_t.end());
+    const int frame = static_cast<int>(it - sc.camera_t.begin());
+    bool found = false;
+    for (const sim::LabelledObs& o : sc.observations)
+      if (o.frame == frame && o.camera == a.camera && o.slot >= 0 && (o.px_meas - a.px).norm() < 1e-6) {
+        found = true;
+        ++matched;
+        if (o.marker != a.marker) ++wrong;
+        break;
+      }
+    EXPECT_TRUE(found);
+  }
+  const double ep = pos_rmse(r, sc, 3.0), eq = ori_rmse_deg(r, sc, 3.0);
+  std::printf("[handheld, spurious, hidden] %d associations checked, %d wrong; RMSE %.3f mm, %.4f deg; %s\n", matched,
+              wrong, ep * 1e3, eq, r.stats.summary().c_str());
+  EXPECT_EQ(wrong, 0);
+  EXPECT_GT(matched, 1500);
+  EXPECT_GT(r.stats.blobs_rejected, 100u);
+  EXPECT_LT(ep, 3.0e-3);
+  EXPECT_LT(eq, 0.6);
+}
+
+TEST(Tracker, MonteCarloNeesOfTheRiekfIsConsistent) {
+  // N runs of a hand-held motion, NEES = δeᵀP⁻¹δe with Estimator::error(truth),
+  // averaged over the runs per epoch (every 10th IMU sample after 3 s).
+  const int N = 20;
+  const double dur = 8.0;
+  std::vector<double> sum;
+  for (int run_i = 0; run_i < N; ++run_i) {
+    sim::ScenarioConfig c;
+    c.kind = sim::ScenarioKind::Handheld;
+    c.duration = dur;
+    c.seed = 100 + static_cast<std::uint64_t>(run_i);
+    const sim::ScenarioOutput sc = sim::run_scenario(c);
+    Tracker tr(sc.rig, TrackerOptions{});
+    const std::vector<Frame> frames = frames_of(sc);
+    Estimate e;
+    std::size_t epoch = 0;
+    for (const Frame& f : frames) {
+      if (!tr.push(f, &e)) continue;
+      const std::size_t i = truth_index(sc, e.t);
+      if (i % 10 != 0 || e.t - sc.t_start < 3.0) continue;
+      NavState truth;
+      truth.p = sc.p[i];
+      truth.v = sc.v[i];
+      truth.q = sc.q[i];
+      truth.ba = sc.accel_bias[i];
+      truth.bw = sc.gyro_bias[i];
+      const Vec15 d = tr.estimator().error(truth);
+      const double nees = d.dot(tr.estimator().covariance().ldlt().solve(d));
+      if (sum.size() <= epoch) sum.push_back(0.0);
+      sum[epoch++] += nees;
+    }
+  }
+  const double lo = chi2_quantile(15 * N, 0.025) / N, hi = chi2_quantile(15 * N, 0.975) / N;
+  int inside = 0;
+  double mean = 0.0;
+  for (double s : sum) {
+    const double a = s / N;
+    mean += a;
+    inside += (a >= lo && a <= hi) ? 1 : 0;
+  }
+  mean /= static_cast<double>(sum.size());
+  const double frac = static_cast<double>(inside) / static_cast<double>(sum.size());
+  std::printf("[NEES, %d runs] mean averaged NEES %.2f (15 expected), band [%.2f, %.2f], %.0f%% of %zu epochs inside\n",
+              N, mean, lo, hi, 100.0 * frac, sum.size());
+  EXPECT_GT(mean, lo);
+  EXPECT_LT(mean, hi);
+  EXPECT_GT(frac, 0.8);
+}
+
+TEST(Tracker, BiasesConverge) {
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(40.0, 23));
+  const TrackRun r = run(sc);
+  ASSERT_FALSE(r.est.empty());
+  const Estimate& last = r.est.back();
+  const std::size_t i = r.idx.back();
+  const double e_ba = (last.ba - sc.accel_bias[i]).norm(), e_bw = (last.bw - sc.gyro_bias[i]).norm();
+  std::printf("[biases after 40 s] accel bias error %.4f m/s^2 (true |b| %.3f), gyro bias error %.4f deg/s (true |b| %.3f)\n",
+              e_ba, sc.accel_bias[i].norm(), e_bw * kRad2Deg, sc.gyro_bias[i].norm() * kRad2Deg);
+  EXPECT_LT(e_ba, 0.05);
+  EXPECT_LT(e_bw * kRad2Deg, 0.1);
+}
+
+TEST(Tracker, RecoversFromAnImuFault) {
+  // 0.3 s of saturated gyro and accelerometer counts in the middle of a run:
+  // the estimate must stay finite, the filter detect the divergence (or lose
+  // the track) and re-initialise, and track again afterwards.
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(14.0, 29));
+  std::vector<Frame> frames = frames_of(sc);
+  for (Frame& f : frames) {
+    const double t = f.t - sc.t_start;
+    if (f.type == FrameType::Imu && t > 6.0 && t < 6.3) {
+      f.imu.gyro = {32767, -32767, 32767};
+      f.imu.accel = {32767, 32767, -32767};
+    }
+  }
+  const TrackRun r = run_frames(sc, frames, TrackerOptions{});
+  ASSERT_TRUE(all_finite(r));
+  double max_err_after = 0.0;
+  for (std::size_t k = 0; k < r.est.size(); ++k)
+    if (r.est[k].t - sc.t_start > 8.0) max_err_after = std::max(max_err_after, (r.est[k].p - sc.p[r.idx[k]]).norm());
+  std::printf("[IMU fault] %s; max error after 8 s %.2f mm\n", r.stats.summary().c_str(), max_err_after * 1e3);
+  EXPECT_GE(r.stats.reinitialisations + r.stats.reacquisitions, 1u);
+  EXPECT_LT(max_err_after, 5e-3);
+}
+
+TEST(Tracker, RejectsBadImuSamples) {
+  const Rig rig = sim::default_rig();
+  Tracker tr(rig);
+  Estimate e;
+  ImuSample u;
+  u.t = 1.0;
+  u.accel = Vec3(0, -9.81, 0);
+  EXPECT_FALSE(tr.push_imu(u, &e));  // not initialised
+  ImuSample bad = u;
+  bad.t = 1.004;
+  bad.gyro.x() = std::nan("");
+  EXPECT_FALSE(tr.push_imu(bad, &e));
+  ImuSample old = u;
+  old.t = 0.9;
+  EXPECT_FALSE(tr.push_imu(old, &e));
+  EXPECT_EQ(tr.stats().imu_invalid, 1u);
+  EXPECT_EQ(tr.stats().imu_out_of_order, 1u);
+  EXPECT_FALSE(tr.initialized());
+}
+
+TEST(Tracker, ReplayMatchesTheTracker) {
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(5.0, 31));
+  const TrackRun r = run(sc);
+  const ReplayResult rr = replay(sc.rig, sc.stream.data(), sc.stream.size(), TrackerOptions{});
+  ASSERT_EQ(rr.n, r.est.size());
+  for (std::size_t k = 0; k < rr.n; k += 97) {
+    EXPECT_EQ(rr.t[k], r.est[k].t);
+    EXPECT_EQ(rr.p[3 * k + 1], r.est[k].p.y());
+    EXPECT_EQ(rr.q[4 * k + 3], r.est[k].q.w());
+    EXPECT_EQ(rr.flags[k], r.est[k].flags);
+  }
+  EXPECT_EQ(rr.tracker.poses, rr.n);
+  EXPECT_GT(rr.resolver_t.size(), 200u);
+  EXPECT_EQ(rr.decoder.crc_errors, 0u);
+}

@@ -5,6 +5,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <functional>
 #include <map>
@@ -72,7 +74,6 @@ struct Builder {
     w.resolver(f.t_us, um);
     expect.push_back(f);
   }
-  // text_t: the time the decoder reports for this TEXT frame.
   void text(std::uint64_t ext_us, const std::string& s) {
     Frame f = start(kText, ext_us);
     f.text.length = static_cast<std::uint8_t>(s.size());
@@ -165,7 +166,7 @@ Builder random_stream(std::uint64_t seed, int n_imu, std::uint64_t start_us = 10
   return b;
 }
 
-::testing::AssertionResult same_frame(const Frame& a, const Frame& b) {
+::testing::AssertionResult same_frame(const Frame& a, const Frame& b, bool check_t = true) {
   auto fail = [&](const char* what) {
     return ::testing::AssertionFailure() << what << " differs (type " << int(a.raw_type) << "/" << int(b.raw_type)
                                          << ", seq " << a.seq << "/" << b.seq << ")";
@@ -173,7 +174,7 @@ Builder random_stream(std::uint64_t seed, int n_imu, std::uint64_t start_us = 10
   if (a.type != b.type || a.raw_type != b.raw_type) return fail("type");
   if (a.seq != b.seq) return fail("seq");
   if (a.t_us != b.t_us) return fail("t_us");
-  if (a.t != b.t) return fail("t");
+  if (check_t && a.t != b.t) return fail("t");
   switch (a.type) {
     case FrameType::Imu:
       if (a.imu.gyro != b.imu.gyro || a.imu.accel != b.imu.accel) return fail("imu payload");
@@ -405,16 +406,16 @@ TEST(WireDecoder, RandomGarbageNeverLetsBadFrameThroughAndResyncs) {
     Bytes bytes;
     std::uint64_t garbage = 0;
     auto junk = [&] {
+      const std::size_t n0 = bytes.size();
       const std::size_t n = r(3) == 0 ? 0 : r(300);
       for (std::size_t i = 0; i < n; ++i) bytes.push_back(r(30) == 0 ? 0xA5 : r(30) == 0 ? 0x5A : r.byte());
+      // A false header whose frame would swallow the real one after it.
       if (n > 0 && r(3) == 0) bytes.insert(bytes.end(), {0xA5, 0x5A, static_cast<std::uint8_t>(1 + r(4)), r.byte()});
-      garbage += bytes.size();
+      garbage += bytes.size() - n0;
     };
     std::size_t frame_bytes = 0;
     for (int i = 0; i < 30; ++i) {
-      const std::size_t before_junk = bytes.size();
       junk();
-      garbage -= before_junk;
       const std::size_t before = b.bytes().size();
       if (i % 5 == 4)
         b.camera(4000 * i, random_camera(r, 2));
@@ -423,13 +424,11 @@ TEST(WireDecoder, RandomGarbageNeverLetsBadFrameThroughAndResyncs) {
       bytes.insert(bytes.end(), b.bytes().begin() + static_cast<std::ptrdiff_t>(before), b.bytes().end());
       frame_bytes += b.bytes().size() - before;
     }
-    const std::size_t before_junk = bytes.size();
     junk();
-    garbage -= before_junk;
     DecoderStats st;
     const auto got = decode_chunked(bytes, 2, [&] { return 1 + r(100); }, &st);
     ASSERT_TRUE(same_frames(got, b.expect)) << "trial " << trial;
-    ASSERT_EQ(st.garbage_bytes + st.truncated * 0, garbage) << "trial " << trial;
+    ASSERT_EQ(st.garbage_bytes, garbage) << "trial " << trial;
     ASSERT_EQ(st.bytes, frame_bytes + garbage);
   }
 }
@@ -438,7 +437,7 @@ TEST(WireDecoder, FalseSyncInPayloadsAndGarbage) {
   Builder b(2);
   ImuPayload p;
   p.gyro = {0x5AA5, 0x5AA5, 0x5AA5};  // A5 5A A5 5A A5 5A
-  p.accel = {0x0CA5 - 0x10000 + 0x10000, 0x5AA5, static_cast<std::int16_t>(0xA501)};
+  p.accel = {0x0C5A, 0x5AA5, static_cast<std::int16_t>(0xA501)};
   b.imu(4000, p);
   CameraPayload c = camera_payload(2, 4, 0);
   c.blob(0, 0) = RawBlob{0x5AA5, 0x0C01, 0xA5};
@@ -582,50 +581,40 @@ TEST(WireDecoder, LateCameraStraddlingWrapKeepsItsEpoch) {
   b.camera(k2_32 - 6000, camera_payload(2, 4, 7));  // exposed before the wrap, read out after
   b.imu(k2_32 + 12000, imu_payload(0));
   b.camera(k2_32 + 2000, camera_payload(2, 4, 7));
-  b.resolver(k2_32 - 90000, 5);  // 98 ms late, still before the wrap
+  b.resolver(k2_32 - 86000, 5);  // 98 ms late, still before the wrap
   DecoderStats st;
   const auto got = decode(b.bytes(), 2, &st);
   ASSERT_TRUE(same_frames(got, b.expect));
   EXPECT_NEAR(got[5].t, kWrapSeconds - 0.006, 1e-9);
   EXPECT_NEAR(got[7].t, kWrapSeconds + 0.002, 1e-9);
-  EXPECT_NEAR(got[8].t, kWrapSeconds - 0.090, 1e-9);
+  EXPECT_NEAR(got[8].t, kWrapSeconds - 0.086, 1e-9);
   EXPECT_EQ(st.wraps, 1u);
 
   // A late frame from before the very first frame's wrap: epoch -1.
-  Builder e(2);
+  WireWriter e;
   e.imu(1000, imu_payload(0));
-  Frame cam = e.start(kCam, 0);
-  e.w.camera(static_cast<std::uint32_t>(k2_32 - 5000), camera_payload(2, 4, 7));
-  const auto ge = decode(e.bytes(), 2, &st);
+  e.camera(static_cast<std::uint32_t>(k2_32 - 5000), camera_payload(2, 4, 7));
+  const auto ge = decode(e.bytes, 2, &st);
   ASSERT_EQ(ge.size(), 2u);
   EXPECT_NEAR(ge[1].t, -0.005, 1e-9);
   EXPECT_EQ(st.wraps, 0u);
-  (void)cam;
 }
 
 TEST(WireDecoder, LatenessWindowAgainstNewestTime) {
+  // b.* frames must come out; b.w.* frames go on the wire but are late.
   Builder b(2);
   for (int i = 1; i <= 250; ++i) b.imu(4000ull * i, imu_payload(0));  // newest: 1.000 s
   b.camera(900000, camera_payload(2, 4, 1));                         // exactly 100 ms: passes
   b.imu(950000, imu_payload(0));                                      // 50 ms back: passes
-  Bytes bytes = b.bytes();
-  WireWriter& w = b.w;
-  w.bytes.clear();
-  w.camera(899999, camera_payload(2, 4, 1));  // 100.001 ms: dropped
-  w.imu(850000, imu_payload(0));              // dropped
-  w.resolver(800000, 1);                      // dropped
-  append(bytes, w.bytes);
-  w.bytes.clear();
-  b.camera(1000000, camera_payload(2, 4, 1));
+  b.w.camera(899999, camera_payload(2, 4, 1));                        // 100.001 ms
+  b.w.imu(850000, imu_payload(0));
+  b.w.resolver(800000, 1);
   b.imu(1004000, imu_payload(0));
-  // Newer than the previous CAMERA, but 150 ms older than the newest IMU.
-  Bytes tail = b.bytes();
-  w.bytes.clear();
-  w.camera(854000, camera_payload(2, 4, 1));
-  append(tail, w.bytes);
-  append(bytes, tail);
+  // Newer than the previous CAMERA frame, yet 101 ms older than the newest.
+  b.w.camera(903000, camera_payload(2, 4, 1));
+  b.camera(904000, camera_payload(2, 4, 1));  // 100 ms
   DecoderStats st;
-  const auto got = decode(bytes, 2, &st);
+  const auto got = decode(b.bytes(), 2, &st);
   EXPECT_TRUE(same_frames(got, b.expect));
   EXPECT_EQ(st.late_dropped, 4u);
   EXPECT_EQ(st.lost, 0u);  // late frames arrived; their seq is no gap
@@ -736,11 +725,10 @@ TEST(WireDecoder, MalformedPayloadsCounted) {
   EXPECT_EQ(st.lost, 4u);  // a discarded frame is a gap in its type's seq
   EXPECT_EQ(st.lost_by_type.camera, 2u);
 
-  // The same stream for a three-camera rig: every CAMERA frame is malformed
-  // except none (N = 40, 10 are not multiples of 15), and N = 15 is fine.
+  // For a three-camera rig only the N = 15 CAMERA frame is well formed.
   const auto got3 = decode(b.bytes(), 3, &st);
   ASSERT_EQ(st.frames_by_type.camera, 1u);
-  EXPECT_EQ(st.malformed, 3u + 2u);
+  EXPECT_EQ(st.malformed, 4u + 2u);
   std::size_t cams = 0;
   for (const auto& f : got3)
     if (f.type == FrameType::Camera) {
@@ -817,11 +805,11 @@ TEST(WireDecoder, DecodeAllMatchesIncremental) {
 TEST(WireFuzz, RandomMutations) {
   const auto t0 = std::chrono::steady_clock::now();
   Rng r(2024);
-  std::size_t iters = 0, emitted = 0, foreign = 0, tail_want = 0, tail_got = 0;
+  std::size_t iters = 0, emitted = 0, foreign = 0, time_breaks = 0, tail_want = 0, tail_got = 0;
   for (; iters < 3000; ++iters) {
     if (std::chrono::steady_clock::now() - t0 > std::chrono::milliseconds(1800)) break;
     const bool wrap = r(2) == 0;
-    Builder b = random_stream(r.g(), 20 + static_cast<int>(r(40)), wrap ? k2_32 - r(300000) : r(1000000000));
+    Builder b = random_stream(r.g(), 20 + static_cast<int>(r(40)), wrap ? k2_32 - r(300000) : 100000 + r(1000000000));
     Bytes bytes = b.bytes();
     const int muts = 1 + static_cast<int>(r(6));
     for (int m = 0; m < muts && !bytes.empty(); ++m) {
@@ -864,6 +852,12 @@ TEST(WireFuzz, RandomMutations) {
     ASSERT_EQ(st.bytes, bytes.size());
     ASSERT_EQ(st.frames_by_type.total() - st.frames_by_type.unknown, got.size());
     ASSERT_LE(st.garbage_bytes, st.bytes);
+    // Unwrapped time: an intact frame's t may differ from the encoder's only
+    // by a whole number of wraps, the same for the whole stream (the first
+    // timed frame to get through anchors epoch 0). TEXT frames before that
+    // anchor are not placed on the clock.
+    bool anchored = false;
+    long epoch_offset = 0;
     for (const auto& f : got) {
       switch (f.type) {
         case FrameType::Imu:
@@ -878,21 +872,34 @@ TEST(WireFuzz, RandomMutations) {
       }
       ++emitted;
       auto it = known.find({f.raw_type, f.seq});
-      if (it == known.end() || !same_frame(f, *it->second)) ++foreign;
+      if (it == known.end() || !same_frame(f, *it->second, false)) {
+        ++foreign;
+        continue;
+      }
+      if (f.type == FrameType::Text && !anchored) continue;
+      const double dt = f.t - it->second->t;
+      const long k = std::lround(dt / kWrapSeconds);
+      if (std::abs(dt - static_cast<double>(k) * kWrapSeconds) > 1e-6 || (anchored && k != epoch_offset)) ++time_breaks;
+      if (!anchored) epoch_offset = k;
+      anchored = true;
     }
     tail_want += b.expect.size() - clean_from;
     for (std::size_t i = clean_from; i < b.expect.size(); ++i)
       for (const auto& f : got)
-        if (same_frame(f, b.expect[i])) {
+        if (same_frame(f, b.expect[i], false)) {
           ++tail_got;
           break;
         }
   }
   EXPECT_GT(iters, 50u);
   EXPECT_LE(foreign * 2000, emitted) << foreign << " foreign of " << emitted << " in " << iters << " iterations";
+  EXPECT_LE(time_breaks * 2000, emitted) << time_breaks << " clock breaks";
   EXPECT_GE(tail_got * 1000, tail_want * 999) << tail_got << " of " << tail_want;
   RecordProperty("iterations", static_cast<int>(iters));
   RecordProperty("foreign", static_cast<int>(foreign));
+  if (std::getenv("OITRACK_FUZZ_VERBOSE"))
+    std::printf("fuzz: %zu iterations, %zu frames, %zu foreign, %zu clock breaks, tail %zu/%zu\n", iters, emitted,
+                foreign, time_breaks, tail_got, tail_want);
 }
 
 }  // namespace

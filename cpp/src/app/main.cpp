@@ -1,1 +1,211 @@
-int main() { return 0; }
+// oitrack-rt: the real-time tracker (../shared/spec/tracker-cli.md).
+//
+//   oitrack-rt --rig RIG.json --input SRC [--baud N] [--output DST] [options]
+//
+// Poses go to the pose stream (stdout by default), one TUM line per accepted
+// IMU frame after initialisation; everything else goes to stderr. The
+// threads, queue and waiting strategy are described in app/runtime.hpp.
+#include <pthread.h>
+#include <sched.h>
+#include <sys/mman.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <memory>
+#include <cstdio>
+#include <cstring>
+#include <string>
+
+#include "oitrack/app/input.hpp"
+#include "oitrack/app/options.hpp"
+#include "oitrack/app/pose_output.hpp"
+#include "oitrack/app/runtime.hpp"
+#include "oitrack/app/udp.hpp"
+#include "oitrack/error.hpp"
+// TEMPORARY until filter/tracker.hpp lands (being written in parallel).
+#if __has_include("oitrack/filter/tracker.hpp")
+#include "oitrack/filter/tracker.hpp"
+#define OITRACK_HAVE_TRACKER 1
+#endif
+#include "oitrack/model/rig.hpp"
+#if OITRACK_WITH_IGTL
+#include "oitrack/app/igtl.hpp"
+#endif
+
+#ifndef OITRACK_VERSION
+#define OITRACK_VERSION "0.0.0"
+#endif
+
+namespace {
+
+using namespace oitrack;
+using namespace oitrack::app;
+
+// One line on stderr: newlines inside a message become spaces.
+void say(const std::string& what) {
+  std::string s = "oitrack-rt: " + what;
+  for (char& c : s)
+    if (c == '\n' || c == '\r') c = ' ';
+  s += '\n';
+  ssize_t w = ::write(STDERR_FILENO, s.data(), s.size());
+  (void)w;
+}
+
+// --realtime: lock memory, SCHED_FIFO for the calling thread (the reader
+// thread, started afterwards, inherits it), prefault some stack.
+void go_realtime() {
+  if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
+    say(std::string("warning: --realtime: cannot lock memory (mlockall: ") + std::strerror(errno) +
+        "); pages may be swapped out. Raise RLIMIT_MEMLOCK or grant CAP_IPC_LOCK.");
+  sched_param sp{};
+  const int hi = sched_get_priority_max(SCHED_FIFO);
+  sp.sched_priority = hi > 0 ? std::min(80, hi) : 1;
+  const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
+  if (rc != 0)
+    say(std::string("warning: --realtime: cannot switch to SCHED_FIFO (") + std::strerror(rc) +
+        "); running with normal scheduling. Grant CAP_SYS_NICE (e.g. setcap cap_sys_nice,cap_ipc_lock+ep "
+        "oitrack-rt) or an rtprio limit in /etc/security/limits.conf.");
+  volatile char stack[256 * 1024];
+  for (std::size_t i = 0; i < sizeof stack; i += 4096) stack[i] = 0;
+}
+
+std::string u(std::uint64_t v) { return std::to_string(v); }
+
+#if OITRACK_WITH_IGTL
+void igtl_sink(void* ctx, double t, const Vec3& p, const Quat& q) {
+  PoseMsg m;
+  m.t = t;
+  for (int i = 0; i < 3; ++i) m.p[i] = p[i];
+  m.q[0] = q.x();
+  m.q[1] = q.y();
+  m.q[2] = q.z();
+  m.q[3] = q.w();
+  static_cast<IgtlServer*>(ctx)->publish(m);
+}
+#endif
+
+}  // namespace
+
+#if OITRACK_HAVE_TRACKER
+int main(int argc, char** argv) {
+  Options opt;
+  try {
+    opt = parse_options(argc, argv);
+  } catch (const Error& e) {
+    say(e.what());
+    return 2;
+  }
+  if (opt.help) {
+    std::fputs(usage_text(), stdout);
+    return 0;
+  }
+  if (opt.version) {
+    std::printf("oitrack-rt %s\n", OITRACK_VERSION);
+    return 0;
+  }
+#if !OITRACK_WITH_IGTL
+  if (!opt.igtl.empty()) {
+    say("--igtl: this oitrack-rt was built without OpenIGTLink (install libopenigtlink-dev and rebuild)");
+    return 2;
+  }
+#endif
+
+  // Signals first: from here on SIGINT/SIGTERM are taken by the reader thread.
+  const int sig_fd = block_stop_signals();
+  if (sig_fd < 0) {
+    say(std::string("cannot set up signal handling: ") + std::strerror(errno));
+    return 2;
+  }
+
+  // Everything that can fail on bad input fails here, before any output.
+  Rig rig;
+  Input input;
+  PoseWriter out;
+  UdpSender udp;
+#if OITRACK_WITH_IGTL
+  IgtlServer igtl;
+#endif
+  std::unique_ptr<Tracker> tracker;
+  try {
+    rig = Rig::load(opt.rig);
+    input = Input::open(opt.input, opt.baud);
+    TrackerOptions topt;
+    topt.kind = opt.filter;
+    tracker = std::make_unique<Tracker>(rig, topt);
+    out.open(opt.output);
+    out.allow_buffering(!input.live());
+    if (!opt.udp.empty()) udp.open(opt.udp);
+#if OITRACK_WITH_IGTL
+    if (!opt.igtl.empty()) {
+      igtl.open(opt.igtl);
+      say("OpenIGTLink server on " + igtl.address() + ", device '" + IgtlServer::kDeviceName + "'");
+    }
+#endif
+  } catch (const std::exception& e) {
+    say(e.what());
+    return 2;
+  }
+
+  PoseSinks sinks;
+  if (udp.is_open()) sinks.udp = &udp;
+#if OITRACK_WITH_IGTL
+  if (!opt.igtl.empty()) {
+    sinks.extra = &igtl_sink;
+    sinks.extra_ctx = &igtl;
+    igtl.start();  // before --realtime: the network thread stays SCHED_OTHER
+  }
+#endif
+  RuntimeConfig cfg;
+  cfg.predict_s = opt.predict_ms / 1000.0;
+  cfg.stats_period_s = opt.stats_s;
+  cfg.signal_fd = sig_fd;
+
+  auto rt = std::make_unique<Runtime<Tracker, Estimate>>(input, rig.n_cameras(), *tracker, out, sinks, cfg);
+  RuntimeResult& r = rt->run([&] {
+    if (opt.realtime) go_realtime();
+  });
+#if OITRACK_WITH_IGTL
+  igtl.stop();
+#endif
+
+  // ---------------------------------------------------------------- summary --
+  std::string why = to_string(r.reason);
+  if (r.reason == StopReason::Signal) why += std::string(" (") + (r.signal == SIGINT ? "SIGINT" : r.signal == SIGTERM ? "SIGTERM" : "signal") + ")";
+  if ((r.reason == StopReason::HangUp || r.reason == StopReason::ReadError) && r.read_errno != 0)
+    why += std::string(": ") + std::strerror(r.read_errno);
+  if (r.reason == StopReason::OutputError || r.reason == StopReason::OutputClosed)
+    why += std::string(": ") + std::strerror(out.failed());
+  say("summary: " + why + "; input " + input.name() + " (" + to_string(input.kind()) + "), filter " +
+      to_string(opt.filter));
+  say(r.decoder.summary());
+  say(tracker->stats().summary());
+  const RtCounters& c = r.counters;
+  say("poses " + u(c.poses) + "; not finite (not written) " + u(c.non_finite) + "; output errors " +
+      u(c.output_errors) + "; tracker exceptions " + u(r.tracker_exceptions));
+  say("queue: frames " + u(r.reader.queued) + ", overflow (live input, dropped) " + u(r.reader.overflow) +
+      ", back-pressure waits " + u(r.reader.backpressure) + ", high water " + u(r.queue_high_water) + "/" +
+      u(kQueueCapacity) + "; reads " + u(r.reader.reads) + ", consumer sleeps " + u(c.wakeups));
+  char buf[256];
+  r.processing.format(buf, sizeof buf);
+  say(std::string("processing per frame: ") + buf);
+  r.latency.format(buf, sizeof buf);
+  say(std::string("read-to-pose latency: ") + buf);
+  if (udp.is_open())
+    say("udp " + udp.target() + ": sent " + u(udp.sent()) + ", dropped " + u(udp.dropped()) + ", errors " +
+        u(udp.errors()));
+#if OITRACK_WITH_IGTL
+  if (!opt.igtl.empty()) {
+    const IgtlStats s = igtl.stats();
+    say("igtl " + igtl.address() + ": clients " + u(s.clients) + ", messages " + u(s.messages) +
+        ", skipped for slow clients " + u(s.slow_drops) + ", skipped (server behind) " + u(s.queue_drops));
+  }
+#endif
+  if (r.reason == StopReason::OutputError) return 1;
+  return 0;
+}
+#else
+int main() {
+  say("this build has no tracker yet (filter/tracker.hpp missing)");
+  return 2;
+}
+#endif

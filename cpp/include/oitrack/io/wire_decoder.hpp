@@ -125,6 +125,7 @@ class Decoder {
     if (truncated_seen_) ++stats_.truncated;
     head_ = tail_ = 0;
   }
+  /// Same, but any frames left in the tail are counted and not delivered.
   void finish() {
     finish([](const Frame&) {});
   }

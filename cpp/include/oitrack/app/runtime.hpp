@@ -1,0 +1,454 @@
+#pragma once
+// The two threads of oitrack-rt.
+//
+//   reader thread:    poll(2) on the input and a signalfd → read(2) into the
+//                     wire decoder → each good Frame (stamped with the time
+//                     its bytes were read) into the SPSC ring
+//   estimator thread: pop → Tracker::push → TUM line formatted into a stack
+//                     buffer → write(2) → UDP datagram / OpenIGTLink ring
+//
+// No heap and no lock after start-up: the ring, the decoder, the histograms
+// and the output buffers are all preallocated; the only shared state is the
+// ring's two indices and a few atomics.
+//
+// Waiting (the latency-relevant choice): the estimator spins on the ring for
+// up to spin_ns (50 µs by default) after its last frame — inside a burst
+// (a CAMERA frame and the IMU frames it came with) the next frame is there
+// long before that — and then sleeps on a futex Doorbell that the reader
+// rings after each push; a sleeping consumer therefore costs the reader one
+// futex_wake, and there is no timed sleep anywhere in the path (the futex
+// wait has a 100 ms timeout only to serve --stats and as a safety net).
+//
+// Full ring: a recording file is never dropped from — the reader blocks (on
+// a second Doorbell) until the estimator made room (back-pressure). A live
+// source (device, pty, FIFO, pipe) does not wait for us, so the newest frame
+// is dropped and counted as overflow (an SPSC producer cannot discard the
+// oldest without racing the consumer; for an estimator that integrates every
+// IMU sample either choice is a gap of the same size).
+//
+// End of input (EOF, a hung-up terminal, a read error): the decoder is
+// finished, everything queued is processed, then the estimator stops.
+// SIGINT/SIGTERM (blocked in all threads, taken from a signalfd by the
+// reader): the estimator finishes the frame in hand and stops without
+// draining the ring. A second signal while stopping exits at once.
+#include <signal.h>
+#include <sys/signalfd.h>
+#include <poll.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <cerrno>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <exception>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "oitrack/app/input.hpp"
+#include "oitrack/app/pose_output.hpp"
+#include "oitrack/app/rt_stats.hpp"
+#include "oitrack/app/spsc_queue.hpp"
+#include "oitrack/app/udp.hpp"
+#include "oitrack/io/frame.hpp"
+#include "oitrack/io/tum.hpp"
+#include "oitrack/io/wire_decoder.hpp"
+
+namespace oitrack::app {
+
+struct QueuedFrame {
+  Frame frame;
+  std::int64_t arrival_ns = 0;  // CLOCK_MONOTONIC when read(2) returned its last byte
+};
+
+constexpr std::size_t kQueueCapacity = 4096;
+using FrameQueue = SpscQueue<QueuedFrame, kQueueCapacity>;
+
+/// Why the run ended.
+enum class StopReason { None, EndOfInput, HangUp, ReadError, Signal, OutputClosed, OutputError };
+
+inline const char* to_string(StopReason r) {
+  switch (r) {
+    case StopReason::None: return "running";
+    case StopReason::EndOfInput: return "end of input";
+    case StopReason::HangUp: return "input hung up (device gone)";
+    case StopReason::ReadError: return "input read error";
+    case StopReason::Signal: return "stopped by signal";
+    case StopReason::OutputClosed: return "pose output closed by its reader";
+    case StopReason::OutputError: return "pose output failed";
+  }
+  return "?";
+}
+
+/// Sinks besides the pose stream; the estimator calls them after the line
+/// was written. Both may be null.
+struct PoseSinks {
+  UdpSender* udp = nullptr;
+  // Called with the pose as written (after --predict); used for OpenIGTLink.
+  void (*extra)(void* ctx, double t, const Vec3& p, const Quat& q) = nullptr;
+  void* extra_ctx = nullptr;
+};
+
+struct RuntimeConfig {
+  double predict_s = 0.0;
+  double stats_period_s = 0.0;  // 0: no periodic line
+  std::int64_t spin_ns = 50000;
+  int signal_fd = -1;           // signalfd of SIGINT/SIGTERM, read by the reader thread
+  int stats_fd = STDERR_FILENO;
+};
+
+struct RuntimeResult {
+  StopReason reason = StopReason::None;
+  int signal = 0;           // which signal stopped us
+  int read_errno = 0;       // for HangUp / ReadError
+  DecoderStats decoder;
+  RtCounters counters;
+  ReaderCounters reader;
+  std::size_t queue_high_water = 0;
+  LatencyHistogram processing;  // Tracker::push + format + write, per frame
+  LatencyHistogram latency;     // read(2) return → pose written, per pose
+  std::uint64_t tracker_exceptions = 0;
+};
+
+/// Drives Input → Decoder → ring → TrackerT → outputs. TrackerT needs
+/// `bool push(const Frame&, EstimateT*)`; EstimateT needs t, p, v, a, q, w_body.
+template <class TrackerT, class EstimateT>
+class Runtime {
+ public:
+  Runtime(Input& input, int n_cameras, TrackerT& tracker, PoseWriter& out, PoseSinks sinks, RuntimeConfig cfg)
+      : input_(input), tracker_(tracker), out_(out), sinks_(sinks), cfg_(cfg), decoder_(n_cameras) {
+    queue_ = std::make_unique<FrameQueue>();
+    result_ = std::make_unique<RuntimeResult>();
+    interval_ = std::make_unique<LatencyHistogram>();
+  }
+
+  /// Runs both threads to the end; the calling thread is the estimator.
+  /// `before_reader` runs on the calling thread just before the reader thread
+  /// is started (e.g. to switch to SCHED_FIFO so that it inherits it).
+  template <class F>
+  RuntimeResult& run(F&& before_reader) {
+    before_reader();
+    std::thread reader([this] { reader_main(); });
+    estimator_main();
+    consumer_done_.store(true, std::memory_order_release);
+    reader.join();
+    result_->decoder = decoder_.stats();
+    result_->reader = reader_counters_snapshot();
+    result_->queue_high_water = queue_->high_water();
+    if (result_->reason == StopReason::None) result_->reason = input_reason_;
+    return *result_;
+  }
+  RuntimeResult& run() {
+    return run([] {});
+  }
+
+ private:
+  // ---------------------------------------------------------------- reader --
+  void reader_main() {
+    const bool live = input_.live();
+    std::int64_t arrival = 0;
+    auto on_frame = [&](const Frame& f) {
+      for (;;) {
+        QueuedFrame* slot = queue_->claim();
+        if (slot != nullptr) {
+          slot->frame = f;
+          slot->arrival_ns = arrival;
+          queue_->commit();
+          r_queued_.fetch_add(1, std::memory_order_relaxed);
+          data_bell_.notify();
+          return;
+        }
+        if (live) {
+          r_overflow_.fetch_add(1, std::memory_order_relaxed);
+          return;
+        }
+        if (abort_.load(std::memory_order_relaxed)) return;
+        r_backpressure_.fetch_add(1, std::memory_order_relaxed);
+        const auto key = space_bell_.prepare_wait();
+        if (queue_->full() && !abort_.load()) space_bell_.wait(key, 100000000);
+        space_bell_.done_wait();
+        // A signal while blocked: look at the signalfd without waiting.
+        if (cfg_.signal_fd >= 0) poll_signal(0);
+      }
+    };
+
+    ReadBuffer& buf = *read_buf_;
+    pollfd fds[2] = {{input_.fd(), POLLIN, 0}, {cfg_.signal_fd, POLLIN, 0}};
+    const nfds_t nfds = cfg_.signal_fd >= 0 ? 2 : 1;
+    StopReason why = StopReason::EndOfInput;
+    int err = 0;
+    while (!abort_.load(std::memory_order_relaxed)) {
+      if (input_.kind() != InputKind::File) {
+        const int k = ::poll(fds, nfds, -1);
+        if (k < 0) {
+          if (errno == EINTR) continue;
+          why = StopReason::ReadError;
+          err = errno;
+          break;
+        }
+        if (nfds == 2 && (fds[1].revents & POLLIN)) {
+          take_signal();
+          break;
+        }
+        if (fds[0].revents == 0) continue;
+        if ((fds[0].revents & POLLNVAL) != 0) {
+          why = StopReason::ReadError;
+          err = EBADF;
+          break;
+        }
+      } else if (cfg_.signal_fd >= 0 && poll_signal(0)) {
+        break;
+      }
+      std::size_t got = 0;
+      const ReadResult rr = read_some(input_.fd(), buf.data(), buf.size(), &got, &err);
+      if (rr == ReadResult::Again) {
+        // POLLHUP without data on a terminal whose other side is gone: end.
+        if ((fds[0].revents & (POLLHUP | POLLERR)) != 0 && input_.kind() == InputKind::Tty) {
+          why = StopReason::HangUp;
+          break;
+        }
+        continue;
+      }
+      if (rr == ReadResult::End) {
+        if (err == 0)
+          why = StopReason::EndOfInput;
+        else if (err == EIO)
+          why = StopReason::HangUp;
+        else
+          why = StopReason::ReadError;
+        break;
+      }
+      arrival = monotonic_ns();
+      r_reads_.fetch_add(1, std::memory_order_relaxed);
+      r_bytes_.fetch_add(got, std::memory_order_relaxed);
+      decoder_.feed(buf.data(), got, on_frame);
+      publish_decoder_counters();
+    }
+    if (!abort_.load()) {
+      arrival = monotonic_ns();
+      decoder_.finish(on_frame);
+      publish_decoder_counters();
+      input_reason_ = why;
+      result_->read_errno = err;
+    }
+    eof_.store(true, std::memory_order_release);
+    data_bell_.notify();
+    // Stay the signal watcher until the estimator is done (it may still be
+    // draining a full ring from a file).
+    while (cfg_.signal_fd >= 0 && !consumer_done_.load(std::memory_order_acquire)) {
+      pollfd p{cfg_.signal_fd, POLLIN, 0};
+      if (::poll(&p, 1, 50) > 0 && (p.revents & POLLIN)) {
+        if (abort_.load()) {
+          static const char msg[] = "oitrack-rt: second signal: exiting at once\n";
+          ssize_t w = ::write(STDERR_FILENO, msg, sizeof msg - 1);
+          (void)w;
+          _exit(1);
+        }
+        take_signal();
+      }
+    }
+  }
+
+  // Returns true if a signal was taken.
+  bool poll_signal(int timeout_ms) {
+    pollfd p{cfg_.signal_fd, POLLIN, 0};
+    if (::poll(&p, 1, timeout_ms) > 0 && (p.revents & POLLIN)) {
+      take_signal();
+      return true;
+    }
+    return false;
+  }
+
+  void take_signal() {
+    signalfd_siginfo si;
+    const ssize_t k = ::read(cfg_.signal_fd, &si, sizeof si);
+    signal_no_.store(k == static_cast<ssize_t>(sizeof si) ? static_cast<int>(si.ssi_signo) : SIGTERM);
+    abort_.store(true, std::memory_order_seq_cst);
+    data_bell_.notify();
+    space_bell_.notify();
+  }
+
+  void publish_decoder_counters() {
+    const DecoderStats& s = decoder_.stats();
+    d_crc_.store(s.crc_errors, std::memory_order_relaxed);
+    d_lost_.store(s.lost, std::memory_order_relaxed);
+    d_late_.store(s.late_dropped, std::memory_order_relaxed);
+    d_garbage_.store(s.garbage_bytes, std::memory_order_relaxed);
+  }
+
+  ReaderCounters reader_counters_snapshot() const {
+    ReaderCounters c;
+    c.reads = r_reads_.load();
+    c.bytes = r_bytes_.load();
+    c.queued = r_queued_.load();
+    c.overflow = r_overflow_.load();
+    c.backpressure = r_backpressure_.load();
+    return c;
+  }
+
+  // ------------------------------------------------------------- estimator --
+  const QueuedFrame* wait_front() {
+    std::int64_t spin_start = 0;
+    for (unsigned spins = 0;; ++spins) {
+      if (const QueuedFrame* p = queue_->front()) return p;
+      if (abort_.load(std::memory_order_relaxed)) return nullptr;
+      if (eof_.load(std::memory_order_acquire)) return queue_->front();
+      if ((spins & 63u) == 0) {
+        const std::int64_t now = monotonic_ns();
+        if (spins == 0) spin_start = now;
+        maybe_print_stats(now);
+        if (now - spin_start < cfg_.spin_ns) {
+          cpu_relax();
+          continue;
+        }
+      } else {
+        cpu_relax();
+        continue;
+      }
+      const auto key = data_bell_.prepare_wait();
+      if (queue_->front() == nullptr && !eof_.load() && !abort_.load()) {
+        ++result_->counters.wakeups;
+        data_bell_.wait(key, 100000000);
+      }
+      data_bell_.done_wait();
+      spins = static_cast<unsigned>(-1);  // restart the spin phase
+    }
+  }
+
+  void estimator_main() {
+    RtCounters& c = result_->counters;
+    EstimateT est{};
+    if (cfg_.stats_period_s > 0.0) next_stats_ns_ = monotonic_ns() + period_ns();
+    for (;;) {
+      const QueuedFrame* qf = wait_front();
+      if (qf == nullptr) break;
+      const std::int64_t t0 = monotonic_ns();
+      const Frame& f = qf->frame;
+      ++c.frames;
+      switch (f.type) {
+        case FrameType::Imu: ++c.imu; break;
+        case FrameType::Camera: ++c.camera; break;
+        case FrameType::Resolver: ++c.resolver; break;
+        case FrameType::Text: ++c.text; break;
+      }
+      bool have = false;
+      try {
+        have = tracker_.push(f, &est);
+      } catch (const std::exception&) {
+        ++result_->tracker_exceptions;  // a bug, but never fatal for the stream
+        have = false;
+      }
+      bool wrote = false;
+      if (have) wrote = emit(est);
+      const std::int64_t t1 = monotonic_ns();
+      const std::int64_t arrival = qf->arrival_ns;
+      queue_->pop();
+      space_bell_.notify();
+      result_->processing.record(t1 - t0);
+      interval_->record(t1 - t0);
+      if (wrote) result_->latency.record(t1 - arrival);
+      if (out_.failed() != 0) {
+        result_->reason = out_.failed() == EPIPE ? StopReason::OutputClosed : StopReason::OutputError;
+        abort_.store(true);
+        break;
+      }
+      if (abort_.load(std::memory_order_relaxed)) break;
+      if (next_stats_ns_ != 0 && t1 >= next_stats_ns_) maybe_print_stats(t1);
+    }
+    out_.flush();
+    if (abort_.load() && result_->reason == StopReason::None) {
+      result_->reason = StopReason::Signal;
+      result_->signal = signal_no_.load();
+    }
+  }
+
+  // Returns true when a line was written.
+  bool emit(const EstimateT& est) {
+    RtCounters& c = result_->counters;
+    double t = est.t;
+    Vec3 p = est.p;
+    Quat q = est.q;
+    if (cfg_.predict_s > 0.0) {
+      predict_pose(est.p, est.v, est.a, est.q, est.w_body, cfg_.predict_s, &p, &q);
+      t += cfg_.predict_s;
+    }
+    char line[160];
+    const int n = format_tum_line(line, sizeof line, t, p, q);
+    if (n < 0) {
+      ++c.non_finite;  // never print a pose a reader would reject
+      return false;
+    }
+    if (!out_.write_line(line, static_cast<std::size_t>(n))) {
+      ++c.output_errors;
+      return false;
+    }
+    ++c.poses;
+    if (sinks_.udp != nullptr) sinks_.udp->send(line, static_cast<std::size_t>(n));
+    if (sinks_.extra != nullptr) sinks_.extra(sinks_.extra_ctx, t, p, q);
+    return true;
+  }
+
+  std::int64_t period_ns() const { return static_cast<std::int64_t>(cfg_.stats_period_s * 1e9); }
+
+  void maybe_print_stats(std::int64_t now) {
+    if (next_stats_ns_ == 0 || now < next_stats_ns_) return;
+    const RtCounters& c = result_->counters;
+    if (start_ns_ == 0) start_ns_ = now - period_ns();
+    char hist[200];
+    interval_->format(hist, sizeof hist);
+    char line[640];
+    const int n = std::snprintf(
+        line, sizeof line,
+        "oitrack-rt: stats %.1f s: frames %llu (imu %llu, camera %llu), poses %llu; crc %llu, lost %llu, late %llu, "
+        "garbage %llu B; overflow %llu, queue %zu/%zu; processing %s\n",
+        static_cast<double>(now - start_ns_) / 1e9, static_cast<unsigned long long>(c.frames),
+        static_cast<unsigned long long>(c.imu), static_cast<unsigned long long>(c.camera),
+        static_cast<unsigned long long>(c.poses), static_cast<unsigned long long>(d_crc_.load()),
+        static_cast<unsigned long long>(d_lost_.load()), static_cast<unsigned long long>(d_late_.load()),
+        static_cast<unsigned long long>(d_garbage_.load()), static_cast<unsigned long long>(r_overflow_.load()),
+        queue_->size(), kQueueCapacity, hist);
+    if (n > 0) {
+      ssize_t w = ::write(cfg_.stats_fd, line, std::min(static_cast<std::size_t>(n), sizeof line - 1));
+      (void)w;
+    }
+    interval_->clear();
+    next_stats_ns_ = now + period_ns();
+  }
+
+  Input& input_;
+  TrackerT& tracker_;
+  PoseWriter& out_;
+  PoseSinks sinks_;
+  RuntimeConfig cfg_;
+  Decoder decoder_;  // reader thread only (read by run() after the join)
+  std::unique_ptr<FrameQueue> queue_;
+  std::unique_ptr<RuntimeResult> result_;
+  std::unique_ptr<LatencyHistogram> interval_;
+  using ReadBuffer = std::array<std::uint8_t, 64 * 1024>;  // files: large chunks; a tty returns what it has
+  std::unique_ptr<ReadBuffer> read_buf_ = std::make_unique<ReadBuffer>();
+  Doorbell data_bell_, space_bell_;
+  std::atomic<bool> eof_{false}, abort_{false}, consumer_done_{false};
+  std::atomic<int> signal_no_{0};
+  StopReason input_reason_ = StopReason::EndOfInput;  // written by the reader, read after join
+  std::atomic<std::uint64_t> r_reads_{0}, r_bytes_{0}, r_queued_{0}, r_overflow_{0}, r_backpressure_{0};
+  std::atomic<std::uint64_t> d_crc_{0}, d_lost_{0}, d_late_{0}, d_garbage_{0};
+  std::int64_t next_stats_ns_ = 0, start_ns_ = 0;
+};
+
+/// Blocks SIGINT and SIGTERM in the calling thread (and the threads it
+/// starts afterwards) and returns a signalfd for them; SIGPIPE is ignored so
+/// a closed pose reader shows as EPIPE. -1 on failure.
+inline int block_stop_signals() {
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGINT);
+  sigaddset(&set, SIGTERM);
+  if (pthread_sigmask(SIG_BLOCK, &set, nullptr) != 0) return -1;
+  ::signal(SIGPIPE, SIG_IGN);
+  return signalfd(-1, &set, SFD_CLOEXEC | SFD_NONBLOCK);
+}
+
+}  // namespace oitrack::app

@@ -1,0 +1,179 @@
+#pragma once
+// The paper's comparison (§IV-A): optical tracking alone. Each CAMERA frame's
+// associated marker images are triangulated (Hartley & Zisserman, every marker
+// seen in ≥ 2 cameras) and the body pose is fitted to the 3D markers by
+// Umeyama's absolute orientation (fit_pose); the pose is held until the next
+// frame. propagate() only advances time: the IMU is not used at all.
+//
+// Error definition (for error() / NEES and the covariance):
+//   δe = [p̂ − p, v̂ − v, φ, â_b − a_b, ω̂_b − ω_b],  q̂ = exp(φ/2) ∗ q  (φ in C),
+// so H = ∂ŷ/∂δe of marker i in camera c is J_π · R_c · [I, 0, −[R(q̂)Bm_i]×, 0, 0].
+// The pose block of P is σ²(ΣHᵀH)⁻¹ of the fitted pose over the observations
+// used, the velocity (a finite difference of the last two fits) gets twice the
+// position covariance over the frame interval squared, and the biases (not
+// estimated) keep their initial variance.
+#include <array>
+#include <cmath>
+
+#include "oitrack/error.hpp"
+#include "oitrack/filter/estimator.hpp"
+#include "oitrack/optical/absolute_orientation.hpp"
+#include "oitrack/optical/triangulation.hpp"
+
+namespace oitrack {
+
+class OpticalOnly final : public Estimator {
+ public:
+  OpticalOnly(const Rig& rig, const FilterConfig& cfg) : rig_(rig), cfg_(cfg) {
+    OITRACK_CHECK(rig.n_cameras() >= 2, "OpticalOnly: the rig needs at least two cameras to triangulate.");
+    OITRACK_CHECK(rig.n_markers() >= 3, "OpticalOnly: the rig needs at least three markers for a pose.");
+  }
+
+  EstimatorKind kind() const override { return EstimatorKind::OpticalOnly; }
+
+  void initialize(const NavState& x0, const Mat15& P0, double t) override {
+    x_ = x0;
+    P_ = P0;
+    t_ = t;
+    t_fit_ = t;
+    have_fit_ = true;
+  }
+
+  void propagate(const ImuSample& /*u*/, double dt) override {
+    if (dt > 0.0) t_ += dt;
+  }
+
+  bool predict_observation(int marker, int camera, Vec2* y, Mat2x15* H) const override {
+    if (marker < 0 || marker >= rig_.n_markers() || camera < 0 || camera >= rig_.n_cameras()) return false;
+    const Extrinsic& e = rig_.extrinsics[static_cast<std::size_t>(camera)];
+    const Camera& cam = rig_.cameras[static_cast<std::size_t>(camera)];
+    const Vec3 rm = x_.q * rig_.markers[static_cast<std::size_t>(marker)];
+    const Vec3 Xc = e.apply(x_.p + rm);
+    Mat23 J;
+    if (!cam.project(Xc, y, H ? &J : nullptr)) return false;
+    if (H) {
+      H->setZero();
+      const Mat23 JR = J * e.R;
+      H->block<2, 3>(0, kP) = JR;
+      H->block<2, 3>(0, kQ) = -JR * skew(rm);
+    }
+    return true;
+  }
+
+  CorrectionResult correct(const MarkerObs* obs, int n) override {
+    CorrectionResult res;
+    if (n <= 0) return res;
+    // Group the observations by marker: one triangulation per marker seen in ≥ 2 cameras.
+    const int nm = rig_.n_markers();
+    std::array<Vec3, kMaxMarkers> body{}, cam{};
+    std::array<int, kMaxMarkers> which{};
+    int m = 0;
+    for (int i = 0; i < nm && i < kMaxMarkers; ++i) {
+      std::array<MarkerObs, kMaxCameras> views{};
+      int nv = 0;
+      for (int k = 0; k < n && nv < kMaxCameras; ++k)
+        if (obs[k].marker == i) views[static_cast<std::size_t>(nv++)] = obs[k];
+      if (nv < 2) continue;
+      const Triangulated tr = triangulate(rig_, views.data(), nv, cfg_.pixel_noise);
+      if (!tr.ok) continue;
+      body[static_cast<std::size_t>(m)] = rig_.markers[static_cast<std::size_t>(i)];
+      cam[static_cast<std::size_t>(m)] = tr.X;
+      which[static_cast<std::size_t>(m)] = i;
+      ++m;
+    }
+    if (m < 3) {
+      res.rejected = n;
+      return res;
+    }
+    const PoseFit fit = fit_pose(body.data(), cam.data(), m, false);
+    if (!fit.ok || !fit.p.allFinite() || !fit.q.coeffs().allFinite()) {
+      res.rejected = n;
+      return res;
+    }
+    NavState x = x_;
+    x.p = fit.p;
+    x.q = fit.q.normalized();
+    const double dt = t_ - t_fit_;
+    if (have_fit_ && dt > 1e-6) x.v = (fit.p - x_.p) / dt;
+
+    // Covariance of the fitted pose from the observations used: σ²(ΣHᵀH)⁻¹.
+    const NavState keep = x_;
+    x_ = x;
+    Eigen::Matrix<double, 6, 6> info = Eigen::Matrix<double, 6, 6>::Zero();
+    double chi2 = 0.0;
+    int used = 0;
+    for (int k = 0; k < n; ++k) {
+      bool in_fit = false;
+      for (int a = 0; a < m; ++a) in_fit = in_fit || which[static_cast<std::size_t>(a)] == obs[k].marker;
+      if (!in_fit) continue;
+      Vec2 y;
+      Mat2x15 H;
+      if (!predict_observation(obs[k].marker, obs[k].camera, &y, &H)) continue;
+      Eigen::Matrix<double, 2, 6> Hp;
+      Hp << H.block<2, 3>(0, kP), H.block<2, 3>(0, kQ);
+      info.noalias() += Hp.transpose() * Hp;
+      chi2 += (obs[k].px - y).squaredNorm();
+      ++used;
+    }
+    const double s2 = cfg_.pixel_noise * cfg_.pixel_noise;
+    Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(info);
+    const Eigen::Matrix<double, 6, 6> cov = s2 * ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+    if (ldlt.info() != Eigen::Success || !cov.allFinite() || !x_.finite()) {
+      x_ = keep;
+      res.rejected = n;
+      return res;
+    }
+    const Mat15 P_old = P_;
+    P_.setZero();
+    P_.block<3, 3>(kP, kP) = cov.topLeftCorner<3, 3>();
+    P_.block<3, 3>(kQ, kQ) = cov.bottomRightCorner<3, 3>();
+    P_.block<3, 3>(kP, kQ) = cov.topRightCorner<3, 3>();
+    P_.block<3, 3>(kQ, kP) = cov.bottomLeftCorner<3, 3>();
+    P_.block<3, 3>(kV, kV) =
+        (have_fit_ && dt > 1e-6) ? Mat3(2.0 * cov.topLeftCorner<3, 3>() / (dt * dt)) : P_old.block<3, 3>(kV, kV);
+    P_.block<3, 3>(kBA, kBA) = P_old.block<3, 3>(kBA, kBA);
+    P_.block<3, 3>(kBW, kBW) = P_old.block<3, 3>(kBW, kBW);
+    t_fit_ = t_;
+    have_fit_ = true;
+    res.used = used;
+    res.rejected = n - used;
+    res.dof = 2 * used;
+    res.nis = chi2 / s2;  // residual of the fit, χ²(2·used − 6) when the model holds
+    res.applied = true;
+    return res;
+  }
+
+  const NavState& state() const override { return x_; }
+  const Mat15& covariance() const override { return P_; }
+  double time() const override { return t_; }
+
+  void restore(const NavState& x, const Mat15& P, double t) override {
+    x_ = x;
+    P_ = P;
+    // The held fit is as old as the restored state's last correction; without
+    // a record of it, keep the finite-difference base at the restored time.
+    if (t < t_fit_) t_fit_ = t;
+    t_ = t;
+  }
+
+  Vec15 error(const NavState& truth) const override {
+    Vec15 e;
+    e.segment<3>(kP) = x_.p - truth.p;
+    e.segment<3>(kV) = x_.v - truth.v;
+    e.segment<3>(kQ) = quat_to_rotvec(x_.q * truth.q.conjugate());
+    e.segment<3>(kBA) = x_.ba - truth.ba;
+    e.segment<3>(kBW) = x_.bw - truth.bw;
+    return e;
+  }
+
+ private:
+  Rig rig_;
+  FilterConfig cfg_;
+  NavState x_;
+  Mat15 P_ = Mat15::Identity();
+  double t_ = 0.0;
+  double t_fit_ = 0.0;
+  bool have_fit_ = false;
+};
+
+}  // namespace oitrack

@@ -1,0 +1,97 @@
+#pragma once
+// Offline replay: a recorded wire-protocol stream through the decoder and the
+// tracker, exactly as oitrack-rt runs it (one pose per IMU frame after the
+// initialisation, in arrival order), into column arrays. The vectors are
+// sized from the stream length up front (an IMU frame is 24 bytes, so there
+// are at most n/24 poses): no heap per sample.
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "oitrack/filter/tracker.hpp"
+#include "oitrack/io/wire_decoder.hpp"
+
+namespace oitrack {
+
+struct ReplayOptions {
+  bool record_associations = false;  // fill ReplayResult::associations
+  bool keep_resolver = true;         // fill resolver_t / resolver_um
+};
+
+struct ReplayResult {
+  std::size_t n = 0;              // poses (rows)
+  std::vector<double> t;          // n
+  std::vector<double> p, v;       // n×3 row-major, C, m and m/s
+  std::vector<double> q;          // n×4 row-major, x y z w (body → C)
+  std::vector<double> ba, bw;     // n×3, B
+  std::vector<double> w_body, a;  // n×3: bias-corrected rate (B), acceleration (C)
+  std::vector<double> P_diag;     // n×15, the estimator's error definition
+  std::vector<std::uint32_t> flags;  // n
+  std::vector<double> resolver_t;
+  std::vector<std::int32_t> resolver_um;
+  std::vector<AssociationRecord> associations;
+  // The estimator after the last frame (late CAMERA frames that arrived after
+  // the last IMU frame folded in); valid when initialised.
+  bool initialised = false;
+  double final_t = 0.0;
+  NavState final_state;
+  Vec15 final_P_diag = Vec15::Zero();
+  DecoderStats decoder;
+  TrackerStats tracker;
+  EstimatorKind kind = EstimatorKind::RIEKF;
+  Vec3 gravity = Vec3::Zero();
+};
+
+inline ReplayResult replay(const Rig& rig, const std::uint8_t* data, std::size_t n, const TrackerOptions& opt,
+                           const ReplayOptions& ro = {}) {
+  Tracker tracker(rig, opt);
+  Decoder dec(rig.n_cameras());
+  ReplayResult r;
+  r.kind = opt.kind;
+  const std::size_t cap = n / (kHeaderSize + 12 + kCrcSize) + 1;
+  r.t.reserve(cap);
+  for (auto* v : {&r.p, &r.v, &r.ba, &r.bw, &r.w_body, &r.a}) v->reserve(3 * cap);
+  r.q.reserve(4 * cap);
+  r.P_diag.reserve(15 * cap);
+  r.flags.reserve(cap);
+  if (ro.record_associations) {
+    r.associations.reserve(n / 50 * 8 + 16);
+    tracker.set_association_log(&r.associations);
+  }
+  Estimate e;
+  auto on_frame = [&](const Frame& f) {
+    if (f.type == FrameType::Resolver && ro.keep_resolver) {
+      r.resolver_t.push_back(f.t);
+      r.resolver_um.push_back(f.resolver_um);
+    }
+    if (!tracker.push(f, &e)) return;
+    r.t.push_back(e.t);
+    for (int k = 0; k < 3; ++k) {
+      r.p.push_back(e.p[k]);
+      r.v.push_back(e.v[k]);
+      r.ba.push_back(e.ba[k]);
+      r.bw.push_back(e.bw[k]);
+      r.w_body.push_back(e.w_body[k]);
+      r.a.push_back(e.a[k]);
+    }
+    r.q.push_back(e.q.x());
+    r.q.push_back(e.q.y());
+    r.q.push_back(e.q.z());
+    r.q.push_back(e.q.w());
+    for (int k = 0; k < 15; ++k) r.P_diag.push_back(e.P_diag[k]);
+    r.flags.push_back(e.flags);
+  };
+  dec.feed(data, n, on_frame);
+  dec.finish(on_frame);
+  r.n = r.t.size();
+  r.initialised = tracker.initialized();
+  r.final_t = tracker.estimator().time();
+  r.final_state = tracker.estimator().state();
+  r.final_P_diag = tracker.estimator().covariance().diagonal();
+  r.decoder = dec.stats();
+  r.tracker = tracker.stats();
+  r.gravity = tracker.filter_config().gravity;
+  return r;
+}
+
+}  // namespace oitrack

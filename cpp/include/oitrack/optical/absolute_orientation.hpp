@@ -1,0 +1,104 @@
+#pragma once
+// Absolute orientation: the body pose from triangulated markers, as the paper's
+// optical tracking does it ("then calculated the pose of the IMU center
+// following [9]", S. Umeyama, PAMI 13(4), 1991). The solver is Eigen::umeyama;
+// this header adds the degeneracy checks, the residual and the quaternion.
+#include <Eigen/Dense>
+#include <Eigen/Geometry>
+#include <cmath>
+
+#include "oitrack/model/geometry.hpp"
+#include "oitrack/model/measurement.hpp"
+
+namespace oitrack {
+
+/// cam ≈ scale·R(q)·body + p, q body → C.
+struct PoseFit {
+  bool ok = false;
+  Quat q = Quat::Identity();
+  Vec3 p = Vec3::Zero();
+  double scale = 1.0;
+  double rms = 0.0;  // sqrt of the mean squared 3D residual (Umeyama's ε), m
+};
+
+/// A similarity in any dimension d: dst ≈ c·R·src + t (Umeyama (40)–(42)).
+struct Similarity {
+  bool ok = false;
+  double c = 1.0;
+  Eigen::MatrixXd R;
+  Eigen::VectorXd t;
+  double eps2 = 0.0;  // Umeyama's ε² = (1/n) Σ ‖y_i − (cRx_i + t)‖²  (his (1), (33))
+};
+
+namespace detail {
+
+/// The rotation is unique when the cross-covariance has rank ≥ d − 1
+/// (Umeyama's condition); we test the spread of the source points instead,
+/// which is what a user can fix (points not collinear / not all equal).
+template <typename M>
+bool umeyama_well_posed(const M& src_demeaned) {
+  const Eigen::Index d = src_demeaned.rows();
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 8, 8> C = src_demeaned * src_demeaned.transpose();
+  Eigen::SelfAdjointEigenSolver<decltype(C)> es(C, Eigen::EigenvaluesOnly);
+  const auto ev = es.eigenvalues();  // ascending
+  const double top = ev[d - 1];
+  if (!(top > 0.0)) return false;
+  return d < 2 || ev[d - 2] > 1e-10 * top;
+}
+
+}  // namespace detail
+
+/// General-dimension Umeyama fit of the columns of src (d×n) to dst (d×n),
+/// for the paper's 2D example and for tests. d ≤ 8.
+inline Similarity umeyama_fit(const Eigen::MatrixXd& src, const Eigen::MatrixXd& dst, bool with_scale = true) {
+  Similarity out;
+  const Eigen::Index d = src.rows(), n = src.cols();
+  if (d < 1 || d > 8 || dst.rows() != d || dst.cols() != n || n < 2 || !src.allFinite() || !dst.allFinite())
+    return out;
+  const Eigen::MatrixXd demeaned = src.colwise() - src.rowwise().mean();
+  if (!detail::umeyama_well_posed(demeaned)) return out;
+  const Eigen::MatrixXd T = Eigen::umeyama(src, dst, with_scale);
+  const Eigen::MatrixXd cR = T.topLeftCorner(d, d);
+  out.c = with_scale ? std::pow(std::abs(cR.determinant()), 1.0 / static_cast<double>(d)) : 1.0;
+  out.R = cR / out.c;
+  out.t = T.topRightCorner(d, 1);
+  out.eps2 = ((cR * src).colwise() + out.t - dst).colwise().squaredNorm().sum() / static_cast<double>(n);
+  out.ok = out.R.allFinite() && out.t.allFinite() && out.c > 0.0;
+  return out;
+}
+
+/// Pose of the body from n ≥ 3 non-collinear point pairs: cam ≈ s·R(q)·body + p
+/// (s = 1 unless with_scale). No heap for n ≤ kMaxMarkers.
+inline PoseFit fit_pose(const Vec3* body, const Vec3* cam, int n, bool with_scale = false) {
+  PoseFit out;
+  if (n < 3) return out;
+  auto solve = [&](auto& B, auto& Cm) {
+    for (int i = 0; i < n; ++i) {
+      B.col(i) = body[i];
+      Cm.col(i) = cam[i];
+    }
+    if (!B.allFinite() || !Cm.allFinite()) return;
+    const Vec3 mean = B.rowwise().mean();
+    if (!detail::umeyama_well_posed((B.colwise() - mean).eval())) return;
+    const Eigen::Matrix4d T = Eigen::umeyama(B, Cm, with_scale);
+    const Mat3 sR = T.topLeftCorner<3, 3>();
+    const double s = with_scale ? std::cbrt(sR.determinant()) : 1.0;
+    if (!(s > 0.0)) return;
+    const Mat3 R = sR / s;
+    out.q = Quat(R).normalized();
+    out.p = T.topRightCorner<3, 1>();
+    out.scale = s;
+    out.rms = std::sqrt(((sR * B).colwise() + out.p - Cm).colwise().squaredNorm().sum() / n);
+    out.ok = out.q.coeffs().allFinite() && out.p.allFinite();
+  };
+  if (n <= kMaxMarkers) {
+    Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, kMaxMarkers> B(3, n), Cm(3, n);
+    solve(B, Cm);
+  } else {
+    Eigen::Matrix<double, 3, Eigen::Dynamic> B(3, n), Cm(3, n);
+    solve(B, Cm);
+  }
+  return out;
+}
+
+}  // namespace oitrack

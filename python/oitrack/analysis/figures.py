@@ -1,0 +1,274 @@
+"""Figures of the report (matplotlib, Agg backend, PNG).
+
+- :func:`fig2`: the paper's Fig. 2 — Y position of RIEKF, optical tracking and
+  resolver over the run (top), accelerometer (middle) and gyroscope (bottom)
+  bias estimates of the RIEKF;
+- :func:`fig3`: the paper's Fig. 3 — a 0.2 s detail of Y where the RIEKF
+  follows a motion at once and optical tracking late (constant offsets
+  compensated, as the paper's caption says);
+- :func:`bandwidth_plot`: amplitude ratio and phase delay against frequency;
+- :func:`occlusion_plot`: position error while markers are hidden.
+
+Each function writes one PNG and returns its path. The pyplot state machine
+is not used (figures are created from :class:`matplotlib.figure.Figure`), so
+nothing leaks between calls or threads.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from numpy.typing import ArrayLike, NDArray  # noqa: E402
+
+from oitrack.analysis.rail import RailEvaluation  # noqa: E402
+
+__all__ = ["BiasTrace", "fig2", "fig3", "pick_detail_window", "bandwidth_plot", "occlusion_plot", "error_plot"]
+
+Array = NDArray[np.float64]
+
+# one colour per estimator, everywhere in the report
+COLORS: dict[str, str] = {
+    "riekf": "tab:blue",
+    "optical": "tab:orange",
+    "mekf": "tab:green",
+    "indirect": "tab:purple",
+    "resolver": "black",
+    "truth": "black",
+}
+LABELS: dict[str, str] = {
+    "riekf": "direct RIEKF",
+    "optical": "optical tracking",
+    "mekf": "MEKF",
+    "indirect": "indirect EKF",
+    "resolver": "resolver",
+    "truth": "truth",
+}
+
+
+def _label(name: str) -> str:
+    return LABELS.get(name, name)
+
+
+def _color(name: str) -> str | None:
+    return COLORS.get(name)
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, format="png")
+    return path
+
+
+@dataclass
+class BiasTrace:
+    """Bias estimates of one run (body frame): accel m/s², gyro rad/s, optional truth."""
+
+    t: Array
+    accel: Array
+    gyro: Array
+    accel_truth: Array | None = None
+    gyro_truth: Array | None = None
+    t_truth: Array | None = None
+
+
+def _y_resolver(ev: RailEvaluation, t: Array) -> Array:
+    return ev.resolver_points(t)[1][:, 1]
+
+
+def fig2(
+    ev: RailEvaluation, biases: BiasTrace, path: str | Path, *, names: Sequence[str] = ("riekf", "optical")
+) -> Path:
+    """The paper's Fig. 2: Y (mm) of the estimates and the resolver; RIEKF bias estimates."""
+    fig = Figure(figsize=(8.0, 7.5), layout="constrained")
+    ax_y, ax_a, ax_g = fig.subplots(3, 1, sharex=True)
+    for name in names:
+        if name not in ev.results:
+            continue
+        r = ev.results[name]
+        ax_y.plot(r.t, r.p[:, 1] * 1e3, color=_color(name), lw=0.9, label=_label(name))
+    tr = ev.resolver_t
+    ax_y.plot(tr, _y_resolver(ev, tr) * 1e3, color="black", lw=0.8, ls="--", label="resolver")
+    ax_y.set_ylabel("Y (mm)")
+    ax_y.legend(loc="upper right", fontsize=8)
+    axes = ("X", "Y", "Z")
+    cols = ("tab:red", "tab:green", "tab:blue")
+    for k in range(3):
+        ax_a.plot(biases.t, biases.accel[:, k], color=cols[k], lw=0.9, label=f"a{axes[k]}")
+        ax_g.plot(biases.t, np.degrees(biases.gyro[:, k]), color=cols[k], lw=0.9, label=f"gyro {axes[k]}")
+        tt = biases.t_truth if biases.t_truth is not None else biases.t
+        if biases.accel_truth is not None:
+            ax_a.plot(tt, biases.accel_truth[:, k], color=cols[k], lw=0.7, ls=":")
+        if biases.gyro_truth is not None:
+            ax_g.plot(tt, np.degrees(biases.gyro_truth[:, k]), color=cols[k], lw=0.7, ls=":")
+    ax_a.set_ylabel("accelerometer bias (m/s²)")
+    ax_g.set_ylabel("gyroscope bias (°/s)")
+    ax_g.set_xlabel("t (s)")
+    ax_a.legend(loc="upper right", fontsize=8, ncols=3)
+    ax_g.legend(loc="upper right", fontsize=8, ncols=3)
+    if biases.accel_truth is not None or biases.gyro_truth is not None:
+        ax_a.set_title("dotted: true biases", fontsize=8, loc="left")
+    return _save(fig, path)
+
+
+def _moving_mean(x: Array, w: int) -> Array:
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    return (c[w:] - c[:-w]) / w
+
+
+def pick_detail_window(ev: RailEvaluation, *, width: float = 0.2, fast: str = "riekf", slow: str = "optical",
+                       lead: float = 0.03) -> float:
+    """Start of a ``width``-second window for the paper's Fig. 3: a motion onset.
+
+    The carriage's stroke starts are found from the resolver (speed rising
+    above 2 % of its maximum after a rest); the one covering the most distance
+    in the window is chosen and the window starts ``lead`` s before it — the
+    RIEKF follows such a start at once, optical tracking late. Without a
+    stroke start inside the estimates' span: the window where the ``slow``
+    estimate's rail error exceeds the ``fast`` one's the most.
+    """
+    rf = ev.results[fast]
+    t_lo, t_hi = (float(rf.t[0]), float(rf.t[-1]) - width) if len(rf.t) else (0.0, 0.0)
+    rt, rm = ev.resolver_t, ev.resolver_m
+    if len(rt) > 4:
+        v = np.abs(np.gradient(rm, rt))
+        moving = v > 0.02 * v.max() if v.max() > 0 else np.zeros(len(v), dtype=bool)
+        starts = np.flatnonzero(moving[1:] & ~moving[:-1]) + 1
+        t_on = rt[starts]
+        ok = (t_on - lead >= t_lo) & (t_on - lead <= t_hi)
+        if ok.any():
+            t_on = t_on[ok]
+            covered = np.abs(np.interp(t_on + width - lead, rt, rm) - np.interp(t_on, rt, rm))
+            return float(t_on[int(np.argmax(covered))] - lead)
+    if slow not in ev.results or len(rf.t) < 4:
+        return t_lo
+    rs = ev.results[slow]
+    t = rf.t
+    es = np.interp(t, rs.t, rs.error) if len(rs.t) else np.zeros_like(t)
+    score = es**2 - rf.error**2
+    dt = float(np.median(np.diff(t)))
+    w = max(2, min(len(t) - 1, int(round(width / dt))))
+    return float(t[int(np.argmax(_moving_mean(score, w)))])
+
+
+def fig3(
+    ev: RailEvaluation,
+    path: str | Path,
+    *,
+    t0: float | None = None,
+    width: float = 0.2,
+    names: Sequence[str] = ("riekf", "optical"),
+) -> Path:
+    """The paper's Fig. 3: a ``width``-second detail of Y (mm).
+
+    Each estimate's constant offset to the resolver is removed (the paper
+    compensates the RIEKF–optical offset); ``t0`` defaults to
+    :func:`pick_detail_window`.
+    """
+    if t0 is None:
+        t0 = pick_detail_window(ev, width=width)
+    t1 = t0 + width
+    fig = Figure(figsize=(6.5, 4.2), layout="constrained")
+    ax = fig.subplots()
+    tr = np.linspace(t0, t1, 400)
+    ax.plot(tr, _y_resolver(ev, tr) * 1e3, color="0.55", lw=2.4, label="resolver", zorder=1)
+    for name in names:
+        if name not in ev.results or len(ev.results[name].t) == 0:
+            continue
+        r = ev.results[name]
+        sel = (r.t >= t0) & (r.t <= t1)
+        # Y of the estimate less its constant offset to the resolver over the run
+        y_off = float(np.mean(r.p[:, 1] - _y_resolver(ev, r.t)))
+        y = (r.p[sel, 1] - y_off) * 1e3
+        style: dict[str, Any] = {"drawstyle": "steps-post"} if name == "optical" else {}
+        ax.plot(r.t[sel], y, color=_color(name), lw=1.2, label=_label(name), **style)
+    ax.set_xlim(t0, t1)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("Y (mm)")
+    ax.set_title("detail (constant offsets compensated)", fontsize=9)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def bandwidth_plot(results: Mapping[str, Any], path: str | Path, *, camera_rate: float | None = None) -> Path:
+    """Amplitude ratio and phase delay against frequency, one line per estimator.
+
+    ``results[name]`` has arrays ``freq`` (Hz), ``amplitude`` (ratio) and
+    ``delay`` (s), e.g. :class:`oitrack.analysis.experiments.BandwidthResult`.
+    ``camera_rate``: marks the camera's Nyquist frequency.
+    """
+    fig = Figure(figsize=(7.0, 6.0), layout="constrained")
+    ax_a, ax_d = fig.subplots(2, 1, sharex=True)
+    for name, r in results.items():
+        f = np.asarray(r.freq, float)
+        ax_a.semilogx(f, np.asarray(r.amplitude, float), "o-", ms=3, color=_color(name), label=_label(name))
+        ax_d.semilogx(f, np.asarray(r.delay, float) * 1e3, "o-", ms=3, color=_color(name), label=_label(name))
+    if camera_rate:
+        for ax in (ax_a, ax_d):
+            ax.axvline(camera_rate / 2, color="grey", lw=0.8, ls="--")
+        ax_a.text(camera_rate / 2, 0.02, " camera Nyquist", transform=ax_a.get_xaxis_transform(), fontsize=7,
+                  color="grey")
+    ax_a.axhline(1.0, color="grey", lw=0.6)
+    ax_a.axhline(1 / np.sqrt(2), color="grey", lw=0.6, ls=":")
+    ax_d.axhline(0.0, color="grey", lw=0.6)
+    ax_a.set_ylabel("amplitude ratio")
+    ax_d.set_ylabel("phase delay (ms)")
+    ax_d.set_xlabel("frequency (Hz)")
+    ax_a.legend(fontsize=8)
+    ax_a.set_title("sinusoidal motion: estimate / truth", fontsize=9)
+    return _save(fig, path)
+
+
+def occlusion_plot(cases: Mapping[str, Mapping[str, Any]], path: str | Path) -> Path:
+    """Position error (mm) against time, one panel per occlusion case.
+
+    ``cases[case][name]`` has ``t``, ``error`` (m) and ``hidden`` ((start, end)
+    intervals), e.g. :class:`oitrack.analysis.experiments.OcclusionTrace`.
+    """
+    n = max(1, len(cases))
+    fig = Figure(figsize=(8.0, 2.6 * n), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0])
+    for ax, (case, traces) in zip(axes, cases.items()):
+        shaded = False
+        for name, tr in traces.items():
+            err_mm = np.maximum(np.asarray(tr.error, float), 1e-6) * 1e3
+            ax.semilogy(tr.t, err_mm, color=_color(name), lw=0.9, label=_label(name))
+            if not shaded:
+                for a, b in tr.hidden:
+                    ax.axvspan(a, b, color="grey", alpha=0.25, lw=0)
+                shaded = True
+        ax.set_ylabel("|p̂ − p| (mm)")
+        ax.set_title(case, fontsize=9, loc="left")
+        ax.legend(fontsize=8, loc="upper right")
+    axes[-1].set_xlabel("t (s)")
+    return _save(fig, path)
+
+
+def error_plot(
+    t: ArrayLike | Mapping[str, ArrayLike],
+    errors: Mapping[str, ArrayLike],
+    path: str | Path,
+    *,
+    ylabel: str = "|p̂ − p| (mm)",
+) -> Path:
+    """Error norms (already in display units) against time, one line per estimator.
+
+    ``t``: common time stamps, or one array per estimator (same keys as ``errors``).
+    """
+    fig = Figure(figsize=(8.0, 3.0), layout="constrained")
+    ax = fig.subplots()
+    for name, e in errors.items():
+        tt = t[name] if isinstance(t, Mapping) else t
+        ax.plot(tt, e, color=_color(name), lw=0.8, label=_label(name))
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=8)
+    return _save(fig, path)

@@ -1,0 +1,347 @@
+"""Calibrate cameras and the stereo rig with OpenCV, from chessboard images or blob point lists.
+
+Sub-commands::
+
+    oitrack calibrate mono   --images 'DIR/left*.jpg' --board 9x6 --square 0.025 --out cam.json
+    oitrack calibrate stereo --cam0 'DIR/right*.jpg' --cam1 'DIR/left*.jpg' --board 9x6 --square 0.025 --out rig.json
+    oitrack calibrate points --csv views.csv --target target.csv --out cam.json [--camera ID]
+    oitrack calibrate points --stereo --csv views.csv --target target.csv --out rig.json [--cam0 ID --cam1 ID]
+
+``mono`` writes ``{"camera": {name, width, height, K, dist}, "calibration": {...}}``.
+``stereo`` and ``points --stereo`` write a rig file (``oitrack-rig/1``) whose
+camera 0 is ``--cam0``, with ``stereo.R``/``stereo.T`` camera 0's pose in
+camera 1 (X1 = R X0 + T, in the unit of ``--square`` / the target, metres).
+An existing ``--out`` rig is updated: only ``cameras``, ``stereo`` and
+``calibration`` are replaced, every other key is kept. A new rig gets the
+defaults of rig-file.md's example for the keys calibration cannot know
+(``markers``, ``imu``, ``camera``), listed under ``calibration.defaults``:
+replace them with the real sensor unit's figures.
+
+Point lists (the paper's Wiimote sensors report blob coordinates, not
+images) are CSV ``view,camera,point,x,y`` (pixels), with a target file of the
+planar target's points ``x,y[,z]`` in metres, one row per ``point`` index, or
+inline ``'x,y;x,y;x,y;x,y'``; see calibration/point_list.hpp for the details.
+"""
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import re
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from oitrack import _core
+
+# Named switches for the common OpenCV calibrateCamera flags.
+_FLAG_SWITCHES: list[tuple[str, str, str]] = [
+    ("--fix-aspect-ratio", "FIX_ASPECT_RATIO", "keep fx/fy fixed (fx = fy for a new calibration)"),
+    ("--fix-principal-point", "FIX_PRINCIPAL_POINT", "keep the principal point at the image centre"),
+    ("--zero-tangent-dist", "ZERO_TANGENT_DIST", "p1 = p2 = 0"),
+    ("--fix-k3", "FIX_K3", "k3 = 0"),
+    ("--rational-model", "RATIONAL_MODEL", "8 coefficients (k4 k5 k6 too)"),
+]
+
+
+def _pair(text: str, what: str, example: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(\d+)\s*[xX×,]\s*(\d+)\s*", text or "")
+    if not m:
+        raise ValueError(f"{what} must be two integers like {example}, got {text!r}")
+    return int(m.group(1)), int(m.group(2))
+
+
+def parse_board(text: str) -> tuple[int, int]:
+    """'9x6' → (9, 6): inner corners, columns × rows."""
+    return _pair(text, "--board (inner corners, columns x rows)", "9x6")
+
+
+def parse_size(text: str, what: str = "--size") -> tuple[int, int]:
+    """'1024x768' → (1024, 768) pixels."""
+    return _pair(text, f"{what} (image width x height in pixels)", "1024x768")
+
+
+def expand_images(patterns: Sequence[str], option: str) -> list[str]:
+    """Each pattern is a glob or a path (a shell may have expanded the glob
+    already); returns the sorted, de-duplicated matches."""
+    out: list[str] = []
+    for pat in patterns:
+        if re.search(r"[*?[]", pat):
+            hits = sorted(p for p in glob.glob(pat) if os.path.isfile(p))
+            if not hits:
+                raise ValueError(f"no images match {pat!r} ({option}): check the folder and the pattern")
+            out.extend(hits)
+        elif os.path.isfile(pat):
+            out.append(pat)
+        else:
+            raise ValueError(f"{pat}: no such image ({option})")
+    seen: set[str] = set()
+    unique = [p for p in out if not (p in seen or seen.add(p))]
+    if not unique:
+        raise ValueError(f"no images given ({option})")
+    return unique
+
+
+def calibration_flags(args: argparse.Namespace) -> int:
+    table = _core.calibration_flags()
+    flags = int(args.flags or 0)
+    for switch, name, _ in _FLAG_SWITCHES:
+        if getattr(args, switch.lstrip("-").replace("-", "_")):
+            flags |= table[name]
+    return flags
+
+
+def _names(text: str) -> tuple[str, str]:
+    parts = [p.strip() for p in (text or "").split(",")]
+    if len(parts) != 2 or not all(parts):
+        raise ValueError(f"--names must be two camera names like right,left, got {text!r}")
+    return parts[0], parts[1]
+
+
+def _is_scalar(x: Any) -> bool:
+    return x is None or isinstance(x, (bool, int, float, str))
+
+
+def dumps(obj: Any, indent: int = 0) -> str:
+    """JSON with two-space indents and lists of numbers on one line, so that
+    K, R, T and the markers read as matrices."""
+    pad, inner = " " * indent, " " * (indent + 2)
+    if isinstance(obj, dict):
+        if not obj:
+            return "{}"
+        items = [f"{inner}{json.dumps(str(k))}: {dumps(v, indent + 2)}" for k, v in obj.items()]
+        return "{\n" + ",\n".join(items) + "\n" + pad + "}"
+    if isinstance(obj, (list, tuple)):
+        if all(_is_scalar(x) for x in obj):
+            return "[" + ", ".join(json.dumps(x) for x in obj) + "]"
+        return "[\n" + ",\n".join(inner + dumps(x, indent + 2) for x in obj) + "\n" + pad + "]"
+    return json.dumps(obj)
+
+
+def write_json(path: str | os.PathLike[str], obj: Any) -> None:
+    """Writes atomically (a temporary file renamed over the target)."""
+    target = Path(path)
+    if target.parent and not target.parent.exists():
+        raise OSError(f"{target}: the folder {target.parent} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=str(target.parent or "."))
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(dumps(obj) + "\n")
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _existing_rig(path: str) -> str:
+    """The text of the rig to update, '' for a new one."""
+    p = Path(path)
+    if not p.exists():
+        return ""
+    try:
+        return p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{p}: the existing rig file is not UTF-8 text (fix it or write to a new --out)") from exc
+
+
+_RIG_ORDER = ["format", "cameras", "stereo", "markers", "imu", "camera", "gravity"]
+_CAMERA_ORDER = ["name", "width", "height", "K", "dist"]
+_CALIBRATION_ORDER = ["method", "rms", "n_views", "baseline", "flags", "flag_names", "refine", "board", "square",
+                      "images", "csv", "target", "point_camera", "point_cameras", "defaults", "per_view", "rejected"]
+
+
+def _ordered(d: dict[str, Any], first: Sequence[str], last: Sequence[str] = ()) -> dict[str, Any]:
+    """`d` with the keys `first` leading and `last` trailing (the C++ side
+    writes keys alphabetically); the other keys keep their order."""
+    head = [k for k in first if k in d]
+    tail = [k for k in last if k in d and k not in head]
+    mid = [k for k in d if k not in head and k not in tail]
+    return {k: d[k] for k in head + mid + tail}
+
+
+def _tidy_report(report: dict[str, Any]) -> dict[str, Any]:
+    report["camera"] = _ordered(report["camera"], _CAMERA_ORDER)
+    report["calibration"] = _ordered(report["calibration"], _CALIBRATION_ORDER)
+    return _ordered(report, ["camera", "calibration"])
+
+
+def _finish_rig(text: str, out: str, base_text: str, extra: dict[str, Any]) -> dict[str, Any]:
+    rig = json.loads(text)
+    rig["calibration"].update(extra)
+    rig["calibration"] = _ordered(rig["calibration"], _CALIBRATION_ORDER)
+    rig["cameras"] = [_ordered(c, _CAMERA_ORDER) for c in rig["cameras"]]
+    # Keep the order of the file being updated; calibration goes last.
+    base_keys = list(json.loads(base_text)) if base_text else []
+    rig = _ordered(rig, _RIG_ORDER + [k for k in base_keys if k not in _RIG_ORDER], ["calibration"])
+    _core.rig_validate(json.dumps(rig), out)  # raises ValueError naming the key
+    write_json(out, rig)
+    return rig
+
+
+def _fmt_camera(cam: dict[str, Any]) -> str:
+    k = cam["K"]
+    return (f"'{cam['name']}' {cam['width']}x{cam['height']}: fx {k[0][0]:.3f} fy {k[1][1]:.3f} "
+            f"cx {k[0][2]:.3f} cy {k[1][2]:.3f} dist [{', '.join(f'{d:.5g}' for d in cam['dist'])}]")
+
+
+def _print_rejected(rejected: list[dict[str, Any]], key: str) -> None:
+    for r in rejected:
+        print(f"  left out {r.get(key, '?')}: {r['reason']}")
+
+
+def _report_rig(rig: dict[str, Any], out: str, what: str) -> None:
+    cal = rig["calibration"]
+    cams = rig["cameras"]
+    t = rig["stereo"]["T"]
+    # Camera 1's centre in camera 0's frame: −Rᵀ T.
+    r = rig["stereo"]["R"]
+    c = [-(r[0][i] * t[0] + r[1][i] * t[1] + r[2][i] * t[2]) for i in range(3)]
+    print(f"{what}: {cal['n_views']} views, RMS {cal['rms']:.4f} px, baseline {cal['baseline']:.6g} "
+          f"(camera 1 at [{c[0]:.4g}, {c[1]:.4g}, {c[2]:.4g}] in camera 0)")
+    for i, (cam, mono) in enumerate(zip(cams, cal["mono"])):
+        print(f"  camera {i} {_fmt_camera(cam)}; alone RMS {mono['rms']:.4f} px over {mono['n_views']} views")
+    key = "image" if what == "stereo" else "view"
+    _print_rejected(cal["rejected"], key)
+    if cal.get("defaults"):
+        print(f"  new rig: defaults for {', '.join(cal['defaults'])} (replace them with the sensor unit's figures)")
+    print(f"wrote {out}")
+
+
+# --- sub-commands ----------------------------------------------------------
+
+
+def run_mono(args: argparse.Namespace) -> int:
+    board = parse_board(args.board)
+    images = expand_images(args.images, "--images")
+    report = json.loads(_core.calibrate_mono_images(images, board, args.square, calibration_flags(args), args.name))
+    cal = report["calibration"]
+    cal.update({"method": "chessboard", "board": list(board), "square": args.square, "images": images})
+    report = _tidy_report(report)
+    write_json(args.out, report)
+    print(f"mono: {cal['n_views']} of {len(images)} images, RMS {cal['rms']:.4f} px")
+    print(f"  camera {_fmt_camera(report['camera'])}")
+    _print_rejected(cal["rejected"], "image")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def run_stereo(args: argparse.Namespace) -> int:
+    board = parse_board(args.board)
+    cam0 = expand_images(args.cam0, "--cam0")
+    cam1 = expand_images(args.cam1, "--cam1")
+    base = _existing_rig(args.out)
+    text = _core.calibrate_stereo_images(cam0, cam1, board, args.square, calibration_flags(args), args.refine,
+                                         _names(args.names), base, args.out)
+    rig = _finish_rig(text, args.out, base, {"method": "chessboard", "board": list(board), "square": args.square,
+                                       "images": {"cam0": cam0, "cam1": cam1}, "refine": bool(args.refine)})
+    _report_rig(rig, args.out, "stereo")
+    return 0
+
+
+def run_points(args: argparse.Namespace) -> int:
+    size0 = parse_size(args.size)
+    flags = calibration_flags(args)
+    if args.stereo:
+        if args.camera is not None:
+            raise ValueError("--camera selects the camera of a mono calibration; with --stereo use --cam0/--cam1")
+        size1 = parse_size(args.size1, "--size1") if args.size1 else size0
+        base = _existing_rig(args.out)
+        cam0, cam1 = args.cam0 or "0", args.cam1 or "1"
+        text = _core.calibrate_points_stereo(args.csv, args.target, cam0, cam1, size0, size1, flags,
+                                             args.refine, _names(args.names or "cam0,cam1"), base, args.out)
+        rig = _finish_rig(text, args.out, base, {"method": "point-list", "csv": args.csv, "target": args.target,
+                                           "point_cameras": [cam0, cam1], "refine": bool(args.refine)})
+        _report_rig(rig, args.out, "points --stereo")
+        return 0
+    if args.size1 or args.refine or args.names or args.cam0 or args.cam1:
+        raise ValueError("--cam0, --cam1, --size1, --refine and --names are for --stereo; "
+                         "a mono calibration takes --camera, --size and --name")
+    report = json.loads(_core.calibrate_points(args.csv, args.target, args.camera or "", size0, flags, args.name))
+    cal = report["calibration"]
+    cal.update({"method": "point-list", "csv": args.csv, "target": args.target, "point_camera": args.camera})
+    report = _tidy_report(report)
+    write_json(args.out, report)
+    print(f"points: {cal['n_views']} views, RMS {cal['rms']:.4f} px")
+    print(f"  camera {_fmt_camera(report['camera'])}")
+    _print_rejected(cal["rejected"], "view")
+    print(f"wrote {args.out}")
+    return 0
+
+
+# --- argument parsing ------------------------------------------------------
+
+
+def _add_flag_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("calibration model (OpenCV calibrateCamera flags)")
+    g.add_argument("--flags", type=int, default=0, metavar="INT",
+                   help="raw cv::CALIB_* bit mask, or-ed with the switches below (default 0: fx fy cx cy k1 k2 p1 p2 k3)")
+    for switch, _, help_text in _FLAG_SWITCHES:
+        g.add_argument(switch, action="store_true", help=help_text)
+
+
+def _add_board_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--board", required=True, metavar="COLSxROWS",
+                   help="chessboard inner corners, columns x rows (e.g. 9x6 for a 10x7-square board)")
+    p.add_argument("--square", type=float, required=True, metavar="M",
+                   help="side of a chessboard square in metres (sets the unit of stereo.T)")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="calibrate_command", metavar="WHAT")
+    parser.set_defaults(_calibrate_help=parser.format_help)
+
+    p = sub.add_parser("mono", help="one camera from chessboard images",
+                       description="Calibrate one camera from chessboard images (cv::calibrateCamera).")
+    p.add_argument("--images", nargs="+", required=True, metavar="GLOB",
+                   help="the images (quoted glob(s) or paths), e.g. 'DIR/left*.jpg'")
+    _add_board_options(p)
+    p.add_argument("--name", default="camera", help="camera name written to the file (default: camera)")
+    p.add_argument("--out", required=True, help="output JSON {camera, calibration}")
+    _add_flag_options(p)
+    p.set_defaults(_calibrate=run_mono)
+
+    p = sub.add_parser("stereo", help="a stereo rig from chessboard image pairs",
+                       description="Calibrate a stereo rig from chessboard image pairs; writes or updates a rig file "
+                                   "whose camera 0 is --cam0.")
+    p.add_argument("--cam0", nargs="+", required=True, metavar="GLOB",
+                   help="camera 0's images (the reference camera, the paper's right camera)")
+    p.add_argument("--cam1", nargs="+", required=True, metavar="GLOB", help="camera 1's images")
+    _add_board_options(p)
+    p.add_argument("--names", default="cam0,cam1", metavar="NAME0,NAME1",
+                   help="camera names written to the rig (default: cam0,cam1)")
+    p.add_argument("--refine", action="store_true",
+                   help="let stereoCalibrate refine the intrinsics too (default: CALIB_FIX_INTRINSIC)")
+    p.add_argument("--out", required=True, help="the rig file to write, or to update if it exists")
+    _add_flag_options(p)
+    p.set_defaults(_calibrate=run_stereo)
+
+    p = sub.add_parser("points", help="a camera or stereo rig from blob point lists of a planar target",
+                       description="Calibrate from point lists (CSV view,camera,point,x,y) of a planar target, "
+                                   "as the paper did for its Wiimote sensors with four LEDs.")
+    p.add_argument("--csv", required=True, help="point list: CSV with header view,camera,point,x,y (pixels)")
+    p.add_argument("--target", required=True,
+                   help="planar target: CSV x,y[,z] in metres, one row per point index, or inline 'x,y;x,y;...'")
+    p.add_argument("--out", required=True, help="output JSON (mono) or rig file (--stereo; updated if it exists)")
+    p.add_argument("--size", default="1024x768", metavar="WxH",
+                   help="sensor size in pixels (default 1024x768, the Wiimote's)")
+    p.add_argument("--stereo", action="store_true", help="calibrate cameras --cam0 and --cam1 of the list as a rig")
+    p.add_argument("--camera", default=None, metavar="ID", help="mono: which camera of the list (default: its only one)")
+    p.add_argument("--name", default="camera", help="mono: camera name written to the file")
+    p.add_argument("--cam0", default=None, metavar="ID", help="--stereo: the list's camera 0, the reference (default 0)")
+    p.add_argument("--cam1", default=None, metavar="ID", help="--stereo: the list's camera 1 (default 1)")
+    p.add_argument("--size1", default=None, metavar="WxH", help="--stereo: camera 1's size if not --size")
+    p.add_argument("--names", default=None, metavar="NAME0,NAME1", help="--stereo: camera names (default cam0,cam1)")
+    p.add_argument("--refine", action="store_true", help="--stereo: refine the intrinsics in the stereo step")
+    _add_flag_options(p)
+    p.set_defaults(_calibrate=run_points)
+
+
+def run(args: argparse.Namespace) -> int:
+    fn: Callable[[argparse.Namespace], int] | None = getattr(args, "_calibrate", None)
+    if fn is None:
+        print(args._calibrate_help(), file=sys.stderr)
+        return 2
+    return fn(args)

@@ -1,0 +1,526 @@
+"""Play a wire-protocol stream into a pseudo-terminal in real time, like the sensor unit.
+
+``oitrack emulate`` opens a pseudo-terminal pair, puts it in raw mode (8N1, no flow
+control, no echo), prints the slave path (``/dev/pts/N``) as the **first line on
+standard output**, waits until a reader opens the slave (``--no-wait``: start at
+once; a real device does not wait) and then writes the stream into the master at the
+pace of its timestamps: each IMU frame at its ``t_us`` (scaled by ``--rate-scale``), every other
+byte (CAMERA, RESOLVER, TEXT frames, damage) right after the IMU frame it follows in
+the stream — so a CAMERA frame arrives "late", after the IMU frames sent before it,
+exactly as the recording has it. ``oitrack-rt --input /dev/pts/N`` then runs as
+against the microcontroller.
+
+The stream is a recording (``--stream FILE`` with its ``--rig``) or simulated on the
+fly (``--scenario KIND --duration S``; the rig is written to ``--rig PATH`` if given,
+else next to a temporary file, and its path is reported on standard error).
+
+Faults (``--fault``, repeatable, reproducible with ``--seed``):
+
+``corrupt:P``      flip one bit in each byte with probability P
+``drop:P``         drop each frame with probability P
+``garbage:R``      insert bursts of 8–200 random bytes, R bursts per second
+``sync:R``         insert false sync sequences (A5 5A + plausible header + junk), R per second
+``disconnect:T``   close the master T seconds into the stream: the port disappears
+``stall:T:D``      from T seconds into the stream send nothing for D seconds (a hiccup; the
+                   backlog follows at once)
+
+Fault times are stream time (seconds after the first IMU frame, before --rate-scale).
+
+At the end the emulator waits until the reader has taken everything (``--linger``
+seconds at most), closes the master — the reader sees a hang-up — and prints what it
+sent and what it damaged on standard error.
+"""
+from __future__ import annotations
+
+import argparse
+import array
+import fcntl
+import os
+import random
+import select
+import signal
+import struct
+import sys
+import tempfile
+import termios
+import time
+import tty
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator, Sequence
+
+SYNC = b"\xa5\x5a"
+HEADER = 10
+TYPE_IMU, TYPE_CAMERA, TYPE_RESOLVER, TYPE_TEXT = 1, 2, 3, 4
+
+# --- wire protocol helpers (wire-protocol.md) --------------------------------
+
+
+def _make_crc_table() -> list[int]:
+    table = []
+    for i in range(256):
+        c = i << 8
+        for _ in range(8):
+            c = ((c << 1) ^ 0x1021) if c & 0x8000 else (c << 1)
+        table.append(c & 0xFFFF)
+    return table
+
+
+_CRC_TABLE = _make_crc_table()
+
+
+def _crc16_py(data: bytes, crc: int = 0xFFFF) -> int:
+    t = _CRC_TABLE
+    for b in data:
+        crc = ((crc << 8) & 0xFFFF) ^ t[((crc >> 8) ^ b) & 0xFF]
+    return crc
+
+
+def _native_crc16():
+    try:
+        from oitrack import _core
+
+        if hasattr(_core, "crc16"):
+            return _core.crc16
+    except ImportError:  # pragma: no cover - the module is not built
+        pass
+    return None
+
+
+_CRC_NATIVE = _native_crc16()
+
+
+def crc16(data: bytes, crc: int = 0xFFFF) -> int:
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection): ``crc16(b"123456789") == 0x29B1``."""
+    if _CRC_NATIVE is not None:
+        return int(_CRC_NATIVE(bytes(data), crc))
+    return _crc16_py(data, crc)
+
+
+def encode_frame(ftype: int, seq: int, t_us: int, payload: bytes) -> bytes:
+    """One frame: sync, type, length, seq, t_us, payload, CRC (little-endian)."""
+    if len(payload) > 255:
+        raise ValueError(f"payload of {len(payload)} bytes does not fit one frame (at most 255)")
+    body = struct.pack("<BBHI", ftype, len(payload), seq & 0xFFFF, t_us & 0xFFFFFFFF) + bytes(payload)
+    return SYNC + body + struct.pack("<H", crc16(body))
+
+
+@dataclass
+class WireFrame:
+    """A frame found in a byte stream: ``data[start:end]`` is the whole frame."""
+
+    start: int
+    end: int
+    ftype: int
+    seq: int
+    t_us: int
+
+    def payload(self, data: bytes) -> bytes:
+        return data[self.start + HEADER : self.end - 2]
+
+
+def scan_frames(data: bytes) -> Iterator[WireFrame]:
+    """CRC-valid frames of a complete byte stream, in order (damaged bytes are skipped
+    like the decoder does: resume after the first sync byte of a bad candidate)."""
+    n = len(data)
+    pos = data.find(SYNC)
+    while 0 <= pos and pos + HEADER + 2 <= n:
+        length = data[pos + 3]
+        end = pos + HEADER + length + 2
+        if end <= n:
+            (crc,) = struct.unpack_from("<H", data, end - 2)
+            if crc16(data[pos + 2 : end - 2]) == crc:
+                ftype, _, seq, t_us = struct.unpack_from("<BBHI", data, pos + 2)
+                yield WireFrame(pos, end, ftype, seq, t_us)
+                pos = data.find(SYNC, end)
+                continue
+        pos = data.find(SYNC, pos + 1)
+
+
+@dataclass
+class Chunk:
+    """Bytes to send at ``t`` seconds after the start of the stream."""
+
+    t: float  # wall seconds after the start (stream time / rate_scale)
+    data: bytes
+    frames: int = 0
+    stream_t: float = 0.0  # stream seconds after the first IMU frame
+
+
+def schedule(data: bytes, rate_scale: float = 1.0) -> list[Chunk]:
+    """Split a stream into timed chunks: a chunk starts at each IMU frame (sent at its
+    unwrapped ``t_us`` relative to the first one, divided by ``rate_scale``) and carries
+    every byte up to the next IMU frame; bytes before the first IMU frame go at 0."""
+    if not rate_scale > 0:
+        raise ValueError(f"--rate-scale must be positive, got {rate_scale}")
+    chunks: list[Chunk] = []
+    t0_us: int | None = None
+    last_raw = 0
+    ext = 0  # unwrapped µs of the newest IMU frame
+    cut = 0  # start of the current chunk
+    cur_t = 0.0
+    in_chunk = 0
+    for f in scan_frames(data):
+        if f.ftype == TYPE_IMU:
+            if t0_us is None:
+                t0_us = last_raw = ext = f.t_us
+            else:
+                d = (f.t_us - last_raw) & 0xFFFFFFFF
+                if d >= 1 << 31:
+                    d -= 1 << 32
+                if d > 0:  # an out-of-order IMU frame goes with its neighbours
+                    ext += d
+                    last_raw = f.t_us
+            if f.start > cut or in_chunk:
+                chunks.append(Chunk(cur_t / rate_scale, data[cut : f.start], in_chunk, cur_t))
+            cut, in_chunk = f.start, 0
+            cur_t = (ext - t0_us) / 1e6
+        in_chunk += 1
+    if cut < len(data):
+        chunks.append(Chunk(cur_t / rate_scale, data[cut:], in_chunk, cur_t))
+    return chunks
+
+
+# --- faults ------------------------------------------------------------------
+
+
+@dataclass
+class Faults:
+    corrupt: float = 0.0
+    drop: float = 0.0
+    garbage: float = 0.0
+    sync: float = 0.0
+    disconnect: float | None = None
+    stalls: list[tuple[float, float]] = field(default_factory=list)
+    # What was done (reported at the end).
+    flipped_bytes: int = 0
+    dropped_frames: int = 0
+    garbage_bursts: int = 0
+    garbage_bytes: int = 0
+    false_syncs: int = 0
+
+    @classmethod
+    def parse(cls, specs: Sequence[str]) -> "Faults":
+        f = cls()
+        for spec in specs:
+            kind, _, rest = spec.partition(":")
+            vals = rest.split(":") if rest else []
+            try:
+                nums = [float(v) for v in vals]
+            except ValueError:
+                raise ValueError(f"--fault {spec!r}: {rest!r} is not a number") from None
+            need = {"corrupt": 1, "drop": 1, "garbage": 1, "sync": 1, "disconnect": 1, "stall": 2}
+            if kind not in need:
+                raise ValueError(f"--fault {spec!r}: unknown fault {kind!r} (use {', '.join(need)})")
+            if len(nums) != need[kind] or any(v < 0 for v in nums):
+                raise ValueError(f"--fault {spec!r}: {kind} needs {need[kind]} non-negative number(s)")
+            if kind in ("corrupt", "drop") and nums[0] > 1:
+                raise ValueError(f"--fault {spec!r}: a probability is at most 1")
+            if kind == "stall":
+                f.stalls.append((nums[0], nums[1]))
+            elif kind == "disconnect":
+                f.disconnect = nums[0]
+            else:
+                setattr(f, kind, nums[0])
+        return f
+
+    @property
+    def any_damage(self) -> bool:
+        return bool(self.corrupt or self.drop or self.garbage or self.sync)
+
+    def apply(self, chunks: list[Chunk], rng: random.Random) -> list[Chunk]:
+        """Damage the chunks in place of the stream (their timing stays)."""
+        if not self.any_damage:
+            return chunks
+        out = []
+        last_t = 0.0
+        for c in chunks:
+            data = c.data
+            if self.drop:
+                kept = bytearray()
+                pos = 0
+                for fr in scan_frames(data):
+                    if rng.random() < self.drop:
+                        kept += data[pos : fr.start]
+                        pos = fr.end
+                        self.dropped_frames += 1
+                kept += data[pos:]
+                data = bytes(kept)
+            if self.corrupt and data:
+                buf = bytearray(data)
+                # Geometric skipping: O(number of flips), not O(bytes).
+                i = int(rng.expovariate(self.corrupt)) if self.corrupt < 1 else 0
+                while i < len(buf):
+                    buf[i] ^= 1 << rng.randrange(8)
+                    self.flipped_bytes += 1
+                    i += 1 + (int(rng.expovariate(self.corrupt)) if self.corrupt < 1 else 0)
+                data = bytes(buf)
+            dt = max(c.t - last_t, 0.0)
+            last_t = c.t
+            extra = b""
+            if self.garbage and rng.random() < self.garbage * dt:
+                n = rng.randint(8, 200)
+                extra += bytes(rng.getrandbits(8) for _ in range(n))
+                self.garbage_bursts += 1
+                self.garbage_bytes += n
+            if self.sync and rng.random() < self.sync * dt:
+                ftype = rng.choice((TYPE_IMU, TYPE_CAMERA, TYPE_RESOLVER, TYPE_TEXT))
+                length = rng.randrange(256)
+                junk = bytes(rng.getrandbits(8) for _ in range(rng.randint(0, 30)))
+                extra += SYNC + bytes((ftype, length)) + junk
+                self.false_syncs += 1
+            out.append(Chunk(c.t, extra + data if rng.random() < 0.5 else data + extra, c.frames, c.stream_t))
+        return out
+
+    def report(self) -> str:
+        return (
+            f"flipped bytes {self.flipped_bytes}, dropped frames {self.dropped_frames}, "
+            f"garbage bursts {self.garbage_bursts} ({self.garbage_bytes} B), false syncs {self.false_syncs}"
+        )
+
+
+# --- the pseudo-terminal -----------------------------------------------------
+
+
+class PtyPort:
+    """A raw pseudo-terminal pair; the slave is the "device" a reader opens.
+
+    The emulator keeps only the master open, so it can tell whether a reader has
+    the slave open: the master polls POLLHUP while nobody does."""
+
+    def __init__(self, link: str | None = None):
+        self.master, slave = os.openpty()
+        try:
+            for fd in (self.master, slave):
+                tty.setraw(fd, termios.TCSANOW)
+                attrs = termios.tcgetattr(fd)
+                attrs[2] &= ~(termios.CSTOPB | termios.PARENB | getattr(termios, "CRTSCTS", 0))
+                attrs[2] |= termios.CS8 | termios.CLOCAL | termios.CREAD
+                attrs[0] &= ~(termios.IXON | termios.IXOFF | termios.IXANY)
+                termios.tcsetattr(fd, termios.TCSANOW, attrs)
+            self.path = os.ttyname(slave)
+        finally:
+            os.close(slave)
+        os.set_blocking(self.master, False)
+        self._probe: int | None = None
+        self.link = None
+        if link:
+            p = Path(link)
+            if p.is_symlink() or p.exists():
+                if not p.is_symlink():
+                    raise OSError(f"--link {link}: exists and is not a symbolic link")
+                p.unlink()
+            p.symlink_to(self.path)
+            self.link = p
+
+    def reader_present(self) -> bool:
+        p = select.poll()
+        p.register(self.master, select.POLLOUT)
+        return not any(ev & select.POLLHUP for _, ev in p.poll(0))
+
+    def wait_reader(self, stop: "callable[[], bool]") -> bool:
+        """Block until a reader has the slave open (False if stopped first)."""
+        while not self.reader_present():
+            if stop():
+                return False
+            time.sleep(0.005)
+        return True
+
+    def unread(self) -> int:
+        """Bytes written but not yet read by the other side."""
+        if self._probe is None:
+            try:
+                self._probe = os.open(self.path, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
+            except OSError:
+                return 0
+        buf = array.array("i", [0])
+        try:
+            fcntl.ioctl(self._probe, termios.FIONREAD, buf, True)
+        except OSError:
+            return 0
+        return int(buf[0])
+
+    def write(self, data: bytes, stop: "callable[[], bool]" = lambda: False, patience: float = 1.0) -> bool:
+        """Writes all of ``data``; False when some could not go out: nobody took bytes
+        for ``patience`` seconds (a device does not wait for its host: the rest is lost),
+        or the port failed."""
+        view = memoryview(data)
+        waited = 0.0
+        while view:
+            try:
+                n = os.write(self.master, view)
+            except BlockingIOError:
+                if stop() or waited >= patience:
+                    return False
+                select.select([], [self.master], [], 0.05)
+                waited += 0.05
+                continue
+            except OSError:
+                return False
+            view = view[n:]
+            waited = 0.0
+        return True
+
+    def close(self) -> None:
+        for name in ("master", "_probe"):
+            fd = getattr(self, name)
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+                setattr(self, name, None)
+        if self.link is not None:
+            try:
+                self.link.unlink()
+            except OSError:
+                pass
+            self.link = None
+
+
+def _sleep_until(deadline: float) -> None:
+    """Sleep to ``deadline`` (perf_counter seconds): coarse sleep, then a short spin."""
+    while True:
+        left = deadline - time.perf_counter()
+        if left <= 0:
+            return
+        if left > 0.002:
+            time.sleep(left - 0.0015)
+        elif left > 0.0002:
+            time.sleep(0)
+        # else: spin the last 0.2 ms
+
+
+@dataclass
+class PlayResult:
+    chunks: int = 0
+    bytes: int = 0
+    frames: int = 0
+    disconnected: bool = False
+    interrupted: bool = False
+    late_max: float = 0.0  # s, worst lateness of a write against its schedule
+    write_errors: int = 0
+
+
+def play(port: PtyPort, chunks: list[Chunk], faults: Faults, start_delay: float = 0.0,
+         wait_reader: bool = True) -> PlayResult:
+    """Write the chunks at their times (perf_counter based), once a reader is there
+    (``wait_reader``) and ``start_delay`` seconds later."""
+    res = PlayResult()
+    stalls = sorted(faults.stalls)
+    stop = {"flag": False}
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        stop["flag"] = True
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        if wait_reader and not port.wait_reader(lambda: stop["flag"]):
+            res.interrupted = True
+            return res
+        t_start = time.perf_counter() + start_delay
+        for c in chunks:
+            if stop["flag"]:
+                res.interrupted = True
+                break
+            if faults.disconnect is not None and c.stream_t >= faults.disconnect:
+                res.disconnected = True
+                break
+            due = t_start + c.t
+            for t0, d in stalls:
+                # Nothing goes out for d (wall) seconds from stream time t0; what was
+                # due meanwhile follows at once.
+                if c.stream_t >= t0:
+                    t0_wall = t0 * c.t / c.stream_t if c.stream_t > 0 else 0.0
+                    if due < t_start + t0_wall + d:
+                        due = t_start + t0_wall + d
+            _sleep_until(due)
+            res.late_max = max(res.late_max, time.perf_counter() - due)
+            if not port.write(c.data, lambda: stop["flag"]):
+                res.write_errors += 1
+            res.chunks += 1
+            res.bytes += len(c.data)
+            res.frames += c.frames
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    return res
+
+
+def _load_stream(args: argparse.Namespace) -> tuple[bytes, str]:
+    """(stream bytes, rig path)."""
+    if args.stream:
+        if args.scenario:
+            raise ValueError("give either --stream FILE or --scenario KIND, not both")
+        if not args.rig:
+            raise ValueError("--stream needs the recording's --rig RIG.json (oitrack-rt needs it too)")
+        stream = Path(args.stream).read_bytes()
+        if not Path(args.rig).is_file():
+            raise OSError(f"--rig {args.rig}: no such file")
+        return stream, args.rig
+    if not args.scenario:
+        raise ValueError("give --stream FILE (with --rig) or --scenario KIND --duration S")
+    from oitrack import sim
+
+    cfg = sim.ScenarioConfig(kind=args.scenario, duration=args.duration, seed=args.seed, imu_rate=args.imu_rate)
+    sc = sim.simulate(cfg)
+    rig_path = args.rig
+    if not rig_path:
+        rig_path = os.path.join(tempfile.mkdtemp(prefix="oitrack-emulate-"), "rig.json")
+    Path(rig_path).write_text(sc.rig_json)
+    return sc.stream, rig_path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    src = parser.add_argument_group("stream (one of)")
+    src.add_argument("--stream", help="a recording (raw wire-protocol bytes) to play")
+    src.add_argument("--scenario", choices=["static", "rail", "sinusoid", "handheld"], help="simulate one instead")
+    parser.add_argument("--rig", help="with --stream: its rig file; with --scenario: where to write the rig")
+    parser.add_argument("--duration", type=float, default=30.0, help="--scenario: seconds (default 30)")
+    parser.add_argument("--imu-rate", type=float, default=250.0, help="--scenario: IMU rate, Hz (default 250)")
+    parser.add_argument("--rate-scale", type=float, default=1.0, help="play faster (>1) or slower (<1) than real time")
+    parser.add_argument("--link", help="also make a symbolic link PATH -> the slave device (removed at the end)")
+    parser.add_argument("--fault", action="append", default=[], metavar="KIND:ARGS",
+                        help="corrupt:P, drop:P, garbage:R, sync:R, disconnect:T, stall:T:D (repeatable)")
+    parser.add_argument("--seed", type=int, default=1, help="for the faults and --scenario (default 1)")
+    parser.add_argument("--start-delay", type=float, default=0.2,
+                        help="seconds from a reader opening the device to the first byte (default 0.2)")
+    parser.add_argument("--no-wait", action="store_true",
+                        help="start at once (after --start-delay) instead of waiting for a reader to open the device")
+    parser.add_argument("--linger", type=float, default=2.0,
+                        help="at the end, wait at most this long for the reader to take everything (default 2)")
+
+
+def run(args: argparse.Namespace) -> int:
+    faults = Faults.parse(args.fault)
+    stream, rig_path = _load_stream(args)
+    chunks = schedule(stream, args.rate_scale)
+    if not chunks:
+        raise ValueError("the stream holds no wire-protocol frames")
+    chunks = faults.apply(chunks, random.Random(args.seed))
+    port = PtyPort(args.link)
+    try:
+        sys.stdout.write(port.path + "\n")
+        sys.stdout.flush()
+        print(f"oitrack emulate: device {port.path}" + (f" (link {port.link})" if port.link else "")
+              + f", rig {rig_path}, {len(stream)} B over {chunks[-1].t:.1f} s", file=sys.stderr, flush=True)
+        res = play(port, chunks, faults, args.start_delay, wait_reader=not args.no_wait)
+        if not res.disconnected:
+            # Bytes written to the master reach the slave's buffer a little later
+            # (the kernel's flip buffer), so "nothing unread" must hold for a while.
+            deadline = time.monotonic() + max(args.linger, 0.0)
+            quiet = 0
+            while time.monotonic() < deadline and quiet < 5:
+                time.sleep(0.02)
+                quiet = quiet + 1 if port.unread() == 0 else 0
+        left = port.unread()
+    finally:
+        port.close()
+    how = "disconnected" if res.disconnected else "interrupted" if res.interrupted else "done"
+    print(f"oitrack emulate: {how}: sent {res.bytes} B in {res.chunks} writes ({res.frames} frames), "
+          f"{res.write_errors} writes not taken, {left} B unread at close, worst lateness {res.late_max * 1e3:.2f} ms; faults: {faults.report()}",
+          file=sys.stderr, flush=True)
+    return 0
+
+
+__all__ = ["crc16", "encode_frame", "scan_frames", "schedule", "Faults", "PtyPort", "play", "add_arguments", "run"]

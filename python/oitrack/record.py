@@ -1,0 +1,157 @@
+"""Record a serial port's raw wire-protocol stream to a file, with a live frame count.
+
+``oitrack record --port DEV --baud N --out FILE [--duration S]`` opens the port with
+pyserial (8N1, no flow control), writes every byte it receives to ``FILE`` unchanged —
+a recording is the raw stream, byte for byte (wire-protocol.md) — and shows on
+standard error how many frames of each type arrived and how many were damaged or lost
+(an incremental frame counter; the bytes are never altered or dropped). It stops after
+``--duration`` seconds, on Ctrl-C / SIGTERM, or when the port disappears, and prints a
+summary.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import struct
+import sys
+import time
+from dataclasses import dataclass, field
+
+from oitrack.emulate import HEADER, SYNC, crc16
+
+_TYPES = {1: "imu", 2: "camera", 3: "resolver", 4: "text"}
+
+
+@dataclass
+class FrameCounter:
+    """Counts frames in a byte stream fed in arbitrary pieces (wire-protocol.md's
+    resynchronisation rules; camera payload checks need the rig, so lengths are only
+    checked for IMU and RESOLVER)."""
+
+    frames: dict[str, int] = field(default_factory=lambda: {"imu": 0, "camera": 0, "resolver": 0, "text": 0, "unknown": 0})
+    crc_errors: int = 0
+    malformed: int = 0
+    lost: int = 0
+    garbage_bytes: int = 0
+    bytes: int = 0
+    _buf: bytearray = field(default_factory=bytearray, repr=False)
+    _last_seq: dict[int, int] = field(default_factory=dict, repr=False)
+
+    def feed(self, data: bytes) -> None:
+        self.bytes += len(data)
+        buf = self._buf
+        buf += data
+        pos = 0
+        n = len(buf)
+        while True:
+            i = buf.find(SYNC, pos)
+            if i < 0:
+                # Keep a trailing 0xA5: it may start a sync.
+                keep = n - 1 if n > pos and buf[n - 1] == 0xA5 else n
+                self.garbage_bytes += keep - pos
+                pos = keep
+                break
+            self.garbage_bytes += i - pos
+            pos = i
+            if n - pos < 4:
+                break
+            total = HEADER + buf[pos + 3] + 2
+            if n - pos < total:
+                break
+            (crc,) = struct.unpack_from("<H", buf, pos + total - 2)
+            if crc16(bytes(buf[pos + 2 : pos + total - 2])) != crc:
+                self.crc_errors += 1
+                self.garbage_bytes += 1
+                pos += 1
+                continue
+            ftype, length, seq = buf[pos + 2], buf[pos + 3], struct.unpack_from("<H", buf, pos + 4)[0]
+            if (ftype == 1 and length != 12) or (ftype == 3 and length != 4):
+                self.malformed += 1
+                self.garbage_bytes += 1
+                pos += 1
+                continue
+            last = self._last_seq.get(ftype)
+            if last is not None and seq != last:
+                self.lost += (seq - last - 1) & 0xFFFF
+            self._last_seq[ftype] = seq
+            self.frames[_TYPES.get(ftype, "unknown")] += 1
+            pos += total
+        del buf[:pos]
+
+    @property
+    def total(self) -> int:
+        return sum(self.frames.values())
+
+    def line(self) -> str:
+        f = self.frames
+        return (f"imu {f['imu']}, camera {f['camera']}, resolver {f['resolver']}, text {f['text']}"
+                + (f", unknown {f['unknown']}" if f["unknown"] else "")
+                + f"; crc errors {self.crc_errors}, lost {self.lost}, garbage {self.garbage_bytes} B")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--port", required=True, help="serial device (e.g. /dev/ttyUSB0, /dev/pts/3)")
+    parser.add_argument("--baud", type=int, default=115200, help="baud rate (default 115200)")
+    parser.add_argument("--out", required=True, help="recording file to write (raw bytes)")
+    parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: run on)")
+    parser.add_argument("--quiet", action="store_true", help="no live status line, only the summary")
+
+
+def run(args: argparse.Namespace) -> int:
+    import serial  # pyserial
+
+    if args.duration is not None and not args.duration > 0:
+        raise ValueError(f"--duration must be positive, got {args.duration}")
+    try:
+        port = serial.Serial(args.port, baudrate=args.baud, bytesize=serial.EIGHTBITS, parity=serial.PARITY_NONE,
+                             stopbits=serial.STOPBITS_ONE, xonxoff=False, rtscts=False, dsrdtr=False, timeout=0.1)
+    except (serial.SerialException, ValueError) as exc:
+        raise OSError(f"cannot open the port {args.port}: {exc}") from None
+    counter = FrameCounter()
+    stop = {"why": ""}
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        stop["why"] = signal.Signals(signum).name
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.duration, unit="s", desc="recording", file=sys.stderr, dynamic_ncols=True,
+                   bar_format="{desc} {n:.1f}/{total}s {postfix}" if args.duration else "{desc} {n:.1f}s {postfix}")
+    t0 = time.monotonic()
+    last_ui = t0
+    try:
+        with open(args.out, "wb") as out:
+            while not stop["why"]:
+                now = time.monotonic()
+                if args.duration is not None and now - t0 >= args.duration:
+                    stop["why"] = "duration reached"
+                    break
+                try:
+                    data = port.read(port.in_waiting or 1)
+                except (serial.SerialException, OSError) as exc:
+                    stop["why"] = f"port closed ({exc})"
+                    break
+                if data:
+                    out.write(data)
+                    counter.feed(data)
+                if bar is not None and now - last_ui >= 0.2:
+                    bar.n = min(now - t0, args.duration) if args.duration else now - t0
+                    bar.set_postfix_str(f"{counter.bytes} B; " + counter.line(), refresh=True)
+                    last_ui = now
+            out.flush()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if bar is not None:
+            bar.close()
+        port.close()
+    elapsed = time.monotonic() - t0
+    print(f"oitrack record: {stop['why']}: {counter.bytes} B in {elapsed:.1f} s to {args.out}; {counter.line()}",
+          file=sys.stderr, flush=True)
+    return 0
+
+
+__all__ = ["FrameCounter", "add_arguments", "run"]

@@ -1,0 +1,304 @@
+"""What the tracker must reach (the issue's figures), on simulated and hybrid-real data.
+
+Figures are printed (run ``pytest -s -k accuracy``) so the report can quote them:
+
+* rail experiment at the paper's rates and noise (simulator defaults:
+  ADIS16355, Wiimote-like cameras): position RMSE ≤ 1.5 mm, orientation RMSE
+  ≤ 0.3°, delay ≤ 4 ms, position RMSE ≤ ¼ of optical tracking's; the biases
+  converge (Fig. 2); the RIEKF follows a motion onset at once, optical
+  tracking late (Fig. 3);
+* hand-held 6-DoF motion with a marker hidden part of the time and spurious
+  blobs: no wrong association, RMSE within twice the rail figures;
+* BROAD hybrid-real (real IMU, virtual cameras at 25 Hz): position RMSE ≤ ⅕ of
+  optical tracking's, orientation RMSE ≤ 1°;
+* timing: non-integer rate ratio with exposures between IMU samples, frames
+  100 ms late, frames beyond the history, markers hidden for seconds.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from oitrack.replay import FLAG_COASTING, Trajectory, replay
+from oitrack.sim import Occlusion, ScenarioConfig, simulate
+
+SETTLE = 3.0  # s after the start before errors are counted
+
+
+# --------------------------------------------------------------------------- metrics
+
+
+def _rotation_angle_deg(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+    d = np.abs(np.sum(qa * qb, axis=1)) / (np.linalg.norm(qa, axis=1) * np.linalg.norm(qb, axis=1))
+    return np.degrees(2.0 * np.arccos(np.clip(d, 0.0, 1.0)))
+
+
+def _matched(tr: Trajectory, sc: Any, settle: float = SETTLE) -> tuple[np.ndarray, np.ndarray]:
+    """Indices into the trajectory and into the truth for rows after `settle` with finite truth."""
+    idx = np.searchsorted(sc.t, tr.t - 1e-7)
+    ok = (idx < len(sc.t)) & (tr.t - sc.t[0] >= settle)
+    idx = np.minimum(idx, len(sc.t) - 1)
+    ok &= np.abs(sc.t[idx] - tr.t) < 1e-6
+    ok &= np.isfinite(sc.p[idx]).all(axis=1) & np.isfinite(sc.q[idx]).all(axis=1)
+    return np.nonzero(ok)[0], idx[ok]
+
+
+def position_rmse(tr: Trajectory, sc: Any, settle: float = SETTLE) -> float:
+    i, j = _matched(tr, sc, settle)
+    return float(np.sqrt(np.mean(np.sum((tr.p[i] - sc.p[j]) ** 2, axis=1))))
+
+
+def orientation_rmse_deg(tr: Trajectory, sc: Any, settle: float = SETTLE) -> float:
+    i, j = _matched(tr, sc, settle)
+    return float(np.sqrt(np.mean(_rotation_angle_deg(tr.q[i], sc.q[j]) ** 2)))
+
+
+def delay_s(tr: Trajectory, sc: Any, settle: float = SETTLE, max_lag: float = 0.06) -> float:
+    """Delay of the estimate: the lag maximising the cross-correlation of the
+    estimated velocity (derivative of the estimated position) with the true
+    velocity, refined to a fraction of a sample by a parabola. Positive: late."""
+    i, j = _matched(tr, sc, settle)
+    t = tr.t[i]
+    dt = float(np.median(np.diff(t)))
+    v_est = np.gradient(tr.p[i], t, axis=0)
+    v_true = sc.v[j]
+    e = v_est - v_est.mean(axis=0)
+    g = v_true - v_true.mean(axis=0)
+    K = int(round(max_lag / dt))
+    lags = np.arange(-K, K + 1)
+    c = np.empty(len(lags))
+    n = len(t)
+    for m, k in enumerate(lags):
+        # v_est(t_i) against v_true(t_{i−k}).
+        if k >= 0:
+            c[m] = np.sum(e[k:] * g[: n - k]) / (n - k)
+        else:
+            c[m] = np.sum(e[: n + k] * g[-k:]) / (n + k)
+    m = int(np.argmax(c))
+    frac = 0.0
+    if 0 < m < len(c) - 1:
+        den = c[m - 1] - 2.0 * c[m] + c[m + 1]
+        if den < 0:
+            frac = 0.5 * (c[m - 1] - c[m + 1]) / den
+    return float((lags[m] + frac) * dt)
+
+
+def onset_lags(tr: Trajectory, sc: Any, threshold: float = 0.002) -> np.ndarray:
+    """For every start of a rail stroke after a pause: time at which the
+    estimate has moved `threshold` along the rail minus the time the truth has."""
+    d = np.asarray(sc.rail_direction, dtype=float)
+    d /= np.linalg.norm(d)
+    s_true = sc.p @ d
+    speed = np.abs(sc.v @ d)
+    rest = speed < 1e-4
+    s_est = np.interp(sc.t, tr.t, tr.p @ d)
+    lags = []
+    k = 0
+    n = len(sc.t)
+    while k < n - 1:
+        # A pause of at least 0.2 s, then motion.
+        if rest[k]:
+            k0 = k
+            while k < n and rest[k]:
+                k += 1
+            if k >= n or sc.t[k - 1] - sc.t[k0] < 0.2 or sc.t[k0] < tr.t[0] + 1.0:
+                continue
+            ref_true = s_true[k - 1]
+            w = (sc.t >= sc.t[k - 1] - 0.1) & (sc.t <= sc.t[k - 1])
+            ref_est = float(np.mean(s_est[w]))
+            seg = slice(k, min(n, k + int(0.5 * 250)))
+            mt = np.nonzero(np.abs(s_true[seg] - ref_true) > threshold)[0]
+            me = np.nonzero(np.abs(s_est[seg] - ref_est) > threshold)[0]
+            if len(mt) and len(me):
+                lags.append(sc.t[seg][me[0]] - sc.t[seg][mt[0]])
+        else:
+            k += 1
+    return np.asarray(lags)
+
+
+# --------------------------------------------------------------------------- the rail experiment
+
+
+@pytest.fixture(scope="module")
+def rail() -> dict[str, Any]:
+    sc = simulate(ScenarioConfig(kind="rail", duration=60.0, seed=2))
+    return {
+        "sc": sc,
+        "riekf": replay(sc.rig, sc.stream, "riekf"),
+        "optical": replay(sc.rig, sc.stream, "optical"),
+    }
+
+
+def test_rail_accuracy_of_the_riekf(rail: dict[str, Any]) -> None:
+    sc, ri, op = rail["sc"], rail["riekf"], rail["optical"]
+    assert np.isfinite(ri.p).all() and np.isfinite(ri.q).all() and np.isfinite(ri.cov_diag).all()
+    ep, eq = position_rmse(ri, sc), orientation_rmse_deg(ri, sc)
+    op_p, op_q = position_rmse(op, sc), orientation_rmse_deg(op, sc)
+    print(f"\n[rail 60 s] RIEKF position RMSE {ep * 1e3:.3f} mm, orientation {eq:.4f} deg; "
+          f"optical {op_p * 1e3:.3f} mm, {op_q:.4f} deg; ratio {ep / op_p:.3f}")
+    assert ep <= 1.5e-3
+    assert eq <= 0.3
+    assert ep <= 0.25 * op_p
+    st = ri.stats["tracker"]
+    assert st["divergences"] == 0 and st["reinitialisations"] == 0
+
+
+def test_rail_delay_of_the_estimate(rail: dict[str, Any]) -> None:
+    sc, ri, op = rail["sc"], rail["riekf"], rail["optical"]
+    d_ri, d_op = delay_s(ri, sc), delay_s(op, sc)
+    print(f"\n[rail delay] RIEKF {d_ri * 1e3:.2f} ms, optical tracking {d_op * 1e3:.2f} ms")
+    assert abs(d_ri) <= 0.004
+    assert d_op > d_ri + 0.01
+
+
+def test_rail_biases_converge(rail: dict[str, Any]) -> None:
+    """The paper's Fig. 2 (middle, bottom): the bias estimates settle on the truth."""
+    sc, ri = rail["sc"], rail["riekf"]
+    idx = np.searchsorted(sc.t, ri.t - 1e-7)
+    e_ba = np.linalg.norm(ri.accel_bias - sc.accel_bias[idx], axis=1)
+    e_bw = np.degrees(np.linalg.norm(ri.gyro_bias - sc.gyro_bias[idx], axis=1))
+    t = ri.t - sc.t[0]
+    early = (t > 1.0) & (t < 2.0)
+    late = t > t[-1] - 10.0
+    print(f"\n[biases] accel bias error {e_ba[early].mean():.3f} -> {e_ba[late].mean():.4f} m/s^2 "
+          f"(true {np.linalg.norm(sc.accel_bias[-1]):.3f}); gyro bias error {e_bw[early].mean():.3f} -> "
+          f"{e_bw[late].mean():.4f} deg/s (true {np.degrees(np.linalg.norm(sc.gyro_bias[-1])):.3f})")
+    assert e_ba[late].mean() < 0.05
+    assert e_bw[late].mean() < 0.1
+    assert e_ba[late].mean() < 0.5 * e_ba[early].mean()
+    # The filter's own uncertainty shrinks as well.
+    assert ri.cov_diag[-1, 9:15].max() < 0.1 * ri.cov_diag[0, 9:15].max()
+
+
+def test_rail_motion_onset(rail: dict[str, Any]) -> None:
+    """The paper's Fig. 3: the RIEKF follows a motion at once, optical tracking late."""
+    sc, ri, op = rail["sc"], rail["riekf"], rail["optical"]
+    l_ri, l_op = onset_lags(ri, sc), onset_lags(op, sc)
+    print(f"\n[onset, {len(l_ri)} strokes] RIEKF median lag {np.median(l_ri) * 1e3:.1f} ms, "
+          f"optical tracking {np.median(l_op) * 1e3:.1f} ms")
+    assert len(l_ri) >= 5
+    assert np.median(l_ri) < 0.008
+    assert np.median(l_op) > np.median(l_ri) + 0.01
+
+
+# --------------------------------------------------------------------------- hand-held, hidden marker, spurious blobs
+
+
+def test_handheld_with_hidden_marker_and_spurious_blobs() -> None:
+    cfg = ScenarioConfig(
+        kind="handheld",
+        duration=20.0,
+        seed=8,
+        spurious_rate=0.5,
+        occlusions=[
+            Occlusion(t0=5.0, t1=8.0, markers=[1]),              # marker 1 hidden from both cameras
+            Occlusion(t0=11.0, t1=13.0, markers=[2], cameras=[0]),  # marker 2 hidden from camera 0
+        ],
+    )
+    sc = simulate(cfg)
+    tr = replay(sc.rig, sc.stream, record_associations=True)
+    assert np.isfinite(tr.p).all() and np.isfinite(tr.q).all()
+    a = tr.associations
+    assert a is not None
+    # Label of every associated blob from the simulator's labelled observations.
+    frame = np.searchsorted(sc.camera_t, a["t"] - 1e-7)
+    sent = sc.obs_slot >= 0
+    lut: dict[tuple[int, int, int, int], int] = {}
+    for f, c, px, m in zip(sc.obs_frame[sent], sc.obs_camera[sent], sc.obs_px[sent], sc.obs_marker[sent]):
+        lut[(int(f), int(c), int(round(px[0] * 16)), int(round(px[1] * 16)))] = int(m)
+    labels = np.array([lut[(int(f), int(c), int(round(px[0] * 16)), int(round(px[1] * 16)))]
+                       for f, c, px in zip(frame, a["camera"], a["px"])])
+    wrong = int(np.sum(labels != a["marker"]))
+    spurious_sent = int(np.sum((sc.obs_marker < 0) & sent))
+    ep, eq = position_rmse(tr, sc), orientation_rmse_deg(tr, sc)
+    print(f"\n[handheld 20 s] {len(labels)} associations, {wrong} wrong ({spurious_sent} spurious blobs sent, "
+          f"{tr.stats['tracker']['blobs_rejected']} blobs rejected); RMSE {ep * 1e3:.3f} mm, {eq:.4f} deg")
+    assert wrong == 0
+    assert len(labels) > 2000
+    assert ep <= 2 * 1.5e-3
+    assert eq <= 2 * 0.3
+
+
+# --------------------------------------------------------------------------- BROAD hybrid-real
+
+
+def test_broad_fast_translation(broad_dir: Any) -> None:
+    from oitrack.broad import load_trial, to_stream
+
+    trial = load_trial(broad_dir / "15_undisturbed_fast_translation_A.hdf5")
+    sc = to_stream(trial)
+    ri = replay(sc.rig, sc.stream, "riekf")
+    op = replay(sc.rig, sc.stream, "optical")
+    assert np.isfinite(ri.p).all() and np.isfinite(ri.q).all()
+    ep, eq = position_rmse(ri, sc), orientation_rmse_deg(ri, sc)
+    op_p, op_q = position_rmse(op, sc), orientation_rmse_deg(op, sc)
+    st = ri.stats["tracker"]
+    print(f"\n[BROAD 15 fast translation, {len(ri)} poses] RIEKF position RMSE {ep * 1e3:.2f} mm, orientation "
+          f"{eq:.3f} deg; optical {op_p * 1e3:.2f} mm, {op_q:.3f} deg; ratio {ep / op_p:.3f}; "
+          f"re-inits {st['reinitialisations']}, divergences {st['divergences']}")
+    assert ep <= op_p / 5.0
+    assert eq <= 1.0
+
+
+# --------------------------------------------------------------------------- timing and robustness
+
+
+def test_non_integer_rate_ratio_and_exposures_between_imu_samples() -> None:
+    sc = simulate(ScenarioConfig(kind="rail", duration=12.0, seed=12, camera_rate=30.0, camera_phase=0.0013))
+    tr = replay(sc.rig, sc.stream)
+    ep, eq = position_rmse(tr, sc), orientation_rmse_deg(tr, sc)
+    print(f"\n[250/30 Hz, phase 1.3 ms] RMSE {ep * 1e3:.3f} mm, {eq:.4f} deg")
+    assert ep <= 1.5e-3 and eq <= 0.3
+
+
+def test_frames_100_ms_late_match_on_time_frames() -> None:
+    on = simulate(ScenarioConfig(kind="rail", duration=12.0, seed=14, readout_delay=0.0))
+    late = simulate(ScenarioConfig(kind="rail", duration=12.0, seed=14, readout_delay=0.1))
+    a, b = replay(on.rig, on.stream), replay(late.rig, late.stream)
+    assert len(a) == len(b)
+    ea, eb = position_rmse(a, on), position_rmse(b, late)
+    diff = np.linalg.norm(a.p - b.p, axis=1)
+    print(f"\n[late frames] RMSE on time {ea * 1e3:.3f} mm, 100 ms late {eb * 1e3:.3f} mm, "
+          f"max difference {diff.max() * 1e3:.3f} mm; late {b.stats['tracker']['camera_late']}")
+    assert b.stats["tracker"]["camera_late"] >= 0.95 * len(late.camera_t)
+    assert b.stats["tracker"]["camera_too_old"] == 0
+    # Poses are output when the IMU frame arrives: the late stream's lack the
+    # last 100 ms of camera data (IMU-only prediction), yet stay close.
+    assert ea <= 1.5e-3
+    assert eb <= 3.0e-3
+    # Once every frame is in (rewind, correct, re-propagate), the estimate is the same.
+    assert a.final is not None and b.final is not None
+    np.testing.assert_allclose(a.final["p"], b.final["p"], atol=1e-9)
+    np.testing.assert_allclose(np.abs(a.final["q"] @ b.final["q"]), 1.0, atol=1e-12)
+    np.testing.assert_allclose(a.final["cov_diag"], b.final["cov_diag"], rtol=1e-9)
+
+
+def test_frames_beyond_the_history_are_counted_and_dropped() -> None:
+    sc = simulate(ScenarioConfig(kind="rail", duration=4.0, seed=15, readout_delay=0.08))
+    tr = replay(sc.rig, sc.stream, history_s=0.05)
+    st = tr.stats["tracker"]
+    assert len(tr) == 0
+    assert st["camera"] == len(sc.camera_t)
+    # All but the exposures in the last 50 ms, which arrive after the last IMU frame.
+    assert st["camera_too_old"] >= st["camera"] - 2
+
+
+def test_all_markers_hidden_for_seconds_coasting_then_reacquisition() -> None:
+    sc = simulate(ScenarioConfig(kind="handheld", duration=16.0, seed=16, occlusions=[Occlusion(t0=7.0, t1=10.0)]))
+    tr = replay(sc.rig, sc.stream)
+    assert np.isfinite(tr.p).all() and np.isfinite(tr.q).all() and np.isfinite(tr.cov_diag).all()
+    t = tr.t - sc.t[0]
+    hidden = (t > 7.2) & (t < 10.0)
+    assert (tr.flags[hidden] & FLAG_COASTING).all()
+    assert tr.cov_diag[hidden, 0].max() > 25 * tr.cov_diag[(t > 6.0) & (t < 7.0), 0].max()
+    i, j = _matched(tr, sc)
+    err = np.linalg.norm(tr.p[i] - sc.p[j], axis=1)
+    after = t[i] > 10.5
+    st = tr.stats["tracker"]
+    print(f"\n[3 s occlusion] max error while hidden {err[(t[i] > 7) & (t[i] < 10)].max() * 1e3:.1f} mm, after 10.5 s "
+          f"{err[after].max() * 1e3:.2f} mm; coasting samples {st['coasting_samples']}, "
+          f"re-acquisitions {st['reacquisitions']}, re-initialisations {st['reinitialisations']}")
+    assert err[after].max() < 5e-3
+    assert not (tr.flags[t > 10.5] & FLAG_COASTING).any()

@@ -1,0 +1,197 @@
+"""oitrack.replay: the API (types, shapes, inputs, errors), the CLI, robustness."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from oitrack.replay import (
+    FILTERS,
+    FLAG_COASTING,
+    FLAG_JUST_INITIALISED,
+    Trajectory,
+    replay,
+    tracker_defaults,
+)
+from oitrack.sim import ScenarioConfig, simulate
+
+
+@pytest.fixture(scope="module")
+def short_rail() -> Any:
+    return simulate(ScenarioConfig(kind="rail", duration=6.0, seed=41))
+
+
+def test_returns_a_typed_trajectory(short_rail: Any) -> None:
+    tr = replay(short_rail.rig, short_rail.stream)
+    assert isinstance(tr, Trajectory)
+    n = len(tr)
+    assert n > 0.9 * len(short_rail.t)
+    for name, shape in (("t", (n,)), ("p", (n, 3)), ("q", (n, 4)), ("v", (n, 3)), ("accel_bias", (n, 3)),
+                        ("gyro_bias", (n, 3)), ("cov_diag", (n, 15)), ("flags", (n,)), ("w_body", (n, 3)),
+                        ("accel", (n, 3))):
+        a = getattr(tr, name)
+        assert isinstance(a, np.ndarray), name
+        assert a.shape == shape, name
+        assert a.flags["C_CONTIGUOUS"], name
+        assert np.isfinite(a).all(), name
+    assert tr.t.dtype == np.float64 and tr.flags.dtype == np.uint32
+    assert np.all(np.diff(tr.t) > 0)
+    np.testing.assert_allclose(np.linalg.norm(tr.q, axis=1), 1.0, atol=1e-9)
+    assert (tr.cov_diag > 0).all()
+    assert tr.flags[0] & FLAG_JUST_INITIALISED
+    assert tr.stats["filter"] == "riekf"
+    assert tr.stats["tracker"]["poses"] == n
+    assert tr.stats["decoder"]["frames"]["imu"] == len(short_rail.t)
+    assert "summary" in tr.stats["tracker"] and "summary" in tr.stats["decoder"]
+    assert len(tr.resolver_t) == len(short_rail.resolver_t)
+
+
+def test_quaternion_is_scalar_last(short_rail: Any) -> None:
+    tr = replay(short_rail.rig, short_rail.stream)
+    idx = np.searchsorted(short_rail.t, tr.t - 1e-7)
+    dots = np.abs(np.sum(tr.q * short_rail.q[idx], axis=1))
+    assert np.median(dots) > 0.99999
+    # The truth's attitude is far from the identity, so a scalar-first array would not match.
+    assert np.abs(short_rail.q[:, 3]).max() < 0.9
+
+
+def test_every_pose_is_an_imu_time_after_initialisation(short_rail: Any) -> None:
+    tr = replay(short_rail.rig, short_rail.stream)
+    idx = np.searchsorted(short_rail.t, tr.t - 1e-7)
+    np.testing.assert_allclose(short_rail.t[idx], tr.t, atol=1e-6)
+    # Contiguous from the first pose on: one row per IMU frame.
+    assert len(tr) == len(short_rail.t) - idx[0]
+    assert tr.t[0] >= tr.stats["tracker"]["init_time"]
+
+
+@pytest.mark.parametrize("kind", ["path", "text", "dict"])
+def test_rig_as_path_text_or_dict(short_rail: Any, tmp_path: Path, kind: str) -> None:
+    rig: Any = short_rail.rig
+    if kind == "path":
+        rig = tmp_path / "rig.json"
+        rig.write_text(json.dumps(short_rail.rig))
+        rig = str(rig)
+    elif kind == "text":
+        rig = json.dumps(short_rail.rig)
+    tr = replay(rig, short_rail.stream)
+    ref = replay(short_rail.rig, short_rail.stream)
+    np.testing.assert_array_equal(tr.p, ref.p)
+
+
+@pytest.mark.parametrize("kind", ["path", "pathlib", "bytes", "bytearray", "memoryview", "numpy"])
+def test_source_as_path_or_bytes(short_rail: Any, tmp_path: Path, kind: str) -> None:
+    stream = short_rail.stream
+    f = tmp_path / "stream.bin"
+    f.write_bytes(stream)
+    src: Any = {
+        "path": str(f),
+        "pathlib": f,
+        "bytes": stream,
+        "bytearray": bytearray(stream),
+        "memoryview": memoryview(stream),
+        "numpy": np.frombuffer(stream, dtype=np.uint8),
+    }[kind]
+    tr = replay(short_rail.rig, src)
+    assert len(tr) == len(replay(short_rail.rig, stream))
+
+
+@pytest.mark.parametrize("filt", FILTERS)
+def test_every_filter_runs(short_rail: Any, filt: str) -> None:
+    tr = replay(short_rail.rig, short_rail.stream, filt)
+    assert len(tr) > 0.9 * len(short_rail.t)
+    assert np.isfinite(tr.p).all() and np.isfinite(tr.q).all()
+    assert tr.stats["filter"] == filt
+    idx = np.searchsorted(short_rail.t, tr.t - 1e-7)
+    err = np.linalg.norm(tr.p - short_rail.p[idx], axis=1)
+    assert np.sqrt(np.mean(err[len(err) // 2:] ** 2)) < 0.02
+
+
+def test_options_are_passed_and_checked(short_rail: Any) -> None:
+    d = tracker_defaults()
+    assert d["history_s"] == pytest.approx(0.15)
+    assert d["filter"] == "riekf"
+    tr = replay(short_rail.rig, short_rail.stream, coast_after_s=0.01)
+    assert (tr.flags & FLAG_COASTING).any()
+    with pytest.raises(ValueError, match="unknown tracker option 'no_such_option'"):
+        replay(short_rail.rig, short_rail.stream, no_such_option=1.0)
+    with pytest.raises(ValueError, match="gate_chi2"):
+        replay(short_rail.rig, short_rail.stream, gate_chi2="big")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="unknown filter"):
+        replay(short_rail.rig, short_rail.stream, "kalman")
+
+
+def test_bad_inputs_raise_with_a_sentence(short_rail: Any, tmp_path: Path) -> None:
+    bad = dict(short_rail.rig)
+    bad["markers"] = bad["markers"][:2]
+    with pytest.raises(ValueError, match="markers"):
+        replay(bad, short_rail.stream)
+    with pytest.raises(OSError):
+        replay(short_rail.rig, tmp_path / "missing.bin")
+    with pytest.raises(OSError):
+        replay(str(tmp_path / "missing_rig.json"), short_rail.stream)
+
+
+def test_damaged_and_empty_streams_never_crash(short_rail: Any) -> None:
+    assert len(replay(short_rail.rig, b"")) == 0
+    rng = np.random.default_rng(5)
+    data = bytearray(short_rail.stream)
+    flips = rng.integers(0, len(data), size=len(data) // 200)
+    for i in flips:
+        data[i] ^= 0xFF
+    tr = replay(short_rail.rig, bytes(data))
+    assert np.isfinite(tr.p).all() and np.isfinite(tr.q).all() and np.isfinite(tr.cov_diag).all()
+    assert tr.stats["decoder"]["crc_errors"] > 0
+    noise = rng.integers(0, 256, size=200_000, dtype=np.uint8)
+    assert np.isfinite(replay(short_rail.rig, noise).p).all()
+
+
+def test_records_associations(short_rail: Any) -> None:
+    tr = replay(short_rail.rig, short_rail.stream, record_associations=True)
+    a = tr.associations
+    assert a is not None
+    assert set(a) == {"t", "marker", "camera", "px", "source"}
+    assert len(a["t"]) > 100 and a["px"].shape == (len(a["t"]), 2)
+    assert replay(short_rail.rig, short_rail.stream).associations is None
+
+
+def test_gravity_is_estimated_at_rest_when_the_rig_has_none() -> None:
+    sc = simulate(ScenarioConfig(kind="rail", duration=5.0, seed=43, gravity_in_rig=False))
+    assert "gravity" not in sc.rig
+    tr = replay(sc.rig, sc.stream)
+    st = tr.stats["tracker"]
+    assert st["gravity_estimated"]
+    assert tr.t[0] - sc.t[0] >= 1.0  # no pose before the rest is confirmed
+    g = np.asarray(st["gravity"])
+    assert abs(np.linalg.norm(g) - 9.81) < 0.8
+    assert np.degrees(np.arccos(g @ sc.gravity / np.linalg.norm(g) / np.linalg.norm(sc.gravity))) < 5.0
+
+
+def test_to_tum_and_cli(short_rail: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from oitrack.cli import main
+
+    rig = tmp_path / "rig.json"
+    rig.write_text(json.dumps(short_rail.rig))
+    stream = tmp_path / "stream.bin"
+    stream.write_bytes(short_rail.stream)
+    out = tmp_path / "traj.tum"
+    assert main(["replay", "--rig", str(rig), "--input", str(stream), "--filter", "riekf", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "poses" in err and "frames: imu" in err
+    lines = out.read_text().splitlines()
+    body = [ln for ln in lines if not ln.startswith("#")]
+    ref = replay(short_rail.rig, short_rail.stream)
+    assert len(body) == len(ref)
+    cols = np.loadtxt(out)
+    assert cols.shape == (len(ref), 8)
+    np.testing.assert_allclose(cols[:, 0], ref.t, atol=1e-6)
+    np.testing.assert_allclose(cols[:, 1:4], ref.p, atol=1e-8)
+    np.testing.assert_allclose(cols[:, 4:8], ref.q, atol=1e-8)
+    assert all(len(ln.split()[0].split(".")[1]) >= 6 for ln in body[:10])
+    # Options and error paths of the CLI.
+    assert main(["replay", "--rig", str(rig), "--input", str(stream), "--out", str(out), "-O", "history_s=0.2",
+                 "--quiet"]) == 0
+    assert main(["replay", "--rig", str(tmp_path / "nope.json"), "--input", str(stream), "--out", str(out)]) == 2
+    assert "nope.json" in capsys.readouterr().err

@@ -1,0 +1,629 @@
+"""oitrack-rt, the real binary, against tracker-cli.md: replay, stdin, FIFO, pseudo-terminal
+(through ``oitrack emulate``), damaged and odd streams, signals, errors, UDP and OpenIGTLink.
+
+The binary is found through $OITRACK_RT, the virtual environment's scripts folder, the
+PATH, or the build folder. Every run has a timeout: a hang is a failure, never a stuck
+suite.
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import sysconfig
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from oitrack import sim
+from oitrack.emulate import TYPE_CAMERA, TYPE_IMU, scan_frames
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _find_rt() -> str | None:
+    env = os.environ.get("OITRACK_RT")
+    if env:
+        return env
+    for c in (
+        Path(sysconfig.get_path("scripts")) / "oitrack-rt",
+        Path(sys.prefix) / "bin" / "oitrack-rt",
+        REPO / ".venv" / "bin" / "oitrack-rt",
+    ):
+        if c.is_file() and os.access(c, os.X_OK):
+            return str(c)
+    w = shutil.which("oitrack-rt")
+    if w:
+        return w
+    for c in sorted(REPO.glob("build*/**/oitrack-rt")):
+        if c.is_file() and os.access(c, os.X_OK):
+            return str(c)
+    return None
+
+
+RT = _find_rt()
+pytestmark = pytest.mark.skipif(RT is None, reason="oitrack-rt is not built (set OITRACK_RT)")
+
+EMULATE = [sys.executable, "-m", "oitrack.cli", "emulate"]
+
+
+# --- helpers -------------------------------------------------------------------
+
+
+@dataclass
+class Run:
+    rc: int
+    stdout: str
+    stderr: str
+
+    @property
+    def poses(self) -> np.ndarray:
+        return parse_poses(self.stdout)
+
+
+def parse_poses(text: str) -> np.ndarray:
+    """The pose lines as an (n, 8) array; every non-comment line must be 8 finite numbers."""
+    rows = []
+    for line in text.splitlines():
+        if not line or line.startswith("#"):
+            continue
+        fields = line.split(" ")
+        assert len(fields) == 8, f"not a TUM line: {line!r}"
+        vals = [float(x) for x in fields]
+        assert all(np.isfinite(vals)), f"non-finite pose: {line!r}"
+        rows.append(vals)
+    a = np.array(rows, dtype=float).reshape(-1, 8)
+    if len(a):
+        assert np.allclose(np.linalg.norm(a[:, 4:8], axis=1), 1.0, atol=1e-6)
+    return a
+
+
+def run_rt(*args: str, stdin: bytes | None = None, timeout: float = 120) -> Run:
+    p = subprocess.run([RT, *args], input=stdin, capture_output=True, timeout=timeout)
+    return Run(p.returncode, p.stdout.decode(), p.stderr.decode())
+
+
+def summary_number(stderr: str, pattern: str) -> int:
+    m = re.search(pattern, stderr)
+    assert m, f"{pattern!r} not in the summary:\n{stderr}"
+    return int(m.group(1))
+
+
+@dataclass
+class Case:
+    dir: Path
+    stream: Path
+    rig: Path
+    scenario: sim.Scenario
+
+    def truth_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Truth p, q at pose times (poses are at IMU sample times)."""
+        idx = np.searchsorted(self.scenario.t, t - 1e-7)
+        idx = np.clip(idx, 0, len(self.scenario.t) - 1)
+        assert np.allclose(self.scenario.t[idx], t, atol=2e-6), "pose times are not IMU sample times"
+        return self.scenario.p[idx], self.scenario.q[idx]
+
+
+def make_case(tmp: Path, name: str, **cfg) -> Case:
+    sc = sim.simulate(sim.ScenarioConfig(**cfg))
+    d = tmp / name
+    paths = sc.write(d)
+    return Case(d, paths["stream"], paths["rig"], sc)
+
+
+def imu_times(stream: bytes) -> np.ndarray:
+    from oitrack import _core
+
+    return np.asarray(_core.decode(stream, 2)["imu_t"])
+
+
+def position_error(case: Case, poses: np.ndarray) -> np.ndarray:
+    p, _ = case.truth_at(poses[:, 0])
+    return np.linalg.norm(poses[:, 1:4] - p, axis=1)
+
+
+@pytest.fixture(scope="module")
+def tmp_module(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("rt")
+
+
+@pytest.fixture(scope="module")
+def rail(tmp_module) -> Case:
+    return make_case(tmp_module, "rail", kind="rail", duration=12.0, seed=3)
+
+
+@pytest.fixture(scope="module")
+def rail_run(rail) -> Run:
+    r = run_rt("--rig", str(rail.rig), "--input", str(rail.stream))
+    assert r.rc == 0, r.stderr
+    return r
+
+
+def write_stream(path: Path, frames: list[bytes]) -> Path:
+    path.write_bytes(b"".join(frames))
+    return path
+
+
+def split_frames(data: bytes) -> list[tuple[int, int, bytes]]:
+    """(type, t_us, bytes) of every frame."""
+    return [(f.ftype, f.t_us, data[f.start : f.end]) for f in scan_frames(data)]
+
+
+# --- the command line -------------------------------------------------------------
+
+
+def test_help_and_version():
+    r = run_rt("--help")
+    assert r.rc == 0 and "--input" in r.stdout and "--igtl" in r.stdout
+    r = run_rt("--version")
+    assert r.rc == 0 and r.stdout.startswith("oitrack-rt ")
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--input", "x"], "--rig"),
+        (["--rig", "r.json"], "--input"),
+        (["--rig", "r", "--input", "x", "--filter", "ukf"], "ukf"),
+        (["--rig", "r", "--input", "x", "--frobnicate"], "--frobnicate"),
+    ],
+)
+def test_bad_usage_is_one_line_and_exit_2(args, needle):
+    r = run_rt(*args)
+    assert r.rc == 2
+    assert r.stdout == ""
+    assert len(r.stderr.strip().splitlines()) == 1 and needle in r.stderr
+
+
+def test_bad_rig_is_one_line_exit_2_no_output(tmp_path, rail):
+    bad = json.loads(rail.rig.read_text())
+    del bad["markers"]
+    cases = {
+        "missing.json": None,
+        "notjson.json": "{ this is not json",
+        "schema.json": json.dumps(bad),
+    }
+    for name, text in cases.items():
+        path = tmp_path / name
+        if text is not None:
+            path.write_text(text)
+        r = run_rt("--rig", str(path), "--input", str(rail.stream))
+        assert r.rc == 2, (name, r.stderr)
+        assert r.stdout == "", name
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1, (name, r.stderr)
+        assert name in lines[0]
+    assert "markers" in run_rt("--rig", str(tmp_path / "schema.json"), "--input", str(rail.stream)).stderr
+
+
+def test_input_that_cannot_be_opened_is_exit_2(tmp_path, rail):
+    for inp in (str(tmp_path / "nope.bin"), str(tmp_path)):
+        r = run_rt("--rig", str(rail.rig), "--input", inp)
+        assert r.rc == 2 and r.stdout == ""
+        assert len(r.stderr.strip().splitlines()) == 1 and inp in r.stderr
+    r = run_rt("--rig", str(rail.rig), "--input", str(rail.stream), "--output", str(tmp_path / "no" / "dir.tum"))
+    assert r.rc == 2 and "dir.tum" in r.stderr
+
+
+# --- replay ----------------------------------------------------------------------
+
+
+def test_replay_one_pose_per_imu_frame_in_order(rail, rail_run):
+    poses = rail_run.poses
+    t_imu = imu_times(rail.stream.read_bytes())
+    # After initialisation: every IMU frame, in arrival order, at its own time.
+    assert len(poses) > 0.9 * len(t_imu)
+    first = np.searchsorted(t_imu, poses[0, 0] - 1e-7)
+    np.testing.assert_allclose(poses[:, 0], t_imu[first:], atol=1e-6)
+    assert np.all(np.diff(poses[:, 0]) > 0)
+    err = position_error(rail, poses)
+    assert np.median(err) < 0.01, np.median(err)
+    s = rail_run.stderr
+    for key in ("frames: imu", "crc errors", "lost", "late dropped", "processing per frame", "p90", "poses"):
+        assert key in s, key
+    assert summary_number(s, r"poses (\d+);") == len(poses)
+    assert "end of input" in s
+
+
+def test_stdin_fifo_and_output_file_give_the_same_poses(tmp_path, rail, rail_run):
+    data = rail.stream.read_bytes()
+    r = run_rt("--rig", str(rail.rig), "--input", "-", stdin=data)
+    assert r.rc == 0 and r.stdout == rail_run.stdout
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    p = subprocess.Popen([RT, "--rig", str(rail.rig), "--input", str(fifo)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    time.sleep(0.2)  # oitrack-rt waits for a writer
+    with open(fifo, "wb") as w:
+        for i in range(0, len(data), 4096):
+            w.write(data[i : i + 4096])
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 0, err
+    assert out.decode() == rail_run.stdout
+
+    out_file = tmp_path / "poses.tum"
+    r = run_rt("--rig", str(rail.rig), "--input", str(rail.stream), "--output", str(out_file))
+    assert r.rc == 0 and r.stdout == ""
+    assert out_file.read_text() == rail_run.stdout
+
+
+def test_every_filter_runs(rail):
+    for f in ("riekf", "mekf", "indirect", "optical"):
+        r = run_rt("--rig", str(rail.rig), "--input", str(rail.stream), "--filter", f)
+        assert r.rc == 0, (f, r.stderr)
+        assert len(r.poses) > 1000, f
+        assert f in r.stderr
+
+
+def test_predict_moves_time_and_pose_ahead(rail, rail_run):
+    r = run_rt("--rig", str(rail.rig), "--input", str(rail.stream), "--predict", "20")
+    assert r.rc == 0
+    base, pred = rail_run.poses, r.poses
+    assert len(pred) == len(base)
+    np.testing.assert_allclose(pred[:, 0], base[:, 0] + 0.020, atol=1e-6)
+    # The prediction is closer to the truth 20 ms later than the unpredicted pose is.
+    sel = slice(len(base) // 4, None)
+    later = np.searchsorted(base[:, 0], pred[sel, 0] - 1e-7)
+    ok = later < len(base)
+    truth_p, _ = rail.truth_at(base[later[ok], 0])
+    e_pred = np.linalg.norm(pred[sel][ok, 1:4] - truth_p, axis=1)
+    e_hold = np.linalg.norm(base[sel][ok, 1:4] - truth_p, axis=1)
+    assert np.sqrt(np.mean(e_pred**2)) < np.sqrt(np.mean(e_hold**2))
+
+
+# --- damaged and odd streams --------------------------------------------------------
+
+
+def damaged(data: bytes, seed: int, flips=0, drops=0.0, garbage=0, false_syncs=0) -> bytes:
+    rng = np.random.default_rng(seed)
+    frames = split_frames(data)
+    out = bytearray()
+    for ftype, _, b in frames:
+        if drops and rng.random() < drops:
+            continue
+        if garbage and rng.random() < garbage:
+            out += rng.integers(0, 256, size=int(rng.integers(8, 200)), dtype=np.uint8).tobytes()
+        if false_syncs and rng.random() < false_syncs:
+            out += b"\xa5\x5a" + bytes([int(rng.integers(1, 5)), int(rng.integers(0, 256))])
+            out += rng.integers(0, 256, size=int(rng.integers(0, 20)), dtype=np.uint8).tobytes()
+        out += b
+    buf = np.frombuffer(bytes(out), dtype=np.uint8).copy()
+    if flips:
+        at = rng.integers(0, len(buf), size=flips)
+        buf[at] ^= (1 << rng.integers(0, 8, size=flips)).astype(np.uint8)
+    return buf.tobytes()
+
+
+@pytest.mark.parametrize(
+    "name, kw, counter",
+    [
+        ("corrupt", dict(flips=300), r"crc errors (\d+)"),
+        ("dropped", dict(drops=0.03), r"; lost (\d+)"),
+        ("garbage", dict(garbage=0.02), r"garbage (\d+) B"),
+        ("falsesync", dict(false_syncs=0.05), r"garbage (\d+) B"),
+    ],
+)
+def test_damaged_stream_is_never_fatal(tmp_path, rail, rail_run, name, kw, counter):
+    data = damaged(rail.stream.read_bytes(), seed=5, **kw)
+    path = tmp_path / f"{name}.bin"
+    path.write_bytes(data)
+    r = run_rt("--rig", str(rail.rig), "--input", str(path))
+    assert r.rc == 0, r.stderr
+    assert summary_number(r.stderr, counter) > 0
+    poses = r.poses  # finite, well-formed
+    assert len(poses) > 0.8 * len(rail_run.poses)
+    assert np.all(np.diff(poses[:, 0]) > 0)
+    err = position_error(rail, poses[len(poses) // 5 :])
+    assert np.median(err) < 0.02, np.median(err)
+
+
+def test_truncated_file(tmp_path, rail, rail_run):
+    data = rail.stream.read_bytes()
+    frames = list(scan_frames(data))
+    cut = frames[len(frames) // 2].start + 7  # inside a frame
+    path = tmp_path / "cut.bin"
+    path.write_bytes(data[:cut])
+    r = run_rt("--rig", str(rail.rig), "--input", str(path))
+    assert r.rc == 0
+    assert summary_number(r.stderr, r"truncated (\d+)") == 1
+    n = len(r.poses)
+    assert 0 < n < len(rail_run.poses)
+    assert r.stdout == "".join(rail_run.stdout.splitlines(keepends=True)[:n])  # a causal prefix
+
+
+def test_timestamp_wraparound(tmp_path):
+    case = make_case(tmp_path, "wrap", kind="rail", duration=8.0, seed=4, t0_us=2**32 - 3_000_000)
+    r = run_rt("--rig", str(case.rig), "--input", str(case.stream))
+    assert r.rc == 0, r.stderr
+    t = r.poses[:, 0]
+    assert t[0] < 4294.967296 < t[-1]
+    assert np.all(np.diff(t) > 0) and np.max(np.diff(t)) < 0.0041
+    assert summary_number(r.stderr, r"clock wraps (\d+)") == 1
+    assert np.median(position_error(case, r.poses)) < 0.01
+
+
+def test_late_and_out_of_order_frames(tmp_path, rail, rail_run):
+    frames = split_frames(rail.stream.read_bytes())
+    cams = [i for i, f in enumerate(frames) if f[0] == TYPE_CAMERA]
+    out = list(frames)
+    # (a) a CAMERA frame 150 ms late: beyond the protocol's window, dropped by the decoder.
+    late = cams[len(cams) // 2]
+    moved = out.pop(late)
+    out.insert(late + 45, moved)  # ~ 37 IMU frames (4 ms each) and others later
+    # (b) two IMU frames swapped: the second one is out of order.
+    imus = [i for i, f in enumerate(out) if f[0] == TYPE_IMU]
+    a = imus[len(imus) // 3]
+    b = imus[len(imus) // 3 + 1]
+    out[a], out[b] = out[b], out[a]
+    path = write_stream(tmp_path / "late.bin", [f[2] for f in out])
+    r = run_rt("--rig", str(rail.rig), "--input", str(path))
+    assert r.rc == 0, r.stderr
+    assert summary_number(r.stderr, r"late dropped (\d+)") >= 1
+    assert summary_number(r.stderr, r"imu out of order (\d+)") == 1
+    assert np.all(np.diff(r.poses[:, 0]) > 0)
+    assert abs(len(r.poses) - len(rail_run.poses)) <= 2
+
+    # CAMERA frames read out 90 ms after exposure (inside the window): used, late.
+    case = make_case(tmp_path, "readout", kind="rail", duration=8.0, seed=6, readout_delay=0.09)
+    r = run_rt("--rig", str(case.rig), "--input", str(case.stream))
+    assert r.rc == 0
+    assert summary_number(r.stderr, r"camera late (\d+)") > 50
+    assert np.median(position_error(case, r.poses)) < 0.01
+
+
+def test_markers_hidden_for_seconds_then_reacquired(tmp_path):
+    case = make_case(tmp_path, "occl", kind="rail", duration=14.0, seed=7,
+                     occlusions=[sim.Occlusion(5.0, 8.0)])
+    r = run_rt("--rig", str(case.rig), "--input", str(case.stream))
+    assert r.rc == 0, r.stderr
+    poses = r.poses
+    t_rel = poses[:, 0] - case.scenario.t[0]
+    hidden = (t_rel > 5.1) & (t_rel < 8.0)
+    assert hidden.sum() > 0.95 * 2.9 * 250  # a pose for every IMU frame while coasting
+    assert summary_number(r.stderr, r"coasting (\d+)") > 500
+    err = position_error(case, poses)
+    assert np.median(err[(t_rel > 9.0)]) < 0.01  # re-acquired
+
+
+def test_spurious_blobs(tmp_path):
+    case = make_case(tmp_path, "spur", kind="rail", duration=10.0, seed=8, spurious_rate=1.0)
+    r = run_rt("--rig", str(case.rig), "--input", str(case.stream))
+    assert r.rc == 0
+    assert summary_number(r.stderr, r"blobs rejected (\d+)") > 0
+    assert np.median(position_error(case, r.poses)) < 0.01
+
+
+def test_random_bytes_are_harmless(tmp_path, rail):
+    rng = np.random.default_rng(1)
+    path = tmp_path / "noise.bin"
+    noise = rng.integers(0, 256, 200_000, dtype=np.uint8)
+    noise[::97] = 0xA5
+    noise[1::97] = 0x5A
+    path.write_bytes(noise.tobytes())
+    r = run_rt("--rig", str(rail.rig), "--input", str(path))
+    assert r.rc == 0 and r.stdout.strip() == ""
+
+
+# --- live inputs -------------------------------------------------------------------
+
+
+class Emulator:
+    def __init__(self, *args: str):
+        self.p = subprocess.Popen([*EMULATE, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        line = self.p.stdout.readline().strip()
+        assert line.startswith("/dev/"), line + self.p.stderr.read()
+        self.path = line
+
+    def wait(self, timeout=60) -> str:
+        out, err = self.p.communicate(timeout=timeout)
+        assert self.p.returncode == 0, err
+        return err
+
+
+def test_pty_emulator_real_time_equals_replay(rail, rail_run):
+    emu = Emulator("--stream", str(rail.stream), "--rig", str(rail.rig), "--rate-scale", "2")
+    r = run_rt("--rig", str(rail.rig), "--input", emu.path, timeout=60)
+    emu.wait()
+    assert r.rc == 0, r.stderr
+    assert "serial device" in r.stderr
+    assert r.stdout == rail_run.stdout  # same frames, same order: the same poses
+    assert summary_number(r.stderr, r"overflow \(live input, dropped\) (\d+)") == 0
+
+
+def test_pty_that_disappears_mid_run(rail):
+    emu = Emulator("--stream", str(rail.stream), "--rig", str(rail.rig), "--rate-scale", "2",
+                   "--fault", "disconnect:4")
+    t0 = time.monotonic()
+    r = run_rt("--rig", str(rail.rig), "--input", emu.path, timeout=30)
+    err = emu.wait()
+    assert "disconnected" in err
+    assert r.rc == 0, r.stderr
+    assert time.monotonic() - t0 < 15
+    assert "hung up" in r.stderr or "end of input" in r.stderr
+    n = len(r.poses)
+    assert 0 < n < 5 * 250  # what came before the disconnect (4 s of stream)
+
+
+def test_emulator_faults_into_the_tracker(rail):
+    emu = Emulator("--stream", str(rail.stream), "--rig", str(rail.rig), "--rate-scale", "3",
+                   "--fault", "corrupt:0.0005", "--fault", "garbage:2", "--fault", "sync:2", "--fault", "drop:0.01")
+    r = run_rt("--rig", str(rail.rig), "--input", emu.path, timeout=60)
+    emu.wait()
+    assert r.rc == 0, r.stderr
+    assert summary_number(r.stderr, r"crc errors (\d+)") > 0
+    assert summary_number(r.stderr, r"; lost (\d+)") > 0
+    assert len(r.poses) > 1000
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_finishes_flushes_and_exits_0(tmp_path, rail, sig):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    p = subprocess.Popen([RT, "--rig", str(rail.rig), "--input", str(fifo)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    data = rail.stream.read_bytes()
+    w = open(fifo, "wb")
+    try:
+        w.write(data[: len(data) // 2])
+        w.flush()
+        time.sleep(1.0)  # processed; the writer stays open: the input does not end
+        p.send_signal(sig)
+        out, err = p.communicate(timeout=20)
+    finally:
+        w.close()
+    assert p.returncode == 0, err
+    text = out.decode()
+    assert text.endswith("\n")
+    assert len(parse_poses(text)) > 100
+    assert "stopped by signal" in err.decode() and ("SIGINT" if sig == signal.SIGINT else "SIGTERM") in err.decode()
+    assert "processing per frame" in err.decode()
+
+
+def test_periodic_stats_on_stderr(tmp_path, rail):
+    emu = Emulator("--stream", str(rail.stream), "--rig", str(rail.rig), "--rate-scale", "4")
+    r = run_rt("--rig", str(rail.rig), "--input", emu.path, "--stats", "0.5", timeout=60)
+    emu.wait()
+    assert r.rc == 0
+    lines = [ln for ln in r.stderr.splitlines() if "stats" in ln and "processing" in ln]
+    assert len(lines) >= 3
+    assert "p99" in lines[-1]
+
+
+def test_realtime_flag_runs(rail, rail_run):
+    r = run_rt("--rig", str(rail.rig), "--input", str(rail.stream), "--realtime")
+    assert r.rc == 0
+    assert r.stdout == rail_run.stdout
+    if os.geteuid() != 0:
+        assert "warning" in r.stderr
+
+
+# --- UDP and OpenIGTLink ------------------------------------------------------------
+
+
+def test_udp_datagrams_equal_the_tum_lines(rail, rail_run):
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(0.5)
+    port = rx.getsockname()[1]
+    got: list[bytes] = []
+    done = threading.Event()
+
+    def receive():
+        while not done.is_set():
+            try:
+                got.append(rx.recv(2048))
+            except socket.timeout:
+                pass
+
+    th = threading.Thread(target=receive)
+    th.start()
+    emu = Emulator("--stream", str(rail.stream), "--rig", str(rail.rig), "--rate-scale", "4")
+    r = run_rt("--rig", str(rail.rig), "--input", emu.path, "--udp", f"127.0.0.1:{port}", timeout=60)
+    emu.wait()
+    time.sleep(0.3)
+    done.set()
+    th.join()
+    rx.close()
+    assert r.rc == 0, r.stderr
+    lines = r.stdout.splitlines(keepends=True)
+    assert [g.decode() for g in got] == lines
+    assert summary_number(r.stderr, r"sent (\d+)") == len(lines)
+
+
+def test_udp_bad_target_is_exit_2(rail):
+    r = run_rt("--rig", str(rail.rig), "--input", str(rail.stream), "--udp", "localhost")
+    assert r.rc == 2 and "--udp" in r.stderr and r.stdout == ""
+
+
+def _igtl_available() -> bool:
+    try:
+        import pyigtl  # noqa: F401
+    except ImportError:
+        return False
+    return "--igtl" in subprocess.run([RT, "--help"], capture_output=True, text=True).stdout
+
+
+@pytest.mark.skipif(RT is None or not _igtl_available(), reason="pyigtl or --igtl missing")
+def test_openigtlink_transforms_equal_the_tum_poses(tmp_path, rail):
+    import pyigtl
+    from scipy.spatial.transform import Rotation
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    p = subprocess.Popen([RT, "--rig", str(rail.rig), "--input", str(fifo), "--igtl", "127.0.0.1:0"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = p.stderr.readline()
+        m = re.search(r"OpenIGTLink server on 127\.0\.0\.1:(\d+)", line)
+        assert m, line
+        client = pyigtl.OpenIGTLinkClient("127.0.0.1", int(m.group(1)))
+        received = []
+        done = threading.Event()
+
+        def poll():
+            while not done.is_set():
+                msg = client.wait_for_message("ToolToReference", timeout=0.05)
+                if msg is not None:
+                    received.append((msg.timestamp, np.array(msg.matrix, dtype=float)))
+
+        th = threading.Thread(target=poll)
+        th.start()
+        for _ in range(200):
+            if client.is_connected():
+                break
+            time.sleep(0.01)
+        time.sleep(0.2)
+        data = rail.stream.read_bytes()
+        frames = list(scan_frames(data))
+        with open(fifo, "wb") as w:
+            # About 4× real time, 40 frames (~ 0.1 s of stream) at a time: pyigtl keeps
+            # only the newest message, so the client samples the stream.
+            step = 40
+            for i in range(0, len(frames), step):
+                chunk = frames[i : i + step]
+                w.write(data[chunk[0].start : chunk[-1].end])
+                w.flush()
+                time.sleep(0.025)
+        out, err = p.communicate(timeout=60)
+        time.sleep(0.3)
+        done.set()
+        th.join()
+        client.stop()
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, err
+    poses = parse_poses(out)
+    by_t = {round(row[0], 6): row for row in poses}
+    assert len(received) > 15  # pyigtl samples (it keeps the newest message only)
+    for ts, mat in received:
+        row = by_t.get(round(ts, 6))
+        assert row is not None, ts
+        np.testing.assert_allclose(mat[:3, 3], row[1:4] * 1000.0, atol=0.01)  # millimetres
+        R = Rotation.from_quat(row[4:8]).as_matrix()
+        np.testing.assert_allclose(mat[:3, :3], R, atol=1e-5)
+        np.testing.assert_allclose(mat[3], [0, 0, 0, 1])
+    assert "igtl" in err and summary_number(err, r"clients (\d+)") >= 1
+    assert summary_number(err, r"messages (\d+)") == len(poses)  # one TRANSFORM per pose
+
+
+def test_igtl_busy_port_is_exit_2(rail):
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen(1)
+    try:
+        r = run_rt("--rig", str(rail.rig), "--input", str(rail.stream), "--igtl", f"127.0.0.1:{s.getsockname()[1]}")
+    finally:
+        s.close()
+    assert r.rc == 2 and "--igtl" in r.stderr and r.stdout == ""
