@@ -334,6 +334,7 @@ BroadConfig broad_config_from_dict(const py::handle& obj) {
   r.number("accel_bias_walk", &c.imu.accel_bias_walk);
   r.number("baseline_ratio", &c.baseline_ratio);
   r.number("margin", &c.margin);
+  r.number("min_distance", &c.min_distance);
   r.number("gravity", &c.gravity);
   {
     const py::object m = r.get("markers");
@@ -542,7 +543,7 @@ rows: lost), opt_quat (n,4) body→ENU **scalar last (x, y, z, w)**, rate in Hz;
 estimates). config keys: name, seed, camera_rate, camera_phase, readout_delay,
 pixel_noise, slots, spurious_rate, occlusions, boot_banner, t0_us, gyro_scale,
 accel_scale, gyro_noise, accel_noise, gyro_bias_walk, accel_bias_walk, markers,
-baseline_ratio, margin, gravity.)doc");
+baseline_ratio, margin, min_distance, gravity.)doc");
 
   m.def(
       "sim_default_rig", [](double imu_rate, double camera_rate) { return default_rig(imu_rate, camera_rate).to_json().dump(2); },

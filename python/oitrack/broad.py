@@ -155,7 +155,7 @@ def to_stream(
     densities to the rig instead of the myon aktos-t defaults. Further keyword
     arguments go to the engine's config (gyro_scale, accel_scale, gyro_noise,
     accel_noise, gyro_bias_walk, accel_bias_walk, baseline_ratio, margin,
-    gravity, boot_banner).
+    min_distance, gravity, boot_banner).
     """
     from oitrack import _core
 

@@ -353,14 +353,14 @@ void check_observation_jacobian(std::uint64_t seed, int trials) {
     f.initialize(truth, Mat15::Identity(), 0.0);
     for (int i = 0; i < rig.n_markers(); ++i)
       for (int c = 0; c < rig.n_cameras(); ++c) {
-        Vec2 y0;
+        Vec2 y0 = Vec2::Zero();
         Mat2x15 H;
         if (!f.predict_observation(i, c, &y0, &H)) continue;
         const double eps = 1e-6;
         Mat2x15 Hfd;
         bool ok = true;
         for (int j = 0; j < 15; ++j) {
-          Vec2 yp, ym;
+          Vec2 yp = Vec2::Zero(), ym = Vec2::Zero();
           f.restore(F::inject(truth, eps * Vec15::Unit(j)), Mat15::Identity(), 0.0);
           ok = ok && f.predict_observation(i, c, &yp, nullptr);
           f.restore(F::inject(truth, -eps * Vec15::Unit(j)), Mat15::Identity(), 0.0);
@@ -453,7 +453,7 @@ void check_covariance_stays_spd(std::uint64_t seed, int cycles) {
     for (int i = 0; i < rig.n_markers(); ++i)
       for (int c = 0; c < rig.n_cameras(); ++c) {
         if (U(g) < 0.3) continue;
-        Vec2 y;
+        Vec2 y = Vec2::Zero();
         if (!f.predict_observation(i, c, &y, nullptr)) continue;
         const double sd = U(g) < 0.05 ? 50.0 : 1.0;
         obs.push_back(MarkerObs{i, c, y + sd * Vec2(randn3(g).head<2>())});

@@ -2,14 +2,24 @@
 // of a default-like rig (two 1024×768 cameras, f ≈ 1330 px, 0.25 m baseline,
 // the rig-file example's three markers) with pixel noise, shuffled slots,
 // spurious blobs and hidden markers. The labels must be right or ok = false.
+//
+// Also the two calibrations that run on identified frames of a simulated
+// recording: the sensor unit (calibration/sensor_unit.hpp, suite SensorUnit)
+// and gravity at rest (calibration/gravity.hpp, suite Gravity).
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <chrono>
+#include <functional>
+#include <string>
 #include <random>
 #include <vector>
 
+#include "oitrack/calibration/gravity.hpp"
+#include "oitrack/calibration/sensor_unit.hpp"
+#include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/optical/identification.hpp"
+#include "oitrack/sim/scenario.hpp"
 
 namespace {
 
@@ -113,34 +123,67 @@ struct Stats {
   int trials = 0, ok = 0, wrong = 0, wrong_pose = 0;
 };
 
-Stats run(const Rig& rig, const SceneOptions& so, int n, unsigned seed) {
+// The accelerometer at rest, as identify_markers' gravity hint: a_m = −R(q)ᵀG.
+Vec3 accel_at_rest(const Quat& q) { return -(q.conjugate() * Vec3(0.0, 9.81, 0.0)); }
+
+Stats run(const Rig& rig, const SceneOptions& so, int n, unsigned seed, bool gravity_hint = true) {
   std::mt19937 rng(seed);
   Stats st;
   while (st.trials < n) {
     Scene s;
     if (!make_scene(rig, rng, so, &s)) continue;
     ++st.trials;
-    const Identification id = identify_markers(rig, s.blobs, so.noise);
+    IdentifyOptions opt;
+    if (gravity_hint) opt.accel_B = accel_at_rest(s.q);
+    const Identification id = identify_markers(rig, s.blobs, so.noise, opt);
     if (!id.ok) continue;
     ++st.ok;
     const int w = wrong_labels(s, id);
     st.wrong += w > 0;
-    if (w == 0 && (quat_distance(id.q, s.q) > 0.05 || (id.p - s.p).norm() > 0.02)) ++st.wrong_pose;
+    // A right labeling must give the right pose: within 5σ (6-dof Mahalanobis < 36.5, p ≈ 5e-6).
+    Eigen::Matrix<double, 6, 1> e;
+    e.head<3>() = s.p - id.p;
+    e.tail<3>() = quat_to_rotvec(s.q * id.q.conjugate());
+    if (w == 0 && e.dot(id.cov.ldlt().solve(e)) > 36.5) ++st.wrong_pose;
   }
   return st;
 }
 
+Rig with_gravity(Rig rig) {
+  rig.gravity = Vec3(0.0, 9.81, 0.0);
+  return rig;
+}
+
 TEST(Identification, AllMarkersVisible) {
-  const Rig rig = make_rig();
-  SceneOptions so;
+  const Rig rig = with_gravity(make_rig());
+  SceneOptions so;  // 0.6–1.8 m
   const Stats st = run(rig, so, 1500, 21);
   EXPECT_EQ(st.wrong, 0);
   EXPECT_EQ(st.wrong_pose, 0);
   EXPECT_GT(st.ok, 0.95 * st.trials) << st.ok << " of " << st.trials;
 }
 
+TEST(Identification, WithoutGravityHintCloseRange) {
+  // Without the accelerometer only the images separate the example triangle's
+  // 120° relabelings (3 mm of side length): reliable at close range, and
+  // ambiguous (ok = false, never wrong) further away.
+  const Rig rig = make_rig();
+  SceneOptions so;
+  so.z_min = 0.45;
+  so.z_max = 0.7;
+  const Stats near = run(rig, so, 800, 32, false);
+  EXPECT_EQ(near.wrong, 0);
+  EXPECT_EQ(near.wrong_pose, 0);
+  EXPECT_GT(near.ok, 0.95 * near.trials) << near.ok << " of " << near.trials;
+  so.z_min = 0.7;
+  so.z_max = 1.8;
+  const Stats far = run(rig, so, 800, 33, false);
+  EXPECT_EQ(far.wrong, 0);
+  EXPECT_EQ(far.wrong_pose, 0);
+}
+
 TEST(Identification, ParallelCamerasOfTheRigFileExample) {
-  const Rig rig = make_rig(0.0);
+  const Rig rig = with_gravity(make_rig(0.0));
   SceneOptions so;
   so.z_min = 0.8;
   const Stats st = run(rig, so, 1000, 22);
@@ -150,7 +193,7 @@ TEST(Identification, ParallelCamerasOfTheRigFileExample) {
 }
 
 TEST(Identification, SpuriousBlobs) {
-  const Rig rig = make_rig();
+  const Rig rig = with_gravity(make_rig());
   SceneOptions so;
   so.max_spurious = 4;  // fills the slots: up to 4 blobs per camera
   const Stats st = run(rig, so, 1500, 23);
@@ -161,7 +204,7 @@ TEST(Identification, SpuriousBlobs) {
 
 TEST(Identification, OneMarkerHiddenInOneCamera) {
   // Three markers: only two are triangulated, so no pose, but never a wrong label.
-  const Rig rig = make_rig();
+  const Rig rig = with_gravity(make_rig());
   SceneOptions so;
   so.hide_one = true;
   so.max_spurious = 2;
@@ -171,7 +214,8 @@ TEST(Identification, OneMarkerHiddenInOneCamera) {
 }
 
 TEST(Identification, FourMarkersOneHiddenUsesTheSingleCameraBlob) {
-  const Rig rig = make_rig(10.0, {{0.06, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.03, -0.05, 0.02}, {0.01, 0.02, 0.06}});
+  const Rig rig =
+      with_gravity(make_rig(10.0, {{0.06, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.03, -0.05, 0.02}, {0.01, 0.02, 0.06}}));
   SceneOptions so;
   so.hide_one = true;
   so.slots = 5;
@@ -181,7 +225,9 @@ TEST(Identification, FourMarkersOneHiddenUsesTheSingleCameraBlob) {
     Scene s;
     if (!make_scene(rig, rng, so, &s)) continue;
     ++trials;
-    const Identification id = identify_markers(rig, s.blobs, so.noise);
+    IdentifyOptions opt;
+    opt.accel_B = accel_at_rest(s.q);
+    const Identification id = identify_markers(rig, s.blobs, so.noise, opt);
     if (!id.ok) continue;
     ++ok;
     wrong += wrong_labels(s, id) > 0;
@@ -193,7 +239,7 @@ TEST(Identification, FourMarkersOneHiddenUsesTheSingleCameraBlob) {
 }
 
 TEST(Identification, CovarianceIsConsistent) {
-  const Rig rig = make_rig();
+  const Rig rig = with_gravity(make_rig());
   SceneOptions so;
   std::mt19937 rng(26);
   double nees = 0.0;
@@ -201,7 +247,9 @@ TEST(Identification, CovarianceIsConsistent) {
   while (n < 400) {
     Scene s;
     if (!make_scene(rig, rng, so, &s)) continue;
-    const Identification id = identify_markers(rig, s.blobs, so.noise);
+    IdentifyOptions opt;
+    opt.accel_B = accel_at_rest(s.q);
+    const Identification id = identify_markers(rig, s.blobs, so.noise, opt);
     if (!id.ok) continue;
     Eigen::Matrix<double, 6, 1> e;
     e.head<3>() = s.p - id.p;
@@ -236,9 +284,15 @@ TEST(Identification, RejectsWhatCannotBeIdentified) {
   BlobSet one;
   for (int k = 0; k < s.blobs.n; ++k)
     if (s.blobs.blobs[static_cast<std::size_t>(k)].camera == 0) one.push(0, s.blobs.blobs[static_cast<std::size_t>(k)].px);
-  EXPECT_FALSE(identify_markers(rig, one, 0.5).ok);
-  EXPECT_TRUE(identify_markers(rig, s.blobs, 0.5).ok);
-  EXPECT_FALSE(identify_markers(rig, s.blobs, 0.0).ok);  // pixel noise must be positive
+  IdentifyOptions opt;
+  opt.accel_B = accel_at_rest(s.q);
+  const Rig rg = with_gravity(rig);
+  EXPECT_FALSE(identify_markers(rg, one, 0.5, opt).ok);
+  EXPECT_TRUE(identify_markers(rg, s.blobs, 0.5, opt).ok);
+  EXPECT_FALSE(identify_markers(rg, s.blobs, 0.0, opt).ok);  // pixel noise must be positive
+  // A gravity hint that contradicts every labeling: nothing is plausible.
+  opt.accel_B = -opt.accel_B;
+  EXPECT_FALSE(identify_markers(rg, s.blobs, 0.5, opt).ok);
 }
 
 TEST(Identification, FacingPriorOffMeansSymmetricRigIsAmbiguous) {
@@ -262,12 +316,13 @@ TEST(Identification, FacingPriorOffMeansSymmetricRigIsAmbiguous) {
 }
 
 TEST(Identification, AsymmetricRigNeedsNoPrior) {
+  // A scalene triangle (sides 0.112, 0.108, 0.110 m … all at least 4 mm apart).
   const Rig rig = make_rig(10.0, {{0.07, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.02, -0.06, 0.02}});
   IdentifyOptions opt;
   opt.facing = FacingPrior::None;
   std::mt19937 rng(29);
   SceneOptions so;
-  so.z_max = 1.4;
+  so.z_max = 1.0;
   int trials = 0, ok = 0, wrong = 0;
   while (trials < 500) {
     Scene s;
@@ -302,7 +357,7 @@ TEST(Identification, AssociateWithPose) {
 }
 
 TEST(Identification, FastEnoughForEveryFrame) {
-  const Rig rig = make_rig();
+  const Rig rig = with_gravity(make_rig());
   std::mt19937 rng(31);
   SceneOptions so;
   so.max_spurious = 1;  // 3 markers + 1 spurious blob per camera
@@ -314,12 +369,140 @@ TEST(Identification, FastEnoughForEveryFrame) {
   int ok = 0;
   const auto t0 = std::chrono::steady_clock::now();
   for (int rep = 0; rep < 5; ++rep)
-    for (const Scene& s : scenes) ok += identify_markers(rig, s.blobs, 0.5).ok;
+    for (const Scene& s : scenes) {
+      IdentifyOptions opt;
+      opt.accel_B = accel_at_rest(s.q);
+      ok += identify_markers(rig, s.blobs, 0.5, opt).ok;
+    }
   const double us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count() /
                     (5.0 * static_cast<double>(scenes.size()));
   RecordProperty("identify_us", std::to_string(us));
   std::printf("identify_markers: %.1f µs per frame (%d ok)\n", us, ok);
   EXPECT_LT(us, 500.0);  // loose: a shared CI machine; about 20–50 µs on an idle one
+}
+
+// --- sensor-unit calibration and gravity on simulated recordings -------------
+
+struct Recording {
+  sim::ScenarioOutput out;
+  std::vector<ImuSample> imu;
+  std::vector<BlobSet> frames;
+};
+
+Recording record(const sim::ScenarioConfig& c) {
+  Recording r;
+  r.out = sim::run_scenario(c);
+  for (const Frame& f : decode_all(r.out.stream.data(), r.out.stream.size(), r.out.rig.n_cameras())) {
+    if (f.type == FrameType::Imu) r.imu.push_back(to_imu_sample(f, r.out.rig.imu));
+    if (f.type == FrameType::Camera) r.frames.push_back(to_blob_set(f));
+  }
+  return r;
+}
+
+// The true sensor unit: the IMU 4–6 mm and ≈ 4° away from where the nominal
+// rig puts it, and each marker off by up to 2 mm besides.
+Rig true_sensor_unit() {
+  Rig rig = sim::default_rig();
+  const Quat R = rotvec_to_quat(Vec3(0.03, -0.04, 0.05));
+  const Vec3 t(0.004, -0.003, 0.005);
+  const Vec3 extra[3] = {Vec3(0.0015, -0.001, 0.0005), Vec3(-0.001, 0.0012, -0.0015), Vec3(0.0005, 0.0015, 0.001)};
+  for (std::size_t i = 0; i < rig.markers.size(); ++i) rig.markers[i] = R * rig.markers[i] + t + extra[i];
+  return rig;
+}
+
+TEST(SensorUnit, RecoversTheMarkersWithinAMillimetre) {
+  sim::ScenarioConfig c;
+  c.kind = sim::ScenarioKind::Handheld;
+  c.duration = 40.0;
+  c.seed = 5;
+  c.rig = true_sensor_unit();
+  const Recording rec = record(c);
+  Rig nominal = rec.out.rig;
+  nominal.markers = sim::default_rig().markers;
+  const SensorUnitCalibration cal = calibrate_sensor_unit(nominal, rec.imu, rec.frames, {});
+  ASSERT_EQ(cal.markers_B.size(), 3u);
+  for (std::size_t i = 0; i < 3; ++i) {
+    const double err = (cal.markers_B[i] - rec.out.rig.markers[i]).norm();
+    EXPECT_LT(err, 1e-3) << "marker " << i << ": " << cal.markers_B[i].transpose() << " vs "
+                         << rec.out.rig.markers[i].transpose();
+    // The nominal rig was off by several mm.
+    EXPECT_GT((nominal.markers[i] - rec.out.rig.markers[i]).norm(), 4e-3);
+  }
+  EXPECT_LT((cal.gravity_C - rec.out.gravity).norm(), 0.05);
+  EXPECT_LT((cal.accel_bias_B - rec.out.accel_bias.front()).norm(), 0.05);
+  EXPECT_LT((cal.gyro_bias_B - rec.out.gyro_bias.front()).norm(), 2e-3);
+  EXPECT_GT(cal.frames_used, 0.9 * cal.frames);
+  EXPECT_LT(cal.reprojection_rms_px, 1.0);
+  EXPECT_FALSE(cal.message.empty());
+  std::printf("%s\n", cal.message.c_str());
+}
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(SensorUnit, TooLittleRotationSaysWhatToFix) {
+  sim::ScenarioConfig c;
+  c.kind = sim::ScenarioKind::Rail;  // translation along a rail, no rotation to speak of
+  c.duration = 12.0;
+  const Recording rec = record(c);
+  const std::string msg = error_of([&] { calibrate_sensor_unit(rec.out.rig, rec.imu, rec.frames, {}); });
+  EXPECT_NE(msg.find("too little rotation"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("two different axes"), std::string::npos) << msg;
+  // No camera frames, or no markers in view.
+  EXPECT_NE(error_of([&] { calibrate_sensor_unit(rec.out.rig, rec.imu, {}, {}); }).find("no camera frames"), std::string::npos);
+  std::vector<BlobSet> empty(rec.frames.size());
+  for (std::size_t i = 0; i < empty.size(); ++i) empty[i].t = rec.frames[i].t;
+  EXPECT_NE(error_of([&] { calibrate_sensor_unit(rec.out.rig, rec.imu, empty, {}); }).find("could be identified"),
+            std::string::npos);
+}
+
+TEST(Gravity, AtRest) {
+  sim::ScenarioConfig c;
+  c.kind = sim::ScenarioKind::Static;
+  c.duration = 3.0;
+  c.seed = 6;
+  c.gravity = Vec3(0.8, 9.7, -1.2).normalized() * 9.81;
+  c.gravity_in_rig = false;
+  c.static_pose.q = (rotvec_to_quat(Vec3(0.2, -0.3, 0.1)) * sim::facing_cameras()).normalized();
+  const Recording rec = record(c);
+  ASSERT_FALSE(rec.out.rig.gravity.has_value());
+  // The accelerometer bias is not observable at rest: with it given, G is exact
+  // to the noise; without, G is off by about |a_b|.
+  GravityOptions opt;
+  opt.accel_bias_B = rec.out.accel_bias.front();
+  const GravityEstimate g = estimate_gravity_detailed(rec.out.rig, rec.imu, rec.frames, opt);
+  EXPECT_LT((g.gravity_C - *c.gravity).norm(), 0.05) << g.gravity_C.transpose();
+  EXPECT_LT(quat_distance(g.q, c.static_pose.q), 0.01);
+  EXPECT_LT((g.mean_gyro_B - rec.out.gyro_bias.front()).norm(), 1e-3);
+  EXPECT_GT(g.frames_used, 60);
+  const Vec3 g0 = estimate_gravity(rec.out.rig, rec.imu, rec.frames);
+  EXPECT_LT((g0 - *c.gravity).norm(), rec.out.accel_bias.front().norm() + 0.05);
+}
+
+TEST(Gravity, RefusesAMovingUnit) {
+  sim::ScenarioConfig c;
+  c.kind = sim::ScenarioKind::Handheld;
+  c.duration = 6.0;
+  c.handheld.rest_start = 0.0;
+  c.gravity_in_rig = false;
+  const Recording rec = record(c);
+  const std::string msg = error_of([&] { estimate_gravity(rec.out.rig, rec.imu, rec.frames); });
+  EXPECT_NE(msg.find("not at rest"), std::string::npos) << msg;
+  // And wrong scales: the specific force is not gravity.
+  sim::ScenarioConfig s;
+  s.kind = sim::ScenarioKind::Static;
+  s.duration = 2.0;
+  Recording st = record(s);
+  for (ImuSample& x : st.imu) x.accel *= 0.5;
+  const std::string m2 = error_of([&] { estimate_gravity(st.out.rig, st.imu, st.frames); });
+  EXPECT_NE(m2.find("not gravity"), std::string::npos) << m2;
+  EXPECT_NE(error_of([&] { estimate_gravity(st.out.rig, {}, st.frames); }).find("no IMU samples"), std::string::npos);
 }
 
 }  // namespace

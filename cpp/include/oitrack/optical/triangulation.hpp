@@ -116,7 +116,21 @@ inline Triangulated triangulate(const Rig& rig, const MarkerObs* obs, int n, dou
   }
   if (m < 2) return out;
 
-  Vec3 X = triangulate_dlt(P, xn, m);
+  Vec3 X;
+  if (m == 2) {
+    // The common stereo case on a fixed 4×4 system (same algebra as triangulate_dlt).
+    Eigen::Matrix4d A;
+    for (int k = 0; k < 2; ++k) {
+      A.row(2 * k) = xn[k].x() * P[k].row(2) - P[k].row(0);
+      A.row(2 * k + 1) = xn[k].y() * P[k].row(2) - P[k].row(1);
+    }
+    Eigen::JacobiSVD<Eigen::Matrix4d> svd(A, Eigen::ComputeFullV);
+    const Vec4 h = svd.matrixV().col(3);
+    if (!(std::abs(h[3]) > 1e-300)) return out;
+    X = h.head<3>() / h[3];
+  } else {
+    X = triangulate_dlt(P, xn, m);
+  }
   if (!X.allFinite()) return out;
 
   // The largest angle between two rays bounds how well the depth is seen.
@@ -180,12 +194,12 @@ inline Triangulated triangulate(const Rig& rig, const MarkerObs* obs, int n, dou
   if (!converged) return out;
 
   const Mat3 H = J.transpose() * J;
-  Eigen::SelfAdjointEigenSolver<Mat3> es(H);
+  Eigen::SelfAdjointEigenSolver<Mat3> es;
+  es.computeDirect(H, Eigen::EigenvaluesOnly);
   const Vec3 ev = es.eigenvalues();
   if (!(ev[0] > 1e-12 * ev[2]) || !(ev[0] > 0.0)) return out;
   out.X = X;
-  out.cov = pixel_noise * pixel_noise *
-            (es.eigenvectors() * ev.cwiseInverse().asDiagonal() * es.eigenvectors().transpose());
+  out.cov = pixel_noise * pixel_noise * H.inverse();
   out.rms_px = std::sqrt(cost / (2.0 * m));
   out.n_views = m;
   out.ok = X.allFinite() && out.rms_px <= opt.max_rms_px;

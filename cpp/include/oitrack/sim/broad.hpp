@@ -71,6 +71,7 @@ struct BroadConfig {
   std::vector<Vec3> markers;    // B; empty: the default rig's three markers
   double baseline_ratio = 0.3;  // stereo baseline / distance to the motion's centre
   double margin = 0.1;          // image fraction kept free at each border
+  double min_distance = 0.8;    // m: the cameras never come closer than this to the motion's centre
   double gravity = 9.81;        // m/s², along −Up
 };
 
@@ -117,6 +118,7 @@ inline ScenarioOutput broad_to_stream(const BroadInput& in, const BroadConfig& c
   if (!(cfg.baseline_ratio > 0.0 && cfg.baseline_ratio < 2.0)) throw Error("broad: baseline_ratio must be in (0, 2).");
   if (!(cfg.margin >= 0.0 && cfg.margin < 0.45)) throw Error("broad: margin must be in [0, 0.45).");
   if (!(cfg.camera_phase >= 0.0)) throw Error("broad: camera_phase must not be negative.");
+  if (!(cfg.min_distance > 0.0 && std::isfinite(cfg.min_distance))) throw Error("broad: min_distance must be positive.");
 
   // Times (µs since the first sample).
   std::vector<std::int64_t> rel(n);
@@ -166,7 +168,7 @@ inline ScenarioOutput broad_to_stream(const BroadInput& in, const BroadConfig& c
     }
     return true;
   };
-  double d = half.z() + 0.3;
+  double d = std::max(cfg.min_distance, half.z() + 0.3);
   for (int it = 0;; ++it) {
     place_stereo(rig, d, cfg.baseline_ratio);
     if (fits(d)) break;

@@ -1,0 +1,452 @@
+#pragma once
+// The paper's "more precise calibration of the sensor unit" (§V): where the
+// markers Bm_i are in the IMU body frame B. A recording with varied rotations
+// (unlabeled blobs per camera frame, IMU samples) is processed in three
+// stages; M is the frame of the markers' own geometry (initially the nominal
+// rig.markers, re-aligned to them after every refinement).
+//
+//  1. Marker geometry in M: every frame is identified (identify_markers on the
+//     nominal rig) and its pose (R_k, t_k) refined on the reprojection error;
+//     then each marker m_i^M by Gauss–Newton over all frames (intersection),
+//     alternating with the poses (resection) — a bundle adjustment with the
+//     cameras fixed. The gauge is fixed by Umeyama-aligning m^M to the nominal
+//     markers.
+//  2. The gyro (hand-eye): for frame pairs (a, b), the optical increment
+//     φ_M = log(R_aᵀR_b) and the integrated gyro φ_B = log(∏ exp((ω_m − ω_b)Δt))
+//     satisfy φ_M = R_MB·φ_B (the body turns as one). R_MB by Wahba/Kabsch,
+//     the gyro bias ω_b by least squares, alternated.
+//  3. The accelerometer: the IMU origin moves as p(t) = c(t) + R_M(t)·r'
+//     (c the markers' centroid, r' the IMU origin relative to it, in M), and
+//     the model (10) gives p̈ = R(q)(a_m − a_b) + G with R(q) = R_M·R_MB. A
+//     second divided difference of the camera-rate positions equals a
+//     kernel-weighted integral of the acceleration,
+//        DD[p]_k = (p₊ − p₀)/h₂ − (p₀ − p₋)/h₁ = ∫ K(s) p̈(s) ds,
+//     K the hat function on [t₋, t₊] (exact for any spacing), so
+//        DD[R_M]·r' + (∫K R ds)·a_b − (∫K ds)·G = ∫K R a_m ds − DD[c]
+//     is linear in (r', a_b, G): the lever-arm term DD[R_M]·r' is the
+//     ω×(ω×r) + α×r of the brief, integrated. The attitude between frames
+//     comes from the gyro, aligned to the optical attitudes over a
+//     sliding window, so its noise is averaged.
+//  Finally Bm_i = R_MBᵀ(m_i^M − r), r = c^M + r'.
+//
+// Degenerate recordings (too little rotation about two axes, too little
+// angular acceleration, too few identified frames) throw oitrack::Error with
+// what to record instead.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "oitrack/calibration/gravity.hpp"
+#include "oitrack/error.hpp"
+#include "oitrack/model/measurement.hpp"
+#include "oitrack/model/rig.hpp"
+#include "oitrack/optical/absolute_orientation.hpp"
+#include "oitrack/optical/identification.hpp"
+
+namespace oitrack {
+
+struct SensorUnitOptions {
+  IdentifyOptions identify = [] {
+    IdentifyOptions o;
+    o.geometry_tol_m = 0.01;  // the nominal geometry may be off by this much
+    return o;
+  }();
+  double pixel_noise = 0.0;        // px; 0: the rig's camera.pixel_noise
+  int iterations = 4;              // resection/intersection alternations
+  double rotation_lag_s = 0.6;     // frame-pair lag of the gyro hand-eye step
+  double window_s = 0.2;           // half-width of the divided differences
+  double attitude_window_s = 0.6;  // half-width of the gyro-to-optical attitude alignment
+  double min_rotation_rad = 0.15;  // rms rotation increment needed about the second-best axis
+  int min_frames = 100;            // identified frames needed
+  bool use_gravity_hint = true;    // identify with the accelerometer and rig.gravity (when present)
+};
+
+struct SensorUnitCalibration {
+  std::vector<Vec3> markers_B;      // the result: Bm_i, m
+  std::vector<Vec3> markers_M;      // the markers in their own frame M (aligned to the nominal ones), m
+  Quat q_MB = Quat::Identity();     // rotation B → M
+  Vec3 imu_origin_M = Vec3::Zero(); // r: the IMU origin in M, m
+  Vec3 gyro_bias_B = Vec3::Zero();  // rad/s
+  Vec3 accel_bias_B = Vec3::Zero(); // m/s²
+  Vec3 gravity_C = Vec3::Zero();    // G in C, m/s²
+  double reprojection_rms_px = 0.0; // of the marker model over all frames
+  double gyro_rms_rad = 0.0;        // residual of the rotation increments
+  double accel_rms = 0.0;           // residual of the divided differences, m/s
+  Vec3 rotation_spread_rad = Vec3::Zero();  // rms increment about the principal axes (descending)
+  int frames = 0, frames_used = 0, rotation_pairs = 0, accel_windows = 0;
+  std::string message;              // a summary for the user
+};
+
+namespace detail {
+
+/// Integrates the gyro (bias removed) from ta to tb: the body-fixed increment
+/// ΔR = R(ta)ᵀR(tb) as a quaternion. ω is linear between samples.
+inline Quat integrate_gyro(const std::vector<ImuSample>& imu, double ta, double tb, const Vec3& bias) {
+  Quat q = Quat::Identity();
+  const std::size_t n = imu.size();
+  if (n == 0 || !(tb > ta)) return q;
+  // i: the last sample at or before ta (0 if none).
+  auto it = std::upper_bound(imu.begin(), imu.end(), ta, [](double t, const ImuSample& s) { return t < s.t; });
+  std::size_t i = it == imu.begin() ? 0 : static_cast<std::size_t>(it - imu.begin()) - 1;
+  double t = ta;
+  while (t < tb) {
+    const double tn = i + 1 < n ? std::min(tb, std::max(t, imu[i + 1].t)) : tb;
+    if (tn > t) {
+      const double tm = 0.5 * (t + tn);
+      Vec3 w = imu[i].gyro;
+      if (i + 1 < n && tm > imu[i].t) {
+        const double u = (tm - imu[i].t) / (imu[i + 1].t - imu[i].t);
+        w = (1.0 - u) * imu[i].gyro + u * imu[i + 1].gyro;
+      }
+      q = (q * rotvec_to_quat((w - bias) * (tn - t))).normalized();  // midpoint of a linear ω
+    }
+    t = tn;
+    if (i + 1 < n && imu[i + 1].t <= t) ++i;
+  }
+  return q;
+}
+
+/// Linear interpolation of the specific force at t.
+inline Vec3 accel_at(const std::vector<ImuSample>& imu, double t) {
+  auto it = std::upper_bound(imu.begin(), imu.end(), t, [](double x, const ImuSample& s) { return x < s.t; });
+  if (it == imu.begin()) return imu.front().accel;
+  if (it == imu.end()) return imu.back().accel;
+  const ImuSample& a = *(it - 1);
+  const ImuSample& b = *it;
+  const double w = (t - a.t) / (b.t - a.t);
+  return (1.0 - w) * a.accel + w * b.accel;
+}
+
+inline std::string fmt3(double x) {
+  char b[48];
+  std::snprintf(b, sizeof b, "%.3g", x);
+  return b;
+}
+
+}  // namespace detail
+
+/// Estimates the markers in B from a recording with varied rotations (see the
+/// top of this file). `frames` are the camera frames (unlabeled blobs, t the
+/// exposure time on the IMU's clock), `imu` the IMU samples (physical units),
+/// both in time order. Throws Error naming what to fix.
+inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::vector<ImuSample>& imu,
+                                                   const std::vector<BlobSet>& frames,
+                                                   const SensorUnitOptions& opt = {}) {
+  using detail::fmt3;
+  SensorUnitCalibration out;
+  out.frames = static_cast<int>(frames.size());
+  const int nm = rig.n_markers();
+  const double sigma = opt.pixel_noise > 0.0 ? opt.pixel_noise : rig.camera.pixel_noise;
+  OITRACK_CHECK(imu.size() >= 10, "calibrate_sensor_unit: the recording has no IMU samples.");
+  OITRACK_CHECK(!frames.empty(), "calibrate_sensor_unit: the recording has no camera frames.");
+  for (std::size_t i = 1; i < imu.size(); ++i)
+    OITRACK_CHECK(imu[i].t > imu[i - 1].t, "calibrate_sensor_unit: IMU timestamps must increase (sample " +
+                                               std::to_string(i) + ").");
+  for (std::size_t i = 1; i < frames.size(); ++i)
+    OITRACK_CHECK(frames[i].t > frames[i - 1].t, "calibrate_sensor_unit: camera frame timestamps must increase (frame " +
+                                                     std::to_string(i) + ").");
+
+  // --- 1. Identification and the marker geometry --------------------------
+  struct FrameData {
+    double t;
+    std::vector<MarkerObs> obs;
+    Quat q;  // M → C
+    Vec3 p;  // M origin in C
+  };
+  std::vector<FrameData> fd;
+  fd.reserve(frames.size());
+  for (const BlobSet& f : frames) {
+    if (f.t < imu.front().t || f.t > imu.back().t) continue;
+    IdentifyOptions io = opt.identify;
+    if (opt.use_gravity_hint && rig.gravity) io.accel_B = detail::accel_at(imu, f.t);
+    const Identification id = identify_markers(rig, f, sigma, io);
+    if (!id.ok) continue;
+    fd.push_back(FrameData{f.t, std::vector<MarkerObs>(id.obs.begin(), id.obs.begin() + id.n_obs), id.q, id.p});
+  }
+  out.frames_used = static_cast<int>(fd.size());
+  if (out.frames_used < opt.min_frames)
+    throw Error("calibrate_sensor_unit: only " + std::to_string(out.frames_used) + " of " +
+                std::to_string(frames.size()) + " camera frames could be identified (need " +
+                std::to_string(opt.min_frames) +
+                "); record longer with all markers in view of both cameras (and check the rig's marker geometry).");
+
+  Rig rm = rig;  // the rig with the markers in M
+  const std::vector<Vec3> nominal = rig.markers;
+  for (int it = 0; it <= opt.iterations; ++it) {
+    // Resection: every frame's pose on the current marker model.
+    for (FrameData& f : fd) {
+      const PoseRefinement r = refine_pose(rm, f.obs.data(), static_cast<int>(f.obs.size()), sigma, f.q, f.p, 10, false);
+      if (r.ok) {
+        f.q = r.q;
+        f.p = r.p;
+      }
+    }
+    if (it == opt.iterations) break;
+    // Intersection: every marker over all frames (two Gauss–Newton steps).
+    for (int gn = 0; gn < 2; ++gn) {
+      std::vector<Mat3> H(static_cast<std::size_t>(nm), Mat3::Zero());
+      std::vector<Vec3> g(static_cast<std::size_t>(nm), Vec3::Zero());
+      for (const FrameData& f : fd) {
+        const Mat3 R = f.q.toRotationMatrix();
+        for (const MarkerObs& o : f.obs) {
+          const Extrinsic& e = rm.extrinsics[static_cast<std::size_t>(o.camera)];
+          const Vec3 X = e.apply(f.p + R * rm.markers[static_cast<std::size_t>(o.marker)]);
+          Vec2 px;
+          Mat23 Jp;
+          if (!rm.cameras[static_cast<std::size_t>(o.camera)].project(X, &px, &Jp)) continue;
+          const Mat23 J = Jp * e.R * R;
+          H[static_cast<std::size_t>(o.marker)] += J.transpose() * J;
+          g[static_cast<std::size_t>(o.marker)] += J.transpose() * (o.px - px);
+        }
+      }
+      for (int i = 0; i < nm; ++i) {
+        const Eigen::LDLT<Mat3> l(H[static_cast<std::size_t>(i)]);
+        const Vec3 d = l.solve(g[static_cast<std::size_t>(i)]);
+        if (l.info() == Eigen::Success && d.allFinite()) rm.markers[static_cast<std::size_t>(i)] += d;
+      }
+    }
+    // Gauge: M stays aligned with the nominal geometry.
+    const PoseFit gauge = fit_pose(rm.markers.data(), nominal.data(), nm);
+    if (gauge.ok)
+      for (Vec3& m : rm.markers) m = gauge.q * m + gauge.p;
+  }
+  {
+    double ss = 0.0;
+    int n = 0;
+    for (const FrameData& f : fd) {
+      const Mat3 R = f.q.toRotationMatrix();
+      for (const MarkerObs& o : f.obs) {
+        Vec2 px;
+        if (detail::project_marker(rm, o.marker, o.camera, R, f.p, &px)) {
+          ss += (o.px - px).squaredNorm();
+          n += 2;
+        }
+      }
+    }
+    out.reprojection_rms_px = std::sqrt(ss / std::max(n, 1));
+  }
+  out.markers_M = rm.markers;
+
+  // --- 2. Gyro hand-eye: R_MB and the gyro bias ----------------------------
+  const double cam_dt = (fd.back().t - fd.front().t) / std::max<double>(1.0, static_cast<double>(fd.size()) - 1.0);
+  struct RotPair {
+    std::size_t a, b;
+    Vec3 phi_M;
+  };
+  std::vector<RotPair> pairs;
+  for (std::size_t a = 0; a < fd.size(); ++a) {
+    // The frame closest to t_a + lag.
+    const double target = fd[a].t + opt.rotation_lag_s;
+    auto it = std::lower_bound(fd.begin() + static_cast<std::ptrdiff_t>(a), fd.end(), target,
+                               [](const FrameData& f, double t) { return f.t < t; });
+    if (it == fd.end()) break;
+    const std::size_t b = static_cast<std::size_t>(it - fd.begin());
+    if (std::abs(fd[b].t - target) > 1.5 * cam_dt + 1e-9) continue;
+    pairs.push_back(RotPair{a, b, quat_to_rotvec(fd[a].q.conjugate() * fd[b].q)});
+  }
+  out.rotation_pairs = static_cast<int>(pairs.size());
+  {
+    Mat3 S = Mat3::Zero();
+    for (const RotPair& p : pairs) S += p.phi_M * p.phi_M.transpose();
+    S /= std::max<double>(1.0, static_cast<double>(pairs.size()));
+    Eigen::SelfAdjointEigenSolver<Mat3> es(S);
+    out.rotation_spread_rad = es.eigenvalues().reverse().cwiseMax(0.0).cwiseSqrt();
+    if (pairs.size() < 20 || out.rotation_spread_rad[1] < opt.min_rotation_rad)
+      throw Error("calibrate_sensor_unit: too little rotation: over " + fmt3(opt.rotation_lag_s) +
+                  " s the sensor unit turns by " + fmt3(out.rotation_spread_rad[0]) + " rad (rms) about its main axis but only " +
+                  fmt3(out.rotation_spread_rad[1]) + " rad about a second one (need " + fmt3(opt.min_rotation_rad) +
+                  "); record a motion that rotates the unit about at least two different axes (tilt it back and forth and side to side).");
+  }
+  Mat3 R_MB = Mat3::Identity();
+  Vec3 bw = Vec3::Zero();
+  std::vector<Vec3> phi_B(pairs.size());
+  for (int it = 0; it < 6; ++it) {
+    for (std::size_t i = 0; i < pairs.size(); ++i)
+      phi_B[i] = quat_to_rotvec(detail::integrate_gyro(imu, fd[pairs[i].a].t, fd[pairs[i].b].t, bw));
+    // Wahba: R_MB = argmin Σ ‖φ_M − R φ_B‖².
+    Mat3 Hm = Mat3::Zero();
+    for (std::size_t i = 0; i < pairs.size(); ++i) Hm += pairs[i].phi_M * phi_B[i].transpose();
+    Eigen::JacobiSVD<Mat3> svd(Hm, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Mat3 D = Mat3::Identity();
+    D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0 ? -1.0 : 1.0;
+    R_MB = svd.matrixU() * D * svd.matrixV().transpose();
+    // Bias: φ_B(ω_b + δ) ≈ φ_B(ω_b) − δ·Δt.
+    Vec3 num = Vec3::Zero();
+    double den = 0.0;
+    for (std::size_t i = 0; i < pairs.size(); ++i) {
+      const double dt = fd[pairs[i].b].t - fd[pairs[i].a].t;
+      num += dt * (phi_B[i] - R_MB.transpose() * pairs[i].phi_M);
+      den += dt * dt;
+    }
+    bw += num / den;
+  }
+  {
+    double ss = 0.0;
+    for (std::size_t i = 0; i < pairs.size(); ++i) {
+      phi_B[i] = quat_to_rotvec(detail::integrate_gyro(imu, fd[pairs[i].a].t, fd[pairs[i].b].t, bw));
+      ss += (pairs[i].phi_M - R_MB * phi_B[i]).squaredNorm();
+    }
+    out.gyro_rms_rad = std::sqrt(ss / (3.0 * static_cast<double>(pairs.size())));
+  }
+  out.q_MB = Quat(R_MB).normalized();
+  out.gyro_bias_B = bw;
+
+  // --- 3. Accelerometer: lever arm r', accelerometer bias, gravity ---------
+  // Gyro attitude G(t) from the first frame (bias removed), at every IMU
+  // sample and every frame, by one forward integration.
+  const double t_begin = fd.front().t;
+  std::vector<double> gt;  // times: IMU samples in the span, and the frames
+  gt.reserve(imu.size() + fd.size());
+  for (const ImuSample& s : imu)
+    if (s.t >= t_begin && s.t <= fd.back().t) gt.push_back(s.t);
+  for (const FrameData& f : fd) gt.push_back(f.t);
+  std::sort(gt.begin(), gt.end());
+  gt.erase(std::unique(gt.begin(), gt.end()), gt.end());
+  std::vector<Quat> gq(gt.size());
+  gq[0] = Quat::Identity();
+  for (std::size_t i = 1; i < gt.size(); ++i) gq[i] = (gq[i - 1] * detail::integrate_gyro(imu, gt[i - 1], gt[i], bw)).normalized();
+  auto gyro_att = [&](double t) {
+    const std::size_t i = static_cast<std::size_t>(std::lower_bound(gt.begin(), gt.end(), t) - gt.begin());
+    if (i < gt.size() && gt[i] == t) return gq[i];
+    const std::size_t j = i == 0 ? 0 : i - 1;
+    return Quat((gq[j] * detail::integrate_gyro(imu, gt[j], t, bw)).normalized());
+  };
+  // Alignment A_k = R_CB(t_k)·G(t_k)ᵀ, R_CB = R_M·R_MB, averaged over a window.
+  const Quat qMB = out.q_MB;
+  std::vector<Quat> A(fd.size());
+  std::vector<Quat> frame_g(fd.size());
+  for (std::size_t k = 0; k < fd.size(); ++k) {
+    frame_g[k] = gyro_att(fd[k].t);
+    A[k] = (fd[k].q * qMB * frame_g[k].conjugate()).normalized();
+  }
+  std::vector<Quat> A_s(fd.size());
+  {
+    std::size_t lo = 0, hi = 0;
+    for (std::size_t k = 0; k < fd.size(); ++k) {
+      while (fd[lo].t < fd[k].t - opt.attitude_window_s) ++lo;
+      while (hi + 1 < fd.size() && fd[hi + 1].t <= fd[k].t + opt.attitude_window_s) ++hi;
+      std::vector<Quat> w(A.begin() + static_cast<std::ptrdiff_t>(lo), A.begin() + static_cast<std::ptrdiff_t>(hi) + 1);
+      A_s[k] = detail::mean_attitude(w);
+    }
+  }
+  Vec3 cM = Vec3::Zero();
+  for (const Vec3& m : rm.markers) cM += m;
+  cM /= nm;
+  Eigen::Matrix<double, 9, 9> N = Eigen::Matrix<double, 9, 9>::Zero();
+  Eigen::Matrix<double, 9, 1> bvec = Eigen::Matrix<double, 9, 1>::Zero();
+  struct Row {
+    Eigen::Matrix<double, 3, 9> J;
+    Vec3 y;
+  };
+  std::vector<Row> rows;
+  for (std::size_t k = 0; k < fd.size(); ++k) {
+    // Neighbours at ±window_s (within a frame period).
+    auto find = [&](double target) -> long {
+      auto it = std::lower_bound(fd.begin(), fd.end(), target, [](const FrameData& f, double t) { return f.t < t; });
+      long best = -1;
+      double bd = 1e300;
+      for (auto j : {it - fd.begin() - 1, it - fd.begin()}) {
+        if (j < 0 || j >= static_cast<long>(fd.size())) continue;
+        const double d = std::abs(fd[static_cast<std::size_t>(j)].t - target);
+        if (d < bd) {
+          bd = d;
+          best = j;
+        }
+      }
+      return bd <= 0.6 * cam_dt + 1e-9 ? best : -1;
+    };
+    const long km = find(fd[k].t - opt.window_s), kp = find(fd[k].t + opt.window_s);
+    if (km < 0 || kp < 0 || km >= static_cast<long>(k) || kp <= static_cast<long>(k)) continue;
+    const FrameData &f0 = fd[k], &fm = fd[static_cast<std::size_t>(km)], &fp = fd[static_cast<std::size_t>(kp)];
+    const double h1 = f0.t - fm.t, h2 = fp.t - f0.t;
+    // One attitude alignment for the whole window: R_CB(s) = A·G(s).
+    const Quat Ak = A_s[k];
+    auto R_M_at = [&](std::size_t j) { return Mat3((Ak * frame_g[j] * qMB.conjugate()).toRotationMatrix()); };
+    auto centroid = [&](const FrameData& f) { return Vec3(f.p + f.q * cM); };
+    const Vec3 DDc = (centroid(fp) - centroid(f0)) / h2 - (centroid(f0) - centroid(fm)) / h1;
+    const Mat3 DDR = (R_M_at(static_cast<std::size_t>(kp)) - R_M_at(k)) / h2 - (R_M_at(k) - R_M_at(static_cast<std::size_t>(km))) / h1;
+    // ∫K R a_m ds and ∫K R ds: trapezoid on the IMU samples and the three frame times.
+    Vec3 IRa = Vec3::Zero();
+    Mat3 IR = Mat3::Zero();
+    double grid[512];
+    int ng = 0;
+    grid[ng++] = fm.t;
+    for (auto it = std::upper_bound(imu.begin(), imu.end(), fm.t, [](double x, const ImuSample& s) { return x < s.t; });
+         it != imu.end() && it->t < fp.t && ng < 510; ++it)
+      if (it->t != f0.t) grid[ng++] = it->t;
+    grid[ng++] = f0.t;
+    grid[ng++] = fp.t;
+    std::sort(grid, grid + ng);
+    auto kernel = [&](double s) { return s <= f0.t ? (s - fm.t) / h1 : (fp.t - s) / h2; };
+    double prev_t = 0.0, prev_K = 0.0;
+    Mat3 prev_R;
+    Vec3 prev_a;
+    for (int gi = 0; gi < ng; ++gi) {
+      const double t = grid[gi];
+      const Mat3 R = (Ak * gyro_att(t)).toRotationMatrix();
+      const Vec3 a = detail::accel_at(imu, t);
+      const double K = kernel(t);
+      if (gi > 0) {
+        const double dt = t - prev_t;
+        IRa += 0.5 * dt * (prev_K * prev_R * prev_a + K * R * a);
+        IR += 0.5 * dt * (prev_K * prev_R + K * R);
+      }
+      prev_t = t;
+      prev_R = R;
+      prev_a = a;
+      prev_K = K;
+    }
+    const double IK = 0.5 * (h1 + h2);
+    Row row;
+    row.J.leftCols<3>() = DDR;
+    row.J.middleCols<3>(3) = IR;
+    row.J.rightCols<3>() = -IK * Mat3::Identity();
+    row.y = IRa - DDc;
+    N += row.J.transpose() * row.J;
+    bvec += row.J.transpose() * row.y;
+    rows.push_back(row);
+  }
+  out.accel_windows = static_cast<int>(rows.size());
+  if (rows.size() < 30)
+    throw Error("calibrate_sensor_unit: only " + std::to_string(rows.size()) +
+                " windows of consecutive identified frames; record without gaps (all markers in view) for longer.");
+  // Observability of the lever arm: the Schur complement of (a_b, G).
+  {
+    const Mat3 Nrr = N.topLeftCorner<3, 3>();
+    const Eigen::Matrix<double, 6, 6> Noo = N.bottomRightCorner<6, 6>();
+    const Eigen::Matrix<double, 3, 6> Nro = N.topRightCorner<3, 6>();
+    const Mat3 Sr = Nrr - Nro * Noo.ldlt().solve(Nro.transpose());
+    Eigen::SelfAdjointEigenSolver<Mat3> es(Sr);
+    const double per_window = std::sqrt(std::max(es.eigenvalues()[0], 0.0) / static_cast<double>(rows.size()));
+    // per_window: rms of DD[R_M] (1/s) along the worst direction, after removing what bias and gravity explain.
+    if (!(per_window > 0.05))
+      throw Error("calibrate_sensor_unit: too little angular motion to locate the IMU: the rotation's acceleration "
+                  "leaves the lever arm unobservable along one direction (" + fmt3(per_window) +
+                  " 1/s); turn the unit faster and about all three axes.");
+  }
+  const Eigen::Matrix<double, 9, 1> x = N.ldlt().solve(bvec);
+  const Vec3 r_rel = x.head<3>();
+  out.accel_bias_B = x.segment<3>(3);
+  out.gravity_C = x.tail<3>();
+  {
+    double ss = 0.0;
+    for (const Row& r : rows) ss += (r.J * x - r.y).squaredNorm();
+    out.accel_rms = std::sqrt(ss / (3.0 * static_cast<double>(rows.size())));
+  }
+  out.imu_origin_M = cM + r_rel;
+  out.markers_B.resize(static_cast<std::size_t>(nm));
+  for (int i = 0; i < nm; ++i)
+    out.markers_B[static_cast<std::size_t>(i)] = R_MB.transpose() * (rm.markers[static_cast<std::size_t>(i)] - out.imu_origin_M);
+  const double gn = out.gravity_C.norm();
+  out.message = "sensor unit calibrated from " + std::to_string(out.frames_used) + " of " + std::to_string(out.frames) +
+                " frames: reprojection " + fmt3(out.reprojection_rms_px) + " px, gyro residual " +
+                fmt3(out.gyro_rms_rad) + " rad, accelerometer residual " + fmt3(out.accel_rms) + " m/s, |G| = " +
+                fmt3(gn) + " m/s²";
+  if (gn < 9.0 || gn > 10.6)
+    out.message += "; WARNING: |G| is not that of gravity: check imu.accel_scale and the clock synchronisation";
+  return out;
+}
+
+}  // namespace oitrack
