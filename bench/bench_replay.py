@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import sys
@@ -37,23 +38,28 @@ def main(argv: list[str] | None = None) -> int:
     for filt in [f.strip() for f in args.filters.split(",") if f.strip()]:
         replay(sc.rig, sc.stream[: 24 * 2000], filt)  # warm-up
         times = []
+        cpu = []
         poses = 0
         for _ in range(args.repeat):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             tr = replay(sc.rig, sc.stream, filt)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
             poses = len(tr)
         med = statistics.median(times)
+        med_cpu = statistics.median(cpu)
         results[filt] = {
             "median_s": med,
             "times_s": times,
+            "median_cpu_s": med_cpu,
             "imu_samples": n_imu,
             "poses": poses,
             "imu_samples_per_s": n_imu / med,
+            "imu_samples_per_cpu_s": n_imu / med_cpu,
             "realtime_factor": args.duration / med,
         }
-        print(f"{filt:9s} {n_imu / med:12,.0f} IMU samples/s  (median of {args.repeat}: {med * 1e3:.1f} ms for "
-              f"{n_imu} samples, {args.duration / med:.0f}x real time)")
+        print(f"{filt:9s} {n_imu / med:12,.0f} IMU samples/s wall, {n_imu / med_cpu:12,.0f} per CPU second "
+              f"(median of {args.repeat}: {med * 1e3:.1f} ms for {n_imu} samples, {args.duration / med:.0f}x real time)")
     report = {
         "benchmark": "oitrack.replay",
         "scenario": {"kind": "rail", "duration_s": args.duration, "imu_rate_hz": 250.0, "camera_rate_hz": 25.0,
@@ -61,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         "target_imu_samples_per_s": TARGET,
         "python": sys.version.split()[0],
         "machine": platform.machine(),
+        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         "results": results,
     }
     out = Path(args.out)

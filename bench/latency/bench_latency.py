@@ -17,8 +17,8 @@ The two are measured in alternating runs within one invocation (A B, B A, …) s
 that machine load affects both alike. The table gives p50/p90/p99/max of each and
 the differences (oitrack-rt − minimal). Targets: +≤ 50 µs at p50, +≤ 150 µs at p90.
 
-  python bench/latency/bench_latency.py [--rates 250 1000] [--seconds 10] [--rounds 6]
-        [--realtime] [--json OUT.json]
+  python bench/latency/bench_latency.py [--rates 250 1000] [--seconds 8] [--rounds 4]
+        [--realtime] [--fifo PRIO] [--json OUT.json]
 
 Needs: a C compiler (cc), oitrack built (oitrack-rt via $OITRACK_RT, the venv, PATH
 or build/), the Python package importable (oitrack.sim).
@@ -115,8 +115,8 @@ def sleep_until(deadline: float) -> None:
         left = deadline - time.perf_counter()
         if left <= 0:
             return
-        if left > 0.0015:
-            time.sleep(left - 0.001)
+        if left > 0.0004:
+            time.sleep(left - 0.0003)  # then spin the last 0.3 ms
 
 
 def one_run(cmd: list[str], key_index: int, frames, warmup: float, realtime: bool) -> np.ndarray:
@@ -190,10 +190,15 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=float, default=3.0, help="seconds before measuring (initialisation)")
     ap.add_argument("--rounds", type=int, default=4, help="runs of each program per rate (alternating)")
     ap.add_argument("--realtime", action="store_true", help="run oitrack-rt with --realtime")
+    ap.add_argument("--fifo", type=int, default=0, metavar="PRIO",
+                    help="run the bench and (inherited) both programs under SCHED_FIFO at PRIO: takes "
+                         "scheduling noise from other load out of both alike (needs root or CAP_SYS_NICE)")
     ap.add_argument("--json", help="write the figures here")
     args = ap.parse_args(argv)
 
     rt = find_rt()
+    if args.fifo:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))
     results = {}
     with tempfile.TemporaryDirectory(prefix="oitrack-latency-") as td:
         tmp = Path(td)
@@ -228,6 +233,8 @@ def main(argv=None) -> int:
         print(f"{'':>9} {'difference':>11} {'':>7} {d['p50']:>+8.1f} {d['p90']:>+8.1f} {d['p99']:>+8.1f} "
               f"{d['max']:>+9.1f}   (target p50 <= +50, p90 <= +150: "
               f"{'met' if d['p50'] <= 50 and d['p90'] <= 150 else 'NOT met'})")
+    print(f"(scheduling: {'SCHED_FIFO ' + str(args.fifo) if args.fifo else 'normal'}"
+          f"{', oitrack-rt --realtime' if args.realtime else ''}; load average {os.getloadavg()[0]:.1f})")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
     return 0

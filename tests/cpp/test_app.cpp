@@ -41,10 +41,7 @@
 #include "oitrack/io/tum.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/io/wire_encoder.hpp"
-#if __has_include("oitrack/filter/tracker.hpp")
 #include "oitrack/filter/tracker.hpp"
-#define OITRACK_TEST_HAVE_TRACKER 1
-#endif
 
 // ---------------------------------------------------------------------------
 // Allocation counting for the no-heap checks: every global operator new of
@@ -916,7 +913,6 @@ TEST(AppNoAlloc, RuntimeSteadyStateDoesNotAllocate) {
   EXPECT_EQ(count_for(20000), count_for(200));
 }
 
-#if OITRACK_TEST_HAVE_TRACKER
 // ================================================================ fuzz =====
 // The real tracker behind the decoder, fed randomly damaged streams in random
 // chunks, for a bounded time: no crash, no exception, no non-finite pose.
@@ -1063,6 +1059,5 @@ TEST(AppFuzz, DamagedStreamsThroughDecoderAndTracker) {
   std::printf("[ fuzz     ] %d rounds, %llu frames, %llu poses\n", rounds, static_cast<unsigned long long>(frames),
               static_cast<unsigned long long>(poses));
 }
-#endif
 
 }  // namespace

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <random>
 #include <vector>
 
@@ -99,6 +100,8 @@ TEST(MekfNees, MonteCarloAverageIsConsistent) {
     mean += s / N;
   }
   mean /= static_cast<double>(sum.size());
+  std::printf("[ nees ] MEKF: %d runs, mean %.2f (15 expected), %.0f %% of frames in [%.2f, %.2f]\n", N, mean,
+              100.0 * inside / static_cast<double>(sum.size()), lo, hi);
   EXPECT_GE(static_cast<double>(inside) / static_cast<double>(sum.size()), 0.85) << "mean " << mean;
   EXPECT_NEAR(mean, 15.0, 2.0);
 }

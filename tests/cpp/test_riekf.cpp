@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <random>
 #include <vector>
 
@@ -554,7 +555,8 @@ TEST(RiekfNees, MonteCarloAverageInsideTheChiSquareBand) {
   }
   mean /= static_cast<double>(sum.size());
   const double frac = static_cast<double>(inside) / static_cast<double>(sum.size());
-  RecordProperty("nees_mean", std::to_string(mean));
+  std::printf("[ nees ] RIEKF: %d runs, mean %.2f (15 expected), %.0f %% of frames in [%.2f, %.2f]\n", N, mean,
+              100.0 * frac, lo, hi);
   EXPECT_GE(frac, 0.9) << "band [" << lo << ", " << hi << "], mean " << mean;
   EXPECT_NEAR(mean, 15.0, 1.5);
 }

@@ -224,12 +224,24 @@ def test_handheld_with_hidden_marker_and_spurious_blobs() -> None:
 # --------------------------------------------------------------------------- BROAD hybrid-real
 
 
+# A scalene virtual marker triangle (≈ 25 cm): the virtual cameras stand
+# ≈ 3.5 m away to see the whole motion, where the default rig's nearly
+# equilateral 10 cm triangle cannot be identified (identify_markers reports
+# every labeling ambiguous).
+BROAD_MARKERS = np.array([[0.16, 0.0, 0.03], [-0.06, 0.10, 0.03], [-0.10, -0.12, 0.03]])
+# The rig's IMU figures come from the trial's rest phase; in the fast motion
+# the real sensor's scale-factor and misalignment errors add to them, so the
+# filter is tuned with a larger accelerometer noise density (a tuning
+# parameter, as the rig file says).
+BROAD_TUNING = {"accel_noise": 0.1, "gyro_noise": 1e-3}
+
+
 def test_broad_fast_translation(broad_dir: Any) -> None:
     from oitrack.broad import load_trial, to_stream
 
     trial = load_trial(broad_dir / "15_undisturbed_fast_translation_A.hdf5")
-    sc = to_stream(trial)
-    ri = replay(sc.rig, sc.stream, "riekf")
+    sc = to_stream(trial, markers=BROAD_MARKERS)
+    ri = replay(sc.rig, sc.stream, "riekf", **BROAD_TUNING)
     op = replay(sc.rig, sc.stream, "optical")
     assert np.isfinite(ri.p).all() and np.isfinite(ri.q).all()
     ep, eq = position_rmse(ri, sc), orientation_rmse_deg(ri, sc)
@@ -257,9 +269,11 @@ def test_frames_100_ms_late_match_on_time_frames() -> None:
     on = simulate(ScenarioConfig(kind="rail", duration=12.0, seed=14, readout_delay=0.0))
     late = simulate(ScenarioConfig(kind="rail", duration=12.0, seed=14, readout_delay=0.1))
     a, b = replay(on.rig, on.stream), replay(late.rig, late.stream)
-    assert len(a) == len(b)
+    # The late stream initialises when its first CAMERA frame arrives, 0.1 s later.
+    common, ia, ib = np.intersect1d(np.round(a.t, 6), np.round(b.t, 6), return_indices=True)
+    assert len(common) == len(b) and len(a) - len(b) <= 26
     ea, eb = position_rmse(a, on), position_rmse(b, late)
-    diff = np.linalg.norm(a.p - b.p, axis=1)
+    diff = np.linalg.norm(a.p[ia] - b.p[ib], axis=1)
     print(f"\n[late frames] RMSE on time {ea * 1e3:.3f} mm, 100 ms late {eb * 1e3:.3f} mm, "
           f"max difference {diff.max() * 1e3:.3f} mm; late {b.stats['tracker']['camera_late']}")
     assert b.stats["tracker"]["camera_late"] >= 0.95 * len(late.camera_t)

@@ -22,11 +22,7 @@
 #include "oitrack/app/runtime.hpp"
 #include "oitrack/app/udp.hpp"
 #include "oitrack/error.hpp"
-// TEMPORARY until filter/tracker.hpp lands (being written in parallel).
-#if __has_include("oitrack/filter/tracker.hpp")
 #include "oitrack/filter/tracker.hpp"
-#define OITRACK_HAVE_TRACKER 1
-#endif
 #include "oitrack/model/rig.hpp"
 #if OITRACK_WITH_IGTL
 #include "oitrack/app/igtl.hpp"
@@ -86,7 +82,6 @@ void igtl_sink(void* ctx, double t, const Vec3& p, const Quat& q) {
 
 }  // namespace
 
-#if OITRACK_HAVE_TRACKER
 int main(int argc, char** argv) {
   Options opt;
   try {
@@ -188,6 +183,10 @@ int main(int argc, char** argv) {
   char buf[256];
   r.processing.format(buf, sizeof buf);
   say(std::string("processing per frame: ") + buf);
+  r.processing_imu.format(buf, sizeof buf);
+  say(std::string("  IMU frames: ") + buf);
+  r.processing_camera.format(buf, sizeof buf);
+  say(std::string("  CAMERA frames: ") + buf);
   r.latency.format(buf, sizeof buf);
   say(std::string("read-to-pose latency: ") + buf);
   if (udp.is_open())
@@ -203,9 +202,3 @@ int main(int argc, char** argv) {
   if (r.reason == StopReason::OutputError) return 1;
   return 0;
 }
-#else
-int main() {
-  say("this build has no tracker yet (filter/tracker.hpp missing)");
-  return 2;
-}
-#endif

@@ -88,12 +88,13 @@ class LatencyHistogram {
     return (std::uint64_t{1} << msb) | (static_cast<std::uint64_t>(sub) << (msb - kSubBits));
   }
 
-  /// "n 1234, p50 5.1 µs, p90 …" into buf (no heap). Returns the length.
+  /// "n 1234, mean 5.3 us, p50 5.1 us, p90 …" into buf (no heap). Returns the length.
   int format(char* buf, std::size_t cap) const {
     auto us = [](std::uint64_t ns) { return static_cast<double>(ns) / 1000.0; };
-    const int k = std::snprintf(buf, cap, "n %llu, p50 %.1f us, p90 %.1f us, p99 %.1f us, p99.9 %.1f us, max %.1f us",
-                                static_cast<unsigned long long>(n_), us(percentile(0.5)), us(percentile(0.9)),
-                                us(percentile(0.99)), us(percentile(0.999)), us(max()));
+    const int k =
+        std::snprintf(buf, cap, "n %llu, mean %.1f us, p50 %.1f us, p90 %.1f us, p99 %.1f us, p99.9 %.1f us, max %.1f us",
+                      static_cast<unsigned long long>(n_), mean() / 1000.0, us(percentile(0.5)), us(percentile(0.9)),
+                      us(percentile(0.99)), us(percentile(0.999)), us(max()));
     return k < 0 ? 0 : std::min(k, static_cast<int>(cap) - 1);
   }
 

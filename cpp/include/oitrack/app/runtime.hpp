@@ -65,6 +65,7 @@ struct QueuedFrame {
 };
 
 constexpr std::size_t kQueueCapacity = 4096;
+constexpr std::size_t kLowWater = kQueueCapacity / 2;  // a blocked file reader resumes here
 using FrameQueue = SpscQueue<QueuedFrame, kQueueCapacity>;
 
 /// Why the run ended.
@@ -109,6 +110,8 @@ struct RuntimeResult {
   ReaderCounters reader;
   std::size_t queue_high_water = 0;
   LatencyHistogram processing;  // Tracker::push + format + write, per frame
+  LatencyHistogram processing_imu;     // the same, IMU frames only
+  LatencyHistogram processing_camera;  // the same, CAMERA frames only
   LatencyHistogram latency;     // read(2) return → pose written, per pose
   std::uint64_t tracker_exceptions = 0;
 };
@@ -166,9 +169,12 @@ class Runtime {
           return;
         }
         if (abort_.load(std::memory_order_relaxed)) return;
+        // Sleep until the estimator has drained the ring to the low-water
+        // mark: waking for every freed slot would cost two system calls per
+        // frame once the estimator is the bottleneck.
         r_backpressure_.fetch_add(1, std::memory_order_relaxed);
         const auto key = space_bell_.prepare_wait();
-        if (queue_->full() && !abort_.load()) space_bell_.wait(key, 100000000);
+        if (queue_->size() > kLowWater && !abort_.load()) space_bell_.wait(key, 100000000);
         space_bell_.done_wait();
         // A signal while blocked: look at the signalfd without waiting.
         if (cfg_.signal_fd >= 0) poll_signal(0);
@@ -346,8 +352,12 @@ class Runtime {
       const std::int64_t t1 = monotonic_ns();
       const std::int64_t arrival = qf->arrival_ns;
       queue_->pop();
-      space_bell_.notify();
+      if (queue_->size() <= kLowWater) space_bell_.notify();  // one load unless the reader waits
       result_->processing.record(t1 - t0);
+      if (f.type == FrameType::Imu)
+        result_->processing_imu.record(t1 - t0);
+      else if (f.type == FrameType::Camera)
+        result_->processing_camera.record(t1 - t0);
       interval_->record(t1 - t0);
       if (wrote) result_->latency.record(t1 - arrival);
       if (out_.failed() != 0) {

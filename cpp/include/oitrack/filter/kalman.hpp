@@ -132,6 +132,12 @@ class SkewExp {
     return G;
   }
 
+  /// (c₀, c₁, c₂) with Γ_n(t) = c₀ I + c₁ K + c₂ K².
+  Vec3 gamma_coeffs(int n) const {
+    const double tn = ipow(t_, n);
+    return Vec3(tn * detail::kGramTable.inv_fact[n], tn * f_[n + 1], tn * f_[n + 2]);
+  }
+
   /// Γ_n(t)·x without forming the matrix (two cross products).
   Vec3 gamma_apply(int n, const Vec3& x) const {
     const double tn = ipow(t_, n);

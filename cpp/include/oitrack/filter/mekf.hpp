@@ -119,9 +119,10 @@ struct Model {
     add_noise_direct(l, cfg, Qd);
   }
 
+  /// add_noise for |ŵ|Δt ≤ 1: every block is a combination of I, K, K², R,
+  /// B, BK, BK², BBᵀ, BKBᵀ, BK²Bᵀ (K = −[ŵ]×Δt) with scalar weights from the
+  /// Gram and Γ coefficients (as in riekf.hpp).
   static void add_noise_direct(const Lin& l, const FilterConfig& cfg, Mat15* Qd) {
-    using kalman::add_sym;
-    using kalman::add_sym_diag;
     const double t = l.dt, t2 = t * t, t3 = t2 * t;
     const double qa = cfg.accel_noise * cfg.accel_noise;
     const double qw = cfg.gyro_noise * cfg.gyro_noise;
@@ -129,44 +130,52 @@ struct Model {
     const double qwb = cfg.gyro_bias_walk * cfg.gyro_bias_walk;
     Mat15& Q = *Qd;
     const kalman::SkewExp& E = l.E;
+    const Mat3& K = E.K();
+    const Mat3& K2 = E.K2();
     const Mat3& B = l.B;
-    const Mat3 BT = B.transpose();
-    // ν_a → v
-    add_sym_diag(Q, kP, qa * t3 / 3.0);
-    add_sym_diag(Q, kV, qa * t);
-    Q.block<3, 3>(kP, kV).diagonal().array() += qa * t2 / 2.0;
-    Q.block<3, 3>(kV, kP).diagonal().array() += qa * t2 / 2.0;
-    // ν_ω → θ
-    const Mat3 G10 = E.gram(1, 0), G11 = E.gram(1, 1), G20 = E.gram(2, 0), G21 = E.gram(2, 1), G22 = E.gram(2, 2);
-    add_sym(Q, kP, kP, qw * (B * G22 * BT));
-    add_sym(Q, kP, kV, qw * (B * G21 * BT));
-    add_sym(Q, kP, kQ, qw * (B * G20));
-    add_sym(Q, kV, kV, qw * (B * G11 * BT));
-    add_sym(Q, kV, kQ, qw * (B * G10));
-    add_sym_diag(Q, kQ, qw * t);
-    // ν_ab → e_a
-    if (qab > 0.0) {
-      add_sym_diag(Q, kP, qab * t2 * t3 / 20.0);
-      Q.block<3, 3>(kP, kV).diagonal().array() += qab * t2 * t2 / 8.0;
-      Q.block<3, 3>(kV, kP).diagonal().array() += qab * t2 * t2 / 8.0;
-      add_sym(Q, kP, kBA, (-qab * t3 / 6.0) * l.R);
-      add_sym_diag(Q, kV, qab * t3 / 3.0);
-      add_sym(Q, kV, kBA, (-qab * t2 / 2.0) * l.R);
-      add_sym_diag(Q, kBA, qab * t);
-    }
-    // ν_ωb → e_ω
+    const Mat3 BK = B * K, BK2 = B * K2;
+    const Mat3 BBt = B * B.transpose(), BKBt = BK * B.transpose(), BK2Bt = BK2 * B.transpose();
+    auto sym = [&Q](int bi, int bj, const Mat3& M) {
+      Q.block<3, 3>(bi, bj) += M;
+      Q.block<3, 3>(bj, bi) += M.transpose();
+    };
+    auto bb = [&](double ci, const Vec3& c) {
+      Mat3 M = c[0] * BBt + c[1] * BKBt + c[2] * BK2Bt;
+      M.diagonal().array() += ci;
+      return M;
+    };
+    auto lin_b = [&](const Vec3& c) { return Mat3(c[0] * B + c[1] * BK + c[2] * BK2); };
+    auto lin_k = [&](const Vec3& c) {
+      Mat3 M = c[1] * K + c[2] * K2;
+      M.diagonal().array() += c[0];
+      return M;
+    };
+    const Vec3 g10 = E.gram_coeffs(1, 0), g11 = E.gram_coeffs(1, 1), g20 = E.gram_coeffs(2, 0),
+               g21 = E.gram_coeffs(2, 1), g22 = E.gram_coeffs(2, 2);
+    Vec3 g31 = Vec3::Zero(), g32 = Vec3::Zero(), g33 = Vec3::Zero();
     if (qwb > 0.0) {
-      const Mat3 G31 = E.gram(3, 1), G32 = E.gram(3, 2), G33 = E.gram(3, 3);
-      add_sym(Q, kP, kP, qwb * (B * G33 * BT));
-      add_sym(Q, kP, kV, qwb * (B * G32 * BT));
-      add_sym(Q, kP, kQ, qwb * (B * G31));
-      add_sym(Q, kP, kBW, -qwb * (B * E.gamma(4)));
-      add_sym(Q, kV, kV, qwb * (B * G22 * BT));
-      add_sym(Q, kV, kQ, qwb * (B * G21));
-      add_sym(Q, kV, kBW, -qwb * (B * E.gamma(3)));
-      add_sym(Q, kQ, kQ, qwb * G11);
-      add_sym(Q, kQ, kBW, -qwb * E.gamma(2));
-      add_sym_diag(Q, kBW, qwb * t);
+      g31 = E.gram_coeffs(3, 1);
+      g32 = E.gram_coeffs(3, 2);
+      g33 = E.gram_coeffs(3, 3);
+    }
+    // Columns: ν_a → v: [sI; I]·qa.  ν_ω → θ: [BΓ₂; BΓ₁; Γ₀]·qw.
+    // ν_ab → e_a: [−½s²R; −sR; 0; I]·qab.  ν_ωb → e_ω: [−BΓ₃; −BΓ₂; −Γ₁; 0; I]·qwb.
+    Q.block<3, 3>(kP, kP) += bb(qa * t3 / 3.0 + qab * t2 * t3 / 20.0, qw * g22 + qwb * g33);
+    sym(kP, kV, bb(qa * t2 / 2.0 + qab * t2 * t2 / 8.0, qw * g21 + qwb * g32));
+    sym(kP, kQ, lin_b(qw * g20 + qwb * g31));
+    Q.block<3, 3>(kV, kV) += bb(qa * t + qab * t3 / 3.0, qw * g11 + qwb * g22);
+    sym(kV, kQ, lin_b(qw * g10 + qwb * g21));
+    Q.block<3, 3>(kQ, kQ) += lin_k(Vec3(qw * t, 0.0, 0.0) + qwb * g11);
+    if (qab > 0.0) {
+      sym(kP, kBA, (-qab * t3 / 6.0) * l.R);
+      sym(kV, kBA, (-qab * t2 / 2.0) * l.R);
+      Q.block<3, 3>(kBA, kBA).diagonal().array() += qab * t;
+    }
+    if (qwb > 0.0) {
+      sym(kP, kBW, lin_b(-qwb * E.gamma_coeffs(4)));
+      sym(kV, kBW, lin_b(-qwb * E.gamma_coeffs(3)));
+      sym(kQ, kBW, lin_k(-qwb * E.gamma_coeffs(2)));
+      Q.block<3, 3>(kBW, kBW).diagonal().array() += qwb * t;
     }
   }
 
