@@ -154,9 +154,10 @@ double batch_nis(const Mat15& L, double sigma2, int n, GetRow&& row) {
     Mat2x15 H;
     Vec2 nu;
     row(k, &H, &nu);
-    const Mat2x15 G = H * L;
-    GtG.noalias() += G.transpose() * G;
-    Gtv.noalias() += G.transpose() * nu;
+    // Small fixed-size products: lazyProduct keeps Eigen from its GEMM path.
+    const Mat2x15 G = H.lazyProduct(L);
+    GtG.noalias() += G.transpose().lazyProduct(G);
+    Gtv.noalias() += G.transpose().lazyProduct(nu);
     vtv += nu.squaredNorm();
   }
   GtG.diagonal().array() += sigma2;
@@ -217,7 +218,8 @@ class Associator {
         const Camera& cam = rig.cameras[static_cast<std::size_t>(c)];
         const double m = opt_.image_margin_px;
         if (pr.y.x() < -m || pr.y.y() < -m || pr.y.x() > cam.width + m || pr.y.y() > cam.height + m) continue;
-        Mat2 S = pr.H * P * pr.H.transpose();
+        const Mat2x15 HP = pr.H.lazyProduct(P);
+        Mat2 S = HP.lazyProduct(pr.H.transpose());
         S(0, 0) += s2;
         S(1, 1) += s2;
         const double det = S.determinant();
