@@ -334,7 +334,7 @@ void check_discretisation(std::uint64_t seed, Qfun&& continuous_Q) {
     for (int i = 0; i < 15; ++i)
       for (int j = 0; j < 15; ++j)
         worst = std::max(worst, std::abs(Qd(i, j) - ref(i, j)) / std::sqrt(ref(i, i) * ref(j, j)));
-    EXPECT_LT(worst, 1e-8) << "dt = " << dt;
+    EXPECT_LT(worst, 1e-10) << "dt = " << dt;  // measured ≈ 1e-13
     EXPECT_LT(max_abs(Qd - Qd.transpose()), 1e-20 + 1e-14 * max_abs(Qd));
   }
 }
