@@ -126,10 +126,10 @@ def _n_imu(traj: Any) -> int:
 
 def run_filter(rec: Recording, filter: str, rig: dict[str, Any] | None = None, **options: Any) -> Run:
     """Replay a recording through one estimator (``oitrack.replay.replay``), timed."""
-    from oitrack import replay as rp
+    from oitrack.replay import replay as _replay  # the function; `oitrack.replay` is re-exported as one
 
     start = time.perf_counter()
-    traj = rp.replay(rig if rig is not None else rec.rig, rec.stream, filter=filter, **options)
+    traj = _replay(rig if rig is not None else rec.rig, rec.stream, filter=filter, **options)
     seconds = time.perf_counter() - start
     return Run(filter, traj, seconds, _n_imu(traj))
 

@@ -154,6 +154,7 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
     std::vector<MarkerObs> obs;
     Quat q;  // M → C
     Vec3 p;  // M origin in C
+    Mat6 cov = Mat6::Identity();  // of [δp; θ] (θ: left perturbation in C)
   };
   std::vector<FrameData> fd;
   fd.reserve(frames.size());
@@ -163,7 +164,7 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
     if (opt.use_gravity_hint && rig.gravity) io.accel_B = detail::accel_at(imu, f.t);
     const Identification id = identify_markers(rig, f, sigma, io);
     if (!id.ok) continue;
-    fd.push_back(FrameData{f.t, std::vector<MarkerObs>(id.obs.begin(), id.obs.begin() + id.n_obs), id.q, id.p});
+    fd.push_back(FrameData{f.t, std::vector<MarkerObs>(id.obs.begin(), id.obs.begin() + id.n_obs), id.q, id.p, id.cov});
   }
   out.frames_used = static_cast<int>(fd.size());
   if (out.frames_used < opt.min_frames)
@@ -177,10 +178,12 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
   for (int it = 0; it <= opt.iterations; ++it) {
     // Resection: every frame's pose on the current marker model.
     for (FrameData& f : fd) {
-      const PoseRefinement r = refine_pose(rm, f.obs.data(), static_cast<int>(f.obs.size()), sigma, f.q, f.p, 10, false);
+      const bool last = it == opt.iterations;
+      const PoseRefinement r = refine_pose(rm, f.obs.data(), static_cast<int>(f.obs.size()), sigma, f.q, f.p, 10, last);
       if (r.ok) {
         f.q = r.q;
         f.p = r.p;
+        if (last) f.cov = r.cov;
       }
     }
     if (it == opt.iterations) break;
@@ -230,30 +233,39 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
   out.markers_M = rm.markers;
 
   // --- 2. Gyro hand-eye: R_MB and the gyro bias ----------------------------
+  // Frame pairs at several lags (the optical attitude noise does not grow
+  // with the lag, the rotation does).
   const double cam_dt = (fd.back().t - fd.front().t) / std::max<double>(1.0, static_cast<double>(fd.size()) - 1.0);
   struct RotPair {
     std::size_t a, b;
     Vec3 phi_M;
+    Mat3 W;  // information of the C-frame residual: (Σθ_a + Σθ_b)⁻¹
   };
   std::vector<RotPair> pairs;
-  for (std::size_t a = 0; a < fd.size(); ++a) {
-    // The frame closest to t_a + lag.
-    const double target = fd[a].t + opt.rotation_lag_s;
-    auto it = std::lower_bound(fd.begin() + static_cast<std::ptrdiff_t>(a), fd.end(), target,
-                               [](const FrameData& f, double t) { return f.t < t; });
-    if (it == fd.end()) break;
-    const std::size_t b = static_cast<std::size_t>(it - fd.begin());
-    if (std::abs(fd[b].t - target) > 1.5 * cam_dt + 1e-9) continue;
-    pairs.push_back(RotPair{a, b, quat_to_rotvec(fd[a].q.conjugate() * fd[b].q)});
-  }
+  for (const double lag : {0.5 * opt.rotation_lag_s, opt.rotation_lag_s, 2.0 * opt.rotation_lag_s, 4.0 * opt.rotation_lag_s})
+    for (std::size_t a = 0; a < fd.size(); ++a) {
+      const double target = fd[a].t + lag;
+      auto it = std::lower_bound(fd.begin() + static_cast<std::ptrdiff_t>(a), fd.end(), target,
+                                 [](const FrameData& f, double t) { return f.t < t; });
+      if (it == fd.end()) break;
+      const std::size_t b = static_cast<std::size_t>(it - fd.begin());
+      if (std::abs(fd[b].t - target) > 0.6 * cam_dt + 1e-9) continue;
+      const Mat3 S = fd[a].cov.bottomRightCorner<3, 3>() + fd[b].cov.bottomRightCorner<3, 3>() + 1e-10 * Mat3::Identity();
+      pairs.push_back(RotPair{a, b, quat_to_rotvec(fd[a].q.conjugate() * fd[b].q), S.inverse()});
+    }
   out.rotation_pairs = static_cast<int>(pairs.size());
   {
     Mat3 S = Mat3::Zero();
-    for (const RotPair& p : pairs) S += p.phi_M * p.phi_M.transpose();
-    S /= std::max<double>(1.0, static_cast<double>(pairs.size()));
+    int n = 0;
+    for (const RotPair& p : pairs) {
+      if (std::abs(fd[p.b].t - fd[p.a].t - opt.rotation_lag_s) > cam_dt) continue;
+      S += p.phi_M * p.phi_M.transpose();
+      ++n;
+    }
+    S /= std::max(1, n);
     Eigen::SelfAdjointEigenSolver<Mat3> es(S);
     out.rotation_spread_rad = es.eigenvalues().reverse().cwiseMax(0.0).cwiseSqrt();
-    if (pairs.size() < 20 || out.rotation_spread_rad[1] < opt.min_rotation_rad)
+    if (n < 20 || out.rotation_spread_rad[1] < opt.min_rotation_rad)
       throw Error("calibrate_sensor_unit: too little rotation: over " + fmt3(opt.rotation_lag_s) +
                   " s the sensor unit turns by " + fmt3(out.rotation_spread_rad[0]) + " rad (rms) about its main axis but only " +
                   fmt3(out.rotation_spread_rad[1]) + " rad about a second one (need " + fmt3(opt.min_rotation_rad) +
@@ -261,33 +273,63 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
   }
   Mat3 R_MB = Mat3::Identity();
   Vec3 bw = Vec3::Zero();
-  std::vector<Vec3> phi_B(pairs.size());
-  for (int it = 0; it < 6; ++it) {
+  std::vector<Quat> dB(pairs.size());
+  auto integrate_pairs = [&] {
     for (std::size_t i = 0; i < pairs.size(); ++i)
-      phi_B[i] = quat_to_rotvec(detail::integrate_gyro(imu, fd[pairs[i].a].t, fd[pairs[i].b].t, bw));
-    // Wahba: R_MB = argmin Σ ‖φ_M − R φ_B‖².
+      dB[i] = detail::integrate_gyro(imu, fd[pairs[i].a].t, fd[pairs[i].b].t, bw);
+  };
+  // Start: Wahba/Kabsch on φ_M = R_MB·φ_B, then the bias by least squares, alternated.
+  for (int it = 0; it < 4; ++it) {
+    integrate_pairs();
     Mat3 Hm = Mat3::Zero();
-    for (std::size_t i = 0; i < pairs.size(); ++i) Hm += pairs[i].phi_M * phi_B[i].transpose();
+    for (std::size_t i = 0; i < pairs.size(); ++i) Hm += pairs[i].phi_M * quat_to_rotvec(dB[i]).transpose();
     Eigen::JacobiSVD<Mat3> svd(Hm, Eigen::ComputeFullU | Eigen::ComputeFullV);
     Mat3 D = Mat3::Identity();
     D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0 ? -1.0 : 1.0;
     R_MB = svd.matrixU() * D * svd.matrixV().transpose();
-    // Bias: φ_B(ω_b + δ) ≈ φ_B(ω_b) − δ·Δt.
     Vec3 num = Vec3::Zero();
     double den = 0.0;
     for (std::size_t i = 0; i < pairs.size(); ++i) {
       const double dt = fd[pairs[i].b].t - fd[pairs[i].a].t;
-      num += dt * (phi_B[i] - R_MB.transpose() * pairs[i].phi_M);
+      num += dt * (quat_to_rotvec(dB[i]) - R_MB.transpose() * pairs[i].phi_M);
       den += dt * dt;
     }
     bw += num / den;
   }
+  // Then Gauss–Newton on the C-frame residuals r = log(R_b·(R_a R_MB ΔR_B R_MBᵀ)ᵀ), weighted by
+  // the optical attitude covariances (the rotation about a camera's axis is
+  // far better seen than the tilts). R_MB ← exp(δx)·R_MB, ω_b ← ω_b + δb.
+  auto residual = [&](std::size_t i, const Mat3& X, Mat3* pred) {
+    const Mat3 Rb_hat = fd[pairs[i].a].q.toRotationMatrix() * X * dB[i].toRotationMatrix() * X.transpose();
+    if (pred) *pred = Rb_hat;
+    return quat_to_rotvec(fd[pairs[i].b].q * Quat(Rb_hat).conjugate());
+  };
+  for (int it = 0; it < 5; ++it) {
+    integrate_pairs();
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+    for (std::size_t i = 0; i < pairs.size(); ++i) {
+      Mat3 Rb_hat;
+      const Vec3 r = residual(i, R_MB, &Rb_hat);
+      const Mat3 Ra = fd[pairs[i].a].q.toRotationMatrix();
+      const Mat3 Y = R_MB * dB[i].toRotationMatrix() * R_MB.transpose();
+      const double dt = fd[pairs[i].b].t - fd[pairs[i].a].t;
+      Eigen::Matrix<double, 3, 6> J;  // ∂r/∂(δx, δb)
+      J.leftCols<3>() = -Ra * (Mat3::Identity() - Y);
+      J.rightCols<3>() = dt * Rb_hat * R_MB;
+      H += J.transpose() * pairs[i].W * J;
+      g += J.transpose() * pairs[i].W * r;
+    }
+    const Eigen::Matrix<double, 6, 1> d = -H.ldlt().solve(g);
+    if (!d.allFinite()) break;
+    R_MB = rotvec_to_quat(d.head<3>()).toRotationMatrix() * R_MB;
+    bw += d.tail<3>();
+    if (d.norm() < 1e-9) break;
+  }
+  integrate_pairs();
   {
     double ss = 0.0;
-    for (std::size_t i = 0; i < pairs.size(); ++i) {
-      phi_B[i] = quat_to_rotvec(detail::integrate_gyro(imu, fd[pairs[i].a].t, fd[pairs[i].b].t, bw));
-      ss += (pairs[i].phi_M - R_MB * phi_B[i]).squaredNorm();
-    }
+    for (std::size_t i = 0; i < pairs.size(); ++i) ss += residual(i, R_MB, nullptr).squaredNorm();
     out.gyro_rms_rad = std::sqrt(ss / (3.0 * static_cast<double>(pairs.size())));
   }
   out.q_MB = Quat(R_MB).normalized();
@@ -321,24 +363,42 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
     frame_g[k] = gyro_att(fd[k].t);
     A[k] = (fd[k].q * qMB * frame_g[k].conjugate()).normalized();
   }
+  // Information-weighted mean over the window (left perturbations in C, as the frames' covariances).
   std::vector<Quat> A_s(fd.size());
+  std::vector<Mat3> A_cov(fd.size());
   {
+    std::vector<Mat3> Wf(fd.size());
+    for (std::size_t k = 0; k < fd.size(); ++k)
+      Wf[k] = (fd[k].cov.bottomRightCorner<3, 3>() + 1e-10 * Mat3::Identity()).inverse();
     std::size_t lo = 0, hi = 0;
     for (std::size_t k = 0; k < fd.size(); ++k) {
       while (fd[lo].t < fd[k].t - opt.attitude_window_s) ++lo;
       while (hi + 1 < fd.size() && fd[hi + 1].t <= fd[k].t + opt.attitude_window_s) ++hi;
-      std::vector<Quat> w(A.begin() + static_cast<std::ptrdiff_t>(lo), A.begin() + static_cast<std::ptrdiff_t>(hi) + 1);
-      A_s[k] = detail::mean_attitude(w);
+      Quat m = detail::mean_attitude(std::vector<Quat>(A.begin() + static_cast<std::ptrdiff_t>(lo),
+                                                       A.begin() + static_cast<std::ptrdiff_t>(hi) + 1));
+      Mat3 Wsum = Mat3::Zero();
+      for (int it = 0; it < 2; ++it) {
+        Wsum.setZero();
+        Vec3 acc = Vec3::Zero();
+        for (std::size_t j = lo; j <= hi; ++j) {
+          Wsum += Wf[j];
+          acc += Wf[j] * quat_to_rotvec(A[j] * m.conjugate());
+        }
+        m = (rotvec_to_quat(Wsum.ldlt().solve(acc)) * m).normalized();
+      }
+      A_s[k] = m;
+      A_cov[k] = Wsum.inverse();
     }
   }
   Vec3 cM = Vec3::Zero();
   for (const Vec3& m : rm.markers) cM += m;
   cM /= nm;
-  Eigen::Matrix<double, 9, 9> N = Eigen::Matrix<double, 9, 9>::Zero();
+  Eigen::Matrix<double, 9, 9> N = Eigen::Matrix<double, 9, 9>::Zero(), N_plain = N;
   Eigen::Matrix<double, 9, 1> bvec = Eigen::Matrix<double, 9, 1>::Zero();
   struct Row {
     Eigen::Matrix<double, 3, 9> J;
     Vec3 y;
+    Mat3 W;
   };
   std::vector<Row> rows;
   for (std::size_t k = 0; k < fd.size(); ++k) {
@@ -404,8 +464,24 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
     row.J.middleCols<3>(3) = IR;
     row.J.rightCols<3>() = -IK * Mat3::Identity();
     row.y = IRa - DDc;
-    N += row.J.transpose() * row.J;
-    bvec += row.J.transpose() * row.y;
+    // Noise of the row: the three centroids (from the pose covariances), the
+    // window's attitude alignment (δA × ∫K R a_m), the accelerometer's white
+    // noise (ξa²·∫K² ds).
+    Mat3 C = Mat3::Zero();
+    const std::pair<const FrameData*, double> terms[3] = {{&fm, 1.0 / h1}, {&f0, -(1.0 / h1 + 1.0 / h2)}, {&fp, 1.0 / h2}};
+    for (const auto& tw : terms) {
+      Eigen::Matrix<double, 3, 6> T;
+      T.leftCols<3>().setIdentity();
+      T.rightCols<3>() = -skew(tw.first->q * cM);
+      C += tw.second * tw.second * (T * tw.first->cov * T.transpose());
+    }
+    const Mat3 V = skew(IRa);
+    C += V * A_cov[k] * V.transpose();
+    C += (rig.imu.accel_noise * rig.imu.accel_noise * (h1 + h2) / 3.0 + 1e-8) * Mat3::Identity();
+    row.W = C.inverse();
+    N += row.J.transpose() * row.W * row.J;
+    N_plain += row.J.transpose() * row.J;
+    bvec += row.J.transpose() * row.W * row.y;
     rows.push_back(row);
   }
   out.accel_windows = static_cast<int>(rows.size());
@@ -414,9 +490,9 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
                 " windows of consecutive identified frames; record without gaps (all markers in view) for longer.");
   // Observability of the lever arm: the Schur complement of (a_b, G).
   {
-    const Mat3 Nrr = N.topLeftCorner<3, 3>();
-    const Eigen::Matrix<double, 6, 6> Noo = N.bottomRightCorner<6, 6>();
-    const Eigen::Matrix<double, 3, 6> Nro = N.topRightCorner<3, 6>();
+    const Mat3 Nrr = N_plain.topLeftCorner<3, 3>();
+    const Eigen::Matrix<double, 6, 6> Noo = N_plain.bottomRightCorner<6, 6>();
+    const Eigen::Matrix<double, 3, 6> Nro = N_plain.topRightCorner<3, 6>();
     const Mat3 Sr = Nrr - Nro * Noo.ldlt().solve(Nro.transpose());
     Eigen::SelfAdjointEigenSolver<Mat3> es(Sr);
     const double per_window = std::sqrt(std::max(es.eigenvalues()[0], 0.0) / static_cast<double>(rows.size()));
@@ -432,7 +508,7 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
   out.gravity_C = x.tail<3>();
   {
     double ss = 0.0;
-    for (const Row& r : rows) ss += (r.J * x - r.y).squaredNorm();
+    for (const Row& r : rows) ss += (r.J * x - r.y).squaredNorm();  // unweighted, m/s
     out.accel_rms = std::sqrt(ss / (3.0 * static_cast<double>(rows.size())));
   }
   out.imu_origin_M = cM + r_rel;
