@@ -1,5 +1,166 @@
+// oitrack._core: the optical pipeline for Python — DLT triangulation, the
+// Umeyama fit, and the calibrations that need a recording rather than images:
+// the sensor unit (markers in the IMU frame) and gravity at rest.
+#include <string>
+#include <vector>
+
 #include "bindings.hpp"
+#include "oitrack/calibration/gravity.hpp"
+#include "oitrack/calibration/sensor_unit.hpp"
+#include "oitrack/io/wire_decoder.hpp"
+#include "oitrack/model/measurement.hpp"
+#include "oitrack/optical/absolute_orientation.hpp"
+#include "oitrack/optical/triangulation.hpp"
 
 namespace oitrack::py_bind {
-void wrap_optical(py::module_& m) { (void)m; }
+namespace {
+
+/// The IMU samples and camera frames of a wire stream in time order, within
+/// [t0, t1] (device seconds; NaN: open). Frames the decoder drops stay dropped.
+struct Decoded {
+  std::vector<ImuSample> imu;
+  std::vector<BlobSet> frames;
+};
+
+Decoded decode_stream(const Rig& rig, const py::buffer& data, double t0, double t1) {
+  const py::buffer_info info = data.request();
+  if (info.ndim > 1 || (info.ndim == 1 && info.strides[0] != info.itemsize))
+    throw Error("the recording must be a contiguous one-dimensional byte buffer.");
+  const auto* bytes = static_cast<const std::uint8_t*>(info.ptr);
+  const std::size_t n = static_cast<std::size_t>(info.size) * static_cast<std::size_t>(info.itemsize);
+  Decoded d;
+  d.imu.reserve(n / 24 + 1);
+  Decoder dec(rig.n_cameras());
+  const auto in_window = [&](double t) { return !(t < t0) && !(t > t1); };
+  auto on_frame = [&](const Frame& f) {
+    if (!in_window(f.t)) return;
+    if (f.type == FrameType::Imu) {
+      // Late or repeated IMU frames would break the calibrations' time order.
+      if (d.imu.empty() || f.t > d.imu.back().t) d.imu.push_back(to_imu_sample(f, rig.imu));
+    } else if (f.type == FrameType::Camera) {
+      d.frames.push_back(to_blob_set(f));
+    }
+  };
+  dec.feed(bytes, n, on_frame);
+  dec.finish(on_frame);
+  // CAMERA frames arrive after later IMU frames: sort them by exposure time,
+  // dropping exact repeats.
+  std::stable_sort(d.frames.begin(), d.frames.end(), [](const BlobSet& a, const BlobSet& b) { return a.t < b.t; });
+  d.frames.erase(std::unique(d.frames.begin(), d.frames.end(), [](const BlobSet& a, const BlobSet& b) { return a.t == b.t; }),
+                 d.frames.end());
+  return d;
+}
+
+py::list vec3_list(const std::vector<Vec3>& v) {
+  py::list l;
+  for (const Vec3& x : v) l.append(std::vector<double>{x.x(), x.y(), x.z()});
+  return l;
+}
+
+std::vector<double> v3(const Vec3& x) { return {x.x(), x.y(), x.z()}; }
+std::vector<double> q4(const Quat& q) { return {q.x(), q.y(), q.z(), q.w()}; }
+
+}  // namespace
+
+void wrap_optical(py::module_& m) {
+  m.def(
+      "triangulate_dlt",
+      [](const std::vector<Mat34>& P, const std::vector<Vec2>& x) {
+        if (P.size() != x.size() || P.size() < 2)
+          throw Error("triangulate_dlt: give one 3x4 projection matrix per image point, at least two.");
+        return triangulate_dlt(P.data(), x.data(), static_cast<int>(P.size()));
+      },
+      py::arg("P"), py::arg("x"),
+      "Linear (DLT) triangulation of one point from projection matrices P (list of 3x4) and its image points x "
+      "(list of 2): the 3D point (NaN when the geometry is degenerate).");
+
+  m.def(
+      "umeyama",
+      [](const Eigen::MatrixXd& src, const Eigen::MatrixXd& dst, bool with_scale) {
+        const Similarity s = umeyama_fit(src, dst, with_scale);
+        if (!s.ok)
+          throw Error("umeyama: src and dst must both be d x n (d <= 8, n >= 2), finite, and src not collinear.");
+        py::dict out;
+        out["c"] = s.c;
+        out["R"] = s.R;
+        out["t"] = s.t;
+        out["eps2"] = s.eps2;
+        return out;
+      },
+      py::arg("src"), py::arg("dst"), py::arg("with_scale") = true,
+      "Umeyama's least-squares similarity dst ~ c R src + t of the columns of src and dst (d x n, via Eigen::umeyama): "
+      "{c, R, t, eps2}.");
+
+  m.def(
+      "calibrate_sensor_unit",
+      [](const std::string& rig_json, py::buffer data, double t0, double t1, double min_rotation_rad, int min_frames) {
+        const Rig rig = Rig::from_string(rig_json, "rig");
+        SensorUnitOptions opt;
+        if (min_rotation_rad > 0.0) opt.min_rotation_rad = min_rotation_rad;
+        if (min_frames > 0) opt.min_frames = min_frames;
+        SensorUnitCalibration c;
+        {
+          py::gil_scoped_release release;
+          const Decoded d = decode_stream(rig, data, t0, t1);
+          c = calibrate_sensor_unit(rig, d.imu, d.frames, opt);
+        }
+        py::dict out;
+        out["markers_B"] = vec3_list(c.markers_B);
+        out["markers_M"] = vec3_list(c.markers_M);
+        out["q_MB"] = q4(c.q_MB);
+        out["imu_origin_M"] = v3(c.imu_origin_M);
+        out["imu_origin_sigma_M"] = v3(c.imu_origin_sigma_M);
+        out["gyro_bias"] = v3(c.gyro_bias_B);
+        out["accel_bias"] = v3(c.accel_bias_B);
+        out["gravity"] = v3(c.gravity_C);
+        out["reprojection_rms_px"] = c.reprojection_rms_px;
+        out["gyro_rms_rad"] = c.gyro_rms_rad;
+        out["accel_rms"] = c.accel_rms;
+        out["rotation_spread_rad"] = v3(c.rotation_spread_rad);
+        out["frames"] = c.frames;
+        out["frames_used"] = c.frames_used;
+        out["rotation_pairs"] = c.rotation_pairs;
+        out["accel_windows"] = c.accel_windows;
+        out["message"] = c.message;
+        return out;
+      },
+      py::arg("rig_json"), py::arg("data"), py::arg("t0") = std::nan(""), py::arg("t1") = std::nan(""),
+      py::arg("min_rotation_rad") = 0.0, py::arg("min_frames") = 0,
+      "Sensor-unit calibration from a wire-stream recording with varied rotations: the markers in the IMU body "
+      "frame (markers_B), the biases and gravity, and the residuals. t0/t1 limit the recording (device s). "
+      "Raises ValueError with what to record instead when the motion does not determine them.");
+
+  m.def(
+      "estimate_gravity",
+      [](const std::string& rig_json, py::buffer data, double t0, double t1, const Vec3& accel_bias) {
+        const Rig rig = Rig::from_string(rig_json, "rig");
+        GravityOptions opt;
+        opt.accel_bias_B = accel_bias;
+        GravityEstimate g;
+        {
+          py::gil_scoped_release release;
+          const Decoded d = decode_stream(rig, data, t0, t1);
+          g = estimate_gravity_detailed(rig, d.imu, d.frames, opt);
+        }
+        py::dict out;
+        out["gravity"] = v3(g.gravity_C);
+        out["q"] = q4(g.q);
+        out["p"] = v3(g.p);
+        out["mean_accel"] = v3(g.mean_accel_B);
+        out["mean_gyro"] = v3(g.mean_gyro_B);
+        out["gyro_std"] = g.gyro_std;
+        out["accel_std"] = g.accel_std;
+        out["gyro_limit"] = g.gyro_limit;
+        out["accel_limit"] = g.accel_limit;
+        out["frames_used"] = g.frames_used;
+        out["imu_used"] = g.imu_used;
+        out["duration"] = g.duration;
+        return out;
+      },
+      py::arg("rig_json"), py::arg("data"), py::arg("t0") = std::nan(""), py::arg("t1") = std::nan(""),
+      py::arg("accel_bias") = Vec3::Zero(),
+      "Gravity in camera 0's frame from a recording of the sensor unit at rest (t0/t1 select the rest period, "
+      "device s): {gravity, q, p, mean_accel, mean_gyro, ...}. Raises ValueError when the unit was not at rest.");
+}
+
 }  // namespace oitrack::py_bind

@@ -6,6 +6,8 @@ Sub-commands::
     oitrack calibrate stereo --cam0 'DIR/right*.jpg' --cam1 'DIR/left*.jpg' --board 9x6 --square 0.025 --out rig.json
     oitrack calibrate points --csv views.csv --target target.csv --out cam.json [--camera ID]
     oitrack calibrate points --stereo --csv views.csv --target target.csv --out rig.json [--cam0 ID --cam1 ID]
+    oitrack calibrate sensor-unit --rig rig.json --recording rotations.bin [--out rig.json]
+    oitrack calibrate gravity --rig rig.json --recording rest.bin [--start S --end S] [--out rig.json]
 
 ``mono`` writes ``{"camera": {name, width, height, K, dist}, "calibration": {...}}``.
 ``stereo`` and ``points --stereo`` write a rig file (``oitrack-rig/1``) whose
@@ -16,6 +18,15 @@ An existing ``--out`` rig is updated: only ``cameras``, ``stereo`` and
 defaults of rig-file.md's example for the keys calibration cannot know
 (``markers``, ``imu``, ``camera``), listed under ``calibration.defaults``:
 replace them with the real sensor unit's figures.
+
+``sensor-unit`` (the paper's "more precise calibration of the sensor unit")
+estimates where the markers are in the IMU body frame from a wire-stream
+recording in which the unit is turned about varied axes in view of both
+cameras; it writes them to the rig's ``markers`` and its figures (biases,
+residuals) under ``calibration.sensor_unit``. ``gravity`` estimates the rig's
+``gravity`` (camera 0's frame) from a recording with the unit at rest, and
+keeps its figures under ``calibration.gravity``. Both update the rig in place
+unless ``--out`` names another file, keeping every other key.
 
 Point lists (the paper's Wiimote sensors report blob coordinates, not
 images) are CSV ``view,camera,point,x,y`` (pixels), with a target file of the
@@ -271,6 +282,92 @@ def run_points(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_recording(path: str) -> bytes:
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise OSError(f"{path}: cannot read the recording ({exc.strerror})") from exc
+    if not data:
+        raise ValueError(f"{path}: the recording is empty")
+    return data
+
+
+def _read_rig(path: str) -> tuple[str, dict[str, Any]]:
+    text = _existing_rig(path)
+    if not text:
+        raise ValueError(f"{path}: no such rig file (calibrate the cameras first: oitrack calibrate stereo)")
+    _core.rig_validate(text, path)  # raises ValueError naming the key
+    return text, json.loads(text)
+
+
+def _time(x: float | None) -> float:
+    return float("nan") if x is None else float(x)
+
+
+def _update_rig(rig: dict[str, Any], out: str, key: str, figures: dict[str, Any]) -> None:
+    cal = rig.get("calibration")
+    if not isinstance(cal, dict):
+        cal = {}
+    cal[key] = figures
+    rig["calibration"] = cal
+    rig = _ordered(rig, _RIG_ORDER, ["calibration"])
+    _core.rig_validate(json.dumps(rig), out)
+    write_json(out, rig)
+
+
+def _round(v: Any, digits: int = 6) -> Any:
+    if isinstance(v, float):
+        return round(v, digits)
+    if isinstance(v, (list, tuple)):
+        return [_round(x, digits) for x in v]
+    return v
+
+
+def run_sensor_unit(args: argparse.Namespace) -> int:
+    text, rig = _read_rig(args.rig)
+    data = _read_recording(args.recording)
+    r = _core.calibrate_sensor_unit(text, data, _time(args.start), _time(args.end),
+                                    args.min_rotation or 0.0, args.min_frames or 0)
+    old = rig["markers"]
+    rig["markers"] = _round(r["markers_B"], 7)
+    if args.write_gravity:
+        rig["gravity"] = _round(r["gravity"], 5)
+    figures = {k: _round(r[k]) for k in ("accel_bias", "gyro_bias", "gravity", "q_MB", "imu_origin_M",
+                                          "reprojection_rms_px", "gyro_rms_rad", "accel_rms",
+                                          "rotation_spread_rad", "frames", "frames_used")}
+    figures.update({"method": "sensor-unit", "recording": args.recording, "nominal_markers": old})
+    out = args.out or args.rig
+    _update_rig(rig, out, "sensor_unit", figures)
+    print(r["message"])
+    for i, (a, b) in enumerate(zip(old, r["markers_B"])):
+        moved = sum((x - y) ** 2 for x, y in zip(a, b)) ** 0.5
+        print(f"  marker {i}: [{', '.join(f'{x:.5f}' for x in b)}] m (moved {moved * 1e3:.2f} mm)")
+    print(f"wrote {out}")
+    return 0
+
+
+def run_gravity(args: argparse.Namespace) -> int:
+    text, rig = _read_rig(args.rig)
+    data = _read_recording(args.recording)
+    bias = [0.0, 0.0, 0.0]
+    if args.accel_bias:
+        bias = [float(x) for x in args.accel_bias.split(",")]
+        if len(bias) != 3:
+            raise ValueError(f"--accel-bias must be three numbers x,y,z in m/s^2, got {args.accel_bias!r}")
+    g = _core.estimate_gravity(text, data, _time(args.start), _time(args.end), bias)
+    rig["gravity"] = _round(g["gravity"], 5)
+    figures = {k: _round(g[k]) for k in ("mean_accel", "mean_gyro", "gyro_std", "accel_std", "frames_used",
+                                         "imu_used", "duration")}
+    figures.update({"method": "rest", "recording": args.recording, "accel_bias": bias})
+    out = args.out or args.rig
+    _update_rig(rig, out, "gravity", figures)
+    n = sum(x * x for x in g["gravity"]) ** 0.5
+    print(f"gravity: [{', '.join(f'{x:.4f}' for x in g['gravity'])}] m/s^2 (|G| {n:.4f}) from "
+          f"{g['frames_used']} camera frames and {g['imu_used']} IMU samples over {g['duration']:.2f} s at rest")
+    print(f"wrote {out}")
+    return 0
+
+
 # --- argument parsing ------------------------------------------------------
 
 
@@ -337,6 +434,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--refine", action="store_true", help="--stereo: refine the intrinsics in the stereo step")
     _add_flag_options(p)
     p.set_defaults(_calibrate=run_points)
+
+    def recording_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--rig", required=True, help="the rig file (cameras calibrated)")
+        p.add_argument("--recording", required=True, help="a wire-protocol recording (oitrack record)")
+        p.add_argument("--out", default=None, help="the rig file to write (default: update --rig in place)")
+        p.add_argument("--start", type=float, default=None, metavar="S", help="use frames from this device time, s")
+        p.add_argument("--end", type=float, default=None, metavar="S", help="use frames up to this device time, s")
+
+    p = sub.add_parser("sensor-unit", help="the markers in the IMU frame, from a recording with varied rotations",
+                       description="Sensor-unit calibration: estimate the marker positions in the IMU body frame "
+                                   "(bundle adjustment of the markers, gyro hand-eye rotation, accelerometer lever "
+                                   "arm) from a recording in which the unit is turned about at least two axes in "
+                                   "view of both cameras.")
+    recording_options(p)
+    p.add_argument("--write-gravity", action="store_true", help="also write the gravity it estimates to the rig")
+    p.add_argument("--min-rotation", type=float, default=None, metavar="RAD",
+                   help="rms rotation needed about the second axis (default 0.08 rad)")
+    p.add_argument("--min-frames", type=int, default=None, help="identified camera frames needed (default 100)")
+    p.set_defaults(_calibrate=run_sensor_unit)
+
+    p = sub.add_parser("gravity", help="the rig's gravity, from a recording at rest",
+                       description="Estimate gravity in camera 0's frame from a recording of the sensor unit at "
+                                   "rest in view of both cameras, and write it to the rig's \"gravity\".")
+    recording_options(p)
+    p.add_argument("--accel-bias", default=None, metavar="X,Y,Z",
+                   help="known accelerometer bias in m/s^2 (e.g. from sensor-unit), subtracted")
+    p.set_defaults(_calibrate=run_gravity)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -412,9 +412,12 @@ Rig true_sensor_unit() {
 
 TEST(SensorUnit, RecoversTheMarkersWithinAMillimetre) {
   sim::ScenarioConfig c;
+  // A calibration recording: a minute of turning the unit by up to ±34° about
+  // every axis (the hand-held default is ±25°), as a user would record it.
   c.kind = sim::ScenarioKind::Handheld;
-  c.duration = 40.0;
+  c.duration = 60.0;
   c.seed = 5;
+  c.handheld.angle_amplitude = 0.6;
   c.rig = true_sensor_unit();
   const Recording rec = record(c);
   Rig nominal = rec.out.rig;

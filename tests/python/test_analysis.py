@@ -346,7 +346,7 @@ def test_report_on_an_existing_recording(tmp_path: Path) -> None:
     sc = sim.simulate(sim.ScenarioConfig(kind="rail", duration=8.0, seed=4))
     rec = tmp_path / "rec"
     sc.write(rec)
-    live = replay.replay(sc.rig, sc.stream, "riekf")  # stands in for a TUM file oitrack-rt wrote
+    live = replay(sc.rig, sc.stream, "riekf")  # stands in for a TUM file oitrack-rt wrote
     io.write_tum(rec / "live.tum", live)
     assert cli.main(["report", str(tmp_path / "out"), "--recording", str(rec), "--no-progress"]) == 0
     out = tmp_path / "out"

@@ -58,7 +58,7 @@ struct SensorUnitOptions {
   double rotation_lag_s = 0.6;     // frame-pair lag of the gyro hand-eye step
   double window_s = 0.2;           // half-width of the divided differences
   double attitude_window_s = 0.6;  // half-width of the gyro-to-optical attitude alignment
-  double min_rotation_rad = 0.15;  // rms rotation increment needed about the second-best axis
+  double min_rotation_rad = 0.08;  // rms rotation increment needed about the second-best axis
   int min_frames = 100;            // identified frames needed
   bool use_gravity_hint = true;    // identify with the accelerometer and rig.gravity (when present)
 };
@@ -68,6 +68,7 @@ struct SensorUnitCalibration {
   std::vector<Vec3> markers_M;      // the markers in their own frame M (aligned to the nominal ones), m
   Quat q_MB = Quat::Identity();     // rotation B → M
   Vec3 imu_origin_M = Vec3::Zero(); // r: the IMU origin in M, m
+  Vec3 imu_origin_sigma_M = Vec3::Zero();  // its standard deviation per axis (from the weights; windows overlap, so optimistic), m
   Vec3 gyro_bias_B = Vec3::Zero();  // rad/s
   Vec3 accel_bias_B = Vec3::Zero(); // m/s²
   Vec3 gravity_C = Vec3::Zero();    // G in C, m/s²
@@ -363,21 +364,26 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
     frame_g[k] = gyro_att(fd[k].t);
     A[k] = (fd[k].q * qMB * frame_g[k].conjugate()).normalized();
   }
-  // Information-weighted mean over the window (left perturbations in C, as the frames' covariances).
-  std::vector<Quat> A_s(fd.size());
-  std::vector<Mat3> A_cov(fd.size());
+  // Blocks of frames share one alignment A_b: its information-weighted mean
+  // (left perturbations in C, as the frames' covariances). Its residual error
+  // δ_b (the optical tilt noise, which gravity turns into a fake acceleration
+  // δ_b × ∫K R a_m common to the whole block) is estimated with the lever arm,
+  // with the alignment's covariance as its prior.
+  std::vector<int> block(fd.size());
+  std::vector<Quat> A_b;
+  std::vector<Mat3> A_cov;
   {
     std::vector<Mat3> Wf(fd.size());
     for (std::size_t k = 0; k < fd.size(); ++k)
       Wf[k] = (fd[k].cov.bottomRightCorner<3, 3>() + 1e-10 * Mat3::Identity()).inverse();
-    std::size_t lo = 0, hi = 0;
-    for (std::size_t k = 0; k < fd.size(); ++k) {
-      while (fd[lo].t < fd[k].t - opt.attitude_window_s) ++lo;
-      while (hi + 1 < fd.size() && fd[hi + 1].t <= fd[k].t + opt.attitude_window_s) ++hi;
+    std::size_t lo = 0;
+    while (lo < fd.size()) {
+      std::size_t hi = lo;
+      while (hi + 1 < fd.size() && fd[hi + 1].t < fd[lo].t + 2.0 * opt.attitude_window_s) ++hi;
       Quat m = detail::mean_attitude(std::vector<Quat>(A.begin() + static_cast<std::ptrdiff_t>(lo),
                                                        A.begin() + static_cast<std::ptrdiff_t>(hi) + 1));
       Mat3 Wsum = Mat3::Zero();
-      for (int it = 0; it < 2; ++it) {
+      for (int it = 0; it < 3; ++it) {
         Wsum.setZero();
         Vec3 acc = Vec3::Zero();
         for (std::size_t j = lo; j <= hi; ++j) {
@@ -386,8 +392,10 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
         }
         m = (rotvec_to_quat(Wsum.ldlt().solve(acc)) * m).normalized();
       }
-      A_s[k] = m;
-      A_cov[k] = Wsum.inverse();
+      for (std::size_t j = lo; j <= hi; ++j) block[j] = static_cast<int>(A_b.size());
+      A_b.push_back(m);
+      A_cov.push_back(Wsum.inverse());
+      lo = hi + 1;
     }
   }
   Vec3 cM = Vec3::Zero();
@@ -398,7 +406,8 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
   struct Row {
     Eigen::Matrix<double, 3, 9> J;
     Vec3 y;
-    Mat3 W;
+    Mat3 W, V;
+    int block;
   };
   std::vector<Row> rows;
   for (std::size_t k = 0; k < fd.size(); ++k) {
@@ -422,7 +431,7 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
     const FrameData &f0 = fd[k], &fm = fd[static_cast<std::size_t>(km)], &fp = fd[static_cast<std::size_t>(kp)];
     const double h1 = f0.t - fm.t, h2 = fp.t - f0.t;
     // One attitude alignment for the whole window: R_CB(s) = A·G(s).
-    const Quat Ak = A_s[k];
+    const Quat Ak = A_b[static_cast<std::size_t>(block[k])];
     auto R_M_at = [&](std::size_t j) { return Mat3((Ak * frame_g[j] * qMB.conjugate()).toRotationMatrix()); };
     auto centroid = [&](const FrameData& f) { return Vec3(f.p + f.q * cM); };
     const Vec3 DDc = (centroid(fp) - centroid(f0)) / h2 - (centroid(f0) - centroid(fm)) / h1;
@@ -464,9 +473,8 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
     row.J.middleCols<3>(3) = IR;
     row.J.rightCols<3>() = -IK * Mat3::Identity();
     row.y = IRa - DDc;
-    // Noise of the row: the three centroids (from the pose covariances), the
-    // window's attitude alignment (δA × ∫K R a_m), the accelerometer's white
-    // noise (ξa²·∫K² ds).
+    // Noise of the row: the three centroids (from the pose covariances) and
+    // the accelerometer's white noise (ξa²·∫K² ds).
     Mat3 C = Mat3::Zero();
     const std::pair<const FrameData*, double> terms[3] = {{&fm, 1.0 / h1}, {&f0, -(1.0 / h1 + 1.0 / h2)}, {&fp, 1.0 / h2}};
     for (const auto& tw : terms) {
@@ -475,8 +483,8 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
       T.rightCols<3>() = -skew(tw.first->q * cM);
       C += tw.second * tw.second * (T * tw.first->cov * T.transpose());
     }
-    const Mat3 V = skew(IRa);
-    C += V * A_cov[k] * V.transpose();
+    row.V = skew(IRa);  // ∂y/∂δ_b: R ← exp(δ_b)R turns ∫K R a_m into ∫K R a_m − [∫K R a_m]× δ_b
+    row.block = block[k];
     C += (rig.imu.accel_noise * rig.imu.accel_noise * (h1 + h2) / 3.0 + 1e-8) * Mat3::Identity();
     row.W = C.inverse();
     N += row.J.transpose() * row.W * row.J;
@@ -502,13 +510,36 @@ inline SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::ve
                   "leaves the lever arm unobservable along one direction (" + fmt3(per_window) +
                   " 1/s); turn the unit faster and about all three axes.");
   }
-  const Eigen::Matrix<double, 9, 1> x = N.ldlt().solve(bvec);
+  // Eliminate the block nuisances δ_b (Schur complement), solve for x, then back-substitute.
+  const std::size_t nb = A_b.size();
+  std::vector<Mat3> Nbb(nb);
+  std::vector<Eigen::Matrix<double, 9, 3>> Nxb(nb, Eigen::Matrix<double, 9, 3>::Zero());
+  std::vector<Vec3> gb(nb, Vec3::Zero());
+  for (std::size_t b = 0; b < nb; ++b) Nbb[b] = (A_cov[b] + 1e-12 * Mat3::Identity()).inverse();
+  for (const Row& r : rows) {
+    const std::size_t b = static_cast<std::size_t>(r.block);
+    Nbb[b] += r.V.transpose() * r.W * r.V;
+    Nxb[b] += r.J.transpose() * r.W * r.V;
+    gb[b] += r.V.transpose() * r.W * r.y;
+  }
+  Eigen::Matrix<double, 9, 9> Nred = N;
+  Eigen::Matrix<double, 9, 1> gred = bvec;
+  for (std::size_t b = 0; b < nb; ++b) {
+    const Eigen::LDLT<Mat3> l(Nbb[b]);
+    Nred -= Nxb[b] * l.solve(Nxb[b].transpose());
+    gred -= Nxb[b] * l.solve(gb[b]);
+  }
+  const Eigen::Matrix<double, 9, 1> x = Nred.ldlt().solve(gred);
+  out.imu_origin_sigma_M = Nred.inverse().diagonal().head<3>().cwiseMax(0.0).cwiseSqrt();
+  std::vector<Vec3> delta(nb);
+  for (std::size_t b = 0; b < nb; ++b) delta[b] = Nbb[b].ldlt().solve(gb[b] - Nxb[b].transpose() * x);
   const Vec3 r_rel = x.head<3>();
   out.accel_bias_B = x.segment<3>(3);
   out.gravity_C = x.tail<3>();
   {
     double ss = 0.0;
-    for (const Row& r : rows) ss += (r.J * x - r.y).squaredNorm();  // unweighted, m/s
+    for (const Row& r : rows)
+      ss += (r.J * x + r.V * delta[static_cast<std::size_t>(r.block)] - r.y).squaredNorm();  // unweighted, m/s
     out.accel_rms = std::sqrt(ss / (3.0 * static_cast<double>(rows.size())));
   }
   out.imu_origin_M = cM + r_rel;

@@ -1,0 +1,122 @@
+"""`oitrack calibrate sensor-unit` and `oitrack calibrate gravity` on simulated
+recordings: the markers come back within 1 mm of the true sensor unit, gravity
+within its noise, and bad recordings get one line that says what to record."""
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from oitrack import _core
+from oitrack.cli import main
+from oitrack.sim import HandheldParams, ScenarioConfig, default_rig, simulate
+
+
+def true_sensor_unit() -> dict:
+    """The real unit: the IMU a few mm and ≈ 4° away from where the nominal rig
+    puts it, and each marker off by up to 2 mm besides."""
+    rig = default_rig()
+    R = Rotation.from_rotvec([0.03, -0.04, 0.05])
+    extra = np.array([[0.0015, -0.001, 0.0005], [-0.001, 0.0012, -0.0015], [0.0005, 0.0015, 0.001]])
+    m = R.apply(np.array(rig["markers"])) + np.array([0.004, -0.003, 0.005]) + extra
+    rig["markers"] = m.tolist()
+    return rig
+
+
+# A calibration recording: a minute of turning the unit by up to ±34° about
+# every axis (the hand-held default is ±25°), as a user would record it.
+SEEDS = [1, 5, 9]
+
+
+@pytest.fixture(scope="module", params=SEEDS)
+def rotations(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> dict:
+    tmp = tmp_path_factory.mktemp("sensor_unit")
+    true = true_sensor_unit()
+    sc = simulate(ScenarioConfig(kind="handheld", duration=60.0, seed=request.param, rig=true,
+                                 handheld=HandheldParams(angle_amplitude=0.6)))
+    nominal = copy.deepcopy(sc.rig)
+    nominal["markers"] = default_rig()["markers"]
+    nominal["extra_key"] = {"kept": True}
+    (tmp / "rig.json").write_text(json.dumps(nominal))
+    (tmp / "rec.bin").write_bytes(sc.stream)
+    return {"tmp": tmp, "sc": sc, "true": np.array(sc.rig["markers"]), "nominal": np.array(nominal["markers"])}
+
+
+def test_sensor_unit_recovers_the_markers_within_a_millimetre(rotations: dict,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    tmp, sc = rotations["tmp"], rotations["sc"]
+    out = tmp / "calibrated.json"
+    rc = main(["calibrate", "sensor-unit", "--rig", str(tmp / "rig.json"), "--recording", str(tmp / "rec.bin"),
+               "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    rig = json.loads(out.read_text())
+    _core.rig_validate(out.read_text(), str(out))
+    err = np.linalg.norm(np.array(rig["markers"]) - rotations["true"], axis=1)
+    before = np.linalg.norm(rotations["nominal"] - rotations["true"], axis=1)
+    print(f"\n[sensor unit] marker errors {np.round(err * 1e3, 3)} mm (nominal rig off by {np.round(before * 1e3, 2)} mm)")
+    assert (before > 4e-3).all()
+    assert (err < 1e-3).all()
+    fig = rig["calibration"]["sensor_unit"]
+    assert np.linalg.norm(np.array(fig["accel_bias"]) - sc.accel_bias[0]) < 0.05
+    assert np.linalg.norm(np.array(fig["gyro_bias"]) - sc.gyro_bias[0]) < 2e-3
+    assert fig["frames_used"] > 0.9 * fig["frames"]
+    assert rig["extra_key"] == {"kept": True}  # every other key kept
+    assert "marker 2" in text and f"wrote {out}" in text
+
+
+def test_sensor_unit_refuses_a_recording_without_rotation(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    sc = simulate(ScenarioConfig(kind="rail", duration=12.0, seed=3))
+    (tmp_path / "rig.json").write_text(json.dumps(sc.rig))
+    (tmp_path / "rail.bin").write_bytes(sc.stream)
+    before = (tmp_path / "rig.json").read_text()
+    rc = main(["calibrate", "sensor-unit", "--rig", str(tmp_path / "rig.json"), "--recording", str(tmp_path / "rail.bin")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "too little rotation" in err and len(err.strip().splitlines()) == 1
+    assert (tmp_path / "rig.json").read_text() == before  # left untouched
+
+
+def test_gravity_at_rest(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    g_true = np.array([0.8, 9.7, -1.2]) / np.linalg.norm([0.8, 9.7, -1.2]) * 9.81
+    sc = simulate(ScenarioConfig(kind="static", duration=3.0, seed=6, gravity=tuple(g_true), gravity_in_rig=False))
+    assert "gravity" not in sc.rig
+    (tmp_path / "rig.json").write_text(json.dumps(sc.rig))
+    (tmp_path / "rest.bin").write_bytes(sc.stream)
+    bias = ",".join(repr(float(x)) for x in sc.accel_bias[0])
+    rc = main(["calibrate", "gravity", "--rig", str(tmp_path / "rig.json"), "--recording", str(tmp_path / "rest.bin"),
+               f"--accel-bias={bias}"])
+    assert rc == 0, capsys.readouterr().err
+    rig = json.loads((tmp_path / "rig.json").read_text())
+    assert np.linalg.norm(np.array(rig["gravity"]) - g_true) < 0.05
+    assert rig["calibration"]["gravity"]["frames_used"] > 50
+    # The tracker now takes gravity from the rig instead of waiting for rest.
+    from oitrack import replay
+
+    tr = replay(rig, sc.stream)
+    assert not tr.stats["tracker"]["gravity_estimated"]
+
+
+@pytest.mark.parametrize("case", ["moving", "no rig", "empty recording", "bad bias"])
+def test_gravity_bad_input_is_one_line_and_status_2(case: str, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    sc = simulate(ScenarioConfig(kind="handheld", duration=4.0, seed=7, gravity_in_rig=False,
+                                 handheld=HandheldParams(rest_start=0.0)))
+    (tmp_path / "rig.json").write_text(json.dumps(sc.rig))
+    (tmp_path / "rec.bin").write_bytes(sc.stream)
+    (tmp_path / "empty.bin").write_bytes(b"")
+    args = {"moving": ["--rig", "rig.json", "--recording", "rec.bin"],
+            "no rig": ["--rig", "none.json", "--recording", "rec.bin"],
+            "empty recording": ["--rig", "rig.json", "--recording", "empty.bin"],
+            "bad bias": ["--rig", "rig.json", "--recording", "rec.bin", "--accel-bias", "1,2"]}[case]
+    needle = {"moving": "not at rest", "no rig": "no such rig file", "empty recording": "empty",
+              "bad bias": "--accel-bias"}[case]
+    args = [str(tmp_path / a) if a.endswith((".json", ".bin")) else a for a in args]
+    rc = main(["calibrate", "gravity", *args])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert needle in err and len(err.strip().splitlines()) == 1, err
