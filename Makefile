@@ -45,7 +45,7 @@ test-python: setup
 	@$(BIN)/pytest -q
 
 bench: setup
-	@$(BUILD)/oitrack_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
+	@$(BUILD)/bench/oitrack_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
 	    --benchmark_out=$(BUILD)/bench.json --benchmark_out_format=json
 	@$(BIN)/python bench/bench_replay.py
 
