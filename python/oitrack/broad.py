@@ -23,6 +23,17 @@ from oitrack.sim import Occlusion, Scenario
 MYON_GYRO_NOISE = 1.1e-4  # rad/s/√Hz, estimated from the trials' rest phase
 MYON_ACCEL_NOISE = 3.3e-3  # m/s²/√Hz
 
+# A scalene virtual marker triangle (≈ 25 cm, B frame, m) for the hybrid-real
+# tracking case: the virtual cameras stand ≈ 3.5 m away to see the whole
+# motion, where the simulator's nearly equilateral 10 cm triangle cannot be
+# identified (identify_markers finds every labeling ambiguous).
+TRACKING_MARKERS = np.array([[0.16, 0.0, 0.03], [-0.06, 0.10, 0.03], [-0.10, -0.12, 0.03]])
+# Filter tuning for the fast trials: the rest-phase noise figures leave out
+# the real sensor's scale-factor and misalignment errors, which the fast
+# motion brings out, so the filter is tuned with larger white-noise densities
+# (the rig file calls these tuning parameters).
+FAST_TUNING = {"accel_noise": 0.1, "gyro_noise": 1e-3}
+
 
 @dataclass
 class BroadTrial:
@@ -182,4 +193,5 @@ def to_stream(
     return Scenario.from_core(d, {"broad_trial": trial.path or trial.name, **cfg})
 
 
-__all__ = ["BroadTrial", "load_trial", "to_stream", "MYON_GYRO_NOISE", "MYON_ACCEL_NOISE"]
+__all__ = ["BroadTrial", "load_trial", "to_stream", "MYON_GYRO_NOISE", "MYON_ACCEL_NOISE", "TRACKING_MARKERS",
+           "FAST_TUNING"]

@@ -4,7 +4,7 @@ set(OITRACK_TEST_SOURCES
   test_geometry.cpp test_camera.cpp test_rig.cpp
   test_crc.cpp test_wire_protocol.cpp test_tum.cpp
   test_sim.cpp
-  test_triangulation.cpp test_absolute_orientation.cpp test_calibration.cpp
+  test_triangulation.cpp test_absolute_orientation.cpp test_identification.cpp test_calibration.cpp
   test_riekf.cpp test_tracker.cpp test_baselines.cpp
   test_app.cpp)
 add_executable(oitrack_tests ${OITRACK_TEST_SOURCES})

@@ -224,24 +224,16 @@ def test_handheld_with_hidden_marker_and_spurious_blobs() -> None:
 # --------------------------------------------------------------------------- BROAD hybrid-real
 
 
-# A scalene virtual marker triangle (≈ 25 cm): the virtual cameras stand
-# ≈ 3.5 m away to see the whole motion, where the default rig's nearly
-# equilateral 10 cm triangle cannot be identified (identify_markers reports
-# every labeling ambiguous).
-BROAD_MARKERS = np.array([[0.16, 0.0, 0.03], [-0.06, 0.10, 0.03], [-0.10, -0.12, 0.03]])
-# The rig's IMU figures come from the trial's rest phase; in the fast motion
-# the real sensor's scale-factor and misalignment errors add to them, so the
-# filter is tuned with a larger accelerometer noise density (a tuning
-# parameter, as the rig file says).
-BROAD_TUNING = {"accel_noise": 0.1, "gyro_noise": 1e-3}
+# The tracking case: a scalene virtual marker triangle and the fast-motion
+# tuning (see oitrack.broad.TRACKING_MARKERS / FAST_TUNING for why).
 
 
 def test_broad_fast_translation(broad_dir: Any) -> None:
-    from oitrack.broad import load_trial, to_stream
+    from oitrack.broad import FAST_TUNING, TRACKING_MARKERS, load_trial, to_stream
 
     trial = load_trial(broad_dir / "15_undisturbed_fast_translation_A.hdf5")
-    sc = to_stream(trial, markers=BROAD_MARKERS)
-    ri = replay(sc.rig, sc.stream, "riekf", **BROAD_TUNING)
+    sc = to_stream(trial, markers=TRACKING_MARKERS)
+    ri = replay(sc.rig, sc.stream, "riekf", **FAST_TUNING)
     op = replay(sc.rig, sc.stream, "optical")
     assert np.isfinite(ri.p).all() and np.isfinite(ri.q).all()
     ep, eq = position_rmse(ri, sc), orientation_rmse_deg(ri, sc)

@@ -365,7 +365,10 @@ def _broad_recording(path: Path, cfg: ReportConfig) -> Recording:
         first = int(np.argmax(trial.movement)) if trial.movement.any() else 0
         start = max(0, first - int(2.0 * trial.rate))
         trial = trial.slice(start, start + int(cfg.broad_duration * trial.rate))
-    return recording_from_scenario(broad.to_stream(trial, seed=cfg.seed), path)
+    # The tracking case of the tests (test_accuracy.py): identifiable virtual
+    # markers, and the fast-motion tuning written to the rig.
+    sc = broad.to_stream(trial, seed=cfg.seed, markers=broad.TRACKING_MARKERS, **broad.FAST_TUNING)
+    return recording_from_scenario(sc, path)
 
 
 def _recording_mode(rec: Recording, cfg: ReportConfig, out: Path, progress_enabled: bool,
