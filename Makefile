@@ -9,7 +9,7 @@ export CMAKE_BUILD_PARALLEL_LEVEL ?= 2
 
 CXX_SOURCES := $(shell find cpp bindings tests/cpp bench cmake -type f \( -name '*.hpp' -o -name '*.cpp' -o -name '*.c' -o -name 'CMakeLists.txt' -o -name '*.cmake' \) 2>/dev/null) CMakeLists.txt
 
-.PHONY: all setup demo test test-cpp test-python bench clean
+.PHONY: all setup demo test test-cpp test-python bench bench-latency bench-memory clean
 all: setup
 
 $(BUILD)/.sysdeps: scripts/sysdeps.sh
@@ -44,10 +44,20 @@ test-cpp: setup
 test-python: setup
 	@$(BIN)/pytest -q
 
+# Benchmarks (not tests: these machines are shared and noisy; medians and
+# side-by-side ratios only). `make bench` runs the estimator micro-benchmarks
+# and the replay throughput (about a minute); bench-latency (about 3 min) and
+# bench-memory (an hour of data, a few minutes) are separate.
 bench: setup
 	@$(BUILD)/bench/oitrack_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
 	    --benchmark_out=$(BUILD)/bench.json --benchmark_out_format=json
 	@$(BIN)/python bench/bench_replay.py
+
+bench-latency: setup
+	@$(BIN)/python bench/latency/bench_latency.py --json $(BUILD)/bench_latency.json
+
+bench-memory: setup
+	@$(BIN)/python bench/bench_memory.py --minutes 60 --json $(BUILD)/bench_memory.json
 
 clean:
 	rm -rf $(BUILD) $(VENV)
