@@ -1,6 +1,9 @@
 // oitrack._core: the optical pipeline for Python — DLT triangulation, the
 // Umeyama fit, and the calibrations that need a recording rather than images:
 // the sensor unit (markers in the IMU frame) and gravity at rest.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
 #include <string>
 #include <vector>
 
