@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "bindings.hpp"
+#include "byte_view.hpp"
 #include "oitrack/filter/replay.hpp"
 #include "oitrack/filter/tracker.hpp"
 
@@ -214,15 +215,13 @@ void wrap_filter(py::module_& m) {
 
   m.def(
       "replay",
-      [](const std::string& rig_json, py::buffer data, const std::string& filter, const py::dict& options,
+      [](const std::string& rig_json, const py::object& data, const std::string& filter, const py::dict& options,
          bool record_associations) {
         const Rig rig = Rig::from_string(rig_json, "rig");
         const TrackerOptions opt = options_from(filter, options);
-        const py::buffer_info info = data.request();
-        if (info.ndim > 1 || (info.ndim == 1 && info.strides[0] != info.itemsize))
-          throw Error("replay: the stream must be a contiguous one-dimensional byte buffer.");
-        const auto* bytes = static_cast<const std::uint8_t*>(info.ptr);
-        const std::size_t nbytes = static_cast<std::size_t>(info.size) * static_cast<std::size_t>(info.itemsize);
+        const ByteView stream = byte_view(data, "replay: the stream");
+        const std::uint8_t* bytes = stream.data;
+        const std::size_t nbytes = stream.size;
         ReplayOptions ro;
         ro.record_associations = record_associations;
         ReplayResult r;

@@ -13,29 +13,10 @@
 #include "oitrack/io/crc16.hpp"
 #include "oitrack/io/tum.hpp"
 #include "oitrack/io/wire_decoder.hpp"
+#include "byte_view.hpp"
 
 namespace oitrack::py_bind {
 namespace {
-
-// bytes, bytearray, memoryview, or a contiguous 1-D uint8 array.
-struct ByteView {
-  py::buffer_info info;
-  const std::uint8_t* data = nullptr;
-  std::size_t size = 0;
-};
-
-ByteView byte_view(const py::object& obj, const char* name) {
-  if (!PyObject_CheckBuffer(obj.ptr()))
-    throw py::value_error(std::string(name) + " must be bytes, bytearray, memoryview or a uint8 array.");
-  ByteView v;
-  v.info = py::reinterpret_borrow<py::buffer>(obj).request();
-  const bool contiguous = v.info.ndim == 1 && (v.info.shape[0] <= 1 || v.info.strides[0] == 1);
-  if (v.info.itemsize != 1 || !contiguous)
-    throw py::value_error(std::string(name) + " must be a contiguous buffer of single bytes.");
-  v.data = static_cast<const std::uint8_t*>(v.info.ptr);
-  v.size = static_cast<std::size_t>(v.info.shape[0]);
-  return v;
-}
 
 std::string path_arg(const py::object& path) {
   return py::module_::import("os").attr("fspath")(path).cast<std::string>();

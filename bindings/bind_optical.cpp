@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "bindings.hpp"
+#include "byte_view.hpp"
 #include "oitrack/calibration/gravity.hpp"
 #include "oitrack/calibration/sensor_unit.hpp"
 #include "oitrack/io/wire_decoder.hpp"
@@ -25,12 +26,9 @@ struct Decoded {
   std::vector<BlobSet> frames;
 };
 
-Decoded decode_stream(const Rig& rig, const py::buffer& data, double t0, double t1) {
-  const py::buffer_info info = data.request();
-  if (info.ndim > 1 || (info.ndim == 1 && info.strides[0] != info.itemsize))
-    throw Error("the recording must be a contiguous one-dimensional byte buffer.");
-  const auto* bytes = static_cast<const std::uint8_t*>(info.ptr);
-  const std::size_t n = static_cast<std::size_t>(info.size) * static_cast<std::size_t>(info.itemsize);
+Decoded decode_stream(const Rig& rig, const ByteView& data, double t0, double t1) {
+  const std::uint8_t* bytes = data.data;
+  const std::size_t n = data.size;
   Decoded d;
   d.imu.reserve(n / 24 + 1);
   Decoder dec(rig.n_cameras());
@@ -96,15 +94,17 @@ void wrap_optical(py::module_& m) {
 
   m.def(
       "calibrate_sensor_unit",
-      [](const std::string& rig_json, py::buffer data, double t0, double t1, double min_rotation_rad, int min_frames) {
+      [](const std::string& rig_json, const py::object& data, double t0, double t1, double min_rotation_rad,
+         int min_frames) {
         const Rig rig = Rig::from_string(rig_json, "rig");
+        const ByteView stream = byte_view(data, "calibrate_sensor_unit: the recording");
         SensorUnitOptions opt;
         if (min_rotation_rad > 0.0) opt.min_rotation_rad = min_rotation_rad;
         if (min_frames > 0) opt.min_frames = min_frames;
         SensorUnitCalibration c;
         {
           py::gil_scoped_release release;
-          const Decoded d = decode_stream(rig, data, t0, t1);
+          const Decoded d = decode_stream(rig, stream, t0, t1);
           c = calibrate_sensor_unit(rig, d.imu, d.frames, opt);
         }
         py::dict out;
@@ -135,14 +135,15 @@ void wrap_optical(py::module_& m) {
 
   m.def(
       "estimate_gravity",
-      [](const std::string& rig_json, py::buffer data, double t0, double t1, const Vec3& accel_bias) {
+      [](const std::string& rig_json, const py::object& data, double t0, double t1, const Vec3& accel_bias) {
         const Rig rig = Rig::from_string(rig_json, "rig");
+        const ByteView stream = byte_view(data, "estimate_gravity: the recording");
         GravityOptions opt;
         opt.accel_bias_B = accel_bias;
         GravityEstimate g;
         {
           py::gil_scoped_release release;
-          const Decoded d = decode_stream(rig, data, t0, t1);
+          const Decoded d = decode_stream(rig, stream, t0, t1);
           g = estimate_gravity_detailed(rig, d.imu, d.frames, opt);
         }
         py::dict out;
