@@ -1,9 +1,10 @@
 // Estimator-core micro-benchmarks (Google Benchmark). Targets on the 2-core
-// reference machine, portable flags: BM_RIEKF_Predict ≤ 1 µs median (one
-// propagate at 250 Hz), BM_RIEKF_Correct_3x2 ≤ 3 µs median (3 markers × 2
-// cameras, one batch). MEKF and indirect EKF equivalents for comparison, and
-// the dense-vs-structured covariance propagation that motivated
-// kalman::propagate_covariance.
+// reference machine, portable build (the kernels pick AVX2 + FMA at run time,
+// see covariance_kernels.hpp): BM_RIEKF_Predict ≤ 1 µs median (one propagate
+// at 250 Hz), BM_RIEKF_Correct_3x2 ≤ 3 µs median (3 markers × 2 cameras, one
+// batch). MEKF and indirect EKF equivalents for comparison, and the covariance
+// step alone: dense Eigen Φ P Φᵀ vs the structured kernel (dispatched and
+// baseline-ISA).
 //
 //   oitrack_bench --benchmark_repetitions=5 [--benchmark_filter=RIEKF]
 #include <benchmark/benchmark.h>
@@ -119,29 +120,61 @@ void BM_Restore(benchmark::State& st) {
   }
 }
 
-/// The covariance step alone: dense Φ P Φᵀ vs the structured form.
+/// The covariance step alone: dense Φ P Φᵀ vs the structured SIMD kernel.
+/// P is reset every 4096 steps (repeated products without Q_d would drift
+/// into subnormal or huge values, whose arithmetic is much slower).
 void BM_CovarianceDense(benchmark::State& st) {
   Riekf f(bench_rig(), FilterConfig{});
   f.initialize(bench_state(), bench_cov(), 0.0);
   Mat15 F, Qd;
   f.discretize(bench_imu(), 0.004, &F, &Qd);
-  Mat15 P = bench_cov();
+  const Mat15 P0 = bench_cov();
+  Mat15 P = P0;
+  int k = 0;
   for (auto _ : st) {
     const Mat15 T = F * P;
     P.noalias() = T * F.transpose();
-    P *= 0.999;
     benchmark::DoNotOptimize(P.data());
+    if (++k == 4096) {
+      P = P0;
+      k = 0;
+    }
   }
 }
 
 void BM_CovarianceStructured(benchmark::State& st) {
   const riekf::Lin l = riekf::Model::linearize(bench_state(), bench_imu(), 0.004);
   const kalman::StructuredPhi F = riekf::Model::transition(l);
-  Mat15 P = bench_cov();
+  const Mat15 P0 = bench_cov();
+  Mat15 P = P0;
+  int k = 0;
   for (auto _ : st) {
     kalman::propagate_covariance(P, F);
-    P *= 0.999;
     benchmark::DoNotOptimize(P.data());
+    if (++k == 4096) {
+      P = P0;
+      k = 0;
+    }
+  }
+}
+
+/// The same kernel restricted to the baseline ISA (what OITRACK_SIMD=generic
+/// or a CPU without AVX2 + FMA runs).
+void BM_CovarianceStructuredGeneric(benchmark::State& st) {
+  const riekf::Lin l = riekf::Model::linearize(bench_state(), bench_imu(), 0.004);
+  const kalman::PhiBlocks F = riekf::Model::transition(l).blocks();
+  const Mat15 P0 = bench_cov();
+  Mat15 P = P0;
+  int k = 0;
+  for (auto _ : st) {
+    kalman::PaddedMat15 out;
+    kalman::simd::phi_p_phit_generic(P.data(), F, &out);
+    kalman::simd::store_upper_symmetric_generic(out, P.data());
+    benchmark::DoNotOptimize(P.data());
+    if (++k == 4096) {
+      P = P0;
+      k = 0;
+    }
   }
 }
 
@@ -155,3 +188,4 @@ BENCHMARK(BM_IndirectEKF_Correct_3x2);
 BENCHMARK(BM_Restore);
 BENCHMARK(BM_CovarianceDense);
 BENCHMARK(BM_CovarianceStructured);
+BENCHMARK(BM_CovarianceStructuredGeneric);

@@ -5,7 +5,7 @@ set(OITRACK_TEST_SOURCES
   test_crc.cpp test_wire_protocol.cpp test_tum.cpp
   test_sim.cpp
   test_triangulation.cpp test_absolute_orientation.cpp test_identification.cpp test_calibration.cpp
-  test_riekf.cpp test_tracker.cpp test_baselines.cpp
+  test_riekf.cpp test_covariance_kernels.cpp test_tracker.cpp test_baselines.cpp
   test_app.cpp)
 add_executable(oitrack_tests ${OITRACK_TEST_SOURCES})
 target_link_libraries(oitrack_tests PRIVATE oitrack::core oitrack::calibration GTest::gtest_main)

@@ -223,11 +223,33 @@ TEST(Association, BatchNisMatchesDenseFormula) {
   }
   const Eigen::MatrixXd S = Hs * P * Hs.transpose() + 0.25 * Eigen::MatrixXd::Identity(2 * n, 2 * n);
   const double dense = v.dot(S.ldlt().solve(v));
-  const double fast = batch_nis(covariance_sqrt(P), 0.25, n, [&](int k, Mat2x15* h, Vec2* e) {
+  const double fast = batch_nis(P, 0.25, n, [&](int k, Mat2x15* h, Vec2* e) {
     *h = H[k];
     *e = nu[k];
   });
   EXPECT_NEAR(fast, dense, 1e-8 * dense);
+  const double info = batch_nis_information(covariance_sqrt(P), 0.25, n, [&](int k, Mat2x15* h, Vec2* e) {
+    *h = H[k];
+    *e = nu[k];
+  });
+  EXPECT_NEAR(info, dense, 1e-8 * dense);
+  // Rows touching the velocity block take the information form; same value.
+  Mat2x15 hv = H[0];
+  hv(0, kV + 1) = 40.0;
+  Hs.middleRows<2>(0) = hv;
+  const Eigen::MatrixXd Sv = Hs * P * Hs.transpose() + 0.25 * Eigen::MatrixXd::Identity(2 * n, 2 * n);
+  const double dense_v = v.dot(Sv.ldlt().solve(v));
+  const double fast_v = batch_nis(P, 0.25, n, [&](int k, Mat2x15* h, Vec2* e) {
+    *h = k == 0 ? hv : H[k];
+    *e = nu[k];
+  });
+  EXPECT_NEAR(fast_v, dense_v, 1e-8 * dense_v);
+  EXPECT_GT(std::abs(dense_v - dense), 1e-6 * dense);  // the velocity term matters here
+  // The per-pair innovation covariance, on both paths.
+  for (const Mat2x15& h : {H[1], hv}) {
+    const Mat2 ref = h * P * h.transpose();
+    EXPECT_LT((innovation_covariance(h, P) - ref).cwiseAbs().maxCoeff(), 1e-12 * ref.cwiseAbs().maxCoeff());
+  }
 }
 
 // ---------------------------------------------------------------------------

@@ -19,8 +19,13 @@
 //   * batch NIS: the stacked innovation ν (2n) must pass χ²(2n) at
 //     `batch_prob`; if not, the observation with the largest individual d² is
 //     removed and the test repeated (at most half of them), else the batch is
-//     rejected. The batch NIS is computed without forming the 2n×2n matrix:
-//     with P = LLᵀ and G = HL, S = GGᵀ + σ²I and, by the matrix inversion lemma,
+//     rejected. The batch NIS is computed without forming the 2n×2n matrix,
+//     as the sum of the sequential innovations' squared normalised values
+//     νᵀS⁻¹ν = Σ_r ν_r²/s_r (the innovation decomposition: scalar rows applied
+//     one after another to a copy of P, kalman::ScalarBatch — 2n cheap rank-1
+//     steps on the SIMD kernel). Rows with support beyond the position and
+//     attitude blocks use the information form instead: with P = LLᵀ and
+//     G = HL, S = GGᵀ + σ²I and, by the matrix inversion lemma,
 //     νᵀS⁻¹ν = (νᵀν − (Gᵀν)ᵀ(σ²I₁₅ + GᵀG)⁻¹(Gᵀν)) / σ².
 //
 // Everything is fixed size: no heap per camera frame.
@@ -33,6 +38,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "oitrack/filter/estimator.hpp"
+#include "oitrack/filter/kalman.hpp"
 #include "oitrack/filter/state.hpp"
 #include "oitrack/model/measurement.hpp"
 #include "oitrack/model/rig.hpp"
@@ -143,10 +149,10 @@ struct AssociationResult {
   bool batch_rejected = false;  // there were pairs but no consistent subset
 };
 
-/// Batch NIS νᵀ(HPHᵀ + σ²I)⁻¹ν of a set of predicted observations (see the
-/// header comment), with L the Cholesky factor of P.
+/// Batch NIS νᵀ(HPHᵀ + σ²I)⁻¹ν in the information form (see the header
+/// comment), with L a square root of P (covariance_sqrt).
 template <class GetRow>
-double batch_nis(const Mat15& L, double sigma2, int n, GetRow&& row) {
+double batch_nis_information(const Mat15& L, double sigma2, int n, GetRow&& row) {
   Mat15 GtG = Mat15::Zero();
   Vec15 Gtv = Vec15::Zero();
   double vtv = 0.0;
@@ -174,6 +180,38 @@ inline Mat15 covariance_sqrt(const Mat15& P) {
   Eigen::SelfAdjointEigenSolver<Mat15> es(Ps);
   const Vec15 ev = es.eigenvalues().cwiseMax(0.0).cwiseSqrt();
   return es.eigenvectors() * ev.asDiagonal();  // not triangular, but G = HL only needs LLᵀ = P
+}
+
+/// H P Hᵀ for one 2×15 observation row pair; marker rows touch only the
+/// position and attitude blocks, so the 6×6 block of P suffices there.
+inline Mat2 innovation_covariance(const Mat2x15& H, const Mat15& P) {
+  if (!H.middleCols<3>(kV).isZero(0.0) || !H.rightCols<kErrDim - kBA>().isZero(0.0))
+    return H.lazyProduct(P).lazyProduct(H.transpose());
+  Eigen::Matrix<double, 2, 6> Hs;
+  Hs << H.middleCols<3>(kP), H.middleCols<3>(kQ);
+  Eigen::Matrix<double, 6, 6> Ps;
+  Ps << P.block<3, 3>(kP, kP), P.block<3, 3>(kP, kQ), P.block<3, 3>(kQ, kP), P.block<3, 3>(kQ, kQ);
+  return Hs.lazyProduct(Ps).lazyProduct(Hs.transpose());
+}
+
+/// Batch NIS νᵀ(HPHᵀ + σ²I)⁻¹ν of n predicted observations, row(k, &H, &ν)
+/// giving the k-th (2×15 H, 2-vector ν): the sequential-innovation sum (header
+/// comment); +∞ when an innovation variance is not positive.
+template <class GetRow>
+double batch_nis(const Mat15& P, double sigma2, int n, GetRow&& row) {
+  kalman::ScalarBatch seq(P);
+  double nis = 0.0;
+  for (int k = 0; k < n; ++k) {
+    Mat2x15 H;
+    Vec2 nu;
+    row(k, &H, &nu);
+    if (!H.middleCols<3>(kV).isZero(0.0) || !H.rightCols<kErrDim - kBA>().isZero(0.0))
+      return batch_nis_information(covariance_sqrt(P), sigma2, n, row);
+    for (int r = 0; r < 2; ++r)
+      if (!seq.update(H.block<1, 3>(r, kP), H.block<1, 3>(r, kQ), nu[r], sigma2, &nis))
+        return std::numeric_limits<double>::infinity();
+  }
+  return nis;
 }
 
 class Associator {
@@ -218,8 +256,7 @@ class Associator {
         const Camera& cam = rig.cameras[static_cast<std::size_t>(c)];
         const double m = opt_.image_margin_px;
         if (pr.y.x() < -m || pr.y.y() < -m || pr.y.x() > cam.width + m || pr.y.y() > cam.height + m) continue;
-        const Mat2x15 HP = pr.H.lazyProduct(P);
-        Mat2 S = HP.lazyProduct(pr.H.transpose());
+        Mat2 S = innovation_covariance(pr.H, P);
         S(0, 0) += s2;
         S(1, 1) += s2;
         const double det = S.determinant();
@@ -316,11 +353,10 @@ class Associator {
 
     // Batch NIS over the kept set, removing the worst pair while it fails.
     if (res.n > 0) {
-      const Mat15 L = covariance_sqrt(P);
       const int max_remove = res.n / 2;
       for (;;) {
         res.dof = 2 * res.n;
-        res.nis = batch_nis(L, s2, res.n, [&](int k, Mat2x15* H, Vec2* nu) {
+        res.nis = batch_nis(P, s2, res.n, [&](int k, Mat2x15* H, Vec2* nu) {
           const Pred& pr = pred_[obs_pred_[k]];
           *H = pr.H;
           *nu = res.obs[static_cast<std::size_t>(k)].px - pr.y;

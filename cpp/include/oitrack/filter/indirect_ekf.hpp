@@ -17,7 +17,7 @@
 //   noise covariance R_i = ξ_y² (JᵀJ)⁻¹, the triangulation's first-order
 //   covariance (markers are independent: they come from different pixels).
 // Each 3-vector is whitened with the Cholesky factor of R_i (L⁻¹E, L⁻¹H) and
-// processed as three unit-variance scalar rows (kalman::scalar_update).
+// processed as three unit-variance scalar rows (kalman::ScalarBatch).
 //
 // CorrectionResult: `used` counts the 2D observations that went into applied
 // triangulations, `dof` = 3 per triangulated marker; observations of markers
@@ -64,9 +64,7 @@ class IndirectEkf final : public kalman::MarkerFilter<riekf::Model> {
       views[i][static_cast<std::size_t>(nv[i]++)] = o;
     }
     const Mat3 R = x_.q.toRotationMatrix();
-    Mat15& P = spare();  // committed by flip()
-    P = cov();
-    Vec15 c = Vec15::Zero();
+    kalman::ScalarBatch batch(cov());
     double nis = 0.0;
     bool ok = true;
     int n_points = 0;
@@ -89,12 +87,13 @@ class IndirectEkf final : public kalman::MarkerFilter<riekf::Model> {
       const Vec3 Ew = L.solve(E);
       const Mat3 Hp = L.solve(Mat3::Identity());
       const Mat3 Hq = L.solve(riekf::Model::point_q_jacobian(R, rig_.marker(i)));
-      for (int r = 0; r < 3 && ok; ++r) ok = kalman::scalar_update(P, c, Hp.row(r), Hq.row(r), Ew[r], 1.0, &nis);
+      for (int r = 0; r < 3 && ok; ++r) ok = batch.update(Hp.row(r), Hq.row(r), Ew[r], 1.0, &nis);
       res.used += nv[si];
       ++n_points;
     }
     stats_.rejected_observations += res.rejected;
-    kalman::finish_updates(P);
+    batch.finish(&spare());  // committed by flip()
+    const Vec15 c = batch.correction();
     NavState xn = x_;
     if (ok && c.allFinite()) xn = riekf::Model::retract(x_, c);
     return commit(res, ok && c.allFinite(), xn, nis, 3 * n_points);

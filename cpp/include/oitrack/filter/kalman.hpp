@@ -27,6 +27,7 @@
 #include <Eigen/Core>
 
 #include "oitrack/error.hpp"
+#include "oitrack/filter/covariance_kernels.hpp"
 #include "oitrack/filter/estimator.hpp"
 #include "oitrack/filter/state.hpp"
 #include "oitrack/model/camera.hpp"
@@ -96,11 +97,13 @@ class SkewExp {
   /// subdivide the interval beyond it.
   static constexpr double kMaxGramTheta = 1.0;
 
-  SkewExp(const Vec3& w, double t) : t_(t) {
-    const Vec3 wt = w * t;
+  SkewExp(const Vec3& w, double t) : t_(t), k_(w * t) {
+    const Vec3& wt = k_;
     K_ = skew(wt);
-    K2_.noalias() = K_ * K_;
     th2_ = wt.squaredNorm();
+    // K² = k kᵀ − |k|² I  ([u]×[v]× = v uᵀ − (u·v) I; cheaper than a 3×3 product).
+    K2_.noalias() = wt * wt.transpose();
+    K2_.diagonal().array() -= th2_;
     const double th = std::sqrt(th2_);
     const auto& T = detail::kGramTable;
     if (th < 1.0) {
@@ -123,6 +126,8 @@ class SkewExp {
   double t() const { return t_; }
   double theta() const { return std::sqrt(th2_); }
   const Mat3& K() const { return K_; }
+  /// k = w t, K = [k]×.
+  const Vec3& k() const { return k_; }
 
   /// Γ_n(t), n ∈ {0, …, 4}.
   Mat3 gamma(int n) const {
@@ -174,6 +179,7 @@ class SkewExp {
     return r;
   }
   double t_;
+  Vec3 k_;
   double th2_;
   Mat3 K_, K2_;
   double f_[7];
@@ -229,8 +235,30 @@ struct StructuredPhi {
   double t = 0.0;
   Mat3 pq, pa, pw, vq, va, vw, qq, qw, aa, ww;
   bool qq_identity = false;    // qq = I exactly (RIEKF): skip that product
-  bool pq_vq_skew = false;     // pq and vq are skew (RIEKF: multiples of [â]×)
   bool bias_identity = false;  // aa = ww = I exactly (MEKF)
+
+  /// The blocks as plain row-major scalars for the SIMD kernels.
+  PhiBlocks blocks() const {
+    PhiBlocks b;
+    b.t = t;
+    auto put = [](double* dst, const Mat3& M) {
+      for (int r = 0; r < 3; ++r)
+        for (int k = 0; k < 3; ++k) dst[3 * r + k] = M(r, k);
+    };
+    put(b.pq, pq);
+    put(b.pa, pa);
+    put(b.pw, pw);
+    put(b.vq, vq);
+    put(b.va, va);
+    put(b.vw, vw);
+    put(b.qq, qq);
+    put(b.qw, qw);
+    put(b.aa, aa);
+    put(b.ww, ww);
+    b.qq_identity = qq_identity;
+    b.bias_identity = bias_identity;
+    return b;
+  }
 
   Mat15 dense() const {
     Mat15 F = Mat15::Identity();
@@ -272,92 +300,53 @@ inline void mirror_upper(Mat15& P) {
     for (int i = j + 1; i < kErrDim; ++i) P(i, j) = P(j, i);
 }
 
-namespace detail {
-
-/// Y += X Mᵀ for R×3 column blocks: three R-long fused axpys per column,
-/// which vectorise along the rows (a 3×3·3×15 row-block product would not).
-template <class DstBlock, class SrcBlock>
-inline void add_times_transpose(DstBlock&& Y, const SrcBlock& X, const Mat3& M) {
-  for (int j = 0; j < 3; ++j) Y.col(j) += X.col(0) * M(j, 0) + X.col(1) * M(j, 1) + X.col(2) * M(j, 2);
-}
-/// The same for a skew M (zero diagonal): two axpys per column.
-template <class DstBlock, class SrcBlock>
-inline void add_times_transpose_skew(DstBlock&& Y, const SrcBlock& X, const Mat3& M) {
-  Y.col(0) += X.col(1) * M(0, 1) + X.col(2) * M(0, 2);
-  Y.col(1) += X.col(0) * M(1, 0) + X.col(2) * M(1, 2);
-  Y.col(2) += X.col(0) * M(2, 0) + X.col(1) * M(2, 1);
-}
-template <class DstBlock, class SrcBlock>
-inline void set_times_transpose(DstBlock&& Y, const SrcBlock& X, const Mat3& M) {
-  for (int j = 0; j < 3; ++j) Y.col(j) = X.col(0) * M(j, 0) + X.col(1) * M(j, 1) + X.col(2) * M(j, 2);
-}
-
-/// Y = X Φᵀ by column blocks, Y(:, j) = Σ_k X(:, k) Φ_jkᵀ, computing only the
-/// first R_j rows of block column j (R = 15 for all: the full product; R_j =
-/// 3j + 3: the upper block triangle of a symmetric result).
-template <int Rp, int Rv, int Rq, int Ra, int Rw>
-inline void right_multiply_phi_t(const Mat15& X, const StructuredPhi& F, Mat15& Y) {
-  auto Yp = Y.block<Rp, 3>(0, kP);
-  Yp = X.block<Rp, 3>(0, kP) + F.t * X.block<Rp, 3>(0, kV);
-  if (F.pq_vq_skew)
-    add_times_transpose_skew(Yp, X.block<Rp, 3>(0, kQ), F.pq);
-  else
-    add_times_transpose(Yp, X.block<Rp, 3>(0, kQ), F.pq);
-  add_times_transpose(Yp, X.block<Rp, 3>(0, kBA), F.pa);
-  add_times_transpose(Yp, X.block<Rp, 3>(0, kBW), F.pw);
-  auto Yv = Y.block<Rv, 3>(0, kV);
-  Yv = X.block<Rv, 3>(0, kV);
-  if (F.pq_vq_skew)
-    add_times_transpose_skew(Yv, X.block<Rv, 3>(0, kQ), F.vq);
-  else
-    add_times_transpose(Yv, X.block<Rv, 3>(0, kQ), F.vq);
-  add_times_transpose(Yv, X.block<Rv, 3>(0, kBA), F.va);
-  add_times_transpose(Yv, X.block<Rv, 3>(0, kBW), F.vw);
-  auto Yq = Y.block<Rq, 3>(0, kQ);
-  if (F.qq_identity)
-    Yq = X.block<Rq, 3>(0, kQ);
-  else
-    set_times_transpose(Yq, X.block<Rq, 3>(0, kQ), F.qq);
-  add_times_transpose(Yq, X.block<Rq, 3>(0, kBW), F.qw);
-  if (F.bias_identity) {
-    Y.block<Ra, 3>(0, kBA) = X.block<Ra, 3>(0, kBA);
-    Y.block<Rw, 3>(0, kBW) = X.block<Rw, 3>(0, kBW);
-  } else {
-    set_times_transpose(Y.block<Ra, 3>(0, kBA), X.block<Ra, 3>(0, kBA), F.aa);
-    set_times_transpose(Y.block<Rw, 3>(0, kBW), X.block<Rw, 3>(0, kBW), F.ww);
-  }
-}
-
-}  // namespace detail
-
-/// P ← Φ P Φᵀ exploiting the pattern of StructuredPhi. With U = P Φᵀ and P
-/// symmetric, Uᵀ = Φ P, so both halves are right-multiplications by Φᵀ done
-/// as column operations that vectorise; the second half only forms the upper
-/// block triangle, which is then mirrored (the result is exactly symmetric).
-/// About 0.65k + 0.4k multiply-adds instead of 2×3375 for the dense form
-/// (BM_CovarianceDense vs BM_CovarianceStructured).
+/// P ← Φ P Φᵀ exploiting the pattern of StructuredPhi, by the SIMD kernel of
+/// covariance_kernels.hpp: ≈ 1.2k + 0.6k multiply-adds instead of 2×3375 for
+/// the dense form (BM_CovarianceDense vs BM_CovarianceStructured); the result
+/// is exactly symmetric.
 inline void propagate_covariance(const Mat15& P, const StructuredPhi& F, Mat15* out) {
-  Mat15 U;
-  detail::right_multiply_phi_t<15, 15, 15, 15, 15>(P, F, U);  // U = P Φᵀ
-  const Mat15 T = U.transpose();                               // T = Φ P
-  detail::right_multiply_phi_t<3, 6, 9, 12, 15>(T, F, *out);   // Φ P Φᵀ, upper blocks
-  mirror_upper(*out);
+  PaddedMat15 res;
+  phi_p_phit(P.data(), F.blocks(), &res);
+  res.store_upper_symmetric(out);
 }
-/// In place (P is read completely before it is written).
 inline void propagate_covariance(Mat15& P, const StructuredPhi& F) { propagate_covariance(P, F, &P); }
 
-/// out(bi, bj) += M and out(bj, bi) += Mᵀ (M symmetric when bi == bj).
-inline void add_sym(Mat15& out, int bi, int bj, const Mat3& M) {
-  out.block<3, 3>(bi, bj) += M;
-  if (bi != bj) out.block<3, 3>(bj, bi) += M.transpose();
-}
-inline void add_sym_diag(Mat15& out, int b, double s) { out.block<3, 3>(b, b).diagonal().array() += s; }
+/// Where a model's Q_d goes. block(bi, bj, M) with bi ≤ bj adds M to block
+/// (bi, bj) of a symmetric matrix (M symmetric when bi == bj); diag(b, s) adds
+/// s I to block (b, b).
+///   DenseSink: both triangles of a Mat15 (discretize(), tests, doubling).
+///   UpperSink: the upper triangle of the propagation kernel's padded output,
+///              which PaddedMat15::store_upper_symmetric mirrors (the hot path:
+///              no transposed copies).
+struct DenseSink {
+  Mat15* Q;
+  void block(int bi, int bj, const Mat3& M) const {
+    Q->block<3, 3>(bi, bj) += M;
+    if (bi != bj) Q->block<3, 3>(bj, bi) += M.transpose();
+  }
+  void diag(int b, double s) const { Q->block<3, 3>(b, b).diagonal().array() += s; }
+  void dense(const Mat15& M) const { *Q += M; }
+};
+struct UpperSink {
+  PaddedMat15* P;
+  void block(int bi, int bj, const Mat3& M) const {
+    for (int c = 0; c < 3; ++c)
+      for (int r = 0; r < 3; ++r) P->c[bj + c][bi + r] += M(r, c);
+  }
+  void diag(int b, double s) const {
+    for (int k = 0; k < 3; ++k) P->c[b + k][b + k] += s;
+  }
+  void dense(const Mat15& M) const {
+    for (int j = 0; j < kErrDim; ++j)
+      for (int i = 0; i <= j; ++i) P->c[j][i] += M(i, j);
+  }
+};
 
 /// Doubling for intervals too long for one closed-form Q_d (|ω̂| dt > 1 rad):
 /// with h = dt/2ᵏ, Φ(2h) = Φ(h)², Q_d(2h) = Φ(h) Q_d(h) Φ(h)ᵀ + Q_d(h).
 /// `step(h, Phi, Qd)` fills the dense Φ(h) and adds Q_d(h) into a zero Qd.
-template <class Step>
-void doubling_discretize(double dt, double theta, Step&& step, Mat15* Qd) {
+template <class Step, class Sink>
+void doubling_discretize(double dt, double theta, Step&& step, const Sink& out) {
   int k = 0;
   double h = dt;
   while (theta > SkewExp::kMaxGramTheta && k < 30) {
@@ -371,7 +360,7 @@ void doubling_discretize(double dt, double theta, Step&& step, Mat15* Qd) {
     Q = (F * Q * F.transpose()).eval() + Q;
     F = (F * F).eval();
   }
-  *Qd += 0.5 * (Q + Q.transpose());
+  out.dense(0.5 * (Q + Q.transpose()));
 }
 
 // ---------------------------------------------------------------------------
@@ -385,21 +374,47 @@ void doubling_discretize(double dt, double theta, Step&& step, Mat15* Qd) {
 /// where e is this row of E = y_m − ŷ at the prior and c the correction
 /// accumulated so far. Processing the rows of a batch with a diagonal R_d in
 /// sequence this way is algebraically the batch update K = P Hᵀ S⁻¹, and
-/// Σ ν²/s is its NIS Eᵀ S⁻¹ E (the innovation decomposition). P stays
-/// symmetric to rounding (finish_updates() makes it exact), and P − φφᵀ/s = (P⁻¹ + hᵀh/r)⁻¹ is PD for r > 0. Returns false (leaving P and c
-/// in an unspecified state) when s is not a finite positive number.
+/// Σ ν²/s is its NIS Eᵀ S⁻¹ E (the innovation decomposition); P − φφᵀ/s =
+/// (P⁻¹ + hᵀh/r)⁻¹ is PD for r > 0. The rows run on a padded copy of P by the
+/// SIMD kernel (covariance_kernels.hpp); finish() writes P back exactly
+/// symmetric. update() returns false (leaving the batch in an unspecified
+/// state) when s is not a finite positive number.
+class ScalarBatch {
+ public:
+  explicit ScalarBatch(const Mat15& P) {
+    P_.load(P);
+    for (double& v : c_) v = 0.0;
+  }
+  bool update(const Eigen::Matrix<double, 1, 3>& hp, const Eigen::Matrix<double, 1, 3>& hq, double e, double r,
+              double* nis) {
+    const double a[3] = {hp[0], hp[1], hp[2]}, b[3] = {hq[0], hq[1], hq[2]};
+    return rank1_update(P_, c_, a, b, e, r, nis);
+  }
+  /// The accumulated correction c = K E.
+  Vec15 correction() const { return Eigen::Map<const Vec15>(c_); }
+  /// P after the rows, exactly symmetric (upper triangle mirrored); returns
+  /// whether it is finite.
+  bool finish(Mat15* P) const { return P_.store_upper_symmetric(P); }
+
+ private:
+  PaddedMat15 P_;
+  alignas(64) double c_[16];
+};
+
+/// A single row of ScalarBatch on a Mat15 (tests, reference): P symmetric to
+/// rounding afterwards; finish_updates() makes it exact.
 inline bool scalar_update(Mat15& P, Vec15& c, const Eigen::Matrix<double, 1, 3>& hp,
                           const Eigen::Matrix<double, 1, 3>& hq, double e, double r, double* nis) {
-  const Vec15 phi = P.middleCols<3>(kP) * hp.transpose() + P.middleCols<3>(kQ) * hq.transpose();
-  const double s = hp.dot(phi.segment<3>(kP)) + hq.dot(phi.segment<3>(kQ)) + r;
-  if (!(s > 0.0) || !std::isfinite(s)) return false;
-  const double nu = e - (hp.dot(c.segment<3>(kP)) + hq.dot(c.segment<3>(kQ)));
-  const double is = 1.0 / s;
-  c += (nu * is) * phi;
-  const Vec15 k = is * phi;
-  P.noalias() -= k * phi.transpose();  // symmetric to rounding; finish_updates() mirrors
-  if (nis) *nis += nu * nu * is;
-  return true;
+  PaddedMat15 Pp;
+  Pp.load(P);
+  alignas(64) double cc[16];
+  for (int i = 0; i < kErrDim; ++i) cc[i] = c[i];
+  cc[15] = 0.0;
+  const double a[3] = {hp[0], hp[1], hp[2]}, b[3] = {hq[0], hq[1], hq[2]};
+  const bool ok = rank1_update(Pp, cc, a, b, e, r, nis);
+  Pp.store(&P);
+  c = Eigen::Map<const Vec15>(cc);
+  return ok;
 }
 
 /// After a batch of scalar_update calls: exact symmetry (upper → lower).
@@ -428,7 +443,7 @@ bool joseph_update(Mat15& P, const Eigen::Matrix<double, Rows, kErrDim>& H, cons
 /// Finite, symmetric (to rounding) and with a positive diagonal — the cheap
 /// test run after every update.
 inline bool plausible_covariance(const Mat15& P) {
-  if (!P.allFinite()) return false;
+  if (!all_finite(P)) return false;
   for (int i = 0; i < kErrDim; ++i)
     if (!(P(i, i) > 0.0)) return false;
   return true;
@@ -571,14 +586,14 @@ class MarkerFilter : public Estimator {
       return;
     }
     if (dt == 0.0) return;
-    const typename Model::Lin lin = Model::linearize(x_, u, dt);
     NavState x = x_;
-    Model::propagate_state(lin, u, cfg_.gravity, &x);
-    // Into the spare buffer: the current P survives a refused step.
-    Mat15& P = spare();
-    propagate_covariance(cov(), Model::transition(lin), &P);
-    Model::add_noise(lin, cfg_, &P);
-    if (!x.finite() || !P.allFinite()) {
+#if OITRACK_X86_DISPATCH
+    const bool ok = simd::isa() == simd::Isa::Avx2Fma ? propagate_avx2(u, dt, &x)
+                                                       : propagate_step<simd::GenericKernels>(u, dt, &x);
+#else
+    const bool ok = propagate_step<simd::GenericKernels>(u, dt, &x);
+#endif
+    if (!ok) {
       ++stats_.rejected_propagations;
       return;
     }
@@ -626,10 +641,7 @@ class MarkerFilter : public Estimator {
     bool ok = true;
     for (int it = 0;; ++it) {
       CorrectionResult pass;
-      Mat15 P_iter;  // later passes work on a copy; the first one in place
-      Mat15& Pi = it == 0 ? P : P_iter;
-      Pi = cov();
-      Vec15 ci = Vec15::Zero();
+      ScalarBatch batch(cov());
       double nis_i = 0.0;
       bool ok_i = true;
       const Mat3 R = x_lin.q.toRotationMatrix();
@@ -645,12 +657,14 @@ class MarkerFilter : public Estimator {
         // E = y_m − ŷ(x_i) + H_i b_i  (b_0 = 0 on the first pass: E = y_m − ŷ).
         Vec2 E = o.px - y;
         if (it > 0) E += Hp * b.segment<3>(kP) + Hq * b.segment<3>(kQ);
-        ok_i = scalar_update(Pi, ci, Hp.row(0), Hq.row(0), E[0], r_pixel_, &nis_i) &&
-               scalar_update(Pi, ci, Hp.row(1), Hq.row(1), E[1], r_pixel_, &nis_i);
+        ok_i = batch.update(Hp.row(0), Hq.row(0), E[0], r_pixel_, &nis_i) &&
+               batch.update(Hp.row(1), Hq.row(1), E[1], r_pixel_, &nis_i);
         ++pass.used;  // on failure it is refused with the rest of the batch in commit()
         if (!ok_i) break;
       }
+      const Vec15 ci = batch.correction();
       if (it == 0) {
+        batch.finish(&P);
         res = pass;
         nis = nis_i;
       } else if (!ok_i || pass.used != res.used || !ci.allFinite()) {
@@ -661,7 +675,7 @@ class MarkerFilter : public Estimator {
       const Vec15 d = ci - b;
       const NavState x_next = Model::retract(x_lin, d);
       if (!x_next.finite()) break;
-      if (it > 0) P = Pi;
+      if (it > 0) batch.finish(&P);
       x_new = x_next;
       if (it + 1 >= iter_.max_iterations) break;
       const double scale = it == 0 ? 1.0 : 0.01;  // trigger, then convergence at 1 % of it
@@ -673,7 +687,6 @@ class MarkerFilter : public Estimator {
       ++stats_.iterations;
     }
     stats_.rejected_observations += res.rejected;
-    finish_updates(P);
     return commit(res, ok, x_new, nis, 2 * res.used);
   }
 
@@ -752,6 +765,27 @@ class MarkerFilter : public Estimator {
     }
     return true;
   }
+
+  /// One prediction into x and spare(): Φ P Φᵀ + Q_d on the upper triangle of
+  /// a padded matrix, then mirrored into the spare buffer (the current P
+  /// survives a refused step). False if the result is not finite.
+  template <class Kernels>
+  OITRACK_KERNEL_INLINE bool propagate_step(const ImuSample& u, double dt, NavState* x) {
+    const typename Model::Lin lin = Model::linearize(x_, u, dt);
+    Model::propagate_state(lin, u, cfg_.gravity, x);
+    PaddedMat15 Pn;
+    Kernels::phi_p_phit(cov().data(), Model::transition(lin).blocks(), &Pn);
+    Model::add_noise(lin, cfg_, UpperSink{&Pn});
+    return Kernels::store_upper_symmetric(Pn, spare().data()) && x->finite();
+  }
+#if OITRACK_X86_DISPATCH
+  /// The whole step compiled for AVX2 + FMA (the 3×3 and state arithmetic
+  /// around the kernels gains ≈ 10 % from FMA contraction).
+  OITRACK_TARGET_AVX2 __attribute__((flatten, noinline)) bool propagate_avx2(const ImuSample& u, double dt,
+                                                                             NavState* x) {
+    return propagate_step<simd::Avx2Kernels>(u, dt, x);
+  }
+#endif
 
   /// Final checks and commit of an update: the corrected state x_new and the
   /// covariance in spare() (or refusal of the whole batch).

@@ -104,6 +104,10 @@ struct Model {
   /// L_v = [sI; I], L_θ = [BΓ₂; BΓ₁; Γ₀], L_a = [−½s²R; −sR; 0; I],
   /// L_ω = [−BΓ₃; −BΓ₂; −Γ₁; 0; I].
   static void add_noise(const Lin& l, const FilterConfig& cfg, Mat15* Qd) {
+    add_noise(l, cfg, kalman::DenseSink{Qd});
+  }
+  template <class Sink>
+  static void add_noise(const Lin& l, const FilterConfig& cfg, const Sink& Qd) {
     const double theta = l.E.theta();
     if (theta > kalman::SkewExp::kMaxGramTheta) {
       kalman::doubling_discretize(
@@ -111,7 +115,7 @@ struct Model {
           [&](double h, Mat15* F, Mat15* Q) {
             const Lin lh{l.R, l.B, l.w, h, kalman::SkewExp(l.w, h)};
             *F = transition(lh).dense();
-            add_noise_direct(lh, cfg, Q);
+            add_noise_direct(lh, cfg, kalman::DenseSink{Q});
           },
           Qd);
       return;
@@ -122,23 +126,20 @@ struct Model {
   /// add_noise for |ŵ|Δt ≤ 1: every block is a combination of I, K, K², R,
   /// B, BK, BK², BBᵀ, BKBᵀ, BK²Bᵀ (K = −[ŵ]×Δt) with scalar weights from the
   /// Gram and Γ coefficients (as in riekf.hpp).
-  static void add_noise_direct(const Lin& l, const FilterConfig& cfg, Mat15* Qd) {
+  template <class Sink>
+  static void add_noise_direct(const Lin& l, const FilterConfig& cfg, const Sink& Q) {
     const double t = l.dt, t2 = t * t, t3 = t2 * t;
     const double qa = cfg.accel_noise * cfg.accel_noise;
     const double qw = cfg.gyro_noise * cfg.gyro_noise;
     const double qab = cfg.accel_bias_walk * cfg.accel_bias_walk;
     const double qwb = cfg.gyro_bias_walk * cfg.gyro_bias_walk;
-    Mat15& Q = *Qd;
     const kalman::SkewExp& E = l.E;
     const Mat3& K = E.K();
     const Mat3& K2 = E.K2();
     const Mat3& B = l.B;
     const Mat3 BK = B * K, BK2 = B * K2;
     const Mat3 BBt = B * B.transpose(), BKBt = BK * B.transpose(), BK2Bt = BK2 * B.transpose();
-    auto sym = [&Q](int bi, int bj, const Mat3& M) {
-      Q.block<3, 3>(bi, bj) += M;
-      Q.block<3, 3>(bj, bi) += M.transpose();
-    };
+    auto sym = [&Q](int bi, int bj, const Mat3& M) { Q.block(bi, bj, M); };
     auto bb = [&](double ci, const Vec3& c) {
       Mat3 M = c[0] * BBt + c[1] * BKBt + c[2] * BK2Bt;
       M.diagonal().array() += ci;
@@ -160,22 +161,22 @@ struct Model {
     }
     // Columns: ν_a → v: [sI; I]·qa.  ν_ω → θ: [BΓ₂; BΓ₁; Γ₀]·qw.
     // ν_ab → e_a: [−½s²R; −sR; 0; I]·qab.  ν_ωb → e_ω: [−BΓ₃; −BΓ₂; −Γ₁; 0; I]·qwb.
-    Q.block<3, 3>(kP, kP) += bb(qa * t3 / 3.0 + qab * t2 * t3 / 20.0, qw * g22 + qwb * g33);
+    Q.block(kP, kP, bb(qa * t3 / 3.0 + qab * t2 * t3 / 20.0, qw * g22 + qwb * g33));
     sym(kP, kV, bb(qa * t2 / 2.0 + qab * t2 * t2 / 8.0, qw * g21 + qwb * g32));
     sym(kP, kQ, lin_b(qw * g20 + qwb * g31));
-    Q.block<3, 3>(kV, kV) += bb(qa * t + qab * t3 / 3.0, qw * g11 + qwb * g22);
+    Q.block(kV, kV, bb(qa * t + qab * t3 / 3.0, qw * g11 + qwb * g22));
     sym(kV, kQ, lin_b(qw * g10 + qwb * g21));
-    Q.block<3, 3>(kQ, kQ) += lin_k(Vec3(qw * t, 0.0, 0.0) + qwb * g11);
+    Q.block(kQ, kQ, lin_k(Vec3(qw * t, 0.0, 0.0) + qwb * g11));
     if (qab > 0.0) {
       sym(kP, kBA, (-qab * t3 / 6.0) * l.R);
       sym(kV, kBA, (-qab * t2 / 2.0) * l.R);
-      Q.block<3, 3>(kBA, kBA).diagonal().array() += qab * t;
+      Q.diag(kBA, qab * t);
     }
     if (qwb > 0.0) {
       sym(kP, kBW, lin_b(-qwb * E.gamma_coeffs(4)));
       sym(kV, kBW, lin_b(-qwb * E.gamma_coeffs(3)));
       sym(kQ, kBW, lin_k(-qwb * E.gamma_coeffs(2)));
-      Q.block<3, 3>(kBW, kBW).diagonal().array() += qwb * t;
+      Q.diag(kBW, qwb * t);
     }
   }
 

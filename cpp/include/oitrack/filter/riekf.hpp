@@ -34,7 +34,7 @@
 // actions (29)–(33):
 //   p̂ ← p̂ + c_p,  v̂ ← v̂ + c_v,  q̂ ← exp(c_q) ∗ q̂  (quat_exp, left = in C),
 //   â_b ← â_b + R(q̂⁺)ᵀ c_a,  ω̂_b ← ω̂_b + R(q̂⁺)ᵀ c_ω.
-// The covariance update is the sequential scalar form of kalman::scalar_update
+// The covariance update is the sequential scalar form of kalman::ScalarBatch
 // (algebraically the batch K = P Hᵀ S⁻¹; exactly symmetric, PD).
 #include "oitrack/filter/kalman.hpp"
 
@@ -48,6 +48,23 @@ struct Lin {
   Vec3 w;  // ω̂ = R(q̂)(ω_m − ω̂_b)
   double dt;
   kalman::SkewExp E;
+};
+
+/// a = [â]× times K = [k]× and K² (k = ω̂Δt) in closed form, from
+/// [u]×[v]× = v uᵀ − (u·v) I:  aK = k âᵀ − (â·k) I,  aK² = k mᵀ − (â·k) K with
+/// m = â × k (3×3 products cost more than these rank-one forms).
+struct SkewProducts {
+  Mat3 a, aK, aK2;
+  Vec3 m;     // â × k
+  double d;   // â·k
+  SkewProducts(const Vec3& ahat, const kalman::SkewExp& E) : a(skew(ahat)), m(ahat.cross(E.k())), d(ahat.dot(E.k())) {
+    aK.noalias() = E.k() * ahat.transpose();
+    aK.diagonal().array() -= d;
+    aK2.noalias() = E.k() * m.transpose();
+    aK2 -= d * E.K();
+  }
+  /// a Γ_n = c₀ a + c₁ aK + c₂ aK² for Γ_n = c₀ I + c₁ K + c₂ K².
+  Mat3 a_gamma(const Vec3& c) const { return c[0] * a + c[1] * aK + c[2] * aK2; }
 };
 
 struct Model {
@@ -108,19 +125,19 @@ struct Model {
   /// Φ = exp(A Δt), closed form (header comment).
   static kalman::StructuredPhi transition(const Lin& l) {
     const double t = l.dt;
-    const Mat3 a = skew(l.a);
-    const Mat3 G0 = l.E.gamma(0), G1 = l.E.gamma(1), G2 = l.E.gamma(2), G3 = l.E.gamma(3);
+    const SkewProducts sp(l.a, l.E);
+    const Mat3& a = sp.a;
+    const Mat3 G0 = l.E.gamma(0), G1 = l.E.gamma(1), G2 = l.E.gamma(2);
     kalman::StructuredPhi F;
     F.t = t;
     F.pq = (-t * t) * a;
     F.pa = -G2;
-    F.pw.noalias() = a * G3;
+    F.pw = sp.a_gamma(l.E.gamma_coeffs(3));
     F.vq = (-2.0 * t) * a;
     F.va = -G1;
-    F.vw.noalias() = a * G2;
+    F.vw = sp.a_gamma(l.E.gamma_coeffs(2));
     F.qq.setIdentity();
     F.qq_identity = true;
-    F.pq_vq_skew = true;
     F.qw = -0.5 * G1;
     F.aa = G0;
     F.ww = G0;
@@ -133,6 +150,10 @@ struct Model {
   /// of Φ(s):  L_v = [sI; I], L_q = [−s²[â]×; −2s[â]×; I],
   /// L_a = [−Γ₂; −Γ₁; 0; Γ₀], L_ω = [[â]×Γ₃; [â]×Γ₂; −½Γ₁; 0; Γ₀].
   static void add_noise(const Lin& l, const FilterConfig& cfg, Mat15* Qd) {
+    add_noise(l, cfg, kalman::DenseSink{Qd});
+  }
+  template <class Sink>
+  static void add_noise(const Lin& l, const FilterConfig& cfg, const Sink& Qd) {
     const double theta = l.E.theta();
     if (theta > kalman::SkewExp::kMaxGramTheta) {
       kalman::doubling_discretize(
@@ -140,7 +161,7 @@ struct Model {
           [&](double h, Mat15* F, Mat15* Q) {
             const Lin lh{l.a, l.w, h, kalman::SkewExp(l.w, h)};
             *F = transition(lh).dense();
-            add_noise_direct(lh, cfg, Q);
+            add_noise_direct(lh, cfg, kalman::DenseSink{Q});
           },
           Qd);
       return;
@@ -152,38 +173,40 @@ struct Model {
   /// 3×3 matrices (I, K, K², a, aK, aK², a aᵀ, aKaᵀ, aK²aᵀ with a = [â]×,
   /// K = [ω̂]×Δt) with scalar weights from the Gram coefficients
   /// ∫Γ_iΓ_jᵀ = g₀ I + g₁ K + g₂ K², which keeps the 3×3 work small.
-  static void add_noise_direct(const Lin& l, const FilterConfig& cfg, Mat15* Qd) {
+  template <class Sink>
+  static void add_noise_direct(const Lin& l, const FilterConfig& cfg, const Sink& Q) {
     const double t = l.dt, t2 = t * t, t3 = t2 * t;
     const double qa = cfg.accel_noise * cfg.accel_noise;
     const double qw = 0.25 * cfg.gyro_noise * cfg.gyro_noise;
     const double qab = cfg.accel_bias_walk * cfg.accel_bias_walk;
     const double qwb = cfg.gyro_bias_walk * cfg.gyro_bias_walk;
-    Mat15& Q = *Qd;
     const Mat3 a = skew(l.a);
-    const Mat3 aaT = -(a * a);  // [â]×[â]×ᵀ
-    auto sym = [&Q](int bi, int bj, const Mat3& M) {
-      Q.block<3, 3>(bi, bj) += M;
-      Q.block<3, 3>(bj, bi) += M.transpose();
-    };
+    Mat3 aaT = -(l.a * l.a.transpose());  // [â]×[â]×ᵀ = |â|² I − â âᵀ
+    aaT.diagonal().array() += l.a.squaredNorm();
+    auto sym = [&Q](int bi, int bj, const Mat3& M) { Q.block(bi, bj, M); };
     if (!(qab > 0.0 || qwb > 0.0)) {
       // Accelerometer and gyro white noise only.
-      Q.block<3, 3>(kP, kP) += (qw * t2 * t3 / 5.0) * aaT;
-      Q.block<3, 3>(kP, kP).diagonal().array() += qa * t3 / 3.0;
-      Q.block<3, 3>(kV, kV) += (qw * 4.0 * t3 / 3.0) * aaT;
-      Q.block<3, 3>(kV, kV).diagonal().array() += qa * t;
+      Q.block(kP, kP, (qw * t2 * t3 / 5.0) * aaT);
+      Q.diag(kP, qa * t3 / 3.0);
+      Q.block(kV, kV, (qw * 4.0 * t3 / 3.0) * aaT);
+      Q.diag(kV, qa * t);
       Mat3 pv = (qw * t2 * t2 / 2.0) * aaT;
       pv.diagonal().array() += qa * t2 / 2.0;
       sym(kP, kV, pv);
       sym(kP, kQ, (-qw * t3 / 3.0) * a);
       sym(kV, kQ, (-qw * t2) * a);
-      Q.block<3, 3>(kQ, kQ).diagonal().array() += qw * t;
+      Q.diag(kQ, qw * t);
       return;
     }
     const kalman::SkewExp& E = l.E;
     const Mat3& K = E.K();
     const Mat3& K2 = E.K2();
-    const Mat3 aK = a * K, aK2 = a * K2;
-    const Mat3 aKaT = -(aK * a), aK2aT = -(aK2 * a);
+    const SkewProducts sp(l.a, E);
+    const Mat3 &aK = sp.aK, &aK2 = sp.aK2;
+    // a K aᵀ = (â·k) a,  a K² aᵀ = m mᵀ + |k|² â âᵀ − |k|² |â|² I  (m = â × k).
+    const Mat3 aKaT = sp.d * a;
+    Mat3 aK2aT = sp.m * sp.m.transpose() + (E.k().squaredNorm() * l.a) * l.a.transpose();
+    aK2aT.diagonal().array() -= E.k().squaredNorm() * l.a.squaredNorm();
     const Vec3 g10 = E.gram_coeffs(1, 0), g11 = E.gram_coeffs(1, 1), g20 = E.gram_coeffs(2, 0),
                g21 = E.gram_coeffs(2, 1), g22 = E.gram_coeffs(2, 2), g30 = E.gram_coeffs(3, 0),
                g31 = E.gram_coeffs(3, 1), g32 = E.gram_coeffs(3, 2), g33 = E.gram_coeffs(3, 3);
@@ -200,22 +223,22 @@ struct Model {
       M.diagonal().array() += c0;
       return M;
     };
-    Q.block<3, 3>(kP, kP) += iso(qa * t3 / 3.0 + qab * g22[0], qab * g22[1], qab * g22[2],
-                                 qw * t2 * t3 / 5.0 + qwb * g33[0], qwb * g33[1], qwb * g33[2]);
+    Q.block(kP, kP, iso(qa * t3 / 3.0 + qab * g22[0], qab * g22[1], qab * g22[2],
+                                 qw * t2 * t3 / 5.0 + qwb * g33[0], qwb * g33[1], qwb * g33[2]));
     sym(kP, kV, iso(qa * t2 / 2.0 + qab * g21[0], qab * g21[1], qab * g21[2], qw * t2 * t2 / 2.0 + qwb * g32[0],
                     qwb * g32[1], qwb * g32[2]));
     sym(kP, kQ, lin_a(-qw * t3 / 3.0 - 0.5 * qwb * g31[0], -0.5 * qwb * g31[1], -0.5 * qwb * g31[2]));
     sym(kP, kBA, lin_k(-qab * g20[0], -qab * g20[1], -qab * g20[2]));
     sym(kP, kBW, lin_a(qwb * g30[0], qwb * g30[1], qwb * g30[2]));
-    Q.block<3, 3>(kV, kV) += iso(qa * t + qab * g11[0], qab * g11[1], qab * g11[2],
-                                 qw * 4.0 * t3 / 3.0 + qwb * g22[0], qwb * g22[1], qwb * g22[2]);
+    Q.block(kV, kV, iso(qa * t + qab * g11[0], qab * g11[1], qab * g11[2],
+                                 qw * 4.0 * t3 / 3.0 + qwb * g22[0], qwb * g22[1], qwb * g22[2]));
     sym(kV, kQ, lin_a(-qw * t2 - 0.5 * qwb * g21[0], -0.5 * qwb * g21[1], -0.5 * qwb * g21[2]));
     sym(kV, kBA, lin_k(-qab * g10[0], -qab * g10[1], -qab * g10[2]));
     sym(kV, kBW, lin_a(qwb * g20[0], qwb * g20[1], qwb * g20[2]));
-    Q.block<3, 3>(kQ, kQ) += lin_k(qw * t + 0.25 * qwb * g11[0], 0.25 * qwb * g11[1], 0.25 * qwb * g11[2]);
+    Q.block(kQ, kQ, lin_k(qw * t + 0.25 * qwb * g11[0], 0.25 * qwb * g11[1], 0.25 * qwb * g11[2]));
     sym(kQ, kBW, lin_k(-0.5 * qwb * g10[0], -0.5 * qwb * g10[1], -0.5 * qwb * g10[2]));
-    Q.block<3, 3>(kBA, kBA).diagonal().array() += qab * t;
-    Q.block<3, 3>(kBW, kBW).diagonal().array() += qwb * t;
+    Q.diag(kBA, qab * t);
+    Q.diag(kBW, qwb * t);
   }
 
   /// Rotation angle of the attitude part of an error / correction (δ ≈ half-angle).
