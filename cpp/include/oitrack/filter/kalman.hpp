@@ -114,13 +114,14 @@ class SkewExp {
         for (int r = nt - 1; r >= 0; --r) s = s * (-th2_) + T.inv_fact[2 * r + k];
         f_[k] = s;
       }
+      f_[0] = 1.0 - th2_ * f_[2];  // cos θ (f₂ = (1 − cos θ)/θ²), without a libm call
     } else {
       // Closed form and the recurrence f_{k+2} = (1/k! − f_k)/θ² (stable for θ ≥ 1).
+      f_[0] = std::cos(th);
       f_[1] = std::sin(th) / th;
-      f_[2] = (1.0 - std::cos(th)) / th2_;
+      f_[2] = (1.0 - f_[0]) / th2_;
       for (int k = 1; k <= 4; ++k) f_[k + 2] = (T.inv_fact[k] - f_[k]) / th2_;
     }
-    f_[0] = std::cos(th);
   }
 
   double t() const { return t_; }

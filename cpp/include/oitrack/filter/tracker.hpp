@@ -440,10 +440,15 @@ class Tracker {
     Quat q = Quat::Identity();
     Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Identity();
   };
-  Entry& hist_at(int i) { return hist_[static_cast<std::size_t>((head_ + i) % static_cast<int>(hist_.size()))]; }
-  const Entry& hist_at(int i) const {
-    return hist_[static_cast<std::size_t>((head_ + i) % static_cast<int>(hist_.size()))];
+  // Ring index of entry i (0 ≤ i < capacity): a compare, not a division (this
+  // runs a dozen times per IMU sample).
+  std::size_t ring_index(int i) const {
+    const int n = static_cast<int>(hist_.size());
+    const int k = head_ + i;
+    return static_cast<std::size_t>(k >= n ? k - n : k);
   }
+  Entry& hist_at(int i) { return hist_[ring_index(i)]; }
+  const Entry& hist_at(int i) const { return hist_[ring_index(i)]; }
 
   int first_index_at_or_after(double t) const {
     int j = n_hist_;
