@@ -5,12 +5,15 @@
 //                      Γ_n(t) = ∫…∫ exp(W s), the Gram integrals ∫Γ_i Γ_jᵀ ds
 //                      used in closed-form Φ = exp(AΔt) and Q_d = ∫ Φ Q Φᵀ.
 //   StructuredPhi      the block pattern that Φ has for both error definitions,
-//   propagate_covariance  P ← Φ P Φᵀ using that pattern (a dense 15×15 ΦPΦᵀ
-//                      costs ≈ 1.5 µs on the target machine; this ≈ 3× less).
+//   propagate_covariance  P ← Φ P Φᵀ using that pattern (the SIMD kernel of
+//                      covariance_kernels.hpp; BM_CovarianceStructured vs Dense).
+//   DenseSink, UpperSink  where a model's Q_d is written (a Mat15, or the upper
+//                      triangle of the kernel's padded output on the hot path).
 //   propagate_nominal  the state ODE (9)–(13) integrated exactly over dt with the
 //                      input held (quaternion by the exponential map).
-//   scalar_update      one scalar Kalman update for a row whose support is the
+//   ScalarBatch        sequential scalar Kalman rows whose support is the
 //                      position and attitude blocks (every marker model here),
+//                      on the SIMD kernel; scalar_update is one row on a Mat15.
 //   joseph_update      a dense batch update in Joseph form (reference / tests).
 //   RigArrays, FilterStats   fixed-size rig copy and diagnostic counters.
 //

@@ -57,7 +57,8 @@ struct SkewProducts {
   Mat3 a, aK, aK2;
   Vec3 m;     // â × k
   double d;   // â·k
-  SkewProducts(const Vec3& ahat, const kalman::SkewExp& E) : a(skew(ahat)), m(ahat.cross(E.k())), d(ahat.dot(E.k())) {
+  SkewProducts(const Vec3& ahat, const kalman::SkewExp& E)
+      : a(skew(ahat)), m(ahat.cross(E.k())), d(ahat.dot(E.k())) {
     aK.noalias() = E.k() * ahat.transpose();
     aK.diagonal().array() -= d;
     aK2.noalias() = E.k() * m.transpose();
