@@ -123,17 +123,13 @@ void BM_Restore(benchmark::State& st) {
 /// The covariance step alone: dense Φ P Φᵀ vs the structured SIMD kernel.
 /// P is reset every 4096 steps (repeated products without Q_d would drift
 /// into subnormal or huge values, whose arithmetic is much slower).
-void BM_CovarianceDense(benchmark::State& st) {
-  Riekf f(bench_rig(), FilterConfig{});
-  f.initialize(bench_state(), bench_cov(), 0.0);
-  Mat15 F, Qd;
-  f.discretize(bench_imu(), 0.004, &F, &Qd);
+template <class Step>
+void covariance_steps(benchmark::State& st, Step&& step) {
   const Mat15 P0 = bench_cov();
   Mat15 P = P0;
   int k = 0;
   for (auto _ : st) {
-    const Mat15 T = F * P;
-    P.noalias() = T * F.transpose();
+    step(P);
     benchmark::DoNotOptimize(P.data());
     if (++k == 4096) {
       P = P0;
@@ -142,20 +138,21 @@ void BM_CovarianceDense(benchmark::State& st) {
   }
 }
 
+void BM_CovarianceDense(benchmark::State& st) {
+  Riekf f(bench_rig(), FilterConfig{});
+  f.initialize(bench_state(), bench_cov(), 0.0);
+  Mat15 F, Qd;
+  f.discretize(bench_imu(), 0.004, &F, &Qd);
+  covariance_steps(st, [&](Mat15& P) {
+    const Mat15 T = F * P;
+    P.noalias() = T * F.transpose();
+  });
+}
+
 void BM_CovarianceStructured(benchmark::State& st) {
   const riekf::Lin l = riekf::Model::linearize(bench_state(), bench_imu(), 0.004);
   const kalman::StructuredPhi F = riekf::Model::transition(l);
-  const Mat15 P0 = bench_cov();
-  Mat15 P = P0;
-  int k = 0;
-  for (auto _ : st) {
-    kalman::propagate_covariance(P, F);
-    benchmark::DoNotOptimize(P.data());
-    if (++k == 4096) {
-      P = P0;
-      k = 0;
-    }
-  }
+  covariance_steps(st, [&](Mat15& P) { kalman::propagate_covariance(P, F); });
 }
 
 /// The same kernel restricted to the baseline ISA (what OITRACK_SIMD=generic
@@ -163,19 +160,11 @@ void BM_CovarianceStructured(benchmark::State& st) {
 void BM_CovarianceStructuredGeneric(benchmark::State& st) {
   const riekf::Lin l = riekf::Model::linearize(bench_state(), bench_imu(), 0.004);
   const kalman::PhiBlocks F = riekf::Model::transition(l).blocks();
-  const Mat15 P0 = bench_cov();
-  Mat15 P = P0;
-  int k = 0;
-  for (auto _ : st) {
+  covariance_steps(st, [&](Mat15& P) {
     kalman::PaddedMat15 out;
     kalman::simd::phi_p_phit_generic(P.data(), F, &out);
     kalman::simd::store_upper_symmetric_generic(out, P.data());
-    benchmark::DoNotOptimize(P.data());
-    if (++k == 4096) {
-      P = P0;
-      k = 0;
-    }
-  }
+  });
 }
 
 }  // namespace

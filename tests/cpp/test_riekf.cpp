@@ -141,12 +141,12 @@ TEST(KalmanUpdate, SequentialScalarRowsEqualBatchJosephUpdate) {
     Vec15 cb;
     double nisb = 0.0;
     ASSERT_TRUE(kalman::joseph_update<kRows>(Pb, H, E, r * Eigen::Matrix<double, kRows, kRows>::Identity(), &cb, &nisb));
-    Mat15 Ps = P0;
-    Vec15 cs = Vec15::Zero();
+    kalman::ScalarBatch seq(P0);
     double niss = 0.0;
-    for (int i = 0; i < kRows; ++i)
-      ASSERT_TRUE(kalman::scalar_update(Ps, cs, H.block<1, 3>(i, 0), H.block<1, 3>(i, kQ), E[i], r, &niss));
-    kalman::finish_updates(Ps);
+    for (int i = 0; i < kRows; ++i) ASSERT_TRUE(seq.update(H.block<1, 3>(i, 0), H.block<1, 3>(i, kQ), E[i], r, &niss));
+    Mat15 Ps;
+    ASSERT_TRUE(seq.finish(&Ps));
+    const Vec15 cs = seq.correction();
     EXPECT_LT((Ps - Pb).cwiseAbs().maxCoeff(), 1e-9 * P0.cwiseAbs().maxCoeff());
     EXPECT_LT((cs - cb).norm(), 1e-8 * (1.0 + cb.norm()));
     EXPECT_NEAR(niss, nisb, 1e-8 * (1.0 + nisb));
@@ -156,11 +156,10 @@ TEST(KalmanUpdate, SequentialScalarRowsEqualBatchJosephUpdate) {
 
 TEST(KalmanUpdate, RefusesNonPositiveInnovationVariance) {
   Mat15 P = Mat15::Identity();
-  Vec15 c = Vec15::Zero();
   Eigen::Matrix<double, 1, 3> hp(1, 0, 0), hq(0, 0, 0);
-  EXPECT_FALSE(kalman::scalar_update(P, c, hp, hq, 1.0, -2.0, nullptr));
+  EXPECT_FALSE(kalman::ScalarBatch(P).update(hp, hq, 1.0, -2.0, nullptr));
   P(0, 0) = std::numeric_limits<double>::quiet_NaN();
-  EXPECT_FALSE(kalman::scalar_update(P, c, hp, hq, 1.0, 1.0, nullptr));
+  EXPECT_FALSE(kalman::ScalarBatch(P).update(hp, hq, 1.0, 1.0, nullptr));
 }
 
 // ---------------------------------------------------------------------------

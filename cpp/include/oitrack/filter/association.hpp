@@ -182,11 +182,16 @@ inline Mat15 covariance_sqrt(const Mat15& P) {
   return es.eigenvectors() * ev.asDiagonal();  // not triangular, but G = HL only needs LLᵀ = P
 }
 
-/// H P Hᵀ for one 2×15 observation row pair; marker rows touch only the
-/// position and attitude blocks, so the 6×6 block of P suffices there.
+/// Whether an observation row pair touches only the position and attitude
+/// blocks (every marker model here; the fast paths below rely on it).
+inline bool pose_rows_only(const Mat2x15& H) {
+  return H.middleCols<3>(kV).isZero(0.0) && H.rightCols<kErrDim - kBA>().isZero(0.0);
+}
+
+/// H P Hᵀ for one 2×15 observation row pair; for pose-only rows the 6×6
+/// position/attitude block of P suffices.
 inline Mat2 innovation_covariance(const Mat2x15& H, const Mat15& P) {
-  if (!H.middleCols<3>(kV).isZero(0.0) || !H.rightCols<kErrDim - kBA>().isZero(0.0))
-    return H.lazyProduct(P).lazyProduct(H.transpose());
+  if (!pose_rows_only(H)) return H.lazyProduct(P).lazyProduct(H.transpose());
   Eigen::Matrix<double, 2, 6> Hs;
   Hs << H.middleCols<3>(kP), H.middleCols<3>(kQ);
   Eigen::Matrix<double, 6, 6> Ps;
@@ -205,8 +210,7 @@ double batch_nis(const Mat15& P, double sigma2, int n, GetRow&& row) {
     Mat2x15 H;
     Vec2 nu;
     row(k, &H, &nu);
-    if (!H.middleCols<3>(kV).isZero(0.0) || !H.rightCols<kErrDim - kBA>().isZero(0.0))
-      return batch_nis_information(covariance_sqrt(P), sigma2, n, row);
+    if (!pose_rows_only(H)) return batch_nis_information(covariance_sqrt(P), sigma2, n, row);
     for (int r = 0; r < 2; ++r)
       if (!seq.update(H.block<1, 3>(r, kP), H.block<1, 3>(r, kQ), nu[r], sigma2, &nis))
         return std::numeric_limits<double>::infinity();

@@ -69,20 +69,6 @@ namespace simd {
 
 enum class Isa { Generic, Avx2Fma };
 
-inline Isa detect_isa() {
-  const char* force = std::getenv("OITRACK_SIMD");
-  if (force != nullptr && std::strcmp(force, "generic") == 0) return Isa::Generic;
-#if OITRACK_X86_DISPATCH
-  __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return Isa::Avx2Fma;
-#endif
-  return Isa::Generic;
-}
-/// The kernel set in use, decided on first call.
-inline Isa isa() {
-  static const Isa k = detect_isa();
-  return k;
-}
 inline bool cpu_has_avx2_fma() {
 #if OITRACK_X86_DISPATCH
   __builtin_cpu_init();
@@ -90,6 +76,16 @@ inline bool cpu_has_avx2_fma() {
 #else
   return false;
 #endif
+}
+inline Isa detect_isa() {
+  const char* force = std::getenv("OITRACK_SIMD");
+  if (force != nullptr && std::strcmp(force, "generic") == 0) return Isa::Generic;
+  return cpu_has_avx2_fma() ? Isa::Avx2Fma : Isa::Generic;
+}
+/// The kernel set in use, decided on first call.
+inline Isa isa() {
+  static const Isa k = detect_isa();
+  return k;
 }
 
 namespace body {

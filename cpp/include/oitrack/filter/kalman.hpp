@@ -13,7 +13,7 @@
 //                      input held (quaternion by the exponential map).
 //   ScalarBatch        sequential scalar Kalman rows whose support is the
 //                      position and attitude blocks (every marker model here),
-//                      on the SIMD kernel; scalar_update is one row on a Mat15.
+//                      on the SIMD kernel.
 //   joseph_update      a dense batch update in Joseph form (reference / tests).
 //   RigArrays, FilterStats   fixed-size rig copy and diagnostic counters.
 //
@@ -298,12 +298,6 @@ struct StructuredPhi {
   }
 };
 
-/// Copies the strict upper triangle of P onto the lower one.
-inline void mirror_upper(Mat15& P) {
-  for (int j = 0; j < kErrDim; ++j)
-    for (int i = j + 1; i < kErrDim; ++i) P(i, j) = P(j, i);
-}
-
 /// P ← Φ P Φᵀ exploiting the pattern of StructuredPhi, by the SIMD kernel of
 /// covariance_kernels.hpp: ≈ 1.2k + 0.6k multiply-adds instead of 2×3375 for
 /// the dense form (BM_CovarianceDense vs BM_CovarianceStructured); the result
@@ -404,25 +398,6 @@ class ScalarBatch {
   PaddedMat15 P_;
   alignas(64) double c_[16];
 };
-
-/// A single row of ScalarBatch on a Mat15 (tests, reference): P symmetric to
-/// rounding afterwards; finish_updates() makes it exact.
-inline bool scalar_update(Mat15& P, Vec15& c, const Eigen::Matrix<double, 1, 3>& hp,
-                          const Eigen::Matrix<double, 1, 3>& hq, double e, double r, double* nis) {
-  PaddedMat15 Pp;
-  Pp.load(P);
-  alignas(64) double cc[16];
-  for (int i = 0; i < kErrDim; ++i) cc[i] = c[i];
-  cc[15] = 0.0;
-  const double a[3] = {hp[0], hp[1], hp[2]}, b[3] = {hq[0], hq[1], hq[2]};
-  const bool ok = rank1_update(Pp, cc, a, b, e, r, nis);
-  Pp.store(&P);
-  c = Eigen::Map<const Vec15>(cc);
-  return ok;
-}
-
-/// After a batch of scalar_update calls: exact symmetry (upper → lower).
-inline void finish_updates(Mat15& P) { mirror_upper(P); }
 
 /// Reference batch update in Joseph form (dense; for tests and off-line use):
 /// K = P Hᵀ S⁻¹, P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ, returns c = K E and the NIS.
@@ -622,7 +597,7 @@ class MarkerFilter : public Estimator {
     return true;
   }
 
-  /// Batch correction (sequential scalar rows, see scalar_update) with
+  /// Batch correction (sequential scalar rows, see ScalarBatch) with
   /// R_d = ξ_y² I (41), then the model's group action x̂ ← x̂ ⊕ K E. Invalid or
   /// behind-the-camera observations are skipped and counted; a batch whose
   /// result is not finite or not PD is refused as a whole (state unchanged).

@@ -139,7 +139,6 @@ struct Model {
     const Mat3& B = l.B;
     const Mat3 BK = B * K, BK2 = B * K2;
     const Mat3 BBt = B * B.transpose(), BKBt = BK * B.transpose(), BK2Bt = BK2 * B.transpose();
-    auto sym = [&Q](int bi, int bj, const Mat3& M) { Q.block(bi, bj, M); };
     auto bb = [&](double ci, const Vec3& c) {
       Mat3 M = c[0] * BBt + c[1] * BKBt + c[2] * BK2Bt;
       M.diagonal().array() += ci;
@@ -162,20 +161,20 @@ struct Model {
     // Columns: ν_a → v: [sI; I]·qa.  ν_ω → θ: [BΓ₂; BΓ₁; Γ₀]·qw.
     // ν_ab → e_a: [−½s²R; −sR; 0; I]·qab.  ν_ωb → e_ω: [−BΓ₃; −BΓ₂; −Γ₁; 0; I]·qwb.
     Q.block(kP, kP, bb(qa * t3 / 3.0 + qab * t2 * t3 / 20.0, qw * g22 + qwb * g33));
-    sym(kP, kV, bb(qa * t2 / 2.0 + qab * t2 * t2 / 8.0, qw * g21 + qwb * g32));
-    sym(kP, kQ, lin_b(qw * g20 + qwb * g31));
+    Q.block(kP, kV, bb(qa * t2 / 2.0 + qab * t2 * t2 / 8.0, qw * g21 + qwb * g32));
+    Q.block(kP, kQ, lin_b(qw * g20 + qwb * g31));
     Q.block(kV, kV, bb(qa * t + qab * t3 / 3.0, qw * g11 + qwb * g22));
-    sym(kV, kQ, lin_b(qw * g10 + qwb * g21));
+    Q.block(kV, kQ, lin_b(qw * g10 + qwb * g21));
     Q.block(kQ, kQ, lin_k(Vec3(qw * t, 0.0, 0.0) + qwb * g11));
     if (qab > 0.0) {
-      sym(kP, kBA, (-qab * t3 / 6.0) * l.R);
-      sym(kV, kBA, (-qab * t2 / 2.0) * l.R);
+      Q.block(kP, kBA, (-qab * t3 / 6.0) * l.R);
+      Q.block(kV, kBA, (-qab * t2 / 2.0) * l.R);
       Q.diag(kBA, qab * t);
     }
     if (qwb > 0.0) {
-      sym(kP, kBW, lin_b(-qwb * E.gamma_coeffs(4)));
-      sym(kV, kBW, lin_b(-qwb * E.gamma_coeffs(3)));
-      sym(kQ, kBW, lin_k(-qwb * E.gamma_coeffs(2)));
+      Q.block(kP, kBW, lin_b(-qwb * E.gamma_coeffs(4)));
+      Q.block(kV, kBW, lin_b(-qwb * E.gamma_coeffs(3)));
+      Q.block(kQ, kBW, lin_k(-qwb * E.gamma_coeffs(2)));
       Q.diag(kBW, qwb * t);
     }
   }

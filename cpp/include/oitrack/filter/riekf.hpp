@@ -184,7 +184,6 @@ struct Model {
     const Mat3 a = skew(l.a);
     Mat3 aaT = -(l.a * l.a.transpose());  // [â]×[â]×ᵀ = |â|² I − â âᵀ
     aaT.diagonal().array() += l.a.squaredNorm();
-    auto sym = [&Q](int bi, int bj, const Mat3& M) { Q.block(bi, bj, M); };
     if (!(qab > 0.0 || qwb > 0.0)) {
       // Accelerometer and gyro white noise only.
       Q.block(kP, kP, (qw * t2 * t3 / 5.0) * aaT);
@@ -193,9 +192,9 @@ struct Model {
       Q.diag(kV, qa * t);
       Mat3 pv = (qw * t2 * t2 / 2.0) * aaT;
       pv.diagonal().array() += qa * t2 / 2.0;
-      sym(kP, kV, pv);
-      sym(kP, kQ, (-qw * t3 / 3.0) * a);
-      sym(kV, kQ, (-qw * t2) * a);
+      Q.block(kP, kV, pv);
+      Q.block(kP, kQ, (-qw * t3 / 3.0) * a);
+      Q.block(kV, kQ, (-qw * t2) * a);
       Q.diag(kQ, qw * t);
       return;
     }
@@ -225,19 +224,19 @@ struct Model {
       return M;
     };
     Q.block(kP, kP, iso(qa * t3 / 3.0 + qab * g22[0], qab * g22[1], qab * g22[2],
-                                 qw * t2 * t3 / 5.0 + qwb * g33[0], qwb * g33[1], qwb * g33[2]));
-    sym(kP, kV, iso(qa * t2 / 2.0 + qab * g21[0], qab * g21[1], qab * g21[2], qw * t2 * t2 / 2.0 + qwb * g32[0],
-                    qwb * g32[1], qwb * g32[2]));
-    sym(kP, kQ, lin_a(-qw * t3 / 3.0 - 0.5 * qwb * g31[0], -0.5 * qwb * g31[1], -0.5 * qwb * g31[2]));
-    sym(kP, kBA, lin_k(-qab * g20[0], -qab * g20[1], -qab * g20[2]));
-    sym(kP, kBW, lin_a(qwb * g30[0], qwb * g30[1], qwb * g30[2]));
+                        qw * t2 * t3 / 5.0 + qwb * g33[0], qwb * g33[1], qwb * g33[2]));
+    Q.block(kP, kV, iso(qa * t2 / 2.0 + qab * g21[0], qab * g21[1], qab * g21[2],
+                        qw * t2 * t2 / 2.0 + qwb * g32[0], qwb * g32[1], qwb * g32[2]));
+    Q.block(kP, kQ, lin_a(-qw * t3 / 3.0 - 0.5 * qwb * g31[0], -0.5 * qwb * g31[1], -0.5 * qwb * g31[2]));
+    Q.block(kP, kBA, lin_k(-qab * g20[0], -qab * g20[1], -qab * g20[2]));
+    Q.block(kP, kBW, lin_a(qwb * g30[0], qwb * g30[1], qwb * g30[2]));
     Q.block(kV, kV, iso(qa * t + qab * g11[0], qab * g11[1], qab * g11[2],
-                                 qw * 4.0 * t3 / 3.0 + qwb * g22[0], qwb * g22[1], qwb * g22[2]));
-    sym(kV, kQ, lin_a(-qw * t2 - 0.5 * qwb * g21[0], -0.5 * qwb * g21[1], -0.5 * qwb * g21[2]));
-    sym(kV, kBA, lin_k(-qab * g10[0], -qab * g10[1], -qab * g10[2]));
-    sym(kV, kBW, lin_a(qwb * g20[0], qwb * g20[1], qwb * g20[2]));
+                        qw * 4.0 * t3 / 3.0 + qwb * g22[0], qwb * g22[1], qwb * g22[2]));
+    Q.block(kV, kQ, lin_a(-qw * t2 - 0.5 * qwb * g21[0], -0.5 * qwb * g21[1], -0.5 * qwb * g21[2]));
+    Q.block(kV, kBA, lin_k(-qab * g10[0], -qab * g10[1], -qab * g10[2]));
+    Q.block(kV, kBW, lin_a(qwb * g20[0], qwb * g20[1], qwb * g20[2]));
     Q.block(kQ, kQ, lin_k(qw * t + 0.25 * qwb * g11[0], 0.25 * qwb * g11[1], 0.25 * qwb * g11[2]));
-    sym(kQ, kBW, lin_k(-0.5 * qwb * g10[0], -0.5 * qwb * g10[1], -0.5 * qwb * g10[2]));
+    Q.block(kQ, kBW, lin_k(-0.5 * qwb * g10[0], -0.5 * qwb * g10[1], -0.5 * qwb * g10[2]));
     Q.diag(kBA, qab * t);
     Q.diag(kBW, qwb * t);
   }
