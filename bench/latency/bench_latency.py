@@ -16,9 +16,12 @@ Programs:
 The two are measured in alternating runs within one invocation (A B, B A, …) so
 that machine load affects both alike. The table gives p50/p90/p99/max of each and
 the differences (oitrack-rt − minimal). Targets: +≤ 50 µs at p50, +≤ 150 µs at p90.
+With --also-queue, `oitrack-rt --handoff queue` (every frame handed to the
+estimator thread; the default hand-off runs the estimator in the reader thread
+while it is idle) is measured in the same alternation as a third program.
 
   python bench/latency/bench_latency.py [--rates 250 1000] [--seconds 8] [--rounds 4]
-        [--realtime] [--fifo PRIO] [--json OUT.json]
+        [--realtime] [--fifo PRIO] [--also-queue] [--json OUT.json]
 
 Needs: a C compiler (cc), oitrack built (oitrack-rt via $OITRACK_RT, the venv, PATH
 or build/), the Python package importable (oitrack.sim).
@@ -193,6 +196,8 @@ def main(argv=None) -> int:
     ap.add_argument("--fifo", type=int, default=0, metavar="PRIO",
                     help="run the bench and (inherited) both programs under SCHED_FIFO at PRIO: takes "
                          "scheduling noise from other load out of both alike (needs root or CAP_SYS_NICE)")
+    ap.add_argument("--also-queue", action="store_true",
+                    help="also measure oitrack-rt --handoff queue in the same alternation")
     ap.add_argument("--json", help="write the figures here")
     args = ap.parse_args(argv)
 
@@ -205,10 +210,13 @@ def main(argv=None) -> int:
         minimal = build_minimal(tmp)
         for rate in args.rates:
             rig, frames = make_stream(rate, args.seconds, args.warmup, tmp)
+            rt_cmd = [rt, "--rig", str(rig), "--input", "{PTY}"] + (["--realtime"] if args.realtime else [])
             progs = {
-                "oitrack-rt": ([rt, "--rig", str(rig), "--input", "{PTY}"] + (["--realtime"] if args.realtime else []), 0),
+                "oitrack-rt": (rt_cmd, 0),
                 "minimal": ([minimal, "{PTY}"], 1),
             }
+            if args.also_queue:
+                progs["rt queue"] = (rt_cmd + ["--handoff", "queue"], 0)
             acc = {name: [] for name in progs}
             for r in range(args.rounds):
                 order = list(progs) if r % 2 == 0 else list(progs)[::-1]
@@ -224,15 +232,24 @@ def main(argv=None) -> int:
     print("End-to-end latency, pty write -> line on stdout (microseconds)")
     print(f"{'IMU rate':>9} {'program':>11} {'n':>7} {'p50':>8} {'p90':>8} {'p99':>8} {'max':>9}")
     for rate, res in results.items():
-        a, b = res["oitrack-rt"], res["minimal"]
-        for name, s in (("oitrack-rt", a), ("minimal", b)):
+        b = res["minimal"]
+        rts = [n for n in ("oitrack-rt", "rt queue") if n in res]
+        for name in rts + ["minimal"]:
+            s = res[name]
             print(f"{rate + ' Hz':>9} {name:>11} {s['n']:>7} {s['p50']:>8.1f} {s['p90']:>8.1f} {s['p99']:>8.1f} "
                   f"{s['max']:>9.1f}")
-        d = {k: a[k] - b[k] for k in ("p50", "p90", "p99", "max")}
-        res["difference"] = d
-        print(f"{'':>9} {'difference':>11} {'':>7} {d['p50']:>+8.1f} {d['p90']:>+8.1f} {d['p99']:>+8.1f} "
-              f"{d['max']:>+9.1f}   (target p50 <= +50, p90 <= +150: "
-              f"{'met' if d['p50'] <= 50 and d['p90'] <= 150 else 'NOT met'})")
+        diffs = {}
+        for name in rts:
+            a = res[name]
+            d = {k: a[k] - b[k] for k in ("p50", "p90", "p99", "max")}
+            diffs[name] = d
+            label = "difference" if name == "oitrack-rt" else "diff queue"
+            print(f"{'':>9} {label:>11} {'':>7} {d['p50']:>+8.1f} {d['p90']:>+8.1f} {d['p99']:>+8.1f} "
+                  f"{d['max']:>+9.1f}   (target p50 <= +50, p90 <= +150: "
+                  f"{'met' if d['p50'] <= 50 and d['p90'] <= 150 else 'NOT met'})")
+        res["difference"] = diffs["oitrack-rt"]
+        if "rt queue" in diffs:
+            res["difference_queue"] = diffs["rt queue"]
     print(f"(scheduling: {'SCHED_FIFO ' + str(args.fifo) if args.fifo else 'normal'}"
           f"{', oitrack-rt --realtime' if args.realtime else ''}; load average {os.getloadavg()[0]:.1f})")
     if args.json:

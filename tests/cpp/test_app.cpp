@@ -16,6 +16,7 @@
 #include <termios.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -50,14 +51,16 @@
 namespace {
 std::atomic<long> g_allocs{0};
 thread_local bool g_count_allocs = false;
+std::atomic<bool> g_count_all_threads{false};
+bool counting() { return g_count_allocs || g_count_all_threads.load(std::memory_order_relaxed); }
 void* counted_alloc(std::size_t n) {
-  if (g_count_allocs) g_allocs.fetch_add(1, std::memory_order_relaxed);
+  if (counting()) g_allocs.fetch_add(1, std::memory_order_relaxed);
   void* p = std::malloc(n != 0 ? n : 1);
   if (p == nullptr) throw std::bad_alloc();
   return p;
 }
 void* counted_aligned_alloc(std::size_t n, std::size_t a) {
-  if (g_count_allocs) g_allocs.fetch_add(1, std::memory_order_relaxed);
+  if (counting()) g_allocs.fetch_add(1, std::memory_order_relaxed);
   if (a < sizeof(void*)) a = sizeof(void*);
   void* p = nullptr;
   if (posix_memalign(&p, a, n != 0 ? n : 1) != 0) throw std::bad_alloc();
@@ -65,8 +68,16 @@ void* counted_aligned_alloc(std::size_t n, std::size_t a) {
 }
 struct CountAllocs {
   long start;
-  CountAllocs() : start(g_allocs.load()) { g_count_allocs = true; }
-  ~CountAllocs() { g_count_allocs = false; }
+  bool all;
+  /// all_threads: count in every thread (threads started meanwhile too).
+  explicit CountAllocs(bool all_threads = false) : start(g_allocs.load()), all(all_threads) {
+    g_count_allocs = true;
+    if (all) g_count_all_threads.store(true);
+  }
+  ~CountAllocs() {
+    g_count_allocs = false;
+    if (all) g_count_all_threads.store(false);
+  }
   long count() const { return g_allocs.load() - start; }
 };
 }  // namespace
@@ -610,8 +621,10 @@ TEST(AppRuntime, FileInputLosesNothingUnderBackPressure) {
   Input in = Input::open(d.file("s.bin"));
   FakeTracker tr;
   tr.delay_us = 0;
+  RuntimeConfig cfg;
+  cfg.handoff = Handoff::Queue;  // files are queued whatever the hand-off; explicit here
   RunOut r;
-  ASSERT_TRUE(finishes_within(std::chrono::seconds(60), [&] { r = run_fake(in, tr, d.file("o.tum")); }));
+  ASSERT_TRUE(finishes_within(std::chrono::seconds(60), [&] { r = run_fake(in, tr, d.file("o.tum"), cfg); }));
   EXPECT_EQ(r.result.reason, StopReason::EndOfInput);
   EXPECT_EQ(r.result.reader.overflow, 0u);
   EXPECT_EQ(r.result.counters.imu, static_cast<std::uint64_t>(kImu));
@@ -634,12 +647,123 @@ TEST(AppRuntime, SlowEstimatorBackPressureOnFile) {
   Input in = Input::open(d.file("s.bin"));
   FakeTracker tr;
   tr.delay_us = 20;  // slower than the reader: the ring fills
+  RuntimeConfig cfg;
+  cfg.handoff = Handoff::Queue;
   RunOut r;
-  ASSERT_TRUE(finishes_within(std::chrono::seconds(60), [&] { r = run_fake(in, tr, d.file("o.tum")); }));
+  ASSERT_TRUE(finishes_within(std::chrono::seconds(60), [&] { r = run_fake(in, tr, d.file("o.tum"), cfg); }));
   EXPECT_EQ(r.result.reader.overflow, 0u);
   EXPECT_GT(r.result.reader.backpressure, 0u);
   EXPECT_EQ(r.result.queue_high_water, kQueueCapacity);
   EXPECT_EQ(r.lines.size(), static_cast<std::size_t>(kImu));
+}
+
+TEST(AppRuntime, FileIsAlwaysQueuedWhateverTheHandoff) {
+  TempDir d;
+  const int kImu = 6000;
+  write_file(d.file("s.bin"), make_stream(kImu));
+  RunOut r[2];
+  std::uint64_t tracker_frames[2] = {0, 0};
+  for (int k = 0; k < 2; ++k) {
+    Input in = Input::open(d.file("s.bin"));
+    FakeTracker tr;
+    RuntimeConfig cfg;
+    cfg.handoff = k == 0 ? Handoff::Inline : Handoff::Queue;
+    ASSERT_TRUE(finishes_within(std::chrono::seconds(60), [&] { r[k] = run_fake(in, tr, d.file("o.tum"), cfg); }));
+    tracker_frames[k] = tr.frames.load();
+  }
+  // A recording file goes through the ring with either hand-off (the two
+  // threads as a pipeline); the poses are the same.
+  EXPECT_EQ(r[0].result.inline_frames, 0u);
+  EXPECT_EQ(r[0].result.reader.queued, r[0].result.counters.frames);
+  EXPECT_EQ(r[1].result.inline_frames, 0u);
+  EXPECT_EQ(r[1].result.reader.queued, r[1].result.counters.frames);
+  EXPECT_EQ(tracker_frames[0], tracker_frames[1]);
+  EXPECT_EQ(r[0].result.counters.poses, static_cast<std::uint64_t>(kImu));
+  EXPECT_EQ(r[0].lines, r[1].lines);
+  EXPECT_EQ(r[0].result.processing.count(), r[0].result.counters.frames);
+}
+
+TEST(AppRuntime, InlineHandoffOnALiveInputKeepsTheOrder) {
+  // A FIFO written in bursts: some frames find the estimator idle (inline),
+  // others arrive while it is busy (queued); the poses stay in order.
+  TempDir d;
+  const std::string fifo = d.file("fifo");
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  Input in = Input::open(fifo);
+  FakeTracker tr;
+  tr.delay_us = 5;
+  const int kImu = 4000;
+  const Bytes s = make_stream(kImu);
+  std::thread writer([&] {
+    const int fd = open(fifo.c_str(), O_WRONLY);
+    if (fd < 0) return;
+    for (std::size_t off = 0; off < s.size(); off += 700) {
+      const std::size_t n = std::min<std::size_t>(700, s.size() - off);
+      if (write(fd, s.data() + off, n) != static_cast<ssize_t>(n)) break;
+      if ((off / 700) % 4 == 0) std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+    close(fd);
+  });
+  RunOut r;
+  const bool ok = finishes_within(std::chrono::seconds(60), [&] { r = run_fake(in, tr, d.file("o.tum")); });
+  writer.join();
+  ASSERT_TRUE(ok);
+  EXPECT_GT(r.result.inline_frames, 0u);
+  EXPECT_EQ(r.result.reader.overflow, 0u);
+  EXPECT_EQ(r.result.inline_frames + r.result.reader.queued, r.result.counters.frames);
+  ASSERT_EQ(tr.imu_t.size(), static_cast<std::size_t>(kImu));
+  for (std::size_t k = 1; k < tr.imu_t.size(); ++k) ASSERT_GT(tr.imu_t[k], tr.imu_t[k - 1]) << k;
+  EXPECT_EQ(r.lines.size(), tr.imu_t.size());
+}
+
+TEST(AppRuntime, StalledPoseReaderDoesNotStallALiveInput) {
+  // Poses into a pipe that nobody reads until the input is finished: the
+  // reader keeps draining the FIFO (frames beyond the ring are dropped and
+  // counted) instead of blocking in the pose write with the inline hand-off.
+  TempDir d;
+  const std::string in_fifo = d.file("in"), out_fifo = d.file("out");
+  ASSERT_EQ(mkfifo(in_fifo.c_str(), 0600), 0);
+  ASSERT_EQ(mkfifo(out_fifo.c_str(), 0600), 0);
+  const int out_rd = open(out_fifo.c_str(), O_RDONLY | O_NONBLOCK);
+  ASSERT_GE(out_rd, 0);
+  Input in = Input::open(in_fifo);
+  FakeTracker tr;
+  const Bytes s = make_stream(20000);
+  std::atomic<bool> written{false};
+  std::thread writer([&] {
+    const int fd = open(in_fifo.c_str(), O_WRONLY);
+    if (fd < 0) return;
+    if (write(fd, s.data(), s.size()) != static_cast<ssize_t>(s.size())) {
+    }
+    close(fd);
+    written.store(true);
+  });
+  auto w = std::make_unique<PoseWriter>();
+  w->open(out_fifo);
+  RuntimeResult res;
+  std::thread run([&] {
+    FakeRuntime rt(in, 2, tr, *w, PoseSinks{}, RuntimeConfig{});
+    res = rt.run();
+  });
+  for (int i = 0; i < 2000 && !written.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  EXPECT_TRUE(written.load()) << "the input was not drained while the pose output was stalled";
+  // Now read the poses (to the end: the writer closes when the run is over).
+  ASSERT_EQ(fcntl(out_rd, F_SETFL, 0), 0);
+  std::size_t lines = 0;
+  std::thread drain([&] {
+    std::vector<char> buf(1 << 16);
+    ssize_t k;
+    while ((k = read(out_rd, buf.data(), buf.size())) > 0)
+      lines += static_cast<std::size_t>(std::count(buf.data(), buf.data() + k, '\n'));
+  });
+  run.join();
+  writer.join();
+  w.reset();
+  drain.join();
+  close(out_rd);
+  EXPECT_EQ(res.reason, StopReason::EndOfInput);
+  EXPECT_GT(res.reader.overflow, 0u);
+  EXPECT_EQ(lines, res.counters.poses);
 }
 
 TEST(AppRuntime, NonFinitePosesAreNeverWritten) {
@@ -756,8 +880,10 @@ TEST(AppRuntime, LiveOverflowIsCounted) {
     }
     close(fd);
   });
+  RuntimeConfig cfg;
+  cfg.handoff = Handoff::Queue;  // inline, the slow reader would leave the data in the FIFO instead
   RunOut r;
-  const bool ok = finishes_within(std::chrono::seconds(60), [&] { r = run_fake(in, tr, d.file("o.tum")); });
+  const bool ok = finishes_within(std::chrono::seconds(60), [&] { r = run_fake(in, tr, d.file("o.tum"), cfg); });
   writer.join();
   ASSERT_TRUE(ok);
   EXPECT_GT(r.result.reader.overflow, 0u);
@@ -892,25 +1018,31 @@ TEST(AppNoAlloc, InputPathAndOutputsDoNotAllocate) {
 }
 
 TEST(AppNoAlloc, RuntimeSteadyStateDoesNotAllocate) {
-  // The whole two-thread runtime with the scripted tracker: allocations may
-  // happen at start-up (thread, ring); per frame there must be none.
+  // The whole two-thread runtime with the scripted tracker, both hand-offs
+  // (inline: the pose path runs on the reader thread; queue: on the
+  // estimator thread), counting in every thread: allocations may happen at
+  // start-up (thread, ring); per frame there must be none.
   TempDir d;
-  auto count_for = [&](int n_imu) {
+  auto count_for = [&](int n_imu, Handoff h) {
     write_file(d.file("s.bin"), make_stream(n_imu));
     Input in = Input::open(d.file("s.bin"));
     FakeTracker tr;
     PoseWriter w;
     w.open(d.file("o.tum"));
-    CountAllocs count;
+    RuntimeConfig cfg;
+    cfg.handoff = h;
+    long n = 0;
     {
-      FakeRuntime rt(in, 2, tr, w, PoseSinks{}, RuntimeConfig{});
+      FakeRuntime rt(in, 2, tr, w, PoseSinks{}, cfg);
+      CountAllocs count(true);
       rt.run();
+      n = count.count();
     }
-    return count.count();
+    EXPECT_EQ(tr.imu_t.size(), static_cast<std::size_t>(n_imu));
+    return n;
   };
-  // g_count_allocs is per thread; the reader thread does not count, so this
-  // measures the estimator thread (the pose path).
-  EXPECT_EQ(count_for(20000), count_for(200));
+  EXPECT_EQ(count_for(20000, Handoff::Inline), count_for(200, Handoff::Inline));
+  EXPECT_EQ(count_for(20000, Handoff::Queue), count_for(200, Handoff::Queue));
 }
 
 // ================================================================ fuzz =====

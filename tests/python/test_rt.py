@@ -175,6 +175,7 @@ def test_help_and_version():
         (["--rig", "r.json"], "--input"),
         (["--rig", "r", "--input", "x", "--filter", "ukf"], "ukf"),
         (["--rig", "r", "--input", "x", "--frobnicate"], "--frobnicate"),
+        (["--rig", "r", "--input", "x", "--handoff", "fast"], "fast"),
     ],
 )
 def test_bad_usage_is_one_line_and_exit_2(args, needle):
@@ -430,14 +431,22 @@ class Emulator:
         return err
 
 
-def test_pty_emulator_real_time_equals_replay(rail, rail_run):
+@pytest.mark.parametrize("handoff", ["inline", "queue"])
+def test_pty_emulator_real_time_equals_replay(rail, rail_run, handoff):
     emu = Emulator("--stream", str(rail.stream), "--rig", str(rail.rig), "--rate-scale", "2")
-    r = run_rt("--rig", str(rail.rig), "--input", emu.path, timeout=60)
+    r = run_rt("--rig", str(rail.rig), "--input", emu.path, "--handoff", handoff, timeout=60)
     emu.wait()
     assert r.rc == 0, r.stderr
     assert "serial device" in r.stderr
     assert r.stdout == rail_run.stdout  # same frames, same order: the same poses
     assert summary_number(r.stderr, r"overflow \(live input, dropped\) (\d+)") == 0
+    n_inline = summary_number(r.stderr, r"processed inline by the reader (\d+)")
+    n_frames = summary_number(r.stderr, r"queue: frames (\d+)")
+    if handoff == "inline":
+        # Paced at twice real time the estimator is idle for most frames.
+        assert n_inline > n_frames
+    else:
+        assert n_inline == 0
 
 
 def test_pty_that_disappears_mid_run(rail):

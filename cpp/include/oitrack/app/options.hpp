@@ -29,6 +29,7 @@ struct Options {
   std::string udp;        // "" = off; "HOST:PORT"
   double stats_s = 0.0;   // 0 = no periodic line
   bool realtime = false;
+  bool queue_handoff = false;  // --handoff queue
   bool help = false;
   bool version = false;
 };
@@ -57,6 +58,9 @@ inline const char* usage_text() {
          "                        the usual port is 18944)\n"
          "  --stats [SECONDS]     every SECONDS (default 1) a statistics line on stderr\n"
          "  --realtime            SCHED_FIFO and mlockall when permitted (warns otherwise)\n"
+         "  --handoff MODE        live input: inline (default; the reader thread runs the\n"
+         "                        estimator itself while it is idle) or queue (always hand\n"
+         "                        each frame to the estimator thread)\n"
          "  --help                this text\n"
          "  --version             the version\n"
          "\n"
@@ -148,6 +152,14 @@ inline Options parse_options(int argc, const char* const* argv) {
         if (!parse_number(v, &o.stats_s) || o.stats_s <= 0)
           throw UsageError("--stats: '" + v + "' is not a positive number of seconds");
       }
+    } else if (a == "--handoff") {
+      const std::string v = need("MODE");
+      if (v == "inline")
+        o.queue_handoff = false;
+      else if (v == "queue")
+        o.queue_handoff = true;
+      else
+        throw UsageError("--handoff: unknown mode '" + v + "' (use inline or queue)");
     } else if (a == "--realtime") {
       if (inline_value) throw UsageError("--realtime takes no value");
       o.realtime = true;

@@ -90,6 +90,15 @@ class PoseWriter {
     return ok;
   }
 
+  /// Whether one more line can be written without blocking: always for a
+  /// regular file; otherwise poll(2) for POLLOUT (a pipe then has room for
+  /// PIPE_BUF bytes, more than a line). A failed output does not block either.
+  bool ready() const {
+    if (regular_ || error_ != 0) return true;
+    pollfd p{fd_, POLLOUT, 0};
+    return ::poll(&p, 1, 0) == 1 && (p.revents & (POLLOUT | POLLERR | POLLHUP)) != 0;
+  }
+
   /// errno of the failure, 0 if none (EPIPE: the reader went away).
   int failed() const { return error_; }
   const std::string& name() const { return name_; }

@@ -11,6 +11,15 @@
 // and the output buffers are all preallocated; the only shared state is the
 // ring's two indices and a few atomics.
 //
+// Inline hand-off (live inputs, the default): when the ring is empty and the
+// estimator thread is not working, the reader runs the estimator on the frame
+// itself instead of queueing it, so a frame that finds the system idle costs
+// no wake-up of a second thread. An atomic token says who owns the estimator
+// (tracker, outputs, counters); the reader takes it only while the ring is
+// empty, so frames are still processed in arrival order. Whenever the token is
+// taken or frames are queued, frames go through the ring as below.
+// `handoff = Queue` (oitrack-rt --handoff queue) always queues.
+//
 // Waiting (the latency-relevant choice): the estimator spins on the ring for
 // up to spin_ns (50 µs by default) after its last frame — inside a burst
 // (a CAMERA frame and the IMU frames it came with) the next frame is there
@@ -93,7 +102,11 @@ struct PoseSinks {
   void* extra_ctx = nullptr;
 };
 
+/// How a frame reaches the estimator (see the header comment).
+enum class Handoff { Inline, Queue };
+
 struct RuntimeConfig {
+  Handoff handoff = Handoff::Inline;
   double predict_s = 0.0;
   double stats_period_s = 0.0;  // 0: no periodic line
   std::int64_t spin_ns = 50000;
@@ -114,6 +127,7 @@ struct RuntimeResult {
   LatencyHistogram processing_camera;  // the same, CAMERA frames only
   LatencyHistogram latency;     // read(2) return → pose written, per pose
   std::uint64_t tracker_exceptions = 0;
+  std::uint64_t inline_frames = 0;  // frames the reader processed itself (inline hand-off)
 };
 
 /// Drives Input → Decoder → ring → TrackerT → outputs. TrackerT needs
@@ -134,6 +148,7 @@ class Runtime {
   template <class F>
   RuntimeResult& run(F&& before_reader) {
     before_reader();
+    if (cfg_.stats_period_s > 0.0) next_stats_ns_ = monotonic_ns() + period_ns();
     std::thread reader([this] { reader_main(); });
     estimator_main();
     consumer_done_.store(true, std::memory_order_release);
@@ -152,12 +167,16 @@ class Runtime {
   // ---------------------------------------------------------------- reader --
   void reader_main() {
     const bool live = input_.live();
+    // A recording file always goes through the ring: there the two threads
+    // work as a pipeline, which replays faster than one thread doing both.
+    const bool inline_ok = live && cfg_.handoff == Handoff::Inline;
     std::int64_t arrival = 0;
     auto on_frame = [&](const Frame& f) {
+      if (inline_ok && try_inline(f, arrival)) return;
       for (;;) {
         QueuedFrame* slot = queue_->claim();
         if (slot != nullptr) {
-          slot->frame = f;
+          assign_used(slot->frame, f);
           slot->arrival_ns = arrival;
           queue_->commit();
           r_queued_.fetch_add(1, std::memory_order_relaxed);
@@ -244,19 +263,50 @@ class Runtime {
     data_bell_.notify();
     // Stay the signal watcher until the estimator is done (it may still be
     // draining a full ring from a file).
-    while (cfg_.signal_fd >= 0 && !consumer_done_.load(std::memory_order_acquire)) {
-      pollfd p{cfg_.signal_fd, POLLIN, 0};
-      if (::poll(&p, 1, 50) > 0 && (p.revents & POLLIN)) {
-        if (abort_.load()) {
-          static const char msg[] = "oitrack-rt: second signal: exiting at once\n";
-          ssize_t w = ::write(STDERR_FILENO, msg, sizeof msg - 1);
-          (void)w;
-          _exit(1);
-        }
-        take_signal();
+    while (cfg_.signal_fd >= 0 && !consumer_done_.load(std::memory_order_acquire)) watch_signal(50);
+  }
+
+  // Waits up to timeout_ms for SIGINT/SIGTERM; a second one while stopping
+  // exits at once. The estimator thread calls this too while it sleeps, so a
+  // reader blocked in write(2) by a stalled pose consumer (inline hand-off)
+  // does not leave the process deaf to signals.
+  void watch_signal(int timeout_ms) {
+    pollfd p{cfg_.signal_fd, POLLIN, 0};
+    if (::poll(&p, 1, timeout_ms) > 0 && (p.revents & POLLIN)) {
+      if (abort_.load()) {
+        static const char msg[] = "oitrack-rt: second signal: exiting at once\n";
+        ssize_t w = ::write(STDERR_FILENO, msg, sizeof msg - 1);
+        (void)w;
+        _exit(1);
       }
+      take_signal();
     }
   }
+
+  // The reader processes `f` itself if the estimator is idle: the ring empty
+  // (so nothing earlier is pending) and the token free. The ring is checked
+  // again while holding the token, since only this thread pushes. Not while
+  // the pose output would block (a stalled consumer): the reader must keep
+  // draining the input, so the frame goes to the ring as before.
+  bool try_inline(const Frame& f, std::int64_t arrival) {
+    if (queue_->front() != nullptr || !try_own()) return false;
+    if (queue_->front() != nullptr || !out_.ready()) {
+      release();
+      return false;
+    }
+    if (!abort_.load(std::memory_order_relaxed)) {
+      ++result_->inline_frames;
+      process(f, arrival);
+    }
+    release();
+    return true;
+  }
+
+  bool try_own() { return !owner_.exchange(true, std::memory_order_acquire); }
+  void own() {
+    while (owner_.exchange(true, std::memory_order_acquire)) cpu_relax();
+  }
+  void release() { owner_.store(false, std::memory_order_release); }
 
   // Returns true if a signal was taken.
   bool poll_signal(int timeout_ms) {
@@ -305,7 +355,10 @@ class Runtime {
       if ((spins & 63u) == 0) {
         const std::int64_t now = monotonic_ns();
         if (spins == 0) spin_start = now;
-        maybe_print_stats(now);
+        if (cfg_.stats_period_s > 0.0 && try_own()) {  // next_stats_ns_ is owned with the token
+          maybe_print_stats(now);
+          release();
+        }
         if (now - spin_start < cfg_.spin_ns) {
           cpu_relax();
           continue;
@@ -320,59 +373,77 @@ class Runtime {
         data_bell_.wait(key, 100000000);
       }
       data_bell_.done_wait();
+      if (cfg_.signal_fd >= 0 && queue_->front() == nullptr) watch_signal(0);  // woken without a frame
       spins = static_cast<unsigned>(-1);  // restart the spin phase
     }
   }
 
   void estimator_main() {
-    RtCounters& c = result_->counters;
-    EstimateT est{};
-    if (cfg_.stats_period_s > 0.0) next_stats_ns_ = monotonic_ns() + period_ns();
     for (;;) {
       const QueuedFrame* qf = wait_front();
       if (qf == nullptr) break;
-      const std::int64_t t0 = monotonic_ns();
-      const Frame& f = qf->frame;
-      ++c.frames;
-      switch (f.type) {
-        case FrameType::Imu: ++c.imu; break;
-        case FrameType::Camera: ++c.camera; break;
-        case FrameType::Resolver: ++c.resolver; break;
-        case FrameType::Text: ++c.text; break;
+      own();
+      bool stop = false;
+      // Drain what is queued while holding the token (the reader meanwhile
+      // queues behind us), then give it back before waiting.
+      while (qf != nullptr && !stop) {
+        stop = process(qf->frame, qf->arrival_ns);
+        queue_->pop();
+        if (queue_->size() <= kLowWater) space_bell_.notify();  // one load unless the reader waits
+        qf = queue_->front();
       }
-      bool have = false;
-      try {
-        have = tracker_.push(f, &est);
-      } catch (const std::exception&) {
-        ++result_->tracker_exceptions;  // a bug, but never fatal for the stream
-        have = false;
-      }
-      bool wrote = false;
-      if (have) wrote = emit(est);
-      const std::int64_t t1 = monotonic_ns();
-      const std::int64_t arrival = qf->arrival_ns;
-      queue_->pop();
-      if (queue_->size() <= kLowWater) space_bell_.notify();  // one load unless the reader waits
-      result_->processing.record(t1 - t0);
-      if (f.type == FrameType::Imu)
-        result_->processing_imu.record(t1 - t0);
-      else if (f.type == FrameType::Camera)
-        result_->processing_camera.record(t1 - t0);
-      interval_->record(t1 - t0);
-      if (wrote) result_->latency.record(t1 - arrival);
-      if (out_.failed() != 0) {
-        result_->reason = out_.failed() == EPIPE ? StopReason::OutputClosed : StopReason::OutputError;
-        abort_.store(true);
-        break;
-      }
-      if (abort_.load(std::memory_order_relaxed)) break;
-      if (next_stats_ns_ != 0 && t1 >= next_stats_ns_) maybe_print_stats(t1);
+      release();
+      if (stop) break;
     }
+    own();  // the reader may still be inside try_inline after an abort
     out_.flush();
     if (abort_.load() && result_->reason == StopReason::None) {
       result_->reason = StopReason::Signal;
       result_->signal = signal_no_.load();
     }
+    release();
+  }
+
+  // One frame through the tracker and the outputs; the caller owns the token.
+  // Returns true when the run must stop (output failed or a signal).
+  bool process(const Frame& f, std::int64_t arrival) {
+    RtCounters& c = result_->counters;
+    const std::int64_t t0 = monotonic_ns();
+    ++c.frames;
+    switch (f.type) {
+      case FrameType::Imu: ++c.imu; break;
+      case FrameType::Camera: ++c.camera; break;
+      case FrameType::Resolver: ++c.resolver; break;
+      case FrameType::Text: ++c.text; break;
+    }
+    bool have = false;
+    try {
+      have = tracker_.push(f, &est_);
+    } catch (const std::exception&) {
+      ++result_->tracker_exceptions;  // a bug, but never fatal for the stream
+      have = false;
+    }
+    bool wrote = false;
+    if (have) wrote = emit(est_);
+    const std::int64_t t1 = monotonic_ns();
+    result_->processing.record(t1 - t0);
+    if (f.type == FrameType::Imu)
+      result_->processing_imu.record(t1 - t0);
+    else if (f.type == FrameType::Camera)
+      result_->processing_camera.record(t1 - t0);
+    interval_->record(t1 - t0);
+    if (wrote) result_->latency.record(t1 - arrival);
+    if (out_.failed() != 0) {
+      if (result_->reason == StopReason::None)
+        result_->reason = out_.failed() == EPIPE ? StopReason::OutputClosed : StopReason::OutputError;
+      abort_.store(true);
+      data_bell_.notify();
+      space_bell_.notify();
+      return true;
+    }
+    if (abort_.load(std::memory_order_relaxed)) return true;
+    if (next_stats_ns_ != 0 && t1 >= next_stats_ns_) maybe_print_stats(t1);
+    return false;
   }
 
   // Returns true when a line was written.
@@ -441,6 +512,8 @@ class Runtime {
   std::unique_ptr<ReadBuffer> read_buf_ = std::make_unique<ReadBuffer>();
   Doorbell data_bell_, space_bell_;
   std::atomic<bool> eof_{false}, abort_{false}, consumer_done_{false};
+  std::atomic<bool> owner_{false};  // the estimator token (inline hand-off)
+  EstimateT est_{};                 // owned with the token
   std::atomic<int> signal_no_{0};
   StopReason input_reason_ = StopReason::EndOfInput;  // written by the reader, read after join
   std::atomic<std::uint64_t> r_reads_{0}, r_bytes_{0}, r_queued_{0}, r_overflow_{0}, r_backpressure_{0};

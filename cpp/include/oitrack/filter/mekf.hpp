@@ -139,17 +139,9 @@ struct Model {
     const Mat3& B = l.B;
     const Mat3 BK = B * K, BK2 = B * K2;
     const Mat3 BBt = B * B.transpose(), BKBt = BK * B.transpose(), BK2Bt = BK2 * B.transpose();
-    auto bb = [&](double ci, const Vec3& c) {
-      Mat3 M = c[0] * BBt + c[1] * BKBt + c[2] * BK2Bt;
-      M.diagonal().array() += ci;
-      return M;
-    };
-    auto lin_b = [&](const Vec3& c) { return Mat3(c[0] * B + c[1] * BK + c[2] * BK2); };
-    auto lin_k = [&](const Vec3& c) {
-      Mat3 M = c[1] * K + c[2] * K2;
-      M.diagonal().array() += c[0];
-      return M;
-    };
+    auto bb = [&](double ci, const Vec3& c) { return weighted_sum(ci, {c[0], c[1], c[2]}, {&BBt, &BKBt, &BK2Bt}); };
+    auto lin_b = [&](const Vec3& c) { return weighted_sum(0.0, {c[0], c[1], c[2]}, {&B, &BK, &BK2}); };
+    auto lin_k = [&](const Vec3& c) { return weighted_sum(c[0], {c[1], c[2]}, {&K, &K2}); };
     const Vec3 g10 = E.gram_coeffs(1, 0), g11 = E.gram_coeffs(1, 1), g20 = E.gram_coeffs(2, 0),
                g21 = E.gram_coeffs(2, 1), g22 = E.gram_coeffs(2, 2);
     Vec3 g31 = Vec3::Zero(), g32 = Vec3::Zero(), g33 = Vec3::Zero();

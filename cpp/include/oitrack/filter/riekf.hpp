@@ -65,7 +65,7 @@ struct SkewProducts {
     aK2 -= d * E.K();
   }
   /// a Γ_n = c₀ a + c₁ aK + c₂ aK² for Γ_n = c₀ I + c₁ K + c₂ K².
-  Mat3 a_gamma(const Vec3& c) const { return c[0] * a + c[1] * aK + c[2] * aK2; }
+  Mat3 a_gamma(const Vec3& c) const { return weighted_sum(0.0, {c[0], c[1], c[2]}, {&a, &aK, &aK2}); }
 };
 
 struct Model {
@@ -83,7 +83,7 @@ struct Model {
   /// kalman::propagate_nominal from the linearisation already at hand: with
   /// R₀ = R(q̂), R₀ Γ_n([w_B]×) f = Γ_n([ω̂]×) â, and q̂ ∗ exp(½ w_B dt) =
   /// exp(½ ω̂ dt) ∗ q̂ — so no second SkewExp.
-  static void propagate_state(const Lin& l, const ImuSample&, const Vec3& g, NavState* x) {
+  OITRACK_KERNEL_INLINE static void propagate_state(const Lin& l, const ImuSample&, const Vec3& g, NavState* x) {
     const double dt = l.dt;
     x->p += x->v * dt + 0.5 * dt * dt * g + l.E.gamma_apply(2, l.a);
     x->v += dt * g + l.E.gamma_apply(1, l.a);
@@ -213,16 +213,10 @@ struct Model {
     // Columns: ν̃_a → v: [sI; I]·qa.  ½ν̃_ω → δ: [−s²a; −2sa; I]·qw.
     // ν̃_ab → e_a: [−Γ₂; −Γ₁; 0; Γ₀]·qab.  ν̃_ωb → e_ω: [aΓ₃; aΓ₂; −½Γ₁; 0; Γ₀]·qwb.
     auto iso = [&](double ci, double ck, double ck2, double ca, double cak, double cak2) {
-      Mat3 M = ck * K + ck2 * K2 + ca * aaT + cak * aKaT + cak2 * aK2aT;
-      M.diagonal().array() += ci;
-      return M;
+      return weighted_sum(ci, {ck, ck2, ca, cak, cak2}, {&K, &K2, &aaT, &aKaT, &aK2aT});
     };
-    auto lin_a = [&](double c0, double c1, double c2) { return Mat3(c0 * a + c1 * aK + c2 * aK2); };
-    auto lin_k = [&](double c0, double c1, double c2) {
-      Mat3 M = c1 * K + c2 * K2;
-      M.diagonal().array() += c0;
-      return M;
-    };
+    auto lin_a = [&](double c0, double c1, double c2) { return weighted_sum(0.0, {c0, c1, c2}, {&a, &aK, &aK2}); };
+    auto lin_k = [&](double c0, double c1, double c2) { return weighted_sum(c0, {c1, c2}, {&K, &K2}); };
     Q.block(kP, kP, iso(qa * t3 / 3.0 + qab * g22[0], qab * g22[1], qab * g22[2],
                         qw * t2 * t3 / 5.0 + qwb * g33[0], qwb * g33[1], qwb * g33[2]));
     Q.block(kP, kV, iso(qa * t2 / 2.0 + qab * g21[0], qab * g21[1], qab * g21[2],

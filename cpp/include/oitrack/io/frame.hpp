@@ -1,6 +1,7 @@
 #pragma once
 // Decoded wire-protocol frames (../shared/spec/wire-protocol.md). Fixed size,
 // no heap: a Frame can be copied through a lock-free queue.
+#include <algorithm>
 #include <array>
 #include <cstddef>
 #include <cstdint>
@@ -62,5 +63,32 @@ struct Frame {
   std::int32_t resolver_um = 0;
   TextPayload text{};
 };
+
+/// dst = src as far as a reader of dst can tell: the header and the part of
+/// the payload that src's type uses (an IMU frame is one cache line of the
+/// ≈ 620-byte Frame). Other parts of dst keep stale contents, which nothing
+/// reads for that type; the frame ring hands frames over with this.
+inline void assign_used(Frame& dst, const Frame& src) {
+  dst.type = src.type;
+  dst.raw_type = src.raw_type;
+  dst.seq = src.seq;
+  dst.t_us = src.t_us;
+  dst.t = src.t;
+  switch (src.type) {
+    case FrameType::Imu: dst.imu = src.imu; break;
+    case FrameType::Camera: {
+      dst.camera.cameras = src.camera.cameras;
+      dst.camera.slots = src.camera.slots;
+      const std::size_t n = std::min<std::size_t>(kMaxBlobs, std::size_t{src.camera.cameras} * src.camera.slots);
+      std::copy_n(src.camera.blobs.begin(), n, dst.camera.blobs.begin());
+      break;
+    }
+    case FrameType::Resolver: dst.resolver_um = src.resolver_um; break;
+    case FrameType::Text:
+      dst.text.length = src.text.length;
+      std::copy_n(src.text.bytes.begin(), src.text.length, dst.text.bytes.begin());
+      break;
+  }
+}
 
 }  // namespace oitrack

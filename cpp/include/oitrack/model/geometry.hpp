@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <cmath>
+#include <cstddef>
 
 namespace oitrack {
 
@@ -23,6 +24,25 @@ inline Mat3 skew(const Vec3& a) {
   Mat3 S;
   S << 0.0, -a.z(), a.y(), a.z(), 0.0, -a.x(), -a.y(), a.x(), 0.0;
   return S;
+}
+
+/// c·I + Σ wₙ Mₙ over 3×3 matrices, as one plain loop over the nine
+/// coefficients. The covariance prediction builds its Φ and Q_d blocks from
+/// these: inside the AVX2-compiled step GCC keeps an Eigen sum expression of
+/// this size as an out-of-line baseline-ISA call, but inlines this loop and
+/// contracts it to FMAs.
+template <std::size_t N>
+inline Mat3 weighted_sum(double c, const double (&w)[N], const Mat3* const (&m)[N]) {
+  // c·I inside the loop: a scalar fix-up of the diagonal after the vector
+  // stores would stall the next vector load of r (failed store forwarding).
+  static constexpr double kI[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  Mat3 r;
+  for (int e = 0; e < 9; ++e) {
+    double s = c * kI[e];
+    for (std::size_t n = 0; n < N; ++n) s += w[n] * m[n]->data()[e];
+    r.data()[e] = s;
+  }
+  return r;
 }
 
 /// Quaternion exponential of the pure quaternion [0, u]:
