@@ -180,8 +180,8 @@ int main(int argc, char** argv) {
       u(c.output_errors) + "; tracker exceptions " + u(r.tracker_exceptions));
   say("queue: frames " + u(r.reader.queued) + ", overflow (live input, dropped) " + u(r.reader.overflow) +
       ", back-pressure waits " + u(r.reader.backpressure) + ", high water " + u(r.queue_high_water) + "/" +
-      u(kQueueCapacity) + "; reads " + u(r.reader.reads) + ", consumer sleeps " + u(c.wakeups) + ", processed inline by the reader " +
-      u(r.inline_frames));
+      u(kQueueCapacity) + "; reads " + u(r.reader.reads) + ", consumer sleeps " + u(c.wakeups) +
+      ", processed inline by the reader " + u(r.inline_frames));
   char buf[256];
   r.processing.format(buf, sizeof buf);
   say(std::string("processing per frame: ") + buf);
