@@ -7,9 +7,11 @@ as fast as it goes and samples VmRSS from /proc/PID/status every few
 milliseconds. Prints RSS at the start, after 10 % of the run, the maximum, the
 growth from 10 % to the end, and the IMU frames per second of the replay
 (target ≥ 300,000/s), for the pose stream going to a file, to /dev/null and to
-a pipe.
+a pipe (drained by a thread of this script as fast as it comes). Each output is
+replayed --repeat times (default 3) in turn (file, /dev/null, pipe, file, …);
+the throughput is the median, the RSS figures are those of the first replay.
 
-  python bench/bench_memory.py [--minutes 60] [--cache DIR] [--json OUT.json]
+  python bench/bench_memory.py [--minutes 60] [--repeat 3] [--cache DIR] [--json OUT.json]
 """
 from __future__ import annotations
 
@@ -20,7 +22,9 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import statistics
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -78,56 +82,60 @@ def replay(rt: str, stream: Path, rig: Path, out: str) -> dict:
     t0 = time.perf_counter()
     p = subprocess.Popen(args, stdout=stdout, stderr=subprocess.PIPE, text=False)
     samples = []
-    lines = 0
+    lines = [0]
+    drain = None
     if out == "pipe":
-        fd = p.stdout.fileno()
-        os.set_blocking(fd, False)
+        def read_all() -> None:
+            fd = p.stdout.fileno()
+            while b := os.read(fd, 1 << 20):
+                lines[0] += b.count(b"\n")
+        drain = threading.Thread(target=read_all)
+        drain.start()
     while p.poll() is None:
         r = rss_kib(p.pid)
         if r is not None:
             samples.append((time.perf_counter() - t0, r))
-        if out == "pipe":
-            try:
-                while True:
-                    b = os.read(fd, 1 << 20)
-                    if not b:
-                        break
-                    lines += b.count(b"\n")
-            except BlockingIOError:
-                pass
         time.sleep(0.003)
     wall = time.perf_counter() - t0
     err = p.stderr.read().decode()
-    if out == "pipe":
-        os.set_blocking(fd, True)
-        rest = p.stdout.read()
-        lines += rest.count(b"\n")
+    if drain is not None:
+        drain.join()
     if p.returncode != 0:
         raise RuntimeError(f"oitrack-rt failed ({p.returncode}): {err}")
-    return {"wall_s": wall, "samples": samples, "stderr": err, "lines": lines}
+    return {"wall_s": wall, "samples": samples, "stderr": err, "lines": lines[0]}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "oitrack-bench-hour"))
+    ap.add_argument("--repeat", type=int, default=3, help="replays per output (the median is reported)")
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     rt = find_rt()
     stream, rig, n_imu = generate(args.minutes, Path(args.cache))
     results = {"minutes": args.minutes, "imu_frames": n_imu, "runs": {}}
     with tempfile.TemporaryDirectory() as td:
-        for out in (os.path.join(td, "poses.tum"), "/dev/null", "pipe"):
+        outs = (os.path.join(td, "poses.tum"), "/dev/null", "pipe")
+        runs = {out: [] for out in outs}
+        for _ in range(max(1, args.repeat)):
+            for out in outs:
+                runs[out].append(replay(rt, stream, rig, out))
+        for out in outs:
             label = "file" if out.endswith(".tum") else out
-            r = replay(rt, stream, rig, out)
+            r = runs[out][0]
+            walls = [x["wall_s"] for x in runs[out]]
+            if out == "pipe" and any(x["lines"] < n_imu - 10 for x in runs[out]):
+                raise RuntimeError(f"pipe: lines missing ({[x['lines'] for x in runs[out]]} for {n_imu} IMU frames)")
             s = r["samples"]
             rss = [v for _, v in s]
             if not rss:
                 raise RuntimeError("no RSS samples")
             i10 = max(1, len(rss) // 10)
-            fps = n_imu / r["wall_s"]
+            fps = n_imu / statistics.median(walls)
             res = {
-                "wall_s": round(r["wall_s"], 3),
+                "wall_s": round(statistics.median(walls), 3),
+                "walls_s": [round(w, 3) for w in walls],
                 "imu_frames_per_s": round(fps),
                 "rss_first_kib": rss[0],
                 "rss_at_10pct_kib": rss[i10],
@@ -137,7 +145,8 @@ def main(argv=None) -> int:
                 "samples": len(rss),
             }
             results["runs"][label] = res
-            print(f"{label:>9}: {r['wall_s']:.2f} s for {n_imu} IMU frames = {fps:,.0f} IMU frames/s; "
+            print(f"{label:>9}: {res['wall_s']:.2f} s (median of {len(walls)}: "
+                  f"{', '.join(f'{w:.2f}' for w in walls)}) for {n_imu} IMU frames = {fps:,.0f} IMU frames/s; "
                   f"RSS first {rss[0] / 1024:.1f} MiB, at 10 % {rss[i10] / 1024:.1f} MiB, max {max(rss) / 1024:.1f} "
                   f"MiB, last {rss[-1] / 1024:.1f} MiB (growth after 10 %: {res['growth_10pct_to_end_kib']} KiB, "
                   f"{len(rss)} samples)")

@@ -18,10 +18,11 @@ that machine load affects both alike. The table gives p50/p90/p99/max of each an
 the differences (oitrack-rt − minimal). Targets: +≤ 50 µs at p50, +≤ 150 µs at p90.
 With --also-queue, `oitrack-rt --handoff queue` (every frame handed to the
 estimator thread; the default hand-off runs the estimator in the reader thread
-while it is idle) is measured in the same alternation as a third program.
+while it is idle) is measured in the same alternation as a further program;
+with --also-busy, `oitrack-rt --busy-poll` (the reader polls without sleeping).
 
   python bench/latency/bench_latency.py [--rates 250 1000] [--seconds 8] [--rounds 4]
-        [--realtime] [--fifo PRIO] [--also-queue] [--json OUT.json]
+        [--realtime] [--fifo PRIO] [--also-queue] [--also-busy] [--json OUT.json]
 
 Needs: a C compiler (cc), oitrack built (oitrack-rt via $OITRACK_RT, the venv, PATH
 or build/), the Python package importable (oitrack.sim).
@@ -198,6 +199,8 @@ def main(argv=None) -> int:
                          "scheduling noise from other load out of both alike (needs root or CAP_SYS_NICE)")
     ap.add_argument("--also-queue", action="store_true",
                     help="also measure oitrack-rt --handoff queue in the same alternation")
+    ap.add_argument("--also-busy", action="store_true",
+                    help="also measure oitrack-rt --busy-poll in the same alternation")
     ap.add_argument("--json", help="write the figures here")
     args = ap.parse_args(argv)
 
@@ -217,6 +220,8 @@ def main(argv=None) -> int:
             }
             if args.also_queue:
                 progs["rt queue"] = (rt_cmd + ["--handoff", "queue"], 0)
+            if args.also_busy:
+                progs["rt busy"] = (rt_cmd + ["--busy-poll"], 0)
             acc = {name: [] for name in progs}
             for r in range(args.rounds):
                 order = list(progs) if r % 2 == 0 else list(progs)[::-1]
@@ -233,7 +238,7 @@ def main(argv=None) -> int:
     print(f"{'IMU rate':>9} {'program':>11} {'n':>7} {'p50':>8} {'p90':>8} {'p99':>8} {'max':>9}")
     for rate, res in results.items():
         b = res["minimal"]
-        rts = [n for n in ("oitrack-rt", "rt queue") if n in res]
+        rts = [n for n in ("oitrack-rt", "rt queue", "rt busy") if n in res]
         for name in rts + ["minimal"]:
             s = res[name]
             print(f"{rate + ' Hz':>9} {name:>11} {s['n']:>7} {s['p50']:>8.1f} {s['p90']:>8.1f} {s['p99']:>8.1f} "
@@ -243,13 +248,15 @@ def main(argv=None) -> int:
             a = res[name]
             d = {k: a[k] - b[k] for k in ("p50", "p90", "p99", "max")}
             diffs[name] = d
-            label = "difference" if name == "oitrack-rt" else "diff queue"
+            label = {"oitrack-rt": "difference", "rt queue": "diff queue", "rt busy": "diff busy"}[name]
             print(f"{'':>9} {label:>11} {'':>7} {d['p50']:>+8.1f} {d['p90']:>+8.1f} {d['p99']:>+8.1f} "
                   f"{d['max']:>+9.1f}   (target p50 <= +50, p90 <= +150: "
                   f"{'met' if d['p50'] <= 50 and d['p90'] <= 150 else 'NOT met'})")
         res["difference"] = diffs["oitrack-rt"]
         if "rt queue" in diffs:
             res["difference_queue"] = diffs["rt queue"]
+        if "rt busy" in diffs:
+            res["difference_busy"] = diffs["rt busy"]
     print(f"(scheduling: {'SCHED_FIFO ' + str(args.fifo) if args.fifo else 'normal'}"
           f"{', oitrack-rt --realtime' if args.realtime else ''}; load average {os.getloadavg()[0]:.1f})")
     if args.json:

@@ -378,7 +378,7 @@ Options parse(std::vector<std::string> a) {
 TEST(AppOptions, ParsesEverything) {
   const Options o = parse({"--rig", "r.json", "--input=/dev/ttyUSB0", "--baud", "460800", "--output", "out.tum",
                            "--filter", "mekf", "--predict", "12.5", "--igtl", "18944", "--udp", "127.0.0.1:5000",
-                           "--stats", "2", "--realtime"});
+                           "--stats", "2", "--realtime", "--busy-poll", "--handoff", "queue"});
   EXPECT_EQ(o.rig, "r.json");
   EXPECT_EQ(o.input, "/dev/ttyUSB0");
   EXPECT_EQ(o.baud, 460800);
@@ -389,6 +389,8 @@ TEST(AppOptions, ParsesEverything) {
   EXPECT_EQ(o.udp, "127.0.0.1:5000");
   EXPECT_DOUBLE_EQ(o.stats_s, 2.0);
   EXPECT_TRUE(o.realtime);
+  EXPECT_TRUE(o.busy_poll);
+  EXPECT_TRUE(o.queue_handoff);
 }
 
 TEST(AppOptions, DefaultsAndOptionalStatsValue) {
@@ -397,6 +399,8 @@ TEST(AppOptions, DefaultsAndOptionalStatsValue) {
   EXPECT_EQ(o.baud, 115200);
   EXPECT_EQ(o.filter, EstimatorKind::RIEKF);
   EXPECT_EQ(o.stats_s, 0.0);
+  EXPECT_FALSE(o.busy_poll);
+  EXPECT_FALSE(o.queue_handoff);
   o = parse({"--rig", "r", "--stats", "--input", "-"});
   EXPECT_DOUBLE_EQ(o.stats_s, 1.0);
   o = parse({"--rig", "r", "--input", "-", "--stats"});
@@ -427,6 +431,7 @@ TEST(AppOptions, ErrorsNameTheProblem) {
   EXPECT_NE(msg({"--rig", "r", "--input", "x", "stray"}).find("stray"), std::string::npos);
   EXPECT_NE(msg({"--rig"}).find("--rig"), std::string::npos);
   EXPECT_NE(msg({"--rig", "r", "--input", "x", "--stats=-1"}).find("--stats"), std::string::npos);
+  EXPECT_NE(msg({"--rig", "r", "--input", "x", "--busy-poll=1"}).find("--busy-poll"), std::string::npos);
   EXPECT_NE(std::string(usage_text()).find("--input"), std::string::npos);
 }
 
@@ -614,6 +619,27 @@ RunOut run_fake(Input& in, FakeTracker& tr, const std::string& out_path, Runtime
   return r;
 }
 
+// A thread that opens the FIFO `path` for writing (after `delay`), writes `s`
+// in chunks of `chunk` bytes (0: all at once), sleeping `pause` after every
+// `pause_every`-th chunk, closes it and sets *done. `s` must outlive it.
+std::thread write_fifo(const std::string& path, const Bytes& s, std::size_t chunk = 0, std::size_t pause_every = 0,
+                       std::chrono::microseconds pause = {}, std::chrono::milliseconds delay = {},
+                       std::atomic<bool>* done = nullptr) {
+  return std::thread([=, &s] {
+    std::this_thread::sleep_for(delay);
+    const int fd = open(path.c_str(), O_WRONLY);
+    if (fd < 0) return;
+    const std::size_t step = chunk == 0 ? s.size() : chunk;
+    for (std::size_t off = 0, k = 0; off < s.size(); off += step, ++k) {
+      const std::size_t n = std::min(step, s.size() - off);
+      if (write(fd, s.data() + off, n) != static_cast<ssize_t>(n)) break;
+      if (pause_every != 0 && k % pause_every == 0) std::this_thread::sleep_for(pause);
+    }
+    close(fd);
+    if (done != nullptr) done->store(true);
+  });
+}
+
 TEST(AppRuntime, FileInputLosesNothingUnderBackPressure) {
   TempDir d;
   const int kImu = 20000;  // 5× the ring: the reader must wait for the slow estimator
@@ -638,6 +664,86 @@ TEST(AppRuntime, FileInputLosesNothingUnderBackPressure) {
   for (int k = 0; k < kImu; ++k) ASSERT_NEAR(poses[static_cast<std::size_t>(k)].t, 1.0 + 0.004 * k, 1e-9) << k;
   EXPECT_EQ(r.result.processing.count(), r.result.counters.frames);
   EXPECT_EQ(r.result.latency.count(), r.result.counters.poses);
+  EXPECT_TRUE(r.result.writer_thread);  // a recording: the writer thread formats and writes
+}
+
+// File input, poses into a pipe read slowly: the writer thread blocks in
+// write(2), the pose ring fills, the estimator waits for it and the reader for
+// the estimator. Nothing is lost and the order is kept.
+TEST(AppRuntime, SlowPoseReaderOnAFileLosesNothing) {
+  TempDir d;
+  const int kImu = 20000;  // ≈ 1.5 MB of lines: many times the pipe and the pose ring
+  write_file(d.file("s.bin"), make_stream(kImu));
+  const std::string out_fifo = d.file("out");
+  ASSERT_EQ(mkfifo(out_fifo.c_str(), 0600), 0);
+  const int out_rd = open(out_fifo.c_str(), O_RDONLY | O_NONBLOCK);
+  ASSERT_GE(out_rd, 0);
+  ASSERT_EQ(fcntl(out_rd, F_SETFL, 0), 0);
+  auto w = std::make_unique<PoseWriter>();
+  w->open(out_fifo);  // before the drain starts: a FIFO without a writer reads as its end
+  std::string text;
+  std::thread drain([&] {
+    std::vector<char> buf(4096);
+    ssize_t k;
+    while ((k = read(out_rd, buf.data(), buf.size())) > 0) {
+      text.append(buf.data(), static_cast<std::size_t>(k));
+      std::this_thread::sleep_for(std::chrono::microseconds(300));
+    }
+  });
+  Input in = Input::open(d.file("s.bin"));
+  FakeTracker tr;
+  RuntimeResult res;
+  const bool ok = finishes_within(std::chrono::seconds(60), [&] {
+    FakeRuntime rt(in, 2, tr, *w, PoseSinks{}, RuntimeConfig{});
+    res = rt.run();
+  });
+  w.reset();  // closes the FIFO: the drain sees its end
+  drain.join();
+  close(out_rd);
+  ASSERT_TRUE(ok);
+  EXPECT_EQ(res.reason, StopReason::EndOfInput);
+  EXPECT_TRUE(res.writer_thread);
+  EXPECT_EQ(res.counters.poses, static_cast<std::uint64_t>(kImu));
+  std::istringstream all(text);
+  const auto poses = read_tum(all, "out");
+  ASSERT_EQ(poses.size(), static_cast<std::size_t>(kImu));
+  for (int k = 0; k < kImu; ++k) ASSERT_NEAR(poses[static_cast<std::size_t>(k)].t, 1.0 + 0.004 * k, 1e-9) << k;
+}
+
+// File input, and the pose reader goes away after a few lines (`| head`): the
+// run ends promptly with "output closed" and does not replay the rest.
+TEST(AppRuntime, ClosedPoseReaderEndsAFileReplay) {
+  signal(SIGPIPE, SIG_IGN);  // as oitrack-rt does: the closed reader shows as EPIPE
+  TempDir d;
+  const int kImu = 200000;
+  write_file(d.file("s.bin"), make_stream(kImu));
+  const std::string out_fifo = d.file("out");
+  ASSERT_EQ(mkfifo(out_fifo.c_str(), 0600), 0);
+  const int out_rd = open(out_fifo.c_str(), O_RDONLY | O_NONBLOCK);
+  ASSERT_GE(out_rd, 0);
+  ASSERT_EQ(fcntl(out_rd, F_SETFL, 0), 0);
+  PoseWriter w;
+  w.open(out_fifo);
+  std::thread head([&] {
+    char buf[512];
+    std::size_t got = 0;
+    ssize_t k;
+    while (got < 2000 && (k = read(out_rd, buf, sizeof buf)) > 0) got += static_cast<std::size_t>(k);
+    close(out_rd);
+  });
+  Input in = Input::open(d.file("s.bin"));
+  FakeTracker tr;
+  RuntimeResult res;
+  const bool ok = finishes_within(std::chrono::seconds(60), [&] {
+    FakeRuntime rt(in, 2, tr, w, PoseSinks{}, RuntimeConfig{});
+    res = rt.run();
+  });
+  head.join();
+  ASSERT_TRUE(ok);
+  EXPECT_EQ(res.reason, StopReason::OutputClosed);
+  EXPECT_GE(res.counters.output_errors, 1u);
+  EXPECT_LT(res.counters.poses, static_cast<std::uint64_t>(kImu / 4));
+  EXPECT_LT(tr.frames.load(), static_cast<std::uint64_t>(kImu / 2));  // stopped early, did not replay it all
 }
 
 TEST(AppRuntime, SlowEstimatorBackPressureOnFile) {
@@ -685,35 +791,40 @@ TEST(AppRuntime, FileIsAlwaysQueuedWhateverTheHandoff) {
 
 TEST(AppRuntime, InlineHandoffOnALiveInputKeepsTheOrder) {
   // A FIFO written in bursts: some frames find the estimator idle (inline),
-  // others arrive while it is busy (queued); the poses stay in order.
-  TempDir d;
-  const std::string fifo = d.file("fifo");
-  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
-  Input in = Input::open(fifo);
-  FakeTracker tr;
-  tr.delay_us = 5;
-  const int kImu = 4000;
-  const Bytes s = make_stream(kImu);
-  std::thread writer([&] {
-    const int fd = open(fifo.c_str(), O_WRONLY);
-    if (fd < 0) return;
-    for (std::size_t off = 0; off < s.size(); off += 700) {
-      const std::size_t n = std::min<std::size_t>(700, s.size() - off);
-      if (write(fd, s.data() + off, n) != static_cast<ssize_t>(n)) break;
-      if ((off / 700) % 4 == 0) std::this_thread::sleep_for(std::chrono::microseconds(200));
-    }
-    close(fd);
-  });
-  RunOut r;
-  const bool ok = finishes_within(std::chrono::seconds(60), [&] { r = run_fake(in, tr, d.file("o.tum")); });
-  writer.join();
-  ASSERT_TRUE(ok);
-  EXPECT_GT(r.result.inline_frames, 0u);
-  EXPECT_EQ(r.result.reader.overflow, 0u);
-  EXPECT_EQ(r.result.inline_frames + r.result.reader.queued, r.result.counters.frames);
-  ASSERT_EQ(tr.imu_t.size(), static_cast<std::size_t>(kImu));
-  for (std::size_t k = 1; k < tr.imu_t.size(); ++k) ASSERT_GT(tr.imu_t[k], tr.imu_t[k - 1]) << k;
-  EXPECT_EQ(r.lines.size(), tr.imu_t.size());
+  // others arrive while it is busy (queued); the poses stay in order. Read
+  // sleeping in poll(2), then with --busy-poll (spinning between the bursts).
+  for (const bool busy : {false, true}) {
+    SCOPED_TRACE(busy ? "busy poll" : "sleeping poll");
+    TempDir d;
+    const std::string fifo = d.file("fifo");
+    ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+    Input in = Input::open(fifo);
+    FakeTracker tr;
+    // Slow (a sleep: ≈ 60 µs here) to keep the reader busy; not with the busy
+    // poll, whose reader must catch up with the writer to find the FIFO empty.
+    tr.delay_us = busy ? 0 : 5;
+    const int kImu = 4000;
+    const Bytes s = make_stream(kImu);
+    std::thread writer = write_fifo(fifo, s, 700, 4, std::chrono::microseconds(1000));
+    RuntimeConfig cfg;
+    cfg.busy_poll = busy;
+    RunOut r;
+    const bool ok = finishes_within(std::chrono::seconds(60), [&] { r = run_fake(in, tr, d.file("o.tum"), cfg); });
+    writer.join();
+    ASSERT_TRUE(ok);
+    EXPECT_EQ(r.result.reason, StopReason::EndOfInput);
+    EXPECT_FALSE(r.result.writer_thread);  // live input: poses are written by whoever processed the frame
+    if (busy)
+      EXPECT_GT(r.result.reader.empty_polls, 0u);
+    else
+      EXPECT_EQ(r.result.reader.empty_polls, 0u);
+    EXPECT_GT(r.result.inline_frames, 0u);
+    EXPECT_EQ(r.result.reader.overflow, 0u);
+    EXPECT_EQ(r.result.inline_frames + r.result.reader.queued, r.result.counters.frames);
+    ASSERT_EQ(tr.imu_t.size(), static_cast<std::size_t>(kImu));
+    for (std::size_t k = 1; k < tr.imu_t.size(); ++k) ASSERT_GT(tr.imu_t[k], tr.imu_t[k - 1]) << k;
+    EXPECT_EQ(r.lines.size(), tr.imu_t.size());
+  }
 }
 
 TEST(AppRuntime, StalledPoseReaderDoesNotStallALiveInput) {
@@ -730,14 +841,7 @@ TEST(AppRuntime, StalledPoseReaderDoesNotStallALiveInput) {
   FakeTracker tr;
   const Bytes s = make_stream(20000);
   std::atomic<bool> written{false};
-  std::thread writer([&] {
-    const int fd = open(in_fifo.c_str(), O_WRONLY);
-    if (fd < 0) return;
-    if (write(fd, s.data(), s.size()) != static_cast<ssize_t>(s.size())) {
-    }
-    close(fd);
-    written.store(true);
-  });
+  std::thread writer = write_fifo(in_fifo, s, 0, 0, {}, {}, &written);
   auto w = std::make_unique<PoseWriter>();
   w->open(out_fifo);
   RuntimeResult res;
@@ -848,14 +952,8 @@ TEST(AppRuntime, FifoWaitsForItsWriterAndEndsWithIt) {
   Input in = Input::open(fifo);
   FakeTracker tr;
   const Bytes s = make_stream(300);
-  std::thread writer([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(200));  // reader is polling, no writer yet
-    const int fd = open(fifo.c_str(), O_WRONLY);
-    if (fd < 0) return;
-    if (write(fd, s.data(), s.size()) != static_cast<ssize_t>(s.size())) {
-    }
-    close(fd);
-  });
+  // The reader is polling for 200 ms before there is a writer.
+  std::thread writer = write_fifo(fifo, s, 0, 0, {}, std::chrono::milliseconds(200));
   RunOut r;
   const bool ok = finishes_within(std::chrono::seconds(20), [&] { r = run_fake(in, tr, d.file("o.tum")); });
   writer.join();
@@ -873,13 +971,7 @@ TEST(AppRuntime, LiveOverflowIsCounted) {
   tr.delay_us = 50;
   const int kImu = 20000;
   const Bytes s = make_stream(kImu);
-  std::thread writer([&] {
-    const int fd = open(fifo.c_str(), O_WRONLY);
-    if (fd < 0) return;
-    if (write(fd, s.data(), s.size()) != static_cast<ssize_t>(s.size())) {
-    }
-    close(fd);
-  });
+  std::thread writer = write_fifo(fifo, s);
   RuntimeConfig cfg;
   cfg.handoff = Handoff::Queue;  // inline, the slow reader would leave the data in the FIFO instead
   RunOut r;

@@ -83,6 +83,61 @@ TEST(TumFormat, RefusesUnwritablePosesAndShortBuffers) {
   EXPECT_EQ(format_tum_line(buf, sizeof buf, 1e200, Vec3::Zero(), Quat::Identity()), -1);
 }
 
+// put_fixed (integer digits) must print exactly what to_chars prints.
+std::string fixed_fast(double v, int precision) {
+  char buf[400];
+  char* e = tum_detail::put_fixed(buf, buf + sizeof buf, v, precision);
+  return e ? std::string(buf, e) : std::string("<none>");
+}
+std::string fixed_exact(double v, int precision) {
+  char buf[400];
+  char* e = tum_detail::put_fixed_exact(buf, buf + sizeof buf, v, precision);
+  return e ? std::string(buf, e) : std::string("<none>");
+}
+
+TEST(TumFormat, FastDigitsEqualToChars) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> expo(-12.0, 15.5), mant(1.0, 10.0);
+  int checked = 0;
+  for (int i = 0; i < 300000; ++i) {
+    double v = mant(rng) * std::pow(10.0, std::floor(expo(rng)));
+    if (rng() & 1) v = -v;
+    const int prec = 1 + static_cast<int>(rng() % 9);
+    ASSERT_EQ(fixed_fast(v, prec), fixed_exact(v, prec)) << std::hexfloat << v << " precision " << prec;
+    ++checked;
+  }
+  // Halves at the last digit (exact ties), their neighbours, carries into the
+  // integer part, signed zeros, integers, and the edges of the fast range.
+  std::vector<double> edge = {0.0, -0.0, 1.0, -1.0, 0.5, 0.25, 0.125, 1.0 / 1024, 3.0 / 1024, -5.0 / 1024,
+                              1.0 / 128, 9.0 / 128, 2.5e-7, 0.9999999995, 9.9999999995, 0.9999995, 1e-10,
+                              -1e-10, 4e-10, 6e-10, -6e-10, 4294.967296, 4294.9672955, 123456.0000005,
+                              999999999999999.9, 1e15, -1e15, 1e15 - 0.125, 9007199254740991.0, 1e300,
+                              5e-324, -5e-324, 0.1, 0.2, 0.3, 2.675, 1.005, 1.015, 1.025};
+  for (int k = 1; k < 2048; k += 2) edge.push_back(k / 2048.0);
+  for (const double e : std::vector<double>(edge)) {
+    edge.push_back(std::nextafter(e, 2e300));
+    edge.push_back(std::nextafter(e, -2e300));
+  }
+  for (const double v : edge)
+    for (int prec = 1; prec <= 9; ++prec) {
+      ASSERT_EQ(fixed_fast(v, prec), fixed_exact(v, prec)) << std::hexfloat << v << " precision " << prec;
+      ASSERT_EQ(fixed_fast(-v, prec), fixed_exact(-v, prec)) << std::hexfloat << -v << " precision " << prec;
+      ++checked;
+    }
+  EXPECT_GT(checked, 300000);
+  // Spot values, so that the reference itself is pinned too.
+  EXPECT_EQ(fixed_fast(-1e-10, 9), "0.000000000");
+  EXPECT_EQ(fixed_fast(0.9999999996, 9), "1.000000000");
+  EXPECT_EQ(fixed_fast(-9.99999999996, 9), "-10.000000000");
+  EXPECT_EQ(fixed_fast(1.0 / 1024, 9), "0.000976562");  // a tie: round half to even
+  EXPECT_EQ(fixed_fast(3.0 / 1024, 9), "0.002929688");
+  EXPECT_EQ(fixed_fast(4294.967296, 6), "4294.967296");
+  // Out of room: nothing but a null result.
+  char small[6];
+  EXPECT_EQ(tum_detail::put_fixed(small, small + sizeof small, 1.25, 6), nullptr);
+  EXPECT_EQ(tum_detail::put_fixed(small, small + sizeof small, 1.25, 4), small + 6);
+}
+
 TEST(TumIo, WriteReadRoundTrip) {
   const std::string path = temp_path("roundtrip.txt");
   std::mt19937_64 rng(1);

@@ -233,6 +233,19 @@ def test_replay_one_pose_per_imu_frame_in_order(rail, rail_run):
         assert key in s, key
     assert summary_number(s, r"poses (\d+);") == len(poses)
     assert "end of input" in s
+    assert "poses written by the writer thread" in s  # a recording: the estimator only estimates
+
+
+def test_pose_reader_that_goes_away_ends_a_replay(rail):
+    # `oitrack-rt … | head -n 5`: the replay stops at the closed pipe, exit 0.
+    p = subprocess.Popen([RT, "--rig", str(rail.rig), "--input", str(rail.stream)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    head = [p.stdout.readline() for _ in range(5)]
+    p.stdout.close()
+    _, err = p.communicate(timeout=60)
+    assert all(len(line.split()) == 8 for line in head), head
+    assert p.returncode == 0, err
+    assert b"pose output closed by its reader" in err, err
 
 
 def test_stdin_fifo_and_output_file_give_the_same_poses(tmp_path, rail, rail_run):
@@ -431,10 +444,11 @@ class Emulator:
         return err
 
 
-@pytest.mark.parametrize("handoff", ["inline", "queue"])
+@pytest.mark.parametrize("handoff", ["inline", "queue", "busy-poll"])
 def test_pty_emulator_real_time_equals_replay(rail, rail_run, handoff):
     emu = Emulator("--stream", str(rail.stream), "--rig", str(rail.rig), "--rate-scale", "2")
-    r = run_rt("--rig", str(rail.rig), "--input", emu.path, "--handoff", handoff, timeout=60)
+    mode = ["--handoff", "inline", "--busy-poll"] if handoff == "busy-poll" else ["--handoff", handoff]
+    r = run_rt("--rig", str(rail.rig), "--input", emu.path, *mode, timeout=60)
     emu.wait()
     assert r.rc == 0, r.stderr
     assert "serial device" in r.stderr
@@ -442,11 +456,14 @@ def test_pty_emulator_real_time_equals_replay(rail, rail_run, handoff):
     assert summary_number(r.stderr, r"overflow \(live input, dropped\) (\d+)") == 0
     n_inline = summary_number(r.stderr, r"processed inline by the reader (\d+)")
     n_frames = summary_number(r.stderr, r"queue: frames (\d+)")
-    if handoff == "inline":
+    if handoff == "queue":
+        assert n_inline == 0
+    else:
         # Paced at twice real time the estimator is idle for most frames.
         assert n_inline > n_frames
-    else:
-        assert n_inline == 0
+    empty_polls = summary_number(r.stderr, r"empty polls (\d+)")
+    assert (empty_polls > 0) == (handoff == "busy-poll")
+    assert "writer thread" not in r.stderr  # a live input: no writer thread
 
 
 def test_pty_that_disappears_mid_run(rail):

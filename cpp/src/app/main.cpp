@@ -152,6 +152,7 @@ int main(int argc, char** argv) {
 #endif
   RuntimeConfig cfg;
   cfg.handoff = opt.queue_handoff ? Handoff::Queue : Handoff::Inline;
+  cfg.busy_poll = opt.busy_poll;
   cfg.predict_s = opt.predict_ms / 1000.0;
   cfg.stats_period_s = opt.stats_s;
   cfg.signal_fd = sig_fd;
@@ -180,8 +181,9 @@ int main(int argc, char** argv) {
       u(c.output_errors) + "; tracker exceptions " + u(r.tracker_exceptions));
   say("queue: frames " + u(r.reader.queued) + ", overflow (live input, dropped) " + u(r.reader.overflow) +
       ", back-pressure waits " + u(r.reader.backpressure) + ", high water " + u(r.queue_high_water) + "/" +
-      u(kQueueCapacity) + "; reads " + u(r.reader.reads) + ", consumer sleeps " + u(c.wakeups) +
-      ", processed inline by the reader " + u(r.inline_frames));
+      u(kQueueCapacity) + "; reads " + u(r.reader.reads) + ", empty polls " + u(r.reader.empty_polls) +
+      ", consumer sleeps " + u(c.wakeups) + ", processed inline by the reader " + u(r.inline_frames) +
+      (r.writer_thread ? "; poses written by the writer thread" : ""));
   char buf[256];
   r.processing.format(buf, sizeof buf);
   say(std::string("processing per frame: ") + buf);

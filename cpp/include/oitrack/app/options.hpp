@@ -30,6 +30,7 @@ struct Options {
   double stats_s = 0.0;   // 0 = no periodic line
   bool realtime = false;
   bool queue_handoff = false;  // --handoff queue
+  bool busy_poll = false;      // --busy-poll
   bool help = false;
   bool version = false;
 };
@@ -61,6 +62,8 @@ inline const char* usage_text() {
          "  --handoff MODE        live input: inline (default; the reader thread runs the\n"
          "                        estimator itself while it is idle) or queue (always hand\n"
          "                        each frame to the estimator thread)\n"
+         "  --busy-poll           live input: the reader polls it in a loop instead of\n"
+         "                        sleeping (a core at 100 %) for the lowest latency\n"
          "  --help                this text\n"
          "  --version             the version\n"
          "\n"
@@ -160,6 +163,9 @@ inline Options parse_options(int argc, const char* const* argv) {
         o.queue_handoff = true;
       else
         throw UsageError("--handoff: unknown mode '" + v + "' (use inline or queue)");
+    } else if (a == "--busy-poll") {
+      if (inline_value) throw UsageError("--busy-poll takes no value");
+      o.busy_poll = true;
     } else if (a == "--realtime") {
       if (inline_value) throw UsageError("--realtime takes no value");
       o.realtime = true;

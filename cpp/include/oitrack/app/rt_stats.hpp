@@ -125,6 +125,7 @@ struct ReaderCounters {
   std::uint64_t queued = 0;          // frames pushed into the queue
   std::uint64_t overflow = 0;        // live input, queue full: frame dropped
   std::uint64_t backpressure = 0;    // file input, queue full: producer waited
+  std::uint64_t empty_polls = 0;     // --busy-poll: polls that found nothing
 };
 
 }  // namespace oitrack::app

@@ -1,11 +1,16 @@
 #pragma once
-// The two threads of oitrack-rt.
+// The threads of oitrack-rt.
 //
 //   reader thread:    poll(2) on the input and a signalfd → read(2) into the
 //                     wire decoder → each good Frame (stamped with the time
 //                     its bytes were read) into the SPSC ring
 //   estimator thread: pop → Tracker::push → TUM line formatted into a stack
 //                     buffer → write(2) → UDP datagram / OpenIGTLink ring
+//   writer thread:    recording files only: the estimator hands each pose
+//                     through a second SPSC ring to this thread, which
+//                     formats and writes it (and feeds UDP / OpenIGTLink), so
+//                     the estimator — the replay's bottleneck — only
+//                     estimates. It is woken once per kPoseBatch poses.
 //
 // No heap and no lock after start-up: the ring, the decoder, the histograms
 // and the output buffers are all preallocated; the only shared state is the
@@ -19,6 +24,13 @@
 // empty, so frames are still processed in arrival order. Whenever the token is
 // taken or frames are queued, frames go through the ring as below.
 // `handoff = Queue` (oitrack-rt --handoff queue) always queues.
+//
+// Busy polling (oitrack-rt --busy-poll, off by default): the reader polls a
+// live input without a timeout in a loop instead of sleeping in poll(2). It
+// costs a core, and buys what sleeping costs on a virtual machine: the
+// wake-up, and the caches and predictors that the idle core lost (measured
+// on this project's VMs: the IMU step took ≈ 20 µs after a 4 ms sleep and
+// ≈ 3 µs while the core stayed busy; bench/latency).
 //
 // Waiting (the latency-relevant choice): the estimator spins on the ring for
 // up to spin_ns (50 µs by default) after its last frame — inside a burst
@@ -36,7 +48,8 @@
 // IMU sample either choice is a gap of the same size).
 //
 // End of input (EOF, a hung-up terminal, a read error): the decoder is
-// finished, everything queued is processed, then the estimator stops.
+// finished, everything queued is processed, then the estimator stops (the
+// writer writes every pose handed to it before it stops).
 // SIGINT/SIGTERM (blocked in all threads, taken from a signalfd by the
 // reader): the estimator finishes the frame in hand and stops without
 // draining the ring. A second signal while stopping exits at once.
@@ -73,7 +86,18 @@ struct QueuedFrame {
   std::int64_t arrival_ns = 0;  // CLOCK_MONOTONIC when read(2) returned its last byte
 };
 
+/// A pose on its way to the writer thread (after --predict).
+struct QueuedPose {
+  double t;
+  double p[3];
+  double q[4];  // x y z w
+  std::int64_t arrival_ns;
+};
+
 constexpr std::size_t kQueueCapacity = 4096;
+constexpr std::size_t kPoseCapacity = 4096;
+constexpr std::size_t kPoseBatch = 256;  // the writer sleeps until this many poses wait
+using PoseQueue = SpscQueue<QueuedPose, kPoseCapacity>;
 constexpr std::size_t kLowWater = kQueueCapacity / 2;  // a blocked file reader resumes here
 using FrameQueue = SpscQueue<QueuedFrame, kQueueCapacity>;
 
@@ -107,6 +131,7 @@ enum class Handoff { Inline, Queue };
 
 struct RuntimeConfig {
   Handoff handoff = Handoff::Inline;
+  bool busy_poll = false;       // live input: poll(2) without sleeping (see the header comment)
   double predict_s = 0.0;
   double stats_period_s = 0.0;  // 0: no periodic line
   std::int64_t spin_ns = 50000;
@@ -128,6 +153,7 @@ struct RuntimeResult {
   LatencyHistogram latency;     // read(2) return → pose written, per pose
   std::uint64_t tracker_exceptions = 0;
   std::uint64_t inline_frames = 0;  // frames the reader processed itself (inline hand-off)
+  bool writer_thread = false;       // poses went through the writer thread (recording files)
 };
 
 /// Drives Input → Decoder → ring → TrackerT → outputs. TrackerT needs
@@ -140,17 +166,31 @@ class Runtime {
     queue_ = std::make_unique<FrameQueue>();
     result_ = std::make_unique<RuntimeResult>();
     interval_ = std::make_unique<LatencyHistogram>();
+    if (!input_.live()) poses_ = std::make_unique<PoseQueue>();
   }
 
-  /// Runs both threads to the end; the calling thread is the estimator.
+  /// Runs the threads to the end; the calling thread is the estimator.
   /// `before_reader` runs on the calling thread just before the reader thread
   /// is started (e.g. to switch to SCHED_FIFO so that it inherits it).
   template <class F>
   RuntimeResult& run(F&& before_reader) {
     before_reader();
     if (cfg_.stats_period_s > 0.0) next_stats_ns_ = monotonic_ns() + period_ns();
+    std::thread writer;
+    if (poses_) writer = std::thread([this] { writer_main(); });
     std::thread reader([this] { reader_main(); });
     estimator_main();
+    if (poses_) {
+      estimator_done_.store(true, std::memory_order_release);
+      pose_bell_.notify();
+      writer.join();
+      RtCounters& c = result_->counters;
+      c.poses = w_poses_.load();
+      c.non_finite = w_non_finite_.load();
+      c.output_errors = w_output_errors_.load();
+      result_->writer_thread = true;
+      finish_stop_reason();
+    }
     consumer_done_.store(true, std::memory_order_release);
     reader.join();
     result_->decoder = decoder_.stats();
@@ -207,7 +247,12 @@ class Runtime {
     int err = 0;
     while (!abort_.load(std::memory_order_relaxed)) {
       if (input_.kind() != InputKind::File) {
-        const int k = ::poll(fds, nfds, -1);
+        static constexpr timespec kNoWait{0, 0};
+        const int k = ::ppoll(fds, nfds, cfg_.busy_poll ? &kNoWait : nullptr, nullptr);
+        if (k == 0) {
+          r_empty_polls_.fetch_add(1, std::memory_order_relaxed);
+          continue;
+        }
         if (k < 0) {
           if (errno == EINTR) continue;
           why = StopReason::ReadError;
@@ -325,6 +370,7 @@ class Runtime {
     abort_.store(true, std::memory_order_seq_cst);
     data_bell_.notify();
     space_bell_.notify();
+    pose_space_bell_.notify();
   }
 
   void publish_decoder_counters() {
@@ -342,6 +388,7 @@ class Runtime {
     c.queued = r_queued_.load();
     c.overflow = r_overflow_.load();
     c.backpressure = r_backpressure_.load();
+    c.empty_polls = r_empty_polls_.load();
     return c;
   }
 
@@ -396,13 +443,26 @@ class Runtime {
       if (stop) break;
     }
     own();  // the reader may still be inside try_inline after an abort
-    out_.flush();
+    if (!poses_) {
+      out_.flush();
+      finish_stop_reason();
+    }
+    release();
+  }
+
+  // After the pose output is done with (flushed).
+  void finish_stop_reason() {
+    const int err = output_errno();
+    if (err != 0 && result_->reason == StopReason::None)
+      result_->reason = err == EPIPE ? StopReason::OutputClosed : StopReason::OutputError;
     if (abort_.load() && result_->reason == StopReason::None) {
       result_->reason = StopReason::Signal;
       result_->signal = signal_no_.load();
     }
-    release();
   }
+
+  // errno of a failed pose output, 0 if none; the writer thread publishes it.
+  int output_errno() const { return poses_ ? w_errno_.load(std::memory_order_acquire) : out_.failed(); }
 
   // One frame through the tracker and the outputs; the caller owns the token.
   // Returns true when the run must stop (output failed or a signal).
@@ -424,7 +484,12 @@ class Runtime {
       have = false;
     }
     bool wrote = false;
-    if (have) wrote = emit(est_);
+    if (have) {
+      if (poses_)
+        hand_to_writer(est_, arrival);
+      else
+        wrote = emit(est_);
+    }
     const std::int64_t t1 = monotonic_ns();
     result_->processing.record(t1 - t0);
     if (f.type == FrameType::Imu)
@@ -433,12 +498,8 @@ class Runtime {
       result_->processing_camera.record(t1 - t0);
     interval_->record(t1 - t0);
     if (wrote) result_->latency.record(t1 - arrival);
-    if (out_.failed() != 0) {
-      if (result_->reason == StopReason::None)
-        result_->reason = out_.failed() == EPIPE ? StopReason::OutputClosed : StopReason::OutputError;
-      abort_.store(true);
-      data_bell_.notify();
-      space_bell_.notify();
+    if (output_errno() != 0) {
+      stop_all();
       return true;
     }
     if (abort_.load(std::memory_order_relaxed)) return true;
@@ -446,30 +507,102 @@ class Runtime {
     return false;
   }
 
+  void stop_all() {
+    abort_.store(true);
+    data_bell_.notify();
+    space_bell_.notify();
+    pose_space_bell_.notify();
+  }
+
+  // The pose as written: after --predict.
+  void output_pose(const EstimateT& est, double* t, Vec3* p, Quat* q) const {
+    *t = est.t;
+    *p = est.p;
+    *q = est.q;
+    if (cfg_.predict_s > 0.0) {
+      predict_pose(est.p, est.v, est.a, est.q, est.w_body, cfg_.predict_s, p, q);
+      *t += cfg_.predict_s;
+    }
+  }
+
   // Returns true when a line was written.
   bool emit(const EstimateT& est) {
     RtCounters& c = result_->counters;
-    double t = est.t;
-    Vec3 p = est.p;
-    Quat q = est.q;
-    if (cfg_.predict_s > 0.0) {
-      predict_pose(est.p, est.v, est.a, est.q, est.w_body, cfg_.predict_s, &p, &q);
-      t += cfg_.predict_s;
+    double t;
+    Vec3 p;
+    Quat q;
+    output_pose(est, &t, &p, &q);
+    switch (write_pose(t, p, q)) {
+      case Written::Yes: ++c.poses; return true;
+      case Written::NotFinite: ++c.non_finite; return false;
+      case Written::Failed: ++c.output_errors; return false;
     }
+    return false;
+  }
+
+  enum class Written { Yes, NotFinite, Failed };
+  Written write_pose(double t, const Vec3& p, const Quat& q) {
     char line[160];
     const int n = format_tum_line(line, sizeof line, t, p, q);
-    if (n < 0) {
-      ++c.non_finite;  // never print a pose a reader would reject
-      return false;
-    }
-    if (!out_.write_line(line, static_cast<std::size_t>(n))) {
-      ++c.output_errors;
-      return false;
-    }
-    ++c.poses;
+    if (n < 0) return Written::NotFinite;  // never print a pose a reader would reject
+    if (!out_.write_line(line, static_cast<std::size_t>(n))) return Written::Failed;
     if (sinks_.udp != nullptr) sinks_.udp->send(line, static_cast<std::size_t>(n));
     if (sinks_.extra != nullptr) sinks_.extra(sinks_.extra_ctx, t, p, q);
-    return true;
+    return Written::Yes;
+  }
+
+  // ---------------------------------------------------------------- writer --
+  // Estimator side: never drops (a recording is not live); waits while the
+  // writer is a full ring behind, which only a slow output causes.
+  void hand_to_writer(const EstimateT& est, std::int64_t arrival) {
+    double t;
+    Vec3 p;
+    Quat q;
+    output_pose(est, &t, &p, &q);
+    for (;;) {
+      if (QueuedPose* slot = poses_->claim()) {
+        slot->t = t;
+        for (int i = 0; i < 3; ++i) slot->p[i] = p[i];
+        for (int i = 0; i < 4; ++i) slot->q[i] = q.coeffs()[i];
+        slot->arrival_ns = arrival;
+        poses_->commit();
+        if (poses_->size() >= kPoseBatch) pose_bell_.notify();  // one load while the writer is awake
+        return;
+      }
+      if (abort_.load()) return;  // the output failed or a signal: the writer is not draining for us
+      pose_bell_.notify();
+      const auto key = pose_space_bell_.prepare_wait();
+      if (poses_->size() > kPoseCapacity / 2 && !abort_.load()) pose_space_bell_.wait(key, 100000000);
+      pose_space_bell_.done_wait();
+    }
+  }
+
+  void writer_main() {
+    for (;;) {
+      while (const QueuedPose* qp = poses_->front()) {
+        const QueuedPose r = *qp;
+        poses_->pop();
+        if (poses_->size() <= kPoseCapacity / 2) pose_space_bell_.notify();
+        if (w_errno_.load(std::memory_order_relaxed) != 0) continue;  // output gone: discard
+        switch (write_pose(r.t, Vec3(r.p[0], r.p[1], r.p[2]), Quat(r.q[3], r.q[0], r.q[1], r.q[2]))) {
+          case Written::Yes:
+            w_poses_.fetch_add(1, std::memory_order_relaxed);
+            result_->latency.record(monotonic_ns() - r.arrival_ns);
+            break;
+          case Written::NotFinite: w_non_finite_.fetch_add(1, std::memory_order_relaxed); break;
+          case Written::Failed:
+            w_output_errors_.fetch_add(1, std::memory_order_relaxed);
+            w_errno_.store(out_.failed() != 0 ? out_.failed() : EIO, std::memory_order_release);
+            stop_all();
+            break;
+        }
+      }
+      if (estimator_done_.load(std::memory_order_acquire) && poses_->front() == nullptr) break;
+      const auto key = pose_bell_.prepare_wait();
+      if (poses_->size() < kPoseBatch && !estimator_done_.load()) pose_bell_.wait(key, 100000000);
+      pose_bell_.done_wait();
+    }
+    if (!out_.flush() && w_errno_.load() == 0) w_errno_.store(out_.failed() != 0 ? out_.failed() : EIO);
   }
 
   std::int64_t period_ns() const { return static_cast<std::int64_t>(cfg_.stats_period_s * 1e9); }
@@ -487,7 +620,8 @@ class Runtime {
         "garbage %llu B; overflow %llu, queue %zu/%zu; processing %s\n",
         static_cast<double>(now - start_ns_) / 1e9, static_cast<unsigned long long>(c.frames),
         static_cast<unsigned long long>(c.imu), static_cast<unsigned long long>(c.camera),
-        static_cast<unsigned long long>(c.poses), static_cast<unsigned long long>(d_crc_.load()),
+        static_cast<unsigned long long>(poses_ ? w_poses_.load() : c.poses),
+        static_cast<unsigned long long>(d_crc_.load()),
         static_cast<unsigned long long>(d_lost_.load()), static_cast<unsigned long long>(d_late_.load()),
         static_cast<unsigned long long>(d_garbage_.load()), static_cast<unsigned long long>(r_overflow_.load()),
         queue_->size(), kQueueCapacity, hist);
@@ -506,17 +640,21 @@ class Runtime {
   RuntimeConfig cfg_;
   Decoder decoder_;  // reader thread only (read by run() after the join)
   std::unique_ptr<FrameQueue> queue_;
+  std::unique_ptr<PoseQueue> poses_;  // recording files only: to the writer thread
   std::unique_ptr<RuntimeResult> result_;
   std::unique_ptr<LatencyHistogram> interval_;
   using ReadBuffer = std::array<std::uint8_t, 64 * 1024>;  // files: large chunks; a tty returns what it has
   std::unique_ptr<ReadBuffer> read_buf_ = std::make_unique<ReadBuffer>();
-  Doorbell data_bell_, space_bell_;
-  std::atomic<bool> eof_{false}, abort_{false}, consumer_done_{false};
+  Doorbell data_bell_, space_bell_, pose_bell_, pose_space_bell_;
+  std::atomic<bool> eof_{false}, abort_{false}, consumer_done_{false}, estimator_done_{false};
+  std::atomic<std::uint64_t> w_poses_{0}, w_non_finite_{0}, w_output_errors_{0};  // the writer's counters
+  std::atomic<int> w_errno_{0};  // the writer's output failure
   std::atomic<bool> owner_{false};  // the estimator token (inline hand-off)
   EstimateT est_{};                 // owned with the token
   std::atomic<int> signal_no_{0};
   StopReason input_reason_ = StopReason::EndOfInput;  // written by the reader, read after join
-  std::atomic<std::uint64_t> r_reads_{0}, r_bytes_{0}, r_queued_{0}, r_overflow_{0}, r_backpressure_{0};
+  std::atomic<std::uint64_t> r_reads_{0}, r_bytes_{0}, r_queued_{0}, r_overflow_{0}, r_backpressure_{0},
+      r_empty_polls_{0};
   std::atomic<std::uint64_t> d_crc_{0}, d_lost_{0}, d_late_{0}, d_garbage_{0};
   std::int64_t next_stats_ns_ = 0, start_ns_ = 0;
 };

@@ -4,14 +4,17 @@
 // Hamilton quaternion, scalar last, rotation body -> camera 0; '#' starts a
 // comment line. evo and most trajectory tools read this.
 //
-// Numbers go through std::to_chars / std::from_chars: locale-independent (a
-// host program may have set LC_NUMERIC to a comma locale) and allocation-free.
+// Numbers are written with integer arithmetic (falling back to std::to_chars
+// for the rare value it cannot round exactly) and read with std::from_chars:
+// locale-independent (a host program may have set LC_NUMERIC to a comma
+// locale) and allocation-free.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <charconv>
 #include <cerrno>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -33,8 +36,9 @@ struct TumPose {
 };
 
 namespace tum_detail {
-// Appends v in fixed notation; nullptr when out of room.
-inline char* put_fixed(char* p, char* end, double v, int precision) {
+// Appends v in fixed notation through std::to_chars (correctly rounded);
+// nullptr when out of room.
+inline char* put_fixed_exact(char* p, char* end, double v, int precision) {
   if (p == nullptr) return nullptr;
   const auto r = std::to_chars(p, end, v, std::chars_format::fixed, precision);
   if (r.ec != std::errc()) return nullptr;
@@ -49,6 +53,50 @@ inline char* put_fixed(char* p, char* end, double v, int precision) {
     }
   }
   return r.ptr;
+}
+
+// The same characters as put_fixed_exact, with integer arithmetic: libstdc++'s
+// fixed-precision to_chars (exact big-number digit generation) took a fifth of
+// oitrack-rt's replay time for eight numbers a line. For 1 ≤ precision ≤ 9 and
+// |v| < 1e15: v = i + f exactly (i = ⌊|v|⌋; f = |v| − i is exact), and
+// s = fl(f·10^precision) is within half an ulp (< 6e-8, since s < 2^30) of the
+// exact product, so rounding s gives the correctly rounded digits unless the
+// product lies within 1e-6 of a half: those rare values (and ties) go to
+// to_chars.
+inline char* put_fixed(char* p, char* end, double v, int precision) {
+  static constexpr double kScale[10] = {1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9};
+  if (p == nullptr) return nullptr;
+  const double a = std::fabs(v);
+  if (precision < 1 || precision > 9 || !(a < 1e15)) return put_fixed_exact(p, end, v, precision);
+  const double ip = std::floor(a);
+  const double s = (a - ip) * kScale[precision];
+  double r = std::floor(s);
+  const double d = s - r;  // exact: s and r share their exponent range
+  if (std::fabs(d - 0.5) < 1e-6) return put_fixed_exact(p, end, v, precision);
+  if (d > 0.5) r += 1.0;
+  auto whole = static_cast<std::uint64_t>(ip);
+  auto frac = static_cast<std::uint64_t>(r);
+  if (r >= kScale[precision]) {  // 0.9999999996 → 1.000000000
+    ++whole;
+    frac = 0;
+  }
+  char digits[16];  // the integer part, least significant first (< 1e15 + 1: ≤ 16 digits)
+  int nd = 0;
+  do {
+    digits[nd++] = static_cast<char>('0' + whole % 10);
+    whole /= 10;
+  } while (whole != 0);
+  const bool neg = std::signbit(v) && (nd > 1 || digits[0] != '0' || frac != 0);
+  const std::ptrdiff_t len = (neg ? 1 : 0) + nd + 1 + precision;
+  if (end - p < len) return nullptr;
+  if (neg) *p++ = '-';
+  while (nd > 0) *p++ = digits[--nd];
+  *p++ = '.';
+  for (int k = precision - 1; k >= 0; --k) {
+    p[k] = static_cast<char>('0' + frac % 10);
+    frac /= 10;
+  }
+  return p + precision;
 }
 inline char* put_char(char* p, char* end, char c) {
   if (p == nullptr || p >= end) return nullptr;

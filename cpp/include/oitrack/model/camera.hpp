@@ -19,7 +19,7 @@ class Camera {
   int width = 0;
   int height = 0;
   double fx = 1.0, fy = 1.0, cx = 0.0, cy = 0.0;
-  Dist dist = Dist::Zero();  // zero-padded to 14
+  Dist dist = Dist::Zero();  // zero-padded to 14; set through set_distortion()
   int n_dist = 0;            // how many coefficients the rig file gave (0,4,5,8,12,14)
 
   Camera() = default;
@@ -46,6 +46,10 @@ class Camera {
   /// Normalised undistorted (x, y) → normalised distorted coordinates, and
   /// optionally the 2×2 Jacobian d(distorted)/d(undistorted).
   Vec2 distort(const Vec2& xy, Mat2* J = nullptr) const {
+    if (n_dist == 0) {  // the paper's (4): no distortion, no tilt
+      if (J) J->setIdentity();
+      return xy;
+    }
     const double x = xy.x(), y = xy.y();
     const double k1 = dist[0], k2 = dist[1], p1 = dist[2], p2 = dist[3], k3 = dist[4];
     const double k4 = dist[5], k5 = dist[6], k6 = dist[7];
