@@ -667,6 +667,18 @@ TEST(AppRuntime, FileInputLosesNothingUnderBackPressure) {
   EXPECT_TRUE(r.result.writer_thread);  // a recording: the writer thread formats and writes
 }
 
+// A FIFO for the poses with its read end open for blocking reads, so that a
+// PoseWriter opens the write end at once. −1 on failure.
+int make_pose_fifo(const std::string& path) {
+  if (mkfifo(path.c_str(), 0600) != 0) return -1;
+  const int fd = open(path.c_str(), O_RDONLY | O_NONBLOCK);
+  if (fd >= 0 && fcntl(fd, F_SETFL, 0) != 0) {
+    close(fd);
+    return -1;
+  }
+  return fd;
+}
+
 // File input, poses into a pipe read slowly: the writer thread blocks in
 // write(2), the pose ring fills, the estimator waits for it and the reader for
 // the estimator. Nothing is lost and the order is kept.
@@ -675,10 +687,8 @@ TEST(AppRuntime, SlowPoseReaderOnAFileLosesNothing) {
   const int kImu = 20000;  // ≈ 1.5 MB of lines: many times the pipe and the pose ring
   write_file(d.file("s.bin"), make_stream(kImu));
   const std::string out_fifo = d.file("out");
-  ASSERT_EQ(mkfifo(out_fifo.c_str(), 0600), 0);
-  const int out_rd = open(out_fifo.c_str(), O_RDONLY | O_NONBLOCK);
+  const int out_rd = make_pose_fifo(out_fifo);
   ASSERT_GE(out_rd, 0);
-  ASSERT_EQ(fcntl(out_rd, F_SETFL, 0), 0);
   auto w = std::make_unique<PoseWriter>();
   w->open(out_fifo);  // before the drain starts: a FIFO without a writer reads as its end
   std::string text;
@@ -718,10 +728,8 @@ TEST(AppRuntime, ClosedPoseReaderEndsAFileReplay) {
   const int kImu = 200000;
   write_file(d.file("s.bin"), make_stream(kImu));
   const std::string out_fifo = d.file("out");
-  ASSERT_EQ(mkfifo(out_fifo.c_str(), 0600), 0);
-  const int out_rd = open(out_fifo.c_str(), O_RDONLY | O_NONBLOCK);
+  const int out_rd = make_pose_fifo(out_fifo);
   ASSERT_GE(out_rd, 0);
-  ASSERT_EQ(fcntl(out_rd, F_SETFL, 0), 0);
   PoseWriter w;
   w.open(out_fifo);
   std::thread head([&] {

@@ -367,10 +367,7 @@ class Runtime {
     signalfd_siginfo si;
     const ssize_t k = ::read(cfg_.signal_fd, &si, sizeof si);
     signal_no_.store(k == static_cast<ssize_t>(sizeof si) ? static_cast<int>(si.ssi_signo) : SIGTERM);
-    abort_.store(true, std::memory_order_seq_cst);
-    data_bell_.notify();
-    space_bell_.notify();
-    pose_space_bell_.notify();
+    stop_all();
   }
 
   void publish_decoder_counters() {

@@ -202,7 +202,6 @@ struct Model {
     const Mat3& K = E.K();
     const Mat3& K2 = E.K2();
     const SkewProducts sp(l.a, E);
-    const Mat3 &aK = sp.aK, &aK2 = sp.aK2;
     // a K aᵀ = (â·k) a,  a K² aᵀ = m mᵀ + |k|² â âᵀ − |k|² |â|² I  (m = â × k).
     const Mat3 aKaT = sp.d * a;
     Mat3 aK2aT = sp.m * sp.m.transpose() + (E.k().squaredNorm() * l.a) * l.a.transpose();
@@ -215,7 +214,7 @@ struct Model {
     auto iso = [&](double ci, double ck, double ck2, double ca, double cak, double cak2) {
       return weighted_sum(ci, {ck, ck2, ca, cak, cak2}, {&K, &K2, &aaT, &aKaT, &aK2aT});
     };
-    auto lin_a = [&](double c0, double c1, double c2) { return weighted_sum(0.0, {c0, c1, c2}, {&a, &aK, &aK2}); };
+    auto lin_a = [&](double c0, double c1, double c2) { return sp.a_gamma(Vec3(c0, c1, c2)); };
     auto lin_k = [&](double c0, double c1, double c2) { return weighted_sum(c0, {c1, c2}, {&K, &K2}); };
     Q.block(kP, kP, iso(qa * t3 / 3.0 + qab * g22[0], qab * g22[1], qab * g22[2],
                         qw * t2 * t3 / 5.0 + qwb * g33[0], qwb * g33[1], qwb * g33[2]));
