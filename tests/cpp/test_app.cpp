@@ -842,8 +842,7 @@ TEST(AppRuntime, StalledPoseReaderDoesNotStallALiveInput) {
   TempDir d;
   const std::string in_fifo = d.file("in"), out_fifo = d.file("out");
   ASSERT_EQ(mkfifo(in_fifo.c_str(), 0600), 0);
-  ASSERT_EQ(mkfifo(out_fifo.c_str(), 0600), 0);
-  const int out_rd = open(out_fifo.c_str(), O_RDONLY | O_NONBLOCK);
+  const int out_rd = make_pose_fifo(out_fifo);
   ASSERT_GE(out_rd, 0);
   Input in = Input::open(in_fifo);
   FakeTracker tr;
@@ -860,7 +859,6 @@ TEST(AppRuntime, StalledPoseReaderDoesNotStallALiveInput) {
   for (int i = 0; i < 2000 && !written.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(5));
   EXPECT_TRUE(written.load()) << "the input was not drained while the pose output was stalled";
   // Now read the poses (to the end: the writer closes when the run is over).
-  ASSERT_EQ(fcntl(out_rd, F_SETFL, 0), 0);
   std::size_t lines = 0;
   std::thread drain([&] {
     std::vector<char> buf(1 << 16);
