@@ -78,6 +78,7 @@
 #include "oitrack/filter/indirect_ekf.hpp"
 #include "oitrack/filter/mekf.hpp"
 #include "oitrack/filter/optical_only.hpp"
+#include "oitrack/filter/pose_status.hpp"
 #include "oitrack/filter/riekf.hpp"
 #include "oitrack/filter/state.hpp"
 #include "oitrack/io/frame.hpp"
@@ -126,6 +127,11 @@ struct TrackerOptions {
   double init_sigma_ba = 0.3;     // m/s², prior on the accelerometer bias
   double init_sigma_bw = 0.0175;  // rad/s (1 °/s), prior on the gyro bias
   double pixel_noise = 0.0;       // px; 0: the rig's ξy
+  // Pose status (tracker-cli.md "Pose status").
+  double coast_limit_s = 0.5;     // IMU-only beyond this since the last accepted camera frame → INVALID
+  double ok_sigma_p = 0.003;      // m: position σ (largest axis) above which a pose is not verified
+  double ok_sigma_deg = 1.0;      // °: attitude σ above which a pose is not verified
+  double max_imu_gap_s = 0.25;    // s: an IMU clock jump beyond this holds the pose and re-initialises
   // Noise overrides for the filter (0: the rig's figures).
   double accel_noise = 0.0, gyro_noise = 0.0, accel_bias_walk = 0.0, gyro_bias_walk = 0.0;
 };
@@ -149,6 +155,8 @@ struct Estimate {
   Vec3 a = Vec3::Zero();       // G + R(q̂)(a_m − â_b): acceleration in C, m/s²
   Vec15 P_diag = Vec15::Zero();  // in the estimator's error definition
   std::uint32_t flags = 0;
+  PoseStatus status = PoseStatus::Invalid;
+  std::uint32_t reasons = 0;  // status_reason bits: why it is not OK
 };
 
 constexpr std::uint32_t kCoasting = Estimate::kCoasting;

@@ -57,7 +57,8 @@ struct Frame {
   std::uint8_t raw_type = 0x01;  // as on the wire (unknown types are skipped, never emitted)
   std::uint16_t seq = 0;
   std::uint32_t t_us = 0;  // as on the wire
-  double t = 0.0;          // unwrapped device time, s: t_us/1e6 + 4294.967296·wraps
+  double t = 0.0;          // host time, s: t_us/1e6 + 4294.967296·wraps + the offset of the last device reset
+  std::uint32_t device_epoch = 0;  // device resets seen before this frame (wire-protocol.md)
   ImuPayload imu{};
   CameraPayload camera{};
   std::int32_t resolver_um = 0;
@@ -74,6 +75,7 @@ inline void assign_used(Frame& dst, const Frame& src) {
   dst.seq = src.seq;
   dst.t_us = src.t_us;
   dst.t = src.t;
+  dst.device_epoch = src.device_epoch;
   switch (src.type) {
     case FrameType::Imu: dst.imu = src.imu; break;
     case FrameType::Camera: {

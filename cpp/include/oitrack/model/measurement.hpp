@@ -1,6 +1,7 @@
 #pragma once
 // Measurements in physical units, as the estimator sees them. Fixed size.
 #include <array>
+#include <cmath>
 #include <cstdint>
 
 #include "oitrack/io/frame.hpp"
@@ -17,6 +18,7 @@ struct ImuSample {
   double t = 0.0;  // s, unwrapped device time
   Vec3 gyro = Vec3::Zero();   // rad/s
   Vec3 accel = Vec3::Zero();  // m/s²
+  bool saturated = false;     // a raw count at the sensor's range (the value is a bound, not a reading)
 };
 
 /// One unlabeled blob in one camera (distorted pixel coordinates as measured).
@@ -49,6 +51,9 @@ inline ImuSample to_imu_sample(const Frame& f, const ImuSpec& spec) {
   for (int k = 0; k < 3; ++k) {
     s.gyro[k] = f.imu.gyro[static_cast<std::size_t>(k)] * spec.gyro_scale;
     s.accel[k] = f.imu.accel[static_cast<std::size_t>(k)] * spec.accel_scale;
+    if (std::abs(static_cast<double>(f.imu.gyro[static_cast<std::size_t>(k)])) >= spec.gyro_range ||
+        std::abs(static_cast<double>(f.imu.accel[static_cast<std::size_t>(k)])) >= spec.accel_range)
+      s.saturated = true;
   }
   return s;
 }

@@ -26,6 +26,11 @@ struct ImuSpec {
   double accel_noise = 0.018;      // ξa, m/s²/√Hz
   double gyro_bias_walk = 1e-4;    // ξωb, rad/s²/√Hz
   double accel_bias_walk = 1e-3;   // ξab, m/s³/√Hz
+  // Optional `imu.gyro_range` / `imu.accel_range`: the largest magnitude of a
+  // raw count the sensor can report (int16: 32767; the ADIS16355's 14 bits:
+  // 8191). A count at or beyond it is saturated.
+  double gyro_range = 32767.0;
+  double accel_range = 32767.0;
 };
 
 struct CameraSpec {

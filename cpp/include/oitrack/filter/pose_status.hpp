@@ -1,0 +1,52 @@
+#pragma once
+// Pose status (../shared/spec/tracker-cli.md, "Pose status"): whether a
+// consumer may trust a pose, decided causally when the pose is produced.
+#include <cstdint>
+#include <string>
+
+namespace oitrack {
+
+enum class PoseStatus : std::uint8_t {
+  Ok = 0,        // verified: a camera frame accepted within two camera periods, consistent, IMU in range
+  Coasting = 1,  // IMU only since the last accepted camera frame, within the coasting limit
+  Invalid = 2,   // not to be trusted (the reasons say why)
+};
+
+/// Why a pose is not OK: bits, several may be set.
+namespace status_reason {
+constexpr std::uint32_t kCoasting = 1u << 0;       // no accepted camera frame for two camera periods
+constexpr std::uint32_t kCoastLimit = 1u << 1;     // ... and for longer than the coasting limit
+constexpr std::uint32_t kSaturated = 1u << 2;      // IMU counts at their range since the last verification
+constexpr std::uint32_t kDiverged = 1u << 3;       // divergence detected: the last good pose is held
+constexpr std::uint32_t kClockJump = 1u << 4;      // a forward jump of the IMU clock: pose held
+constexpr std::uint32_t kDeviceReset = 1u << 5;    // the device restarted: pose held until re-identified
+constexpr std::uint32_t kAmbiguous = 1u << 6;      // identification left several poses (symmetric tool)
+constexpr std::uint32_t kInitialising = 1u << 7;   // (re-)initialised, the filter has not converged yet
+constexpr std::uint32_t kLost = 1u << 8;           // track lost: identifying again
+constexpr std::uint32_t kInconsistent = 1u << 9;   // the last camera frame's innovations failed the NIS test
+}  // namespace status_reason
+
+inline const char* to_string(PoseStatus s) {
+  switch (s) {
+    case PoseStatus::Ok: return "OK";
+    case PoseStatus::Coasting: return "COASTING";
+    case PoseStatus::Invalid: return "INVALID";
+  }
+  return "INVALID";
+}
+
+/// Comma-separated names of the reason bits (for logs and the summary).
+inline std::string reasons_to_string(std::uint32_t r) {
+  static const char* const names[] = {"coasting",      "coast-limit", "saturated", "diverged",
+                                      "clock-jump",    "device-reset", "ambiguous", "initialising",
+                                      "lost",          "inconsistent"};
+  std::string s;
+  for (unsigned k = 0; k < sizeof names / sizeof names[0]; ++k)
+    if (r & (1u << k)) {
+      if (!s.empty()) s += ',';
+      s += names[k];
+    }
+  return s;
+}
+
+}  // namespace oitrack
