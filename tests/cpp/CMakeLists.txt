@@ -1,15 +1,19 @@
-# (d) The gtest suite. One file per concept under test.
+# (d) The gtest suite. One file per concept under test, one executable per
+# file, so a change rebuilds and a developer runs only what it touches
+# (`ninja -C build test_rig && build/tests/cpp/test_rig`).
 find_package(GTest REQUIRED)
-set(OITRACK_TEST_SOURCES
-  test_geometry.cpp test_camera.cpp test_rig.cpp
-  test_crc.cpp test_wire_protocol.cpp test_tum.cpp
-  test_sim.cpp
-  test_triangulation.cpp test_absolute_orientation.cpp test_identification.cpp test_calibration.cpp
-  test_riekf.cpp test_covariance_kernels.cpp test_tracker.cpp test_baselines.cpp
-  test_app.cpp)
-add_executable(oitrack_tests ${OITRACK_TEST_SOURCES})
-target_link_libraries(oitrack_tests PRIVATE oitrack::core oitrack::calibration GTest::gtest_main)
-target_compile_definitions(oitrack_tests PRIVATE
-  OITRACK_SHARED_DATA="${PROJECT_SOURCE_DIR}/../shared/data")
+set(OITRACK_TESTS
+  test_geometry test_camera test_rig
+  test_crc test_wire_protocol test_tum
+  test_sim
+  test_triangulation test_absolute_orientation test_identification test_calibration
+  test_riekf test_covariance_kernels test_tracker test_baselines
+  test_app)
 include(GoogleTest)
-gtest_discover_tests(oitrack_tests DISCOVERY_TIMEOUT 60)
+foreach(name IN LISTS OITRACK_TESTS)
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE oitrack::core oitrack::calibration GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    OITRACK_SHARED_DATA="${PROJECT_SOURCE_DIR}/../shared/data")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endforeach()
