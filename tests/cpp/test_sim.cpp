@@ -723,3 +723,339 @@ TEST(SimBroad, SyntheticTrialRoundTrip) {
       ++k;
     }
 }
+
+// --- faults (device reset, clock jump, saturation, blackout) ---------------------
+
+namespace {
+
+/// Every frame of a clean simulated stream as sent, each decoded on its own
+/// (a fresh Decoder per frame): the raw seq / t_us / payload whatever the
+/// decoder's time base would make of the sequence.
+std::vector<Frame> raw_frames(const ScenarioOutput& out) {
+  std::vector<Frame> v;
+  const std::vector<std::uint8_t>& s = out.stream;
+  std::size_t pos = 0;
+  while (pos < s.size()) {
+    EXPECT_TRUE(pos + kHeaderSize + kCrcSize <= s.size() && s[pos] == kSync0 && s[pos + 1] == kSync1) << pos;
+    if (pos + 4 > s.size()) break;
+    const std::size_t len = kHeaderSize + s[pos + 3] + kCrcSize;
+    const auto one = decode_all(s.data() + pos, len, out.rig.n_cameras());
+    EXPECT_EQ(one.size(), 1u) << "frame at byte " << pos;
+    if (one.size() == 1) v.push_back(one[0]);
+    pos += len;
+  }
+  return v;
+}
+
+std::uint32_t wire_us_of(double t_device) {
+  return static_cast<std::uint32_t>(static_cast<std::uint64_t>(std::llround(t_device * 1e6)) & 0xFFFFFFFFull);
+}
+
+ScenarioConfig fault_base() {
+  ScenarioConfig c;
+  c.kind = ScenarioKind::Static;
+  c.duration = 4.0;
+  c.seed = 5;
+  return c;
+}
+
+}  // namespace
+
+TEST(SimFaults, NoFaultKeepsTheDeviceClockOnTheTimeline) {
+  const ScenarioOutput out = run_scenario(fault_base());
+  ASSERT_EQ(out.t_device.size(), out.t.size());
+  for (std::size_t k = 0; k < out.t.size(); ++k) {
+    EXPECT_EQ(out.t_device[k], out.t[k]);
+    EXPECT_EQ(out.device_epoch[k], 0);
+    EXPECT_EQ(out.imu_sent[k], 1);
+    EXPECT_EQ(out.imu_saturated[k], 0);
+  }
+  EXPECT_EQ(out.reset_index, -1);
+  EXPECT_EQ(out.clock_jump_index, -1);
+  EXPECT_TRUE(std::isnan(out.t_reset));
+  EXPECT_EQ(out.camera_t_device, out.camera_t);
+}
+
+TEST(SimFaults, DeviceResetRestartsClockAndSeqAfterABanner) {
+  ScenarioConfig c = fault_base();
+  c.t0_us = 500'000'000;  // far from the restart value: a real backwards jump
+  c.device_reset_at = 2.0;
+  c.reset_gap = 0.2;
+  c.reset_t0_us = 1500;
+  const ScenarioOutput out = run_scenario(c);
+  const std::vector<Frame> fr = raw_frames(out);
+
+  // Exactly two banners, both TEXT seq 0: the start and the restart.
+  std::vector<std::size_t> banners;
+  for (std::size_t i = 0; i < fr.size(); ++i)
+    if (fr[i].type == FrameType::Text) banners.push_back(i);
+  ASSERT_EQ(banners.size(), 2u);
+  EXPECT_EQ(banners[0], 0u);
+  const std::size_t b = banners[1];
+  EXPECT_EQ(fr[b].seq, 0);
+  EXPECT_EQ(fr[b].t_us, 1500u);
+  EXPECT_EQ(std::string(fr[b].text.bytes.data(), fr[b].text.length), out.banner);
+
+  // Before it: one device epoch; after it: every type starts again at seq 0
+  // and counts up without a gap, on the new clock.
+  for (int part = 0; part < 2; ++part) {
+    const std::size_t lo = part == 0 ? 1 : b + 1, hi = part == 0 ? b : fr.size();
+    std::map<FrameType, int> next;
+    std::uint32_t last_imu_us = 0;
+    int n_imu = 0;
+    for (std::size_t i = lo; i < hi; ++i) {
+      const Frame& f = fr[i];
+      EXPECT_EQ(f.seq, next[f.type]++) << "part " << part << " frame " << i;
+      if (f.type != FrameType::Imu) continue;
+      if (n_imu++ > 0) {
+        EXPECT_EQ(f.t_us - last_imu_us, 4000u);
+      }
+      last_imu_us = f.t_us;
+      if (part == 0) {
+        EXPECT_GE(f.t_us, c.t0_us);
+        EXPECT_LT(f.t_us, c.t0_us + 2'000'000u);  // nothing on the old clock from the reset on
+      } else {
+        EXPECT_GE(f.t_us, 1500u);
+        EXPECT_LT(f.t_us, 1500u + 1'800'001u);
+      }
+    }
+    EXPECT_GT(next[FrameType::Imu], 400) << part;
+    EXPECT_GT(next[FrameType::Camera], 40) << part;
+  }
+  // The first IMU frame after the banner: the first sample at or after boot.
+  std::size_t first_imu = b + 1;
+  while (fr[first_imu].type != FrameType::Imu) ++first_imu;
+  EXPECT_EQ(fr[first_imu].seq, 0);
+  EXPECT_EQ(fr[first_imu].t_us, 1500u);  // boot at 2.2 s falls on a sample (250 Hz)
+
+  // The truth: one continuous physical timeline; the device clock per sample.
+  ASSERT_EQ(out.t_device.size(), out.t.size());
+  EXPECT_NEAR(out.t_reset - out.t_start, 2.0, 1e-12);
+  EXPECT_NEAR(out.t_boot - out.t_start, 2.2, 1e-12);
+  std::vector<std::uint32_t> sent_us;
+  for (std::size_t k = 0; k < out.t.size(); ++k) {
+    EXPECT_NEAR(out.t[k] - out.t_start, k / 250.0, 1e-9);
+    const double rel = out.t[k] - out.t_start;
+    EXPECT_EQ(out.device_epoch[k], rel >= 2.0 - 1e-9 ? 1 : 0);
+    const bool in_gap = rel >= 2.0 - 1e-9 && rel < 2.2 - 1e-9;
+    EXPECT_EQ(out.imu_sent[k], in_gap ? 0 : 1) << k;
+    if (in_gap) {
+      EXPECT_TRUE(std::isnan(out.t_device[k]));
+      continue;
+    }
+    const double expect = rel < 2.0 ? out.t[k] : 1500e-6 + (out.t[k] - out.t_boot);
+    EXPECT_NEAR(out.t_device[k], expect, 1e-9);
+    sent_us.push_back(wire_us_of(out.t_device[k]));
+  }
+  ASSERT_GE(out.reset_index, 0);
+  EXPECT_EQ(out.imu_sent[static_cast<std::size_t>(out.reset_index)], 1);
+  EXPECT_EQ(out.imu_sent[static_cast<std::size_t>(out.reset_index) - 1], 0);
+  EXPECT_NEAR(out.t[static_cast<std::size_t>(out.reset_index)], out.t_boot, 1e-9);
+  // t_device is what went on the wire, frame for frame.
+  std::vector<std::uint32_t> wire;
+  for (const Frame& f : fr)
+    if (f.type == FrameType::Imu) wire.push_back(f.t_us);
+  EXPECT_EQ(wire, sent_us);
+  // Camera frames: lost while rebooting (including the one exposed just
+  // before the reset and read out after it), the rest on the device clock.
+  std::vector<std::uint32_t> cam_wire, cam_sent;
+  for (const Frame& f : fr)
+    if (f.type == FrameType::Camera) cam_wire.push_back(f.t_us);
+  for (std::size_t k = 0; k < out.camera_t.size(); ++k) {
+    const double rel = out.camera_t[k] - out.t_start;
+    const bool lost = rel + c.readout_delay >= 2.0 - 1e-9 && rel < 2.2 - 1e-9;
+    EXPECT_EQ(out.camera_sent[k], lost ? 0 : 1) << k;
+    if (out.camera_sent[k]) cam_sent.push_back(wire_us_of(out.camera_t_device[k]));
+  }
+  EXPECT_EQ(cam_wire, cam_sent);
+  EXPECT_EQ(out.camera_sent[static_cast<std::size_t>(out.camera_reset_index)], 1);
+  // The whole stream is clean for a decoder (its reset handling aside).
+  DecoderStats st;
+  decode(out, &st);
+  EXPECT_EQ(st.crc_errors, 0u);
+  EXPECT_EQ(st.garbage_bytes, 0u);
+  EXPECT_EQ(st.frames_by_type.text, 2u);
+}
+
+TEST(SimFaults, DeviceResetWithoutGapOrBannerStillRestartsEveryCounter) {
+  ScenarioConfig c = fault_base();
+  c.kind = ScenarioKind::Rail;  // RESOLVER frames too
+  c.t0_us = 100'000'000;
+  c.device_reset_at = 1.5;
+  c.reset_gap = 0.0;
+  c.reset_banner = false;
+  const ScenarioOutput out = run_scenario(c);
+  const std::vector<Frame> fr = raw_frames(out);
+  std::size_t text = 0, first_new = fr.size();
+  for (std::size_t i = 0; i < fr.size(); ++i) {
+    text += fr[i].type == FrameType::Text;
+    if (first_new == fr.size() && fr[i].type != FrameType::Text && fr[i].t_us < c.t0_us) first_new = i;
+  }
+  EXPECT_EQ(text, 1u);
+  ASSERT_LT(first_new, fr.size());
+  EXPECT_EQ(fr[first_new].t_us, 0u);
+  std::map<FrameType, int> next;
+  for (std::size_t i = first_new; i < fr.size(); ++i) {
+    EXPECT_LT(fr[i].t_us, c.t0_us);  // never the old clock again
+    EXPECT_EQ(fr[i].seq, next[fr[i].type]++) << i;
+  }
+  EXPECT_GT(next[FrameType::Resolver], 50);
+  // No sample is lost to a gap: every IMU sample went out.
+  for (std::uint8_t s : out.imu_sent) EXPECT_EQ(s, 1);
+  EXPECT_NEAR(out.t[static_cast<std::size_t>(out.reset_index)] - out.t_start, 1.5, 1e-9);
+}
+
+TEST(SimFaults, ClockJumpMovesTheDeviceClockForwardOnce) {
+  for (const double jump : {5.0, 3 * 3600.0}) {
+    SCOPED_TRACE(jump);
+    ScenarioConfig c = fault_base();
+    c.t0_us = 4'290'000'000u;  // the jump crosses the uint32 wrap too
+    c.clock_jump_at = 1.0;
+    c.clock_jump_by = jump;
+    const ScenarioOutput out = run_scenario(c);
+    const std::vector<Frame> fr = raw_frames(out);
+    int jumps = 0;
+    std::uint16_t last_seq = 0;
+    std::uint32_t last_us = 0;
+    bool have = false;
+    const std::uint32_t step = 4000u, jumped = static_cast<std::uint32_t>(4000ull + std::llround(jump * 1e6));
+    for (const Frame& f : fr) {
+      if (f.type != FrameType::Imu) continue;
+      if (have) {
+        EXPECT_EQ(f.seq, static_cast<std::uint16_t>(last_seq + 1));  // seq unchanged by the jump
+        const std::uint32_t d = f.t_us - last_us;
+        if (d != step) {
+          EXPECT_EQ(d, jumped);
+          ++jumps;
+        }
+      }
+      have = true;
+      last_seq = f.seq;
+      last_us = f.t_us;
+    }
+    EXPECT_EQ(jumps, 1);
+    ASSERT_GE(out.clock_jump_index, 0);
+    const auto j = static_cast<std::size_t>(out.clock_jump_index);
+    EXPECT_NEAR(out.t[j] - out.t_start, 1.0, 1e-9);
+    EXPECT_NEAR(out.t_device[j] - out.t[j], jump, 1e-6);
+    EXPECT_NEAR(out.t_device[j - 1], out.t[j - 1], 1e-9);
+    EXPECT_NEAR(out.t[j] - out.t[j - 1], 0.004, 1e-9);  // the physical timeline does not jump
+    // Camera frames exposed after the jump carry the jumped clock as well.
+    for (std::size_t k = 0; k < out.camera_t.size(); ++k)
+      EXPECT_NEAR(out.camera_t_device[k] - out.camera_t[k], out.camera_t[k] - out.t_start >= 1.0 - 1e-9 ? jump : 0.0,
+                  1e-6);
+  }
+}
+
+TEST(SimFaults, SaturationPinsEveryCountAtTheLimitForTheInterval) {
+  for (const int limit : {32767, 8191}) {
+    SCOPED_TRACE(limit);
+    ScenarioConfig c = fault_base();
+    c.imu_count_limit = limit;
+    c.saturate_from = 1.0;
+    c.saturate_duration = 0.5;
+    const ScenarioOutput out = run_scenario(c);
+    EXPECT_EQ(out.rig.imu.gyro_range, static_cast<double>(limit));
+    EXPECT_EQ(out.rig.imu.accel_range, static_cast<double>(limit));
+    const std::vector<Frame> fr = raw_frames(out);
+    std::size_t k = 0;
+    int pinned = 0;
+    for (const Frame& f : fr) {
+      if (f.type != FrameType::Imu) continue;
+      const double rel = out.t[k] - out.t_start;
+      const bool in = rel >= 1.0 - 1e-9 && rel < 1.5 - 1e-9;
+      int at_limit = 0;
+      for (int a = 0; a < 3; ++a) {
+        at_limit += std::abs(f.imu.gyro[static_cast<std::size_t>(a)]) == limit;
+        at_limit += std::abs(f.imu.accel[static_cast<std::size_t>(a)]) == limit;
+        EXPECT_LE(std::abs(f.imu.gyro[static_cast<std::size_t>(a)]), limit);
+        EXPECT_LE(std::abs(f.imu.accel[static_cast<std::size_t>(a)]), limit);
+      }
+      EXPECT_EQ(at_limit, in ? 6 : 0) << "t " << rel;
+      EXPECT_EQ(out.imu_saturated[k], in ? 1 : 0);
+      // What the tracker sees: a saturated sample.
+      EXPECT_EQ(to_imu_sample(f, out.rig.imu).saturated, in);
+      pinned += in;
+      ++k;
+    }
+    EXPECT_EQ(pinned, 125);
+    EXPECT_EQ(out.saturated_samples, 125);
+  }
+}
+
+TEST(SimFaults, BlackoutEmptiesEverySlotButKeepsTheFrames) {
+  ScenarioConfig c = fault_base();
+  c.spurious_rate = 1.0;
+  const ScenarioOutput ref = run_scenario(c);
+  c.blackout_from = 1.0;
+  c.blackout_duration = 0.6;
+  const ScenarioOutput out = run_scenario(c);
+  ASSERT_EQ(out.camera_t.size(), ref.camera_t.size());
+  const std::vector<Frame> fr = raw_frames(out), fr_ref = raw_frames(ref);
+  ASSERT_EQ(fr.size(), fr_ref.size());
+  int dark = 0, frames = 0;
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < fr.size(); ++i) {
+    if (fr[i].type != FrameType::Camera) {
+      EXPECT_EQ(fr[i].t_us, fr_ref[i].t_us);
+      continue;
+    }
+    const double rel = out.camera_t[k++] - out.t_start;
+    const bool in = rel >= 1.0 - 1e-9 && rel < 1.6 - 1e-9;
+    int blobs = 0, blobs_ref = 0;
+    for (int cam = 0; cam < 2; ++cam)
+      for (int s = 0; s < c.slots; ++s) {
+        blobs += !fr[i].camera.blob(cam, s).empty();
+        blobs_ref += !fr_ref[i].camera.blob(cam, s).empty();
+      }
+    ++frames;
+    if (in) {
+      EXPECT_EQ(blobs, 0) << rel;
+      EXPECT_GT(blobs_ref, 0);
+      ++dark;
+    } else {
+      // The rest is exactly the run without the blackout.
+      EXPECT_EQ(blobs, blobs_ref);
+      for (std::size_t b = 0; b < 8; ++b) EXPECT_EQ(fr[i].camera.blobs[b].x, fr_ref[i].camera.blobs[b].x);
+    }
+  }
+  EXPECT_EQ(dark, 15);  // 0.6 s at 25 Hz
+  EXPECT_EQ(frames, static_cast<int>(ref.camera_t.size()));
+  for (const LabelledObs& o : out.observations) {
+    const double rel = out.camera_t[static_cast<std::size_t>(o.frame)] - out.t_start;
+    EXPECT_FALSE(rel >= 1.0 - 1e-9 && rel < 1.6 - 1e-9);
+  }
+  // An occlusion of every marker is not a blackout: spurious blobs remain.
+  c.blackout_from.reset();
+  c.occlusions.push_back({1.0, 1.6});
+  const ScenarioOutput occ = run_scenario(c);
+  int spurious_in = 0;
+  for (const LabelledObs& o : occ.observations) {
+    const double rel = occ.camera_t[static_cast<std::size_t>(o.frame)] - occ.t_start;
+    if (rel >= 1.0 && rel < 1.6 - 1e-9) {
+      EXPECT_EQ(o.marker, -1);
+      ++spurious_in;
+    }
+  }
+  EXPECT_GT(spurious_in, 0);
+}
+
+TEST(SimFaults, BadFaultSettingsAreRejectedWithASentence) {
+  auto bad = [](auto mutate, const char* fragment) {
+    ScenarioConfig c = fault_base();
+    mutate(c);
+    try {
+      run_scenario(c);
+      ADD_FAILURE() << "accepted: " << fragment;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+    }
+  };
+  bad([](ScenarioConfig& c) { c.device_reset_at = -1.0; }, "device_reset_at");
+  bad([](ScenarioConfig& c) { c.device_reset_at = 1.0; c.reset_gap = -0.1; }, "reset_gap");
+  bad([](ScenarioConfig& c) { c.clock_jump_at = 1.0; }, "clock_jump_by");  // by = 0: no jump
+  bad([](ScenarioConfig& c) { c.clock_jump_at = 1.0; c.clock_jump_by = -5; }, "clock_jump_by");
+  bad([](ScenarioConfig& c) { c.saturate_from = std::nan(""); }, "saturate_from");
+  bad([](ScenarioConfig& c) { c.saturate_from = 1.0; c.saturate_duration = -1; }, "saturate_duration");
+  bad([](ScenarioConfig& c) { c.blackout_from = 1.0; c.blackout_duration = INFINITY; }, "blackout_duration");
+}

@@ -249,6 +249,11 @@ inline ScenarioOutput broad_to_stream(const BroadInput& in, const BroadConfig& c
     ev.push_back({rel[k], 1, FrameType::Imu, detail::device_us(cfg.t0_us, rel[k]), imu_pl.size()});
     imu_pl.push_back(quantize_imu(raw.gyro, raw.accel, rig.imu.gyro_scale, rig.imu.accel_scale, 32767, &sat));
     if (sat) ++out.saturated_samples;
+    // No clock faults here: the device clock is the timeline.
+    out.t_device.push_back(td);
+    out.device_epoch.push_back(0);
+    out.imu_sent.push_back(1);
+    out.imu_saturated.push_back(sat ? 1 : 0);
   }
 
   // CAMERA frames from the interpolated optical pose.
@@ -268,6 +273,9 @@ inline ScenarioOutput broad_to_stream(const BroadInput& in, const BroadConfig& c
     out.camera_t.push_back(detail::device_s(cfg.t0_us, r));
     out.camera_p.push_back(s.p);
     out.camera_q.push_back(s.q);
+    out.camera_t_device.push_back(out.camera_t.back());
+    out.camera_epoch.push_back(0);
+    out.camera_sent.push_back(1);
     out.observations.insert(out.observations.end(), shot.obs.begin(), shot.obs.end());
     ev.push_back({r + delay_us, 3, FrameType::Camera, detail::device_us(cfg.t0_us, r), cam_pl.size()});
     cam_pl.push_back(shot.payload);

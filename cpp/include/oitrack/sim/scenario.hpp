@@ -7,9 +7,30 @@
 // truth. Deterministic for a seed.
 //
 // Times in the configuration (durations, occlusion windows, the camera
-// phase) are seconds since the scenario start. Times in the output are the
-// device clock as the decoder unwraps it: t = t0_us/1e6 + seconds since the
-// start (continuous across a uint32 wrap of t_us).
+// phase, the faults) are seconds since the scenario start. Times in the
+// output (t, camera_t, resolver_t) are one continuous physical timeline:
+// t = t0_us/1e6 + seconds since the start, which is the device clock as the
+// decoder unwraps it (continuous across a uint32 wrap of t_us) as long as no
+// clock fault is configured. The device clock itself is in t_device /
+// camera_t_device with device_epoch / camera_epoch (resets before the sample).
+//
+// Faults (all off by default), for tests of the tracker's pose status:
+//   * device_reset_at: the device restarts (wire-protocol.md "Device reset"):
+//     nothing is sent for reset_gap seconds (frames due then, and CAMERA
+//     frames exposed before the reset but read out after it, are lost); the
+//     firmware then sends its boot banner (TEXT, seq 0) first, every per-type
+//     seq starts again at 0 and t_us at reset_t0_us + the time since it came
+//     back. The physical motion and the IMU's biases go on through it.
+//   * clock_jump_at / clock_jump_by: from that moment on the device clock
+//     reads clock_jump_by seconds more (frames keep their rate and seq). A
+//     jump of 2^31 µs (35.8 min) or more looks like a backward jump on the
+//     wire (t_us is a uint32 of µs); t_device is the clock the device meant.
+//   * saturate_from / saturate_duration: every IMU count on all six axes is
+//     driven to ±imu_count_limit (the sign of the reading) for that interval,
+//     as a shock or a sensor fault does; imu_saturated marks those samples.
+//   * blackout_from / blackout_duration: no blob at all in any camera, marker
+//     or spurious (CAMERA frames are still sent, every slot empty). Unlike an
+//     occlusion of all markers, which leaves spurious blobs.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -102,6 +123,17 @@ struct ScenarioConfig {
   bool boot_banner = true;      // a TEXT frame first
   std::uint32_t t0_us = 0;      // device clock at the start (near 2^32: forces a wrap)
   int imu_count_limit = 32767;  // saturation, counts
+  // Faults (see the file comment), seconds since the start; absent: none.
+  std::optional<double> device_reset_at;  // the device restarts
+  double reset_gap = 0.2;                 // s without frames while it reboots
+  std::uint32_t reset_t0_us = 0;          // device clock when it is back
+  bool reset_banner = true;               // false: no banner after the reset (reset seen by the clock alone)
+  std::optional<double> clock_jump_at;    // the device clock jumps forward ...
+  double clock_jump_by = 0.0;             // ... by this many seconds (> 0, at most a day)
+  std::optional<double> saturate_from;    // IMU counts at ±imu_count_limit ...
+  double saturate_duration = 0.0;         // ... for this long
+  std::optional<double> blackout_from;    // no blobs in any camera ...
+  double blackout_duration = 0.0;         // ... for this long
   std::optional<Rig> rig;       // absent: default_rig()
   StaticParams static_pose;
   RailParams rail;
@@ -133,6 +165,24 @@ struct ScenarioOutput {
   Vec3 rail_direction = Vec3::Zero();
   Vec3 gravity = Vec3::Zero();  // G in C used by the simulation
   int saturated_samples = 0;    // IMU samples with a clipped count
+  // The device clock at every IMU sample (s, unwrapped within its epoch:
+  // t0_us/1e6 + time since the start [+ clock_jump_by], or after a reset
+  // reset_t0_us/1e6 + time since the device came back [+ clock_jump_by]);
+  // NaN for samples the device never sent (during the reboot). Equal to t
+  // without clock faults. On the wire, t_us = round(t_device·1e6) mod 2^32.
+  std::vector<double> t_device;
+  std::vector<std::uint8_t> device_epoch;   // device resets before the sample (0 or 1)
+  std::vector<std::uint8_t> imu_sent;       // 1: its IMU frame is in the stream
+  std::vector<std::uint8_t> imu_saturated;  // 1: a count at ±imu_count_limit
+  // The same for the camera frames (exposure instants).
+  std::vector<double> camera_t_device;
+  std::vector<std::uint8_t> camera_epoch, camera_sent;
+  // Fault landmarks (indices into t / camera_t; -1 or NaN: none).
+  int reset_index = -1;         // first IMU sample sent after the reset
+  int camera_reset_index = -1;  // first camera frame sent after the reset
+  int clock_jump_index = -1;    // first IMU sample on the jumped clock
+  double t_reset = std::numeric_limits<double>::quiet_NaN();  // the device stops (output time base)
+  double t_boot = std::numeric_limits<double>::quiet_NaN();   // its boot banner (output time base)
   // Recorded poses (BROAD): X_C = R_C_W·X_W + t_C_W for their world frame W
   // (ENU); identity for the synthetic scenarios.
   Mat3 R_C_W = Mat3::Identity();
@@ -166,6 +216,7 @@ struct StreamEvent {
   FrameType type = FrameType::Imu;
   std::uint32_t t_us = 0;
   std::size_t index = 0;
+  bool reset_seq = false;  // the device restarted: every seq counter back to 0 before this frame
 };
 
 inline std::uint32_t device_us(std::uint32_t t0_us, std::int64_t rel_us) {
@@ -187,6 +238,7 @@ inline std::vector<std::uint8_t> write_stream(std::vector<StreamEvent>& ev, cons
   WireWriter w;
   w.bytes.reserve(imu.size() * 24 + cam.size() * (12 + 5 * kMaxBlobs) + res.size() * 16 + 300);
   for (const StreamEvent& e : ev) {
+    if (e.reset_seq) w.seq.fill(0);
     switch (e.type) {
       case FrameType::Imu: w.imu(e.t_us, imu[e.index]); break;
       case FrameType::Camera: w.camera(e.t_us, cam[e.index]); break;
@@ -196,6 +248,51 @@ inline std::vector<std::uint8_t> write_stream(std::vector<StreamEvent>& ev, cons
   }
   return std::move(w.bytes);
 }
+
+/// The device clock of a scenario with its faults: where a sample instant
+/// (µs since the start) falls on it, and whether the device is up to send.
+struct DeviceClock {
+  std::uint32_t t0_us = 0;
+  bool has_reset = false;
+  std::int64_t reset_rel = 0, boot_rel = 0;  // the device stops at reset_rel, is back at boot_rel
+  std::uint32_t reset_t0_us = 0;
+  bool has_jump = false;
+  std::int64_t jump_rel = 0, jump_us = 0;
+
+  DeviceClock(std::uint32_t t0, const std::optional<double>& reset_at, double gap, std::uint32_t reset_t0,
+              const std::optional<double>& jump_at, double jump_by)
+      : t0_us(t0), reset_t0_us(reset_t0) {
+    if (reset_at) {
+      has_reset = true;
+      reset_rel = std::llround(*reset_at * 1e6);
+      boot_rel = reset_rel + std::llround(gap * 1e6);
+    }
+    if (jump_at) {
+      has_jump = true;
+      jump_rel = std::llround(*jump_at * 1e6);
+      jump_us = std::llround(jump_by * 1e6);
+    }
+  }
+
+  int epoch(std::int64_t rel) const { return has_reset && rel >= reset_rel ? 1 : 0; }
+  bool up(std::int64_t rel) const { return !has_reset || rel < reset_rel || rel >= boot_rel; }
+  /// A frame sampled at `rel` and due on the wire at `key` goes out: the
+  /// device was up at both and did not restart in between (a CAMERA frame
+  /// exposed before the reset is lost with the reset).
+  bool sends(std::int64_t rel, std::int64_t key) const { return up(rel) && up(key) && epoch(rel) == epoch(key); }
+  /// The device's µs at `rel` (unwrapped within its epoch; the wire carries it mod 2^32).
+  std::int64_t device_us(std::int64_t rel) const {
+    const bool after = epoch(rel) == 1;
+    const std::int64_t start = after ? reset_rel : 0;
+    std::int64_t d = after ? static_cast<std::int64_t>(reset_t0_us) + (rel - boot_rel)
+                           : static_cast<std::int64_t>(t0_us) + rel;
+    if (has_jump && rel >= jump_rel && jump_rel >= start) d += jump_us;
+    return d;
+  }
+  std::uint32_t wire_us(std::int64_t rel) const {
+    return static_cast<std::uint32_t>(static_cast<std::uint64_t>(device_us(rel)) & 0xFFFFFFFFull);
+  }
+};
 
 }  // namespace detail
 
@@ -229,6 +326,25 @@ inline void validate(const ScenarioConfig& c) {
     if (!std::isfinite(o.t0) || !std::isfinite(o.t1) || o.t1 < o.t0)
       throw Error("scenario: occlusion " + std::to_string(i) + " needs finite times with t0 <= t1.");
   }
+  auto check_time = [](const std::optional<double>& t, const char* key) {
+    if (t && (!std::isfinite(*t) || *t < 0.0))
+      throw Error(std::string("scenario: ") + key + " must be a non-negative number of seconds since the start, got " +
+                  fmt_num(*t) + ".");
+  };
+  auto check_span = [](double d, const char* key) {
+    if (!std::isfinite(d) || d < 0.0 || d > 1e5)
+      throw Error(std::string("scenario: ") + key + " must be between 0 and 1e5 s, got " + fmt_num(d) + ".");
+  };
+  check_time(c.device_reset_at, "device_reset_at");
+  check_span(c.reset_gap, "reset_gap");
+  check_time(c.clock_jump_at, "clock_jump_at");
+  if (c.clock_jump_at && (!std::isfinite(c.clock_jump_by) || !(c.clock_jump_by > 0.0) || c.clock_jump_by > 86400.0))
+    throw Error("scenario: clock_jump_by must be a forward jump of more than 0 and at most 86400 s, got " +
+                fmt_num(c.clock_jump_by) + ".");
+  check_time(c.saturate_from, "saturate_from");
+  check_span(c.saturate_duration, "saturate_duration");
+  check_time(c.blackout_from, "blackout_from");
+  check_span(c.blackout_duration, "blackout_duration");
   if (c.gravity) {
     const double n = c.gravity->norm();
     if (!c.gravity->allFinite() || n < 9.0 || n > 10.6)
@@ -251,6 +367,9 @@ inline Rig scenario_rig(const ScenarioConfig& c, Vec3* G) {
   if (c.gyro_bias_walk) rig.imu.gyro_bias_walk = *c.gyro_bias_walk;
   if (c.accel_bias_walk) rig.imu.accel_bias_walk = *c.accel_bias_walk;
   if (c.pixel_noise) rig.camera.pixel_noise = *c.pixel_noise;
+  // The simulated part clips at imu_count_limit: a count there is saturated.
+  rig.imu.gyro_range = std::min(rig.imu.gyro_range, static_cast<double>(c.imu_count_limit));
+  rig.imu.accel_range = std::min(rig.imu.accel_range, static_cast<double>(c.imu_count_limit));
   *G = c.gravity ? *c.gravity : (rig.gravity ? *rig.gravity : Vec3(0.0, 9.81, 0.0));
   if (c.gravity_in_rig)
     rig.gravity = *G;
@@ -313,6 +432,23 @@ inline ScenarioOutput run_scenario(const ScenarioConfig& c) {
                ", imu " + fmt_num(c.imu_rate) + " Hz, camera " + fmt_num(c.camera_rate) + " Hz, readout " +
                fmt_num(c.readout_delay * 1e3) + " ms";
   if (c.boot_banner) ev.push_back({-1, 0, FrameType::Text, c.t0_us, 0});
+  const DeviceClock clk(c.t0_us, c.device_reset_at, c.reset_gap, c.reset_t0_us, c.clock_jump_at, c.clock_jump_by);
+  if (clk.has_reset) {
+    out.t_reset = device_s(c.t0_us, clk.reset_rel);
+    out.t_boot = device_s(c.t0_us, clk.boot_rel);
+    // The firmware's first frame after the restart (the counters restart
+    // with it even when the banner is left out).
+    StreamEvent b{clk.boot_rel, 0, FrameType::Text, c.reset_t0_us, 0};
+    b.reset_seq = true;
+    if (c.reset_banner) ev.push_back(b);
+  }
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  // [from, from + dur) on the µs grid the samples are on.
+  auto in_window = [](const std::optional<double>& from, double dur, std::int64_t rel) {
+    if (!from) return false;
+    const std::int64_t a = std::llround(*from * 1e6), b = a + std::llround(dur * 1e6);
+    return rel >= a && rel < b;
+  };
 
   // IMU samples at k/rate (whole µs).
   const std::size_t n_imu = static_cast<std::size_t>(std::floor(c.duration * c.imu_rate + 1e-9)) + 1;
@@ -325,7 +461,16 @@ inline ScenarioOutput run_scenario(const ScenarioConfig& c) {
     const std::int64_t rel = std::llround(static_cast<double>(k) * 1e6 / c.imu_rate);
     if (rel > end_us) break;
     const TruthSample s = traj->at(static_cast<double>(rel) * 1e-6);
-    const ImuReading r = imu.step(s);
+    ImuReading r = imu.step(s);
+    if (in_window(c.saturate_from, c.saturate_duration, rel)) {
+      // A shock: every axis pinned at the part's limit, with the reading's sign.
+      const auto lim = static_cast<std::int16_t>(c.imu_count_limit);
+      for (int a = 0; a < 3; ++a) {
+        r.counts.gyro[static_cast<std::size_t>(a)] = r.noisy.gyro[a] < 0.0 ? static_cast<std::int16_t>(-lim) : lim;
+        r.counts.accel[static_cast<std::size_t>(a)] = r.noisy.accel[a] < 0.0 ? static_cast<std::int16_t>(-lim) : lim;
+      }
+      r.saturated = true;
+    }
     const double td = device_s(c.t0_us, rel);
     out.t.push_back(td);
     out.p.push_back(s.p);
@@ -337,7 +482,17 @@ inline ScenarioOutput run_scenario(const ScenarioConfig& c) {
     clean.t = td;
     out.imu_clean.push_back(clean);
     if (r.saturated) ++out.saturated_samples;
-    ev.push_back({rel, 1, FrameType::Imu, device_us(c.t0_us, rel), imu_pl.size()});
+    const bool sent = clk.sends(rel, rel);
+    const int epoch = clk.epoch(rel);
+    out.t_device.push_back(sent ? static_cast<double>(clk.device_us(rel)) * 1e-6 : nan);
+    out.device_epoch.push_back(static_cast<std::uint8_t>(epoch));
+    out.imu_sent.push_back(sent ? 1 : 0);
+    out.imu_saturated.push_back(r.saturated ? 1 : 0);
+    if (sent && epoch == 1 && out.reset_index < 0) out.reset_index = static_cast<int>(out.t.size() - 1);
+    if (clk.has_jump && out.clock_jump_index < 0 && rel >= clk.jump_rel && sent &&
+        (epoch == 0 || clk.jump_rel >= clk.reset_rel))
+      out.clock_jump_index = static_cast<int>(out.t.size() - 1);
+    if (sent) ev.push_back(StreamEvent{rel, 1, FrameType::Imu, clk.wire_us(rel), imu_pl.size()});
     imu_pl.push_back(r.counts);
   }
 
@@ -349,11 +504,22 @@ inline ScenarioOutput run_scenario(const ScenarioConfig& c) {
     const double ts = static_cast<double>(rel) * 1e-6;
     const TruthSample s = traj->at(ts);
     CameraShot shot = cams.shoot(s.p, s.q, ts, static_cast<int>(out.camera_t.size()));
+    if (in_window(c.blackout_from, c.blackout_duration, rel)) {
+      // Drawn all the same, so the frames after the blackout are those of a run without it.
+      for (RawBlob& b : shot.payload.blobs) b = RawBlob{};
+      shot.obs.clear();
+    }
+    const bool sent = clk.sends(rel, rel + delay_us);
+    const int epoch = clk.epoch(rel);
     out.camera_t.push_back(device_s(c.t0_us, rel));
     out.camera_p.push_back(s.p);
     out.camera_q.push_back(s.q);
+    out.camera_t_device.push_back(sent ? static_cast<double>(clk.device_us(rel)) * 1e-6 : nan);
+    out.camera_epoch.push_back(static_cast<std::uint8_t>(epoch));
+    out.camera_sent.push_back(sent ? 1 : 0);
+    if (sent && epoch == 1 && out.camera_reset_index < 0) out.camera_reset_index = static_cast<int>(out.camera_t.size() - 1);
     out.observations.insert(out.observations.end(), shot.obs.begin(), shot.obs.end());
-    ev.push_back({rel + delay_us, 3, FrameType::Camera, device_us(c.t0_us, rel), cam_pl.size()});
+    if (sent) ev.push_back(StreamEvent{rel + delay_us, 3, FrameType::Camera, clk.wire_us(rel), cam_pl.size()});
     cam_pl.push_back(shot.payload);
   }
 
@@ -363,10 +529,19 @@ inline ScenarioOutput run_scenario(const ScenarioConfig& c) {
       const std::int64_t rel = std::llround(static_cast<double>(k) * 1e6 / c.resolver_rate);
       if (rel > end_us) break;
       const double s = rail->carriage(static_cast<double>(rel) * 1e-6).x;
-      ev.push_back({rel, 2, FrameType::Resolver, device_us(c.t0_us, rel), out.resolver_um.size()});
+      if (clk.sends(rel, rel)) ev.push_back(StreamEvent{rel, 2, FrameType::Resolver, clk.wire_us(rel), out.resolver_um.size()});
       out.resolver_t.push_back(device_s(c.t0_us, rel));
       out.resolver_um.push_back(static_cast<std::int32_t>(std::llround(s * 1e6)));
     }
+  }
+
+  if (clk.has_reset && !c.reset_banner) {
+    // No banner: the counters restart at the first frame the device sends after it.
+    StreamEvent* first = nullptr;
+    for (StreamEvent& e : ev)
+      if (e.key >= clk.boot_rel && (!first || e.key < first->key || (e.key == first->key && e.prio < first->prio)))
+        first = &e;
+    if (first) first->reset_seq = true;
   }
 
   out.stream = write_stream(ev, imu_pl, cam_pl, out.resolver_um, out.banner);
