@@ -8,8 +8,11 @@
 #include <utility>
 #include <vector>
 
+#include <pybind11/native_enum.h>
+
 #include "bindings.hpp"
 #include "byte_view.hpp"
+#include "oitrack/filter/pose_status.hpp"
 #include "oitrack/filter/replay.hpp"
 #include "oitrack/filter/tracker.hpp"
 
@@ -197,9 +200,76 @@ py::dict tracker_stats(const TrackerStats& s) {
   return d;
 }
 
+/// status_reason's bits as a type, for a Python enum.IntFlag.
+enum class StatusReason : std::uint32_t {
+  Coasting = status_reason::kCoasting,
+  CoastLimit = status_reason::kCoastLimit,
+  Saturated = status_reason::kSaturated,
+  Diverged = status_reason::kDiverged,
+  ClockJump = status_reason::kClockJump,
+  DeviceReset = status_reason::kDeviceReset,
+  Ambiguous = status_reason::kAmbiguous,
+  Initialising = status_reason::kInitialising,
+  Lost = status_reason::kLost,
+  Inconsistent = status_reason::kInconsistent,
+};
+
+/// The replay's columns as typed attributes (numpy arrays, one row per pose).
+struct ReplayColumns {
+  py::array_t<double> t, p, q, v, accel_bias, gyro_bias, w_body, accel, cov_diag;
+  py::array_t<std::uint32_t> flags;
+  py::array_t<std::uint8_t> status;    // PoseStatus values
+  py::array_t<std::uint32_t> reasons;  // StatusReason bits
+  py::array_t<double> resolver_t;
+  py::array_t<std::int32_t> resolver_um;
+  py::object associations = py::none();  // dict of arrays, or None
+  py::object final_state = py::none();   // dict, or None
+  py::dict stats;
+};
+
 }  // namespace
 
 void wrap_filter(py::module_& m) {
+  py::native_enum<PoseStatus>(m, "PoseStatus", "enum.IntEnum",
+                              "Pose status (tracker-cli.md, Pose status): whether a consumer may trust a pose.")
+      .value("OK", PoseStatus::Ok, "verified by a recent consistent camera frame, IMU in range")
+      .value("COASTING", PoseStatus::Coasting, "IMU only since the last accepted camera frame, within the limit")
+      .value("INVALID", PoseStatus::Invalid, "not to be trusted (the reasons say why)")
+      .finalize();
+  py::native_enum<StatusReason>(m, "StatusReason", "enum.IntFlag",
+                                "Why a pose is not OK: the bits of the reasons column (filter/pose_status.hpp).")
+      .value("COASTING", StatusReason::Coasting)
+      .value("COAST_LIMIT", StatusReason::CoastLimit)
+      .value("SATURATED", StatusReason::Saturated)
+      .value("DIVERGED", StatusReason::Diverged)
+      .value("CLOCK_JUMP", StatusReason::ClockJump)
+      .value("DEVICE_RESET", StatusReason::DeviceReset)
+      .value("AMBIGUOUS", StatusReason::Ambiguous)
+      .value("INITIALISING", StatusReason::Initialising)
+      .value("LOST", StatusReason::Lost)
+      .value("INCONSISTENT", StatusReason::Inconsistent)
+      .finalize();
+
+  py::class_<ReplayColumns>(m, "ReplayColumns",
+                            "The result of replay(): numpy arrays with one row per pose, the final state and stats.")
+      .def_readonly("t", &ReplayColumns::t)
+      .def_readonly("p", &ReplayColumns::p)
+      .def_readonly("q", &ReplayColumns::q)
+      .def_readonly("v", &ReplayColumns::v)
+      .def_readonly("accel_bias", &ReplayColumns::accel_bias)
+      .def_readonly("gyro_bias", &ReplayColumns::gyro_bias)
+      .def_readonly("w_body", &ReplayColumns::w_body)
+      .def_readonly("accel", &ReplayColumns::accel)
+      .def_readonly("cov_diag", &ReplayColumns::cov_diag)
+      .def_readonly("flags", &ReplayColumns::flags)
+      .def_readonly("status", &ReplayColumns::status, "(n,) uint8, PoseStatus values")
+      .def_readonly("reasons", &ReplayColumns::reasons, "(n,) uint32, StatusReason bits")
+      .def_readonly("resolver_t", &ReplayColumns::resolver_t)
+      .def_readonly("resolver_um", &ReplayColumns::resolver_um)
+      .def_readonly("associations", &ReplayColumns::associations)
+      .def_readonly("final", &ReplayColumns::final_state)
+      .def_readonly("stats", &ReplayColumns::stats);
+
   m.attr("FLAG_COASTING") = kCoasting;
   m.attr("FLAG_JUST_INITIALISED") = kJustInitialised;
   m.attr("FLAG_REINITIALISED") = kReinitialised;
@@ -230,20 +300,22 @@ void wrap_filter(py::module_& m) {
           r = replay(rig, bytes, nbytes, opt, ro);
         }
         const auto n = static_cast<py::ssize_t>(r.n);
-        py::dict out;
-        out["t"] = adopt(std::move(r.t), {n});
-        out["p"] = adopt(std::move(r.p), {n, 3});
-        out["q"] = adopt(std::move(r.q), {n, 4});
-        out["v"] = adopt(std::move(r.v), {n, 3});
-        out["accel_bias"] = adopt(std::move(r.ba), {n, 3});
-        out["gyro_bias"] = adopt(std::move(r.bw), {n, 3});
-        out["w_body"] = adopt(std::move(r.w_body), {n, 3});
-        out["accel"] = adopt(std::move(r.a), {n, 3});
-        out["cov_diag"] = adopt(std::move(r.P_diag), {n, 15});
-        out["flags"] = adopt(std::move(r.flags), {n});
+        ReplayColumns out;
+        out.t = adopt(std::move(r.t), {n});
+        out.p = adopt(std::move(r.p), {n, 3});
+        out.q = adopt(std::move(r.q), {n, 4});
+        out.v = adopt(std::move(r.v), {n, 3});
+        out.accel_bias = adopt(std::move(r.ba), {n, 3});
+        out.gyro_bias = adopt(std::move(r.bw), {n, 3});
+        out.w_body = adopt(std::move(r.w_body), {n, 3});
+        out.accel = adopt(std::move(r.a), {n, 3});
+        out.cov_diag = adopt(std::move(r.P_diag), {n, 15});
+        out.flags = adopt(std::move(r.flags), {n});
+        out.status = adopt(std::move(r.status), {n});
+        out.reasons = adopt(std::move(r.reasons), {n});
         const auto nr = static_cast<py::ssize_t>(r.resolver_t.size());
-        out["resolver_t"] = adopt(std::move(r.resolver_t), {nr});
-        out["resolver_um"] = adopt(std::move(r.resolver_um), {nr});
+        out.resolver_t = adopt(std::move(r.resolver_t), {nr});
+        out.resolver_um = adopt(std::move(r.resolver_um), {nr});
         if (record_associations) {
           const auto na = static_cast<py::ssize_t>(r.associations.size());
           std::vector<double> at(r.associations.size()), apx(2 * r.associations.size());
@@ -263,7 +335,7 @@ void wrap_filter(py::module_& m) {
           ad["camera"] = adopt(std::move(ac), {na});
           ad["px"] = adopt(std::move(apx), {na, 2});
           ad["source"] = adopt(std::move(as), {na});
-          out["associations"] = ad;
+          out.associations = ad;
         }
         if (r.initialised) {
           const NavState& x = r.final_state;
@@ -275,16 +347,14 @@ void wrap_filter(py::module_& m) {
           fin["accel_bias"] = std::vector<double>{x.ba.x(), x.ba.y(), x.ba.z()};
           fin["gyro_bias"] = std::vector<double>{x.bw.x(), x.bw.y(), x.bw.z()};
           fin["cov_diag"] = std::vector<double>(r.final_P_diag.data(), r.final_P_diag.data() + 15);
-          out["final"] = fin;
-        } else {
-          out["final"] = py::none();
+          out.final_state = fin;
         }
         py::dict stats;
         stats["decoder"] = decoder_stats(r.decoder);
         stats["tracker"] = tracker_stats(r.tracker);
         stats["filter"] = to_string(r.kind);
         stats["gravity"] = std::vector<double>{r.gravity.x(), r.gravity.y(), r.gravity.z()};
-        out["stats"] = stats;
+        out.stats = stats;
         return out;
       },
       py::arg("rig_json"), py::arg("data"), py::arg("filter") = "riekf", py::arg("options") = py::dict(),
@@ -292,10 +362,11 @@ void wrap_filter(py::module_& m) {
       R"doc(Replay a wire-protocol stream (bytes-like) through the tracker.
 
 rig_json: the rig file's JSON text. filter: riekf, mekf, indirect or optical.
-options: TrackerOptions by name (see tracker_defaults()). Returns a dict of
-numpy arrays, one row per IMU sample after initialisation (exactly the poses
+options: TrackerOptions by name (see tracker_defaults()). Returns a
+ReplayColumns whose attributes are numpy arrays, one row per IMU sample after initialisation (exactly the poses
 oitrack-rt prints): t, p (n,3), q (n,4, x y z w), v, accel_bias, gyro_bias,
-w_body, accel (n,3), cov_diag (n,15), flags (n,); resolver_t, resolver_um; with
+w_body, accel (n,3), cov_diag (n,15), flags (n,), status (n,) uint8 PoseStatus,
+reasons (n,) uint32 StatusReason bits; resolver_t, resolver_um; with
 record_associations the (marker, camera, px) pairs used in corrections; final:
 the estimator after the last frame (late frames folded in) or None; and stats
 (decoder, tracker). The GIL is released while it runs.)doc");

@@ -7,6 +7,8 @@
 #include <vector>
 
 #include "bindings.hpp"
+#include "byte_view.hpp"
+#include "oitrack/io/wire_encoder.hpp"
 #include "oitrack/sim/broad.hpp"
 #include "oitrack/sim/scenario.hpp"
 
@@ -250,6 +252,16 @@ ScenarioConfig config_from_dict(const py::handle& obj) {
   r.boolean("boot_banner", &c.boot_banner);
   r.integer("t0_us", &c.t0_us, 0, 0xFFFFFFFFll);
   r.integer("imu_count_limit", &c.imu_count_limit, 1, 32767);
+  r.number("device_reset_at", &c.device_reset_at);
+  r.number("reset_gap", &c.reset_gap);
+  r.integer("reset_t0_us", &c.reset_t0_us, 0, 0xFFFFFFFFll);
+  r.boolean("reset_banner", &c.reset_banner);
+  r.number("clock_jump_at", &c.clock_jump_at);
+  r.number("clock_jump_by", &c.clock_jump_by);
+  r.number("saturate_from", &c.saturate_from);
+  r.number("saturate_duration", &c.saturate_duration);
+  r.number("blackout_from", &c.blackout_from);
+  r.number("blackout_duration", &c.blackout_duration);
   if (r.has("rig")) c.rig = rig_from_py(r.get("rig"), "config.rig");
   {
     DictReader s = r.sub("static");
@@ -440,6 +452,18 @@ py::dict output_to_dict(const ScenarioOutput& o) {
   });
   d["t_C_W"] = vec3_np(o.t_C_W);
   d["saturated_samples"] = o.saturated_samples;
+  d["t_device"] = vec_array(o.t_device);
+  d["device_epoch"] = int_array<std::uint8_t>(o.device_epoch.size(), [&](std::size_t i) { return o.device_epoch[i]; });
+  d["imu_sent"] = int_array<bool>(o.imu_sent.size(), [&](std::size_t i) { return o.imu_sent[i] != 0; });
+  d["imu_saturated"] = int_array<bool>(o.imu_saturated.size(), [&](std::size_t i) { return o.imu_saturated[i] != 0; });
+  d["camera_t_device"] = vec_array(o.camera_t_device);
+  d["camera_epoch"] = int_array<std::uint8_t>(o.camera_epoch.size(), [&](std::size_t i) { return o.camera_epoch[i]; });
+  d["camera_sent"] = int_array<bool>(o.camera_sent.size(), [&](std::size_t i) { return o.camera_sent[i] != 0; });
+  d["reset_index"] = o.reset_index;
+  d["camera_reset_index"] = o.camera_reset_index;
+  d["clock_jump_index"] = o.clock_jump_index;
+  d["t_reset"] = o.t_reset;
+  d["t_boot"] = o.t_boot;
   return d;
 }
 
@@ -483,13 +507,22 @@ IMU, physical units); camera_t, camera_p, camera_q (true pose per camera frame);
 labelled blobs obs_frame, obs_marker (-1: spurious), obs_camera, obs_slot (-1: dropped
 by the slot limit), obs_px_true (noiseless), obs_px (as sent); resolver_t, resolver_um
 (rail); rail_origin, rail_direction, gravity, R_C_W, t_C_W, saturated_samples.
+The device clock (t and camera_t are one continuous physical timeline; the device's
+own clock differs from it only with clock faults): t_device (n,) s, NaN for samples not
+sent (device rebooting); device_epoch (n,) uint8, resets before the sample; imu_sent,
+imu_saturated (n,) bool; camera_t_device, camera_epoch, camera_sent per camera frame;
+reset_index (first IMU sample sent after the reset, -1: none), camera_reset_index,
+clock_jump_index (first IMU sample on the jumped clock, -1: none), t_reset, t_boot (NaN:
+none).
 
 config keys (all optional): kind (static|rail|sinusoid|handheld), duration, seed,
 imu_rate, camera_rate, camera_phase, readout_delay (s, <= 0.1), gyro_noise, accel_noise,
 gyro_bias_walk, accel_bias_walk, pixel_noise, accel_bias, gyro_bias (initial, B),
 occlusions ([{t0, t1, markers, cameras}], masks as index lists, int bit masks or "all"),
 spurious_rate, slots, resolver_rate, gravity_in_rig, gravity, boot_banner, t0_us,
-imu_count_limit, rig (JSON text or dict), and per-kind dicts static {p, q}, rail {...},
+imu_count_limit, faults (seconds since the start; see sim/scenario.hpp): device_reset_at,
+reset_gap (0.2), reset_t0_us (0), reset_banner (true), clock_jump_at, clock_jump_by,
+saturate_from, saturate_duration, blackout_from, blackout_duration; rig (JSON text or dict), and per-kind dicts static {p, q}, rail {...},
 sinusoid {...}, handheld {...}. Unknown keys or bad values raise ValueError.)doc");
 
   m.def(
@@ -544,6 +577,26 @@ estimates). config keys: name, seed, camera_rate, camera_phase, readout_delay,
 pixel_noise, slots, spurious_rate, occlusions, boot_banner, t0_us, gyro_scale,
 accel_scale, gyro_noise, accel_noise, gyro_bias_walk, accel_bias_walk, markers,
 baseline_ratio, margin, min_distance, gravity.)doc");
+
+  m.def(
+      "encode_frame",
+      [](int type, long long seq, long long t_us, const py::object& payload) {
+        if (type < 0 || type > 255) throw py::value_error("encode_frame: type must be 0..255, got " + std::to_string(type) + ".");
+        if (seq < 0 || seq > 0xFFFF) throw py::value_error("encode_frame: seq must be 0..65535, got " + std::to_string(seq) + ".");
+        if (t_us < 0 || t_us > 0xFFFFFFFFll)
+          throw py::value_error("encode_frame: t_us must be 0..2^32-1, got " + std::to_string(t_us) + ".");
+        const ByteView v = byte_view(payload, "encode_frame: the payload");
+        if (v.size > kMaxPayload)
+          throw py::value_error("encode_frame: a payload of " + std::to_string(v.size) +
+                                " bytes does not fit one frame (at most 255).");
+        std::array<std::uint8_t, kMaxFrameSize> buf;
+        const std::size_t n = encode_frame(static_cast<std::uint8_t>(type), static_cast<std::uint16_t>(seq),
+                                           static_cast<std::uint32_t>(t_us), v.data, v.size, buf.data());
+        return py::bytes(reinterpret_cast<const char*>(buf.data()), n);
+      },
+      py::arg("type"), py::arg("seq"), py::arg("t_us"), py::arg("payload"),
+      "One wire-protocol frame (io/wire_encoder.hpp, the firmware's encoder): sync, type, length, seq, t_us, "
+      "payload, CRC-16/CCITT-FALSE. Used by the device emulator.");
 
   m.def(
       "sim_default_rig", [](double imu_rate, double camera_rate) { return default_rig(imu_rate, camera_rate).to_json().dump(2); },

@@ -14,6 +14,6 @@ from __future__ import annotations
 
 from oitrack import _core
 from oitrack._core import __version__
-from oitrack.replay import Trajectory, replay
+from oitrack.replay import PoseStatus, StatusReason, Trajectory, replay
 
-__all__ = ["__version__", "_core", "Trajectory", "replay"]
+__all__ = ["__version__", "_core", "PoseStatus", "StatusReason", "Trajectory", "replay"]

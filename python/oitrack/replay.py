@@ -7,7 +7,9 @@ and returns a :class:`Trajectory` of numpy arrays. Quaternions are Hamilton,
 **scalar last** (x, y, z, w), body → camera 0.
 
 ``oitrack replay --rig RIG --input STREAM --filter riekf --out traj.tum``
-writes the trajectory in TUM format (``t tx ty tz qx qy qz qw``).
+writes the trajectory in TUM format (``t tx ty tz qx qy qz qw``);
+``--status FILE`` writes the pose status beside it, one ``t STATUS`` line per
+pose with ``t`` exactly as on the TUM line (tracker-cli.md, "Pose status").
 """
 from __future__ import annotations
 
@@ -27,6 +29,8 @@ from oitrack import _core
 
 __all__ = [
     "Trajectory",
+    "PoseStatus",
+    "StatusReason",
     "replay",
     "rig_json",
     "read_stream",
@@ -55,6 +59,17 @@ FLAG_LATE_CORRECTION: int = int(_core.FLAG_LATE_CORRECTION)
 FLAG_DIVERGED: int = int(_core.FLAG_DIVERGED)
 FLAG_BATCH_REJECTED: int = int(_core.FLAG_BATCH_REJECTED)
 
+#: Pose status (an ``enum.IntEnum`` made by the C++ core: OK = 0, COASTING = 1,
+#: INVALID = 2); ``Trajectory.status`` holds these values, ``PoseStatus(v).name``
+#: is the word ``oitrack-rt --status`` writes.
+PoseStatus = _core.PoseStatus
+#: Why a pose is not OK (an ``enum.IntFlag``): the bits of ``Trajectory.reasons``.
+StatusReason = _core.StatusReason
+
+# The TUM time column's format: the status file prints t with it too.
+_T_FMT = "%.6f"
+_POSE_FMT = [_T_FMT] + ["%.9f"] * 7
+
 RigLike = Union[str, os.PathLike, Mapping, Any]
 SourceLike = Union[str, os.PathLike, bytes, bytearray, memoryview, NDArray[np.uint8]]
 
@@ -68,6 +83,9 @@ class Trajectory:
     ``q`` is scalar last (x, y, z, w). ``cov_diag`` is the diagonal of the
     estimator's 15×15 error covariance in its own error definition, ordered
     [p, v, attitude, accel bias, gyro bias]. ``flags`` are the FLAG_* bits.
+    ``status`` is each pose's :class:`PoseStatus` (as uint8), ``reasons`` its
+    :class:`StatusReason` bits, decided causally by the tracker as oitrack-rt
+    does (tracker-cli.md, "Pose status").
     """
 
     t: Array                      # (n,) s, device clock
@@ -78,6 +96,8 @@ class Trajectory:
     gyro_bias: Array              # (n, 3) rad/s, body frame
     cov_diag: Array               # (n, 15)
     flags: NDArray[np.uint32]     # (n,)
+    status: NDArray[np.uint8]     # (n,) PoseStatus values (0 OK, 1 COASTING, 2 INVALID)
+    reasons: NDArray[np.uint32]   # (n,) StatusReason bits: why a pose is not OK
     stats: dict[str, Any]         # {"decoder": {...}, "tracker": {...}, "filter": str, "gravity": [..]}
     filter: str = "riekf"
     w_body: Array = field(default_factory=lambda: np.zeros((0, 3)))  # (n, 3) bias-corrected rate, B
@@ -94,13 +114,31 @@ class Trajectory:
     def coasting(self) -> NDArray[np.bool_]:
         return (self.flags & FLAG_COASTING) != 0
 
+    def status_of(self, i: int) -> "PoseStatus":
+        """The status of pose i as a :class:`PoseStatus`."""
+        return PoseStatus(int(self.status[i]))
+
     def to_tum(self, path: str | os.PathLike) -> Path:
         """Write ``t tx ty tz qx qy qz qw`` lines (TUM; microsecond resolution)."""
         path = Path(path)
         data = np.column_stack([self.t, self.p, self.q])
         header = f"oitrack replay, filter {self.filter}: t tx ty tz qx qy qz qw"
-        np.savetxt(path, data, fmt=["%.6f"] + ["%.9f"] * 7, header=header, comments="# ")
+        np.savetxt(path, data, fmt=_POSE_FMT, header=header, comments="# ")
         return path
+
+    def status_lines(self) -> list[str]:
+        """``t STATUS`` per pose, t formatted exactly as in the TUM output."""
+        names = {int(s): s.name for s in PoseStatus}
+        return [f"{_T_FMT % t} {names[int(s)]}" for t, s in zip(self.t.tolist(), self.status.tolist())]
+
+    def write_status(self, dst: str | os.PathLike | Any) -> None:
+        """Write :meth:`status_lines` to a path (or FIFO) or an open text stream."""
+        text = "".join(line + "\n" for line in self.status_lines())
+        if hasattr(dst, "write"):
+            dst.write(text)
+            return
+        with open(dst, "w", encoding="ascii") as f:
+            f.write(text)
 
 
 def rig_json(rig: RigLike) -> str:
@@ -161,23 +199,25 @@ def replay(
         raise ValueError(f"unknown filter {filter!r} (expected one of {', '.join(FILTERS)})")
     r = _core.replay(rig_json(rig), read_stream(source), filter, dict(options), record_associations)
     return Trajectory(
-        t=r["t"],
-        p=r["p"],
-        q=r["q"],
-        v=r["v"],
-        accel_bias=r["accel_bias"],
-        gyro_bias=r["gyro_bias"],
-        cov_diag=r["cov_diag"],
-        flags=r["flags"],
-        stats=dict(r["stats"]),
+        t=r.t,
+        p=r.p,
+        q=r.q,
+        v=r.v,
+        accel_bias=r.accel_bias,
+        gyro_bias=r.gyro_bias,
+        cov_diag=r.cov_diag,
+        flags=r.flags,
+        status=r.status,
+        reasons=r.reasons,
+        stats=dict(r.stats),
         filter=filter,
-        w_body=r["w_body"],
-        accel=r["accel"],
-        resolver_t=r["resolver_t"],
-        resolver_um=r["resolver_um"],
-        associations=dict(r["associations"]) if "associations" in r else None,
-        final=None if r["final"] is None else {k: (np.asarray(v) if isinstance(v, list) else v)
-                                                 for k, v in dict(r["final"]).items()},
+        w_body=r.w_body,
+        accel=r.accel,
+        resolver_t=r.resolver_t,
+        resolver_um=r.resolver_um,
+        associations=None if r.associations is None else dict(r.associations),
+        final=None if r.final is None else {k: (np.asarray(v) if isinstance(v, list) else v)
+                                              for k, v in dict(r.final).items()},
     )
 
 
@@ -199,6 +239,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--input", required=True, help="recorded wire-protocol stream ('-' for stdin)")
     parser.add_argument("--filter", default="riekf", choices=FILTERS, help="estimator (default: riekf)")
     parser.add_argument("--out", default="-", help="TUM trajectory output (default: standard output)")
+    parser.add_argument("--status", default=None, metavar="FILE",
+                        help="also write one 't STATUS' line per pose (OK, COASTING, INVALID), t as in the TUM output")
     parser.add_argument(
         "-O",
         "--option",
@@ -217,18 +259,24 @@ def run(args: argparse.Namespace) -> int:
         for k, v in tracker_defaults().items():
             print(f"{k} = {v}")
         return 0
+    if args.status == "-" and args.out == "-":
+        raise ValueError("--status - and --out - cannot both be standard output")
     source: SourceLike
     source = sys.stdin.buffer.read() if args.input == "-" else args.input
     traj = replay(args.rig, source, args.filter, **dict(args.option))
     if args.out == "-":
         data = np.column_stack([traj.t, traj.p, traj.q])
-        np.savetxt(sys.stdout, data, fmt=["%.6f"] + ["%.9f"] * 7)
+        np.savetxt(sys.stdout, data, fmt=_POSE_FMT)
         sys.stdout.flush()
     else:
         traj.to_tum(args.out)
+    if args.status:
+        traj.write_status(sys.stdout if args.status == "-" else args.status)
     if not args.quiet:
         st = traj.stats
-        print(f"oitrack replay: {len(traj)} poses ({traj.filter})", file=sys.stderr)
+        counts = np.bincount(traj.status, minlength=len(PoseStatus)) if len(traj) else np.zeros(len(PoseStatus), int)
+        print(f"oitrack replay: {len(traj)} poses ({traj.filter}); status "
+              + ", ".join(f"{s.name} {int(counts[int(s)])}" for s in PoseStatus), file=sys.stderr)
         print(st["decoder"]["summary"], file=sys.stderr)
         print(st["tracker"]["summary"], file=sys.stderr)
     return 0

@@ -7,8 +7,19 @@ the usual files, and the ``oitrack simulate`` command.
 Conventions: positions in camera 0's frame C (OpenCV axes, metres), attitude
 ``q`` body → C, **scalar last** (x, y, z, w); times are the device clock in
 seconds as the decoder unwraps it (``t0_us / 1e6`` + seconds since the start).
-Times *in the configuration* (occlusion windows, camera phase, durations) are
-seconds since the start.
+Times *in the configuration* (occlusion windows, camera phase, durations, faults)
+are seconds since the start.
+
+Faults (all off by default) make real-looking faulty streams for tests of the
+tracker's pose status: ``device_reset_at`` (the device restarts: ``reset_gap``
+seconds of silence, then a boot banner, every seq from 0 and ``t_us`` from
+``reset_t0_us``), ``clock_jump_at`` / ``clock_jump_by`` (the device clock jumps
+forward), ``saturate_from`` / ``saturate_duration`` (every IMU count pinned at
+±``imu_count_limit``), ``blackout_from`` / ``blackout_duration`` (no blob at all
+in any camera, spurious ones included; CAMERA frames still sent). The truth (``t``,
+``camera_t``) stays one continuous physical timeline; ``t_device`` /
+``device_epoch`` (and ``camera_t_device`` / ``camera_epoch``) give the device's own
+clock per sample, ``imu_sent`` / ``camera_sent`` whether its frame is in the stream.
 """
 from __future__ import annotations
 
@@ -143,6 +154,17 @@ class ScenarioConfig:
     boot_banner: bool = True
     t0_us: int = 0  # device clock at the start (near 2**32 forces a wrap)
     imu_count_limit: int = 32767
+    # Faults (seconds since the start; None: off). See the module docstring.
+    device_reset_at: float | None = None  # the device restarts
+    reset_gap: float = 0.2  # s without any frame while it reboots
+    reset_t0_us: int = 0  # device clock when it is back
+    reset_banner: bool = True  # False: no boot banner after the reset (seen by the clock alone)
+    clock_jump_at: float | None = None  # the device clock jumps forward ...
+    clock_jump_by: float = 0.0  # ... by this many seconds (> 0, at most 86400)
+    saturate_from: float | None = None  # IMU counts at ±imu_count_limit on all axes ...
+    saturate_duration: float = 0.0  # ... for this long
+    blackout_from: float | None = None  # no blobs in any camera ...
+    blackout_duration: float = 0.0  # ... for this long
     rig: dict[str, Any] | str | None = None  # a rig file (dict or JSON text); default: the simulator's
     static: StaticParams = field(default_factory=StaticParams)
     rail: RailParams = field(default_factory=RailParams)
@@ -197,6 +219,20 @@ class Scenario:
     banner: str = ""
     t_start: float = 0.0
     saturated_samples: int = 0
+    # The device clock per IMU sample (s; NaN: not sent, the device was rebooting);
+    # equal to t without clock faults. On the wire t_us = round(t_device·1e6) mod 2**32.
+    t_device: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    device_epoch: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))  # resets before the sample
+    imu_sent: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # its IMU frame is in the stream
+    imu_saturated: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # counts at the limit
+    camera_t_device: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    camera_epoch: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))
+    camera_sent: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    reset_index: int = -1  # first IMU sample (index into t) sent after the reset; -1: none
+    camera_reset_index: int = -1  # first camera frame sent after the reset
+    clock_jump_index: int = -1  # first IMU sample on the jumped clock; -1: none
+    t_reset: float = float("nan")  # the device stops (output time base)
+    t_boot: float = float("nan")  # it is back: its banner (output time base)
     config: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -215,8 +251,9 @@ class Scenario:
         return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
 
     def write(self, outdir: str | Path) -> dict[str, Path]:
-        """Write ``stream.bin``, ``rig.json``, ``truth.tum`` (``t tx ty tz qx qy qz qw``)
-        and ``truth.npz``; returns the paths."""
+        """Write ``stream.bin``, ``rig.json``, ``truth.tum`` (``t tx ty tz qx qy qz qw``,
+        on the physical timeline ``t``) and ``truth.npz`` (with the device clock per
+        sample, ``t_device`` etc.); returns the paths."""
         out = Path(outdir)
         out.mkdir(parents=True, exist_ok=True)
         paths = {
@@ -248,6 +285,15 @@ class Scenario:
             rail_origin=self.rail_origin,
             rail_direction=self.rail_direction,
             gravity=self.gravity,
+            t_device=self.t_device,
+            device_epoch=self.device_epoch,
+            imu_sent=self.imu_sent,
+            imu_saturated=self.imu_saturated,
+            camera_t_device=self.camera_t_device,
+            camera_epoch=self.camera_epoch,
+            camera_sent=self.camera_sent,
+            reset_index=self.reset_index,
+            clock_jump_index=self.clock_jump_index,
         )
         return paths
 
@@ -262,6 +308,13 @@ class Scenario:
             f"spurious {int(((self.obs_marker < 0) & seen).sum())}, "
             f"dropped by the slot limit {int((~seen).sum())}, saturated IMU samples {self.saturated_samples}",
         ]
+        if self.reset_index >= 0 or np.isfinite(self.t_reset):
+            lines.append(f"  device reset at {self.t_reset - self.t_start:.3f} s, back at {self.t_boot - self.t_start:.3f} s "
+                         f"({int((~self.imu_sent).sum())} IMU samples not sent)")
+        if self.clock_jump_index >= 0:
+            j = self.clock_jump_index
+            by = float(self.config.get("clock_jump_by", float("nan")))
+            lines.append(f"  device clock jump at {self.t[j] - self.t_start:.3f} s by {by:g} s")
         if len(self.p):
             ok = np.isfinite(self.p).all(axis=1)
             if ok.any():
@@ -346,10 +399,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-gravity", action="store_true", help="leave gravity out of the rig (estimated at rest)")
     parser.add_argument("--t0-us", type=int, default=0, help="device clock at the start, µs")
     parser.add_argument("--broad-trial", default=None, help="BROAD HDF5 file (--scenario broad)")
+    faults = parser.add_argument_group("faults (seconds since the start; synthetic scenarios only)")
+    faults.add_argument("--reset-at", type=float, default=None, metavar="T",
+                        help="the device restarts at T: silence, boot banner, seq and t_us start again")
+    faults.add_argument("--reset-gap", type=float, default=0.2, metavar="S", help="reboot silence, s (default 0.2)")
+    faults.add_argument("--reset-t0-us", type=int, default=0, metavar="US", help="device clock after the reset (default 0)")
+    faults.add_argument("--no-reset-banner", action="store_true", help="no boot banner after the reset")
+    faults.add_argument("--clock-jump", default=None, metavar="T:BY",
+                        help="the device clock jumps forward by BY seconds at T")
+    faults.add_argument("--saturate", default=None, metavar="T:D",
+                        help="IMU counts pinned at their limit on all axes for D seconds from T")
+    faults.add_argument("--blackout", default=None, metavar="T:D", help="no blobs in any camera for D seconds from T")
+    faults.add_argument("--imu-count-limit", type=int, default=32767, help="IMU count range (default 32767)")
+
+
+def _pair(text: str | None, flag: str) -> tuple[float, float] | tuple[None, float]:
+    if text is None:
+        return None, 0.0
+    a, sep, b = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return float(a), float(b)
+    except ValueError:
+        raise ValueError(f"{flag} {text!r}: expected two numbers T:X") from None
 
 
 def run(args: argparse.Namespace) -> int:
+    jump_at, jump_by = _pair(args.clock_jump, "--clock-jump")
+    sat_from, sat_dur = _pair(args.saturate, "--saturate")
+    black_from, black_dur = _pair(args.blackout, "--blackout")
     if args.scenario == "broad":
+        if any(v is not None for v in (args.reset_at, jump_at, sat_from, black_from)):
+            raise ValueError("the fault options go with the synthetic scenarios, not --scenario broad")
         if not args.broad_trial:
             raise ValueError("--scenario broad needs --broad-trial PATH (a BROAD .hdf5 file)")
         from oitrack import broad
@@ -384,6 +466,17 @@ def run(args: argparse.Namespace) -> int:
             occlusions=list(args.occlude),
             gravity_in_rig=not args.no_gravity,
             t0_us=args.t0_us,
+            imu_count_limit=args.imu_count_limit,
+            device_reset_at=args.reset_at,
+            reset_gap=args.reset_gap,
+            reset_t0_us=args.reset_t0_us,
+            reset_banner=not args.no_reset_banner,
+            clock_jump_at=jump_at,
+            clock_jump_by=jump_by,
+            saturate_from=sat_from,
+            saturate_duration=sat_dur,
+            blackout_from=black_from,
+            blackout_duration=black_dur,
         )
         sc = simulate(cfg)
     paths = sc.write(args.out)

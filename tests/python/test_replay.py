@@ -12,6 +12,8 @@ from oitrack.replay import (
     FILTERS,
     FLAG_COASTING,
     FLAG_JUST_INITIALISED,
+    PoseStatus,
+    StatusReason,
     Trajectory,
     replay,
     tracker_defaults,
@@ -195,3 +197,67 @@ def test_to_tum_and_cli(short_rail: Any, tmp_path: Path, capsys: pytest.CaptureF
                  "--quiet"]) == 0
     assert main(["replay", "--rig", str(tmp_path / "nope.json"), "--input", str(stream), "--out", str(out)]) == 2
     assert "nope.json" in capsys.readouterr().err
+
+
+# --- pose status ---------------------------------------------------------------
+
+
+def test_pose_status_is_a_typed_enum() -> None:
+    import enum
+
+    import oitrack
+
+    assert issubclass(PoseStatus, enum.IntEnum) and oitrack.PoseStatus is PoseStatus
+    assert [(s.name, int(s)) for s in PoseStatus] == [("OK", 0), ("COASTING", 1), ("INVALID", 2)]
+    assert issubclass(StatusReason, enum.IntFlag)
+    assert int(StatusReason.COASTING) == 1 and int(StatusReason.DEVICE_RESET) == 1 << 5
+    assert int(StatusReason.INCONSISTENT) == 1 << 9
+    assert StatusReason.SATURATED | StatusReason.CLOCK_JUMP == (1 << 2) | (1 << 4)
+
+
+def test_trajectory_has_a_status_and_reasons_per_pose(short_rail: Any) -> None:
+    tr = replay(short_rail.rig, short_rail.stream)
+    n = len(tr)
+    assert n > 0
+    assert isinstance(tr.status, np.ndarray) and tr.status.dtype == np.uint8 and tr.status.shape == (n,)
+    assert isinstance(tr.reasons, np.ndarray) and tr.reasons.dtype == np.uint32 and tr.reasons.shape == (n,)
+    assert set(np.unique(tr.status).tolist()) <= {int(s) for s in PoseStatus}
+    known = 0
+    for r in StatusReason:
+        known |= int(r)
+    assert not (tr.reasons & ~np.uint32(known)).any()  # only documented bits
+    assert tr.status_of(0) in set(PoseStatus)
+    for filt in FILTERS:  # every estimator carries it
+        t2 = replay(short_rail.rig, short_rail.stream, filt)
+        assert t2.status.shape == (len(t2),) and t2.reasons.shape == (len(t2),)
+    empty = replay(short_rail.rig, b"")
+    assert empty.status.shape == (0,) and empty.reasons.shape == (0,)
+
+
+def test_cli_status_file_mirrors_the_tum_time_column(short_rail: Any, tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    from oitrack.cli import main
+
+    rig = tmp_path / "rig.json"
+    rig.write_text(json.dumps(short_rail.rig))
+    stream = tmp_path / "stream.bin"
+    stream.write_bytes(short_rail.stream)
+    out, status = tmp_path / "traj.tum", tmp_path / "traj.status"
+    assert main(["replay", "--rig", str(rig), "--input", str(stream), "--out", str(out), "--status", str(status)]) == 0
+    err = capsys.readouterr().err
+    assert "status OK" in err and "INVALID" in err
+    tum = [ln.split() for ln in out.read_text().splitlines() if not ln.startswith("#")]
+    st = [ln.split(" ") for ln in status.read_text().splitlines()]
+    ref = replay(short_rail.rig, short_rail.stream)
+    assert len(st) == len(tum) == len(ref)
+    assert all(len(x) == 2 for x in st)
+    assert [x[0] for x in st] == [x[0] for x in tum]  # t printed exactly as on the pose line
+    assert [x[1] for x in st] == [PoseStatus(int(v)).name for v in ref.status]
+    assert status.read_text().endswith("\n")
+    # Poses on standard output, status to a file: the same t strings.
+    assert main(["replay", "--rig", str(rig), "--input", str(stream), "--status", str(status), "--quiet"]) == 0
+    lines = [ln.split() for ln in capsys.readouterr().out.splitlines()]
+    assert [x[0] for x in lines] == [ln.split(" ")[0] for ln in status.read_text().splitlines()]
+    # Both on standard output is refused with a sentence.
+    assert main(["replay", "--rig", str(rig), "--input", str(stream), "--status", "-"]) == 2
+    assert "--status" in capsys.readouterr().err

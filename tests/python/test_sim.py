@@ -228,3 +228,86 @@ def test_cli_simulate(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
         _cli(["--scenario", "rail", "--duration", "-1", "--out", str(tmp_path / "bad")])
     with pytest.raises(ValueError, match="broad-trial"):
         _cli(["--scenario", "broad", "--out", str(tmp_path / "bad")])
+
+
+# --- faults ------------------------------------------------------------------------
+
+
+def test_fault_config_through_python_reaches_the_stream() -> None:
+    sc = simulate(ScenarioConfig(kind="static", duration=3.0, seed=4, t0_us=10_000_000, device_reset_at=1.0,
+                                 reset_gap=0.1, reset_t0_us=250, clock_jump_at=2.0, clock_jump_by=30.0,
+                                 saturate_from=0.4, saturate_duration=0.2, blackout_from=2.4, blackout_duration=0.2))
+    n = len(sc.t)
+    for name, dtype in (("t_device", np.float64), ("device_epoch", np.uint8), ("imu_sent", np.bool_),
+                        ("imu_saturated", np.bool_)):
+        a = getattr(sc, name)
+        assert a.shape == (n,) and a.dtype == dtype, name
+    rel = sc.t - sc.t_start
+    np.testing.assert_allclose(np.diff(sc.t), 0.004, atol=1e-9)  # one physical timeline
+    np.testing.assert_array_equal(sc.device_epoch, (rel >= 1.0 - 1e-9).astype(np.uint8))
+    gap = (rel >= 1.0 - 1e-9) & (rel < 1.1 - 1e-9)
+    np.testing.assert_array_equal(sc.imu_sent, ~gap)
+    assert np.isnan(sc.t_device[gap]).all()
+    before, after = rel < 1.0 - 1e-9, rel >= 1.1 - 1e-9
+    np.testing.assert_allclose(sc.t_device[before], sc.t[before], atol=1e-9)
+    jumped = rel >= 2.0 - 1e-9
+    np.testing.assert_allclose(sc.t_device[after], 250e-6 + (sc.t[after] - sc.t_boot) + 30.0 * jumped[after],
+                               atol=1e-9)
+    assert sc.reset_index == int(np.argmax(after)) and abs(sc.t_boot - sc.t_start - 1.1) < 1e-12
+    assert sc.clock_jump_index == int(np.argmax(jumped))
+    np.testing.assert_array_equal(sc.imu_saturated, (rel >= 0.4 - 1e-9) & (rel < 0.6 - 1e-9))
+    assert sc.saturated_samples == 50
+    # The stream frame by frame (whatever a decoder's time base makes of it): the
+    # sent samples, their wire clock and counts, two banners with seq 0.
+    import struct
+
+    from oitrack.emulate import TYPE_IMU, TYPE_TEXT, scan_frames
+
+    frames = list(scan_frames(sc.stream))
+    imu = [f for f in frames if f.ftype == TYPE_IMU]
+    assert [f.seq for f in frames if f.ftype == TYPE_TEXT] == [0, 0]
+    assert len(imu) == int(sc.imu_sent.sum())
+    wire = (np.round(sc.t_device[sc.imu_sent] * 1e6).astype(np.int64) & 0xFFFFFFFF).tolist()
+    assert [f.t_us for f in imu] == wire
+    counts = np.abs(np.array([struct.unpack("<6h", f.payload(sc.stream)) for f in imu]))
+    sent_sat = sc.imu_saturated[sc.imu_sent]
+    assert (counts[sent_sat] == 32767).all() and (counts[~sent_sat] < 32767).all()
+    assert _core.decode(sc.stream, 2)["stats"]["crc_errors"] == 0
+    # Blackout: the camera frames in it carry no blob.
+    assert sc.camera_sent.dtype == np.bool_ and sc.camera_t_device.shape == sc.camera_t.shape
+    dark = ((sc.camera_t - sc.t_start) >= 2.4 - 1e-9) & ((sc.camera_t - sc.t_start) < 2.6 - 1e-9)
+    assert dark.sum() == 5
+    seen_frames = set(sc.obs_frame[sc.obs_slot >= 0].tolist())
+    assert not seen_frames & set(np.flatnonzero(dark).tolist())
+    assert "device reset at 1.000 s" in sc.summary() and "clock jump at 2.000 s by 30" in sc.summary()
+
+
+@pytest.mark.parametrize(
+    ("config", "message"),
+    [
+        ({"device_reset_at": -1.0}, "device_reset_at"),
+        ({"clock_jump_at": 1.0}, "clock_jump_by"),
+        ({"clock_jump_at": 1.0, "clock_jump_by": 1e6}, "clock_jump_by"),
+        ({"saturate_from": 1.0, "saturate_duration": -1.0}, "saturate_duration"),
+        ({"blackout_from": "1"}, "blackout_from must be a number"),
+        ({"reset_t0_us": -1}, "reset_t0_us"),
+    ],
+)
+def test_bad_fault_settings_raise_value_error(config: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        _core.simulate({"kind": "static", "duration": 1.0, **config})
+
+
+def test_cli_simulate_faults(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = _cli(["--scenario", "static", "--duration", "3", "--out", str(tmp_path), "--reset-at", "1",
+               "--reset-gap", "0.5", "--reset-t0-us", "99", "--clock-jump", "2:3600", "--saturate", "0.2:0.1",
+               "--blackout", "2.5:0.2"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "device reset at 1.000 s, back at 1.500 s (125 IMU samples not sent)" in out
+    assert "clock jump at 2.000 s by 3600" in out and "saturated IMU samples 25" in out
+    z = np.load(tmp_path / "truth.npz")
+    assert z["imu_sent"].sum() == len(z["t"]) - 125 and int(z["reset_index"]) == 375
+    assert abs(z["t_device"][int(z["clock_jump_index"])] - z["t"][int(z["clock_jump_index"])] - (3600 - 1.5 + 99e-6)) < 1e-6
+    with pytest.raises(ValueError, match="--clock-jump"):
+        _cli(["--scenario", "static", "--out", str(tmp_path / "bad"), "--clock-jump", "2"])

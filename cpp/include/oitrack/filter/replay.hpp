@@ -27,6 +27,8 @@ struct ReplayResult {
   std::vector<double> w_body, a;  // n×3: bias-corrected rate (B), acceleration (C)
   std::vector<double> P_diag;     // n×15, the estimator's error definition
   std::vector<std::uint32_t> flags;  // n
+  std::vector<std::uint8_t> status;    // n, PoseStatus
+  std::vector<std::uint32_t> reasons;  // n, status_reason bits
   std::vector<double> resolver_t;
   std::vector<std::int32_t> resolver_um;
   std::vector<AssociationRecord> associations;
@@ -54,6 +56,8 @@ inline ReplayResult replay(const Rig& rig, const std::uint8_t* data, std::size_t
   r.q.reserve(4 * cap);
   r.P_diag.reserve(15 * cap);
   r.flags.reserve(cap);
+  r.status.reserve(cap);
+  r.reasons.reserve(cap);
   if (ro.record_associations) {
     r.associations.reserve(n / 50 * 8 + 16);
     tracker.set_association_log(&r.associations);
@@ -80,6 +84,8 @@ inline ReplayResult replay(const Rig& rig, const std::uint8_t* data, std::size_t
     r.q.push_back(e.q.w());
     for (int k = 0; k < 15; ++k) r.P_diag.push_back(e.P_diag[k]);
     r.flags.push_back(e.flags);
+    r.status.push_back(static_cast<std::uint8_t>(e.status));
+    r.reasons.push_back(e.reasons);
   };
   dec.feed(data, n, on_frame);
   dec.finish(on_frame);
