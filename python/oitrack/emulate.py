@@ -26,6 +26,20 @@ Faults (``--fault``, repeatable, reproducible with ``--seed``):
 
 Fault times are stream time (seconds after the first IMU frame, before --rate-scale).
 
+``--reset-at T`` (repeatable) makes the emulated device restart T seconds into the
+stream as wire-protocol.md's "Device reset" says: it sends nothing for ``--reset-gap``
+seconds (default 0.2; what was due then is lost, and so is a CAMERA frame exposed
+before the restart), then its boot banner (TEXT, seq 0) first; from there every
+per-type seq starts again at 0 and t_us at ``--reset-t0-us`` (default 0) plus the time
+since it came back. The frames are re-encoded with the C++ encoder.
+
+The emulator stops within a few milliseconds when its reader goes away (it closes
+the slave: the master polls POLLHUP; with ``--output`` a FIFO or pipe whose reader
+closes: EPIPE), says ``reader gone`` on standard error and exits 0, like a device
+whose host hung up. ``--output PATH`` writes into an existing FIFO (opened when a
+reader is there) or, with ``-``, into standard output (a pipe) instead of a
+pseudo-terminal; the device path line is then not printed.
+
 At the end the emulator waits until the reader has taken everything (``--linger``
 seconds at most), closes the master — the reader sees a hang-up — and prints what it
 sent and what it damaged on standard error.
@@ -34,11 +48,13 @@ from __future__ import annotations
 
 import argparse
 import array
+import errno
 import fcntl
 import os
 import random
 import select
 import signal
+import stat
 import struct
 import sys
 import tempfile
@@ -97,10 +113,26 @@ def crc16(data: bytes, crc: int = 0xFFFF) -> int:
     return _crc16_py(data, crc)
 
 
+def _native_encoder():
+    try:
+        from oitrack import _core
+
+        return getattr(_core, "encode_frame", None)
+    except ImportError:  # pragma: no cover - the module is not built
+        return None
+
+
+_ENCODE_NATIVE = _native_encoder()
+
+
 def encode_frame(ftype: int, seq: int, t_us: int, payload: bytes) -> bytes:
-    """One frame: sync, type, length, seq, t_us, payload, CRC (little-endian)."""
+    """One frame: sync, type, length, seq, t_us, payload, CRC (little-endian). The C++
+    encoder (io/wire_encoder.hpp, through ``_core.encode_frame``) when the module is
+    built; seq and t_us are taken modulo 2**16 and 2**32 as on the wire."""
     if len(payload) > 255:
         raise ValueError(f"payload of {len(payload)} bytes does not fit one frame (at most 255)")
+    if _ENCODE_NATIVE is not None:
+        return bytes(_ENCODE_NATIVE(int(ftype), int(seq) & 0xFFFF, int(t_us) & 0xFFFFFFFF, bytes(payload)))
     body = struct.pack("<BBHI", ftype, len(payload), seq & 0xFFFF, t_us & 0xFFFFFFFF) + bytes(payload)
     return SYNC + body + struct.pack("<H", crc16(body))
 
@@ -145,6 +177,7 @@ class Chunk:
     data: bytes
     frames: int = 0
     stream_t: float = 0.0  # stream seconds after the first IMU frame
+    ext_us: int = 0  # the chunk's IMU frame's t_us, unwrapped (device µs of the original stream)
 
 
 def schedule(data: bytes, rate_scale: float = 1.0) -> list[Chunk]:
@@ -157,6 +190,8 @@ def schedule(data: bytes, rate_scale: float = 1.0) -> list[Chunk]:
     t0_us: int | None = None
     last_raw = 0
     ext = 0  # unwrapped µs of the newest IMU frame
+    cur_ext = 0
+    seen_imu = False
     cut = 0  # start of the current chunk
     cur_t = 0.0
     in_chunk = 0
@@ -172,13 +207,86 @@ def schedule(data: bytes, rate_scale: float = 1.0) -> list[Chunk]:
                     ext += d
                     last_raw = f.t_us
             if f.start > cut or in_chunk:
-                chunks.append(Chunk(cur_t / rate_scale, data[cut : f.start], in_chunk, cur_t))
+                # (bytes before the first IMU frame go with it: its clock)
+                chunks.append(Chunk(cur_t / rate_scale, data[cut : f.start], in_chunk, cur_t,
+                                    cur_ext if seen_imu else ext))
+            seen_imu = True
             cut, in_chunk = f.start, 0
             cur_t = (ext - t0_us) / 1e6
+            cur_ext = ext
         in_chunk += 1
     if cut < len(data):
-        chunks.append(Chunk(cur_t / rate_scale, data[cut:], in_chunk, cur_t))
+        chunks.append(Chunk(cur_t / rate_scale, data[cut:], in_chunk, cur_t, cur_ext))
     return chunks
+
+
+DEFAULT_BANNER = "oitrack emulate: device restarted"
+
+
+@dataclass
+class ResetReport:
+    at: float  # stream s
+    gap: float
+    lost_frames: int = 0  # not sent: due while rebooting, or exposed before the restart
+
+
+def device_reset(chunks: list[Chunk], at: float, gap: float = 0.2, t0_us: int = 0,
+                 banner: str = DEFAULT_BANNER) -> tuple[list[Chunk], ResetReport]:
+    """The chunks as a device that restarts ``at`` stream seconds would send them
+    (wire-protocol.md, "Device reset"): nothing for ``gap`` seconds, then the boot
+    banner (TEXT, seq 0) first; every frame from then on re-encoded with its type's seq
+    counting again from 0 and t_us = ``t0_us`` + (its time − the moment it came back).
+    A frame sampled before that moment (a CAMERA frame read out late) is lost with the
+    reset. Bytes that are no frame (damage in a recording) pass unchanged. Chunks keep
+    their schedule."""
+    if not (at >= 0 and gap >= 0):
+        raise ValueError(f"--reset-at {at} / --reset-gap {gap}: times must not be negative")
+    if not 0 <= t0_us <= 0xFFFFFFFF:
+        raise ValueError(f"--reset-t0-us {t0_us}: must be 0 .. 2**32-1")
+    rep = ResetReport(at, gap)
+    if not chunks:
+        return chunks, rep
+    first_ext = chunks[0].ext_us - round(chunks[0].stream_t * 1e6)
+    boot_ext = first_ext + round((at + gap) * 1e6)
+    seq: dict[int, int] = {}
+    out: list[Chunk] = []
+    banner_sent = False
+    for c in chunks:
+        if c.stream_t < at - 1e-9:
+            out.append(c)
+            continue
+        if c.stream_t < at + gap - 1e-9:  # rebooting: silence
+            rep.lost_frames += c.frames
+            continue
+        data = c.data
+        buf = bytearray()
+        if not banner_sent:
+            buf += encode_frame(TYPE_TEXT, 0, t0_us, banner.encode("utf-8")[:255])
+            seq[TYPE_TEXT] = 1
+            banner_sent = True
+        pos = 0
+        frames = 1 if buf else 0  # the banner
+        # The others are placed on the clock against the chunk's IMU frame.
+        anchor = next((f.t_us for f in scan_frames(data) if f.ftype == TYPE_IMU), None)
+        for f in scan_frames(data):
+            buf += data[pos : f.start]
+            pos = f.end
+            d = 0
+            if anchor is not None:
+                d = (f.t_us - anchor) & 0xFFFFFFFF
+                if d >= 1 << 31:
+                    d -= 1 << 32
+            ext = c.ext_us + d
+            if ext < boot_ext:
+                rep.lost_frames += 1
+                continue
+            n = seq.get(f.ftype, 0)
+            seq[f.ftype] = n + 1
+            buf += encode_frame(f.ftype, n, t0_us + ext - boot_ext, f.payload(data))
+            frames += 1
+        buf += data[pos:]
+        out.append(Chunk(c.t, bytes(buf), frames, c.stream_t, c.ext_us))
+    return out, rep
 
 
 # --- faults ------------------------------------------------------------------
@@ -303,6 +411,7 @@ class PtyPort:
             os.close(slave)
         os.set_blocking(self.master, False)
         self._probe: int | None = None
+        self.hung_up = False
         self.link = None
         if link:
             p = Path(link)
@@ -314,9 +423,12 @@ class PtyPort:
             self.link = p
 
     def reader_present(self) -> bool:
+        """A reader has the slave open (the master polls POLLHUP while nobody does)."""
+        if self.master is None:
+            return False
         p = select.poll()
         p.register(self.master, select.POLLOUT)
-        return not any(ev & select.POLLHUP for _, ev in p.poll(0))
+        return not any(ev & (select.POLLHUP | select.POLLERR | select.POLLNVAL) for _, ev in p.poll(0))
 
     def wait_reader(self, stop: "callable[[], bool]") -> bool:
         """Block until a reader has the slave open (False if stopped first)."""
@@ -327,35 +439,42 @@ class PtyPort:
         return True
 
     def unread(self) -> int:
-        """Bytes written but not yet read by the other side."""
-        if self._probe is None:
-            try:
-                self._probe = os.open(self.path, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
-            except OSError:
-                return 0
-        buf = array.array("i", [0])
+        """Bytes written but not yet read by the other side. The slave is opened for the
+        query and closed again at once: held open, it would hide the reader's hang-up."""
         try:
-            fcntl.ioctl(self._probe, termios.FIONREAD, buf, True)
+            probe = os.open(self.path, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
         except OSError:
             return 0
+        buf = array.array("i", [0])
+        try:
+            fcntl.ioctl(probe, termios.FIONREAD, buf, True)
+        except OSError:
+            return 0
+        finally:
+            os.close(probe)
         return int(buf[0])
 
     def write(self, data: bytes, stop: "callable[[], bool]" = lambda: False, patience: float = 1.0) -> bool:
         """Writes all of ``data``; False when some could not go out: nobody took bytes
         for ``patience`` seconds (a device does not wait for its host: the rest is lost),
-        or the port failed."""
+        the reader went away (``self.hung_up``), or the port failed."""
         view = memoryview(data)
         waited = 0.0
         while view:
             try:
                 n = os.write(self.master, view)
             except BlockingIOError:
+                if not self.reader_present():
+                    self.hung_up = True
+                    return False
                 if stop() or waited >= patience:
                     return False
                 select.select([], [self.master], [], 0.05)
                 waited += 0.05
                 continue
-            except OSError:
+            except OSError as exc:
+                if exc.errno in (errno.EIO, errno.EPIPE):
+                    self.hung_up = True
                 return False
             view = view[n:]
             waited = 0.0
@@ -378,6 +497,101 @@ class PtyPort:
             self.link = None
 
 
+class FdPort:
+    """A FIFO (``--output PATH``) or standard output (``--output -``): a pipe whose
+    reader leaving shows as EPIPE / POLLERR. Same interface as :class:`PtyPort`."""
+
+    link = None
+
+    def __init__(self, output: str, wait: bool = True):
+        self.hung_up = False
+        self._owned = output != "-"
+        if output == "-":
+            self.path = "<stdout>"
+            self.fd = sys.stdout.fileno()
+        else:
+            self.path = output
+            try:
+                st = os.stat(output)
+            except OSError:
+                raise OSError(f"--output {output}: no such FIFO (make it with mkfifo, or use '-')") from None
+            if not stat.S_ISFIFO(st.st_mode):
+                raise OSError(f"--output {output}: not a FIFO (use a FIFO or '-')")
+            self.fd = -1
+            self._wait = wait
+        self._blocking_before = None
+
+    def _open(self, stop: "callable[[], bool]") -> bool:
+        if self.fd >= 0:
+            return True
+        while True:
+            try:
+                self.fd = os.open(self.path, os.O_WRONLY | os.O_NONBLOCK)  # ENXIO until a reader is there
+                return True
+            except OSError as exc:
+                if exc.errno != errno.ENXIO:
+                    raise OSError(f"--output {self.path}: {exc.strerror}") from None
+            if stop():
+                return False
+            time.sleep(0.005)
+
+    def reader_present(self) -> bool:
+        if self.fd < 0:
+            return False
+        p = select.poll()
+        p.register(self.fd, select.POLLOUT)
+        return not any(ev & (select.POLLERR | select.POLLHUP | select.POLLNVAL) for _, ev in p.poll(0))
+
+    def wait_reader(self, stop: "callable[[], bool]") -> bool:
+        return self._open(stop)
+
+    def unread(self) -> int:
+        if self.fd < 0:
+            return 0
+        buf = array.array("i", [0])
+        try:
+            fcntl.ioctl(self.fd, termios.FIONREAD, buf, True)
+        except OSError:
+            return 0
+        return int(buf[0])
+
+    def write(self, data: bytes, stop: "callable[[], bool]" = lambda: False, patience: float = 1.0) -> bool:
+        if self.fd < 0 and not self._open(lambda: True):
+            return False  # --no-wait and nobody reading yet: lost, like on a serial line
+        if self._blocking_before is None:
+            self._blocking_before = os.get_blocking(self.fd)
+            os.set_blocking(self.fd, False)
+        view = memoryview(data)
+        waited = 0.0
+        while view:
+            try:
+                n = os.write(self.fd, view)
+            except BlockingIOError:
+                if stop() or waited >= patience:
+                    return False
+                select.select([], [self.fd], [], 0.05)
+                waited += 0.05
+                continue
+            except OSError as exc:  # BrokenPipeError: the reader closed its end
+                if exc.errno in (errno.EPIPE, errno.EIO):
+                    self.hung_up = True
+                return False
+            view = view[n:]
+            waited = 0.0
+        return True
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            if self._owned:
+                os.close(self.fd)
+            elif self._blocking_before is not None:
+                try:
+                    os.set_blocking(self.fd, self._blocking_before)
+                except OSError:
+                    pass
+        self.fd = -1
+
+
 def _sleep_until(deadline: float) -> None:
     """Sleep to ``deadline`` (perf_counter seconds): coarse sleep, then a short spin."""
     while True:
@@ -398,14 +612,17 @@ class PlayResult:
     frames: int = 0
     disconnected: bool = False
     interrupted: bool = False
+    reader_gone: bool = False  # the reader closed the device: stopped
     late_max: float = 0.0  # s, worst lateness of a write against its schedule
     write_errors: int = 0
 
 
-def play(port: PtyPort, chunks: list[Chunk], faults: Faults, start_delay: float = 0.0,
+def play(port: "PtyPort | FdPort", chunks: list[Chunk], faults: Faults, start_delay: float = 0.0,
          wait_reader: bool = True) -> PlayResult:
     """Write the chunks at their times (perf_counter based), once a reader is there
-    (``wait_reader``) and ``start_delay`` seconds later."""
+    (``wait_reader``) and ``start_delay`` seconds later. Stops as soon as a reader that
+    was there has gone (``reader_gone``): checked before every write and every 50 ms
+    while waiting."""
     res = PlayResult()
     stalls = sorted(faults.stalls)
     stop = {"flag": False}
@@ -418,10 +635,32 @@ def play(port: PtyPort, chunks: list[Chunk], faults: Faults, start_delay: float 
         if wait_reader and not port.wait_reader(lambda: stop["flag"]):
             res.interrupted = True
             return res
+        seen = {"reader": port.reader_present()}
+
+        def gone() -> bool:
+            if port.hung_up:
+                return True
+            here = port.reader_present()
+            if here:
+                seen["reader"] = True
+            return seen["reader"] and not here
+
+        def wait_until(deadline: float) -> bool:
+            """Sleeps to the deadline; False when stopped or the reader went meanwhile."""
+            while deadline - time.perf_counter() > 0.05:
+                time.sleep(0.05)
+                if stop["flag"] or gone():
+                    return False
+            _sleep_until(deadline)
+            return True
+
         t_start = time.perf_counter() + start_delay
         for c in chunks:
             if stop["flag"]:
                 res.interrupted = True
+                break
+            if gone():
+                res.reader_gone = True
                 break
             if faults.disconnect is not None and c.stream_t >= faults.disconnect:
                 res.disconnected = True
@@ -434,9 +673,15 @@ def play(port: PtyPort, chunks: list[Chunk], faults: Faults, start_delay: float 
                     t0_wall = t0 * c.t / c.stream_t if c.stream_t > 0 else 0.0
                     if due < t_start + t0_wall + d:
                         due = t_start + t0_wall + d
-            _sleep_until(due)
+            if not wait_until(due):
+                res.interrupted = stop["flag"]
+                res.reader_gone = not stop["flag"]
+                break
             res.late_max = max(res.late_max, time.perf_counter() - due)
             if not port.write(c.data, lambda: stop["flag"]):
+                if port.hung_up or gone():
+                    res.reader_gone = True
+                    break
                 res.write_errors += 1
             res.chunks += 1
             res.bytes += len(c.data)
@@ -489,6 +734,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start at once (after --start-delay) instead of waiting for a reader to open the device")
     parser.add_argument("--linger", type=float, default=2.0,
                         help="at the end, wait at most this long for the reader to take everything (default 2)")
+    parser.add_argument("--reset-at", type=float, action="append", default=[], metavar="SECONDS",
+                        help="the device restarts SECONDS into the stream: silence, boot banner, seq and t_us "
+                             "start again (repeatable)")
+    parser.add_argument("--reset-gap", type=float, default=0.2, metavar="SECONDS",
+                        help="--reset-at: nothing is sent while the device reboots (default 0.2)")
+    parser.add_argument("--reset-t0-us", type=int, default=0, metavar="US",
+                        help="--reset-at: the device clock when it is back (default 0)")
+    parser.add_argument("--output", default=None, metavar="FIFO|-",
+                        help="write into this FIFO, or '-' for standard output, instead of a pseudo-terminal")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -497,30 +751,51 @@ def run(args: argparse.Namespace) -> int:
     chunks = schedule(stream, args.rate_scale)
     if not chunks:
         raise ValueError("the stream holds no wire-protocol frames")
+    resets = []
+    for at in sorted(args.reset_at):
+        chunks, rep = device_reset(chunks, at, args.reset_gap, args.reset_t0_us)
+        resets.append(rep)
     chunks = faults.apply(chunks, random.Random(args.seed))
-    port = PtyPort(args.link)
+    port: PtyPort | FdPort
+    if args.output is not None:
+        if args.link:
+            raise ValueError("--link goes with the pseudo-terminal, not with --output")
+        port = FdPort(args.output)
+    else:
+        port = PtyPort(args.link)
+    left = 0
     try:
-        sys.stdout.write(port.path + "\n")
-        sys.stdout.flush()
+        if args.output is None:
+            sys.stdout.write(port.path + "\n")
+            sys.stdout.flush()
         print(f"oitrack emulate: device {port.path}" + (f" (link {port.link})" if port.link else "")
-              + f", rig {rig_path}, {len(stream)} B over {chunks[-1].t:.1f} s", file=sys.stderr, flush=True)
+              + f", rig {rig_path}, {len(stream)} B over {chunks[-1].t:.1f} s"
+              + "".join(f"; device reset at {r.at:g} s ({r.gap:g} s reboot)" for r in resets),
+              file=sys.stderr, flush=True)
         res = play(port, chunks, faults, args.start_delay, wait_reader=not args.no_wait)
-        if not res.disconnected:
+        if not (res.disconnected or res.reader_gone or res.interrupted):
             # Bytes written to the master reach the slave's buffer a little later
             # (the kernel's flip buffer), so "nothing unread" must hold for a while.
             deadline = time.monotonic() + max(args.linger, 0.0)
             quiet = 0
             while time.monotonic() < deadline and quiet < 5:
+                if not port.reader_present():
+                    res.reader_gone = True
+                    break
                 time.sleep(0.02)
                 quiet = quiet + 1 if port.unread() == 0 else 0
-        left = port.unread()
+        left = 0 if res.reader_gone else port.unread()
     finally:
         port.close()
-    how = "disconnected" if res.disconnected else "interrupted" if res.interrupted else "done"
+    how = ("disconnected" if res.disconnected else "interrupted" if res.interrupted
+           else "reader gone" if res.reader_gone else "done")
+    lost = sum(r.lost_frames for r in resets)
     print(f"oitrack emulate: {how}: sent {res.bytes} B in {res.chunks} writes ({res.frames} frames), "
-          f"{res.write_errors} writes not taken, {left} B unread at close, worst lateness {res.late_max * 1e3:.2f} ms; faults: {faults.report()}",
+          f"{res.write_errors} writes not taken, {left} B unread at close, worst lateness {res.late_max * 1e3:.2f} ms; "
+          f"faults: {faults.report()}" + (f"; {len(resets)} device reset(s), {lost} frames lost to them" if resets else ""),
           file=sys.stderr, flush=True)
     return 0
 
 
-__all__ = ["crc16", "encode_frame", "scan_frames", "schedule", "Faults", "PtyPort", "play", "add_arguments", "run"]
+__all__ = ["crc16", "encode_frame", "scan_frames", "schedule", "device_reset", "ResetReport", "Faults", "PtyPort",
+           "FdPort", "play", "add_arguments", "run"]

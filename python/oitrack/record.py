@@ -5,8 +5,9 @@ pyserial (8N1, no flow control), writes every byte it receives to ``FILE`` uncha
 a recording is the raw stream, byte for byte (wire-protocol.md) — and shows on
 standard error how many frames of each type arrived and how many were damaged or lost
 (an incremental frame counter; the bytes are never altered or dropped). It stops after
-``--duration`` seconds, on Ctrl-C / SIGTERM, or when the port disappears, and prints a
-summary.
+``--duration`` seconds, on Ctrl-C / SIGTERM, or when the port hangs up (the device
+or emulator closed it, a USB adapter was unplugged: "hang-up", exit 0, the file holds
+everything received), and prints a summary.
 """
 from __future__ import annotations
 
@@ -132,7 +133,9 @@ def run(args: argparse.Namespace) -> int:
                 try:
                     data = port.read(port.in_waiting or 1)
                 except (serial.SerialException, OSError) as exc:
-                    stop["why"] = f"port closed ({exc})"
+                    # The other end hung up (a pty's master closed, a USB adapter
+                    # unplugged): everything read so far is in the file.
+                    stop["why"] = f"hang-up: the port closed ({exc})"
                     break
                 if data:
                     out.write(data)

@@ -17,8 +17,10 @@ from oitrack import sim
 from oitrack.emulate import (
     TYPE_CAMERA,
     TYPE_IMU,
+    TYPE_TEXT,
     Faults,
     crc16,
+    device_reset,
     encode_frame,
     scan_frames,
     schedule,
@@ -218,7 +220,7 @@ def test_record_from_the_emulator_is_byte_exact(case, tmp_path):
     assert p.returncode == 0, err
     assert r.returncode == 0, r.stderr
     assert out.read_bytes() == stream.read_bytes()
-    assert "port closed" in r.stderr  # it stopped when the emulator hung up
+    assert "hang-up" in r.stderr  # it stopped when the emulator hung up
     n_imu = sum(f.ftype == TYPE_IMU for f in scan_frames(stream.read_bytes()))
     assert f"imu {n_imu}," in r.stderr and "crc errors 0" in r.stderr
 
@@ -238,6 +240,146 @@ def test_record_duration_and_bad_port(case, tmp_path):
     r = subprocess.run([*CLI, "record", "--port", str(tmp_path / "ttyNONE"), "--out", str(out)],
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 2 and "ttyNONE" in r.stderr
+
+
+# --- the reader going away ----------------------------------------------------------
+
+
+def _long_emulator(tmp_path, *extra: str) -> tuple[subprocess.Popen, str]:
+    return start_emulator("--scenario", "static", "--duration", "60", "--rig", str(tmp_path / "rig.json"),
+                          "--start-delay", "0", *extra)
+
+
+def test_emulator_stops_within_a_second_when_its_reader_closes_the_pty(tmp_path):
+    import termios
+    import tty
+
+    p, path = _long_emulator(tmp_path)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOCTTY)
+        tty.setraw(fd, termios.TCSANOW)
+        got = b""
+        t_end = time.monotonic() + 0.6
+        while time.monotonic() < t_end:
+            if select.select([fd], [], [], 0.1)[0]:
+                got += os.read(fd, 65536)
+        os.close(fd)
+        t_closed = time.monotonic()
+        _, err = p.communicate(timeout=20)
+        elapsed = time.monotonic() - t_closed
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 0, err
+    assert elapsed < 2.0, (elapsed, err)
+    assert "reader gone" in err
+    assert sum(f.ftype == TYPE_IMU for f in scan_frames(got)) > 50  # it was playing
+
+
+def test_emulator_stops_when_its_fifo_or_pipe_reader_leaves(tmp_path):
+    fifo = tmp_path / "stream.fifo"
+    os.mkfifo(fifo)
+    p = subprocess.Popen([*CLI, "emulate", "--scenario", "static", "--duration", "60", "--rig",
+                          str(tmp_path / "rig.json"), "--start-delay", "0", "--output", str(fifo)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        with open(fifo, "rb", buffering=0) as f:  # blocks until the emulator opens its end
+            got = b""
+            t_end = time.monotonic() + 0.6
+            while time.monotonic() < t_end:
+                got += f.read(4096)
+        t_closed = time.monotonic()
+        out, err = p.communicate(timeout=20)
+        elapsed = time.monotonic() - t_closed
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 0 and elapsed < 2.0, (elapsed, err)
+    assert "reader gone" in err and out == ""  # no device path line with --output
+    assert sum(f.ftype == TYPE_IMU for f in scan_frames(got)) > 50
+    # Standard output into a pipe: the same when the pipe's reader closes it.
+    p = subprocess.Popen([*CLI, "emulate", "--scenario", "static", "--duration", "60", "--rig",
+                          str(tmp_path / "rig.json"), "--start-delay", "0", "--output", "-"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        first = p.stdout.read(2000)
+        p.stdout.close()
+        t_closed = time.monotonic()
+        p.wait(timeout=20)
+        elapsed = time.monotonic() - t_closed
+        err = p.stderr.read().decode()
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        p.stderr.close()
+    assert first[:2] == b"\xa5\x5a"  # the stream itself, from its first byte
+    assert p.returncode == 0 and elapsed < 2.0, (elapsed, err)
+    assert "reader gone" in err
+
+
+# --- the emulated device reset -------------------------------------------------------
+
+
+def _check_reset(data: bytes, t0_us: int, orig: bytes) -> None:
+    frames = list(scan_frames(data))
+    texts = [i for i, f in enumerate(frames) if f.ftype == TYPE_TEXT]
+    assert len(texts) == 2 and texts[0] == 0  # the simulator's banner and the restart's
+    b = texts[1]
+    assert frames[b].seq == 0 and frames[b].t_us == t0_us
+    before, after = frames[1:b], frames[b + 1 :]
+    # Before: the original stream, byte for byte.
+    assert data[: frames[b].start] == orig[: frames[b].start]
+    # After: every type counts from 0 again, without a gap, on the restarted clock.
+    for part in (before, after):
+        for ftype in (TYPE_IMU, TYPE_CAMERA):
+            seqs = [f.seq for f in part if f.ftype == ftype]
+            assert seqs == list(range(seqs[0], seqs[0] + len(seqs))) and len(seqs) > 5
+    assert [f.seq for f in after if f.ftype == TYPE_IMU][0] == 0
+    assert [f.seq for f in after if f.ftype == TYPE_CAMERA][0] == 0
+    imu_after = [f.t_us for f in after if f.ftype == TYPE_IMU]
+    imu_before = [f.t_us for f in before if f.ftype == TYPE_IMU]
+    assert imu_after[0] == t0_us  # the first sample at the reboot's end (on a 4 ms grid)
+    assert np.all(np.diff(imu_after) == 4000)
+    assert imu_after[0] < imu_before[-1] - 1_000_000  # the clock went back
+    assert all(f.t_us >= t0_us for f in after)
+    # The native decoder finds the frames intact.
+    from oitrack import _core
+
+    st = _core.decode(data, 2)["stats"]
+    assert st["crc_errors"] == 0 and st["garbage_bytes"] == 0
+
+
+def test_device_reset_restarts_seq_and_clock_after_a_banner(case):
+    _, stream, _ = case
+    orig = stream.read_bytes()
+    ch = schedule(orig)
+    out, rep = device_reset(ch, at=1.5, gap=0.2, t0_us=7000)
+    data = b"".join(c.data for c in out)
+    _check_reset(data, 7000, orig)
+    # The reboot is silent: 0.2 s of frames are lost (IMU 250 Hz, camera 25 Hz sent
+    # 12 ms after exposure, resolver 50 Hz), the rest is all there.
+    n_orig, n_out = len(list(scan_frames(orig))), len(list(scan_frames(data)))
+    assert rep.lost_frames == 50 + 5 + 10
+    assert n_out == n_orig - rep.lost_frames + 1  # + the banner
+    assert sum(f.ftype == TYPE_IMU for f in scan_frames(data)) == sum(f.ftype == TYPE_IMU for f in scan_frames(orig)) - 50
+    # The schedule stays: nothing is sent in [1.5, 1.7) s.
+    assert not any(1.5 <= c.stream_t < 1.7 - 1e-9 and c.data for c in out)
+    with pytest.raises(ValueError):
+        device_reset(ch, at=-1)
+
+
+def test_emulator_reset_option_plays_a_restarting_device(case):
+    _, stream, rig = case
+    p, path = start_emulator("--stream", str(stream), "--rig", str(rig), "--rate-scale", "4", "--start-delay", "0.1",
+                             "--reset-at", "2", "--reset-t0-us", "123")
+    got, _ = read_pty(path)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 0, err
+    assert "device reset" in err
+    _check_reset(got, 123, stream.read_bytes())
 
 
 def test_cli_modules_register():
