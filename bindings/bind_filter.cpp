@@ -154,7 +154,7 @@ py::dict decoder_stats(const DecoderStats& s) {
   d["wraps"] = s.wraps;
   d["garbage_bytes"] = s.garbage_bytes;
   d["truncated"] = s.truncated;
-  d["clock_resyncs"] = s.clock_resyncs;
+  d["device_resets"] = s.device_resets;
   d["summary"] = s.summary();
   return d;
 }

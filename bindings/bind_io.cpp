@@ -51,7 +51,7 @@ py::dict stats_dict(const DecoderStats& s) {
   d["wraps"] = s.wraps;
   d["garbage_bytes"] = s.garbage_bytes;
   d["truncated"] = s.truncated;
-  d["clock_resyncs"] = s.clock_resyncs;
+  d["device_resets"] = s.device_resets;
   return d;
 }
 

@@ -618,7 +618,7 @@ TEST(WireDecoder, LatenessWindowAgainstNewestTime) {
   EXPECT_TRUE(same_frames(got, b.expect));
   EXPECT_EQ(st.late_dropped, 4u);
   EXPECT_EQ(st.lost, 0u);  // late frames arrived; their seq is no gap
-  EXPECT_EQ(st.clock_resyncs, 0u);
+  EXPECT_EQ(st.device_resets, 0u);
 }
 
 TEST(WireDecoder, TextTimeIsNeitherCheckedNorAnchoring) {
@@ -634,18 +634,132 @@ TEST(WireDecoder, TextTimeIsNeitherCheckedNorAnchoring) {
   EXPECT_EQ(st.late_dropped, 0u);
 }
 
-TEST(WireDecoder, ClockReanchorsAfterDeviceReset) {
+// A device reset: clock and every seq restart near 0 (wire-protocol.md).
+struct ResetStream {
+  Builder b{2};
+  std::size_t n_before = 0;
+  double last_before = 0.0;
+};
+
+ResetStream stream_with_reset(bool banner, int n_after) {
+  ResetStream r;
+  r.b.text(1000, "oitrack-fw 1.0 boot");
+  for (int i = 1; i <= 500; ++i) {
+    r.b.imu(30000000ull + 4000ull * i, imu_payload(0));
+    if (i % 10 == 0) r.b.camera(30000000ull + 4000ull * i - 12000, camera_payload(2, 4, 1));
+  }
+  r.n_before = r.b.expect.size();
+  r.last_before = r.b.expect.back().t;
+  for (auto& s : r.b.w.seq) s = 0;
+  if (banner) r.b.text(100, "oitrack-fw 1.0 boot");
+  for (int i = 1; i <= n_after; ++i) {
+    r.b.imu(4000ull * i, imu_payload(0));
+    if (i % 10 == 0) r.b.camera(4000ull * i - 12000, camera_payload(2, 4, 1));
+  }
+  return r;
+}
+
+void expect_reset_handled(const ResetStream& r, const std::vector<Frame>& got, const DecoderStats& st) {
+  ASSERT_EQ(got.size(), r.b.expect.size());  // nothing dropped
+  EXPECT_EQ(st.device_resets, 1u);
+  EXPECT_EQ(st.lost, 0u);  // the seq restart is no loss
+  EXPECT_EQ(st.late_dropped, 0u);
+  double newest = -1e300;
+  double first_new = 0.0;
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    const Frame& f = got[i];
+    const Frame& w = r.b.expect[i];
+    ASSERT_EQ(f.seq, w.seq);
+    ASSERT_EQ(f.t_us, w.t_us);
+    if (i < r.n_before) {
+      ASSERT_EQ(f.device_epoch, 0u);
+      ASSERT_DOUBLE_EQ(f.t, w.t);
+    } else {
+      ASSERT_EQ(f.device_epoch, 1u);
+      if (f.type == FrameType::Imu && first_new == 0.0) first_new = f.t;
+      // Host time = device time + one offset for the whole new epoch.
+      if (f.type != FrameType::Text) {
+        ASSERT_NEAR(f.t - w.t, got.back().t - r.b.expect.back().t, 1e-9);
+      }
+    }
+    if (f.type == FrameType::Imu) {
+      ASSERT_GT(f.t, newest) << "IMU time must keep increasing, frame " << i;
+      newest = f.t;
+    }
+    if (i >= r.n_before && f.type != FrameType::Text) {
+      ASSERT_GT(f.t, r.last_before);  // never back into the old epoch
+    }
+  }
+  EXPECT_GT(first_new, r.last_before + 0.1);
+  EXPECT_LT(first_new, r.last_before + 0.12);
+}
+
+TEST(WireDecoder, DeviceResetByBootBanner) {
+  const ResetStream r = stream_with_reset(true, 300);
+  DecoderStats st;
+  const auto got = decode(r.b.bytes(), 2, &st);
+  expect_reset_handled(r, got, st);
+}
+
+TEST(WireDecoder, DeviceResetByPersistentBackwardsJump) {
+  // No banner (lost on the line): the joint backwards jump is held, then taken.
+  const ResetStream r = stream_with_reset(false, 300);
+  DecoderStats st;
+  const auto got = decode(r.b.bytes(), 2, &st);
+  expect_reset_handled(r, got, st);
+}
+
+TEST(WireDecoder, ShortBackwardsBurstIsNoReset) {
   Builder b(2);
-  for (int i = 1; i <= 100; ++i) b.imu(1000000000ull + 4000ull * i, imu_payload(0));
-  const std::size_t n = Decoder::kResyncAfterLate;
+  for (int i = 1; i <= 100; ++i) b.imu(5000000ull + 4000ull * i, imu_payload(0));
   std::vector<Frame> want = b.expect;
-  for (std::size_t i = 0; i < n + 40; ++i) b.imu(4000ull * i, imu_payload(0));
-  want.insert(want.end(), b.expect.begin() + 100 + (n - 1), b.expect.end());
+  const std::size_t burst = Decoder::kResetRun - 1;
+  for (std::size_t i = 0; i < burst; ++i) b.w.imu(static_cast<std::uint32_t>(1000000 + 4000 * i), imu_payload(0));
+  for (int i = 101; i <= 120; ++i) b.imu(5000000ull + 4000ull * i, imu_payload(0));
+  want.insert(want.end(), b.expect.begin() + 100, b.expect.end());
   DecoderStats st;
   const auto got = decode(b.bytes(), 2, &st);
   EXPECT_TRUE(same_frames(got, want));
-  EXPECT_EQ(st.late_dropped, n - 1);
-  EXPECT_EQ(st.clock_resyncs, 1u);
+  EXPECT_EQ(st.late_dropped, burst);
+  EXPECT_EQ(st.device_resets, 0u);
+  EXPECT_EQ(st.lost, 0u);
+}
+
+TEST(WireDecoder, TextSeqZeroAheadOfTheClockIsNoReset) {
+  // TEXT seq wrapping to 0 with a current time: an ordinary message.
+  Builder b(2);
+  for (int i = 1; i <= 50; ++i) b.imu(4000ull * i, imu_payload(0));
+  b.w.seq[kText] = 0;
+  b.text(200000, "warning");
+  for (int i = 51; i <= 60; ++i) b.imu(4000ull * i, imu_payload(0));
+  DecoderStats st;
+  const auto got = decode(b.bytes(), 2, &st);
+  EXPECT_TRUE(same_frames(got, b.expect));
+  EXPECT_EQ(st.device_resets, 0u);
+}
+
+TEST(WireDecoder, TwoResetsAndAWrapKeepTimeIncreasing) {
+  Builder b(2);
+  std::uint64_t t0 = k2_32 - 400000;  // wraps 0.4 s in
+  for (int i = 1; i <= 250; ++i) b.imu(t0 + 4000ull * i, imu_payload(0));
+  for (int k = 0; k < 2; ++k) {
+    for (auto& s : b.w.seq) s = 0;
+    b.text(0, "boot");
+    for (int i = 1; i <= 100; ++i) b.imu(4000ull * i, imu_payload(0));
+  }
+  DecoderStats st;
+  const auto got = decode(b.bytes(), 2, &st);
+  ASSERT_EQ(got.size(), b.expect.size());
+  EXPECT_EQ(st.device_resets, 2u);
+  EXPECT_EQ(st.wraps, 1u);
+  EXPECT_EQ(st.lost, 0u);
+  double newest = -1e300;
+  for (const auto& f : got)
+    if (f.type == FrameType::Imu) {
+      ASSERT_GT(f.t, newest);
+      newest = f.t;
+    }
+  EXPECT_EQ(got.back().device_epoch, 2u);
 }
 
 TEST(WireDecoder, TruncatedInputCounted) {
@@ -805,7 +919,7 @@ TEST(WireDecoder, DecodeAllMatchesIncremental) {
 TEST(WireFuzz, RandomMutations) {
   const auto t0 = std::chrono::steady_clock::now();
   Rng r(2024);
-  std::size_t iters = 0, emitted = 0, foreign = 0, time_breaks = 0, tail_want = 0, tail_got = 0;
+  std::size_t iters = 0, emitted = 0, foreign = 0, time_breaks = 0, tail_want = 0, tail_got = 0, resets_seen = 0;
   for (; iters < 3000; ++iters) {
     if (std::chrono::steady_clock::now() - t0 > std::chrono::milliseconds(1800)) break;
     const bool wrap = r(2) == 0;
@@ -858,6 +972,8 @@ TEST(WireFuzz, RandomMutations) {
     // anchor are not placed on the clock.
     bool anchored = false;
     long epoch_offset = 0;
+    std::uint32_t epoch = 0;
+    double epoch_dt = 0.0;
     for (const auto& f : got) {
       switch (f.type) {
         case FrameType::Imu:
@@ -876,8 +992,20 @@ TEST(WireFuzz, RandomMutations) {
         ++foreign;
         continue;
       }
-      if (f.type == FrameType::Text && !anchored) continue;
+      if (f.type == FrameType::Text && (!anchored || f.device_epoch != epoch)) continue;
       const double dt = f.t - it->second->t;
+      if (f.device_epoch != epoch) {
+        // A mutation can make a real-looking reset (a duplicated seq-0 TEXT
+        // behind the clock is a boot banner): a new offset from there on.
+        epoch = f.device_epoch;
+        epoch_dt = dt;
+        ++resets_seen;
+        continue;
+      }
+      if (epoch > 0) {
+        if (std::abs(dt - epoch_dt) > 1e-6) ++time_breaks;
+        continue;
+      }
       const long k = std::lround(dt / kWrapSeconds);
       if (std::abs(dt - static_cast<double>(k) * kWrapSeconds) > 1e-6 || (anchored && k != epoch_offset)) ++time_breaks;
       if (!anchored) epoch_offset = k;
@@ -894,6 +1022,7 @@ TEST(WireFuzz, RandomMutations) {
   EXPECT_GT(iters, 50u);
   EXPECT_LE(foreign * 2000, emitted) << foreign << " foreign of " << emitted << " in " << iters << " iterations";
   EXPECT_LE(time_breaks * 2000, emitted) << time_breaks << " clock breaks";
+  EXPECT_LE(resets_seen * 50, iters) << resets_seen << " resets in " << iters << " mutated streams";
   EXPECT_GE(tail_got * 1000, tail_want * 999) << tail_got << " of " << tail_want;
   RecordProperty("iterations", static_cast<int>(iters));
   RecordProperty("foreign", static_cast<int>(foreign));

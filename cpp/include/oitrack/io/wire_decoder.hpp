@@ -22,13 +22,26 @@
 // frame from before that first frame's wrap gets epoch -1: t is then
 // negative, but continuous.
 // TEXT frames get a time by the same rule but are never dropped and never
-// move or anchor the clock (a boot banner may carry a stale t_us).
-// kResyncAfterLate consecutive late frames re-anchor the clock on the latest
-// one (counted in clock_resyncs): a device reset restarts t_us, and the
-// plain rule would otherwise drop everything for up to 35 min.
+// move or anchor the clock.
+//
+// Device reset (wire-protocol.md): the device clock and every seq restart
+// near 0. Two signs are taken for it:
+//   * the boot banner: a TEXT frame with seq 0 more than 100 ms behind the
+//     newest time;
+//   * a persistent joint backwards jump: kResetRun consecutive timed frames,
+//     each more than 100 ms behind the newest time, consistent among
+//     themselves, at least half of them IMU. They are held (not dropped)
+//     until the run is confirmed or broken.
+// Then the per-type seq state is forgotten (a restart is no loss), the next
+// timed frame (or the run's first) anchors the new clock, and host time =
+// device time + an offset chosen so that the new clock starts 101 ms after
+// the newest frame so far: no output time repeats or goes back, and frames of
+// the new clock that are up to 100 ms late still land after the old ones.
+// Frame::device_epoch counts the resets, so the tracker can re-initialise.
 #include <algorithm>
 #include <array>
 #include <bitset>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
@@ -65,9 +78,9 @@ struct DecoderStats {
   std::uint64_t wraps = 0;          // device clock wrap-arounds seen
   std::uint64_t garbage_bytes = 0;  // skipped while searching for sync
   std::uint64_t truncated = 0;      // partial frame at end of input
-  // Clock re-anchored after Decoder::kResyncAfterLate consecutive late
-  // frames (see wire_decoder.hpp's header comment).
-  std::uint64_t clock_resyncs = 0;
+  // Device resets recognised (boot banner or a persistent backwards jump;
+  // see wire_decoder.hpp's header comment).
+  std::uint64_t device_resets = 0;
 
   /// One line for a log or the tracker's stderr summary.
   std::string summary() const {
@@ -81,7 +94,7 @@ struct DecoderStats {
     s += "; crc errors " + u(crc_errors) + "; malformed " + u(malformed) + "; late dropped " + u(late_dropped) +
          "; truncated " + u(truncated) + "; garbage " + u(garbage_bytes) + " B of " + u(bytes) + " B";
     s += "; clock wraps " + u(wraps);
-    if (clock_resyncs > 0) s += "; clock resyncs " + u(clock_resyncs);
+    if (device_resets > 0) s += "; device resets " + u(device_resets);
     return s;
   }
 };
@@ -90,7 +103,7 @@ class Decoder {
  public:
   static constexpr std::size_t kBufferSize = 2 * kMaxFrameSize;
   static constexpr std::int64_t kLatenessUs = 100000;  // kLatenessWindow in µs
-  static constexpr std::uint64_t kResyncAfterLate = 256;
+  static constexpr std::size_t kResetRun = 16;  // late frames in a row that make a reset
 
   /// n_cameras from the rig: it fixes how a CAMERA payload splits into slots.
   explicit Decoder(int n_cameras) : n_cameras_(n_cameras) {
@@ -138,7 +151,13 @@ class Decoder {
     stats_ = DecoderStats{};
     have_seq_.reset();
     have_clock_ = false;
-    late_run_ = 0;
+    n_run_ = 0;
+    run_imu_ = 0;
+    reanchor_pending_ = false;
+    device_epoch_ = 0;
+    offset_us_ = 0;
+    wraps_base_ = 0;
+    newest_t_ = 0.0;
   }
 
  private:
@@ -243,40 +262,101 @@ class Decoder {
     last_seq_[type] = seq;
   }
 
-  void anchor(std::uint32_t raw, std::int64_t ext) {
-    late_run_ = 0;
-    newest_raw_ = raw;
-    newest_ext_ = ext;
-    const std::int64_t e = floor_div_2_32(ext);
-    if (e > 0 && static_cast<std::uint64_t>(e) > stats_.wraps) stats_.wraps = static_cast<std::uint64_t>(e);
+  static std::int64_t signed_diff(std::uint32_t a, std::uint32_t b) {
+    std::int64_t d = static_cast<std::int64_t>(static_cast<std::uint32_t>(a - b));
+    if (d >= (std::int64_t{1} << 31)) d -= std::int64_t{1} << 32;
+    return d;
   }
 
-  // Places raw on the common clock (see the file comment). Returns false for
-  // a late frame when `check` is set.
-  bool place_time(std::uint32_t raw, bool check, double* t) {
+  double host_time(std::uint32_t raw, std::int64_t ext) const {
+    const double t = static_cast<double>(raw) / 1e6 + kWrapSeconds * static_cast<double>(floor_div_2_32(ext));
+    return offset_us_ == 0 ? t : t + static_cast<double>(offset_us_) * 1e-6;
+  }
+
+  void anchor(std::uint32_t raw, std::int64_t ext) {
+    newest_raw_ = raw;
+    newest_ext_ = ext;
+    newest_t_ = host_time(raw, ext);
+    const std::int64_t e = floor_div_2_32(ext);
+    const std::uint64_t w = wraps_base_ + static_cast<std::uint64_t>(e > 0 ? e : 0);
+    if (w > stats_.wraps) stats_.wraps = w;
+  }
+
+  /// A reset is recognised: forget the seq state; the next timed frame anchors.
+  void announce_reset() {
+    ++device_epoch_;
+    ++stats_.device_resets;
+    have_seq_.reset();
+    reanchor_pending_ = true;
+  }
+
+  /// The new clock starts at raw, 101 ms after the newest host time so far.
+  void start_epoch(std::uint32_t raw) {
+    reanchor_pending_ = false;
+    wraps_base_ = stats_.wraps;
+    const std::int64_t want_us = static_cast<std::int64_t>(std::ceil(newest_t_ * 1e6)) + kLatenessUs + 1000;
+    offset_us_ = want_us - static_cast<std::int64_t>(raw);
+    have_clock_ = true;
+    anchor(raw, raw);
+  }
+
+  template <class F>
+  void emit(Frame& f, F& on_frame) {
+    f.device_epoch = device_epoch_;
+    by_type(stats_.frames_by_type, f.raw_type) += 1;
+    on_frame(static_cast<const Frame&>(f));
+  }
+
+  /// The held run of late frames was no reset: they are late, dropped.
+  void drop_run() {
+    for (std::size_t i = 0; i < n_run_; ++i) {
+      count_seq(run_[i].raw_type, run_[i].seq);
+      ++stats_.late_dropped;
+    }
+    n_run_ = 0;
+    run_imu_ = 0;
+  }
+
+  // A timed (IMU, CAMERA, RESOLVER) frame in f, t not yet set. hold: a late
+  // frame may start or extend a run that could be a reset.
+  template <class F>
+  void timed(Frame& f, bool hold, F& on_frame) {
+    if (reanchor_pending_) start_epoch(f.t_us);
     if (!have_clock_) {
-      if (!check) {
-        *t = static_cast<double>(raw) / 1e6;
-        return true;
-      }
       have_clock_ = true;
-      anchor(raw, raw);
+      anchor(f.t_us, f.t_us);
     }
-    std::int64_t d = static_cast<std::int64_t>(static_cast<std::uint32_t>(raw - newest_raw_));
-    if (d >= (std::int64_t{1} << 31)) d -= std::int64_t{1} << 32;
-    const std::int64_t ext = newest_ext_ + d;
-    if (check) {
-      if (d < -kLatenessUs) {
-        if (++late_run_ < kResyncAfterLate) return false;
-        ++stats_.clock_resyncs;
-        anchor(raw, ext);
-      } else {
-        late_run_ = 0;
-        if (d > 0) anchor(raw, ext);
+    const std::int64_t d = signed_diff(f.t_us, newest_raw_);
+    if (d < -kLatenessUs) {
+      if (!hold) {
+        count_seq(f.raw_type, f.seq);
+        ++stats_.late_dropped;
+        return;
       }
+      if (n_run_ > 0 && signed_diff(f.t_us, run_newest_raw_) < -kLatenessUs) drop_run();
+      if (n_run_ == 0 || signed_diff(f.t_us, run_newest_raw_) > 0) run_newest_raw_ = f.t_us;
+      run_[n_run_++] = f;
+      if (f.type == FrameType::Imu) ++run_imu_;
+      if (n_run_ < kResetRun) return;
+      if (2 * run_imu_ < static_cast<int>(kResetRun)) {
+        drop_run();
+        return;
+      }
+      // A persistent joint backwards jump: a reset. Replay the run on the new clock.
+      const std::size_t n = n_run_;
+      n_run_ = 0;
+      run_imu_ = 0;
+      announce_reset();
+      start_epoch(run_[0].t_us);
+      for (std::size_t i = 0; i < n; ++i) timed(run_[i], false, on_frame);
+      return;
     }
-    *t = static_cast<double>(raw) / 1e6 + kWrapSeconds * static_cast<double>(floor_div_2_32(ext));
-    return true;
+    if (n_run_ > 0) drop_run();
+    count_seq(f.raw_type, f.seq);
+    const std::int64_t ext = newest_ext_ + d;
+    if (d > 0) anchor(f.t_us, ext);
+    f.t = host_time(f.t_us, ext);
+    emit(f, on_frame);
   }
 
   template <class F>
@@ -285,17 +365,12 @@ class Decoder {
     const std::uint16_t seq = get_u16(p + 4);
     const std::uint32_t t_us = get_u32(p + 6);
     const std::uint8_t* pl = p + kHeaderSize;
-    count_seq(type, seq);
     if (type < 0x01 || type > 0x04) {
+      count_seq(type, seq);
       ++stats_.frames_by_type.unknown;
       return;
     }
-    const bool is_text = type == static_cast<std::uint8_t>(FrameType::Text);
     Frame& f = frame_;
-    if (!place_time(t_us, !is_text, &f.t)) {
-      ++stats_.late_dropped;
-      return;
-    }
     f.type = static_cast<FrameType>(type);
     f.raw_type = type;
     f.seq = seq;
@@ -310,7 +385,6 @@ class Decoder {
       case FrameType::Imu:
         for (int i = 0; i < 3; ++i) f.imu.gyro[i] = static_cast<std::int16_t>(get_u16(pl + 2 * i));
         for (int i = 0; i < 3; ++i) f.imu.accel[i] = static_cast<std::int16_t>(get_u16(pl + 6 + 2 * i));
-        ++stats_.frames_by_type.imu;
         break;
       case FrameType::Camera: {
         const std::size_t count = n / kBlobBytes;
@@ -321,20 +395,32 @@ class Decoder {
           f.camera.blobs[i] = RawBlob{get_u16(b), get_u16(b + 2), b[4]};
         }
         for (std::size_t i = count; i < kMaxBlobs; ++i) f.camera.blobs[i] = RawBlob{};
-        ++stats_.frames_by_type.camera;
         break;
       }
-      case FrameType::Resolver:
-        f.resolver_um = static_cast<std::int32_t>(get_u32(pl));
-        ++stats_.frames_by_type.resolver;
-        break;
+      case FrameType::Resolver: f.resolver_um = static_cast<std::int32_t>(get_u32(pl)); break;
       case FrameType::Text:
         f.text.length = static_cast<std::uint8_t>(n);
         if (n > 0) std::memcpy(f.text.bytes.data(), pl, n);
-        ++stats_.frames_by_type.text;
         break;
     }
-    on_frame(static_cast<const Frame&>(f));
+    if (f.type != FrameType::Text) {
+      timed(f, true, on_frame);
+      return;
+    }
+    // TEXT: never checked, never anchoring. A boot banner (seq 0 behind the
+    // clock) announces a reset; it carries the newest host time so far.
+    if (seq == 0 && have_clock_ && !reanchor_pending_ && signed_diff(t_us, newest_raw_) < -kLatenessUs) {
+      if (n_run_ > 0) drop_run();
+      announce_reset();
+    }
+    count_seq(type, seq);
+    if (reanchor_pending_ || !have_clock_) {
+      f.t = have_clock_ ? newest_t_ : static_cast<double>(t_us) / 1e6;
+    } else {
+      const std::int64_t d = signed_diff(t_us, newest_raw_);
+      f.t = host_time(t_us, newest_ext_ + d);
+    }
+    emit(f, on_frame);
   }
 
   int n_cameras_;
@@ -346,8 +432,17 @@ class Decoder {
   std::bitset<256> have_seq_;
   bool have_clock_ = false;
   std::uint32_t newest_raw_ = 0;
-  std::int64_t newest_ext_ = 0;  // unwrapped µs of the newest frame
-  std::uint64_t late_run_ = 0;   // consecutive late frames
+  std::int64_t newest_ext_ = 0;  // unwrapped µs of the newest frame, this device epoch
+  double newest_t_ = 0.0;        // its host time, s
+  // Device resets.
+  std::uint32_t device_epoch_ = 0;
+  std::int64_t offset_us_ = 0;   // host − device µs since the last reset
+  std::uint64_t wraps_base_ = 0; // wraps before the last reset
+  bool reanchor_pending_ = false;
+  std::array<Frame, kResetRun> run_{};  // late frames that may be a reset
+  std::size_t n_run_ = 0;
+  int run_imu_ = 0;
+  std::uint32_t run_newest_raw_ = 0;
   bool truncated_seen_ = false;
   Frame frame_{};
 };
