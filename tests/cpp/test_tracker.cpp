@@ -14,6 +14,7 @@
 #include "oitrack/filter/replay.hpp"
 #include "oitrack/filter/tracker.hpp"
 #include "oitrack/io/wire_decoder.hpp"
+#include "oitrack/io/wire_encoder.hpp"
 #include "oitrack/sim/scenario.hpp"
 
 namespace {
@@ -713,4 +714,277 @@ TEST(Tracker, ReplayMatchesTheTracker) {
   EXPECT_EQ(rr.tracker.poses, rr.n);
   EXPECT_GT(rr.resolver_t.size(), 200u);
   EXPECT_EQ(rr.decoder.crc_errors, 0u);
+}
+
+// ---------------------------------------------------------------------------
+// Pose status (tracker-cli.md "Pose status") and faults
+// ---------------------------------------------------------------------------
+
+namespace {
+
+struct StatusCount {
+  std::size_t ok = 0, coasting = 0, invalid = 0;
+  std::size_t n() const { return ok + coasting + invalid; }
+};
+
+/// Counts statuses of the poses with t − t_start in [t0, t1), and the largest
+/// error of an OK pose over the whole run (truth by idx).
+StatusCount count_status(const TrackRun& r, const sim::ScenarioOutput& sc, double t0, double t1,
+                         double* worst_ok = nullptr) {
+  StatusCount c;
+  double w = 0.0;
+  for (std::size_t k = 0; k < r.est.size(); ++k) {
+    const Estimate& e = r.est[k];
+    if (e.status == PoseStatus::Ok && r.idx[k] < sc.t.size()) w = std::max(w, (e.p - sc.p[r.idx[k]]).norm());
+    const double t = e.t - sc.t_start;
+    if (t < t0 || t >= t1) continue;
+    if (e.status == PoseStatus::Ok) ++c.ok;
+    else if (e.status == PoseStatus::Coasting) ++c.coasting;
+    else ++c.invalid;
+  }
+  if (worst_ok) *worst_ok = w;
+  return c;
+}
+
+}  // namespace
+
+TEST(PoseStatus, RailIsOkOnceConvergedAndInvalidBefore) {
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(20.0, 41));
+  const TrackRun r = run(sc);
+  ASSERT_FALSE(r.est.empty());
+  // The first pose follows the initialisation: not verified yet.
+  EXPECT_EQ(r.est.front().status, PoseStatus::Invalid);
+  EXPECT_TRUE(r.est.front().reasons & status_reason::kInitialising);
+  double worst = 0.0;
+  const StatusCount c = count_status(r, sc, 2.0, 1e9, &worst);
+  std::printf("[status rail] OK %zu COASTING %zu INVALID %zu after 2 s; worst OK pose %.2f mm\n", c.ok, c.coasting,
+              c.invalid, worst * 1e3);
+  EXPECT_GE(c.ok, c.n() * 99 / 100);
+  EXPECT_LT(worst, 5e-3);
+  EXPECT_EQ(r.stats.status_ok + r.stats.status_coasting + r.stats.status_invalid, r.stats.poses);
+}
+
+TEST(PoseStatus, OcclusionCoastsThenIsInvalidBeyondTheCoastLimit) {
+  sim::ScenarioConfig cfg = rail(16.0, 13);
+  cfg.occlusions.push_back(sim::Occlusion{8.0, 11.0});  // all markers, all cameras
+  const sim::ScenarioOutput sc = sim::run_scenario(cfg);
+  TrackerOptions opt;
+  opt.coast_limit_s = 0.5;
+  const TrackRun r = run(sc, opt);
+  double worst = 0.0;
+  const StatusCount before = count_status(r, sc, 7.0, 8.0, &worst);
+  const StatusCount coast = count_status(r, sc, 8.15, 8.45);   // 2 camera periods < IMU-only < 0.5 s
+  const StatusCount beyond = count_status(r, sc, 8.6, 11.0);   // beyond the limit
+  const StatusCount after = count_status(r, sc, 12.0, 16.0);
+  std::printf("[status occlusion] before %zu/%zu OK, coasting %zu/%zu, beyond %zu/%zu INVALID, after %zu/%zu OK\n",
+              before.ok, before.n(), coast.coasting, coast.n(), beyond.invalid, beyond.n(), after.ok, after.n());
+  EXPECT_EQ(before.ok, before.n());
+  EXPECT_EQ(coast.coasting, coast.n());
+  EXPECT_EQ(beyond.invalid, beyond.n());
+  EXPECT_GE(after.ok, after.n() * 99 / 100);
+  EXPECT_LT(worst, 5e-3);
+}
+
+TEST(PoseStatus, SaturatedImuIsInvalidAndNoOkPoseIsFarOff) {
+  // 1 s of IMU counts at the int16 limits (a shock, or a sensor fault).
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(16.0, 29));
+  std::vector<Frame> frames = frames_of(sc);
+  for (Frame& f : frames) {
+    const double t = f.t - sc.t_start;
+    if (f.type == FrameType::Imu && t > 6.0 && t < 7.0) {
+      f.imu.gyro = {32767, -32768, 32767};
+      f.imu.accel = {32767, 32767, -32768};
+    }
+  }
+  const TrackRun r = run_frames(sc, frames, TrackerOptions{});
+  ASSERT_TRUE(all_finite(r));
+  double worst = 0.0;
+  const StatusCount during = count_status(r, sc, 6.01, 7.0, &worst);
+  const StatusCount after = count_status(r, sc, 9.0, 16.0);
+  double worst_pose = 0.0;  // held, not integrated from clipped counts
+  for (std::size_t k = 0; k < r.est.size(); ++k) worst_pose = std::max(worst_pose, (r.est[k].p - sc.p[r.idx[k]]).norm());
+  EXPECT_LT(worst_pose, 0.1);
+  std::printf("[status saturation] during %zu/%zu INVALID, after %zu/%zu OK; worst OK %.2f mm, worst pose %.0f mm; %s\n",
+              during.invalid, during.n(), after.ok, after.n(), worst * 1e3, worst_pose * 1e3,
+              r.stats.summary().c_str());
+  EXPECT_EQ(during.invalid, during.n());
+  EXPECT_GE(after.ok, after.n() * 98 / 100);
+  EXPECT_LT(worst, 5e-3);
+  EXPECT_GE(r.stats.imu_saturated, 240u);
+}
+
+TEST(PoseStatus, RigRangeMarksFourteenBitSaturation) {
+  Rig rig = sim::default_rig();
+  rig.imu.gyro_range = 8191;  // ADIS16355: 14 bits
+  Frame f;
+  f.type = FrameType::Imu;
+  f.imu.gyro = {8190, 0, 0};
+  EXPECT_FALSE(to_imu_sample(f, rig.imu).saturated);
+  f.imu.gyro = {0, -8192, 0};
+  EXPECT_TRUE(to_imu_sample(f, rig.imu).saturated);
+  f.imu.gyro = {0, 0, 0};
+  f.imu.accel = {0, 0, 32767};
+  EXPECT_TRUE(to_imu_sample(f, rig.imu).saturated);
+}
+
+TEST(PoseStatus, DivergenceHoldsTheLastGoodPose) {
+  // 1.5 s of blobs that no rigid pose explains (camera 0's shifted 40 px
+  // down, camera 1's 40 px up: off the epipolar lines): frame after frame
+  // nothing falls in a gate, the tracker declares a divergence and must hold
+  // the last good pose.
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(16.0, 5));
+  std::vector<Frame> frames = frames_of(sc);
+  for (Frame& f : frames) {
+    const double t = f.t - sc.t_start;
+    if (f.type != FrameType::Camera || t < 6.0 || t > 7.5) continue;
+    for (int s = 0; s < 2 * f.camera.slots; ++s) {
+      RawBlob& b = f.camera.blobs[static_cast<std::size_t>(s)];
+      if (b.empty()) continue;
+      b.y = static_cast<std::uint16_t>(s < f.camera.slots ? std::min(b.y + 40 * 16, 760 * 16) : std::max(b.y - 40 * 16, 16));
+    }
+  }
+  const TrackRun r = run_frames(sc, frames, TrackerOptions{});
+  ASSERT_TRUE(all_finite(r));
+  double worst_ok = 0.0, worst = 0.0;
+  (void)count_status(r, sc, 0.0, 1e9, &worst_ok);
+  bool held = false;
+  for (std::size_t k = 0; k < r.est.size(); ++k) {
+    const Estimate& e = r.est[k];
+    worst = std::max(worst, (e.p - sc.p[r.idx[k]]).norm());
+    if (e.reasons & status_reason::kDiverged) {
+      held = true;
+      EXPECT_EQ(e.status, PoseStatus::Invalid);
+      EXPECT_EQ(e.v.norm(), 0.0);
+    }
+  }
+  const StatusCount after = count_status(r, sc, 10.0, 16.0);
+  std::printf("[status divergence] divergences %llu; worst pose %.1f mm, worst OK pose %.2f mm; after %zu/%zu OK\n",
+              static_cast<unsigned long long>(r.stats.divergences), worst * 1e3, worst_ok * 1e3, after.ok, after.n());
+  EXPECT_TRUE(held);
+  EXPECT_GE(r.stats.divergences, 1u);
+  EXPECT_LT(worst, 0.3);  // held where it was last verified: the rail moves ≤ 0.3 m
+  EXPECT_LT(worst_ok, 5e-3);
+  EXPECT_GE(after.ok, after.n() * 98 / 100);
+}
+
+TEST(PoseStatus, ForwardClockJumpHoldsAndReinitialises) {
+  // The device clock jumps 10 s forward at 6 s (IMU and cameras alike).
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(14.0, 7));
+  std::vector<Frame> frames = frames_of(sc);
+  const double jump = 10.0, at = sc.t_start + 6.0;
+  for (Frame& f : frames)
+    if (f.type != FrameType::Text && f.t >= at) f.t += jump;
+  Tracker tr(sc.rig);
+  Estimate e;
+  double worst = 0.0, worst_ok = 0.0, t_prev = -1e300;
+  std::size_t after = 0, after_ok = 0, jumped_invalid = 0;
+  for (const Frame& f : frames) {
+    if (!tr.push(f, &e)) continue;
+    ASSERT_GT(e.t, t_prev);
+    t_prev = e.t;
+    const double t_dev = e.t >= at + jump ? e.t - jump : e.t;
+    const double err = (e.p - sc.p[truth_index(sc, t_dev)]).norm();
+    worst = std::max(worst, err);
+    if (e.status == PoseStatus::Ok) worst_ok = std::max(worst_ok, err);
+    if (e.reasons & status_reason::kClockJump) {
+      ++jumped_invalid;
+      EXPECT_EQ(e.status, PoseStatus::Invalid);
+    }
+    if (t_dev > at + 2.0) {
+      ++after;
+      after_ok += e.status == PoseStatus::Ok;
+    }
+  }
+  std::printf("[status clock jump] %zu held poses; worst pose %.1f mm, worst OK %.2f mm; after %zu/%zu OK; %s\n",
+              jumped_invalid, worst * 1e3, worst_ok * 1e3, after_ok, after, tr.stats().summary().c_str());
+  EXPECT_EQ(tr.stats().clock_jumps, 1u);
+  EXPECT_GE(jumped_invalid, 1u);
+  EXPECT_LT(worst, 0.1);  // no pose metres off
+  EXPECT_LT(worst_ok, 5e-3);
+  EXPECT_GE(after_ok, after * 98 / 100);
+}
+
+TEST(PoseStatus, DeviceResetThirtySecondsInResumesTracking) {
+  // Re-encode a rail run as a device that restarts 30 s in: clock and seq
+  // start again at 0, banner first, 0.2 s of silence.
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(40.0, 11));
+  const std::vector<Frame> frames = frames_of(sc);
+  const double t_reset = sc.t_start + 30.0;
+  WireWriter w;
+  std::vector<double> t_orig;  // device time of the frames written, in order
+  bool reset = false;
+  for (const Frame& f : frames) {
+    if (f.type == FrameType::Text) continue;
+    if (!reset && f.t >= t_reset) {
+      reset = true;
+      w.seq.fill(0);
+      w.text(1000, "oitrack-fw boot");
+    }
+    if (reset && f.t < t_reset + 0.2) continue;  // rebooting
+    const double rel = reset ? f.t - t_reset : f.t - sc.t_start;
+    const std::uint32_t t_us = static_cast<std::uint32_t>(std::llround(rel * 1e6)) + (reset ? 0u : 1000000u);
+    if (f.type == FrameType::Imu) w.imu(t_us, f.imu);
+    else if (f.type == FrameType::Camera) w.camera(t_us, f.camera);
+    else continue;
+    t_orig.push_back(f.t);
+  }
+  DecoderStats ds;
+  const std::vector<Frame> got = decode_all(w.bytes.data(), w.bytes.size(), sc.rig.n_cameras(), &ds);
+  EXPECT_EQ(ds.device_resets, 1u);
+  EXPECT_EQ(ds.lost, 0u);
+  Tracker tr(sc.rig);
+  Estimate e;
+  std::size_t i = 0, after = 0, after_ok = 0;
+  double t_prev = -1e300, worst_ok = 0.0, se = 0.0, se_before = 0.0;
+  std::size_t n_before = 0;
+  double offset = 0.0;
+  for (const Frame& f : got) {
+    if (f.type == FrameType::Text) continue;
+    const double t_dev = t_orig[i++];
+    if (!tr.push(f, &e)) continue;
+    offset = f.t - t_dev;  // host − original device time, constant per epoch
+    ASSERT_GT(e.t, t_prev) << "output time must keep increasing";
+    t_prev = e.t;
+    const double err = (e.p - sc.p[truth_index(sc, e.t - offset)]).norm();
+    if (e.status == PoseStatus::Ok) worst_ok = std::max(worst_ok, err);
+    const double rel = t_dev - sc.t_start;
+    if (rel > 32.2) {
+      ++after;
+      after_ok += e.status == PoseStatus::Ok;
+      se += err * err;
+    } else if (rel > 22.0 && rel < 30.0) {
+      se_before += err * err;
+      ++n_before;
+    }
+  }
+  const double rmse_after = std::sqrt(se / static_cast<double>(after));
+  const double rmse_before = std::sqrt(se_before / static_cast<double>(n_before));
+  std::printf("[status device reset] after 2 s: %zu/%zu OK, RMSE %.3f mm (before the reset %.3f mm); worst OK %.2f mm\n",
+              after_ok, after, rmse_after * 1e3, rmse_before * 1e3, worst_ok * 1e3);
+  EXPECT_EQ(tr.stats().device_resets, 1u);
+  EXPECT_GE(after_ok, after * 98 / 100);
+  EXPECT_LT(rmse_after, std::max(1.5 * rmse_before, 1.2e-3));
+  EXPECT_LT(worst_ok, 5e-3);
+}
+
+TEST(PoseStatus, NoPoseSaysWhyOnce) {
+  // All markers hidden for the whole run: no pose, and one warning naming it.
+  sim::ScenarioConfig cfg = rail(8.0, 3);
+  cfg.occlusions.push_back(sim::Occlusion{0.0, 100.0});
+  const sim::ScenarioOutput sc = sim::run_scenario(cfg);
+  Tracker tr(sc.rig);
+  Estimate e;
+  int warnings = 0;
+  std::string msg, w;
+  for (const Frame& f : frames_of(sc)) {
+    EXPECT_FALSE(tr.push(f, &e));
+    while (tr.take_warning(&w)) {
+      ++warnings;
+      msg = w;
+    }
+  }
+  std::printf("[no pose] %s\n[no pose] %s\n", msg.c_str(), tr.stats().summary().c_str());
+  EXPECT_EQ(warnings, 1);
+  EXPECT_NE(msg.find("fewer than two cameras"), std::string::npos) << msg;
+  EXPECT_NE(tr.stats().summary().find("no pose: "), std::string::npos);
 }

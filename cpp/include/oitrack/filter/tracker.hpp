@@ -58,6 +58,28 @@
 //     v = 0 and a reset covariance, flagged kDiverged, and the next identified
 //     frame re-initialises. A non-finite pose is never output.
 //
+// Pose status (tracker-cli.md, filter/pose_status.hpp), decided causally for
+// every pose from the track's own state:
+//   * INVALID: the pose is held (divergence, a forward jump of the IMU clock
+//     beyond max_imu_gap_s, a device reset, a saturated IMU sample: a bound,
+//     not a reading) until the next identified frame
+//     re-initialises; the track is lost (identifying again); the IMU was
+//     saturated since the last accepted camera frame; the last frame's
+//     innovations failed the NIS test; the filter has not converged since
+//     its (re-)initialisation (position σ > ok_sigma_p or attitude σ >
+//     ok_sigma_deg); or the IMU alone has carried it for longer than
+//     coast_limit_s.
+//   * COASTING: otherwise, when no camera frame was accepted within two
+//     camera periods (the rig's camera.rate_hz).
+//   * OK: otherwise.
+// A held pose is the last corrected state (never a blown-up one), v = 0,
+// and is not propagated: a consumer that ignores the status still never
+// sees a pose run away.
+//
+// Device reset (Frame::device_epoch changes, wire-protocol.md): the pose is
+// held, history and camera rings are cleared (nothing from the old clock is
+// re-applied) and the next identified CAMERA frame re-initialises.
+//
 // OpticalOnly runs through the same tracker: every frame is identified and
 // its observations fitted (triangulation + Umeyama), the pose held between
 // frames.
@@ -190,6 +212,16 @@ struct TrackerStats {
   std::uint64_t reinitialisations = 0;
   std::uint64_t reacquisitions = 0;     // lost track regained by a correction (no re-init)
   std::uint64_t divergences = 0;
+  std::uint64_t status_ok = 0, status_coasting = 0, status_invalid = 0;  // poses by PoseStatus
+  std::uint64_t clock_jumps = 0;        // forward IMU clock jumps beyond max_imu_gap_s: pose held
+  std::uint64_t device_resets = 0;      // device resets seen (Frame::device_epoch)
+  std::uint64_t imu_saturated = 0;      // IMU samples with a count at the sensor's range
+  // Why identification failed before the first pose (for "never a silent zero").
+  std::uint64_t id_fail_cameras = 0;    // markers in fewer than two cameras
+  std::uint64_t id_fail_markers = 0;    // fewer than three markers seen by two cameras
+  std::uint64_t id_fail_ambiguous = 0;  // several labelings fit equally well
+  std::uint64_t id_fail_geometry = 0;   // no labeling matched the rig's markers
+  std::uint64_t id_fail_residual = 0;   // the best labeling's residuals exceeded the gate
   std::uint64_t coasting_samples = 0;   // poses output with kCoasting
   std::uint64_t lost_samples = 0;       // poses output with kLost
   std::uint64_t rewinds = 0;            // history rewinds
@@ -205,7 +237,8 @@ struct TrackerStats {
     std::string s;
     s.reserve(512);
     s += "tracker: imu " + u(imu) + ", camera " + u(camera) + ", resolver " + u(resolver) + ", text " + u(text);
-    s += "; poses " + u(poses) + " (coasting " + u(coasting_samples) + ", lost " + u(lost_samples) + ")";
+    s += "; poses " + u(poses) + " (status OK " + u(status_ok) + ", COASTING " + u(status_coasting) + ", INVALID " +
+         u(status_invalid) + ")";
     s += "; corrections " + u(corrections) + " with " + u(observations_used) + " observations";
     if (nis_dof > 0) {
       char b[32];
@@ -214,15 +247,49 @@ struct TrackerStats {
     }
     s += "; blobs rejected " + u(blobs_rejected) + ", ambiguous " + u(ambiguous) + ", NIS-removed " + u(nis_removed) +
          ", batches rejected " + u(batches_rejected);
-    s += "; camera late " + u(camera_late) + " (re-propagated), too old " + u(camera_too_old) + " (dropped), pending " +
-         u(camera_pending);
-    if (camera_overflow) s += ", overflow " + u(camera_overflow);
+    // A CAMERA frame read out after later IMU frames is normal (wire-protocol.md):
+    // only the frames that could not be used are problems.
+    s += "; camera frames applied at their exposure time " + u(camera_late + camera_pending);
+    if (camera_too_old) s += ", too old for the history (dropped) " + u(camera_too_old);
+    if (camera_overflow) s += ", dropped on a full camera ring " + u(camera_overflow);
     if (imu_out_of_order) s += "; imu out of order " + u(imu_out_of_order);
     if (imu_invalid) s += "; imu invalid " + u(imu_invalid);
     s += "; init attempts " + u(init_attempts) + ", re-initialisations " + u(reinitialisations) + ", re-acquisitions " +
          u(reacquisitions) + ", divergences " + u(divergences);
+    if (clock_jumps) s += "; IMU clock jumps " + u(clock_jumps);
+    if (device_resets) s += "; device resets " + u(device_resets);
+    if (imu_saturated) s += "; IMU saturated samples " + u(imu_saturated);
     if (gravity_estimated) s += "; gravity estimated at rest";
+    if (poses == 0 && camera > 0) s += "; no pose: " + no_pose_cause(0.0);
     return s;
+  }
+
+  /// The most frequent reason why the markers could not be identified.
+  std::string no_pose_cause(double pixel_noise) const {
+    const std::uint64_t c[] = {id_fail_cameras, id_fail_markers, id_fail_ambiguous, id_fail_geometry, id_fail_residual};
+    int k = -1;
+    for (int i = 0; i < 5; ++i)
+      if (c[i] > 0 && (k < 0 || c[i] > c[k])) k = i;
+    char px[48] = "";
+    if (pixel_noise > 0.0) std::snprintf(px, sizeof px, " for pixel_noise %.3g px", pixel_noise);
+    std::string why;
+    switch (k) {
+      case 0: why = "the markers were seen in fewer than two cameras"; break;
+      case 1: why = "fewer than three markers were seen by two cameras (occluded, out of view, or too few LEDs lit)"; break;
+      case 2:
+        why = "ambiguous labelings: several poses of the tool fit the blobs equally well (a symmetric marker layout; "
+              "see `oitrack rig check`)";
+        break;
+      case 3: why = "no labeling of the blobs matches the rig's marker geometry (check `markers` and the stereo calibration)"; break;
+      case 4: why = std::string("the best labeling's reprojection residuals are above the gate") + px; break;
+      default:
+        if (identifications > 0 && gravity_estimated == false && !std::isfinite(init_time))
+          why = "waiting for the unit to rest (the rig has no gravity)";
+        else
+          why = "no CAMERA frame could be identified";
+    }
+    if (k >= 0) why += " (" + std::to_string(c[k]) + " of " + std::to_string(init_attempts) + " frames tried)";
+    return why;
   }
 };
 
@@ -279,6 +346,22 @@ class Tracker {
     gravity_known_ = rig.gravity.has_value();
     est_ = make_estimator(opt.kind, rig_, cfg_);
     stats_.gravity = cfg_.gravity;
+    OITRACK_CHECK(std::isfinite(opt.coast_limit_s) && opt.coast_limit_s > 0.0,
+                  "Tracker: coast_limit_s must be positive.");
+    OITRACK_CHECK(std::isfinite(opt.max_imu_gap_s) && opt.max_imu_gap_s > 0.0,
+                  "Tracker: max_imu_gap_s must be positive.");
+    cam_period2_ = 2.0 / rig.camera.rate_hz;
+    {
+      // The estimator's attitude error for a known small rotation (RIEKF:
+      // the quaternion's vector part, θ/2; MEKF: θ).
+      const double th = 1e-4;
+      est_->initialize(NavState{}, Mat15::Identity(), 0.0);
+      NavState tr;
+      tr.q = quat_exp(Vec3(0.5 * th, 0.0, 0.0));
+      const double e = est_->error(tr).segment<3>(kQ).norm();
+      att_scale_ = e > 0.0 && std::isfinite(e) ? e / th : 1.0;
+      est_ = make_estimator(opt.kind, rig_, cfg_);
+    }
 
     AssociationOptions ao;
     ao.gate_chi2 = opt.gate_chi2;
@@ -307,6 +390,10 @@ class Tracker {
   /// Feeds one decoded frame. Returns true when an IMU frame produced a pose
   /// (only after initialisation), written to *out.
   bool push(const Frame& f, Estimate* out) {
+    if (f.device_epoch != epoch_) {
+      epoch_ = f.device_epoch;
+      on_device_reset();
+    }
     switch (f.type) {
       case FrameType::Imu: return push_imu(to_imu_sample(f, rig_.imu), out);
       case FrameType::Camera: push_camera(to_blob_set(f)); return false;
@@ -327,6 +414,13 @@ class Tracker {
     if (n_hist_ > 0 && !(u.t > hist_at(n_hist_ - 1).t)) {
       ++stats_.imu_out_of_order;
       return false;
+    }
+    if (u.saturated) ++stats_.imu_saturated;
+    if (n_hist_ > 0 && u.t - hist_at(n_hist_ - 1).t > opt_.max_imu_gap_s) {
+      // A forward jump of the IMU clock: never integrate across it.
+      ++stats_.clock_jumps;
+      if (initialized_) enter_hold(status_reason::kClockJump, hist_at(n_hist_ - 1).t);
+      clear_rings();
     }
     // Append to the ring (the oldest entry falls out when it is full).
     if (n_hist_ == static_cast<int>(hist_.size())) {
@@ -357,6 +451,7 @@ class Tracker {
   void push_camera(const BlobSet& bs) {
     ++stats_.camera;
     if (!std::isfinite(bs.t)) return;
+    if (!std::isfinite(first_camera_t_)) first_camera_t_ = bs.t;
     const double newest = n_hist_ > 0 ? hist_at(n_hist_ - 1).t : -std::numeric_limits<double>::infinity();
     if (bs.t > newest) {
       // Ahead of the IMU: wait until an IMU sample passes it.
@@ -390,11 +485,11 @@ class Tracker {
       if (k >= 0) {
         const Entry& h = hist_at(k);
         est_->restore(h.x, h.P, h.t);
-        restore_status(h.st);
+        restore_status(h.st, h.x);
         t0 = h.t;
       } else {
         est_->restore(anchor_x_, anchor_P_, anchor_t_);
-        restore_status(anchor_st_);
+        restore_status(anchor_st_, anchor_x_);
         t0 = anchor_t_;
         k = first_index_at_or_after(anchor_t_);
       }
@@ -406,6 +501,14 @@ class Tracker {
     }
   }
 
+  /// Once, some seconds after the first CAMERA frame without any pose: a
+  /// one-line reason (never a silent zero). True when *msg was set.
+  bool take_warning(std::string* msg) {
+    if (warning_.empty()) return false;
+    *msg = std::move(warning_);
+    warning_.clear();
+    return true;
+  }
   bool initialized() const { return initialized_; }
   const TrackerStats& stats() const { return stats_; }
   const Estimator& estimator() const { return *est_; }
@@ -422,9 +525,13 @@ class Tracker {
   // Status of the track that the re-propagation must roll back with the state.
   struct TrackStatus {
     double last_corr_t = 0.0;
+    double last_saturated_t = -std::numeric_limits<double>::infinity();
     int nis_fail_run = 0;
+    std::uint32_t hold_reason = 0;  // status_reason bits; non-zero: the pose is held
     bool lost = false;
     bool diverged = false;
+    bool converged = false;
+    bool ambiguous = false;
   };
 
   struct Entry {
@@ -526,9 +633,10 @@ class Tracker {
       while (ev < n_events_ && event(ev).b.t <= h.t) {
         CamEvent& e = event(ev);
         if (!e.applied) {
-          if (initialized_) {
+          if (initialized_ && !hold_reason_) {
             const double dt = e.b.t - est_->time();
-            if (dt > 0.0) propagate_checked(hold, dt, &flags);
+            if (dt > opt_.max_imu_gap_s) enter_hold(status_reason::kClockJump, est_->time());
+            else if (dt > 0.0) propagate_checked(hold, dt, &flags);
           }
           flags |= process_camera(e);
           e.applied = true;
@@ -537,9 +645,20 @@ class Tracker {
         ++ev;
       }
       if (initialized_) {
-        const double dt = h.t - est_->time();
-        if (dt > 0.0) propagate_checked(hold, dt, &flags);
-        check_blowup(&flags);
+        if (h.u.saturated) {
+          // The sample is a bound, not a reading: integrating it would drive
+          // the state anywhere. Hold the last good pose; a camera frame after
+          // the saturation re-initialises.
+          last_saturated_t_ = h.t;
+          if (!hold_reason_) enter_hold(status_reason::kSaturated, est_->time());
+        }
+        if (!hold_reason_) {
+          const double dt = h.t - est_->time();
+          if (dt > opt_.max_imu_gap_s) enter_hold(status_reason::kClockJump, est_->time());
+          else if (dt > 0.0) propagate_checked(hold, dt, &flags);
+          if (!hold_reason_) check_blowup(&flags);
+        }
+        if (hold_reason_) est_->restore(held_x_, est_->covariance(), h.t);  // held, not propagated
         h.x = est_->state();
         // memcpy: glibc's wide copy, ≈ 2× Eigen's 16-byte assignment loop here.
         std::memcpy(h.P.data(), est_->covariance().data(), sizeof(Mat15));
@@ -553,12 +672,21 @@ class Tracker {
     }
   }
 
-  TrackStatus status() const { return TrackStatus{last_corr_t_, nis_fail_run_, lost_, diverged_}; }
-  void restore_status(const TrackStatus& s) {
+  TrackStatus status() const {
+    return TrackStatus{last_corr_t_, last_saturated_t_, nis_fail_run_, hold_reason_, lost_, diverged_, converged_,
+                       ambiguous_};
+  }
+  // held: the state stored with s (the held pose when s is a hold).
+  void restore_status(const TrackStatus& s, const NavState& held) {
     last_corr_t_ = s.last_corr_t;
+    last_saturated_t_ = s.last_saturated_t;
     nis_fail_run_ = s.nis_fail_run;
+    hold_reason_ = s.hold_reason;
     lost_ = s.lost;
     diverged_ = s.diverged;
+    converged_ = s.converged;
+    ambiguous_ = s.ambiguous;
+    if (hold_reason_) held_x_ = held;
   }
 
   // A non-finite result (the estimators promise never to leave one, this is
@@ -578,12 +706,19 @@ class Tracker {
       diverge(est_->time(), flags);
   }
 
-  /// Divergence: hold the last finite pose, v = 0, covariance reset to the
-  /// initial priors; the next identified frame re-initialises.
+  /// Divergence: hold the last corrected pose (never the blown-up one).
   void diverge(double t, std::uint32_t* flags) {
     ++stats_.divergences;
-    NavState x = est_->state();
-    if (!x.finite()) x = last_stored_finite(t);
+    enter_hold(status_reason::kDiverged, t);
+    diverged_ = true;
+    *flags |= kDiverged;
+  }
+
+  /// Holds the last good pose (the last corrected state, else the newest
+  /// finite one), v = 0, with the initial priors as covariance; not
+  /// propagated until the next identified frame re-initialises.
+  void enter_hold(std::uint32_t reason, double t) {
+    NavState x = last_good_.finite() ? last_good_ : last_stored_finite(t);
     x.v.setZero();
     if (!x.ba.allFinite()) x.ba.setZero();
     if (!x.bw.allFinite()) x.bw.setZero();
@@ -593,10 +728,28 @@ class Tracker {
     Mat15 P0 = J * S * J.transpose();
     if (!P0.allFinite()) P0 = S;
     est_->initialize(x, P0, t);
-    diverged_ = true;
+    held_x_ = x;
+    hold_reason_ |= reason;
     lost_ = true;
+    converged_ = false;
     nis_fail_run_ = 0;
-    *flags |= kDiverged;
+  }
+
+  void clear_rings() {
+    n_hist_ = 0;
+    head_ = 0;
+    n_events_ = 0;
+    n_rest_ = 0;
+    rest_head_ = 0;
+    for (int k = 0; k < 3; ++k) sg_[k] = sg2_[k] = sa_[k] = sa2_[k] = 0.0;
+  }
+
+  /// The device restarted: nothing of the old clock is re-applied; the pose
+  /// is held until the next identified CAMERA frame (as after a start).
+  void on_device_reset() {
+    ++stats_.device_resets;
+    if (initialized_) enter_hold(status_reason::kDeviceReset, est_->time());
+    clear_rings();
   }
 
   /// The newest finite state in the history before t (else the last corrected one).
@@ -656,6 +809,7 @@ class Tracker {
     last_corr_t_ = std::max(last_corr_t_, t);
     nis_fail_run_ = 0;
     lost_ = false;
+    converged_ = pose_sigma_ok();
     *flags |= kCorrected;
     if (count) {
       ++stats_.corrections;
@@ -681,7 +835,7 @@ class Tracker {
     }
     const double t = e.b.t;
     if (opt_.kind == EstimatorKind::OpticalOnly) {
-      const Identification id = identify_markers(rig_, e.b, sigma_px_);
+      const Identification id = identify(e.b);
       if (id.ok && id.n_obs > 0) {
         if (count) ++stats_.identifications;
         if (apply_correction(id.obs.data(), id.n_obs, t, 1, &flags, count, 0.0, 0)) return flags;
@@ -707,22 +861,23 @@ class Tracker {
         if (count && a.batch_rejected) ++stats_.batches_rejected;
         if (++nis_fail_run_ >= opt_.max_nis_failures) {
           if (count) ++stats_.divergences;
+          enter_hold(status_reason::kDiverged, t);
           diverged_ = true;
-          lost_ = true;
           flags |= kDiverged;
         }
       }
       if (count) ++stats_.camera_no_markers;
       return flags;
     }
-    // Lost or diverged: identify.
-    const Identification id = identify_markers(rig_, e.b, sigma_px_);
+    // Lost, diverged or held: identify.
+    const Identification id = identify(e.b);
+    ambiguous_ = id.ambiguous;
     if (!id.ok || id.n_obs <= 0 || cameras_seen(id.obs.data(), id.n_obs) < 2) {
       if (count) ++stats_.camera_no_markers;
       return flags;
     }
     if (count) ++stats_.identifications;
-    if (!diverged_ && consistent_with_prediction(id)) {
+    if (!diverged_ && !hold_reason_ && consistent_with_prediction(id)) {
       if (apply_correction(id.obs.data(), id.n_obs, t, 1, &flags, count, 0.0, 0)) {
         if (count) ++stats_.reacquisitions;
         return flags;
@@ -731,7 +886,8 @@ class Tracker {
     // The prediction disagrees with the identified pose: re-initialise on it.
     // The biases survive a plain loss when they are plausible and the last
     // (re)initialisation is not recent; never a divergence.
-    const bool keep = !diverged_ && t - anchor_t_ > 2.0 && biases_plausible();
+    const bool keep = !diverged_ && !(hold_reason_ & status_reason::kDeviceReset) && t - anchor_t_ > 2.0 &&
+                      biases_plausible();
     initialise_from(id, t, keep, &flags);
     if (count) ++stats_.reinitialisations;
     flags |= kReinitialised;
@@ -808,6 +964,9 @@ class Tracker {
     nis_fail_run_ = 0;
     lost_ = false;
     diverged_ = false;
+    hold_reason_ = 0;
+    ambiguous_ = false;
+    converged_ = false;  // until a correction leaves the pose well determined
     anchor_st_ = status();
     // Frames after t were tried before; run them again on the new state.
     unapply_events_after(t);
@@ -816,8 +975,12 @@ class Tracker {
   }
 
   void try_initialise(const BlobSet& b, std::uint32_t* flags) {
-    const Identification id = identify_markers(rig_, b, sigma_px_);
-    if (!id.ok || id.n_obs <= 0 || cameras_seen(id.obs.data(), id.n_obs) < 2) return;
+    const Identification id = identify(b);
+    if (!id.ok || id.n_obs <= 0 || cameras_seen(id.obs.data(), id.n_obs) < 2) {
+      count_id_failure(b, id);
+      maybe_warn(b.t);
+      return;
+    }
     ++stats_.identifications;
     if (!gravity_known_) {
       // Remember it for the rest detector; initialise once the unit is at rest.
@@ -829,6 +992,7 @@ class Tracker {
       ++ident_head_;
       last_ident_ = id;
       have_last_ident_ = true;
+      maybe_warn(b.t);
       return;
     }
     initialise_from(id, b.t, false, flags);
@@ -918,6 +1082,76 @@ class Tracker {
     --n_rest_;
   }
 
+  /// identify_markers with the accelerometer's gravity direction as a prior
+  /// when the unit is near rest (|a_m| ≈ g): it tells apart labelings that a
+  /// symmetric marker layout leaves to the optics alone (e.g. the 120°
+  /// rotations of an equilateral triangle whose plane is not horizontal).
+  Identification identify(const BlobSet& b) const {
+    IdentifyOptions io;
+    if (gravity_known_ && n_hist_ > 0) {
+      Vec3 a = Vec3::Zero();
+      int n = 0;
+      for (int j = n_hist_ - 1; j >= 0 && n < 8; --j) {
+        const Entry& h = hist_at(j);
+        if (h.t > b.t + 0.02) continue;
+        if (h.t < b.t - 0.05) break;
+        a += h.u.accel;
+        ++n;
+      }
+      if (n > 0) {
+        a /= n;
+        if (std::abs(a.norm() - cfg_.gravity.norm()) < 1.5) {
+          io.accel_B = a;
+          io.gravity_C = cfg_.gravity;
+        }
+      }
+    }
+    return identify_markers(rig_, b, sigma_px_, io);
+  }
+
+  /// The pose block of P within the bounds of a verified pose.
+  bool pose_sigma_ok() const {
+    const Mat15& P = est_->covariance();
+    const double sp2 = opt_.ok_sigma_p * opt_.ok_sigma_p;
+    const double sq = opt_.ok_sigma_deg * 0.017453292519943295 * att_scale_;
+    const double sq2 = sq * sq;
+    for (int k = 0; k < 3; ++k)
+      if (!(P(kP + k, kP + k) <= sp2) || !(P(kQ + k, kQ + k) <= sq2)) return false;
+    return true;
+  }
+
+  void count_id_failure(const BlobSet& b, const Identification& id) {
+    unsigned mask = 0;
+    for (int k = 0; k < b.n; ++k) mask |= 1u << static_cast<unsigned>(b.blobs[static_cast<std::size_t>(k)].camera);
+    int cams = 0;
+    for (; mask; mask &= mask - 1) ++cams;
+    if (cams < 2) ++stats_.id_fail_cameras;
+    else if (id.ambiguous) ++stats_.id_fail_ambiguous;
+    else if (id.hypotheses == 0 && id.markers_triangulated < 3) {
+      // Fewer candidate points than markers, or none consistent with the rig.
+      int per_cam[kMaxCameras] = {};
+      for (int k = 0; k < b.n; ++k) ++per_cam[b.blobs[static_cast<std::size_t>(k)].camera];
+      int both = 0;
+      for (int c = 0; c < rig_.n_cameras() && c < kMaxCameras; ++c) both += per_cam[c] >= 3 ? 1 : 0;
+      if (both < 2) ++stats_.id_fail_markers;
+      else ++stats_.id_fail_geometry;
+    } else if (id.hypotheses == 0) {
+      ++stats_.id_fail_geometry;
+    } else {
+      ++stats_.id_fail_residual;
+    }
+  }
+
+  /// Never a silent zero: once, kNoPoseWarnAfter s after the first CAMERA
+  /// frame with no pose yet, say why.
+  void maybe_warn(double t) {
+    if (warned_ || stats_.poses > 0 || !std::isfinite(first_camera_t_) || t - first_camera_t_ < kNoPoseWarnAfter) return;
+    warned_ = true;
+    char head[96];
+    std::snprintf(head, sizeof head, "no pose %.0f s after the first CAMERA frame: ", t - first_camera_t_);
+    warning_ = head + stats_.no_pose_cause(sigma_px_);
+  }
+
   void fill_estimate(const Entry& h, Estimate* out) {
     const NavState& x = h.x;
     out->t = h.t;
@@ -934,12 +1168,35 @@ class Tracker {
     if (h.t - last_corr_t_ > opt_.coast_after_s) f |= kCoasting;
     if (lost_ || diverged_) f |= kLost;
     out->flags = f;
+    // Pose status (see the header comment).
+    namespace sr = status_reason;
+    std::uint32_t r = hold_reason_;
+    const double since = h.t - last_corr_t_;
+    if (lost_) r |= sr::kLost;
+    if (since > cam_period2_) r |= sr::kCoasting;
+    if (since > opt_.coast_limit_s) r |= sr::kCoastLimit;
+    if (last_saturated_t_ >= last_corr_t_) r |= sr::kSaturated;
+    if (!converged_) r |= sr::kInitialising;
+    if (nis_fail_run_ > 0) r |= sr::kInconsistent;
+    if (ambiguous_) r |= sr::kAmbiguous;
+    out->reasons = r;
+    if (r & ~sr::kCoasting) {
+      out->status = PoseStatus::Invalid;
+      ++stats_.status_invalid;
+    } else if (r & sr::kCoasting) {
+      out->status = PoseStatus::Coasting;
+      ++stats_.status_coasting;
+    } else {
+      out->status = PoseStatus::Ok;
+      ++stats_.status_ok;
+    }
     ++stats_.poses;
     if (f & kCoasting) ++stats_.coasting_samples;
     if (f & kLost) ++stats_.lost_samples;
   }
 
   static constexpr int kIdentRing = 64;
+  static constexpr double kNoPoseWarnAfter = 5.0;  // s
 
   Rig rig_;
   TrackerOptions opt_;
@@ -961,6 +1218,17 @@ class Tracker {
   int nis_fail_run_ = 0;
   bool lost_ = false, diverged_ = false;
   NavState last_good_;
+  double last_saturated_t_ = -std::numeric_limits<double>::infinity();
+  std::uint32_t hold_reason_ = 0;  // non-zero: the pose is held (status_reason bits)
+  NavState held_x_;
+  bool converged_ = false;
+  bool ambiguous_ = false;
+  double cam_period2_ = 0.08;  // two camera periods, s
+  double att_scale_ = 1.0;     // the estimator's attitude error per radian
+  std::uint32_t epoch_ = 0;    // device resets seen
+  double first_camera_t_ = std::numeric_limits<double>::quiet_NaN();
+  bool warned_ = false;
+  std::string warning_;
   NavState anchor_x_;
   Mat15 anchor_P_ = Mat15::Identity();
   double anchor_t_ = -std::numeric_limits<double>::infinity();
