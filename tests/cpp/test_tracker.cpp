@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <numeric>
+#include <random>
 #include <vector>
 
 #include "oitrack/filter/association.hpp"
@@ -987,4 +988,74 @@ TEST(PoseStatus, NoPoseSaysWhyOnce) {
   EXPECT_EQ(warnings, 1);
   EXPECT_NE(msg.find("fewer than two cameras"), std::string::npos) << msg;
   EXPECT_NE(tr.stats().summary().find("no pose: "), std::string::npos);
+}
+
+namespace {
+
+sim::ScenarioConfig handheld_with_occlusions(std::uint64_t seed) {
+  sim::ScenarioConfig c;
+  c.kind = sim::ScenarioKind::Handheld;
+  c.duration = 20.0;
+  c.seed = seed;
+  c.spurious_rate = 0.5;
+  c.occlusions.push_back(sim::Occlusion{5.0, 8.0, 1u << 1, 0xFFFFFFFFu});  // marker 1 hidden
+  c.occlusions.push_back(sim::Occlusion{10.0, 12.0, 1u << 2, 1u << 1});    // marker 2 hidden in camera 1
+  c.occlusions.push_back(sim::Occlusion{14.0, 14.3});                     // everything, 0.3 s
+  return c;
+}
+
+}  // namespace
+
+TEST(PoseStatus, HandheldWithOcclusionsAndSpuriousBlobs) {
+  const sim::ScenarioOutput sc = sim::run_scenario(handheld_with_occlusions(23));
+  const TrackRun r = run(sc);
+  double worst = 0.0;
+  const StatusCount c = count_status(r, sc, 2.0, 1e9, &worst);
+  std::printf("[status handheld] OK %zu COASTING %zu INVALID %zu after 2 s (%.1f %% OK); worst OK pose %.2f mm\n", c.ok,
+              c.coasting, c.invalid, 100.0 * c.ok / c.n(), worst * 1e3);
+  EXPECT_GE(c.ok * 100, c.n() * 97);
+  EXPECT_LT(worst, 5e-3);
+}
+
+TEST(PoseStatus, DamagedStreamStaysTrustworthy) {
+  // The hand-held stream through a bad serial link: flipped bytes, dropped
+  // chunks, garbage with false syncs (A5 5A) inserted.
+  const sim::ScenarioOutput sc = sim::run_scenario(handheld_with_occlusions(31));
+  std::vector<std::uint8_t> bytes;
+  bytes.reserve(sc.stream.size() + sc.stream.size() / 50);
+  std::mt19937_64 g(77);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  std::size_t flips = 0, drops = 0, junk = 0;
+  for (std::size_t i = 0; i < sc.stream.size(); ++i) {
+    const double x = u01(g);
+    if (x < 2e-4) {  // a dropped chunk
+      i += 1 + static_cast<std::size_t>(u01(g) * 60);
+      ++drops;
+      continue;
+    }
+    std::uint8_t b = sc.stream[i];
+    if (x < 6e-4) {
+      b ^= static_cast<std::uint8_t>(1u << static_cast<unsigned>(u01(g) * 8));
+      ++flips;
+    }
+    bytes.push_back(b);
+    if (x > 1.0 - 2e-4) {  // garbage with a false sync and a plausible header
+      const std::uint8_t fake[] = {0xA5, 0x5A, 0x01, 12, 0x10, 0x00, 0x20, 0x30};
+      bytes.insert(bytes.end(), fake, fake + sizeof fake);
+      for (int k = 0; k < 10; ++k) bytes.push_back(static_cast<std::uint8_t>(g()));
+      ++junk;
+    }
+  }
+  DecoderStats ds;
+  const std::vector<Frame> frames = decode_all(bytes.data(), bytes.size(), sc.rig.n_cameras(), &ds);
+  const TrackRun r = run_frames(sc, frames, TrackerOptions{});
+  double worst = 0.0;
+  const StatusCount c = count_status(r, sc, 2.0, 1e9, &worst);
+  std::printf("[status damaged] %zu flips, %zu drops, %zu junk; crc errors %llu, lost %llu; OK %zu COASTING %zu "
+              "INVALID %zu (%.1f %% OK); worst OK pose %.2f mm\n",
+              flips, drops, junk, static_cast<unsigned long long>(ds.crc_errors),
+              static_cast<unsigned long long>(ds.lost), c.ok, c.coasting, c.invalid, 100.0 * c.ok / c.n(), worst * 1e3);
+  EXPECT_GT(ds.crc_errors, 100u);
+  EXPECT_GE(c.ok * 100, c.n() * 95);
+  EXPECT_LT(worst, 5e-3);
 }
