@@ -738,6 +738,36 @@ TEST(WireDecoder, TextSeqZeroAheadOfTheClockIsNoReset) {
   EXPECT_EQ(st.device_resets, 0u);
 }
 
+TEST(WireDecoder, ForwardJumpOfAnHourIsTakenAsAReset) {
+  // 3600 s > 2^31 µs: on the wire it looks like a backwards jump (t_us is a
+  // uint32), so it cannot be placed; it is handled as a device reset, and
+  // time still goes forward.
+  Builder b(2);
+  for (int i = 1; i <= 100; ++i) b.imu(2000000ull + 4000ull * i, imu_payload(0));
+  const double before = b.expect.back().t;
+  for (int i = 101; i <= 200; ++i) b.imu(2000000ull + 3600000000ull + 4000ull * i, imu_payload(0));
+  DecoderStats st;
+  const auto got = decode(b.bytes(), 2, &st);
+  ASSERT_EQ(got.size(), 200u);
+  EXPECT_EQ(st.device_resets, 1u);
+  EXPECT_EQ(st.lost, 0u);
+  EXPECT_EQ(st.late_dropped, 0u);
+  for (std::size_t i = 1; i < got.size(); ++i) ASSERT_GT(got[i].t, got[i - 1].t);
+  EXPECT_NEAR(got[100].t, before + 0.101, 0.002);
+}
+
+TEST(WireDecoder, ForwardJumpOfSecondsKeepsTheClock) {
+  // Below 2^31 µs a forward jump is just newer time: placed as it is; the
+  // tracker decides what a gap means.
+  Builder b(2);
+  for (int i = 1; i <= 50; ++i) b.imu(4000ull * i, imu_payload(0));
+  for (int i = 51; i <= 80; ++i) b.imu(600000000ull + 4000ull * i, imu_payload(0));
+  DecoderStats st;
+  const auto got = decode(b.bytes(), 2, &st);
+  EXPECT_TRUE(same_frames(got, b.expect));
+  EXPECT_EQ(st.device_resets, 0u);
+}
+
 TEST(WireDecoder, TwoResetsAndAWrapKeepTimeIncreasing) {
   Builder b(2);
   std::uint64_t t0 = k2_32 - 400000;  // wraps 0.4 s in
