@@ -68,13 +68,17 @@ struct SceneOptions {
   int max_spurious = 0;     // per camera, never beyond 4 blobs per camera
   bool hide_one = false;    // one marker hidden in one camera
   int slots = 4;
+  // Spurious blobs near the markers: within two tool extents of a marker's
+  // image instead of anywhere in the image.
+  bool spurious_near = false;
+  double x_span = 0.25;     // lateral spread of the positions, × z
 };
 
 bool make_scene(const Rig& rig, std::mt19937& rng, const SceneOptions& so, Scene* s) {
   std::uniform_real_distribution<double> u(-1.0, 1.0), uz(so.z_min, so.z_max), u01(0.0, 1.0);
   std::normal_distribution<double> noise(0.0, so.noise);
   const double z = uz(rng);
-  s->p = Vec3(-0.125 + 0.25 * z * u(rng), 0.2 * z * u(rng), z);
+  s->p = Vec3(-0.125 + so.x_span * z * u(rng), 0.2 * z * u(rng), z);
   s->q = random_attitude(rng, so.tilt_deg);
   const int hidden_marker = so.hide_one ? static_cast<int>(u01(rng) * rig.n_markers()) % rig.n_markers() : -1;
   const int hidden_camera = so.hide_one ? (u01(rng) < 0.5 ? 0 : 1) : -1;
@@ -95,7 +99,19 @@ bool make_scene(const Rig& rig, std::mt19937& rng, const SceneOptions& so, Scene
     }
     const int room = std::max(0, so.slots - static_cast<int>(blobs.size()));
     const int n_spur = std::min(room, so.max_spurious > 0 ? static_cast<int>(u01(rng) * (so.max_spurious + 1)) : 0);
-    for (int k = 0; k < n_spur; ++k) blobs.emplace_back(Vec2(u01(rng) * 1023.0, u01(rng) * 767.0), -1);
+    const std::size_t n_markers_seen = blobs.size();
+    double extent = 0.0;  // the tool's size in this image
+    for (const auto& a : blobs)
+      for (const auto& b : blobs) extent = std::max(extent, (a.first - b.first).norm());
+    for (int k = 0; k < n_spur; ++k) {
+      if (so.spurious_near && !blobs.empty()) {
+        const Vec2 at = blobs[static_cast<std::size_t>(u01(rng) * (static_cast<double>(n_markers_seen) - 1e-9))].first;
+        const Vec2 px = at + 2.0 * extent * Vec2(u(rng), u(rng));
+        if (cam.in_image(px)) blobs.emplace_back(px, -1);
+      } else {
+        blobs.emplace_back(Vec2(u01(rng) * 1023.0, u01(rng) * 767.0), -1);
+      }
+    }
     std::shuffle(blobs.begin(), blobs.end(), rng);
     for (const auto& b : blobs) {
       s->blobs.push(c, b.first);
@@ -385,6 +401,201 @@ TEST(Identification, FastEnoughForEveryFrame) {
   RecordProperty("identify_us", std::to_string(us));
   std::printf("identify_markers: %.1f µs per frame (%d ok)\n", us, ok);
   EXPECT_LT(us, 500.0);  // loose: a shared CI machine; about 20–50 µs on an idle one
+}
+
+// --- issue 13: identification by the proper rigid fit --------------------------
+
+// Labels of a pose candidate: wrong when any observation carries another marker than made its blob.
+int wrong_candidate_labels(const Scene& s, const PoseCandidate& c) {
+  Identification id;
+  id.n_obs = c.n_obs;
+  std::copy(c.obs.begin(), c.obs.begin() + c.n_obs, id.obs.begin());
+  return wrong_labels(s, id);
+}
+
+struct UniqueStats {
+  int trials = 0, unique = 0, correct = 0, wrong = 0, ambiguous = 0;
+  double us = 0.0;  // mean time per call
+};
+
+UniqueStats run_unique(const Rig& rig, const SceneOptions& so, int n, unsigned seed, bool gravity_hint,
+                       const IdentifyOptions& base = {}) {
+  std::mt19937 rng(seed);
+  UniqueStats st;
+  double total_us = 0.0;
+  while (st.trials < n) {
+    Scene s;
+    if (!make_scene(rig, rng, so, &s)) continue;
+    ++st.trials;
+    IdentifyOptions opt = base;
+    if (gravity_hint) opt.accel_B = accel_at_rest(s.q);
+    const auto t0 = std::chrono::steady_clock::now();
+    const Identification id = identify_markers(rig, s.blobs, so.noise, opt);
+    total_us += std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+    st.ambiguous += id.ambiguous;
+    if (!id.ok) continue;
+    ++st.unique;
+    EXPECT_EQ(id.n_candidates, 1);
+    EXPECT_EQ(id.candidates[0].n_obs, id.n_obs);
+    if (wrong_labels(s, id) > 0)
+      ++st.wrong;
+    else if (id.markers_found == rig.n_markers())
+      ++st.correct;
+  }
+  st.us = total_us / st.trials;
+  return st;
+}
+
+void print_stats(const char* what, const UniqueStats& st) {
+  std::printf("%s: %d trials, %d unique (%d correct, %d wrong), %d ambiguous, %.1f µs per call\n", what, st.trials,
+              st.unique, st.correct, st.wrong, st.ambiguous, st.us);
+}
+
+// An isosceles trapezoid (top 80 mm, bottom 160 mm, height 120 mm): mirror
+// symmetric; its mirror labeling is the 180° turn about the axis, which faces
+// the LEDs away.
+std::vector<Vec3> trapezoid(double shift = 0.0) {
+  return {{0.04, 0.06, 0.02}, {-0.04, 0.06, 0.02}, {-0.08, -0.06, 0.02}, {0.08 + shift, -0.06, 0.02}};
+}
+
+// Four markers whose distances are equal in pairs (|AC| = |BC|, |AD| = |BD|),
+// mirror symmetric about x = 0 and not planar: the mirror labeling needs a
+// reflection, so the proper pose is unique (every relabeling misfits ≥ 23 mm).
+std::vector<Vec3> equal_pairs_tool() { return {{0.05, 0.0, 0.02}, {-0.05, 0.0, 0.02}, {0.0, 0.04, 0.02}, {0.0, -0.06, 0.10}}; }
+
+SceneOptions far_noisy(double z_min, double z_max, double noise) {
+  SceneOptions so;
+  so.z_min = z_min;
+  so.z_max = z_max;
+  so.noise = noise;
+  so.tilt_deg = 30.0;
+  so.slots = 8;
+  so.max_spurious = 4;
+  so.spurious_near = true;
+  so.x_span = 0.12;
+  return so;
+}
+
+TEST(Identification, MirrorSymmetricTrapezoidAt3mWith3pxAndNearSpuriousBlobs) {
+  const Rig rig = make_rig(5.0, trapezoid());
+  for (double noise : {1.4, 3.0}) {
+    const UniqueStats st = run_unique(rig, far_noisy(2.6, 3.2, noise), 400, 40, false);
+    print_stats(noise < 2 ? "trapezoid 3 m 1.4 px" : "trapezoid 3 m 3 px", st);
+    EXPECT_EQ(st.wrong, 0);
+    EXPECT_GE(st.correct, 0.99 * st.trials);
+  }
+}
+
+TEST(Identification, NearSymmetricTrapezoidAt3m) {
+  const Rig rig = make_rig(5.0, trapezoid(0.005));  // one corner 5 mm off the symmetric place
+  const UniqueStats st = run_unique(rig, far_noisy(2.6, 3.2, 3.0), 400, 41, false);
+  print_stats("near-symmetric trapezoid 3 m 3 px", st);
+  EXPECT_EQ(st.wrong, 0);
+  EXPECT_GE(st.correct, 0.99 * st.trials);
+}
+
+TEST(Identification, EqualPairDistancesToolIsUniqueAt2_4m) {
+  // The user's case in issue 13: 0 poses at 2.4 m with the distance-based search.
+  const Rig rig = make_rig(5.0, equal_pairs_tool());
+  for (double noise : {0.5, 1.4}) {
+    SceneOptions so = far_noisy(2.3, 2.5, noise);
+    so.max_spurious = 0;
+    const UniqueStats st = run_unique(rig, so, 400, 42, false);
+    print_stats(noise < 1 ? "equal pairs 2.4 m 0.5 px" : "equal pairs 2.4 m 1.4 px", st);
+    EXPECT_EQ(st.wrong, 0);
+    EXPECT_GE(st.correct, 0.99 * st.trials);
+  }
+  const UniqueStats st = run_unique(rig, far_noisy(2.6, 3.2, 3.0), 400, 43, false);
+  print_stats("equal pairs 3 m 3 px, near spurious", st);
+  EXPECT_EQ(st.wrong, 0);
+  EXPECT_GE(st.correct, 0.99 * st.trials);
+}
+
+TEST(Identification, WiimoteBlobNoiseOnTheExampleTriangle) {
+  // Issue 13: pixel_noise ≥ 1.4 px gave 0 poses. With the gravity hint the
+  // example triangle is unique at 1.4 and 2 px.
+  const Rig rig = with_gravity(make_rig());
+  for (double noise : {1.4, 2.0}) {
+    SceneOptions so;
+    so.noise = noise;
+    so.z_min = 0.8;
+    so.z_max = 2.0;
+    so.slots = 6;
+    so.max_spurious = 3;
+    so.spurious_near = true;
+    const UniqueStats st = run_unique(rig, so, 500, 44, true);
+    print_stats(noise < 2 ? "example triangle 1.4 px" : "example triangle 2 px", st);
+    EXPECT_EQ(st.wrong, 0);
+    EXPECT_GE(st.correct, 0.99 * st.trials);
+  }
+}
+
+TEST(Identification, EquilateralTriangleIsAmbiguousWithItsThreeRotations) {
+  const double r = 0.06;
+  std::vector<Vec3> tri;
+  for (int k = 0; k < 3; ++k)
+    tri.emplace_back(r * std::cos(2.0 * M_PI * k / 3.0), r * std::sin(2.0 * M_PI * k / 3.0), 0.02);
+  const Rig rig = with_gravity(make_rig(10.0, tri));
+  std::mt19937 rng(45);
+  SceneOptions so;
+  so.z_max = 2.0;
+  int trials = 0, three = 0, truth_among = 0, rotations = 0, unique_hint = 0, wrong_hint = 0;
+  while (trials < 300) {
+    Scene s;
+    if (!make_scene(rig, rng, so, &s)) continue;
+    ++trials;
+    const Identification id = identify_markers(rig, s.blobs, so.noise);
+    EXPECT_FALSE(id.ok);
+    if (id.ambiguous && id.n_candidates == 3) ++three;
+    bool truth = false, cyclic = true;
+    for (int i = 0; i < id.n_candidates; ++i) {
+      const PoseCandidate& c = id.candidates[static_cast<std::size_t>(i)];
+      truth = truth || wrong_candidate_labels(s, c) == 0;
+      // Its labels are the truth's shifted by one cyclic step k: marker m is labeled m + k (mod 3).
+      int k = -1;
+      for (int o = 0; o < c.n_obs; ++o) {
+        const MarkerObs& ob = c.obs[static_cast<std::size_t>(o)];
+        for (int b = 0; b < s.blobs.n; ++b)
+          if (s.blobs.blobs[static_cast<std::size_t>(b)].camera == ob.camera &&
+              s.blobs.blobs[static_cast<std::size_t>(b)].px == ob.px) {
+            const int kk = (ob.marker - s.label[static_cast<std::size_t>(b)] + 3) % 3;
+            if (k < 0) k = kk;
+            cyclic = cyclic && kk == k;
+          }
+      }
+      // The mirror relabelings are excluded by properness and facing.
+    }
+    truth_among += truth;
+    rotations += cyclic && id.n_candidates == 3;
+    // The gravity hint picks the right one of the three.
+    IdentifyOptions opt;
+    opt.accel_B = accel_at_rest(s.q);
+    const Identification g = identify_markers(rig, s.blobs, so.noise, opt);
+    if (g.ok) {
+      ++unique_hint;
+      wrong_hint += wrong_labels(s, g) > 0;
+    }
+  }
+  EXPECT_GE(three, 0.99 * trials);
+  EXPECT_GE(truth_among, 0.99 * trials);
+  EXPECT_GE(rotations, 0.99 * trials);
+  EXPECT_EQ(wrong_hint, 0);
+  EXPECT_GE(unique_hint, 0.99 * trials);
+}
+
+TEST(Identification, TimePerCallFourMarkersEightBlobsPerCamera) {
+  // Measured, not asserted (a shared machine): 4 markers + 4 spurious blobs near them per camera.
+  const Rig rig = with_gravity(make_rig(5.0, trapezoid()));
+  SceneOptions so = far_noisy(1.0, 2.0, 0.5);
+  so.max_spurious = 8;  // always fills the 8 slots
+  const UniqueStats st = run_unique(rig, so, 300, 46, true);
+  print_stats("4 markers, 8 blobs per camera, 1-2 m", st);
+  RecordProperty("identify_4m8b_us", std::to_string(st.us));
+  EXPECT_EQ(st.wrong, 0);
+  const UniqueStats st3 = run_unique(rig, far_noisy(2.6, 3.2, 3.0), 200, 47, true);
+  print_stats("4 markers, ≤ 8 blobs per camera, 3 m 3 px", st3);
+  RecordProperty("identify_4m8b_3m_us", std::to_string(st3.us));
+  EXPECT_EQ(st3.wrong, 0);
 }
 
 // --- sensor-unit calibration and gravity on simulated recordings -------------

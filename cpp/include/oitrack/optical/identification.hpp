@@ -6,41 +6,54 @@
 //   1. Every blob is undistorted to a normalised ray (Camera::undistort_normalized).
 //   2. Candidate 3D points: blob pairs of two cameras that satisfy the epipolar
 //      constraint  ŷ_bᵀ E_ab ŷ_a = 0,  E_ab = [t_ab]× R_ab  (from the extrinsics (5)),
-//      within `epipolar_px`, triangulated with the full camera model.
-//   3. Hypotheses: injective maps marker → candidate (markers may be hidden)
-//      whose pairwise distances match the rig's ‖Bm_i − Bm_j‖ (within
-//      geometry_sigma in the Mahalanobis metric of the two triangulation
-//      covariances, plus geometry_tol_m for the rig's own error), at least
-//      three markers triangulated.
-//   4. Each hypothesis: pose by Umeyama (fit_pose), Gauss–Newton on the
-//      reprojection error of its blobs, then every blob is associated by nearest
-//      projection within a gate (markers seen by one camera too) and the pose
-//      refined again; the score is χ² plus a penalty per blob left unexplained
-//      and per marker predicted in an image but not seen.
+//      within `epipolar_px` (at least 4σ), triangulated with the full camera model.
+//   3. Seeds: three markers on three blob-disjoint candidates. Distances only
+//      prune: a candidate pair may stand for markers i, j when the sphere
+//      ‖δ‖ = ‖Bm_i − Bm_j‖ comes within geometry_sigma of the pair's separation
+//      in the Mahalanobis metric of the two triangulation covariances (which
+//      scale with σ² and grow with the depth) plus the rig's own marker error.
+//   4. Every seed is identified by the proper rigid fit: Umeyama (its SVD sign
+//      correction makes it a rotation, never a reflection), Gauss–Newton on
+//      the reprojection of its six blobs (outputs (14)–(17)), then every blob
+//      is associated by nearest projection within a gate (markers seen by one
+//      camera too) and the pose refined on them. A labeling is acceptable when
+//      its χ² = Σ r²/σ_eff² passes the chi-square test (dof 2·n_obs − 6) at
+//      `accept_prob`; σ_eff² = σ² + (f·σ_m/Z)² adds the rig's marker error
+//      σ_m = geometry_tol_m/geometry_sigma seen at depth Z.
 //   5. Priors remove labelings that the physics forbids: the LEDs must face
 //      the cameras (`front_B`; the paper's sensor unit has the IMU "fixed to
 //      the back"), and, when an accelerometer reading is given, R(q)·a_m must
 //      point against the gravity G of the rig (a_m = R(q)ᵀ(v̇ − G) ≈ −R(q)ᵀG).
-//      The best remaining labeling wins only if no conflicting one scores
-//      within `ambiguity_margin`; otherwise ok = false: no label is better
-//      than a wrong one.
+//   6. Labelings that give the same pose (within its covariance: a marker
+//      hidden, a spurious blob next to a marker's) are one pose. The poses are
+//      ranked by score = χ² + a penalty per blob left unexplained and per
+//      marker predicted in an image but not seen. The best is the result
+//      (ok) when no other acceptable pose scores within `ambiguity_margin`;
+//      otherwise ok = false, ambiguous = true and `candidates` lists the
+//      poses that fit equally well, best first: no label is better than a
+//      wrong one, and the caller may decide with other knowledge.
 //
-// Symmetric marker layouts. The rig-file example's triangle is isosceles
-// (|m0m1| = |m0m2|) and nearly equilateral (|m1m2| is 3 mm shorter): its
-// mirror labeling (180° about the symmetry axis) places the markers exactly
-// where the true one does, and the two 120° relabelings misplace them by only
-// ≈ 1.5 mm. The facing prior removes the mirror; only a gravity hint (or a
-// closer range) separates the rotated ones, so pass `accel_B` when the
-// tracker has it.
+// Symmetric marker layouts. A k-fold rotational symmetry of the marker set
+// (the equilateral triangle: 120°) gives k poses that no image separates:
+// ambiguous with k candidates, unless the gravity hint picks one. A planar
+// layout's mirror symmetry is a proper rotation too (180° about the mirror
+// line), which turns the LEDs away: the facing prior removes it. A non-planar
+// mirror-symmetric layout is unique: a rotation cannot reflect. The rig-file
+// example's triangle is isosceles and nearly equilateral (|m1m2| is 3 mm
+// shorter): its 120° relabelings misplace the markers by only ≈ 1.5 mm, so
+// beyond ≈ 0.7 m only a gravity hint separates them; pass `accel_B` when the
+// tracker has it. optical/tool_design.hpp checks a layout for all this.
 //
 // Pose perturbation (as the RIEKF's right-invariant error): q_true = exp(θ/2)∗q̂
 // with θ a rotation vector in C (δ = θ/2), p_true = p̂ + δp; cov is that of
 // [δp; θ].
 //
-// Fixed size, no heap.
+// Fixed size, no heap; the search is bounded (`max_seeds`), and a search cut
+// short never claims a unique pose.
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <optional>
 
@@ -64,15 +77,20 @@ enum class FacingPrior {
 
 struct IdentifyOptions {
   double epipolar_px = 3.0;       // gate on the distance to the epipolar line, px (at least 4σ is used)
-  double geometry_tol_m = 0.004;  // error allowed in the rig's marker distances (noise-free data), m
-  double geometry_sigma = 4.0;    // gate on the pairwise distances, in standard deviations
-  double max_rms_px = 2.0;        // final reprojection RMS bound, px
-  double gate_px = 4.0;           // association gate (blob to predicted marker), px (at least 4σ is used)
-  double ambiguity_margin = 25.0; // χ² by which the best labeling must beat any conflicting one
-  double unexplained_penalty = -1.0;  // χ² per blob left unexplained; < 0: (gate/σ)²
+  // The rig's own marker error: geometry_tol_m bounds it at geometry_sigma
+  // standard deviations (σ_m = geometry_tol_m / geometry_sigma per coordinate).
+  // It widens the distance pruning and enters σ_eff of the χ² test.
+  double geometry_tol_m = 0.001;
+  double geometry_sigma = 5.0;    // gate on the pairwise distances, in standard deviations
+  double accept_prob = 0.9999;    // chi-square test of a labeling: χ² ≤ χ²_{2n−6}(accept_prob)
+  double max_rms_px = 0.0;        // > 0: also bound the final reprojection RMS, px (0: the χ² test decides)
+  double gate_px = 4.0;           // least association gate (blob to predicted marker), px; ≥ √χ²₂(accept_prob)·σ_eff
+  double ambiguity_margin = 25.0; // χ² by which the best pose must beat any other acceptable one
+  double unexplained_penalty = -1.0;  // χ² per blob left unexplained; < 0: (gate/σ_eff)²
   double missing_penalty = 6.0;   // χ² per marker predicted inside an image but not seen
   int min_triangulated = 3;       // markers seen by two cameras needed for a pose (≥ 3)
   int max_iterations = 10;        // Gauss–Newton iterations per refinement
+  int max_seeds = 6000;           // seeds evaluated at most (beyond: overflow, never a unique pose)
   FacingPrior facing = FacingPrior::Front;
   // The direction the LEDs face, in B. Zero: the direction from the IMU origin
   // to the markers' centroid, when that is close to the markers' plane normal
@@ -87,9 +105,25 @@ struct IdentifyOptions {
   double gravity_tol_rad = 0.5;   // ≈ 29°: lets a hand-held unit accelerate by ≈ 5 m/s²
 };
 
+constexpr int kMaxPoseCandidates = 8;
+
+/// One pose that explains the blobs: an acceptable labeling (see the top of this file).
+struct PoseCandidate {
+  Quat q = Quat::Identity();  // body → C
+  Vec3 p = Vec3::Zero();      // IMU origin in C, m
+  Mat6 cov = Mat6::Zero();    // of [δp; θ], as Identification::cov
+  double chi2 = 0.0;          // Σ r²/σ_eff² over obs (dof 2·n_obs − 6)
+  double score = 0.0;         // chi2 + penalties (lower is better)
+  double rms_px = 0.0;        // per coordinate
+  int markers_found = 0;
+  int markers_triangulated = 0;
+  int n_obs = 0;
+  std::array<MarkerObs, kMaxMarkers * kMaxCameras> obs{};
+};
+
 /// The result of identify_markers. obs[0 .. n_obs) are the associated blobs.
 struct Identification {
-  bool ok = false;
+  bool ok = false;            // a unique pose: the fields below and candidates[0]
   Quat q = Quat::Identity();  // body → C
   Vec3 p = Vec3::Zero();      // IMU origin in C, m
   Mat6 cov = Mat6::Zero();    // of [δp; θ], q_true = exp(θ/2)∗q̂ (θ in C), m², rad²
@@ -98,10 +132,16 @@ struct Identification {
   double rms_px = 0.0;  // per coordinate
   int markers_found = 0;   // markers with at least one blob
   int markers_triangulated = 0;  // markers seen by at least two cameras
-  int hypotheses = 0;      // labelings evaluated (diagnostics)
-  bool ambiguous = false;  // ok = false because two labelings fit equally well
-  double score_margin = 0.0;  // χ² gap to the best conflicting labeling (inf: none)
-  double chi2 = 0.0;
+  int hypotheses = 0;      // seeds evaluated (diagnostics)
+  bool ambiguous = false;  // ok = false because several distinct poses fit equally well (see candidates)
+  double score_margin = 0.0;  // score gap from the best to the next distinct acceptable pose (inf: none)
+  double chi2 = 0.0;          // Σ r²/σ_eff² of the result
+  bool overflow = false;      // the search was cut short (max_seeds or a table full): ok = false
+  // ok: n_candidates = 1 and candidates[0] is the pose above. ambiguous: the
+  // distinct acceptable poses within ambiguity_margin of the best, best first
+  // (at most kMaxPoseCandidates). Otherwise 0.
+  int n_candidates = 0;
+  std::array<PoseCandidate, kMaxPoseCandidates> candidates{};
 };
 
 /// Gauss–Newton pose refinement on the reprojection error.
@@ -302,7 +342,33 @@ inline void distance_range(const Vec3& delta, const Mat3& cov, double tol, doubl
     }
   }
 }
+
+/// Standard normal quantile: Newton on Φ(z) = ½·erfc(−z/√2).
+inline double normal_quantile(double p) {
+  p = std::clamp(p, 1e-15, 1.0 - 1e-15);
+  double z = 0.0;
+  for (int it = 0; it < 60; ++it) {
+    const double f = 0.5 * std::erfc(-z / std::sqrt(2.0)) - p;
+    const double pdf = std::exp(-0.5 * z * z) / std::sqrt(2.0 * M_PI);
+    const double step = std::clamp(f / std::max(pdf, 1e-300), -2.0, 2.0);
+    z -= step;
+    if (std::abs(step) < 1e-12) break;
+  }
+  return z;
+}
+
+/// χ²_k quantile by Wilson–Hilferty (k ≥ 1; within ≈ 3 % at p ≤ 0.99999,
+/// conservative in the tail), exact for k = 2. A gate, not a statistic.
+inline double chi2_gate(int k, double p) {
+  if (k <= 0) return 0.0;
+  if (k == 2) return -2.0 * std::log1p(-std::min(p, 1.0 - 1e-15));
+  const double z = normal_quantile(p), h = 2.0 / (9.0 * k);
+  const double w = std::max(1.0 - h + z * std::sqrt(h), 0.05);
+  return k * w * w * w;
+}
+
 constexpr int kMaxIdHypotheses = 48;
+constexpr int kIdObs = kMaxMarkers * kMaxCameras;
 
 struct IdCandidate {
   Vec3 X;
@@ -318,123 +384,90 @@ struct IdLabeling {
   std::int8_t at(int m, int c) const { return blob[static_cast<std::size_t>(m * kMaxCameras + c)]; }
 };
 
-/// True when two labelings disagree somewhere both define (a blob given to
-/// different markers, or a marker given different blobs in one camera).
-inline bool labelings_conflict(const IdLabeling& a, const IdLabeling& b, int nm, int nc) {
-  for (int m = 0; m < nm; ++m)
-    for (int c = 0; c < nc; ++c) {
-      const int x = a.at(m, c), y = b.at(m, c);
-      if (x < 0 || y < 0) continue;
-      if (x != y) return true;
-    }
-  // A blob that a labels as m and b labels as m' ≠ m.
-  for (int m = 0; m < nm; ++m)
-    for (int c = 0; c < nc; ++c) {
-      const int x = a.at(m, c);
-      if (x < 0) continue;
-      for (int m2 = 0; m2 < nm; ++m2)
-        if (m2 != m && b.at(m2, c) == x) return true;
-    }
-  return false;
-}
-
 struct IdHypothesis {
   IdLabeling lab;
   Quat q;
   Vec3 p;
-  double score, chi2, rms;
+  Mat6 cov;
+  double score, chi2, chi2_px, rms;
   int n_obs, found, triangulated;
-  double facing;  // cos of the angle between the front and the direction to the cameras
+  bool acceptable;
 };
 
 struct IdSearch {
   const Rig* rig;
   const BlobSet* blobs;
   const IdentifyOptions* opt;
-  double sigma, gate;
+  double sigma;    // pixel noise
+  double sigma_m;  // the rig's marker error, m
   int nm, nc, nblobs_valid;
-  int ncand;
+  int ncand = 0;
   std::array<IdCandidate, kMaxIdCandidates> cand;
-  // Candidate-pair distances and their standard deviations.
   // Range [lo, hi] of rig distances compatible with each candidate pair.
   std::array<float, kMaxIdCandidates * kMaxIdCandidates> dlo, dhi;
   std::array<double, kMaxMarkers * kMaxMarkers> D;  // rig marker distances
-  std::array<int, kMaxMarkers> assign;
   int nhyp = 0;
   std::array<IdHypothesis, kMaxIdHypotheses> hyp;
-  long nodes = 0;
+  int seeds = 0;
   bool overflow = false;
   Vec3 front_B, centroid_B, cam_centre, accel_B, gravity_C;
   bool use_facing = false, use_gravity = false;
+  std::array<double, kIdObs + 1> accept_chi2;  // by n_obs (< 0: not computed yet)
+  double seed_chi2 = 0.0;
+  double fmax = 0.0;
 
-  bool compatible(int m, int k) const {
-    const IdCandidate& ck = cand[static_cast<std::size_t>(k)];
-    for (int j = 0; j < m; ++j) {
-      const int kj = assign[static_cast<std::size_t>(j)];
-      if (kj < 0) continue;
-      if (kj == k) return false;
-      const IdCandidate& cj = cand[static_cast<std::size_t>(kj)];
-      if (cj.blob_a == ck.blob_a || cj.blob_a == ck.blob_b || cj.blob_b == ck.blob_a || cj.blob_b == ck.blob_b)
-        return false;
-      const std::size_t ij = static_cast<std::size_t>(k * kMaxIdCandidates + kj);
-      const double Dmj = D[static_cast<std::size_t>(m * kMaxMarkers + j)];
-      if (Dmj < static_cast<double>(dlo[ij]) || Dmj > static_cast<double>(dhi[ij])) return false;
+  double accept_threshold(int n_obs) {
+    double& t = accept_chi2[static_cast<std::size_t>(n_obs)];
+    if (t < 0.0) t = chi2_gate(2 * n_obs - 6, opt->accept_prob);
+    return t;
+  }
+
+  bool pair_ok(int mi, int ki, int mj, int kj) const {
+    if (ki == kj) return false;
+    const IdCandidate &a = cand[static_cast<std::size_t>(ki)], &b = cand[static_cast<std::size_t>(kj)];
+    if (a.blob_a == b.blob_a || a.blob_a == b.blob_b || a.blob_b == b.blob_a || a.blob_b == b.blob_b) return false;
+    const std::size_t ij = static_cast<std::size_t>(ki * kMaxIdCandidates + kj);
+    const double Dm = D[static_cast<std::size_t>(mi * kMaxMarkers + mj)];
+    return !(Dm < static_cast<double>(dlo[ij]) || Dm > static_cast<double>(dhi[ij]));
+  }
+
+  // σ_eff² of one observation at depth Z in a camera of focal length f.
+  double var_eff(double f, double Z) const {
+    const double s = f * sigma_m / std::max(Z, 1e-3);
+    return sigma * sigma + s * s;
+  }
+
+  // The association gate for a pose: at the nearest marker depth.
+  double gate_for(const Mat3& R, const Vec3& p) const {
+    double zmin = std::numeric_limits<double>::infinity();
+    for (int c = 0; c < nc; ++c) zmin = std::min(zmin, rig->extrinsics[static_cast<std::size_t>(c)].apply(p + R * centroid_B).z());
+    const double g = std::sqrt(chi2_gate(2, opt->accept_prob) * var_eff(fmax, zmin));
+    return std::max(opt->gate_px, g);
+  }
+
+  // χ² of obs for the pose: pixel (σ) and effective (σ_eff); false when a marker is behind a camera.
+  bool chi2_of(const Mat3& R, const Vec3& p, const MarkerObs* obs, int n, double* chi2_px, double* chi2_eff) const {
+    *chi2_px = *chi2_eff = 0.0;
+    for (int k = 0; k < n; ++k) {
+      Vec2 px;
+      if (!detail::project_marker(*rig, obs[k].marker, obs[k].camera, R, p, &px)) return false;
+      const Extrinsic& e = rig->extrinsics[static_cast<std::size_t>(obs[k].camera)];
+      const double Z = e.apply(p + R * rig->markers[static_cast<std::size_t>(obs[k].marker)]).z();
+      const double e2 = (px - obs[k].px).squaredNorm();
+      *chi2_px += e2 / (sigma * sigma);
+      *chi2_eff += e2 / var_eff(rig->cameras[static_cast<std::size_t>(obs[k].camera)].fx, Z);
     }
     return true;
   }
 
-  void search(int m, int count) {
-    if (++nodes > 200000) {
-      overflow = true;
-      return;
-    }
-    if (count + (nm - m) < opt->min_triangulated) return;
-    if (m == nm) {
-      // Only maximal assignments: a skipped marker with a compatible
-      // candidate left is explored on the branch that takes it.
-      for (int j = 0; j < nm; ++j) {
-        if (assign[static_cast<std::size_t>(j)] >= 0) continue;
-        for (int k = 0; k < ncand; ++k) {
-          bool ok = true;
-          // compatible() checks only markers before j; check all assigned ones here.
-          const IdCandidate& ck = cand[static_cast<std::size_t>(k)];
-          for (int i = 0; i < nm && ok; ++i) {
-            const int ki = assign[static_cast<std::size_t>(i)];
-            if (ki < 0) continue;
-            if (ki == k) ok = false;
-            const IdCandidate& ci = cand[static_cast<std::size_t>(ki)];
-            if (ci.blob_a == ck.blob_a || ci.blob_a == ck.blob_b || ci.blob_b == ck.blob_a ||
-                ci.blob_b == ck.blob_b)
-              ok = false;
-            if (!ok) break;
-            const std::size_t ij = static_cast<std::size_t>(k * kMaxIdCandidates + ki);
-            const double Dij = D[static_cast<std::size_t>(i * kMaxMarkers + j)];
-            if (Dij < static_cast<double>(dlo[ij]) || Dij > static_cast<double>(dhi[ij])) ok = false;
-          }
-          if (ok) return;  // not maximal
-        }
-      }
-      evaluate();
-      return;
-    }
-    for (int k = 0; k < ncand && !overflow; ++k) {
-      if (!compatible(m, k)) continue;
-      assign[static_cast<std::size_t>(m)] = k;
-      search(m + 1, count + 1);
-    }
-    assign[static_cast<std::size_t>(m)] = -1;
-    search(m + 1, count);
-  }
-
   // The priors: false when the pose (q, p) is impossible. slack loosens them
   // for the coarse Umeyama pose.
-  bool plausible(const Mat3& R, const Vec3& p, double slack, double* facing) const {
-    *facing = 0.0;
+  bool plausible(const Mat3& R, const Vec3& p, double slack) const {
     if (use_facing) {
       const Vec3 f = R * front_B;
       const Vec3 los = cam_centre - (p + R * centroid_B);
-      *facing = f.dot(los) / (f.norm() * los.norm());
-      if (*facing < opt->facing_min - slack) return false;
+      const double facing = f.dot(los) / (f.norm() * los.norm());
+      if (facing < opt->facing_min - slack) return false;
     }
     if (use_gravity) {
       const Vec3 up = R * accel_B;  // ≈ −G when the unit does not accelerate
@@ -444,133 +477,206 @@ struct IdSearch {
     return true;
   }
 
-  // Labeling, pose and score of the current assignment.
-  void evaluate() {
+  // A seed whose three (marker, blob) pairs an evaluated labeling already
+  // contains converges to that labeling: skip it.
+  bool covered(const int* m, const int* k) const {
+    for (int i = 0; i < nhyp; ++i) {
+      const IdLabeling& l = hyp[static_cast<std::size_t>(i)].lab;
+      bool all = true;
+      for (int s = 0; s < 3 && all; ++s) {
+        const IdCandidate& c = cand[static_cast<std::size_t>(k[s])];
+        all = l.at(m[s], blobs->blobs[static_cast<std::size_t>(c.blob_a)].camera) == c.blob_a &&
+              l.at(m[s], blobs->blobs[static_cast<std::size_t>(c.blob_b)].camera) == c.blob_b;
+      }
+      if (all) return true;
+    }
+    return false;
+  }
+
+  // 3. Seeds: every marker triple on every compatible candidate triple.
+  void search() {
+    for (int a = 0; a < nm; ++a)
+      for (int b = a + 1; b < nm; ++b)
+        for (int c = b + 1; c < nm; ++c)
+          for (int ka = 0; ka < ncand; ++ka)
+            for (int kb = 0; kb < ncand; ++kb) {
+              if (!pair_ok(a, ka, b, kb)) continue;
+              for (int kc = 0; kc < ncand; ++kc) {
+                if (!pair_ok(a, ka, c, kc) || !pair_ok(b, kb, c, kc)) continue;
+                const int m[3] = {a, b, c}, k[3] = {ka, kb, kc};
+                if (covered(m, k)) continue;
+                if (seeds >= opt->max_seeds) {
+                  overflow = true;
+                  return;
+                }
+                ++seeds;
+                evaluate(m, k);
+              }
+            }
+  }
+
+  // 4. The proper rigid fit of a seed, extended to every blob it explains.
+  void evaluate(const int* m, const int* k) {
     const Rig& r = *rig;
-    Vec3 body[kMaxMarkers], cam[kMaxMarkers];
-    MarkerObs obs[kMaxMarkers * kMaxCameras];
-    int bidx[kMaxMarkers * kMaxCameras];
-    int nb = 0, no = 0;
-    for (int m = 0; m < nm; ++m) {
-      const int k = assign[static_cast<std::size_t>(m)];
-      if (k < 0) continue;
-      const IdCandidate& c = cand[static_cast<std::size_t>(k)];
-      body[nb] = r.markers[static_cast<std::size_t>(m)];
-      cam[nb] = c.X;
-      ++nb;
+    Vec3 body[3], cam[3];
+    MarkerObs obs[kIdObs];
+    int bidx[kIdObs];
+    int no = 0;
+    for (int s = 0; s < 3; ++s) {
+      const IdCandidate& c = cand[static_cast<std::size_t>(k[s])];
+      body[s] = r.markers[static_cast<std::size_t>(m[s])];
+      cam[s] = c.X;
       for (int b : {c.blob_a, c.blob_b}) {
         const Blob& bl = blobs->blobs[static_cast<std::size_t>(b)];
         bidx[no] = b;
-        obs[no++] = MarkerObs{m, bl.camera, bl.px};
+        obs[no++] = MarkerObs{m[s], bl.camera, bl.px};
       }
     }
-    const PoseFit fit = fit_pose(body, cam, nb);
+    const PoseFit fit = fit_pose(body, cam, 3);  // Umeyama: a rotation, never a reflection
     if (!fit.ok) return;
-    double facing = 0.0;
-    if (!plausible(fit.q.toRotationMatrix(), fit.p, 0.2, &facing)) return;
+    // No prior on the Umeyama pose: at a few metres its tilt can be tens of degrees off.
     PoseRefinement ref = refine_pose(r, obs, no, sigma, fit.q, fit.p, opt->max_iterations, false);
     if (!ref.ok) return;
-    // The hypothesis' own blobs must fit.
     Mat3 R = ref.q.toRotationMatrix();
-    for (int k = 0; k < no; ++k) {
-      Vec2 px;
-      if (!detail::project_marker(r, obs[k].marker, obs[k].camera, R, ref.p, &px)) return;
-      if ((px - obs[k].px).squaredNorm() > gate * gate) return;
-    }
+    double c_px = 0.0, c_eff = 0.0;
+    if (!chi2_of(R, ref.p, obs, no, &c_px, &c_eff) || !(c_eff <= seed_chi2)) return;
     // Associate every blob by the refined pose and refine again, until the
     // association no longer changes.
     for (int round = 0; round < 3; ++round) {
-      MarkerObs obs2[kMaxMarkers * kMaxCameras];
-      int bidx2[kMaxMarkers * kMaxCameras];
-      const int no2 = associate_with_pose(r, *blobs, ref.q, ref.p, gate, obs2, kMaxMarkers * kMaxCameras, bidx2);
+      MarkerObs obs2[kIdObs];
+      int bidx2[kIdObs];
+      const int no2 = associate_with_pose(r, *blobs, ref.q, ref.p, gate_for(R, ref.p), obs2, kIdObs, bidx2);
       bool same = no2 == no;
-      for (int k = 0; k < no2 && same; ++k) {
+      for (int i = 0; i < no2 && same; ++i) {
         bool found = false;
-        for (int j = 0; j < no && !found; ++j) found = bidx[j] == bidx2[k] && obs[j].marker == obs2[k].marker;
+        for (int j = 0; j < no && !found; ++j) found = bidx[j] == bidx2[i] && obs[j].marker == obs2[i].marker;
         same = found;
       }
       if (same && round > 0) break;
       no = no2;
       std::copy(obs2, obs2 + no2, obs);
       std::copy(bidx2, bidx2 + no2, bidx);
-      if (same) break;  // the hypothesis' blobs are all there is: already refined on them
+      if (same) break;  // the seed's blobs are all there is: already refined on them
       const PoseRefinement r2 = refine_pose(r, obs, no, sigma, ref.q, ref.p, opt->max_iterations, false);
       if (!r2.ok) return;
       ref = r2;
+      R = ref.q.toRotationMatrix();
     }
-    R = ref.q.toRotationMatrix();
-    if (!plausible(R, ref.p, 0.0, &facing)) return;
-    // Final labeling, checks and score.
+    if (!plausible(R, ref.p, 0.0)) return;
     IdHypothesis h;
     h.lab.clear();
     int per_marker[kMaxMarkers] = {0};
-    double chi2 = 0.0;
-    int kept = 0;
-    for (int k = 0; k < no; ++k) {
-      Vec2 px;
-      if (!detail::project_marker(r, obs[k].marker, obs[k].camera, R, ref.p, &px)) return;
-      const double e2 = (px - obs[k].px).squaredNorm();
-      if (e2 > gate * gate) continue;  // drifted out of the gate in the last refinement
-      chi2 += e2 / (sigma * sigma);
-      h.lab.at(obs[k].marker, obs[k].camera) = static_cast<std::int8_t>(bidx[k]);
-      ++per_marker[obs[k].marker];
-      ++kept;
+    for (int i = 0; i < no; ++i) {
+      h.lab.at(obs[i].marker, obs[i].camera) = static_cast<std::int8_t>(bidx[i]);
+      ++per_marker[obs[i].marker];
     }
     int found = 0, tri = 0, missing = 0;
-    for (int m = 0; m < nm; ++m) {
-      found += per_marker[m] > 0;
-      tri += per_marker[m] >= 2;
+    for (int mm = 0; mm < nm; ++mm) {
+      found += per_marker[mm] > 0;
+      tri += per_marker[mm] >= 2;
       for (int c = 0; c < nc; ++c) {
-        if (h.lab.at(m, c) >= 0) continue;
+        if (h.lab.at(mm, c) >= 0) continue;
         Vec2 px;
-        if (detail::project_marker(r, m, c, R, ref.p, &px) && r.cameras[static_cast<std::size_t>(c)].in_image(px))
+        if (detail::project_marker(r, mm, c, R, ref.p, &px) && r.cameras[static_cast<std::size_t>(c)].in_image(px))
           ++missing;
       }
     }
-    if (tri < opt->min_triangulated) return;
+    if (tri < opt->min_triangulated || no < 3) return;
+    // Same labeling as one seen before: the same pose.
+    for (int i = 0; i < nhyp; ++i)
+      if (hyp[static_cast<std::size_t>(i)].lab.blob == h.lab.blob) return;
+    if (!chi2_of(R, ref.p, obs, no, &c_px, &c_eff)) return;
+    const PoseRefinement fin = refine_pose(r, obs, no, sigma, ref.q, ref.p, 2, true);  // the covariance
+    if (!fin.ok) return;
     h.q = ref.q;
     h.p = ref.p;
-    h.chi2 = chi2;
-    h.rms = std::sqrt(chi2 * sigma * sigma / (2.0 * std::max(kept, 1)));
-    h.n_obs = kept;
+    h.cov = fin.cov;
+    h.chi2 = c_eff;
+    h.chi2_px = c_px;
+    h.rms = std::sqrt(c_px * sigma * sigma / (2.0 * no));
+    h.n_obs = no;
     h.found = found;
     h.triangulated = tri;
-    const double lambda = opt->unexplained_penalty >= 0.0 ? opt->unexplained_penalty : (gate * gate) / (sigma * sigma);
-    h.score = chi2 + lambda * (nblobs_valid - kept) + opt->missing_penalty * missing;
-    h.facing = facing;
-    // Same labeling as one seen before: keep the better score.
-    for (int i = 0; i < nhyp; ++i) {
-      if (hyp[static_cast<std::size_t>(i)].lab.blob == h.lab.blob) {
-        if (h.score < hyp[static_cast<std::size_t>(i)].score) hyp[static_cast<std::size_t>(i)] = h;
-        return;
-      }
-    }
-    if (nhyp < kMaxIdHypotheses)
+    h.acceptable = c_eff <= accept_threshold(no) && (!(opt->max_rms_px > 0.0) || h.rms <= opt->max_rms_px);
+    const double gate = gate_for(R, ref.p);
+    const double veff = var_eff(fmax, (r.extrinsics[0].apply(ref.p + R * centroid_B)).z());
+    const double lambda = opt->unexplained_penalty >= 0.0 ? opt->unexplained_penalty : gate * gate / veff;
+    h.score = c_eff + lambda * (nblobs_valid - no) + opt->missing_penalty * missing;
+    if (nhyp < kMaxIdHypotheses) {
       hyp[static_cast<std::size_t>(nhyp++)] = h;
-    else
-      overflow = true;
+      return;
+    }
+    // Table full: replace an unacceptable labeling, else the worst one.
+    int worst = -1;
+    for (int i = 0; i < nhyp; ++i) {
+      const IdHypothesis& o = hyp[static_cast<std::size_t>(i)];
+      if (worst < 0 || (!o.acceptable && hyp[static_cast<std::size_t>(worst)].acceptable) ||
+          (o.acceptable == hyp[static_cast<std::size_t>(worst)].acceptable && o.score > hyp[static_cast<std::size_t>(worst)].score))
+        worst = i;
+    }
+    IdHypothesis& w = hyp[static_cast<std::size_t>(worst)];
+    if (w.acceptable) overflow = true;  // an acceptable pose is lost
+    if (!w.acceptable || (h.acceptable && h.score < w.score)) w = h;
   }
 };
+
+/// Fills a PoseCandidate from a hypothesis.
+inline void fill_candidate(const IdHypothesis& h, const BlobSet& blobs, int nm, int nc, PoseCandidate* out) {
+  out->q = h.q;
+  out->p = h.p;
+  out->cov = h.cov;
+  out->chi2 = h.chi2;
+  out->score = h.score;
+  out->rms_px = h.rms;
+  out->markers_found = h.found;
+  out->markers_triangulated = h.triangulated;
+  out->n_obs = 0;
+  for (int m = 0; m < nm; ++m)
+    for (int c = 0; c < nc; ++c) {
+      const int b = h.lab.at(m, c);
+      if (b < 0) continue;
+      out->obs[static_cast<std::size_t>(out->n_obs++)] = MarkerObs{m, c, blobs.blobs[static_cast<std::size_t>(b)].px};
+    }
+}
+
+/// True when two poses agree within their covariances (6-dof Mahalanobis at prob).
+inline bool same_pose(const IdHypothesis& a, const IdHypothesis& b, double gate) {
+  Vec6 d;
+  d.head<3>() = a.p - b.p;
+  d.tail<3>() = quat_to_rotvec(a.q * b.q.conjugate());
+  const Eigen::LDLT<Mat6> ldlt(a.cov + b.cov);
+  if (ldlt.info() != Eigen::Success) return false;
+  const double d2 = d.dot(ldlt.solve(d));
+  return std::isfinite(d2) && d2 < gate;
+}
 
 }  // namespace detail
 
 /// Identifies the markers among unlabeled blobs (see the top of this file).
-/// pixel_noise σ scales the covariance and the χ² score. ok = false when no
-/// pose with at least `min_triangulated` markers triangulated is found, when
-/// the best labeling fits worse than max_rms_px, or when it is ambiguous.
+/// pixel_noise σ scales the covariance and the χ² test. ok = false when no
+/// acceptable pose with at least `min_triangulated` markers triangulated is
+/// found, when several distinct poses fit equally well (ambiguous, with the
+/// candidates), or when the search was cut short (overflow).
 inline Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pixel_noise,
                                        const IdentifyOptions& opt = {}) {
   Identification out;
   const int nc = rig.n_cameras(), nm = rig.n_markers();
-  if (nc < 2 || nc > kMaxCameras || nm < 3 || nm > kMaxMarkers || !(pixel_noise > 0.0)) return out;
+  if (nc < 2 || nc > kMaxCameras || nm < 3 || nm > kMaxMarkers || !(pixel_noise > 0.0) ||
+      !(opt.accept_prob > 0.0 && opt.accept_prob < 1.0))
+    return out;
   detail::IdSearch S;
   S.rig = &rig;
   S.blobs = &blobs;
   S.opt = &opt;
   S.sigma = pixel_noise;
-  S.gate = std::max(opt.gate_px, 4.0 * pixel_noise);
+  S.sigma_m = opt.geometry_sigma > 0.0 ? std::max(opt.geometry_tol_m, 0.0) / opt.geometry_sigma : 0.0;
   S.nm = nm;
   S.nc = nc;
+  S.accept_chi2.fill(-1.0);
+  // A seed's six blobs, refined on themselves (dof 6): ten times looser than the final test.
+  S.seed_chi2 = detail::chi2_gate(6, 1.0 - 0.1 * (1.0 - opt.accept_prob));
+  S.fmax = 0.0;
+  for (const Camera& c : rig.cameras) S.fmax = std::max(S.fmax, c.fx);
   const double epi_gate = std::max(opt.epipolar_px, 4.0 * pixel_noise);
 
   // 1. Undistorted rays.
@@ -586,9 +692,8 @@ inline Identification identify_markers(const Rig& rig, const BlobSet& blobs, dou
   }
 
   // 2. Candidates from epipolar-consistent pairs.
-  S.ncand = 0;
   TriangulateOptions topt;
-  topt.max_rms_px = std::max(opt.max_rms_px, 2.0 * pixel_noise) * 2.0;
+  topt.max_rms_px = epi_gate;  // the rms of two views is at most about half the epipolar distance
   for (int ca = 0; ca < nc; ++ca)
     for (int cb = ca + 1; cb < nc; ++cb) {
       const Extrinsic& ea = rig.extrinsics[static_cast<std::size_t>(ca)];
@@ -622,22 +727,24 @@ inline Identification identify_markers(const Rig& rig, const BlobSet& blobs, dou
         }
       }
     }
+  out.overflow = S.overflow;
   if (S.ncand < opt.min_triangulated) return out;
 
   // Which rig distances each candidate pair can have: D is compatible when
   // the nearest (X_i', X_j') with ‖X_i' − X_j'‖ = D is within geometry_sigma
-  // in the Mahalanobis metric of Σ_i + Σ_j (+ (geometry_tol_m/geometry_sigma)² I
-  // for the rig's own calibration error). Depth errors of several mm at 1.5 m
-  // tilt the separation far from linear, so the constraint is solved exactly.
+  // in the Mahalanobis metric of Σ_i + Σ_j (+ 2σ_m² I for the rig's own
+  // marker error). Depth errors of several mm (cm at 3 m) tilt the separation
+  // far from linear, so the constraint is solved exactly.
   for (int i = 0; i < S.ncand; ++i)
     for (int j = 0; j < i; ++j) {
       const detail::IdCandidate &ci = S.cand[static_cast<std::size_t>(i)], &cj = S.cand[static_cast<std::size_t>(j)];
       double lo = 0.0, hi = 0.0;
-      detail::distance_range(ci.X - cj.X, ci.cov + cj.cov, opt.geometry_tol_m, opt.geometry_sigma, &lo, &hi);
+      const double k = std::max(opt.geometry_sigma, 1.0);
+      detail::distance_range(ci.X - cj.X, ci.cov + cj.cov, std::sqrt(2.0) * S.sigma_m * k, k, &lo, &hi);
       const std::size_t ij = static_cast<std::size_t>(i * detail::kMaxIdCandidates + j);
       const std::size_t ji = static_cast<std::size_t>(j * detail::kMaxIdCandidates + i);
-      S.dlo[ij] = S.dlo[ji] = static_cast<float>(lo);
-      S.dhi[ij] = S.dhi[ji] = static_cast<float>(hi);
+      S.dlo[ij] = S.dlo[ji] = static_cast<float>(lo * (1.0 - 1e-6));
+      S.dhi[ij] = S.dhi[ji] = static_cast<float>(hi * (1.0 + 1e-6));
     }
   for (int i = 0; i < nm; ++i)
     for (int j = 0; j < nm; ++j)
@@ -673,54 +780,63 @@ inline Identification identify_markers(const Rig& rig, const BlobSet& blobs, dou
   S.gravity_C = opt.gravity_C ? *opt.gravity_C : (rig.gravity ? *rig.gravity : Vec3::Zero());
   S.use_gravity = S.accel_B.norm() > 1.0 && S.gravity_C.norm() > 1.0;
 
-  // 3.–4. Hypotheses.
-  S.assign.fill(-1);
-  S.search(0, 0);
-  out.hypotheses = S.nhyp;
-  if (S.nhyp == 0) return out;
+  // 3.–5. Seeds and their labelings.
+  S.search();
+  out.hypotheses = S.seeds;
+  out.overflow = S.overflow;
 
 #ifdef OITRACK_ID_DEBUG
   OITRACK_ID_DEBUG(S);
 #endif
-  // 5. The best labeling, unless a conflicting one is nearly as good.
-  int best = 0;
-  for (int i = 1; i < S.nhyp; ++i)
-    if (S.hyp[static_cast<std::size_t>(i)].score < S.hyp[static_cast<std::size_t>(best)].score) best = i;
-  out.score_margin = std::numeric_limits<double>::infinity();
-  for (int i = 0; i < S.nhyp; ++i) {
-    if (i == best) continue;
-    const detail::IdHypothesis& h = S.hyp[static_cast<std::size_t>(i)];
-    if (!detail::labelings_conflict(S.hyp[static_cast<std::size_t>(best)].lab, h.lab, nm, nc)) continue;
-    out.score_margin = std::min(out.score_margin, h.score - S.hyp[static_cast<std::size_t>(best)].score);
+  // 6. Distinct acceptable poses, best first.
+  std::array<int, detail::kMaxIdHypotheses> order;
+  int na = 0;
+  for (int i = 0; i < S.nhyp; ++i)
+    if (S.hyp[static_cast<std::size_t>(i)].acceptable) order[static_cast<std::size_t>(na++)] = i;
+  std::sort(order.begin(), order.begin() + na, [&](int a, int b) {
+    return S.hyp[static_cast<std::size_t>(a)].score < S.hyp[static_cast<std::size_t>(b)].score;
+  });
+  const double same_gate = detail::chi2_gate(6, opt.accept_prob);
+  std::array<int, detail::kMaxIdHypotheses> distinct;
+  int nd = 0;
+  for (int i = 0; i < na; ++i) {
+    const detail::IdHypothesis& h = S.hyp[static_cast<std::size_t>(order[static_cast<std::size_t>(i)])];
+    bool dup = false;
+    for (int j = 0; j < nd && !dup; ++j)
+      dup = detail::same_pose(S.hyp[static_cast<std::size_t>(distinct[static_cast<std::size_t>(j)])], h, same_gate);
+    if (!dup) distinct[static_cast<std::size_t>(nd++)] = order[static_cast<std::size_t>(i)];
   }
-  if (out.score_margin < opt.ambiguity_margin) {
+  if (nd == 0) return out;
+  const detail::IdHypothesis& best = S.hyp[static_cast<std::size_t>(distinct[0])];
+  out.score_margin = nd > 1 ? S.hyp[static_cast<std::size_t>(distinct[1])].score - best.score
+                            : std::numeric_limits<double>::infinity();
+  out.chi2 = best.chi2;
+  for (int i = 0; i < nd && out.n_candidates < kMaxPoseCandidates; ++i) {
+    const detail::IdHypothesis& h = S.hyp[static_cast<std::size_t>(distinct[static_cast<std::size_t>(i)])];
+    if (h.score > best.score + opt.ambiguity_margin) break;
+    detail::fill_candidate(h, blobs, nm, nc, &out.candidates[static_cast<std::size_t>(out.n_candidates++)]);
+  }
+  if (out.n_candidates > 1) {
     out.ambiguous = true;
     return out;
   }
-  const int chosen = best;
-  const detail::IdHypothesis& h = S.hyp[static_cast<std::size_t>(chosen)];
-  if (!(h.rms <= opt.max_rms_px)) return out;
-  out.q = h.q;
-  out.p = h.p;
-  out.rms_px = h.rms;
-  out.chi2 = h.chi2;
-  out.markers_found = h.found;
-  out.markers_triangulated = h.triangulated;
-  out.n_obs = 0;
-  for (int m = 0; m < nm; ++m)
-    for (int c = 0; c < nc; ++c) {
-      const int b = h.lab.at(m, c);
-      if (b < 0) continue;
-      out.obs[static_cast<std::size_t>(out.n_obs++)] = MarkerObs{m, c, blobs.blobs[static_cast<std::size_t>(b)].px};
-    }
+  if (out.overflow) return out;  // a pose the search did not reach might fit as well
   // Final pose and covariance on exactly the blobs reported.
-  const PoseRefinement fin = refine_pose(rig, out.obs.data(), out.n_obs, pixel_noise, h.q, h.p, opt.max_iterations, true);
-  if (!fin.ok || !(fin.rms_px <= opt.max_rms_px)) return out;
+  PoseCandidate& c0 = out.candidates[0];
+  const PoseRefinement fin = refine_pose(rig, c0.obs.data(), c0.n_obs, pixel_noise, c0.q, c0.p, opt.max_iterations, true);
+  if (!fin.ok) return out;
+  c0.q = fin.q;
+  c0.p = fin.p;
+  c0.cov = fin.cov;
+  c0.rms_px = fin.rms_px;
   out.q = fin.q;
   out.p = fin.p;
   out.cov = fin.cov;
   out.rms_px = fin.rms_px;
-  out.chi2 = fin.chi2;
+  out.markers_found = c0.markers_found;
+  out.markers_triangulated = c0.markers_triangulated;
+  out.n_obs = c0.n_obs;
+  std::copy(c0.obs.begin(), c0.obs.begin() + c0.n_obs, out.obs.begin());
   out.ok = true;
   return out;
 }
