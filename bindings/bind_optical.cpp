@@ -14,6 +14,7 @@
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/model/measurement.hpp"
 #include "oitrack/optical/absolute_orientation.hpp"
+#include "oitrack/optical/tool_design.hpp"
 #include "oitrack/optical/triangulation.hpp"
 
 namespace oitrack::py_bind {
@@ -64,6 +65,56 @@ std::vector<double> q4(const Quat& q) { return {q.x(), q.y(), q.z(), q.w()}; }
 }  // namespace
 
 void wrap_optical(py::module_& m) {
+  m.def(
+      "check_tool_design",
+      [](const std::string& rig_json, double distance_m) {
+        const Rig rig = Rig::from_string(rig_json, "rig");
+        const ToolDesignReport r = check_tool_design(rig, distance_m);
+        py::dict out;
+        out["distance_m"] = r.distance_m;
+        out["pixel_noise"] = r.pixel_noise;
+        out["n_markers"] = r.n_markers;
+        out["pairs"] = r.pairs;
+        out["distances_m"] = r.distances_m;
+        out["min_distance_diff_m"] = r.min_distance_diff_m;
+        out["min_diff_pairs"] = r.min_diff_pairs;
+        out["sigma_distance_m"] = r.sigma_distance_m;
+        out["distance_ratio"] = r.distance_ratio;
+        out["sigma_marker_m"] = r.sigma_marker_m;
+        out["min_height_m"] = r.min_height_m;
+        out["min_area_m2"] = r.min_area_m2;
+        out["min_height_triple"] = r.min_height_triple;
+        out["planar"] = r.planar;
+        out["front_B"] = v3(r.front_B);
+        py::list labs;
+        for (const ToolLabeling& l : r.labelings) {
+          py::dict d;
+          d["perm"] = l.perm;
+          d["residual_m"] = l.residual_m;
+          d["residual_sigma"] = l.residual_sigma;
+          d["axis"] = v3(l.axis);
+          d["angle_rad"] = l.angle_rad;
+          d["symmetry"] = l.symmetry;
+          d["faces_away"] = l.faces_away;
+          labs.append(d);
+        }
+        out["labelings"] = labs;
+        out["symmetry_order"] = r.symmetry_order;
+        out["ambiguous"] = r.ambiguous;
+        out["near_symmetric"] = r.near_symmetric;
+        out["degenerate"] = r.degenerate;
+        out["warnings"] = r.warnings;
+        return out;
+      },
+      py::arg("rig_json"), py::arg("distance_m") = 0.0,
+      "Tool-design check of the rig's markers at distance_m (<= 0: where the camera axes cross, else 1.5 m): "
+      "distances, collinearity, symmetries and near-symmetric relabelings against the triangulation noise, and "
+      "warnings (optical/tool_design.hpp).");
+  m.def(
+      "typical_working_distance",
+      [](const std::string& rig_json) { return typical_working_distance(Rig::from_string(rig_json, "rig")); },
+      py::arg("rig_json"), "Where the optical axes of cameras 0 and 1 pass closest (0.3-10 m), else 1.5 m.");
+
   m.def(
       "triangulate_dlt",
       [](const std::vector<Mat34>& P, const std::vector<Vec2>& x) {

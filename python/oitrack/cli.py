@@ -16,6 +16,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("emulate", "oitrack.emulate", "play a stream into a pseudo-terminal in real time"),
     ("record", "oitrack.record", "record a serial port's raw stream"),
     ("report", "oitrack.report", "run the experiments and write a report"),
+    ("rig", "oitrack.rig_check", "check a rig file: marker layout (tool design)"),
 ]
 
 

@@ -20,6 +20,7 @@
 #include "oitrack/calibration/sensor_unit.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/optical/identification.hpp"
+#include "oitrack/optical/tool_design.hpp"
 #include "oitrack/sim/scenario.hpp"
 
 namespace {
@@ -107,7 +108,12 @@ bool make_scene(const Rig& rig, std::mt19937& rng, const SceneOptions& so, Scene
       if (so.spurious_near && !blobs.empty()) {
         const Vec2 at = blobs[static_cast<std::size_t>(u01(rng) * (static_cast<double>(n_markers_seen) - 1e-9))].first;
         const Vec2 px = at + 2.0 * extent * Vec2(u(rng), u(rng));
-        if (cam.in_image(px)) blobs.emplace_back(px, -1);
+        // Not on top of a marker's blob: one within the noise of it is that
+        // marker as far as any image can tell.
+        bool apart = true;
+        for (std::size_t i = 0; i < n_markers_seen; ++i)
+          apart = apart && (px - blobs[i].first).norm() > std::max(4.0, 6.0 * so.noise);
+        if (apart && cam.in_image(px)) blobs.emplace_back(px, -1);
       } else {
         blobs.emplace_back(Vec2(u01(rng) * 1023.0, u01(rng) * 767.0), -1);
       }
@@ -497,18 +503,29 @@ TEST(Identification, NearSymmetricTrapezoidAt3m) {
 TEST(Identification, EqualPairDistancesToolIsUniqueAt2_4m) {
   // The user's case in issue 13: 0 poses at 2.4 m with the distance-based search.
   const Rig rig = make_rig(5.0, equal_pairs_tool());
-  for (double noise : {0.5, 1.4}) {
-    SceneOptions so = far_noisy(2.3, 2.5, noise);
-    so.max_spurious = 0;
-    const UniqueStats st = run_unique(rig, so, 400, 42, false);
-    print_stats(noise < 1 ? "equal pairs 2.4 m 0.5 px" : "equal pairs 2.4 m 1.4 px", st);
-    EXPECT_EQ(st.wrong, 0);
-    EXPECT_GE(st.correct, 0.99 * st.trials);
-  }
-  const UniqueStats st = run_unique(rig, far_noisy(2.6, 3.2, 3.0), 400, 43, false);
+  SceneOptions so = far_noisy(2.3, 2.5, 0.5);
+  so.max_spurious = 0;
+  const UniqueStats s05 = run_unique(rig, so, 400, 42, false);
+  print_stats("equal pairs 2.4 m 0.5 px", s05);
+  EXPECT_EQ(s05.wrong, 0);
+  EXPECT_GE(s05.correct, 0.99 * s05.trials);
+  // Far away, the tool reflected through a plane across the line of sight
+  // (depth reversed: a relabeling) images nearly as the tool does; only the
+  // facing of the LEDs (+z in B here, the layout is not planar so give it)
+  // separates them once the noise hides the perspective.
+  IdentifyOptions front;
+  front.front_B = Vec3(0.0, 0.0, 1.0);
+  so.noise = 1.4;
+  const UniqueStats s14 = run_unique(rig, so, 400, 42, false, front);
+  print_stats("equal pairs 2.4 m 1.4 px, front_B", s14);
+  EXPECT_EQ(s14.wrong, 0);
+  EXPECT_GE(s14.correct, 0.99 * s14.trials);
+  // At 3 m with 3 px the depth-reversed relabeling is often within the noise:
+  // ambiguous (with its candidates), never a wrong unique pose.
+  const UniqueStats st = run_unique(rig, far_noisy(2.6, 3.2, 3.0), 400, 43, false, front);
   print_stats("equal pairs 3 m 3 px, near spurious", st);
   EXPECT_EQ(st.wrong, 0);
-  EXPECT_GE(st.correct, 0.99 * st.trials);
+  EXPECT_GE(st.correct + st.ambiguous, 0.97 * st.trials);
 }
 
 TEST(Identification, WiimoteBlobNoiseOnTheExampleTriangle) {
@@ -725,6 +742,117 @@ TEST(Gravity, RefusesAMovingUnit) {
   const std::string m2 = error_of([&] { estimate_gravity(st.out.rig, st.imu, st.frames); });
   EXPECT_NE(m2.find("not gravity"), std::string::npos) << m2;
   EXPECT_NE(error_of([&] { estimate_gravity(st.out.rig, {}, st.frames); }).find("no IMU samples"), std::string::npos);
+}
+
+}  // namespace
+
+// --- tool design (optical/tool_design.hpp) -------------------------------------
+
+namespace {
+
+bool any_contains(const std::vector<std::string>& w, const std::string& s) {
+  for (const std::string& x : w)
+    if (x.find(s) != std::string::npos) return true;
+  return false;
+}
+
+TEST(ToolDesign, EquilateralTriangleIsThreeFoldSymmetric) {
+  std::vector<Vec3> tri;
+  for (int k = 0; k < 3; ++k) tri.emplace_back(0.06 * std::cos(2.0 * M_PI * k / 3.0), 0.06 * std::sin(2.0 * M_PI * k / 3.0), 0.02);
+  const ToolDesignReport r = check_tool_design(make_rig(10.0, tri), 1.5);
+  EXPECT_TRUE(r.ambiguous);
+  EXPECT_EQ(r.symmetry_order, 3);
+  int flips = 0, turns = 0;
+  for (const ToolLabeling& l : r.labelings) {
+    EXPECT_TRUE(l.symmetry);
+    EXPECT_LT(l.residual_m, 1e-9);
+    if (l.faces_away) {
+      ++flips;
+      EXPECT_NEAR(l.angle_rad, M_PI, 1e-6);
+    } else {
+      ++turns;
+      EXPECT_NEAR(l.angle_rad, 2.0 * M_PI / 3.0, 1e-6);
+    }
+  }
+  EXPECT_EQ(turns, 2);
+  EXPECT_EQ(flips, 3);
+  EXPECT_TRUE(any_contains(r.warnings, "3-fold symmetric")) << r.warnings.size();
+  EXPECT_EQ(tool_design_warnings(make_rig(10.0, tri), 1.5), r.warnings);
+}
+
+TEST(ToolDesign, RigFileExampleTriangleIsNearSymmetric) {
+  const Rig rig = make_rig();  // the rig-file example's markers
+  // At 0.8 m the 120° relabelings are near-symmetric; at 1.5 m (σ ≈ 2.8 mm)
+  // below the noise: ambiguous, as identify_markers finds without a gravity hint.
+  for (double D : {0.8, 1.5}) {
+    const ToolDesignReport far = check_tool_design(rig, D);
+    EXPECT_EQ(far.symmetry_order, 1);  // the mirror flip is exact but turns the LEDs away
+    bool flip = false;
+    for (const ToolLabeling& l : far.labelings)
+      if (l.symmetry) flip = flip || (l.faces_away && l.perm == std::vector<int>{0, 2, 1});
+    EXPECT_TRUE(flip);
+    EXPECT_EQ(far.ambiguous, D > 1.0);
+    EXPECT_EQ(far.near_symmetric, D < 1.0);
+    // The 120° relabelings (0→1, 1→2, 2→0 and back) misfit by 2.0 mm.
+    int cyclic = 0;
+    for (const ToolLabeling& l : far.labelings)
+      if (!l.faces_away && (l.perm == std::vector<int>{1, 2, 0} || l.perm == std::vector<int>{2, 0, 1})) {
+        ++cyclic;
+        EXPECT_NEAR(l.residual_m, 0.0020, 0.0002);
+        EXPECT_EQ(l.ambiguous, D > 1.0);
+      }
+    EXPECT_EQ(cyclic, 2);
+    EXPECT_TRUE(any_contains(far.warnings, "0→1, 1→2, 2→0")) << far.warnings.front();
+    EXPECT_TRUE(any_contains(far.warnings, D > 1.0 ? "ambiguous: the relabeling" : "near-symmetric: the relabeling"));
+    EXPECT_TRUE(any_contains(far.warnings, "distances |m0 m1| and |m0 m2| differ by 0.0 mm"));
+  }
+  // Close up the triangulation noise is small enough: no near-symmetry left.
+  const ToolDesignReport near = check_tool_design(rig, 0.4);
+  EXPECT_FALSE(near.near_symmetric);
+  EXPECT_FALSE(near.ambiguous);
+}
+
+TEST(ToolDesign, ScaleneTriangleIsFine) {
+  const Rig rig = make_rig(10.0, {{0.08, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.05, -0.06, 0.02}});
+  const ToolDesignReport r = check_tool_design(rig, 1.0);
+  EXPECT_FALSE(r.ambiguous);
+  EXPECT_FALSE(r.near_symmetric);
+  EXPECT_FALSE(r.degenerate);
+  EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
+  EXPECT_GT(r.distance_ratio, 3.0);
+  EXPECT_EQ(r.distances_m.size(), 3u);
+  EXPECT_NEAR(r.distances_m[0], std::hypot(0.11, 0.05), 1e-12);
+  // σ_d grows with the distance squared (depth of a 0.25 m baseline).
+  EXPECT_NEAR(check_tool_design(rig, 2.0).sigma_distance_m / r.sigma_distance_m, 4.0, 0.6);
+}
+
+TEST(ToolDesign, CollinearMarkersWarn) {
+  const ToolDesignReport line = check_tool_design(make_rig(10.0, {{0.0, 0.0, 0.02}, {0.05, 0.0, 0.02}, {0.12, 0.001, 0.02}}), 1.0);
+  EXPECT_TRUE(line.degenerate);
+  EXPECT_TRUE(any_contains(line.warnings, "collinear"));
+  // Four markers, three of them on a line: a warning, not degenerate.
+  const ToolDesignReport three =
+      check_tool_design(make_rig(10.0, {{0.0, 0.0, 0.02}, {0.05, 0.0, 0.02}, {0.12, 0.0, 0.02}, {0.03, 0.09, 0.02}}), 1.0);
+  EXPECT_FALSE(three.degenerate);
+  EXPECT_TRUE(any_contains(three.warnings, "markers 0, 1, 2 are nearly collinear"));
+}
+
+TEST(ToolDesign, EqualPairsNonPlanarToolHasNoProperSymmetry) {
+  const ToolDesignReport r = check_tool_design(make_rig(5.0, equal_pairs_tool()), 2.4);
+  EXPECT_FALSE(r.ambiguous);
+  EXPECT_FALSE(r.near_symmetric);
+  EXPECT_LT(r.min_distance_diff_m, 1e-12);  // equal in pairs
+  EXPECT_TRUE(any_contains(r.warnings, "distances alone cannot tell"));
+}
+
+TEST(ToolDesign, TypicalWorkingDistanceIsWhereTheAxesCross) {
+  // Camera 1 0.25 m to the left, toed in by 10°: the axes cross at 0.25 / tan 10° ≈ 1.42 m.
+  EXPECT_NEAR(typical_working_distance(make_rig(10.0)), 0.25 / std::tan(10.0 * M_PI / 180.0), 1e-6);
+  EXPECT_DOUBLE_EQ(typical_working_distance(make_rig(0.0)), 1.5);  // parallel
+  EXPECT_NE(check_tool_design(make_rig(0.0), 0.0).distance_m, 0.0);
+  Rig two = make_rig();
+  two.markers.resize(2);
+  EXPECT_THROW(check_tool_design(two, 1.0), RigError);
 }
 
 }  // namespace

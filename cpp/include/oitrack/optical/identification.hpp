@@ -24,9 +24,11 @@
 //      the cameras (`front_B`; the paper's sensor unit has the IMU "fixed to
 //      the back"), and, when an accelerometer reading is given, R(q)·a_m must
 //      point against the gravity G of the rig (a_m = R(q)ᵀ(v̇ − G) ≈ −R(q)ᵀG).
-//   6. Labelings that give the same pose (within its covariance: a marker
-//      hidden, a spurious blob next to a marker's) are one pose. The poses are
-//      ranked by score = χ² + a penalty per blob left unexplained and per
+//   6. Labelings that give the same pose are one pose: no blob taken for two
+//      different markers, and the poses within their covariances or three
+//      markers triangulated on the same blobs (a marker hidden, a spurious
+//      blob in a marker's place in one camera). The poses are
+//      ranked by score = Σ r²/σ² + a penalty per blob left unexplained and per
 //      marker predicted in an image but not seen. The best is the result
 //      (ok) when no other acceptable pose scores within `ambiguity_margin`;
 //      otherwise ok = false, ambiguous = true and `candidates` lists the
@@ -86,7 +88,7 @@ struct IdentifyOptions {
   double max_rms_px = 0.0;        // > 0: also bound the final reprojection RMS, px (0: the χ² test decides)
   double gate_px = 4.0;           // least association gate (blob to predicted marker), px; ≥ √χ²₂(accept_prob)·σ_eff
   double ambiguity_margin = 25.0; // χ² by which the best pose must beat any other acceptable one
-  double unexplained_penalty = -1.0;  // χ² per blob left unexplained; < 0: (gate/σ_eff)²
+  double unexplained_penalty = -1.0;  // score per blob left unexplained; < 0: (gate/σ)²
   double missing_penalty = 6.0;   // χ² per marker predicted inside an image but not seen
   int min_triangulated = 3;       // markers seen by two cameras needed for a pose (≥ 3)
   int max_iterations = 10;        // Gauss–Newton iterations per refinement
@@ -113,7 +115,7 @@ struct PoseCandidate {
   Vec3 p = Vec3::Zero();      // IMU origin in C, m
   Mat6 cov = Mat6::Zero();    // of [δp; θ], as Identification::cov
   double chi2 = 0.0;          // Σ r²/σ_eff² over obs (dof 2·n_obs − 6)
-  double score = 0.0;         // chi2 + penalties (lower is better)
+  double score = 0.0;         // Σ r²/σ² + penalties (lower is better)
   double rms_px = 0.0;        // per coordinate
   int markers_found = 0;
   int markers_triangulated = 0;
@@ -598,10 +600,11 @@ struct IdSearch {
     h.found = found;
     h.triangulated = tri;
     h.acceptable = c_eff <= accept_threshold(no) && (!(opt->max_rms_px > 0.0) || h.rms <= opt->max_rms_px);
+    // The ranking is the likelihood of the rig as given (pixel χ²): the
+    // marker error σ_m widens what is acceptable, not what is distinct.
     const double gate = gate_for(R, ref.p);
-    const double veff = var_eff(fmax, (r.extrinsics[0].apply(ref.p + R * centroid_B)).z());
-    const double lambda = opt->unexplained_penalty >= 0.0 ? opt->unexplained_penalty : gate * gate / veff;
-    h.score = c_eff + lambda * (nblobs_valid - no) + opt->missing_penalty * missing;
+    const double lambda = opt->unexplained_penalty >= 0.0 ? opt->unexplained_penalty : gate * gate / (sigma * sigma);
+    h.score = c_px + lambda * (nblobs_valid - no) + opt->missing_penalty * missing;
     if (nhyp < kMaxIdHypotheses) {
       hyp[static_cast<std::size_t>(nhyp++)] = h;
       return;
@@ -639,8 +642,25 @@ inline void fill_candidate(const IdHypothesis& h, const BlobSet& blobs, int nm, 
     }
 }
 
-/// True when two poses agree within their covariances (6-dof Mahalanobis at prob).
-inline bool same_pose(const IdHypothesis& a, const IdHypothesis& b, double gate) {
+/// True when two labelings give the same pose: no blob is taken for two
+/// different markers, and the poses agree within their covariances (6-dof
+/// Mahalanobis below gate) or share three markers triangulated on the same
+/// blobs (which fix the pose). A marker hidden in one, or a spurious blob
+/// taking a marker's place in one camera, is the same pose; a relabeling is not.
+inline bool same_pose(const IdHypothesis& a, const IdHypothesis& b, int nm, int nc, double gate) {
+  int shared = 0;
+  for (int m = 0; m < nm; ++m) {
+    int same_blobs = 0;
+    for (int c = 0; c < nc; ++c) {
+      const int x = a.lab.at(m, c);
+      if (x < 0) continue;
+      if (b.lab.at(m, c) == x) ++same_blobs;
+      for (int m2 = 0; m2 < nm; ++m2)
+        if (m2 != m && b.lab.at(m2, c) == x) return false;  // blob x is m in a, m2 in b
+    }
+    shared += same_blobs >= 2;
+  }
+  if (shared >= 3) return true;
   Vec6 d;
   d.head<3>() = a.p - b.p;
   d.tail<3>() = quat_to_rotvec(a.q * b.q.conjugate());
@@ -803,7 +823,7 @@ inline Identification identify_markers(const Rig& rig, const BlobSet& blobs, dou
     const detail::IdHypothesis& h = S.hyp[static_cast<std::size_t>(order[static_cast<std::size_t>(i)])];
     bool dup = false;
     for (int j = 0; j < nd && !dup; ++j)
-      dup = detail::same_pose(S.hyp[static_cast<std::size_t>(distinct[static_cast<std::size_t>(j)])], h, same_gate);
+      dup = detail::same_pose(S.hyp[static_cast<std::size_t>(distinct[static_cast<std::size_t>(j)])], h, nm, nc, same_gate);
     if (!dup) distinct[static_cast<std::size_t>(nd++)] = order[static_cast<std::size_t>(i)];
   }
   if (nd == 0) return out;
