@@ -564,7 +564,6 @@ struct IdSearch {
       ref = r2;
       R = ref.q.toRotationMatrix();
     }
-    if (!plausible(R, ref.p, 0.0)) return;
     IdHypothesis h;
     h.lab.clear();
     int per_marker[kMaxMarkers] = {0};
@@ -590,6 +589,9 @@ struct IdSearch {
     if (!chi2_of(R, ref.p, obs, no, &c_px, &c_eff)) return;
     const PoseRefinement fin = refine_pose(r, obs, no, sigma, ref.q, ref.p, 2, true);  // the covariance
     if (!fin.ok) return;
+    // The priors, loosened by 3σ of the attitude (far away it is uncertain by degrees).
+    const double att_sigma = std::sqrt(std::max(fin.cov.bottomRightCorner<3, 3>().trace(), 0.0));
+    if (!plausible(R, ref.p, std::min(3.0 * att_sigma, 0.5))) return;
     h.q = ref.q;
     h.p = ref.p;
     h.cov = fin.cov;
