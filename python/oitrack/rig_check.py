@@ -58,7 +58,7 @@ def format_report(r: dict[str, Any]) -> str:
                  + (", planar layout" if r["planar"] else ", not planar"))
     lines.append(f"symmetry: {r['symmetry_order']}-fold (poses indistinguishable optically)")
     for lab in r["labelings"]:
-        kind = "symmetry" if lab["symmetry"] else "near-symmetric"
+        kind = "symmetry" if lab["symmetry"] else ("ambiguous (below the noise)" if lab["ambiguous"] else "near-symmetric")
         note = ", turns the LEDs away (facing prior removes it)" if lab["faces_away"] else ""
         lines.append(f"  relabeling {_perm_text(lab['perm'])}: {kind}, proper-fit residual {mm(lab['residual_m'])} "
                      f"= {lab['residual_sigma']:.1f} sigma, rotation {math.degrees(lab['angle_rad']):.0f} deg{note}")

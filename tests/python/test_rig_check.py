@@ -57,6 +57,10 @@ def test_example_triangle_names_the_close_labelings(tmp_path: Path, capsys: pyte
     assert cli.main(["rig", "check", str(rig), "--distance", "0.8"]) == 0  # warnings only
     out = capsys.readouterr().out
     assert "near-symmetric: the relabeling 0→1, 1→2, 2→0" in out
+    # Further away the same relabelings are below the noise: ambiguous, exit 1.
+    assert cli.main(["rig", "check", str(rig), "--distance", "1.5"]) == 1
+    out = capsys.readouterr().out
+    assert "ambiguous (below the noise)" in out and "ambiguous: the relabeling 0→1, 1→2, 2→0" in out
     # Parallel cameras: no crossing axes, so the default distance is 1.5 m.
     assert rig_check.check(rig)["distance_m"] == pytest.approx(1.5)
 
