@@ -95,6 +95,7 @@ void wrap_optical(py::module_& m) {
           d["axis"] = v3(l.axis);
           d["angle_rad"] = l.angle_rad;
           d["symmetry"] = l.symmetry;
+          d["ambiguous"] = l.ambiguous;
           d["faces_away"] = l.faces_away;
           labs.append(d);
         }
