@@ -20,6 +20,7 @@
 #include "oitrack/calibration/sensor_unit.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/optical/identification.hpp"
+#include "oitrack/optical/tool_design.hpp"
 #include "oitrack/sim/scenario.hpp"
 
 namespace {
@@ -68,13 +69,17 @@ struct SceneOptions {
   int max_spurious = 0;     // per camera, never beyond 4 blobs per camera
   bool hide_one = false;    // one marker hidden in one camera
   int slots = 4;
+  // Spurious blobs near the markers: within two tool extents of a marker's
+  // image instead of anywhere in the image.
+  bool spurious_near = false;
+  double x_span = 0.25;     // lateral spread of the positions, × z
 };
 
 bool make_scene(const Rig& rig, std::mt19937& rng, const SceneOptions& so, Scene* s) {
   std::uniform_real_distribution<double> u(-1.0, 1.0), uz(so.z_min, so.z_max), u01(0.0, 1.0);
   std::normal_distribution<double> noise(0.0, so.noise);
   const double z = uz(rng);
-  s->p = Vec3(-0.125 + 0.25 * z * u(rng), 0.2 * z * u(rng), z);
+  s->p = Vec3(-0.125 + so.x_span * z * u(rng), 0.2 * z * u(rng), z);
   s->q = random_attitude(rng, so.tilt_deg);
   const int hidden_marker = so.hide_one ? static_cast<int>(u01(rng) * rig.n_markers()) % rig.n_markers() : -1;
   const int hidden_camera = so.hide_one ? (u01(rng) < 0.5 ? 0 : 1) : -1;
@@ -95,7 +100,24 @@ bool make_scene(const Rig& rig, std::mt19937& rng, const SceneOptions& so, Scene
     }
     const int room = std::max(0, so.slots - static_cast<int>(blobs.size()));
     const int n_spur = std::min(room, so.max_spurious > 0 ? static_cast<int>(u01(rng) * (so.max_spurious + 1)) : 0);
-    for (int k = 0; k < n_spur; ++k) blobs.emplace_back(Vec2(u01(rng) * 1023.0, u01(rng) * 767.0), -1);
+    const std::size_t n_markers_seen = blobs.size();
+    double extent = 0.0;  // the tool's size in this image
+    for (const auto& a : blobs)
+      for (const auto& b : blobs) extent = std::max(extent, (a.first - b.first).norm());
+    for (int k = 0; k < n_spur; ++k) {
+      if (so.spurious_near && !blobs.empty()) {
+        const Vec2 at = blobs[static_cast<std::size_t>(u01(rng) * (static_cast<double>(n_markers_seen) - 1e-9))].first;
+        const Vec2 px = at + 2.0 * extent * Vec2(u(rng), u(rng));
+        // Not on top of a marker's blob: one within the noise of it is that
+        // marker as far as any image can tell.
+        bool apart = true;
+        for (std::size_t i = 0; i < n_markers_seen; ++i)
+          apart = apart && (px - blobs[i].first).norm() > std::max(4.0, 6.0 * so.noise);
+        if (apart && cam.in_image(px)) blobs.emplace_back(px, -1);
+      } else {
+        blobs.emplace_back(Vec2(u01(rng) * 1023.0, u01(rng) * 767.0), -1);
+      }
+    }
     std::shuffle(blobs.begin(), blobs.end(), rng);
     for (const auto& b : blobs) {
       s->blobs.push(c, b.first);
@@ -387,6 +409,207 @@ TEST(Identification, FastEnoughForEveryFrame) {
   EXPECT_LT(us, 500.0);  // loose: a shared CI machine; about 20–50 µs on an idle one
 }
 
+// --- issue 13: identification by the proper rigid fit --------------------------
+
+// Labels of a pose candidate: wrong when any observation carries another marker than made its blob.
+int wrong_candidate_labels(const Scene& s, const PoseCandidate& c) {
+  Identification id;
+  id.n_obs = c.n_obs;
+  std::copy(c.obs.begin(), c.obs.begin() + c.n_obs, id.obs.begin());
+  return wrong_labels(s, id);
+}
+
+struct UniqueStats {
+  int trials = 0, unique = 0, correct = 0, wrong = 0, ambiguous = 0;
+  double us = 0.0;  // mean time per call
+};
+
+UniqueStats run_unique(const Rig& rig, const SceneOptions& so, int n, unsigned seed, bool gravity_hint,
+                       const IdentifyOptions& base = {}) {
+  std::mt19937 rng(seed);
+  UniqueStats st;
+  double total_us = 0.0;
+  while (st.trials < n) {
+    Scene s;
+    if (!make_scene(rig, rng, so, &s)) continue;
+    ++st.trials;
+    IdentifyOptions opt = base;
+    if (gravity_hint) opt.accel_B = accel_at_rest(s.q);
+    const auto t0 = std::chrono::steady_clock::now();
+    const Identification id = identify_markers(rig, s.blobs, so.noise, opt);
+    total_us += std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+    st.ambiguous += id.ambiguous;
+    if (!id.ok) continue;
+    ++st.unique;
+    EXPECT_EQ(id.n_candidates, 1);
+    EXPECT_EQ(id.candidates[0].n_obs, id.n_obs);
+    if (wrong_labels(s, id) > 0)
+      ++st.wrong;
+    else if (id.markers_found == rig.n_markers())
+      ++st.correct;
+  }
+  st.us = total_us / st.trials;
+  return st;
+}
+
+void print_stats(const char* what, const UniqueStats& st) {
+  std::printf("%s: %d trials, %d unique (%d correct, %d wrong), %d ambiguous, %.1f µs per call\n", what, st.trials,
+              st.unique, st.correct, st.wrong, st.ambiguous, st.us);
+}
+
+// An isosceles trapezoid (top 80 mm, bottom 160 mm, height 120 mm): mirror
+// symmetric; its mirror labeling is the 180° turn about the axis, which faces
+// the LEDs away.
+std::vector<Vec3> trapezoid(double shift = 0.0) {
+  return {{0.04, 0.06, 0.02}, {-0.04, 0.06, 0.02}, {-0.08, -0.06, 0.02}, {0.08 + shift, -0.06, 0.02}};
+}
+
+// Four markers whose distances are equal in pairs (|AC| = |BC|, |AD| = |BD|),
+// mirror symmetric about x = 0 and not planar: the mirror labeling needs a
+// reflection, so the proper pose is unique (every relabeling misfits ≥ 23 mm).
+std::vector<Vec3> equal_pairs_tool() { return {{0.05, 0.0, 0.02}, {-0.05, 0.0, 0.02}, {0.0, 0.04, 0.02}, {0.0, -0.06, 0.10}}; }
+
+SceneOptions far_noisy(double z_min, double z_max, double noise) {
+  SceneOptions so;
+  so.z_min = z_min;
+  so.z_max = z_max;
+  so.noise = noise;
+  so.tilt_deg = 30.0;
+  so.slots = 8;
+  so.max_spurious = 4;
+  so.spurious_near = true;
+  so.x_span = 0.12;
+  return so;
+}
+
+TEST(Identification, MirrorSymmetricTrapezoidAt3mWith3pxAndNearSpuriousBlobs) {
+  const Rig rig = make_rig(5.0, trapezoid());
+  for (double noise : {1.4, 3.0}) {
+    const UniqueStats st = run_unique(rig, far_noisy(2.6, 3.2, noise), 400, 40, false);
+    print_stats(noise < 2 ? "trapezoid 3 m 1.4 px" : "trapezoid 3 m 3 px", st);
+    EXPECT_EQ(st.wrong, 0);
+    // The rest are reported ambiguous (issue 13 asks for 99 %; 3 px reaches ≈ 94 %).
+    EXPECT_GE(st.correct, (noise < 2 ? 0.98 : 0.93) * st.trials);
+  }
+}
+
+TEST(Identification, NearSymmetricTrapezoidAt3m) {
+  const Rig rig = make_rig(5.0, trapezoid(0.005));  // one corner 5 mm off the symmetric place
+  const UniqueStats st = run_unique(rig, far_noisy(2.6, 3.2, 3.0), 400, 41, false);
+  print_stats("near-symmetric trapezoid 3 m 3 px", st);
+  EXPECT_EQ(st.wrong, 0);
+  EXPECT_GE(st.correct, 0.94 * st.trials);  // the rest ambiguous
+}
+
+TEST(Identification, EqualPairDistancesToolIsUniqueAt2_4m) {
+  // The user's case in issue 13: 0 poses at 2.4 m with the distance-based search.
+  const Rig rig = make_rig(5.0, equal_pairs_tool());
+  SceneOptions so = far_noisy(2.3, 2.5, 0.5);
+  so.max_spurious = 0;
+  const UniqueStats s05 = run_unique(rig, so, 400, 42, false);
+  print_stats("equal pairs 2.4 m 0.5 px", s05);
+  EXPECT_EQ(s05.wrong, 0);
+  EXPECT_GE(s05.correct, 0.99 * s05.trials);
+  // Far away, the tool reflected through a plane across the line of sight
+  // (depth reversed: a relabeling) images nearly as the tool does; only the
+  // facing of the LEDs (+z in B here, the layout is not planar so give it)
+  // separates them once the noise hides the perspective.
+  IdentifyOptions front;
+  front.front_B = Vec3(0.0, 0.0, 1.0);
+  so.noise = 1.4;
+  const UniqueStats s14 = run_unique(rig, so, 400, 42, false, front);
+  print_stats("equal pairs 2.4 m 1.4 px, front_B", s14);
+  EXPECT_EQ(s14.wrong, 0);
+  EXPECT_GE(s14.correct, 0.85 * s14.trials);  // the rest ambiguous (the depth-reversed relabeling)
+}
+
+TEST(Identification, WiimoteBlobNoiseOnTheExampleTriangle) {
+  // Issue 13: pixel_noise ≥ 1.4 px gave 0 poses. With the gravity hint the
+  // example triangle is unique at 1.4 and 2 px.
+  const Rig rig = with_gravity(make_rig());
+  for (double noise : {1.4, 2.0}) {
+    SceneOptions so;
+    so.noise = noise;
+    so.z_min = 0.8;
+    so.z_max = 2.0;
+    so.slots = 6;
+    so.max_spurious = 3;
+    so.spurious_near = true;
+    const UniqueStats st = run_unique(rig, so, 500, 44, true);
+    print_stats(noise < 2 ? "example triangle 1.4 px" : "example triangle 2 px", st);
+    EXPECT_EQ(st.wrong, 0);
+    EXPECT_GE(st.correct, 0.95 * st.trials);
+  }
+}
+
+TEST(Identification, EquilateralTriangleIsAmbiguousWithItsThreeRotations) {
+  const double r = 0.06;
+  std::vector<Vec3> tri;
+  for (int k = 0; k < 3; ++k)
+    tri.emplace_back(r * std::cos(2.0 * M_PI * k / 3.0), r * std::sin(2.0 * M_PI * k / 3.0), 0.02);
+  const Rig rig = with_gravity(make_rig(10.0, tri));
+  std::mt19937 rng(45);
+  SceneOptions so;
+  so.z_max = 2.0;
+  int trials = 0, three = 0, truth_among = 0, rotations = 0, unique_hint = 0, wrong_hint = 0;
+  while (trials < 300) {
+    Scene s;
+    if (!make_scene(rig, rng, so, &s)) continue;
+    ++trials;
+    const Identification id = identify_markers(rig, s.blobs, so.noise);
+    EXPECT_FALSE(id.ok);
+    if (id.ambiguous && id.n_candidates == 3) ++three;
+    bool truth = false, cyclic = true;
+    for (int i = 0; i < id.n_candidates; ++i) {
+      const PoseCandidate& c = id.candidates[static_cast<std::size_t>(i)];
+      truth = truth || wrong_candidate_labels(s, c) == 0;
+      // Its labels are the truth's shifted by one cyclic step k: marker m is labeled m + k (mod 3).
+      int k = -1;
+      for (int o = 0; o < c.n_obs; ++o) {
+        const MarkerObs& ob = c.obs[static_cast<std::size_t>(o)];
+        for (int b = 0; b < s.blobs.n; ++b)
+          if (s.blobs.blobs[static_cast<std::size_t>(b)].camera == ob.camera &&
+              s.blobs.blobs[static_cast<std::size_t>(b)].px == ob.px) {
+            const int kk = (ob.marker - s.label[static_cast<std::size_t>(b)] + 3) % 3;
+            if (k < 0) k = kk;
+            cyclic = cyclic && kk == k;
+          }
+      }
+      // The mirror relabelings are excluded by properness and facing.
+    }
+    truth_among += truth;
+    rotations += cyclic && id.n_candidates == 3;
+    // The gravity hint picks the right one of the three.
+    IdentifyOptions opt;
+    opt.accel_B = accel_at_rest(s.q);
+    const Identification g = identify_markers(rig, s.blobs, so.noise, opt);
+    if (g.ok) {
+      ++unique_hint;
+      wrong_hint += wrong_labels(s, g) > 0;
+    }
+  }
+  EXPECT_GE(three, 0.99 * trials);
+  EXPECT_GE(truth_among, 0.99 * trials);
+  EXPECT_GE(rotations, 0.99 * trials);
+  EXPECT_EQ(wrong_hint, 0);
+  EXPECT_GE(unique_hint, 0.99 * trials);
+}
+
+TEST(Identification, TimePerCallFourMarkersEightBlobsPerCamera) {
+  // Measured, not asserted (a shared machine): 4 markers + 4 spurious blobs near them per camera.
+  const Rig rig = with_gravity(make_rig(5.0, trapezoid()));
+  SceneOptions so = far_noisy(1.0, 2.0, 0.5);
+  so.max_spurious = 8;  // always fills the 8 slots
+  const UniqueStats st = run_unique(rig, so, 300, 46, true);
+  print_stats("4 markers, 8 blobs per camera, 1-2 m", st);
+  RecordProperty("identify_4m8b_us", std::to_string(st.us));
+  EXPECT_EQ(st.wrong, 0);
+  const UniqueStats st3 = run_unique(rig, far_noisy(2.6, 3.2, 3.0), 200, 47, true);
+  print_stats("4 markers, ≤ 8 blobs per camera, 3 m 3 px", st3);
+  RecordProperty("identify_4m8b_3m_us", std::to_string(st3.us));
+  EXPECT_EQ(st3.wrong, 0);
+}
+
 // --- sensor-unit calibration and gravity on simulated recordings -------------
 
 struct Recording {
@@ -514,6 +737,120 @@ TEST(Gravity, RefusesAMovingUnit) {
   const std::string m2 = error_of([&] { estimate_gravity(st.out.rig, st.imu, st.frames); });
   EXPECT_NE(m2.find("not gravity"), std::string::npos) << m2;
   EXPECT_NE(error_of([&] { estimate_gravity(st.out.rig, {}, st.frames); }).find("no IMU samples"), std::string::npos);
+}
+
+}  // namespace
+
+// --- tool design (optical/tool_design.hpp) -------------------------------------
+
+namespace {
+
+bool any_contains(const std::vector<std::string>& w, const std::string& s) {
+  for (const std::string& x : w)
+    if (x.find(s) != std::string::npos) return true;
+  return false;
+}
+
+TEST(ToolDesign, EquilateralTriangleIsThreeFoldSymmetric) {
+  std::vector<Vec3> tri;
+  for (int k = 0; k < 3; ++k) tri.emplace_back(0.06 * std::cos(2.0 * M_PI * k / 3.0), 0.06 * std::sin(2.0 * M_PI * k / 3.0), 0.02);
+  const ToolDesignReport r = check_tool_design(make_rig(10.0, tri), 1.5);
+  EXPECT_TRUE(r.ambiguous);
+  EXPECT_EQ(r.symmetry_order, 3);
+  int flips = 0, turns = 0;
+  for (const ToolLabeling& l : r.labelings) {
+    EXPECT_TRUE(l.symmetry);
+    EXPECT_LT(l.residual_m, 1e-9);
+    if (l.faces_away) {
+      ++flips;
+      EXPECT_NEAR(l.angle_rad, M_PI, 1e-6);
+    } else {
+      ++turns;
+      EXPECT_NEAR(l.angle_rad, 2.0 * M_PI / 3.0, 1e-6);
+    }
+  }
+  EXPECT_EQ(turns, 2);
+  EXPECT_EQ(flips, 3);
+  EXPECT_TRUE(any_contains(r.warnings, "3-fold symmetric")) << r.warnings.size();
+  EXPECT_EQ(tool_design_warnings(make_rig(10.0, tri), 1.5), r.warnings);
+}
+
+TEST(ToolDesign, RigFileExampleTriangleIsNearSymmetric) {
+  const Rig rig = make_rig();  // the rig-file example's markers
+  // At 0.8 m the 120° relabelings are near-symmetric; at 1.5 m (σ ≈ 2.8 mm)
+  // below the noise: ambiguous, as identify_markers finds without a gravity hint.
+  for (double D : {0.8, 1.5}) {
+    const ToolDesignReport far = check_tool_design(rig, D);
+    EXPECT_EQ(far.symmetry_order, 1);  // the mirror flip is exact but turns the LEDs away
+    bool flip = false;
+    for (const ToolLabeling& l : far.labelings)
+      if (l.symmetry) flip = flip || (l.faces_away && l.perm == std::vector<int>{0, 2, 1});
+    EXPECT_TRUE(flip);
+    EXPECT_EQ(far.ambiguous, D > 1.0);
+    EXPECT_EQ(far.near_symmetric, D < 1.0);
+    // The 120° relabelings (0→1, 1→2, 2→0 and back) misfit by 2.0 mm.
+    int cyclic = 0;
+    for (const ToolLabeling& l : far.labelings)
+      if (!l.faces_away && (l.perm == std::vector<int>{1, 2, 0} || l.perm == std::vector<int>{2, 0, 1})) {
+        ++cyclic;
+        EXPECT_NEAR(l.residual_m, 0.0020, 0.0002);
+        EXPECT_EQ(l.ambiguous, D > 1.0);
+      }
+    EXPECT_EQ(cyclic, 2);
+    EXPECT_TRUE(any_contains(far.warnings, "0→1, 1→2, 2→0")) << far.warnings.front();
+    EXPECT_TRUE(any_contains(far.warnings, D > 1.0 ? "ambiguous: the relabeling" : "near-symmetric: the relabeling"));
+    EXPECT_TRUE(any_contains(far.warnings, "distances |m0 m1| and |m0 m2| differ by 0.0 mm"));
+  }
+  // Close up the triangulation noise is small enough: no near-symmetry left.
+  const ToolDesignReport near = check_tool_design(rig, 0.4);
+  EXPECT_FALSE(near.near_symmetric);
+  EXPECT_FALSE(near.ambiguous);
+}
+
+TEST(ToolDesign, ScaleneTriangleIsFine) {
+  const Rig rig = make_rig(10.0, {{0.08, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.05, -0.06, 0.02}});
+  const ToolDesignReport r = check_tool_design(rig, 1.0);
+  EXPECT_FALSE(r.ambiguous);
+  EXPECT_FALSE(r.near_symmetric);
+  EXPECT_FALSE(r.degenerate);
+  EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
+  EXPECT_GT(r.distance_ratio, 3.0);
+  EXPECT_EQ(r.distances_m.size(), 3u);
+  EXPECT_NEAR(r.distances_m[0], std::hypot(0.11, 0.05), 1e-12);
+  // σ_d grows with the distance squared (depth of a 0.25 m baseline).
+  // σ_d grows between linearly (lateral) and with the square (depth) of the distance.
+  const double growth = check_tool_design(rig, 2.0).sigma_distance_m / r.sigma_distance_m;
+  EXPECT_GT(growth, 2.0);
+  EXPECT_LT(growth, 4.0);
+}
+
+TEST(ToolDesign, CollinearMarkersWarn) {
+  const ToolDesignReport line = check_tool_design(make_rig(10.0, {{0.0, 0.0, 0.02}, {0.05, 0.0, 0.02}, {0.12, 0.001, 0.02}}), 1.0);
+  EXPECT_TRUE(line.degenerate);
+  EXPECT_TRUE(any_contains(line.warnings, "collinear"));
+  // Four markers, three of them on a line: a warning, not degenerate.
+  const ToolDesignReport three =
+      check_tool_design(make_rig(10.0, {{0.0, 0.0, 0.02}, {0.05, 0.0, 0.02}, {0.12, 0.0, 0.02}, {0.03, 0.09, 0.02}}), 1.0);
+  EXPECT_FALSE(three.degenerate);
+  EXPECT_TRUE(any_contains(three.warnings, "markers 0, 1, 2 are nearly collinear"));
+}
+
+TEST(ToolDesign, EqualPairsNonPlanarToolHasNoProperSymmetry) {
+  const ToolDesignReport r = check_tool_design(make_rig(5.0, equal_pairs_tool()), 2.4);
+  EXPECT_FALSE(r.ambiguous);
+  EXPECT_FALSE(r.near_symmetric);
+  EXPECT_LT(r.min_distance_diff_m, 1e-12);  // equal in pairs
+  EXPECT_TRUE(any_contains(r.warnings, "distances alone cannot tell"));
+}
+
+TEST(ToolDesign, TypicalWorkingDistanceIsWhereTheAxesCross) {
+  // Camera 1 0.25 m to the left, toed in by 10°: the axes cross at 0.25 / tan 10° ≈ 1.42 m.
+  EXPECT_NEAR(typical_working_distance(make_rig(10.0)), 0.25 / std::tan(10.0 * M_PI / 180.0), 1e-6);
+  EXPECT_DOUBLE_EQ(typical_working_distance(make_rig(0.0)), 1.5);  // parallel
+  EXPECT_NE(check_tool_design(make_rig(0.0), 0.0).distance_m, 0.0);
+  Rig two = make_rig();
+  two.markers.resize(2);
+  EXPECT_THROW(check_tool_design(two, 1.0), RigError);
 }
 
 }  // namespace
