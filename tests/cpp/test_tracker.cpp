@@ -1059,3 +1059,30 @@ TEST(PoseStatus, DamagedStreamStaysTrustworthy) {
   EXPECT_GE(c.ok * 100, c.n() * 95);
   EXPECT_LT(worst, 5e-3);
 }
+
+TEST(PoseStatus, EquilateralTriangleOnTheRailIsResolvedByGravity) {
+  // The natural first design: three LEDs at 120°. The optics leave three
+  // poses; the accelerometer's gravity direction at rest picks one.
+  sim::ScenarioConfig cfg = rail(20.0, 43);
+  Rig rig = sim::default_rig();
+  const double r = 0.05;
+  rig.markers.clear();
+  for (int k = 0; k < 3; ++k) {
+    const double a = 2.0 * 3.14159265358979323846 * k / 3.0;
+    rig.markers.push_back(Vec3(r * std::cos(a), r * std::sin(a), 0.02));
+  }
+  cfg.rig = rig;
+  const sim::ScenarioOutput sc = sim::run_scenario(cfg);
+  const TrackRun run_ = run(sc);
+  double worst = 0.0;
+  const StatusCount c = count_status(run_, sc, 8.0, 1e9, &worst);
+  const std::size_t expected = static_cast<std::size_t>(12.0 * sc.rig.imu.rate_hz);
+  const double ep = pos_rmse(run_, sc, 8.0), eq = ori_rmse_deg(run_, sc, 8.0);
+  std::printf("[equilateral rail] %zu poses after 8 s (of %zu samples), OK %zu; RMSE %.3f mm / %.3f deg; worst OK %.2f "
+              "mm; %s\n",
+              c.n(), expected, c.ok, ep * 1e3, eq, worst * 1e3, run_.stats.summary().c_str());
+  EXPECT_GE(c.ok * 100, expected * 95);
+  EXPECT_LT(ep, 1.5e-3);
+  EXPECT_LT(eq, 0.3);
+  EXPECT_LT(worst, 5e-3);
+}
