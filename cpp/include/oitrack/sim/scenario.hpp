@@ -277,6 +277,14 @@ inline ScenarioOutput run_scenario(const ScenarioConfig& c) {
   Rig rig = scenario_rig(c, &G);
   const double sim_pixel_noise = rig.camera.pixel_noise;
   if (!(rig.camera.pixel_noise > 0.0)) rig.camera.pixel_noise = kQuantPixelSigma;
+  // Likewise a noiseless IMU: the rig file needs positive noise figures, so it
+  // gets the count quantisation's density (scale/√(12·rate)) and a walk at the
+  // reader's floor, while the simulator adds what was asked for.
+  const ImuSpec sim_imu = rig.imu;
+  if (!(rig.imu.gyro_noise > 0.0)) rig.imu.gyro_noise = rig.imu.gyro_scale / std::sqrt(12.0 * rig.imu.rate_hz);
+  if (!(rig.imu.accel_noise > 0.0)) rig.imu.accel_noise = rig.imu.accel_scale / std::sqrt(12.0 * rig.imu.rate_hz);
+  if (!(rig.imu.gyro_bias_walk > 0.0)) rig.imu.gyro_bias_walk = RigLimits::min_noise;
+  if (!(rig.imu.accel_bias_walk > 0.0)) rig.imu.accel_bias_walk = RigLimits::min_noise;
   rig.validate("simulated rig");
   out.gravity = G;
 
@@ -288,7 +296,7 @@ inline ScenarioOutput run_scenario(const ScenarioConfig& c) {
   }
 
   ImuSimParams ip;
-  ip.spec = rig.imu;
+  ip.spec = sim_imu;
   ip.gravity = G;
   ip.count_limit = c.imu_count_limit;
   random_initial_biases(c.seed, &ip.accel_bias0, &ip.gyro_bias0);
