@@ -3,7 +3,7 @@
 # (`ninja -C build test_rig && build/tests/cpp/test_rig`).
 find_package(GTest REQUIRED)
 set(OITRACK_TESTS
-  test_geometry test_camera test_rig
+  test_geometry test_camera test_rig test_rig_fuzz
   test_crc test_wire_protocol test_tum
   test_sim
   test_triangulation test_absolute_orientation test_identification test_calibration

@@ -162,13 +162,39 @@ inline std::string rig_num(double x) {
   return buf;
 }
 
-/// One line, bounded: a hostile key or value must not make the message
-/// multi-line or megabytes long.
-inline std::string rig_one_line(std::string s, std::size_t max = 400) {
-  if (s.size() > max) s = s.substr(0, max) + "…";
-  for (char& c : s)
-    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = ' ';
-  return s;
+/// One line of valid UTF-8, bounded: a hostile key or value must not make the
+/// message multi-line, megabytes long or undecodable (Python turns it into a
+/// str).
+inline std::string rig_one_line(const std::string& in, std::size_t max = 400) {
+  const std::string s = in.size() > max ? in.substr(0, max) : in;
+  std::string out;
+  out.reserve(s.size() + 3);
+  for (std::size_t i = 0; i < s.size();) {
+    const auto b = [&](std::size_t k) { return i + k < s.size() ? static_cast<unsigned char>(s[i + k]) : 0u; };
+    const unsigned c = b(0);
+    if (c < 0x80) {
+      out += (c < 0x20 || c == 0x7f) ? ' ' : static_cast<char>(c);
+      ++i;
+      continue;
+    }
+    // Well-formed sequences only (RFC 3629: no overlongs, surrogates or > U+10FFFF).
+    const std::size_t n = (c >= 0xc2 && c <= 0xdf) ? 2 : (c >= 0xe0 && c <= 0xef) ? 3 : (c >= 0xf0 && c <= 0xf4) ? 4 : 0;
+    bool ok = n != 0;
+    for (std::size_t k = 1; ok && k < n; ++k) ok = (b(k) & 0xc0) == 0x80;
+    if (ok && n >= 3) {
+      const unsigned c1 = b(1);
+      ok = !(c == 0xe0 && c1 < 0xa0) && !(c == 0xed && c1 > 0x9f) && !(c == 0xf0 && c1 < 0x90) && !(c == 0xf4 && c1 > 0x8f);
+    }
+    if (ok) {
+      out.append(s, i, n);
+      i += n;
+    } else {
+      out += '?';
+      ++i;
+    }
+  }
+  if (in.size() > max) out += "…";
+  return out;
 }
 
 /// A JSON value for a message, cut short.
