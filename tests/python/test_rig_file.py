@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import copy
 import json
+import os
+import shutil
+import subprocess
 
 import pytest
 
@@ -69,3 +72,18 @@ def test_count_ranges_survive_normalisation() -> None:
     assert "gyro_range" not in json.loads(_core.rig_validate(json.dumps(RIG)))["imu"]
     rig["imu"]["accel_range"] = 40000
     assert "'imu.accel_range'" in refused(json.dumps(rig))
+
+
+def test_oitrack_rt_names_a_hostile_rig_path_in_one_line(tmp_path) -> None:
+    rt = os.environ.get("OITRACK_RT") or shutil.which("oitrack-rt")
+    if rt is None:
+        pytest.skip("oitrack-rt is not built (set OITRACK_RT)")
+    stream = tmp_path / "stream.bin"
+    stream.write_bytes(b"")
+    deep = tmp_path / "deep.json"
+    deep.write_text(json.dumps(RIG)[:-1] + ', "x": ' + "[" * 1_000_000 + "}")
+    for rig, needle in [(tmp_path, "is a directory"), (deep, "nested deeper than 64")]:
+        r = subprocess.run([rt, "--rig", str(rig), "--input", str(stream)], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and r.stdout == "", r.stderr
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and str(rig) in lines[0] and needle in lines[0], r.stderr

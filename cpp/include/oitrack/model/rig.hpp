@@ -317,6 +317,7 @@ inline std::string rig_scan(const std::string& text, const std::string& where, s
         p += "[" + std::to_string(l.index) + "]";
       }
     }
+    if (p.size() > 80) p = p.substr(0, 80) + "…";
     return p.empty() ? std::string("(top level)") : p;
   };
   auto line_col = [&](std::size_t pos) {
