@@ -10,9 +10,11 @@
 #include <poll.h>
 #include <pthread.h>
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/signalfd.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <termios.h>
 #include <unistd.h>
 
@@ -182,12 +184,14 @@ struct FakeEstimate {
   double t = 0.0;
   Vec3 p = Vec3::Zero(), v = Vec3::Zero(), a = Vec3::Zero(), w_body = Vec3::Zero();
   Quat q = Quat::Identity();
+  PoseStatus status = PoseStatus::Ok;
 };
 struct FakeTracker {
   std::vector<double> imu_t;  // reserved up front: the push path must not allocate
   std::atomic<std::uint64_t> frames{0};
   int delay_us = 0;
   int nan_every = 0;  // every n-th pose non-finite
+  bool cycle_status = false;  // pose k: OK, COASTING, INVALID for k mod 3 = 0, 1, 2
   FakeTracker() { imu_t.reserve(1 << 20); }
   bool push(const Frame& f, FakeEstimate* e) {
     frames.fetch_add(1, std::memory_order_relaxed);
@@ -199,6 +203,7 @@ struct FakeTracker {
     e->v = Vec3(0.1, 0.0, 0.0);
     e->q = Quat(Eigen::AngleAxisd(0.1, Vec3::UnitZ()));
     if (nan_every > 0 && imu_t.size() % static_cast<std::size_t>(nan_every) == 0) e->p.x() = std::nan("");
+    e->status = cycle_status ? static_cast<PoseStatus>((imu_t.size() - 1) % 3) : PoseStatus::Ok;
     return true;
   }
 };
@@ -944,8 +949,7 @@ TEST(AppRuntime, PtyWhoseMasterClosesEndsTheRun) {
   const bool ok = finishes_within(std::chrono::seconds(20), [&] { r = run_fake(in, tr, d.file("o.tum")); });
   device.join();
   ASSERT_TRUE(ok);
-  EXPECT_TRUE(r.result.reason == StopReason::HangUp || r.result.reason == StopReason::EndOfInput)
-      << to_string(r.result.reason);
+  EXPECT_EQ(r.result.reason, StopReason::HangUp) << to_string(r.result.reason);  // not "end of input"
   EXPECT_EQ(r.result.counters.imu, 500u);
   EXPECT_EQ(r.lines.size(), 500u);
   EXPECT_EQ(r.result.decoder.crc_errors, 0u);
@@ -1057,6 +1061,297 @@ TEST(AppRuntime, PeriodicStatsLine) {
   EXPECT_GE(lines.size(), 3u);
   EXPECT_NE(lines[0].find("poses"), std::string::npos);
   EXPECT_NE(lines[0].find("p90"), std::string::npos);
+}
+
+// ======================================================== pose status ====
+
+TEST(AppOptions, StatusCoastLimitAndIgtlOptions) {
+  Options o = parse({"--rig", "r", "--input", "x", "--output", "p.tum", "--status", "s.txt", "--coast-limit", "1.5",
+                     "--igtl", "0", "--igtl-device=Needle", "--igtl-valid-only"});
+  EXPECT_EQ(o.status, "s.txt");
+  EXPECT_DOUBLE_EQ(o.coast_limit_s, 1.5);
+  EXPECT_EQ(o.igtl_device, "Needle");
+  EXPECT_TRUE(o.igtl_valid_only);
+  o = parse({"--rig", "r", "--input", "x"});
+  EXPECT_DOUBLE_EQ(o.coast_limit_s, 0.5);
+  EXPECT_EQ(o.igtl_device, "ToolToReference");
+  EXPECT_FALSE(o.igtl_valid_only);
+  EXPECT_TRUE(o.status.empty());
+  EXPECT_DOUBLE_EQ(parse({"--rig", "r", "--input", "x", "--coast-limit", "3600"}).coast_limit_s, 3600.0);
+
+  auto msg = [](std::vector<std::string> a) -> std::string {
+    a.insert(a.begin(), {"--rig", "r", "--input", "x"});
+    try {
+      parse(std::move(a));
+    } catch (const UsageError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  for (const char* bad : {"0", "-1", "nan", "inf", "3600.5", "1e300", "abc", ""}) {
+    const std::string m = msg({"--coast-limit", bad});
+    EXPECT_EQ(m.find("--coast-limit"), 0u) << bad << ": " << m;
+    EXPECT_EQ(m.find('\n'), std::string::npos);
+  }
+  EXPECT_EQ(msg({"--coast-limit"}).find("--coast-limit"), 0u);
+  EXPECT_EQ(msg({"--stats", "1e300"}).find("--stats"), 0u);  // the same bounds for every seconds option
+  EXPECT_EQ(msg({"--stats=0"}).find("--stats"), 0u);
+  EXPECT_EQ(msg({"--predict", "nan"}).find("--predict"), 0u);
+  EXPECT_EQ(msg({"--igtl", "0", "--igtl-device", "ABCDEFGHIJKLMNOPQRSTU"}).find("--igtl-device"), 0u);  // 21
+  EXPECT_EQ(msg({"--igtl", "0", "--igtl-device", "two words"}).find("--igtl-device"), 0u);
+  EXPECT_EQ(msg({"--igtl-valid-only"}).find("--igtl-valid-only"), 0u);  // without --igtl
+  EXPECT_EQ(msg({"--igtl-device", "X"}).find("--igtl-device"), 0u);
+  EXPECT_EQ(msg({"--igtl", "0", "--igtl-valid-only=1"}).find("--igtl-valid-only"), 0u);
+  EXPECT_EQ(msg({"--status", "-"}).find("--status"), 0u);  // stdout is already the pose stream
+  EXPECT_EQ(msg({"--output", "a.tum", "--status", "a.tum"}).find("--status"), 0u);
+  EXPECT_EQ(msg({"--status", ""}).find("--status"), 0u);
+  const std::string help = usage_text();
+  for (const char* k : {"--status", "--coast-limit", "--igtl-device", "--igtl-valid-only", "Exit status", "  0  ",
+                        "  1  ", "  2  ", "TransformStatus"})
+    EXPECT_NE(help.find(k), std::string::npos) << k;
+}
+
+TEST(AppStatusLine, StatusLineAndDatagramCarryTheLinesTime) {
+  char line[160];
+  const int n = format_tum_line(line, sizeof line, 4294.967297, Vec3(0.1, -0.2, 1.3), Quat(0.9, 0.1, 0.2, 0.3));
+  ASSERT_GT(n, 0);
+  const std::string tum(line, static_cast<std::size_t>(n));
+  const std::string t = tum.substr(0, tum.find(' '));
+  EXPECT_EQ(t, "4294.967297");
+  const PoseStatus all[] = {PoseStatus::Ok, PoseStatus::Coasting, PoseStatus::Invalid};
+  for (PoseStatus st : all) {
+    char sl[48];
+    const std::size_t m = format_status_line(sl, sizeof sl, line, static_cast<std::size_t>(n), st);
+    EXPECT_EQ(std::string(sl, m), t + " " + to_string(st) + "\n");
+    char dg[176];
+    const std::size_t k = format_udp_payload(dg, sizeof dg, line, static_cast<std::size_t>(n), st);
+    const std::string d(dg, k);
+    EXPECT_EQ(d, tum.substr(0, tum.size() - 1) + " " + to_string(st) + "\n");
+    // A reader of the first 8 fields still gets the pose.
+    std::istringstream in(d);
+    std::vector<std::string> f;
+    std::string w;
+    while (in >> w) f.push_back(w);
+    ASSERT_EQ(f.size(), 9u);
+    std::istringstream tin(tum);
+    for (std::size_t i = 0; i < 8; ++i) {
+      tin >> w;
+      EXPECT_EQ(f[i], w);
+    }
+    EXPECT_EQ(f[8], to_string(st));
+  }
+  char tiny[8];
+  volatile std::size_t tiny_cap = sizeof tiny;  // opaque to the optimiser (no false bounds warnings)
+  EXPECT_EQ(format_status_line(tiny, tiny_cap, line, static_cast<std::size_t>(n), PoseStatus::Coasting), 0u);
+  EXPECT_EQ(format_udp_payload(tiny, tiny_cap, line, static_cast<std::size_t>(n), PoseStatus::Ok), 0u);
+}
+
+// ============================================================ whole lines ====
+
+TEST(AppPoseWriter, DevFullIsAnErrorWithNothingWritten) {
+  char line[160];
+  const int n = format_tum_line(line, sizeof line, 1.5, Vec3(1, 2, 3), Quat::Identity());
+  PoseWriter w;
+  w.open("/dev/full");
+  EXPECT_FALSE(w.write_line(line, static_cast<std::size_t>(n)));
+  EXPECT_EQ(w.failed(), ENOSPC);
+  EXPECT_FALSE(w.write_line(line, static_cast<std::size_t>(n)));  // sticky, no second attempt
+  EXPECT_EQ(w.lines_written(), 0u);
+  EXPECT_FALSE(w.abandoned());
+}
+
+// In a child process (the limit is per process): RLIMIT_FSIZE makes the write
+// that crosses it short and the next one fail with EFBIG — the partial-write
+// case of a full disk. The file must end with a whole line, and
+// lines_written() must equal the lines in it.
+TEST(AppPoseWriter, ShortWriteAtAFileLimitIsCutBackToAWholeLine) {
+  TempDir d;
+  char line[160];
+  const int n = format_tum_line(line, sizeof line, 1.5, Vec3(1, 2, 3), Quat::Identity());
+  ASSERT_GT(n, 0);
+  for (const bool buffered : {false, true}) {
+    SCOPED_TRACE(buffered ? "buffered" : "unbuffered");
+    const std::string path = d.file(buffered ? "b.tum" : "u.tum");
+    int pfd[2];
+    ASSERT_EQ(pipe(pfd), 0);
+    const pid_t pid = fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+      signal(SIGXFSZ, SIG_IGN);
+      rlimit lim{};
+      lim.rlim_cur = lim.rlim_max = 100000 + 37;  // not a multiple of the line length
+      setrlimit(RLIMIT_FSIZE, &lim);
+      std::uint64_t res[3] = {0, 0, 0};
+      {
+        PoseWriter w;
+        w.open(path);
+        w.allow_buffering(buffered);
+        for (int i = 0; i < 5000 && w.write_line(line, static_cast<std::size_t>(n)); ++i) {
+        }
+        w.flush();
+        res[0] = w.lines_written();
+        res[1] = static_cast<std::uint64_t>(w.failed());
+        res[2] = static_cast<std::uint64_t>(w.cut_failed());
+      }
+      if (write(pfd[1], res, sizeof res) != static_cast<ssize_t>(sizeof res)) _exit(3);
+      _exit(0);
+    }
+    close(pfd[1]);
+    std::uint64_t res[3] = {0, 0, 0};
+    const ssize_t k = read(pfd[0], res, sizeof res);
+    close(pfd[0]);
+    int st = 0;
+    waitpid(pid, &st, 0);
+    ASSERT_EQ(k, static_cast<ssize_t>(sizeof res));
+    EXPECT_EQ(res[1], static_cast<std::uint64_t>(EFBIG));
+    EXPECT_EQ(res[2], 0u);
+    const std::string text = read_text(path);
+    ASSERT_FALSE(text.empty());
+    EXPECT_EQ(text.back(), '\n');
+    EXPECT_EQ(text.size() % static_cast<std::size_t>(n), 0u);
+    const auto lines = lines_of(text);
+    EXPECT_EQ(lines.size(), res[0]);
+    EXPECT_EQ(lines.size(), 100037u / static_cast<std::size_t>(n));  // every line that fitted whole
+    for (const auto& l : lines) ASSERT_EQ(l + "\n", std::string(line, static_cast<std::size_t>(n)));
+  }
+}
+
+TEST(AppRuntime, StatusStreamHasOneLinePerPoseLineWithItsTime) {
+  TempDir d;
+  const int kImu = 3000;
+  write_file(d.file("s.bin"), make_stream(kImu));
+  for (const bool file_input : {true, false}) {
+    SCOPED_TRACE(file_input ? "file (writer thread)" : "FIFO (inline)");
+    FakeTracker tr;
+    tr.cycle_status = true;
+    tr.nan_every = 101;  // not written: no status line either
+    std::thread feeder;
+    Bytes s;
+    Input in;
+    if (file_input) {
+      in = Input::open(d.file("s.bin"));
+    } else {
+      const std::string fifo = d.file("in");
+      unlink(fifo.c_str());
+      ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+      in = Input::open(fifo);
+      s = make_stream(kImu);
+      feeder = write_fifo(fifo, s, 900, 1, std::chrono::microseconds(200));
+    }
+    PoseWriter out, status;
+    out.open(d.file("o.tum"));
+    status.open(d.file("status.txt"));
+    out.allow_buffering(!in.live());
+    status.allow_buffering(!in.live());
+    PoseSinks sinks;
+    sinks.status = &status;
+    RuntimeResult res;
+    {
+      FakeRuntime rt(in, 2, tr, out, sinks, RuntimeConfig{});
+      res = rt.run();
+    }
+    if (feeder.joinable()) feeder.join();
+    out.flush();
+    status.flush();
+    const auto poses = lines_of(read_text(d.file("o.tum")));
+    const auto st = lines_of(read_text(d.file("status.txt")));
+    const std::size_t expect = static_cast<std::size_t>(kImu - kImu / 101);
+    ASSERT_EQ(poses.size(), expect);
+    ASSERT_EQ(st.size(), poses.size());
+    std::uint64_t count[3] = {0, 0, 0};
+    std::size_t k = 0;  // pose index in the tracker (including the non-finite ones)
+    for (std::size_t i = 0; i < st.size(); ++i, ++k) {
+      if ((k + 1) % 101 == 0) ++k;  // the tracker's NaN pose: skipped in both streams
+      const std::string t = poses[i].substr(0, poses[i].find(' '));
+      const auto want = static_cast<PoseStatus>(k % 3);
+      ASSERT_EQ(st[i], t + " " + to_string(want)) << i;
+      ++count[status_index(want)];
+    }
+    EXPECT_EQ(res.counters.by_status[0], count[0]);
+    EXPECT_EQ(res.counters.by_status[1], count[1]);
+    EXPECT_EQ(res.counters.by_status[2], count[2]);
+    EXPECT_EQ(res.counters.produced, expect);
+    EXPECT_EQ(res.counters.poses, expect);
+    EXPECT_EQ(res.counters.status_lines, expect);
+    EXPECT_EQ(res.counters.not_written, 0u);
+    EXPECT_EQ(res.writer_thread, file_input);
+  }
+}
+
+// SIGINT/SIGTERM while the pose consumer has stopped reading (a FIFO nobody
+// reads): the run stops within a second and counts the line it could not
+// write, with a live input (the estimator thread blocked in write(2)) and
+// with a recording (the writer thread blocked).
+TEST(AppRuntime, SignalWithAStalledPoseConsumerStopsAtOnce) {
+  for (const bool file_input : {false, true}) {
+    SCOPED_TRACE(file_input ? "file input" : "FIFO input");
+    signal(SIGPIPE, SIG_IGN);  // the feeder may write into the closed input at the end
+    TempDir d;
+    sigset_t set, old;
+    sigemptyset(&set);
+    sigaddset(&set, SIGUSR1);
+    ASSERT_EQ(pthread_sigmask(SIG_BLOCK, &set, &old), 0);
+    const int sfd = signalfd(-1, &set, SFD_CLOEXEC | SFD_NONBLOCK);
+    ASSERT_GE(sfd, 0);
+    const std::string out_fifo = d.file("out");
+    const int out_rd = make_pose_fifo(out_fifo);  // opened, never read
+    ASSERT_GE(out_rd, 0);
+    const Bytes s = make_stream(40000);
+    std::thread feeder;
+    int in_wfd = -1;
+    Input in;
+    const std::string fifo = d.file("in");  // outlives the feeder
+    if (file_input) {
+      write_file(d.file("s.bin"), s);
+      in = Input::open(d.file("s.bin"));
+    } else {
+      ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+      in = Input::open(fifo);
+      feeder = std::thread([&] {
+        in_wfd = open(fifo.c_str(), O_WRONLY);  // kept open: the input does not end
+        for (std::size_t off = 0; off < s.size(); off += 4096) {
+          const std::size_t n = std::min<std::size_t>(4096, s.size() - off);
+          if (write(in_wfd, s.data() + off, n) != static_cast<ssize_t>(n)) break;
+        }
+      });
+    }
+    FakeTracker tr;
+    PoseWriter w;
+    w.open(out_fifo);
+    RuntimeConfig cfg;
+    cfg.signal_fd = sfd;
+    RuntimeResult res;
+    std::atomic<bool> done{false};
+    std::thread run([&] {
+      FakeRuntime rt(in, 2, tr, w, PoseSinks{}, cfg);
+      res = rt.run();
+      done.store(true);
+    });
+    // Until the pipe is full and the writing thread is blocked.
+    std::this_thread::sleep_for(std::chrono::milliseconds(400));
+    EXPECT_FALSE(done.load());
+    const auto t0 = std::chrono::steady_clock::now();
+    kill(getpid(), SIGUSR1);
+    for (int i = 0; i < 300 && !done.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    EXPECT_TRUE(done.load()) << "no stop within 3 s of the signal";
+    if (!done.load()) close(out_rd);  // unblock it to end the test
+    run.join();
+    in.close();  // a feeder blocked on the full input FIFO gets EPIPE
+    if (feeder.joinable()) feeder.join();
+    if (in_wfd >= 0) close(in_wfd);
+    close(out_rd);
+    close(sfd);
+    pthread_sigmask(SIG_SETMASK, &old, nullptr);
+    EXPECT_LT(dt, 1.0);
+    EXPECT_EQ(res.reason, StopReason::Signal);
+    EXPECT_TRUE(w.abandoned());
+    EXPECT_EQ(w.failed(), 0);
+    EXPECT_GE(res.counters.not_written, 1u);
+    EXPECT_EQ(res.counters.poses + res.counters.not_written, res.counters.produced);
+    EXPECT_EQ(res.counters.output_errors, 0u);
+    EXPECT_GT(res.counters.poses, 100u);  // a pipe's worth went out before the stall
+  }
 }
 
 // ====================================================== no heap, steady ====

@@ -8,6 +8,7 @@
 #include <pthread.h>
 #include <sched.h>
 #include <sys/mman.h>
+#include <sys/signalfd.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -67,10 +68,23 @@ void go_realtime() {
 
 std::string u(std::uint64_t v) { return std::to_string(v); }
 
+const char* signal_name(int sig) { return sig == SIGINT ? "SIGINT" : sig == SIGTERM ? "SIGTERM" : "signal"; }
+
+// A signal while waiting for the reader of an output FIFO: nothing ran yet.
+int stopped_before_start(int sig_fd, const std::string& what) {
+  signalfd_siginfo si{};
+  const ssize_t k = ::read(sig_fd, &si, sizeof si);
+  const int sig = k == static_cast<ssize_t>(sizeof si) ? static_cast<int>(si.ssi_signo) : SIGTERM;
+  say(std::string("stopped by signal (") + signal_name(sig) + ") while waiting for a reader of " + what +
+      "; nothing was tracked");
+  return 0;
+}
+
 #if OITRACK_WITH_IGTL
-void igtl_sink(void* ctx, double t, const Vec3& p, const Quat& q) {
+void igtl_sink(void* ctx, double t, const Vec3& p, const Quat& q, PoseStatus status) {
   PoseMsg m;
   m.t = t;
+  m.status = status;
   for (int i = 0; i < 3; ++i) m.p[i] = p[i];
   m.q[0] = q.x();
   m.q[1] = q.y();
@@ -116,6 +130,7 @@ int main(int argc, char** argv) {
   Rig rig;
   Input input;
   PoseWriter out;
+  PoseWriter status_out;
   UdpSender udp;
 #if OITRACK_WITH_IGTL
   IgtlServer igtl;
@@ -126,14 +141,23 @@ int main(int argc, char** argv) {
     input = Input::open(opt.input, opt.baud);
     TrackerOptions topt;
     topt.kind = opt.filter;
+    topt.coast_limit_s = opt.coast_limit_s;
     tracker = std::make_unique<Tracker>(rig, topt);
-    out.open(opt.output);
+    if (!out.open(opt.output, sig_fd)) return stopped_before_start(sig_fd, "the output '" + opt.output + "'");
     out.allow_buffering(!input.live());
+    if (!opt.status.empty()) {
+      if (!status_out.open(opt.status, sig_fd))
+        return stopped_before_start(sig_fd, "the status output '" + opt.status + "'");
+      if (status_out.same_file(out) || (status_out.is_stdout() && out.is_stdout()))
+        throw UsageError("--status: '" + opt.status + "' is the same file as the --output; give it its own file");
+      status_out.allow_buffering(!input.live());
+    }
     if (!opt.udp.empty()) udp.open(opt.udp);
 #if OITRACK_WITH_IGTL
     if (!opt.igtl.empty()) {
-      igtl.open(opt.igtl);
-      say("OpenIGTLink server on " + igtl.address() + ", device '" + IgtlServer::kDeviceName + "'");
+      igtl.open(opt.igtl, opt.igtl_device, opt.igtl_valid_only);
+      say("OpenIGTLink server on " + igtl.address() + ", device '" + igtl.device() + "'" +
+          (opt.igtl_valid_only ? ", valid poses only" : ""));
     }
 #endif
   } catch (const std::exception& e) {
@@ -142,6 +166,7 @@ int main(int argc, char** argv) {
   }
 
   PoseSinks sinks;
+  if (status_out.is_open()) sinks.status = &status_out;
   if (udp.is_open()) sinks.udp = &udp;
 #if OITRACK_WITH_IGTL
   if (!opt.igtl.empty()) {
@@ -166,19 +191,40 @@ int main(int argc, char** argv) {
 #endif
 
   // ---------------------------------------------------------------- summary --
+  // Which output failed, if one did (the pose stream first: it stops the run).
+  const PoseWriter* failed_out = out.failed() != 0 ? &out : status_out.failed() != 0 ? &status_out : nullptr;
   std::string why = to_string(r.reason);
-  if (r.reason == StopReason::Signal) why += std::string(" (") + (r.signal == SIGINT ? "SIGINT" : r.signal == SIGTERM ? "SIGTERM" : "signal") + ")";
+  if (r.reason == StopReason::Signal) why += std::string(" (") + signal_name(r.signal) + ")";
   if ((r.reason == StopReason::HangUp || r.reason == StopReason::ReadError) && r.read_errno != 0)
     why += std::string(": ") + std::strerror(r.read_errno);
-  if (r.reason == StopReason::OutputError || r.reason == StopReason::OutputClosed)
-    why += std::string(": ") + std::strerror(out.failed());
+  if (r.reason == StopReason::OutputClosed && failed_out != nullptr)
+    why += std::string(": ") + failed_out->name() + ": " + std::strerror(failed_out->failed());
+  if (r.reason == StopReason::OutputError) why += " (the output error line below)";
   say("summary: " + why + "; input " + input.name() + " (" + to_string(input.kind()) + "), filter " +
       to_string(opt.filter));
+  if (r.reason == StopReason::OutputError && failed_out != nullptr) {
+    // The one report of an output error (exit status 1).
+    std::string m = "output error: writing " + failed_out->name() + " failed (" + std::strerror(failed_out->failed()) +
+                    "); it ends with its last whole line, " + u(failed_out->lines_written()) + " lines";
+    if (failed_out->cut_failed() != 0)
+      m += std::string(" (but cutting off a partial line failed: ") + std::strerror(failed_out->cut_failed()) + ")";
+    say(m);
+  }
   say(r.decoder.summary());
-  say(tracker->stats().summary());
+  const TrackerStats& ts = tracker->stats();
+  say(ts.summary());
   const RtCounters& c = r.counters;
-  say("poses " + u(c.poses) + "; not finite (not written) " + u(c.non_finite) + "; output errors " +
-      u(c.output_errors) + "; tracker exceptions " + u(r.tracker_exceptions));
+  // Late CAMERA frames are the normal case (exposure → readout → transfer
+  // takes tens of ms): they are folded in by re-propagation. Only frames
+  // that could not be used are problems.
+  say("camera frames applied late (normal readout delay): " + u(ts.camera_late) +
+      "; not used: too old for the history " + u(ts.camera_too_old) + ", beyond the protocol's 100 ms (decoder) " +
+      u(r.decoder.late_dropped) + ", camera ring overflow " + u(ts.camera_overflow));
+  say("poses written " + u(c.poses) + " (" + out.name() + "); poses not written: " + u(c.not_written) +
+      "; not finite (not written) " + u(c.non_finite) + "; output errors " + u(c.output_errors) +
+      "; tracker exceptions " + u(r.tracker_exceptions));
+  say("status: OK " + u(c.by_status[0]) + ", COASTING " + u(c.by_status[1]) + ", INVALID " + u(c.by_status[2]) +
+      (status_out.is_open() ? "; status lines written " + u(c.status_lines) + " (" + status_out.name() + ")" : ""));
   say("queue: frames " + u(r.reader.queued) + ", overflow (live input, dropped) " + u(r.reader.overflow) +
       ", back-pressure waits " + u(r.reader.backpressure) + ", high water " + u(r.queue_high_water) + "/" +
       u(kQueueCapacity) + "; reads " + u(r.reader.reads) + ", empty polls " + u(r.reader.empty_polls) +
@@ -200,7 +246,8 @@ int main(int argc, char** argv) {
   if (!opt.igtl.empty()) {
     const IgtlStats s = igtl.stats();
     say("igtl " + igtl.address() + ": clients " + u(s.clients) + ", messages " + u(s.messages) +
-        ", skipped for slow clients " + u(s.slow_drops) + ", skipped (server behind) " + u(s.queue_drops));
+        ", skipped for slow clients " + u(s.slow_drops) + ", skipped (server behind) " + u(s.queue_drops) +
+        (opt.igtl_valid_only ? ", INVALID not sent " + u(s.not_valid) : ""));
   }
 #endif
   if (r.reason == StopReason::OutputError) return 1;

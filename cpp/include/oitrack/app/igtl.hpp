@@ -2,14 +2,43 @@
 // `--igtl [HOST:]PORT`: an OpenIGTLink server that streams one TRANSFORM
 // message per pose to every connected client (3D Slicer, PLUS, pyigtl, …).
 //
-//  * Device name `ToolToReference`: Tool = the sensor unit's body frame B,
-//    Reference = camera 0's frame C. The 4×4 matrix maps B to C
+//  * Device name `ToolToReference` (--igtl-device): Tool = the sensor unit's
+//    body frame B, Reference = camera 0's frame C. The 4×4 matrix maps B to C
 //    (X_C = R·X_B + t) with the translation in **millimetres**, as
 //    OpenIGTLink expects (the TUM stream is in metres).
 //  * The message time stamp is the pose's device time t (seconds, the TUM
 //    line's first field), so a client can match TRANSFORMs with TUM lines.
-//  * Messages are serialised by Debian's libOpenIGTLink (igtl::TransformMessage,
-//    header version 1 = protocol 2, CRC-64 in the header).
+//  * The pose status travels as PLUS sends it (tracker-cli.md, "Pose
+//    status"): header version 2 with metadata `TransformStatus` = "OK" for OK
+//    and COASTING poses, "INVALID" for INVALID ones, and `OitrackStatus` = the
+//    exact status ("OK", "COASTING", "INVALID"). --igtl-valid-only sends only
+//    the poses whose TransformStatus is OK.
+//  * Debian's libOpenIGTLink 1.11 packs header version 1 only (no metadata):
+//    it packs the header fields and the TRANSFORM content, and pack_v2()
+//    below rebuilds the message as header version 2 around that content:
+//
+//      offset  size  field (all integers big-endian)
+//      0       2     header version = 2
+//      2       12    type "TRANSFORM" (NUL-padded)
+//      14      20    device name (NUL-padded)
+//      34      8     time stamp: u32 seconds, u32 fraction (2^-32 s)
+//      42      8     body size = everything after the 58-byte header
+//      50      8     CRC-64 (ECMA-182, as the library's crc64) of the body
+//      -- body --
+//      58      2     extended header size = 12
+//      60      2     metadata header size = 2 + 8 * count = 18
+//      62      4     metadata size = Σ (key size + value size)
+//      66      4     message id (counts up per message)
+//      70      48    content: 12 float32, R11 R21 R31 R12 R22 R32 R13 R23 R33
+//                    TX TY TZ (columns of the upper 3×4, translation in mm)
+//      118     2     metadata header: count = 2
+//      120     8     entry 0: u16 key size 15, u16 value encoding 3
+//                    (IANA MIBenum 3 = US-ASCII), u32 value size
+//      128     8     entry 1: u16 key size 13, u16 encoding 3, u32 value size
+//      136     ...   "TransformStatus", its value, "OitrackStatus", its value
+//
+//    Clients that read header version 1 only (old Slicer builds) skip the
+//    message by its body size, as the protocol requires of them.
 //  * Sockets are ours, non-blocking, served by one thread with poll(2): the
 //    estimator thread only copies the pose into a lock-free ring and rings an
 //    eventfd (when the server thread sleeps). A client that cannot take a
@@ -38,9 +67,11 @@
 #include <thread>
 
 #include <igtlTransformMessage.h>
+#include <igtl_util.h>
 
 #include "oitrack/app/spsc_queue.hpp"
 #include "oitrack/error.hpp"
+#include "oitrack/filter/pose_status.hpp"
 
 namespace oitrack::app {
 
@@ -49,7 +80,11 @@ struct PoseMsg {
   double t = 0.0;
   double p[3] = {0.0, 0.0, 0.0};
   double q[4] = {0.0, 0.0, 0.0, 1.0};
+  PoseStatus status = PoseStatus::Invalid;
 };
+
+/// PLUS's TransformStatus for a pose status: a COASTING pose is still usable.
+inline const char* transform_status(PoseStatus s) { return s == PoseStatus::Invalid ? "INVALID" : "OK"; }
 
 struct IgtlStats {
   std::uint64_t clients = 0;        // connections accepted
@@ -58,12 +93,15 @@ struct IgtlStats {
   std::uint64_t messages = 0;       // TRANSFORM messages sent (all clients)
   std::uint64_t slow_drops = 0;     // a client's socket was full: pose skipped for it
   std::uint64_t queue_drops = 0;    // the server thread was behind: pose skipped for all
+  std::uint64_t not_valid = 0;      // --igtl-valid-only: INVALID poses not sent
 };
 
 class IgtlServer {
  public:
   static constexpr int kMaxClients = 16;
-  static constexpr const char* kDeviceName = "ToolToReference";
+  static constexpr const char* kDeviceName = "ToolToReference";  // the default device name
+  static constexpr std::size_t kHeaderSize = 58, kExtHeaderSize = 12, kContentSize = 48;
+  static constexpr std::size_t kMaxMessage = 256;
 
   IgtlServer() = default;
   IgtlServer(const IgtlServer&) = delete;
@@ -79,7 +117,10 @@ class IgtlServer {
   /// "PORT" (all IPv4 interfaces) or "HOST:PORT"; port 0 picks a free one
   /// (see port()). Binds and listens at once so that a busy port is a
   /// start-up error. Throws Error.
-  void open(const std::string& spec) {
+  void open(const std::string& spec, const std::string& device = kDeviceName, bool valid_only = false) {
+    if (device.empty() || device.size() > 20) throw Error("--igtl-device: '" + device + "' is not 1 to 20 characters");
+    device_ = device;
+    valid_only_ = valid_only;
     std::string host = "0.0.0.0", port = spec;
     const auto colon = spec.rfind(':');
     if (colon != std::string::npos) {
@@ -125,10 +166,11 @@ class IgtlServer {
     event_fd_ = eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
     if (event_fd_ < 0) throw Error(std::string("--igtl: eventfd: ") + std::strerror(errno));
     msg_ = igtl::TransformMessage::New();
-    msg_->SetDeviceName(kDeviceName);
+    msg_->SetDeviceName(device_.c_str());
   }
 
   int port() const { return port_; }
+  const std::string& device() const { return device_; }
   const std::string& address() const { return address_; }
 
   void start() {
@@ -162,6 +204,55 @@ class IgtlServer {
     return s;
   }
   int connected() const { return n_connected_.load(std::memory_order_relaxed); }
+
+  /// Rebuilds a header-version-1 TRANSFORM message (v1, n bytes, as the
+  /// library packs it) as header version 2 with the status metadata (the
+  /// layout is in the header comment) into out (kMaxMessage bytes). Returns
+  /// its size, 0 if v1 is not a 58 + 48-byte TRANSFORM.
+  static std::size_t pack_v2(const std::uint8_t* v1, std::size_t n, PoseStatus st, std::uint32_t message_id,
+                             std::uint8_t* out) {
+    if (n != kHeaderSize + kContentSize) return 0;
+    static const char k0[] = "TransformStatus", k1[] = "OitrackStatus";
+    const char* v0 = transform_status(st);
+    const char* vv1 = to_string(st);
+    const std::size_t k0n = sizeof k0 - 1, k1n = sizeof k1 - 1, v0n = std::strlen(v0), v1n = std::strlen(vv1);
+    const std::size_t meta_header = 2 + 8 * 2, meta = k0n + v0n + k1n + v1n;
+    const std::size_t body = kExtHeaderSize + kContentSize + meta_header + meta;
+    if (kHeaderSize + body > kMaxMessage) return 0;
+    std::uint8_t* w = out;
+    auto be = [&w](std::uint64_t v, int bytes) {
+      for (int i = bytes - 1; i >= 0; --i) *w++ = static_cast<std::uint8_t>(v >> (8 * i));
+    };
+    auto put = [&w](const void* p, std::size_t k) {
+      std::memcpy(w, p, k);
+      w += k;
+    };
+    be(2, 2);                // header version
+    put(v1 + 2, 12 + 20 + 8);  // type, device name, time stamp: as the library packed them
+    be(body, 8);
+    w += 8;                  // CRC: below, once the body is there
+    std::uint8_t* const body_start = w;
+    be(kExtHeaderSize, 2);
+    be(meta_header, 2);
+    be(meta, 4);
+    be(message_id, 4);
+    put(v1 + kHeaderSize, kContentSize);
+    be(2, 2);
+    be(k0n, 2);
+    be(3, 2);  // US-ASCII
+    be(v0n, 4);
+    be(k1n, 2);
+    be(3, 2);
+    be(v1n, 4);
+    put(k0, k0n);
+    put(v0, v0n);
+    put(k1, k1n);
+    put(vv1, v1n);
+    const igtl_uint64 crc = crc64(body_start, static_cast<igtl_uint64>(body), 0ULL);
+    w = out + 50;
+    be(crc, 8);
+    return kHeaderSize + body;
+  }
 
   /// Packs a pose the way it goes on the wire (exposed for tests).
   static void to_matrix(const PoseMsg& pose, igtl::Matrix4x4& m) {
@@ -307,6 +398,10 @@ class IgtlServer {
 
   void send_pose(const PoseMsg& pose) {
     ++stats_.poses;
+    if (valid_only_ && pose.status == PoseStatus::Invalid) {
+      ++stats_.not_valid;
+      return;
+    }
     igtl::Matrix4x4 m;
     to_matrix(pose, m);
     msg_->SetMatrix(m);
@@ -316,8 +411,11 @@ class IgtlServer {
     if (frac >= 4294967295.0) frac = 4294967295.0;
     msg_->SetTimeStamp(static_cast<unsigned int>(sec), static_cast<unsigned int>(frac));
     msg_->Pack();
-    const auto* data = static_cast<const std::uint8_t*>(msg_->GetPackPointer());
-    const auto size = static_cast<std::size_t>(msg_->GetPackSize());
+    const std::size_t size = pack_v2(static_cast<const std::uint8_t*>(msg_->GetPackPointer()),
+                                     static_cast<std::size_t>(msg_->GetPackSize()), pose.status, ++message_id_,
+                                     wire_.data());
+    if (size == 0) return;  // not the library's layout: never send a broken message
+    const std::uint8_t* data = wire_.data();
     for (auto& c : clients_) {
       if (c.fd < 0) continue;
       if (c.pending_len > c.pending_off && !flush_pending(c)) continue;
@@ -359,6 +457,10 @@ class IgtlServer {
   std::atomic<bool> running_{false};
   std::atomic<std::uint64_t> queue_drops_{0};
   IgtlStats stats_;
+  std::string device_ = kDeviceName;
+  bool valid_only_ = false;
+  std::uint32_t message_id_ = 0;
+  std::array<std::uint8_t, kMaxMessage> wire_{};  // the v2 message being sent
   igtl::TransformMessage::Pointer msg_;
   std::thread thread_;
 };

@@ -23,11 +23,15 @@ struct Options {
   std::string input;
   long baud = 115200;
   std::string output = "-";
+  std::string status;     // "" = off; --status DST: one "t STATUS" line per pose line
   EstimatorKind filter = EstimatorKind::RIEKF;
   double predict_ms = 0.0;
   std::string igtl;       // "" = off; "PORT" or "HOST:PORT"
+  std::string igtl_device = "ToolToReference";  // --igtl-device NAME
+  bool igtl_valid_only = false;                 // --igtl-valid-only
   std::string udp;        // "" = off; "HOST:PORT"
   double stats_s = 0.0;   // 0 = no periodic line
+  double coast_limit_s = 0.5;  // --coast-limit → TrackerOptions::coast_limit_s
   bool realtime = false;
   bool queue_handoff = false;  // --handoff queue
   bool busy_poll = false;      // --busy-poll
@@ -50,13 +54,22 @@ inline const char* usage_text() {
          "  --output DST          pose stream: a file or - for stdout (default -); stdout is\n"
          "                        flushed after every pose, a file too unless the input is a\n"
          "                        recording file\n"
+         "  --status DST          pose status: one line 't STATUS' per pose line, same order and\n"
+         "                        same t; STATUS is OK, COASTING or INVALID. A file, a FIFO or -\n"
+         "                        (stdout, when --output is a file); flushed like --output\n"
          "  --filter NAME         riekf (default), mekf, indirect or optical\n"
+         "  --coast-limit S       seconds of IMU-only tracking after the last accepted camera\n"
+         "                        frame before poses become INVALID (default 0.5; 0 < S <= 3600)\n"
          "  --predict MS          extrapolate each output pose MS milliseconds ahead (constant\n"
          "                        acceleration and body rate); the line's t is then t + MS\n"
-         "  --udp HOST:PORT       also send each pose as one UDP datagram (its TUM line)\n"
-         "  --igtl [HOST:]PORT    OpenIGTLink server: one TRANSFORM 'ToolToReference' per pose,\n"
-         "                        translation in mm (PORT 0: any free port, printed on stderr;\n"
-         "                        the usual port is 18944)\n"
+         "  --udp HOST:PORT       also send each pose as one UDP datagram: its TUM line's 8\n"
+         "                        fields, a space and the STATUS word\n"
+         "  --igtl [HOST:]PORT    OpenIGTLink server: one TRANSFORM per pose, translation in mm,\n"
+         "                        header version 2 with metadata TransformStatus (OK for OK and\n"
+         "                        COASTING, INVALID) and OitrackStatus (the exact status)\n"
+         "                        (PORT 0: any free port, printed on stderr; usually 18944)\n"
+         "  --igtl-device NAME    the TRANSFORM's device name (default ToolToReference)\n"
+         "  --igtl-valid-only     send only poses whose TransformStatus is OK\n"
          "  --stats [SECONDS]     every SECONDS (default 1) a statistics line on stderr\n"
          "  --realtime            SCHED_FIFO and mlockall when permitted (warns otherwise)\n"
          "  --handoff MODE        live input: inline (default; the reader thread runs the\n"
@@ -67,8 +80,17 @@ inline const char* usage_text() {
          "  --help                this text\n"
          "  --version             the version\n"
          "\n"
-         "Exit status: 0 at the end of the input or on SIGINT/SIGTERM (after a summary on\n"
-         "stderr), 2 for a bad rig file, an input or output that cannot be opened, or bad usage.\n";
+         "Exit status (a summary goes to stderr whenever the tracker ran):\n"
+         "  0  the input ended (end of file, the writer of a FIFO or pipe closed it, or the\n"
+         "     device hung up), SIGINT/SIGTERM (even while a consumer has stopped reading:\n"
+         "     what could not be written is counted as not written), or the reader of the\n"
+         "     pose or status stream went away (closed pipe or FIFO)\n"
+         "  1  an output failed: writing the pose stream or the --status stream gave an\n"
+         "     error other than a closed reader (disk full, file size limit, I/O error); the\n"
+         "     file then ends with the last whole line, the summary says how many were\n"
+         "     written and the error is on stderr\n"
+         "  2  bad usage or option value, a bad rig file, or an input or output that cannot\n"
+         "     be opened (nothing is written)\n";
 }
 
 inline EstimatorKind parse_filter(const std::string& s) {
@@ -88,10 +110,28 @@ inline bool parse_number(const std::string& s, double* out) {
   return true;
 }
 
+/// A number of seconds in (0, max_s]: the one check and message of every
+/// seconds-valued option.
+inline double parse_seconds(const std::string& opt, const std::string& v, double max_s) {
+  double s = 0.0;
+  if (!parse_number(v, &s) || !(s > 0.0) || s > max_s)
+    throw UsageError(opt + ": '" + v + "' is not a number of seconds greater than 0 and at most " +
+                     std::to_string(static_cast<long long>(max_s)));
+  return s;
+}
+
+/// OpenIGTLink device names are at most 20 bytes; printable ASCII keeps them
+/// readable in every client.
+inline void check_igtl_device(const std::string& v) {
+  bool ok = !v.empty() && v.size() <= 20;
+  for (char c : v) ok = ok && c >= 0x21 && c <= 0x7e;
+  if (!ok) throw UsageError("--igtl-device: '" + v + "' is not 1 to 20 printable ASCII characters without spaces");
+}
+
 inline Options parse_options(int argc, const char* const* argv) {
   Options o;
   std::vector<std::string> args(argv + 1, argv + argc);
-  bool have_rig = false, have_input = false;
+  bool have_rig = false, have_input = false, have_igtl_device = false;
   for (std::size_t i = 0; i < args.size(); ++i) {
     std::string a = args[i];
     std::string value;
@@ -124,6 +164,18 @@ inline Options parse_options(int argc, const char* const* argv) {
     } else if (a == "--output") {
       o.output = need("a file or -");
       if (o.output.empty()) throw UsageError("--output: empty path (use - for standard output)");
+    } else if (a == "--status") {
+      o.status = need("a file, a FIFO or -");
+      if (o.status.empty()) throw UsageError("--status: empty path");
+    } else if (a == "--coast-limit") {
+      o.coast_limit_s = parse_seconds("--coast-limit", need("seconds"), 3600.0);
+    } else if (a == "--igtl-device") {
+      o.igtl_device = need("a device name");
+      check_igtl_device(o.igtl_device);
+      have_igtl_device = true;
+    } else if (a == "--igtl-valid-only") {
+      if (inline_value) throw UsageError("--igtl-valid-only takes no value");
+      o.igtl_valid_only = true;
     } else if (a == "--baud") {
       const std::string v = need("a baud rate");
       double b = 0;
@@ -151,10 +203,7 @@ inline Options parse_options(int argc, const char* const* argv) {
         double tmp;
         if (parse_number(args[i + 1], &tmp)) v = args[++i];
       }
-      if (!v.empty() || inline_value) {
-        if (!parse_number(v, &o.stats_s) || o.stats_s <= 0)
-          throw UsageError("--stats: '" + v + "' is not a positive number of seconds");
-      }
+      if (!v.empty() || inline_value) o.stats_s = parse_seconds("--stats", v, 3600.0);
     } else if (a == "--handoff") {
       const std::string v = need("MODE");
       if (v == "inline")
@@ -176,6 +225,10 @@ inline Options parse_options(int argc, const char* const* argv) {
   if (o.help || o.version) return o;
   if (!have_rig || o.rig.empty()) throw UsageError("missing --rig RIG.json (see --help)");
   if (!have_input || o.input.empty()) throw UsageError("missing --input SRC (see --help)");
+  if (o.igtl.empty() && o.igtl_valid_only) throw UsageError("--igtl-valid-only needs --igtl");
+  if (o.igtl.empty() && have_igtl_device) throw UsageError("--igtl-device needs --igtl");
+  if (!o.status.empty() && o.status == o.output)
+    throw UsageError("--status: '" + o.status + "' is also the --output; give the status its own file");
   return o;
 }
 

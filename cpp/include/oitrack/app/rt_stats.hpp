@@ -111,9 +111,13 @@ class LatencyHistogram {
 struct RtCounters {
   std::uint64_t frames = 0;          // popped from the queue
   std::uint64_t imu = 0, camera = 0, resolver = 0, text = 0;
-  std::uint64_t poses = 0;           // lines written
+  std::uint64_t poses = 0;           // pose lines written (at the end: whole lines that reached the output)
+  std::uint64_t produced = 0;        // finite poses the tracker gave for the outputs
+  std::uint64_t not_written = 0;     // produced − poses: output failed, or a stalled consumer at a stop
+  std::uint64_t status_lines = 0;    // --status lines written
+  std::uint64_t by_status[3] = {0, 0, 0};  // produced poses by status: OK, COASTING, INVALID
   std::uint64_t non_finite = 0;      // estimates not written because not finite
-  std::uint64_t output_errors = 0;   // failed pose writes
+  std::uint64_t output_errors = 0;   // failed line writes (pose or status stream)
   std::uint64_t wakeups = 0;         // futex sleeps of the consumer
 };
 

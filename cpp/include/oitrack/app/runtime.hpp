@@ -52,7 +52,17 @@
 // writer writes every pose handed to it before it stops).
 // SIGINT/SIGTERM (blocked in all threads, taken from a signalfd by the
 // reader): the estimator finishes the frame in hand and stops without
-// draining the ring. A second signal while stopping exits at once.
+// draining the ring. A consumer that has stopped reading is not waited for:
+// a thread blocked in write(2) on it is interrupted with kKickSignal (a
+// handler without SA_RESTART, so write(2) returns EINTR), every 50 ms until
+// the run is over, and PoseWriter gives that line and the rest up; they are
+// counted as not written. Nothing is kicked before a stop, so the pose path
+// has no extra system call. A second signal while stopping exits at once.
+//
+// Pose status (tracker-cli.md, "Pose status"): each pose carries
+// Estimate::status to the outputs: the --status line, the UDP datagram and
+// the OpenIGTLink metadata; the writer counts poses per status.
+#include <pthread.h>
 #include <signal.h>
 #include <sys/signalfd.h>
 #include <poll.h>
@@ -67,6 +77,7 @@
 #include <cstring>
 #include <exception>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <thread>
 
@@ -75,6 +86,7 @@
 #include "oitrack/app/rt_stats.hpp"
 #include "oitrack/app/spsc_queue.hpp"
 #include "oitrack/app/udp.hpp"
+#include "oitrack/filter/pose_status.hpp"
 #include "oitrack/io/frame.hpp"
 #include "oitrack/io/tum.hpp"
 #include "oitrack/io/wire_decoder.hpp"
@@ -92,6 +104,7 @@ struct QueuedPose {
   double p[3];
   double q[4];  // x y z w
   std::int64_t arrival_ns;
+  PoseStatus status;
 };
 
 constexpr std::size_t kQueueCapacity = 4096;
@@ -108,23 +121,74 @@ inline const char* to_string(StopReason r) {
   switch (r) {
     case StopReason::None: return "running";
     case StopReason::EndOfInput: return "end of input";
-    case StopReason::HangUp: return "input hung up (device gone)";
+    case StopReason::HangUp: return "hang-up: the input's other side closed it (device unplugged, emulator gone)";
     case StopReason::ReadError: return "input read error";
     case StopReason::Signal: return "stopped by signal";
-    case StopReason::OutputClosed: return "pose output closed by its reader";
-    case StopReason::OutputError: return "pose output failed";
+    case StopReason::OutputClosed: return "output closed by its reader";  // main adds which one
+    case StopReason::OutputError: return "output failed";
   }
   return "?";
 }
 
 /// Sinks besides the pose stream; the estimator calls them after the line
-/// was written. Both may be null.
+/// was written. All may be null.
 struct PoseSinks {
+  // --status: one "t STATUS" line per pose line (t exactly as on the pose line).
+  PoseWriter* status = nullptr;
+  // One datagram per pose: the TUM line's 8 fields, ' ', the STATUS word, '\n' (udp.hpp).
   UdpSender* udp = nullptr;
   // Called with the pose as written (after --predict); used for OpenIGTLink.
-  void (*extra)(void* ctx, double t, const Vec3& p, const Quat& q) = nullptr;
+  void (*extra)(void* ctx, double t, const Vec3& p, const Quat& q, PoseStatus status) = nullptr;
   void* extra_ctx = nullptr;
 };
+
+/// Formats the --status line for a TUM line: its first field (t, byte for
+/// byte), a space, the status word, '\n'. Returns the length, 0 if it does
+/// not fit.
+inline std::size_t format_status_line(char* out, std::size_t cap, const char* tum_line, std::size_t n,
+                                      PoseStatus st) {
+  const void* sp = std::memchr(tum_line, ' ', n);
+  const std::size_t tn = sp != nullptr ? static_cast<std::size_t>(static_cast<const char*>(sp) - tum_line) : 0;
+  const char* w = to_string(st);
+  const std::size_t wn = std::strlen(w);
+  if (tn == 0 || tn + 1 + wn + 1 > cap) return 0;
+  std::memcpy(out, tum_line, tn);
+  out[tn] = ' ';
+  std::memcpy(out + tn + 1, w, wn);
+  out[tn + 1 + wn] = '\n';
+  return tn + wn + 2;
+}
+
+/// The UDP payload for a TUM line (ending in '\n'): the line without its
+/// '\n', a space, the status word, '\n'. Returns the length, 0 if it does
+/// not fit.
+inline std::size_t format_udp_payload(char* out, std::size_t cap, const char* tum_line, std::size_t n,
+                                      PoseStatus st) {
+  if (n < 2 || tum_line[n - 1] != '\n') return 0;
+  const char* w = to_string(st);
+  const std::size_t wn = std::strlen(w);
+  if (n + 1 + wn > cap) return 0;
+  std::memcpy(out, tum_line, n - 1);
+  out[n - 1] = ' ';
+  std::memcpy(out + n, w, wn);
+  out[n + wn] = '\n';
+  return n + wn + 1;
+}
+
+/// Interrupts a write(2) blocked on a stalled consumer at a stop (see the
+/// header comment). Its handler does nothing.
+inline int kick_signal() { return SIGRTMIN; }
+
+inline void install_kick_handler() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    struct sigaction sa {};
+    sa.sa_handler = [](int) {};
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = 0;  // no SA_RESTART: a blocked write(2) returns EINTR
+    sigaction(kick_signal(), &sa, nullptr);
+  });
+}
 
 /// How a frame reaches the estimator (see the header comment).
 enum class Handoff { Inline, Queue };
@@ -156,8 +220,13 @@ struct RuntimeResult {
   bool writer_thread = false;       // poses went through the writer thread (recording files)
 };
 
+inline std::size_t status_index(PoseStatus s) {
+  return s == PoseStatus::Ok ? 0 : s == PoseStatus::Coasting ? 1 : 2;
+}
+
 /// Drives Input → Decoder → ring → TrackerT → outputs. TrackerT needs
-/// `bool push(const Frame&, EstimateT*)`; EstimateT needs t, p, v, a, q, w_body.
+/// `bool push(const Frame&, EstimateT*)`; EstimateT needs t, p, v, a, q,
+/// w_body and status (a PoseStatus).
 template <class TrackerT, class EstimateT>
 class Runtime {
  public:
@@ -165,8 +234,11 @@ class Runtime {
       : input_(input), tracker_(tracker), out_(out), sinks_(sinks), cfg_(cfg), decoder_(n_cameras) {
     queue_ = std::make_unique<FrameQueue>();
     result_ = std::make_unique<RuntimeResult>();
+    w_counters_ = std::make_unique<RtCounters>();
     interval_ = std::make_unique<LatencyHistogram>();
     if (!input_.live()) poses_ = std::make_unique<PoseQueue>();
+    out_.set_stop_flag(&abort_);
+    if (sinks_.status != nullptr) sinks_.status->set_stop_flag(&abort_);
   }
 
   /// Runs the threads to the end; the calling thread is the estimator.
@@ -174,22 +246,40 @@ class Runtime {
   /// is started (e.g. to switch to SCHED_FIFO so that it inherits it).
   template <class F>
   RuntimeResult& run(F&& before_reader) {
+    install_kick_handler();
     before_reader();
     if (cfg_.stats_period_s > 0.0) next_stats_ns_ = monotonic_ns() + period_ns();
+    estimator_tid_.store(pthread_self());
     std::thread writer;
-    if (poses_) writer = std::thread([this] { writer_main(); });
+    if (poses_) {
+      writer = std::thread([this] { writer_main(); });
+      writer_tid_.store(writer.native_handle());
+    }
     std::thread reader([this] { reader_main(); });
+    reader_tid_.store(reader.native_handle());
     estimator_main();
     if (poses_) {
       estimator_done_.store(true, std::memory_order_release);
       pose_bell_.notify();
+      {
+        std::lock_guard<std::mutex> lk(kick_mutex_);  // no kick of a joined thread
+        writer_tid_.store(0);
+      }
       writer.join();
       RtCounters& c = result_->counters;
-      c.poses = w_poses_.load();
-      c.non_finite = w_non_finite_.load();
-      c.output_errors = w_output_errors_.load();
+      const RtCounters& w = *w_counters_;
+      c.produced = w.produced;
+      c.non_finite = w.non_finite;
+      c.output_errors = w.output_errors;
+      for (std::size_t k = 0; k < 3; ++k) c.by_status[k] = w.by_status[k];
       result_->writer_thread = true;
       finish_stop_reason();
+    }
+    {
+      RtCounters& c = result_->counters;
+      c.poses = out_.lines_written();
+      c.status_lines = sinks_.status != nullptr ? sinks_.status->lines_written() : 0;
+      c.not_written = c.produced > c.poses ? c.produced - c.poses : 0;
     }
     consumer_done_.store(true, std::memory_order_release);
     reader.join();
@@ -283,8 +373,10 @@ class Runtime {
         continue;
       }
       if (rr == ReadResult::End) {
+        // A terminal in raw mode has no end of file: read(2) gives 0 once it
+        // was hung up (a pty whose master closed), EIO on some kernels.
         if (err == 0)
-          why = StopReason::EndOfInput;
+          why = input_.kind() == InputKind::Tty ? StopReason::HangUp : StopReason::EndOfInput;
         else if (err == EIO)
           why = StopReason::HangUp;
         else
@@ -307,8 +399,15 @@ class Runtime {
     eof_.store(true, std::memory_order_release);
     data_bell_.notify();
     // Stay the signal watcher until the estimator is done (it may still be
-    // draining a full ring from a file).
-    while (cfg_.signal_fd >= 0 && !consumer_done_.load(std::memory_order_acquire)) watch_signal(50);
+    // draining a full ring from a file), and after a stop interrupt whoever
+    // is blocked writing to a stalled consumer.
+    while (!consumer_done_.load(std::memory_order_acquire)) {
+      if (abort_.load()) kick(kKickEstimator | kKickWriter);
+      if (cfg_.signal_fd >= 0)
+        watch_signal(50);
+      else
+        ::poll(nullptr, 0, 50);
+    }
   }
 
   // Waits up to timeout_ms for SIGINT/SIGTERM; a second one while stopping
@@ -328,6 +427,22 @@ class Runtime {
     }
   }
 
+  // Sends kick_signal() to the chosen threads that are still running (a
+  // tid is cleared, under the mutex, before its thread is joined). Only
+  // after a stop.
+  enum : unsigned { kKickEstimator = 1, kKickReader = 2, kKickWriter = 4 };
+  void kick(unsigned which) {
+    std::lock_guard<std::mutex> lk(kick_mutex_);
+    const pthread_t self = pthread_self();
+    auto send = [&](const std::atomic<pthread_t>& tid) {
+      const pthread_t t = tid.load();
+      if (t != 0 && !pthread_equal(t, self)) pthread_kill(t, kick_signal());
+    };
+    if (which & kKickEstimator) send(estimator_tid_);
+    if (which & kKickReader) send(reader_tid_);
+    if (which & kKickWriter) send(writer_tid_);
+  }
+
   // The reader processes `f` itself if the estimator is idle: the ring empty
   // (so nothing earlier is pending) and the token free. The ring is checked
   // again while holding the token, since only this thread pushes. Not while
@@ -335,7 +450,7 @@ class Runtime {
   // draining the input, so the frame goes to the ring as before.
   bool try_inline(const Frame& f, std::int64_t arrival) {
     if (queue_->front() != nullptr || !try_own()) return false;
-    if (queue_->front() != nullptr || !out_.ready()) {
+    if (queue_->front() != nullptr || !out_.ready() || (sinks_.status != nullptr && !sinks_.status->ready())) {
       release();
       return false;
     }
@@ -350,6 +465,18 @@ class Runtime {
   bool try_own() { return !owner_.exchange(true, std::memory_order_acquire); }
   void own() {
     while (owner_.exchange(true, std::memory_order_acquire)) cpu_relax();
+  }
+  // After a stop: the reader may hold the token while blocked in a write to
+  // a stalled consumer (inline hand-off); interrupt it until it lets go.
+  void own_at_stop() {
+    for (unsigned spins = 0; !try_own(); ++spins) {
+      if (spins < 1000) {
+        cpu_relax();
+        continue;
+      }
+      if (abort_.load()) kick(kKickReader);
+      ::poll(nullptr, 0, 20);
+    }
   }
   void release() { owner_.store(false, std::memory_order_release); }
 
@@ -439,9 +566,10 @@ class Runtime {
       release();
       if (stop) break;
     }
-    own();  // the reader may still be inside try_inline after an abort
+    own_at_stop();  // the reader may still be inside try_inline after an abort
     if (!poses_) {
       out_.flush();
+      if (sinks_.status != nullptr) sinks_.status->flush();
       finish_stop_reason();
     }
     release();
@@ -458,8 +586,15 @@ class Runtime {
     }
   }
 
-  // errno of a failed pose output, 0 if none; the writer thread publishes it.
-  int output_errno() const { return poses_ ? w_errno_.load(std::memory_order_acquire) : out_.failed(); }
+  // errno of a failed pose or status output, 0 if none; the writer thread publishes it.
+  int output_errno() const { return poses_ ? w_errno_.load(std::memory_order_acquire) : writers_errno(); }
+  int writers_errno() const {
+    if (out_.failed() != 0) return out_.failed();
+    return sinks_.status != nullptr ? sinks_.status->failed() : 0;
+  }
+  bool writers_abandoned() const {
+    return out_.abandoned() || (sinks_.status != nullptr && sinks_.status->abandoned());
+  }
 
   // One frame through the tracker and the outputs; the caller owns the token.
   // Returns true when the run must stop (output failed or a signal).
@@ -524,27 +659,43 @@ class Runtime {
 
   // Returns true when a line was written.
   bool emit(const EstimateT& est) {
-    RtCounters& c = result_->counters;
     double t;
     Vec3 p;
     Quat q;
     output_pose(est, &t, &p, &q);
-    switch (write_pose(t, p, q)) {
-      case Written::Yes: ++c.poses; return true;
-      case Written::NotFinite: ++c.non_finite; return false;
-      case Written::Failed: ++c.output_errors; return false;
-    }
-    return false;
+    return write_pose(result_->counters, t, p, q, est.status) == Written::Yes;
   }
 
+  // The pose line, then its status line, datagram and OpenIGTLink message.
+  // Counts into c: produced / per status (every finite pose), poses (lines
+  // handed to the pose output), non_finite, output_errors.
   enum class Written { Yes, NotFinite, Failed };
-  Written write_pose(double t, const Vec3& p, const Quat& q) {
+  Written write_pose(RtCounters& c, double t, const Vec3& p, const Quat& q, PoseStatus st) {
     char line[160];
     const int n = format_tum_line(line, sizeof line, t, p, q);
-    if (n < 0) return Written::NotFinite;  // never print a pose a reader would reject
-    if (!out_.write_line(line, static_cast<std::size_t>(n))) return Written::Failed;
-    if (sinks_.udp != nullptr) sinks_.udp->send(line, static_cast<std::size_t>(n));
-    if (sinks_.extra != nullptr) sinks_.extra(sinks_.extra_ctx, t, p, q);
+    if (n < 0) {  // never print a pose a reader would reject
+      ++c.non_finite;
+      return Written::NotFinite;
+    }
+    ++c.produced;
+    ++c.by_status[status_index(st)];
+    const auto len = static_cast<std::size_t>(n);
+    if (!out_.write_line(line, len)) {
+      if (!out_.abandoned()) ++c.output_errors;
+      return Written::Failed;
+    }
+    ++c.poses;
+    if (sinks_.status != nullptr) {
+      char sl[48];
+      const std::size_t m = format_status_line(sl, sizeof sl, line, len, st);
+      if (!sinks_.status->write_line(sl, m) && !sinks_.status->abandoned()) ++c.output_errors;
+    }
+    if (sinks_.udp != nullptr) {
+      char dg[176];
+      const std::size_t m = format_udp_payload(dg, sizeof dg, line, len, st);
+      if (m > 0) sinks_.udp->send(dg, m);
+    }
+    if (sinks_.extra != nullptr) sinks_.extra(sinks_.extra_ctx, t, p, q, st);
     return Written::Yes;
   }
 
@@ -562,6 +713,7 @@ class Runtime {
         for (int i = 0; i < 3; ++i) slot->p[i] = p[i];
         for (int i = 0; i < 4; ++i) slot->q[i] = q.coeffs()[i];
         slot->arrival_ns = arrival;
+        slot->status = est.status;
         poses_->commit();
         if (poses_->size() >= kPoseBatch) pose_bell_.notify();  // one load while the writer is awake
         return;
@@ -575,23 +727,30 @@ class Runtime {
   }
 
   void writer_main() {
+    RtCounters& wc = *w_counters_;
+    bool writing = true;  // false once an output failed or was given up at a stop
     for (;;) {
       while (const QueuedPose* qp = poses_->front()) {
         const QueuedPose r = *qp;
         poses_->pop();
         if (poses_->size() <= kPoseCapacity / 2) pose_space_bell_.notify();
-        if (w_errno_.load(std::memory_order_relaxed) != 0) continue;  // output gone: discard
-        switch (write_pose(r.t, Vec3(r.p[0], r.p[1], r.p[2]), Quat(r.q[3], r.q[0], r.q[1], r.q[2]))) {
-          case Written::Yes:
-            w_poses_.fetch_add(1, std::memory_order_relaxed);
-            result_->latency.record(monotonic_ns() - r.arrival_ns);
-            break;
-          case Written::NotFinite: w_non_finite_.fetch_add(1, std::memory_order_relaxed); break;
-          case Written::Failed:
-            w_output_errors_.fetch_add(1, std::memory_order_relaxed);
-            w_errno_.store(out_.failed() != 0 ? out_.failed() : EIO, std::memory_order_release);
-            stop_all();
-            break;
+        if (!writing) {  // output gone: counted as not written
+          ++wc.produced;
+          ++wc.by_status[status_index(r.status)];
+          continue;
+        }
+        const Written wr =
+            write_pose(wc, r.t, Vec3(r.p[0], r.p[1], r.p[2]), Quat(r.q[3], r.q[0], r.q[1], r.q[2]), r.status);
+        if (wr == Written::Yes) {
+          w_poses_.fetch_add(1, std::memory_order_relaxed);
+          result_->latency.record(monotonic_ns() - r.arrival_ns);
+        }
+        if (const int e = writers_errno()) {
+          w_errno_.store(e, std::memory_order_release);
+          writing = false;
+          stop_all();
+        } else if (writers_abandoned()) {
+          writing = false;
         }
       }
       if (estimator_done_.load(std::memory_order_acquire) && poses_->front() == nullptr) break;
@@ -599,7 +758,9 @@ class Runtime {
       if (poses_->size() < kPoseBatch && !estimator_done_.load()) pose_bell_.wait(key, 100000000);
       pose_bell_.done_wait();
     }
-    if (!out_.flush() && w_errno_.load() == 0) w_errno_.store(out_.failed() != 0 ? out_.failed() : EIO);
+    out_.flush();
+    if (sinks_.status != nullptr) sinks_.status->flush();
+    if (w_errno_.load() == 0 && writers_errno() != 0) w_errno_.store(writers_errno());
   }
 
   std::int64_t period_ns() const { return static_cast<std::int64_t>(cfg_.stats_period_s * 1e9); }
@@ -613,8 +774,8 @@ class Runtime {
     char line[640];
     const int n = std::snprintf(
         line, sizeof line,
-        "oitrack-rt: stats %.1f s: frames %llu (imu %llu, camera %llu), poses %llu; crc %llu, lost %llu, late %llu, "
-        "garbage %llu B; overflow %llu, queue %zu/%zu; processing %s\n",
+        "oitrack-rt: stats %.1f s: frames %llu (imu %llu, camera %llu), poses %llu; crc %llu, lost %llu, "
+        "too late (dropped) %llu, garbage %llu B; overflow %llu, queue %zu/%zu; processing %s\n",
         static_cast<double>(now - start_ns_) / 1e9, static_cast<unsigned long long>(c.frames),
         static_cast<unsigned long long>(c.imu), static_cast<unsigned long long>(c.camera),
         static_cast<unsigned long long>(poses_ ? w_poses_.load() : c.poses),
@@ -644,8 +805,11 @@ class Runtime {
   std::unique_ptr<ReadBuffer> read_buf_ = std::make_unique<ReadBuffer>();
   Doorbell data_bell_, space_bell_, pose_bell_, pose_space_bell_;
   std::atomic<bool> eof_{false}, abort_{false}, consumer_done_{false}, estimator_done_{false};
-  std::atomic<std::uint64_t> w_poses_{0}, w_non_finite_{0}, w_output_errors_{0};  // the writer's counters
+  std::atomic<std::uint64_t> w_poses_{0};  // the writer's line count, for the periodic line
+  std::unique_ptr<RtCounters> w_counters_;  // the writer thread's own (read after its join)
   std::atomic<int> w_errno_{0};  // the writer's output failure
+  std::atomic<pthread_t> estimator_tid_{0}, reader_tid_{0}, writer_tid_{0};  // to kick (see the header comment)
+  std::mutex kick_mutex_;
   std::atomic<bool> owner_{false};  // the estimator token (inline hand-off)
   EstimateT est_{};                 // owned with the token
   std::atomic<int> signal_no_{0};
@@ -658,7 +822,8 @@ class Runtime {
 
 /// Blocks SIGINT and SIGTERM in the calling thread (and the threads it
 /// starts afterwards) and returns a signalfd for them; SIGPIPE is ignored so
-/// a closed pose reader shows as EPIPE. -1 on failure.
+/// a closed pose reader shows as EPIPE, SIGXFSZ so that a file-size limit
+/// shows as EFBIG. -1 on failure.
 inline int block_stop_signals() {
   sigset_t set;
   sigemptyset(&set);
@@ -666,6 +831,7 @@ inline int block_stop_signals() {
   sigaddset(&set, SIGTERM);
   if (pthread_sigmask(SIG_BLOCK, &set, nullptr) != 0) return -1;
   ::signal(SIGPIPE, SIG_IGN);
+  ::signal(SIGXFSZ, SIG_IGN);
   return signalfd(-1, &set, SFD_CLOEXEC | SFD_NONBLOCK);
 }
 

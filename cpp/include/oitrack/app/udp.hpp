@@ -1,18 +1,21 @@
 #pragma once
-// `--udp HOST:PORT`: one datagram per pose.
+// `--udp HOST:PORT`: one datagram per pose (runtime.hpp format_udp_payload).
 //
-// Datagram format (v1): the payload is exactly the TUM line written to the
-// pose stream for that pose — ASCII, `t tx ty tz qx qy qz qw` with a single
-// space between fields, terminated by one '\n', no NUL, at most 128 bytes:
+// Datagram format (v2, with the pose status): ASCII, the pose's TUM line
+// (the 8 fields written to the pose stream, byte for byte), a space, the
+// status word, one '\n'; no NUL, at most 140 bytes:
 //   t        device time in seconds (unwrapped), 6 decimals
 //   tx ty tz position of the body (IMU) origin in camera 0's frame, metres,
 //            9 decimals
 //   qx..qw   unit quaternion body → camera 0, Hamilton, scalar last, qw ≥ 0,
 //            9 decimals
-// A receiver parses it with the same code as a TUM file (or split() and
-// float()). Text was chosen over a packed struct: it is endian-free, lossless
-// at the stream's precision, trivially debuggable (`nc -ul PORT`), and equal
-// to the stdout line byte for byte.
+//   STATUS   OK, COASTING or INVALID (tracker-cli.md, "Pose status")
+// e.g. "12.345678 0.100000000 -0.200000000 1.300000000 0.1 … 0.9 OK\n".
+// Compatible with v1 (which was the TUM line alone): a receiver that takes
+// the first 8 whitespace-separated fields still gets the pose; one that
+// wants the status takes the 9th. Text was chosen over a packed struct: it
+// is endian-free, lossless at the stream's precision, trivially debuggable
+// (`nc -ul PORT`), and equal to the stdout line plus one word.
 //
 // The socket is non-blocking and connected: a send that would block (socket
 // buffer full) or fails (e.g. ICMP port unreachable while nobody listens)
