@@ -929,7 +929,10 @@ def test_full_disk_leaves_whole_lines_and_counts_them(tmp_path, rail, how, name)
         assert summary_number(p.stderr, r"poses written (\d+) ") == n_poses
         n_status = len(read_status(st))
         assert summary_number(p.stderr, r"status lines written (\d+)") == n_status
-        assert n_status <= n_poses
+        if name == "poses":
+            assert n_status == n_poses  # still one status line per pose line that reached the file
+        else:
+            assert n_status < n_poses
         assert 0 < min(n_poses, n_status) < len(imu_times(rail.stream.read_bytes())) - 100
         if name == "poses":
             assert summary_number(p.stderr, r"poses not written: (\d+)") >= 1

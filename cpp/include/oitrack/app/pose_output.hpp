@@ -98,6 +98,8 @@ class PoseWriter {
     if (regular_) {
       dev_ = st.st_dev;
       ino_ = st.st_ino;
+      start_ = ::lseek(fd_, 0, SEEK_CUR);
+      if (start_ < 0) start_ = 0;
     }
     return true;
   }
@@ -139,6 +141,49 @@ class PoseWriter {
     used_ = 0;
     buffered_lines_ = 0;
     return ok;
+  }
+
+  /// Keeps only the first n lines written (buffered or on the file), for a
+  /// stream that must stay line-parallel to another one that failed. A
+  /// regular file is cut back with ftruncate(2); what a pipe took stays.
+  void keep_first_lines(std::uint64_t n) {
+    if (lines_ >= n) {
+      used_ = 0;  // the buffer holds only later lines
+      buffered_lines_ = 0;
+    } else if (lines_ + buffered_lines_ > n) {
+      std::size_t cut = 0;
+      for (std::uint64_t k = lines_; k < n; ++k) cut = static_cast<std::size_t>(
+          static_cast<const char*>(std::memchr(buf_.data() + cut, '\n', used_ - cut)) - buf_.data()) + 1;
+      used_ = cut;
+      buffered_lines_ = n - lines_;
+    }
+    if (lines_ > n && regular_) {
+      // Find where line n ends, reading the file back from where this writer started.
+      // (Opened again for reading: the output descriptor is write-only.)
+      const std::string self = owned_ ? name_ : "/proc/self/fd/" + std::to_string(fd_);
+      const int rd = ::open(self.c_str(), O_RDONLY | O_CLOEXEC);
+      if (rd < 0) {
+        cut_errno_ = errno;
+        return;
+      }
+      char chunk[4096];
+      off_t off = start_;
+      std::uint64_t seen = 0;
+      while (seen < n) {
+        const ssize_t k = ::pread(rd, chunk, sizeof chunk, off);
+        if (k <= 0) break;
+        for (ssize_t i = 0; i < k && seen < n; ++i) {
+          ++off;
+          if (chunk[i] == '\n') ++seen;
+        }
+      }
+      ::close(rd);
+      if (seen == n && ::ftruncate(fd_, off) == 0)
+        lines_ = n;
+      else
+        cut_errno_ = seen == n ? errno : EIO;
+    }
+    if (error_ == 0) flush();
   }
 
   /// Whether one more line can be written without blocking: always for a
@@ -217,6 +262,7 @@ class PoseWriter {
   int error_ = 0;
   int cut_errno_ = 0;
   dev_t dev_ = 0;
+  off_t start_ = 0;  // file offset of this writer's first line
   ino_t ino_ = 0;
   const std::atomic<bool>* stop_ = nullptr;
   std::string name_;

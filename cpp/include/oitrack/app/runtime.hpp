@@ -253,19 +253,13 @@ class Runtime {
     std::thread writer;
     if (poses_) {
       writer = std::thread([this] { writer_main(); });
-      writer_tid_.store(writer.native_handle());
     }
     std::thread reader([this] { reader_main(); });
-    reader_tid_.store(reader.native_handle());
     estimator_main();
     if (poses_) {
       estimator_done_.store(true, std::memory_order_release);
       pose_bell_.notify();
-      {
-        std::lock_guard<std::mutex> lk(kick_mutex_);  // no kick of a joined thread
-        writer_tid_.store(0);
-      }
-      writer.join();
+      writer.join();  // (the writer cleared its tid: no kick reaches a finished thread)
       RtCounters& c = result_->counters;
       const RtCounters& w = *w_counters_;
       c.produced = w.produced;
@@ -275,6 +269,10 @@ class Runtime {
       result_->writer_thread = true;
       finish_stop_reason();
     }
+    // The status stream is one line per pose line: after a failed pose output
+    // (lines cut or not written), drop the status lines of the poses that did
+    // not reach it.
+    if (sinks_.status != nullptr && out_.failed() != 0) sinks_.status->keep_first_lines(out_.lines_written());
     {
       RtCounters& c = result_->counters;
       c.poses = out_.lines_written();
@@ -296,6 +294,14 @@ class Runtime {
  private:
   // ---------------------------------------------------------------- reader --
   void reader_main() {
+    reader_tid_.store(pthread_self());  // kicked at a stop (see kick())
+    struct ClearTid {  // at the thread's end, under the kick mutex
+      Runtime* rt;
+      ~ClearTid() {
+        std::lock_guard<std::mutex> lk(rt->kick_mutex_);
+        rt->reader_tid_.store(0);
+      }
+    } clear_tid{this};
     const bool live = input_.live();
     // A recording file always goes through the ring: there the two threads
     // work as a pipeline, which replays faster than one thread doing both.
@@ -727,6 +733,14 @@ class Runtime {
   }
 
   void writer_main() {
+    writer_tid_.store(pthread_self());  // kicked at a stop (see kick())
+    struct ClearTid {  // at the thread's end, under the kick mutex
+      Runtime* rt;
+      ~ClearTid() {
+        std::lock_guard<std::mutex> lk(rt->kick_mutex_);
+        rt->writer_tid_.store(0);
+      }
+    } clear_tid{this};
     RtCounters& wc = *w_counters_;
     bool writing = true;  // false once an output failed or was given up at a stop
     for (;;) {
