@@ -214,8 +214,7 @@ def test_transforms_carry_the_status_as_plus_does(tmp_path, occl):
         assert msg.metadata["TransformStatus"] == ("INVALID" if st == "INVALID" else "OK")
         np.testing.assert_allclose(np.array(msg.matrix, dtype=float), expected_matrix(by_t[t]), atol=0.01)
     assert "INVALID" in seen
-    if "OK" not in seen:
-        pytest.xfail("the tracker does not fill Estimate::status yet (every pose INVALID)")
+    assert "OK" in seen
 
 
 def test_valid_only_and_device_name(tmp_path, occl):

@@ -778,8 +778,7 @@ def test_status_through_an_occlusion_and_the_coast_limit(tmp_path):
         assert len(rows) == len(r.poses)
         runs[limit] = (np.array([float(t) for t, _ in rows]) - case.scenario.t[0], np.array([s for _, s in rows]))
     t, s = runs["0.5"]
-    if not np.any(s == "OK"):
-        pytest.xfail("the tracker does not fill Estimate::status yet (every pose INVALID)")
+    assert np.any(s == "OK")
     assert np.mean(s[(t > 2.0) & (t < 4.9)] == "OK") > 0.95
     assert np.all(s[(t > 5.2) & (t < 5.45)] == "COASTING")
     assert np.all(s[(t > 5.6) & (t < 8.0)] == "INVALID")

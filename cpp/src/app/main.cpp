@@ -25,6 +25,7 @@
 #include "oitrack/error.hpp"
 #include "oitrack/filter/tracker.hpp"
 #include "oitrack/model/rig.hpp"
+#include "oitrack/optical/tool_design.hpp"
 #if OITRACK_WITH_IGTL
 #include "oitrack/app/igtl.hpp"
 #endif
@@ -143,6 +144,13 @@ int main(int argc, char** argv) {
     topt.kind = opt.filter;
     topt.coast_limit_s = opt.coast_limit_s;
     tracker = std::make_unique<Tracker>(rig, topt);
+    // The tool-design check of `oitrack rig check`: a symmetric or
+    // near-symmetric marker layout is said before any pose.
+    try {
+      for (const std::string& w : tool_design_warnings(rig)) say("warning: tool design: " + w);
+    } catch (const Error& e) {
+      say(std::string("note: tool-design check skipped: ") + e.what());
+    }
     if (!out.open(opt.output, sig_fd)) return stopped_before_start(sig_fd, "the output '" + opt.output + "'");
     out.allow_buffering(!input.live());
     if (!opt.status.empty()) {
