@@ -61,6 +61,10 @@ const std::map<std::string, Setter>& option_setters() {
       {"batch_prob", number(&TrackerOptions::batch_prob)},
       {"coast_after_s", number(&TrackerOptions::coast_after_s)},
       {"lost_after_s", number(&TrackerOptions::lost_after_s)},
+      {"coast_limit_s", number(&TrackerOptions::coast_limit_s)},
+      {"ok_sigma_p", number(&TrackerOptions::ok_sigma_p)},
+      {"ok_sigma_deg", number(&TrackerOptions::ok_sigma_deg)},
+      {"max_imu_gap_s", number(&TrackerOptions::max_imu_gap_s)},
       {"max_track_sigma", number(&TrackerOptions::max_track_sigma)},
       {"max_nis_failures", number(&TrackerOptions::max_nis_failures)},
       {"diverge_sigma_p", number(&TrackerOptions::diverge_sigma_p)},
@@ -118,6 +122,10 @@ py::dict options_to_dict(const TrackerOptions& o) {
   d["batch_prob"] = o.batch_prob;
   d["coast_after_s"] = o.coast_after_s;
   d["lost_after_s"] = o.lost_after_s;
+  d["coast_limit_s"] = o.coast_limit_s;
+  d["ok_sigma_p"] = o.ok_sigma_p;
+  d["ok_sigma_deg"] = o.ok_sigma_deg;
+  d["max_imu_gap_s"] = o.max_imu_gap_s;
   d["max_track_sigma"] = o.max_track_sigma;
   d["max_nis_failures"] = o.max_nis_failures;
   d["diverge_sigma_p"] = o.diverge_sigma_p;
