@@ -974,3 +974,54 @@ def test_pty_hang_up_is_reported_as_hang_up(rail):
     assert p.returncode == 0, err
     assert "hang-up" in err and "end of input" not in err
     assert len(parse_poses((first + more + out).decode())) > 10
+
+
+# --- device resets and clock jumps through the real binary ---------------------------------
+
+
+def _poses_against_truth(case: Case, r: Run, status_path: Path):
+    """Each pose's physical time (poses are one per IMU frame sent, the last ones), error, status."""
+    sc = case.scenario
+    sent = np.flatnonzero(sc.imu_sent)
+    poses = r.poses
+    rows = read_status(status_path)
+    assert len(rows) == len(poses)
+    idx = sent[len(sent) - len(poses):]
+    err = np.linalg.norm(poses[:, 1:4] - sc.p[idx], axis=1)
+    return sc.t[idx] - sc.t[0], err, np.array([s for _, s in rows])
+
+
+def test_device_reset_thirty_seconds_in_resumes_tracking(tmp_path):
+    case = make_case(tmp_path, "reset", kind="rail", duration=40.0, seed=5, device_reset_at=30.0)
+    st = tmp_path / "status.txt"
+    r = run_rt("--rig", str(case.rig), "--input", str(case.stream), "--status", str(st))
+    assert r.rc == 0, r.stderr
+    assert np.all(np.diff(r.poses[:, 0]) > 0), "output time must keep increasing across the reset"
+    t, err, s = _poses_against_truth(case, r, st)
+    after = t > 32.0
+    before = (t > 20.0) & (t < 30.0)
+    assert np.mean(s[after] == "OK") >= 0.98
+    rmse_after = float(np.sqrt(np.mean(err[after] ** 2)))
+    rmse_before = float(np.sqrt(np.mean(err[before] ** 2)))
+    assert rmse_after < max(1.5 * rmse_before, 1.2e-3), (rmse_after, rmse_before)
+    assert np.all(err[s == "OK"] < 5e-3)
+    assert "device resets 1" in r.stderr
+    assert summary_number(r.stderr, r"lost (\d+)") == 0
+
+
+@pytest.mark.parametrize("jump", [10.0, 3600.0])
+def test_forward_clock_jump_holds_then_tracks_again(tmp_path, jump):
+    # 10 s: a gap in the IMU clock; an hour (> 2^31 µs): indistinguishable from a
+    # backwards jump on the wire, taken as a device reset. Either way: no pose
+    # metres off, INVALID across it, OK again after.
+    case = make_case(tmp_path, f"jump{int(jump)}", kind="rail", duration=14.0, seed=9, clock_jump_at=6.0,
+                     clock_jump_by=jump)
+    st = tmp_path / "status.txt"
+    r = run_rt("--rig", str(case.rig), "--input", str(case.stream), "--status", str(st))
+    assert r.rc == 0, r.stderr
+    assert np.all(np.diff(r.poses[:, 0]) > 0)
+    t, err, s = _poses_against_truth(case, r, st)
+    assert err.max() < 0.1, f"a pose {err.max():.3f} m off"
+    assert np.all(err[s == "OK"] < 5e-3)
+    assert np.any(s[(t > 6.0) & (t < 6.2)] == "INVALID")
+    assert np.mean(s[t > 8.0] == "OK") >= 0.98
