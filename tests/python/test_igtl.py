@@ -130,8 +130,12 @@ def run_server(case, tmp_path: Path, *extra: str, pyigtl_client: bool = True):
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     sampled = []
     try:
-        line = p.stderr.readline()
-        m = re.search(r"OpenIGTLink server on 127\.0\.0\.1:(\d+)", line)
+        m, line = None, ""
+        for _ in range(50):  # start-up lines (tool-design warnings) come first
+            line = p.stderr.readline()
+            m = re.search(r"OpenIGTLink server on 127\.0\.0\.1:(\d+)", line)
+            if m or not line:
+                break
         assert m, line
         port = int(m.group(1))
         raw = RawClient(port)

@@ -424,7 +424,9 @@ def test_markers_hidden_for_seconds_then_reacquired(tmp_path):
     t_rel = poses[:, 0] - case.scenario.t[0]
     hidden = (t_rel > 5.1) & (t_rel < 8.0)
     assert hidden.sum() > 0.95 * 2.9 * 250  # a pose for every IMU frame while coasting
-    assert summary_number(r.stderr, r"coasting (\d+)") > 500
+    # IMU only: COASTING up to the coast limit (0.5 s), INVALID beyond it.
+    assert summary_number(r.stderr, r"COASTING (\d+)") > 50
+    assert summary_number(r.stderr, r"INVALID (\d+)") > 500
     err = position_error(case, poses)
     assert np.median(err[(t_rel > 9.0)]) < 0.01  # re-acquired
 
@@ -618,8 +620,12 @@ def test_openigtlink_transforms_equal_the_tum_poses(tmp_path, rail):
     p = subprocess.Popen([RT, "--rig", str(rail.rig), "--input", str(fifo), "--igtl", "127.0.0.1:0"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        line = p.stderr.readline()
-        m = re.search(r"OpenIGTLink server on 127\.0\.0\.1:(\d+)", line)
+        m, line = None, ""
+        for _ in range(50):  # start-up lines (tool-design warnings) come first
+            line = p.stderr.readline()
+            m = re.search(r"OpenIGTLink server on 127\.0\.0\.1:(\d+)", line)
+            if m or not line:
+                break
         assert m, line
         client = pyigtl.OpenIGTLinkClient("127.0.0.1", int(m.group(1)))
         received = []

@@ -621,7 +621,7 @@ class Runtime {
       ++result_->tracker_exceptions;  // a bug, but never fatal for the stream
       have = false;
     }
-    if (f.type == FrameType::Camera) relay_tracker_warning(tracker_);
+    if (f.type == FrameType::Camera) relay_tracker_warning(tracker_, 0);
     bool wrote = false;
     if (have) {
       if (poses_)
@@ -649,14 +649,15 @@ class Runtime {
   // A tracker's one-line warnings (Tracker::take_warning: no pose yet, and
   // why) go to stderr as they come; trackers without them are fine too.
   template <class T>
-  static auto relay_tracker_warning(T& t) -> decltype(t.take_warning(static_cast<std::string*>(nullptr)), void()) {
+  static auto relay_tracker_warning(T& t, int) -> decltype(t.take_warning(static_cast<std::string*>(nullptr)), void()) {
     std::string w;
     if (!t.take_warning(&w)) return;
     w = "oitrack-rt: warning: " + w + "\n";
     ssize_t n = ::write(STDERR_FILENO, w.data(), w.size());
     (void)n;
   }
-  static void relay_tracker_warning(...) {}
+  template <class T>
+  static void relay_tracker_warning(T&, long) {}
 
   void stop_all() {
     abort_.store(true);

@@ -1110,8 +1110,8 @@ class Tracker {
   }
 
   /// The pose block of P within the bounds of a verified pose.
-  bool pose_sigma_ok() const {
-    const Mat15& P = est_->covariance();
+  bool pose_sigma_ok() const { return pose_sigma_ok(est_->covariance()); }
+  bool pose_sigma_ok(const Mat15& P) const {
     const double sp2 = opt_.ok_sigma_p * opt_.ok_sigma_p;
     const double sq = opt_.ok_sigma_deg * 0.017453292519943295 * att_scale_;
     const double sq2 = sq * sq;
@@ -1172,11 +1172,16 @@ class Tracker {
     namespace sr = status_reason;
     std::uint32_t r = hold_reason_;
     const double since = h.t - last_corr_t_;
-    if (lost_) r |= sr::kLost;
+    // Lost for staleness alone is coasting, bounded by the coast limit; lost
+    // for any other cause (σ too large, a hold) is INVALID.
+    if (lost_ && since <= opt_.lost_after_s) r |= sr::kLost;
     if (since > cam_period2_) r |= sr::kCoasting;
     if (since > opt_.coast_limit_s) r |= sr::kCoastLimit;
     if (last_saturated_t_ >= last_corr_t_) r |= sr::kSaturated;
-    if (!converged_) r |= sr::kInitialising;
+    // Not converged since a (re-)initialisation, or (while camera frames come)
+    // a pose block too uncertain to vouch for, e.g. between the first frames
+    // after a re-initialisation, while the velocity is still unknown.
+    if (!converged_ || (since <= cam_period2_ && !pose_sigma_ok(h.P))) r |= sr::kInitialising;
     if (nis_fail_run_ > 0) r |= sr::kInconsistent;
     if (ambiguous_) r |= sr::kAmbiguous;
     out->reasons = r;
