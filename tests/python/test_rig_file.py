@@ -9,6 +9,8 @@ import json
 import os
 import shutil
 import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -75,7 +77,8 @@ def test_count_ranges_survive_normalisation() -> None:
 
 
 def test_oitrack_rt_names_a_hostile_rig_path_in_one_line(tmp_path) -> None:
-    rt = os.environ.get("OITRACK_RT") or shutil.which("oitrack-rt")
+    venv_rt = Path(sys.prefix) / "bin" / "oitrack-rt"
+    rt = os.environ.get("OITRACK_RT") or (str(venv_rt) if venv_rt.exists() else shutil.which("oitrack-rt"))
     if rt is None:
         pytest.skip("oitrack-rt is not built (set OITRACK_RT)")
     stream = tmp_path / "stream.bin"

@@ -66,8 +66,8 @@
 //     re-initialises; the track is lost (identifying again); the IMU was
 //     saturated since the last accepted camera frame; the last frame's
 //     innovations failed the NIS test; the filter has not converged since
-//     its (re-)initialisation (position σ > ok_sigma_p or attitude σ >
-//     ok_sigma_deg); or the IMU alone has carried it for longer than
+//     its (re-)initialisation (fewer than five corrections, or position σ >
+//     ok_sigma_p or attitude σ > ok_sigma_deg); or the IMU alone has carried it for longer than
 //     coast_limit_s.
 //   * COASTING: otherwise, when no camera frame was accepted within two
 //     camera periods (the rig's camera.rate_hz).
@@ -527,6 +527,7 @@ class Tracker {
     double last_corr_t = 0.0;
     double last_saturated_t = -std::numeric_limits<double>::infinity();
     int nis_fail_run = 0;
+    int verified = 0;  // corrections since the last (re-)initialisation
     std::uint32_t hold_reason = 0;  // status_reason bits; non-zero: the pose is held
     bool lost = false;
     bool diverged = false;
@@ -673,14 +674,15 @@ class Tracker {
   }
 
   TrackStatus status() const {
-    return TrackStatus{last_corr_t_, last_saturated_t_, nis_fail_run_, hold_reason_, lost_, diverged_, converged_,
-                       ambiguous_};
+    return TrackStatus{last_corr_t_, last_saturated_t_, nis_fail_run_, verified_, hold_reason_, lost_, diverged_,
+                       converged_, ambiguous_};
   }
   // held: the state stored with s (the held pose when s is a hold).
   void restore_status(const TrackStatus& s, const NavState& held) {
     last_corr_t_ = s.last_corr_t;
     last_saturated_t_ = s.last_saturated_t;
     nis_fail_run_ = s.nis_fail_run;
+    verified_ = s.verified;
     hold_reason_ = s.hold_reason;
     lost_ = s.lost;
     diverged_ = s.diverged;
@@ -809,7 +811,10 @@ class Tracker {
     last_corr_t_ = std::max(last_corr_t_, t);
     nis_fail_run_ = 0;
     lost_ = false;
-    converged_ = pose_sigma_ok();
+    // Converged: a few consistent corrections since the (re-)initialisation
+    // (its velocity prior is wide) and a well determined pose.
+    if (verified_ < kMinVerified) ++verified_;
+    converged_ = verified_ >= kMinVerified && pose_sigma_ok();
     *flags |= kCorrected;
     if (count) {
       ++stats_.corrections;
@@ -966,7 +971,8 @@ class Tracker {
     diverged_ = false;
     hold_reason_ = 0;
     ambiguous_ = false;
-    converged_ = false;  // until a correction leaves the pose well determined
+    converged_ = false;  // until corrections leave the pose well determined
+    verified_ = 0;
     anchor_st_ = status();
     // Frames after t were tried before; run them again on the new state.
     unapply_events_after(t);
@@ -1202,6 +1208,7 @@ class Tracker {
 
   static constexpr int kIdentRing = 64;
   static constexpr double kNoPoseWarnAfter = 5.0;  // s
+  static constexpr int kMinVerified = 5;           // corrections after a (re-)initialisation before OK
 
   Rig rig_;
   TrackerOptions opt_;
@@ -1227,6 +1234,7 @@ class Tracker {
   std::uint32_t hold_reason_ = 0;  // non-zero: the pose is held (status_reason bits)
   NavState held_x_;
   bool converged_ = false;
+  int verified_ = 0;
   bool ambiguous_ = false;
   double cam_period2_ = 0.08;  // two camera periods, s
   double att_scale_ = 1.0;     // the estimator's attitude error per radian
