@@ -8,7 +8,6 @@ CRC-64, extended header, metadata header) for every message.
 from __future__ import annotations
 
 import os
-import re
 import socket
 import struct
 import subprocess
@@ -22,7 +21,7 @@ import pytest
 from oitrack import sim
 from oitrack.emulate import scan_frames
 
-from test_rt import RT, make_case, parse_poses, summary_number
+from test_rt import RT, igtl_port, make_case, parse_poses, summary_number
 
 pyigtl = pytest.importorskip("pyigtl")
 crcmod = pytest.importorskip("crcmod")
@@ -130,14 +129,7 @@ def run_server(case, tmp_path: Path, *extra: str, pyigtl_client: bool = True):
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     sampled = []
     try:
-        m, line = None, ""
-        for _ in range(50):  # start-up lines (tool-design warnings) come first
-            line = p.stderr.readline()
-            m = re.search(r"OpenIGTLink server on 127\.0\.0\.1:(\d+)", line)
-            if m or not line:
-                break
-        assert m, line
-        port = int(m.group(1))
+        port, head = igtl_port(p)
         raw = RawClient(port)
         client = pyigtl.OpenIGTLinkClient("127.0.0.1", port) if pyigtl_client else None
         done = threading.Event()
@@ -177,7 +169,7 @@ def run_server(case, tmp_path: Path, *extra: str, pyigtl_client: bool = True):
         if p.poll() is None:
             p.kill()
     rows = [ln.split(" ") for ln in st.read_text().splitlines()]
-    return p.returncode, parse_poses(out), rows, line + err, raw.msgs, sampled
+    return p.returncode, parse_poses(out), rows, head + err, raw.msgs, sampled
 
 
 def expected_matrix(row: np.ndarray) -> np.ndarray:

@@ -602,6 +602,22 @@ def test_udp_bad_target_is_exit_2(rail):
     assert r.rc == 2 and "--udp" in r.stderr and r.stdout == ""
 
 
+def igtl_port(p: subprocess.Popen) -> tuple[int, str]:
+    """The port oitrack-rt's OpenIGTLink server announces on stderr, and the
+    stderr read up to it (start-up lines such as tool-design warnings may come
+    first)."""
+    head = ""
+    for _ in range(50):
+        line = p.stderr.readline()
+        head += line
+        m = re.search(r"OpenIGTLink server on 127\.0\.0\.1:(\d+)", line)
+        if m:
+            return int(m.group(1)), head
+        if not line:
+            break
+    raise AssertionError(f"no OpenIGTLink server line on stderr:\n{head}")
+
+
 def _igtl_available() -> bool:
     try:
         import pyigtl  # noqa: F401
@@ -620,14 +636,7 @@ def test_openigtlink_transforms_equal_the_tum_poses(tmp_path, rail):
     p = subprocess.Popen([RT, "--rig", str(rail.rig), "--input", str(fifo), "--igtl", "127.0.0.1:0"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        m, line = None, ""
-        for _ in range(50):  # start-up lines (tool-design warnings) come first
-            line = p.stderr.readline()
-            m = re.search(r"OpenIGTLink server on 127\.0\.0\.1:(\d+)", line)
-            if m or not line:
-                break
-        assert m, line
-        client = pyigtl.OpenIGTLinkClient("127.0.0.1", int(m.group(1)))
+        client = pyigtl.OpenIGTLinkClient("127.0.0.1", igtl_port(p)[0])
         received = []
         done = threading.Event()
 
