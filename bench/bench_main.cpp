@@ -4,7 +4,9 @@
 // at 250 Hz), BM_RIEKF_Correct_3x2 ≤ 3 µs median (3 markers × 2 cameras, one
 // batch). MEKF and indirect EKF equivalents for comparison, and the covariance
 // step alone: dense Eigen Φ P Φᵀ vs the structured kernel (dispatched and
-// baseline-ISA).
+// baseline-ISA). The _Calib variants run with the online calibration on
+// (time offset and IMU position: the 19-state augmentation of
+// online_calibration.hpp); targets ≤ 1.5 µs and ≤ 4 µs.
 //
 //   oitrack_bench --benchmark_repetitions=5 [--benchmark_filter=RIEKF]
 #include <benchmark/benchmark.h>
@@ -61,12 +63,22 @@ ImuSample bench_imu() {
 
 /// One propagate over 4 ms (250 Hz). P grows without corrections; restore
 /// every 4096 steps keeps it in range (amortised, < 1 ns per step).
+OnlineCalibrationOptions calib_on() {
+  OnlineCalibrationOptions o;
+  o.time_offset = true;
+  o.imu_position = true;
+  return o;
+}
+
 template <class F>
-void predict(benchmark::State& st) {
+void predict(benchmark::State& st, bool calib = false) {
   F f(bench_rig(), FilterConfig{});
+  if (calib) f.enable_calibration(calib_on());
   const NavState x0 = bench_state();
   const Mat15 P0 = bench_cov();
   f.initialize(x0, P0, 0.0);
+  const CalibrationBlock* cb = f.calibration();
+  const CalibrationBlock cal0 = cb ? *cb : CalibrationBlock{};
   const ImuSample u = bench_imu();
   int k = 0;
   for (auto _ : st) {
@@ -74,6 +86,7 @@ void predict(benchmark::State& st) {
     benchmark::DoNotOptimize(f.covariance().data());
     if (++k == 4096) {
       f.restore(x0, P0, 0.0);
+      if (cb) f.set_calibration(cal0);
       k = 0;
     }
   }
@@ -83,11 +96,15 @@ void predict(benchmark::State& st) {
 /// off the prediction. The prior is restored every iteration (included in the
 /// timing; see BM_Restore for its share).
 template <class F>
-void correct_3x2(benchmark::State& st) {
+void correct_3x2(benchmark::State& st, bool calib = false) {
   F f(bench_rig(), FilterConfig{});
+  if (calib) f.enable_calibration(calib_on());
   const NavState x0 = bench_state();
   const Mat15 P0 = bench_cov();
   f.initialize(x0, P0, 0.0);
+  f.set_exposure(0.0, bench_imu().gyro);
+  const CalibrationBlock* cb = f.calibration();
+  const CalibrationBlock cal0 = cb ? *cb : CalibrationBlock{};
   std::vector<MarkerObs> obs;
   for (int i = 0; i < 3; ++i)
     for (int c = 0; c < 2; ++c) {
@@ -97,6 +114,7 @@ void correct_3x2(benchmark::State& st) {
   if (obs.size() != 6) st.SkipWithError("bench scenario: not all markers visible");
   for (auto _ : st) {
     f.restore(x0, P0, 0.0);
+    if (cb) f.set_calibration(cal0);
     const CorrectionResult r = f.correct(obs.data(), static_cast<int>(obs.size()));
     benchmark::DoNotOptimize(r);
     benchmark::DoNotOptimize(f.state().p.data());
@@ -105,6 +123,8 @@ void correct_3x2(benchmark::State& st) {
 
 void BM_RIEKF_Predict(benchmark::State& st) { predict<Riekf>(st); }
 void BM_RIEKF_Correct_3x2(benchmark::State& st) { correct_3x2<Riekf>(st); }
+void BM_RIEKF_Predict_Calib(benchmark::State& st) { predict<Riekf>(st, true); }
+void BM_RIEKF_Correct_3x2_Calib(benchmark::State& st) { correct_3x2<Riekf>(st, true); }
 void BM_MEKF_Predict(benchmark::State& st) { predict<Mekf>(st); }
 void BM_MEKF_Correct_3x2(benchmark::State& st) { correct_3x2<Mekf>(st); }
 void BM_IndirectEKF_Correct_3x2(benchmark::State& st) { correct_3x2<IndirectEkf>(st); }
@@ -171,6 +191,8 @@ void BM_CovarianceStructuredGeneric(benchmark::State& st) {
 
 BENCHMARK(BM_RIEKF_Predict);
 BENCHMARK(BM_RIEKF_Correct_3x2);
+BENCHMARK(BM_RIEKF_Predict_Calib);
+BENCHMARK(BM_RIEKF_Correct_3x2_Calib);
 BENCHMARK(BM_MEKF_Predict);
 BENCHMARK(BM_MEKF_Correct_3x2);
 BENCHMARK(BM_IndirectEKF_Correct_3x2);

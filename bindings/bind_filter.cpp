@@ -51,6 +51,24 @@ Setter number(M TrackerOptions::*field) {
   };
 }
 
+Setter flag(bool TrackerOptions::*field) {
+  return [field](TrackerOptions& o, const py::handle& v) {
+    // True/False, or 1/0 (the command lines pass numbers).
+    if (py::isinstance<py::bool_>(v)) {
+      o.*field = v.cast<bool>();
+      return;
+    }
+    if (py::isinstance<py::int_>(v) || py::isinstance<py::float_>(v)) {
+      const double x = v.cast<double>();
+      if (x == 0.0 || x == 1.0) {
+        o.*field = x == 1.0;
+        return;
+      }
+    }
+    throw Error("must be True or False (1 or 0), got " + std::string(py::str(v)));
+  };
+}
+
 const std::map<std::string, Setter>& option_setters() {
   static const std::map<std::string, Setter> m = {
       {"history_s", number(&TrackerOptions::history_s)},
@@ -80,6 +98,10 @@ const std::map<std::string, Setter>& option_setters() {
       {"gyro_noise", number(&TrackerOptions::gyro_noise)},
       {"accel_bias_walk", number(&TrackerOptions::accel_bias_walk)},
       {"gyro_bias_walk", number(&TrackerOptions::gyro_bias_walk)},
+      {"calib_time_offset", flag(&TrackerOptions::calib_time_offset)},
+      {"calib_imu_position", flag(&TrackerOptions::calib_imu_position)},
+      {"calib_sigma_time_offset", number(&TrackerOptions::calib_sigma_time_offset)},
+      {"calib_sigma_imu_position", number(&TrackerOptions::calib_sigma_imu_position)},
   };
   return m;
 }
@@ -103,7 +125,7 @@ TrackerOptions options_from(const std::string& filter, const py::dict& d) {
     try {
       it->second(o, kv.second);
     } catch (const py::cast_error&) {
-      throw Error("tracker option '" + key + "' must be a number.");
+      throw Error("tracker option '" + key + "' has the wrong type.");
     } catch (const Error& e) {
       throw Error("tracker option '" + key + "' " + e.what() + ".");
     }
@@ -137,6 +159,10 @@ py::dict options_to_dict(const TrackerOptions& o) {
   d["init_sigma_ba"] = o.init_sigma_ba;
   d["init_sigma_bw"] = o.init_sigma_bw;
   d["pixel_noise"] = o.pixel_noise;
+  d["calib_time_offset"] = o.calib_time_offset;
+  d["calib_imu_position"] = o.calib_imu_position;
+  d["calib_sigma_time_offset"] = o.calib_sigma_time_offset;
+  d["calib_sigma_imu_position"] = o.calib_sigma_imu_position;
   d["accel_noise"] = o.accel_noise;
   d["gyro_noise"] = o.gyro_noise;
   d["accel_bias_walk"] = o.accel_bias_walk;
@@ -203,6 +229,11 @@ py::dict tracker_stats(const TrackerStats& s) {
   d["init_time"] = s.init_time;
   d["gravity_estimated"] = s.gravity_estimated;
   d["gravity"] = std::vector<double>{s.gravity.x(), s.gravity.y(), s.gravity.z()};
+  d["calib_time_offset"] = s.calib_time_offset;
+  d["calib_imu_position"] = s.calib_imu_position;
+  d["rig_time_offset"] = s.rig_time_offset;
+  d["calibration"] = std::vector<double>(s.calib.data(), s.calib.data() + kCalDim);
+  d["calibration_sigma"] = std::vector<double>(s.calib_sigma.data(), s.calib_sigma.data() + kCalDim);
   d["mean_nis_per_dof"] = s.nis_dof > 0 ? s.nis_sum / static_cast<double>(s.nis_dof) : std::nan("");
   d["summary"] = s.summary();
   return d;
@@ -228,6 +259,7 @@ struct ReplayColumns {
   py::array_t<std::uint32_t> flags;
   py::array_t<std::uint8_t> status;    // PoseStatus values
   py::array_t<std::uint32_t> reasons;  // StatusReason bits
+  py::array_t<double> calibration, calibration_sigma;  // (n, 4) or (0, 4) when off
   py::array_t<double> resolver_t;
   py::array_t<std::int32_t> resolver_um;
   py::object associations = py::none();  // dict of arrays, or None
@@ -272,6 +304,9 @@ void wrap_filter(py::module_& m) {
       .def_readonly("flags", &ReplayColumns::flags)
       .def_readonly("status", &ReplayColumns::status, "(n,) uint8, PoseStatus values")
       .def_readonly("reasons", &ReplayColumns::reasons, "(n,) uint32, StatusReason bits")
+      .def_readonly("calibration", &ReplayColumns::calibration,
+                    "(n, 4) online calibration [time offset s, marker offset x y z m] per pose; (0, 4) when off")
+      .def_readonly("calibration_sigma", &ReplayColumns::calibration_sigma, "(n, 4) their standard deviations")
       .def_readonly("resolver_t", &ReplayColumns::resolver_t)
       .def_readonly("resolver_um", &ReplayColumns::resolver_um)
       .def_readonly("associations", &ReplayColumns::associations)
@@ -321,6 +356,9 @@ void wrap_filter(py::module_& m) {
         out.flags = adopt(std::move(r.flags), {n});
         out.status = adopt(std::move(r.status), {n});
         out.reasons = adopt(std::move(r.reasons), {n});
+        const auto nc = static_cast<py::ssize_t>(r.calib.size() / kCalDim);
+        out.calibration = adopt(std::move(r.calib), {nc, kCalDim});
+        out.calibration_sigma = adopt(std::move(r.calib_sigma), {nc, kCalDim});
         const auto nr = static_cast<py::ssize_t>(r.resolver_t.size());
         out.resolver_t = adopt(std::move(r.resolver_t), {nr});
         out.resolver_um = adopt(std::move(r.resolver_um), {nr});

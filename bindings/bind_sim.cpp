@@ -262,6 +262,8 @@ ScenarioConfig config_from_dict(const py::handle& obj) {
   r.number("saturate_duration", &c.saturate_duration);
   r.number("blackout_from", &c.blackout_from);
   r.number("blackout_duration", &c.blackout_duration);
+  r.number("camera_stamp_offset", &c.camera_stamp_offset);
+  r.vec3("rig_marker_offset", &c.rig_marker_offset);
   if (r.has("rig")) c.rig = rig_from_py(r.get("rig"), "config.rig");
   {
     DictReader s = r.sub("static");
@@ -522,7 +524,9 @@ occlusions ([{t0, t1, markers, cameras}], masks as index lists, int bit masks or
 spurious_rate, slots, resolver_rate, gravity_in_rig, gravity, boot_banner, t0_us,
 imu_count_limit, faults (seconds since the start; see sim/scenario.hpp): device_reset_at,
 reset_gap (0.2), reset_t0_us (0), reset_banner (true), clock_jump_at, clock_jump_by,
-saturate_from, saturate_duration, blackout_from, blackout_duration; rig (JSON text or dict), and per-kind dicts static {p, q}, rail {...},
+saturate_from, saturate_duration, blackout_from, blackout_duration; an imperfect unit:
+camera_stamp_offset (s, CAMERA stamps - exposure, |.| <= 0.05), rig_marker_offset ([x, y, z] m,
+the rig's markers - the true ones); rig (JSON text or dict), and per-kind dicts static {p, q}, rail {...},
 sinusoid {...}, handheld {...}. Unknown keys or bad values raise ValueError.)doc");
 
   m.def(

@@ -368,6 +368,59 @@ def run_gravity(args: argparse.Namespace) -> int:
     return 0
 
 
+# The online calibration is written back only when it is this well determined.
+_ONLINE_MAX_SIGMA_TIME = 0.5e-3  # s
+_ONLINE_MAX_SIGMA_POSITION = 1.0e-3  # m, per axis
+
+
+def run_online(args: argparse.Namespace) -> int:
+    from .replay import replay  # the tracker with its online calibration
+
+    text, rig = _read_rig(args.rig)
+    data = _read_recording(args.recording)
+    want_t, want_b = not args.no_time_offset, not args.no_imu_position
+    if not (want_t or want_b):
+        raise ValueError("nothing to calibrate: --no-time-offset and --no-imu-position together")
+    traj = replay(text, data, "riekf", calib_time_offset=want_t, calib_imu_position=want_b)
+    if len(traj) == 0 or traj.calibration.shape[0] == 0:
+        raise ValueError(f"{args.recording}: the tracker wrote no pose, so there is nothing to calibrate from "
+                         f"({traj.stats['tracker']['summary'].split('; ')[-1]})")
+    c, sd = traj.calibration[-1], traj.calibration_sigma[-1]
+    problems = []
+    if want_t and sd[0] > _ONLINE_MAX_SIGMA_TIME:
+        problems.append(f"the time offset is still uncertain (σ {sd[0] * 1e3:.2f} ms > "
+                        f"{_ONLINE_MAX_SIGMA_TIME * 1e3:.1f} ms): record the tool moving")
+    if want_b and sd[1:].max() > _ONLINE_MAX_SIGMA_POSITION:
+        problems.append(f"the IMU position is still uncertain (σ up to {sd[1:].max() * 1e3:.2f} mm > "
+                        f"{_ONLINE_MAX_SIGMA_POSITION * 1e3:.1f} mm): record the tool turning about several axes")
+    if problems:
+        raise ValueError("not written: " + "; ".join(problems))
+    camera = dict(rig.get("camera", {}))
+    old_offset = float(camera.get("time_offset", 0.0))
+    figures: dict[str, Any] = {"method": "online", "recording": args.recording, "poses": len(traj)}
+    if want_t:
+        camera["time_offset"] = round(old_offset + float(c[0]), 7)
+        rig["camera"] = camera
+        figures.update({"time_offset_change": _round(float(c[0]), 7), "time_offset_sigma": _round(float(sd[0]), 7),
+                        "nominal_time_offset": old_offset})
+    old_markers = rig["markers"]
+    if want_b:
+        rig["markers"] = [_round([float(x) + float(d) for x, d in zip(m, c[1:])], 7) for m in old_markers]
+        figures.update({"marker_offset": _round([float(x) for x in c[1:]], 7),
+                        "marker_offset_sigma": _round([float(x) for x in sd[1:]], 7),
+                        "nominal_markers": old_markers})
+    out = args.out or args.rig
+    _update_rig(rig, out, "online", figures)
+    if want_t:
+        print(f"camera time offset: {camera['time_offset'] * 1e3:+.3f} ms (was {old_offset * 1e3:+.3f} ms; "
+              f"σ {sd[0] * 1e3:.3f} ms)")
+    if want_b:
+        print(f"markers moved by [{', '.join(f'{x * 1e3:+.2f}' for x in c[1:])}] mm in the IMU frame "
+              f"(σ [{', '.join(f'{x * 1e3:.2f}' for x in sd[1:])}] mm)")
+    print(f"wrote {out}")
+    return 0
+
+
 # --- argument parsing ------------------------------------------------------
 
 
@@ -461,6 +514,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--accel-bias", default=None, metavar="X,Y,Z",
                    help="known accelerometer bias in m/s^2 (e.g. from sensor-unit), subtracted")
     p.set_defaults(_calibrate=run_gravity)
+
+    p = sub.add_parser("online", help="the camera time offset and the IMU position, from a recording in motion",
+                       description="Replay a recording with the tracker's online calibration (the RIEKF with its "
+                                   "state augmented by the camera time offset and the IMU's position relative to "
+                                   "the markers) and write the converged values back: camera.time_offset and the "
+                                   "markers. Refuses a result that is not well determined (move the tool for the "
+                                   "time offset, turn it about several axes for the IMU position).")
+    recording_options(p)
+    p.add_argument("--no-time-offset", action="store_true", help="leave camera.time_offset alone")
+    p.add_argument("--no-imu-position", action="store_true", help="leave the markers alone")
+    p.set_defaults(_calibrate=run_online)
 
 
 def run(args: argparse.Namespace) -> int:

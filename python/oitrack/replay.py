@@ -106,6 +106,10 @@ class Trajectory:
     resolver_um: NDArray[np.int32] = field(default_factory=lambda: np.zeros(0, np.int32))
     associations: dict[str, NDArray[Any]] | None = None  # with record_associations=True
     final: dict[str, Any] | None = None  # the estimator after the last frame (late frames folded in)
+    # Online calibration per pose ((0, 4) when off): [camera time offset beyond the
+    # rig's (s), marker offset x y z in B (m)] and their σ.
+    calibration: Array = field(default_factory=lambda: np.zeros((0, 4)))
+    calibration_sigma: Array = field(default_factory=lambda: np.zeros((0, 4)))
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -216,6 +220,8 @@ def replay(
         resolver_t=r.resolver_t,
         resolver_um=r.resolver_um,
         associations=None if r.associations is None else dict(r.associations),
+        calibration=r.calibration,
+        calibration_sigma=r.calibration_sigma,
         final=None if r.final is None else {k: (np.asarray(v) if isinstance(v, list) else v)
                                               for k, v in dict(r.final).items()},
     )

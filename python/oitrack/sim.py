@@ -165,6 +165,9 @@ class ScenarioConfig:
     saturate_duration: float = 0.0  # ... for this long
     blackout_from: float | None = None  # no blobs in any camera ...
     blackout_duration: float = 0.0  # ... for this long
+    # An imperfect sensor unit (for the online calibration).
+    camera_stamp_offset: float = 0.0  # s, CAMERA stamps − true exposure (|·| ≤ 0.05)
+    rig_marker_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, B: the rig file's markers − the true ones
     rig: dict[str, Any] | str | None = None  # a rig file (dict or JSON text); default: the simulator's
     static: StaticParams = field(default_factory=StaticParams)
     rail: RailParams = field(default_factory=RailParams)

@@ -7,7 +7,7 @@ set(OITRACK_TESTS
   test_crc test_wire_protocol test_tum
   test_sim
   test_triangulation test_absolute_orientation test_identification test_calibration
-  test_riekf test_covariance_kernels test_tracker test_baselines
+  test_riekf test_covariance_kernels test_tracker test_online_calibration test_baselines
   test_app)
 include(GoogleTest)
 foreach(name IN LISTS OITRACK_TESTS)

@@ -143,6 +143,8 @@ int main(int argc, char** argv) {
     TrackerOptions topt;
     topt.kind = opt.filter;
     topt.coast_limit_s = opt.coast_limit_s;
+    topt.calib_time_offset = opt.calib_time_offset;
+    topt.calib_imu_position = opt.calib_imu_position;
     tracker = std::make_unique<Tracker>(rig, topt);
     // The tool-design check of `oitrack rig check`: a symmetric or
     // near-symmetric marker layout is said before any pose.

@@ -32,6 +32,8 @@ struct Options {
   std::string udp;        // "" = off; "HOST:PORT"
   double stats_s = 0.0;   // 0 = no periodic line
   double coast_limit_s = 0.5;  // --coast-limit → TrackerOptions::coast_limit_s
+  bool calib_time_offset = true;    // --no-calib-time-offset → TrackerOptions::calib_time_offset
+  bool calib_imu_position = false;  // --calib-imu-position → TrackerOptions::calib_imu_position
   bool realtime = false;
   bool queue_handoff = false;  // --handoff queue
   bool busy_poll = false;      // --busy-poll
@@ -60,6 +62,10 @@ inline const char* usage_text() {
          "  --filter NAME         riekf (default), mekf, indirect or optical\n"
          "  --coast-limit S       seconds of IMU-only tracking after the last accepted camera\n"
          "                        frame before poses become INVALID (default 0.5; 0 < S <= 3600)\n"
+         "  --no-calib-time-offset  do not estimate the camera time offset online (it is on:\n"
+         "                        the summary gives its value; `oitrack calibrate online` writes it)\n"
+         "  --calib-imu-position  also estimate the IMU's position relative to the markers\n"
+         "                        online (needs the tool to turn; off by default)\n"
          "  --predict MS          extrapolate each output pose MS milliseconds ahead (constant\n"
          "                        acceleration and body rate); the line's t is then t + MS\n"
          "  --udp HOST:PORT       also send each pose as one UDP datagram: its TUM line's 8\n"
@@ -173,6 +179,9 @@ inline Options parse_options(int argc, const char* const* argv) {
       o.igtl_device = need("a device name");
       check_igtl_device(o.igtl_device);
       have_igtl_device = true;
+    } else if (a == "--no-calib-time-offset" || a == "--calib-imu-position") {
+      if (inline_value) throw UsageError(a + " takes no value");
+      (a == "--calib-imu-position" ? o.calib_imu_position : o.calib_time_offset) = a == "--calib-imu-position";
     } else if (a == "--igtl-valid-only") {
       if (inline_value) throw UsageError("--igtl-valid-only takes no value");
       o.igtl_valid_only = true;

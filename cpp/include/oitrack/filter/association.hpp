@@ -218,6 +218,22 @@ double batch_nis(const Mat15& P, double sigma2, int n, GetRow&& row) {
   return nis;
 }
 
+/// batch_nis on the augmented covariance (online_calibration.hpp): the
+/// calibration states are shared by every observation of the frame.
+template <class GetRow>
+double batch_nis_augmented(const Mat19& P, double sigma2, int n, GetRow&& row) {
+  AugmentedBatch seq(P);
+  double nis = 0.0;
+  for (int k = 0; k < n; ++k) {
+    Mat2x19 H;
+    Vec2 nu;
+    row(k, &H, &nu);
+    for (int r = 0; r < 2; ++r)
+      if (!seq.update(H.row(r), nu[r], sigma2, &nis)) return std::numeric_limits<double>::infinity();
+  }
+  return nis;
+}
+
 class Associator {
  public:
   explicit Associator(const AssociationOptions& opt = {}) : opt_(opt) { thr_.fill(-1.0); }
@@ -242,6 +258,8 @@ class Associator {
     AssociationResult res;
     res.blobs = blobs.n;
     const Mat15& P = est.covariance();
+    const CalibrationBlock* cal = est.calibration();
+    if (cal) Paug_ = cal->joint(P);
     const double s2 = pixel_noise * pixel_noise;
     const int nm = std::min(rig.n_markers(), kMaxMarkers);
     const int nc = std::min(rig.n_cameras(), kMaxCameras);
@@ -255,12 +273,17 @@ class Associator {
       int row_pred[kMaxMarkers];
       for (int i = 0; i < nm; ++i) {
         Pred& pr = pred_[n_pred_];
-        if (!est.predict_observation(i, c, &pr.y, &pr.H)) continue;
-        if (!pr.y.allFinite() || !pr.H.allFinite()) continue;
+        if (cal) {
+          if (!est.predict_observation_aug(i, c, &pr.y, &pr.Ha)) continue;
+          pr.H = pr.Ha.leftCols<kErrDim>();
+        } else if (!est.predict_observation(i, c, &pr.y, &pr.H)) {
+          continue;
+        }
+        if (!pr.y.allFinite() || !pr.H.allFinite() || (cal && !pr.Ha.allFinite())) continue;
         const Camera& cam = rig.cameras[static_cast<std::size_t>(c)];
         const double m = opt_.image_margin_px;
         if (pr.y.x() < -m || pr.y.y() < -m || pr.y.x() > cam.width + m || pr.y.y() > cam.height + m) continue;
-        Mat2 S = innovation_covariance(pr.H, P);
+        Mat2 S = cal ? Mat2(pr.Ha.lazyProduct(Paug_).lazyProduct(pr.Ha.transpose())) : innovation_covariance(pr.H, P);
         S(0, 0) += s2;
         S(1, 1) += s2;
         const double det = S.determinant();
@@ -360,11 +383,19 @@ class Associator {
       const int max_remove = res.n / 2;
       for (;;) {
         res.dof = 2 * res.n;
-        res.nis = batch_nis(P, s2, res.n, [&](int k, Mat2x15* H, Vec2* nu) {
-          const Pred& pr = pred_[obs_pred_[k]];
-          *H = pr.H;
-          *nu = res.obs[static_cast<std::size_t>(k)].px - pr.y;
-        });
+        if (cal) {
+          res.nis = batch_nis_augmented(Paug_, s2, res.n, [&](int k, Mat2x19* H, Vec2* nu) {
+            const Pred& pr = pred_[obs_pred_[k]];
+            *H = pr.Ha;
+            *nu = res.obs[static_cast<std::size_t>(k)].px - pr.y;
+          });
+        } else {
+          res.nis = batch_nis(P, s2, res.n, [&](int k, Mat2x15* H, Vec2* nu) {
+            const Pred& pr = pred_[obs_pred_[k]];
+            *H = pr.H;
+            *nu = res.obs[static_cast<std::size_t>(k)].px - pr.y;
+          });
+        }
         if (std::isfinite(res.nis) && res.nis <= batch_threshold(res.n)) break;
         if (res.nis_removed >= max_remove || res.n <= 1) {
           res.batch_rejected = true;
@@ -401,6 +432,7 @@ class Associator {
     int marker = 0, camera = 0;
     Vec2 y = Vec2::Zero();
     Mat2x15 H = Mat2x15::Zero();
+    Mat2x19 Ha = Mat2x19::Zero();  // with the online calibration
     Mat2 S_inv = Mat2::Identity();
   };
 
@@ -471,6 +503,7 @@ class Associator {
   }
 
   AssociationOptions opt_;
+  Mat19 Paug_ = Mat19::Zero();
   std::array<double, kMaxAssociated + 1> thr_{};
   std::array<Pred, kMaxMarkers * kMaxCameras> pred_{};
   int n_pred_ = 0;

@@ -4,6 +4,7 @@
 // tracker, oitrack-rt and oitrack.replay drive any of them the same way.
 #include <string>
 
+#include "oitrack/filter/online_calibration.hpp"
 #include "oitrack/filter/state.hpp"
 #include "oitrack/model/measurement.hpp"
 #include "oitrack/model/rig.hpp"
@@ -82,6 +83,26 @@ class Estimator {
   /// The estimation error δe of x̂ against a true state, in this estimator's
   /// own error definition (for NEES: δeᵀ P⁻¹ δe).
   virtual Vec15 error(const NavState& truth) const = 0;
+
+  // --- Online calibration (online_calibration.hpp). Estimators without it
+  // keep these defaults: enable_calibration() says false and nothing changes.
+
+  /// Augments the state with the calibration states o switches on (prior
+  /// from o); true when this estimator supports it and o switches any on.
+  virtual bool enable_calibration(const OnlineCalibrationOptions& /*o*/) { return false; }
+  /// The calibration block, or nullptr when the augmentation is off.
+  virtual const CalibrationBlock* calibration() const { return nullptr; }
+  /// Overwrites the calibration block (history re-propagation).
+  virtual void set_calibration(const CalibrationBlock& /*c*/) {}
+  /// The context of the next correction: the time offset estimate with which
+  /// the frame was placed on the IMU's clock (t̂_ins) and the gyro reading
+  /// held over that interval (for the markers' velocity ṁ).
+  virtual void set_exposure(double /*time_offset_used*/, const Vec3& /*gyro*/) {}
+  /// predict_observation with the augmented rows H = ∂ŷ/∂[δe, e_c] (2×19).
+  /// False when the augmentation is off or the marker is behind the camera.
+  virtual bool predict_observation_aug(int /*marker*/, int /*camera*/, Vec2* /*y*/, Mat2x19* /*H*/) const {
+    return false;
+  }
 };
 
 }  // namespace oitrack

@@ -39,6 +39,8 @@ class IndirectEkf final : public kalman::MarkerFilter<riekf::Model> {
   }
 
   EstimatorKind kind() const override { return EstimatorKind::IndirectEKF; }
+  /// A baseline of the paper's: its own correction has no augmentation.
+  bool enable_calibration(const OnlineCalibrationOptions&) override { return false; }
 
   CorrectionResult correct(const MarkerObs* obs, int n) override {
     CorrectionResult res;

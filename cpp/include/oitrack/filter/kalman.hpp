@@ -554,6 +554,9 @@ class MarkerFilter : public Estimator {
     x_.q.normalize();
     cov() = 0.5 * (P0 + P0.transpose());
     t_ = t;
+    // The calibration is a property of the unit: its estimate and variance
+    // survive a (re-)initialisation, the correlation with the old pose not.
+    cal_.Pxc.setZero();
   }
 
   /// Prediction (§III-C): the state by propagate_nominal, P ← Φ P Φᵀ + Q_d with
@@ -575,6 +578,16 @@ class MarkerFilter : public Estimator {
     if (!ok) {
       ++stats_.rejected_propagations;
       return;
+    }
+    if (aug_) {
+      // P_xc ← Φ P_xc, P_cc ← P_cc + q_c Δt (online_calibration.hpp).
+      const Mat15xC Pxc = Model::transition(Model::linearize(x_, u, dt)).dense() * cal_.Pxc;
+      if (!Pxc.allFinite()) {
+        ++stats_.rejected_propagations;
+        return;
+      }
+      cal_.Pxc = Pxc;
+      cal_.Pcc.diagonal() += cal_walk_ * dt;
     }
     x_ = x;
     flip();
@@ -613,6 +626,7 @@ class MarkerFilter : public Estimator {
   CorrectionResult correct(const MarkerObs* obs, int n) override {
     CorrectionResult res;
     if (obs == nullptr || n <= 0) return res;
+    if (aug_) return correct_augmented(obs, n);
     Mat15& P = spare();  // the result; committed by flip()
     NavState x_lin = x_, x_new = x_;
     Vec15 b = Vec15::Zero();  // x_lin ⊖ x̂
@@ -667,6 +681,39 @@ class MarkerFilter : public Estimator {
     }
     stats_.rejected_observations += res.rejected;
     return commit(res, ok, x_new, nis, 2 * res.used);
+  }
+
+  // --- Online calibration (online_calibration.hpp) ---------------------------
+
+  bool enable_calibration(const OnlineCalibrationOptions& o) override {
+    aug_ = o.any();
+    cal_ = CalibrationBlock{};
+    cal_.Pcc = o.prior();
+    cal_walk_ = o.walk();
+    return aug_;
+  }
+  const CalibrationBlock* calibration() const override { return aug_ ? &cal_ : nullptr; }
+  void set_calibration(const CalibrationBlock& c) override {
+    if (aug_) cal_ = c;
+  }
+  void set_exposure(double time_offset_used, const Vec3& gyro) override {
+    t_ins_ = time_offset_used;
+    gyro_ctx_ = gyro;
+  }
+  bool predict_observation_aug(int marker, int camera, Vec2* y, Mat2x19* H) const override {
+    if (!aug_ || marker < 0 || marker >= rig_.n_markers || camera < 0 || camera >= rig_.n_cameras) return false;
+    Vec2 yy;
+    Mat23 Hp, Hq;
+    Mat2xC Hc;
+    if (!marker_rows(x_, x_.q.toRotationMatrix(), marker, camera, &yy, &Hp, &Hq, &Hc)) return false;
+    if (y) *y = yy;
+    if (H) {
+      H->setZero();
+      H->template block<2, 3>(0, kP) = Hp;
+      H->template block<2, 3>(0, kQ) = Hq;
+      H->template rightCols<kCalDim>() = Hc;
+    }
+    return true;
   }
 
   /// Options of the iterated correction (see correct()).
@@ -732,17 +779,78 @@ class MarkerFilter : public Estimator {
  protected:
   /// ŷ of marker i in camera c with distortion, and the two non-zero 2×3
   /// blocks of H = ∂ŷ/∂δe: H_p = J_proj R_c, H_q = J_proj R_c ∂m̂/∂(att).
-  bool marker_rows(const NavState& x, const Mat3& R, int marker, int camera, Vec2* y, Mat23* Hp, Mat23* Hq) const {
-    const Vec3& Bm = rig_.marker(marker);
+  /// With the augmentation, the marker is at Bm + b̂ and shifted by
+  /// (t̂_ins − t̂) ṁ, and Hc = [H_td, H_b] (online_calibration.hpp).
+  bool marker_rows(const NavState& x, const Mat3& R, int marker, int camera, Vec2* y, Mat23* Hp, Mat23* Hq,
+                   Mat2xC* Hc = nullptr) const {
+    Vec3 Bm = rig_.marker(marker);
     const Extrinsic& ex = rig_.extrinsic(camera);
-    const Vec3 Xc = ex.R * (x.p + R * Bm) + ex.T;
+    Vec3 m = x.p;
+    Vec3 mdot = Vec3::Zero();
+    if (aug_) {
+      Bm += cal_.marker_offset();
+      const Vec3 r = R * Bm;
+      mdot = x.v + (R * (gyro_ctx_ - x.bw)).cross(r);
+      m += r + (t_ins_ - cal_.time_offset()) * mdot;
+    } else {
+      m += R * Bm;
+    }
+    const Vec3 Xc = ex.R * m + ex.T;
     Mat23 J;
     if (!rig_.camera(camera).project(Xc, y, Hp ? &J : nullptr)) return false;
     if (Hp) {
       *Hp = J * ex.R;
       *Hq = *Hp * Model::point_q_jacobian(R, Bm);
+      if (Hc) {
+        Hc->col(kCalT) = -(*Hp * mdot);
+        Hc->template rightCols<3>() = *Hp * R;
+      }
     }
     return true;
+  }
+
+  /// correct() with the augmentation: the dense sequential rows of
+  /// AugmentedBatch on the joint covariance (one pass: the iterated form is
+  /// not used here), then x̂ ← x̂ ⊕ c_x, ĉ ← ĉ + c_c.
+  CorrectionResult correct_augmented(const MarkerObs* obs, int n) {
+    CorrectionResult res;
+    AugmentedBatch batch(cal_.joint(cov()));
+    const Mat3 R = x_.q.toRotationMatrix();
+    double nis = 0.0;
+    bool ok = true;
+    for (int k = 0; k < n && ok; ++k) {
+      const MarkerObs& o = obs[k];
+      Vec2 y;
+      Mat23 Hp, Hq;
+      Mat2xC Hc;
+      if (o.marker < 0 || o.marker >= rig_.n_markers || o.camera < 0 || o.camera >= rig_.n_cameras ||
+          !o.px.allFinite() || !marker_rows(x_, R, o.marker, o.camera, &y, &Hp, &Hq, &Hc)) {
+        ++res.rejected;
+        continue;
+      }
+      const Vec2 E = o.px - y;
+      for (int r = 0; r < 2 && ok; ++r) {
+        Row19 h = Row19::Zero();
+        h.template segment<3>(kP) = Hp.row(r);
+        h.template segment<3>(kQ) = Hq.row(r);
+        h.template tail<kCalDim>() = Hc.row(r);
+        ok = batch.update(h, E[r], r_pixel_, &nis);
+      }
+      ++res.used;
+    }
+    stats_.rejected_observations += res.rejected;
+    CalibrationBlock cal = cal_;
+    NavState x_new = x_;
+    if (ok && res.used > 0) {
+      const Vec19& d = batch.correction();
+      x_new = Model::retract(x_, d.template head<kErrDim>());
+      cal.split(batch.covariance(), &spare());
+      cal.c += d.template tail<kCalDim>();
+      ok = cal.finite();
+    }
+    res = commit(res, ok, x_new, nis, 2 * res.used);
+    if (res.applied) cal_ = cal;
+    return res;
   }
 
   /// One prediction into x and spare(): Φ P Φᵀ + Q_d on the upper triangle of
@@ -800,6 +908,12 @@ class MarkerFilter : public Estimator {
   double t_ = 0.0;
   FilterStats stats_;
   Iterations iter_;
+  // Online calibration: off unless enable_calibration() switched it on.
+  bool aug_ = false;
+  CalibrationBlock cal_;
+  VecC cal_walk_ = VecC::Zero();
+  double t_ins_ = 0.0;             // t̂_d with which the frame being corrected was placed
+  Vec3 gyro_ctx_ = Vec3::Zero();   // gyro held over the interval ending at it
 };
 
 }  // namespace kalman

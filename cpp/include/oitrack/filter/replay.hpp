@@ -29,6 +29,7 @@ struct ReplayResult {
   std::vector<std::uint32_t> flags;  // n
   std::vector<std::uint8_t> status;    // n, PoseStatus
   std::vector<std::uint32_t> reasons;  // n, status_reason bits
+  std::vector<double> calib, calib_sigma;  // n×4 [t̂_d s, b̂ m] and σ (online calibration; empty when off)
   std::vector<double> resolver_t;
   std::vector<std::int32_t> resolver_um;
   std::vector<AssociationRecord> associations;
@@ -38,6 +39,8 @@ struct ReplayResult {
   double final_t = 0.0;
   NavState final_state;
   Vec15 final_P_diag = Vec15::Zero();
+  bool has_calibration = false;     // the online calibration ran
+  CalibrationBlock final_calibration;
   DecoderStats decoder;
   TrackerStats tracker;
   EstimatorKind kind = EstimatorKind::RIEKF;
@@ -58,6 +61,11 @@ inline ReplayResult replay(const Rig& rig, const std::uint8_t* data, std::size_t
   r.flags.reserve(cap);
   r.status.reserve(cap);
   r.reasons.reserve(cap);
+  const bool cal = tracker.calibration() != nullptr;
+  if (cal) {
+    r.calib.reserve(kCalDim * cap);
+    r.calib_sigma.reserve(kCalDim * cap);
+  }
   if (ro.record_associations) {
     r.associations.reserve(n / 50 * 8 + 16);
     tracker.set_association_log(&r.associations);
@@ -86,6 +94,11 @@ inline ReplayResult replay(const Rig& rig, const std::uint8_t* data, std::size_t
     r.flags.push_back(e.flags);
     r.status.push_back(static_cast<std::uint8_t>(e.status));
     r.reasons.push_back(e.reasons);
+    if (cal)
+      for (int k = 0; k < kCalDim; ++k) {
+        r.calib.push_back(e.calib[k]);
+        r.calib_sigma.push_back(e.calib_sigma[k]);
+      }
   };
   dec.feed(data, n, on_frame);
   dec.finish(on_frame);
@@ -94,6 +107,10 @@ inline ReplayResult replay(const Rig& rig, const std::uint8_t* data, std::size_t
   r.final_t = tracker.estimator().time();
   r.final_state = tracker.estimator().state();
   r.final_P_diag = tracker.estimator().covariance().diagonal();
+  if (const CalibrationBlock* c = tracker.calibration()) {
+    r.has_calibration = true;
+    r.final_calibration = *c;
+  }
   r.decoder = dec.stats();
   r.tracker = tracker.stats();
   r.gravity = tracker.filter_config().gravity;

@@ -154,6 +154,14 @@ struct TrackerOptions {
   double ok_sigma_p = 0.003;      // m: position σ (largest axis) above which a pose is not verified
   double ok_sigma_deg = 1.0;      // °: attitude σ above which a pose is not verified
   double max_imu_gap_s = 0.25;    // s: an IMU clock jump beyond this holds the pose and re-initialises
+  // Online calibration by state augmentation (online_calibration.hpp; the
+  // RIEKF and the MEKF): the camera time offset beyond the rig's
+  // camera.time_offset, and the IMU's position relative to the markers
+  // (observable only while the tool rotates, so off unless asked).
+  bool calib_time_offset = true;
+  bool calib_imu_position = false;
+  double calib_sigma_time_offset = 0.01;   // s, prior σ
+  double calib_sigma_imu_position = 0.02;  // m, prior σ per axis
   // Noise overrides for the filter (0: the rig's figures).
   double accel_noise = 0.0, gyro_noise = 0.0, accel_bias_walk = 0.0, gyro_bias_walk = 0.0;
 };
@@ -176,6 +184,8 @@ struct Estimate {
   Vec3 w_body = Vec3::Zero();  // ω_m − ω̂_b, B, rad/s
   Vec3 a = Vec3::Zero();       // G + R(q̂)(a_m − â_b): acceleration in C, m/s²
   Vec15 P_diag = Vec15::Zero();  // in the estimator's error definition
+  // Online calibration (zero when off): [t̂_d (s), b̂ (m, B)] and their σ.
+  VecC calib = VecC::Zero(), calib_sigma = VecC::Zero();
   std::uint32_t flags = 0;
   PoseStatus status = PoseStatus::Invalid;
   std::uint32_t reasons = 0;  // status_reason bits: why it is not OK
@@ -229,6 +239,10 @@ struct TrackerStats {
   double init_time = std::nan("");      // device time of the (first) initialisation
   bool gravity_estimated = false;
   Vec3 gravity = Vec3::Zero();          // G in C used by the filter
+  // Online calibration (tracker options calib_*): the newest estimate.
+  bool calib_time_offset = false, calib_imu_position = false;
+  double rig_time_offset = 0.0;         // the rig's camera.time_offset, s
+  VecC calib = VecC::Zero(), calib_sigma = VecC::Zero();
   double nis_sum = 0.0;                 // Σ batch NIS of the applied corrections
   std::uint64_t nis_dof = 0;            // Σ their degrees of freedom
 
@@ -260,7 +274,26 @@ struct TrackerStats {
     if (device_resets) s += "; device resets " + u(device_resets);
     if (imu_saturated) s += "; IMU saturated samples " + u(imu_saturated);
     if (gravity_estimated) s += "; gravity estimated at rest";
+    if (calib_time_offset || calib_imu_position) s += "; " + calibration_summary();
     if (poses == 0 && camera > 0) s += "; no pose: " + no_pose_cause(0.0);
+    return s;
+  }
+
+  /// "online calibration: …" with the estimates and their σ.
+  std::string calibration_summary() const {
+    char b[256];
+    std::string s = "online calibration:";
+    if (calib_time_offset) {
+      std::snprintf(b, sizeof b, " camera time offset %+.2f ± %.2f ms (stamps − exposure, rig %+.2f ms)",
+                    1e3 * (rig_time_offset + calib[kCalT]), 1e3 * calib_sigma[kCalT], 1e3 * rig_time_offset);
+      s += b;
+    }
+    if (calib_imu_position) {
+      std::snprintf(b, sizeof b, "%s marker offset [%+.2f, %+.2f, %+.2f] ± [%.2f, %.2f, %.2f] mm (IMU frame)",
+                    calib_time_offset ? "," : "", 1e3 * calib[kCalB], 1e3 * calib[kCalB + 1], 1e3 * calib[kCalB + 2],
+                    1e3 * calib_sigma[kCalB], 1e3 * calib_sigma[kCalB + 1], 1e3 * calib_sigma[kCalB + 2]);
+      s += b;
+    }
     return s;
   }
 
@@ -344,7 +377,19 @@ class Tracker {
     if (opt.pixel_noise > 0.0) cfg_.pixel_noise = opt.pixel_noise;
     sigma_px_ = cfg_.pixel_noise;
     gravity_known_ = rig.gravity.has_value();
-    est_ = make_estimator(opt.kind, rig_, cfg_);
+    OITRACK_CHECK(std::isfinite(opt.calib_sigma_time_offset) && opt.calib_sigma_time_offset > 0.0 &&
+                      opt.calib_sigma_time_offset <= 0.1,
+                  "Tracker: calib_sigma_time_offset must be in (0, 0.1] s.");
+    OITRACK_CHECK(std::isfinite(opt.calib_sigma_imu_position) && opt.calib_sigma_imu_position > 0.0 &&
+                      opt.calib_sigma_imu_position <= 0.5,
+                  "Tracker: calib_sigma_imu_position must be in (0, 0.5] m.");
+    calib_opt_.time_offset = opt.calib_time_offset;
+    calib_opt_.imu_position = opt.calib_imu_position;
+    calib_opt_.sigma_time_offset = opt.calib_sigma_time_offset;
+    calib_opt_.sigma_imu_position = opt.calib_sigma_imu_position;
+    rig_id_ = rig_;
+    est_ = new_estimator();
+    stats_.rig_time_offset = rig.camera.time_offset;
     stats_.gravity = cfg_.gravity;
     OITRACK_CHECK(std::isfinite(opt.coast_limit_s) && opt.coast_limit_s > 0.0,
                   "Tracker: coast_limit_s must be positive.");
@@ -360,7 +405,7 @@ class Tracker {
       tr.q = quat_exp(Vec3(0.5 * th, 0.0, 0.0));
       const double e = est_->error(tr).segment<3>(kQ).norm();
       att_scale_ = e > 0.0 && std::isfinite(e) ? e / th : 1.0;
-      est_ = make_estimator(opt.kind, rig_, cfg_);
+      est_ = new_estimator();
     }
 
     AssociationOptions ao;
@@ -448,14 +493,20 @@ class Tracker {
     return true;
   }
 
-  void push_camera(const BlobSet& bs) {
+  void push_camera(const BlobSet& stamped) {
     ++stats_.camera;
-    if (!std::isfinite(bs.t)) return;
+    if (!std::isfinite(stamped.t)) return;
+    // On the IMU's clock: the exposure is the stamp less the rig's offset and
+    // the online estimate of the rest (fixed per frame, so the history stays
+    // ordered; the filter accounts for later changes of the estimate).
+    const double used = calib_on_ ? est_->calibration()->time_offset() : 0.0;
+    BlobSet bs = stamped;
+    bs.t -= rig_.camera.time_offset + used;
     if (!std::isfinite(first_camera_t_)) first_camera_t_ = bs.t;
     const double newest = n_hist_ > 0 ? hist_at(n_hist_ - 1).t : -std::numeric_limits<double>::infinity();
     if (bs.t > newest) {
       // Ahead of the IMU: wait until an IMU sample passes it.
-      if (insert_event(bs) >= 0) ++stats_.camera_pending;
+      if (insert_event(bs, used) >= 0) ++stats_.camera_pending;
       return;
     }
     // Late: rewind, apply, re-propagate.
@@ -464,7 +515,7 @@ class Tracker {
       ++stats_.camera_too_old;
       return;
     }
-    const int ev = insert_event(bs);
+    const int ev = insert_event(bs, used);
     if (ev < 0) return;
     events_[static_cast<std::size_t>(ev)].late = true;
     ++stats_.camera_late;
@@ -485,10 +536,12 @@ class Tracker {
       if (k >= 0) {
         const Entry& h = hist_at(k);
         est_->restore(h.x, h.P, h.t);
+        if (calib_on_) est_->set_calibration(h.cal);
         restore_status(h.st, h.x);
         t0 = h.t;
       } else {
         est_->restore(anchor_x_, anchor_P_, anchor_t_);
+        if (calib_on_) est_->set_calibration(anchor_cal_);
         restore_status(anchor_st_, anchor_x_);
         t0 = anchor_t_;
         k = first_index_at_or_after(anchor_t_);
@@ -514,6 +567,8 @@ class Tracker {
   const Estimator& estimator() const { return *est_; }
   const TrackerOptions& options() const { return opt_; }
   const FilterConfig& filter_config() const { return cfg_; }
+  /// The online calibration block, nullptr when it is off (or unsupported).
+  const CalibrationBlock* calibration() const { return calib_on_ ? est_->calibration() : nullptr; }
   const Rig& rig() const { return rig_; }
   /// Capacity of the IMU history ring (entries).
   std::size_t history_capacity() const { return hist_.size(); }
@@ -540,12 +595,14 @@ class Tracker {
     ImuSample u;
     NavState x;
     Mat15 P = Mat15::Zero();
+    CalibrationBlock cal;  // with the online calibration
     bool has_state = false;
     std::uint32_t flags = 0;
     TrackStatus st;
   };
   struct CamEvent {
     BlobSet b;
+    double offset_used = 0.0;  // t̂_d with which b.t was placed
     bool applied = false;
     bool seen = false;  // processed at least once (stats are counted once)
     bool late = false;
@@ -573,7 +630,7 @@ class Tracker {
   }
 
   // ---- camera ring: events_ slots, order_ holds the used slots sorted by t.
-  int insert_event(const BlobSet& bs) {
+  int insert_event(const BlobSet& bs, double offset_used) {
     if (n_events_ == static_cast<int>(events_.size())) {
       // Full: drop the oldest (it is the least useful).
       ++stats_.camera_overflow;
@@ -591,6 +648,7 @@ class Tracker {
     if (slot < 0) return -1;
     CamEvent& e = events_[static_cast<std::size_t>(slot)];
     e.b = bs;
+    e.offset_used = offset_used;
     e.applied = false;
     e.seen = false;
     e.late = false;
@@ -639,7 +697,7 @@ class Tracker {
             if (dt > opt_.max_imu_gap_s) enter_hold(status_reason::kClockJump, est_->time());
             else if (dt > 0.0) propagate_checked(hold, dt, &flags);
           }
-          flags |= process_camera(e);
+          flags |= process_camera(e, hold.gyro);
           e.applied = true;
           e.seen = true;
         }
@@ -663,6 +721,7 @@ class Tracker {
         h.x = est_->state();
         // memcpy: glibc's wide copy, ≈ 2× Eigen's 16-byte assignment loop here.
         std::memcpy(h.P.data(), est_->covariance().data(), sizeof(Mat15));
+        if (calib_on_) h.cal = *est_->calibration();
         h.has_state = true;
         h.st = status();
       } else {
@@ -712,6 +771,7 @@ class Tracker {
   void diverge(double t, std::uint32_t* flags) {
     ++stats_.divergences;
     enter_hold(status_reason::kDiverged, t);
+    reset_calibration();
     diverged_ = true;
     *flags |= kDiverged;
   }
@@ -829,8 +889,9 @@ class Tracker {
   }
 
   /// One camera frame at est_->time() == e.b.t (or before initialisation).
-  std::uint32_t process_camera(CamEvent& e) {
+  std::uint32_t process_camera(CamEvent& e, const Vec3& gyro) {
     const bool count = !e.seen;
+    if (calib_on_) est_->set_exposure(e.offset_used, gyro);
     if (!count) ++stats_.camera_reapplied;
     std::uint32_t flags = 0;
     if (!initialized_) {
@@ -867,6 +928,7 @@ class Tracker {
         if (++nis_fail_run_ >= opt_.max_nis_failures) {
           if (count) ++stats_.divergences;
           enter_hold(status_reason::kDiverged, t);
+          reset_calibration();
           diverged_ = true;
           flags |= kDiverged;
         }
@@ -955,14 +1017,35 @@ class Tracker {
       x0.bw = rest_bw_;
       S.block<3, 3>(kBW, kBW) = Mat3::Identity() * (rest_bw_sigma_ * rest_bw_sigma_);
     }
+    // The identified pose put the markers at Bm + b̂; with b̂ uncertain, so is
+    // the IMU origin: p_id − p = R(b − b̂), i.e. S_pp += R P_bb Rᵀ and
+    // S_pb = −R P_bb (the calibration's own c and P_cc carry on).
+    CalibrationBlock cal;
+    Mat15xC Sxc = Mat15xC::Zero();
+    if (calib_on_) {
+      cal = *est_->calibration();
+      if (calib_opt_.imu_position) {
+        const Mat3 R = x0.q.toRotationMatrix();
+        const Mat3 Pbb = cal.Pcc.block<3, 3>(kCalB, kCalB);
+        S.block<3, 3>(kP, kP) += R * Pbb * R.transpose();
+        Sxc.block<3, 3>(kP, kCalB) = -R * Pbb;
+      }
+    }
     S = 0.5 * (S + S.transpose());
     est_->initialize(x0, Mat15::Identity(), t);
     const Mat15 J = error_jacobian(*est_);
     Mat15 P0 = J * S * J.transpose();
     P0 = 0.5 * (P0 + P0.transpose());
     est_->initialize(x0, P0, t);
+    if (calib_on_) {
+      // J maps the standard perturbation (truth − estimate) to the
+      // estimator's error; the calibration's error ĉ − c is minus it.
+      cal.Pxc = -(J * Sxc);
+      est_->set_calibration(cal);
+    }
     anchor_x_ = x0;
     anchor_P_ = P0;
+    if (calib_on_) anchor_cal_ = *est_->calibration();
     anchor_t_ = t;
     last_good_ = x0;
     last_corr_t_ = t;
@@ -1056,7 +1139,7 @@ class Tracker {
     if (used > 0 && chi2 > chi2_quantile(6 * used, 0.99999)) return false;
     // At rest: G_C = −R(q̂)·mean specific force; ω̂_b = mean gyro.
     cfg_.gravity = -(last_ident_.q.normalized() * ma);
-    est_ = make_estimator(opt_.kind, rig_, cfg_);
+    est_ = new_estimator();
     stats_.gravity = cfg_.gravity;
     stats_.gravity_estimated = true;
     gravity_known_ = true;
@@ -1112,7 +1195,12 @@ class Tracker {
         }
       }
     }
-    return identify_markers(rig_, b, sigma_px_, io);
+    if (calib_on_ && calib_opt_.imu_position) {
+      // Identify with the markers where the calibration now puts them.
+      const Vec3 off = est_->calibration()->marker_offset();
+      for (std::size_t i = 0; i < rig_.markers.size(); ++i) rig_id_.markers[i] = rig_.markers[i] + off;
+    }
+    return identify_markers(rig_id_, b, sigma_px_, io);
   }
 
   /// The pose block of P within the bounds of a verified pose.
@@ -1169,6 +1257,12 @@ class Tracker {
     out->w_body = h.u.gyro - x.bw;
     out->a = cfg_.gravity + x.q * (h.u.accel - x.ba);
     out->P_diag = h.P.diagonal();
+    if (calib_on_) {
+      out->calib = h.cal.c;
+      out->calib_sigma = h.cal.sigma();
+      stats_.calib = out->calib;
+      stats_.calib_sigma = out->calib_sigma;
+    }
     std::uint32_t f = next_flags_;
     next_flags_ = 0;
     if (h.t - last_corr_t_ > opt_.coast_after_s) f |= kCoasting;
@@ -1206,6 +1300,20 @@ class Tracker {
     if (f & kLost) ++stats_.lost_samples;
   }
 
+  /// The estimator for the kind and the current FilterConfig, with the
+  /// online calibration switched on where it supports it.
+  std::unique_ptr<Estimator> new_estimator() {
+    std::unique_ptr<Estimator> e = make_estimator(opt_.kind, rig_, cfg_);
+    calib_on_ = e->enable_calibration(calib_opt_);
+    stats_.calib_time_offset = calib_on_ && calib_opt_.time_offset;
+    stats_.calib_imu_position = calib_on_ && calib_opt_.imu_position;
+    return e;
+  }
+  /// Back to the prior: after a divergence the calibration may be its cause.
+  void reset_calibration() {
+    if (calib_on_) est_->enable_calibration(calib_opt_);
+  }
+
   static constexpr int kIdentRing = 64;
   static constexpr double kNoPoseWarnAfter = 5.0;  // s
   static constexpr int kMinVerified = 5;           // corrections after a (re-)initialisation before OK
@@ -1215,6 +1323,10 @@ class Tracker {
   FilterConfig cfg_;
   double sigma_px_ = 0.5;
   std::unique_ptr<Estimator> est_;
+  OnlineCalibrationOptions calib_opt_;
+  bool calib_on_ = false;
+  mutable Rig rig_id_;  // the rig identification uses (markers moved by the calibration)
+  CalibrationBlock anchor_cal_;
   Associator assoc_;
   bool initialized_ = false;
   bool gravity_known_ = true;

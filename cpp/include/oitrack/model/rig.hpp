@@ -40,6 +40,7 @@
 // | `imu.accel_bias_walk`                | [1e-12, 10] m/s³/√Hz                          |
 // | `camera.rate_hz`                     | [0.1, 10000] Hz                               |
 // | `camera.pixel_noise`                 | [1e-6, 100] px                                |
+// | `camera.time_offset`                 | optional, [-0.1, 0.1] s (default 0)           |
 // | `gravity`                            | optional, \|g\| in [9.0, 10.6] m/s²           |
 //
 // Noise figures must be positive: a zero figure makes the filter's process
@@ -86,6 +87,11 @@ struct ImuSpec {
 struct CameraSpec {
   double rate_hz = 25.0;
   double pixel_noise = 0.5;  // ξy, px
+  // Optional `camera.time_offset`: how much later than the true exposure
+  // instant the CAMERA frames are stamped (an unmodelled read-out or trigger
+  // delay), s. The tracker applies a frame at t_us − time_offset; its online
+  // calibration estimates what remains.
+  double time_offset = 0.0;
 };
 
 /// The plausible ranges of the table above, in one place for the reader and
@@ -113,6 +119,7 @@ struct RigLimits {
   static constexpr double max_gyro_noise = 1.0, max_accel_noise = 10.0;
   static constexpr double max_gyro_bias_walk = 1.0, max_accel_bias_walk = 10.0;
   static constexpr double min_pixel_noise = 1e-6, max_pixel_noise = 100.0;
+  static constexpr double max_time_offset = 0.1;  // s, the protocol's lateness window
   static constexpr double min_gravity = 9.0, max_gravity = 10.6;  // m/s²
 };
 
@@ -540,6 +547,9 @@ inline Rig Rig::from_json(const json& j, const std::string& where) {
   rig.camera.rate_hz = rig_ranged(cam, "rate_hz", where, "camera", L::min_camera_rate, L::max_camera_rate, "Hz");
   rig.camera.pixel_noise = rig_ranged(cam, "pixel_noise", where, "camera", L::min_pixel_noise, L::max_pixel_noise,
                                       "px", "a zero pixel noise makes the camera update singular");
+  if (auto it = cam.find("time_offset"); it != cam.end())
+    rig.camera.time_offset =
+        rig_ranged(cam, "time_offset", where, "camera", -L::max_time_offset, L::max_time_offset, "s");
 
   if (auto it = j.find("gravity"); it != j.end() && !it->is_null()) {
     const Vec3 g = rig_matrix<3, 1>(*it, where, "gravity");
@@ -678,6 +688,7 @@ inline json Rig::to_json() const {
   json kj = old_obj("camera");
   kj["rate_hz"] = camera.rate_hz;
   kj["pixel_noise"] = camera.pixel_noise;
+  if (camera.time_offset != 0.0 || kj.contains("time_offset")) kj["time_offset"] = camera.time_offset;
   j["camera"] = kj;
   if (gravity)
     j["gravity"] = vec_to_json(*gravity);

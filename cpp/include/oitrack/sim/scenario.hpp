@@ -31,6 +31,13 @@
 //   * blackout_from / blackout_duration: no blob at all in any camera, marker
 //     or spurious (CAMERA frames are still sent, every slot empty). Unlike an
 //     occlusion of all markers, which leaves spurious blobs.
+//
+// An imperfect sensor unit (for the online calibration):
+//   * camera_stamp_offset: CAMERA frames carry t_us = exposure + this (a
+//     read-out delay nobody measured); camera_t stays the true exposure.
+//   * rig_marker_offset: the rig file written puts every marker this much
+//     (B) from where the LEDs are relative to the IMU (an IMU mounted a few
+//     mm from where the rig says); the truth is the IMU's true pose.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -134,6 +141,8 @@ struct ScenarioConfig {
   double saturate_duration = 0.0;         // ... for this long
   std::optional<double> blackout_from;    // no blobs in any camera ...
   double blackout_duration = 0.0;         // ... for this long
+  double camera_stamp_offset = 0.0;       // s, CAMERA stamps − exposure (|·| ≤ 0.05)
+  Vec3 rig_marker_offset = Vec3::Zero();  // m, the rig file's markers − the true ones (|·| ≤ 0.1)
   std::optional<Rig> rig;       // absent: default_rig()
   StaticParams static_pose;
   RailParams rail;
@@ -307,6 +316,10 @@ inline void validate(const ScenarioConfig& c) {
   if (!std::isfinite(c.readout_delay) || c.readout_delay < 0.0 || c.readout_delay > kLatenessWindow + 1e-12)
     throw Error("scenario: readout_delay must be between 0 and 0.1 s (the protocol's lateness window), got " +
                 fmt_num(c.readout_delay) + ".");
+  if (!std::isfinite(c.camera_stamp_offset) || std::abs(c.camera_stamp_offset) > 0.05)
+    throw Error("scenario: camera_stamp_offset must be within ±0.05 s, got " + fmt_num(c.camera_stamp_offset) + ".");
+  if (!c.rig_marker_offset.allFinite() || c.rig_marker_offset.norm() > 0.1)
+    throw Error("scenario: rig_marker_offset must be finite and at most 0.1 m long.");
   check_nonneg(c.gyro_noise, "gyro_noise");
   check_nonneg(c.accel_noise, "accel_noise");
   check_nonneg(c.gyro_bias_walk, "gyro_bias_walk");
@@ -506,6 +519,7 @@ inline ScenarioOutput run_scenario(const ScenarioConfig& c) {
 
   // Camera exposures at phase + k/rate; sent readout_delay later.
   const std::int64_t delay_us = std::llround(c.readout_delay * 1e6);
+  const std::int64_t stamp_off_us = std::llround(c.camera_stamp_offset * 1e6);
   for (std::size_t k = 0;; ++k) {
     const std::int64_t rel = std::llround((c.camera_phase + static_cast<double>(k) / c.camera_rate) * 1e6);
     if (rel > end_us) break;
@@ -527,7 +541,8 @@ inline ScenarioOutput run_scenario(const ScenarioConfig& c) {
     out.camera_sent.push_back(sent ? 1 : 0);
     if (sent && epoch == 1 && out.camera_reset_index < 0) out.camera_reset_index = static_cast<int>(out.camera_t.size() - 1);
     out.observations.insert(out.observations.end(), shot.obs.begin(), shot.obs.end());
-    if (sent) ev.push_back(StreamEvent{rel + delay_us, 3, FrameType::Camera, clk.wire_us(rel), cam_pl.size()});
+    if (sent)
+      ev.push_back(StreamEvent{rel + delay_us, 3, FrameType::Camera, clk.wire_us(rel + stamp_off_us), cam_pl.size()});
     cam_pl.push_back(shot.payload);
   }
 
@@ -553,6 +568,7 @@ inline ScenarioOutput run_scenario(const ScenarioConfig& c) {
   }
 
   out.stream = write_stream(ev, imu_pl, cam_pl, out.resolver_um, out.banner);
+  for (Vec3& m : rig.markers) m += c.rig_marker_offset;  // what the rig file says
   out.rig = std::move(rig);
   return out;
 }

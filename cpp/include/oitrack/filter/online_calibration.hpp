@@ -1,0 +1,137 @@
+#pragma once
+// Online calibration by state augmentation (as OpenVINS estimates its
+// camera-IMU time offset and extrinsics): the 15 navigation errors δe of the
+// marker filters are joined by c = [t_d, b] ∈ ℝ⁴,
+//   t_d  the camera time offset beyond the rig's `camera.time_offset`: a
+//        CAMERA frame stamped t_s was exposed at t_s − t_d;
+//   b    the marker offset in B: the markers sit at Bm_i + b in the IMU's
+//        frame, i.e. the IMU is −b from where the rig file puts it.
+// Both are constants with a small random walk (so they can follow a slow
+// drift and P_cc never becomes singular); their errors e_c = ĉ − c are
+// additive and do not enter the error dynamics (34)–(35), so
+//   Φ_aug = diag(Φ, I),  Q_aug = diag(Q_d, q_c Δt):
+//   P_xc ← Φ P_xc,  P_cc ← P_cc + q_c Δt.
+//
+// Output (14)–(17) with the augmentation. A frame is applied at
+// τ = t_s − t̂_ins (t̂_ins: the estimate when the frame arrived, fixed so the
+// history stays ordered); with t̂ the current estimate and
+// ṁ = v̂ + ω̂_C × R(q̂)(Bm + b̂) (ω̂_C = R(q̂)(ω_m − ω̂_b)),
+//   m̂ = p̂ + R(q̂)(Bm + b̂) + (t̂_ins − t̂) ṁ,
+//   y = π_c(m(t_s − t_d)) ≈ π_c(m(τ) + (t̂_ins − t_d) ṁ)
+// so, with E = y_m − ŷ ≈ −H δe as in riekf.hpp,
+//   H_td = −J_π,c R_c ṁ,   H_b = J_π,c R_c R(q̂).
+// The lever b is observable only when the tool rotates (without rotation it
+// is a shift of p), t_d only when it moves.
+#include <cmath>
+
+#include <Eigen/Core>
+
+#include "oitrack/filter/state.hpp"
+
+namespace oitrack {
+
+constexpr int kCalDim = 4;             // [t_d, b_x, b_y, b_z]
+constexpr int kCalT = 0, kCalB = 1;    // offsets inside c
+constexpr int kAugDim = kErrDim + kCalDim;
+using VecC = Eigen::Matrix<double, kCalDim, 1>;
+using MatC = Eigen::Matrix<double, kCalDim, kCalDim>;
+using Mat15xC = Eigen::Matrix<double, kErrDim, kCalDim>;
+using Mat2xC = Eigen::Matrix<double, 2, kCalDim>;
+using Vec19 = Eigen::Matrix<double, kAugDim, 1>;
+using Mat19 = Eigen::Matrix<double, kAugDim, kAugDim>;
+using Mat2x19 = Eigen::Matrix<double, 2, kAugDim>;
+using Row19 = Eigen::Matrix<double, 1, kAugDim>;
+
+/// Which calibration states the filter estimates, and their priors.
+struct OnlineCalibrationOptions {
+  bool time_offset = true;     // observable whenever the tool moves
+  bool imu_position = false;   // observable only under rotation: off unless asked
+  double sigma_time_offset = 0.01;   // s, prior σ of t_d
+  double sigma_imu_position = 0.02;  // m, prior σ of each axis of b
+  double time_offset_walk = 1e-5;    // s/√s
+  double imu_position_walk = 1e-6;   // m/√s
+  bool any() const { return time_offset || imu_position; }
+
+  /// The prior covariance of c (a state switched off has zero variance and
+  /// never moves).
+  MatC prior() const {
+    MatC P = MatC::Zero();
+    if (time_offset) P(kCalT, kCalT) = sigma_time_offset * sigma_time_offset;
+    if (imu_position)
+      for (int k = 0; k < 3; ++k) P(kCalB + k, kCalB + k) = sigma_imu_position * sigma_imu_position;
+    return P;
+  }
+  /// Random-walk intensity per second on the diagonal of P_cc.
+  VecC walk() const {
+    VecC q = VecC::Zero();
+    if (time_offset) q[kCalT] = time_offset_walk * time_offset_walk;
+    if (imu_position) q.segment<3>(kCalB).setConstant(imu_position_walk * imu_position_walk);
+    return q;
+  }
+};
+
+/// The calibration part of the augmented state: estimate, covariance and
+/// cross-covariance with δe (in the estimator's own error definition).
+struct CalibrationBlock {
+  VecC c = VecC::Zero();
+  Mat15xC Pxc = Mat15xC::Zero();
+  MatC Pcc = MatC::Zero();
+
+  double time_offset() const { return c[kCalT]; }
+  Vec3 marker_offset() const { return c.segment<3>(kCalB); }
+  VecC sigma() const { return Pcc.diagonal().cwiseMax(0.0).cwiseSqrt(); }
+  bool finite() const { return c.allFinite() && Pxc.allFinite() && Pcc.allFinite(); }
+
+  Mat19 joint(const Mat15& Pxx) const {
+    Mat19 P;
+    P.topLeftCorner<kErrDim, kErrDim>() = Pxx;
+    P.topRightCorner<kErrDim, kCalDim>() = Pxc;
+    P.bottomLeftCorner<kCalDim, kErrDim>() = Pxc.transpose();
+    P.bottomRightCorner<kCalDim, kCalDim>() = Pcc;
+    return P;
+  }
+  void split(const Mat19& P, Mat15* Pxx) {
+    *Pxx = P.topLeftCorner<kErrDim, kErrDim>();
+    Pxc = P.topRightCorner<kErrDim, kCalDim>();
+    Pcc = P.bottomRightCorner<kCalDim, kCalDim>();
+  }
+};
+
+/// Sequential scalar Kalman rows on the dense augmented covariance, the
+/// same algebra as kalman::ScalarBatch (c ← c + kν, P ← P − φφᵀ/s; Σν²/s is
+/// the batch NIS) for rows h = [h_p, 0, h_q, 0, 0, h_c]: φ = P hᵀ uses only
+/// the ten columns h touches.
+class AugmentedBatch {
+ public:
+  explicit AugmentedBatch(const Mat19& P) : P_(P), c_(Vec19::Zero()) {}
+
+  bool update(const Row19& h, double e, double r, double* nis) {
+    static constexpr int kCols[10] = {kP, kP + 1, kP + 2, kQ, kQ + 1, kQ + 2, kErrDim, kErrDim + 1, kErrDim + 2,
+                                      kErrDim + 3};
+    Vec19 phi = Vec19::Zero();
+    double hc = 0.0;
+    for (int j : kCols) {
+      if (h[j] == 0.0) continue;
+      phi.noalias() += P_.col(j) * h[j];
+      hc += h[j] * c_[j];
+    }
+    double s = r;
+    for (int j : kCols) s += h[j] * phi[j];
+    if (!(s > 0.0) || !std::isfinite(s)) return false;
+    const double nu = e - hc;
+    const double inv = 1.0 / s;
+    c_.noalias() += phi * (nu * inv);
+    P_.noalias() -= (phi * inv) * phi.transpose();
+    if (nis) *nis += nu * nu * inv;
+    return true;
+  }
+  const Vec19& correction() const { return c_; }
+  /// P after the rows, made exactly symmetric.
+  Mat19 covariance() const { return 0.5 * (P_ + P_.transpose()); }
+
+ private:
+  Mat19 P_;
+  Vec19 c_;
+};
+
+}  // namespace oitrack

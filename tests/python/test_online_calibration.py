@@ -1,0 +1,93 @@
+"""The tracker's online calibration from Python: `Trajectory.calibration`,
+`oitrack calibrate online` writing the camera time offset and the IMU
+position back into the rig (from a rig 29 mm and 6 ms off), and refusing a
+recording that cannot determine them."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from oitrack import _core, replay
+from oitrack.cli import main
+from oitrack.sim import ScenarioConfig, simulate
+
+OFFSET = np.array([0.020, -0.015, 0.015])  # m: the rig's markers − the true ones (29.2 mm)
+STAMP = 0.006  # s: CAMERA stamps after the exposure
+
+
+@pytest.fixture(scope="module")
+def imperfect_unit(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    tmp = tmp_path_factory.mktemp("online")
+    sc = simulate(ScenarioConfig(kind="handheld", duration=40.0, seed=6, camera_stamp_offset=STAMP,
+                                 rig_marker_offset=tuple(OFFSET)))
+    (tmp / "rig.json").write_text(json.dumps(sc.rig))
+    (tmp / "rec.bin").write_bytes(sc.stream)
+    return {"tmp": tmp, "sc": sc}
+
+
+def _pos_rmse(traj: replay.Trajectory, sc, t_from: float) -> float:
+    idx = np.searchsorted(sc.t, traj.t - 1e-7)
+    keep = (traj.t - sc.t[0] >= t_from) & (idx < len(sc.t))
+    return float(np.sqrt(np.mean(np.sum((traj.p[keep] - sc.p[idx[keep]]) ** 2, axis=1))))
+
+
+def test_trajectory_carries_the_calibration(imperfect_unit: dict) -> None:
+    sc = imperfect_unit["sc"]
+    traj = replay.replay(sc.rig, sc.stream, calib_imu_position=True)
+    assert traj.calibration.shape == (len(traj), 4) and traj.calibration_sigma.shape == (len(traj), 4)
+    # The time offset converges to the stamp offset, the marker offset to −OFFSET.
+    assert traj.calibration[-1, 0] == pytest.approx(STAMP, abs=5e-4)
+    np.testing.assert_allclose(traj.calibration[-1, 1:], -OFFSET, atol=2e-3)
+    # Its σ shrinks from the prior as the tool moves and turns.
+    assert traj.calibration_sigma[-1, 0] < 0.1 * traj.calibration_sigma[0, 0]
+    assert traj.calibration_sigma[-1, 1:].max() < 0.1 * traj.calibration_sigma[0, 1:].min()
+    tracker = traj.stats["tracker"]
+    assert tracker["calib_time_offset"] and tracker["calib_imu_position"]
+    assert "online calibration: camera time offset" in tracker["summary"]
+    # Off: no columns (and the default leaves the IMU position alone).
+    plain = replay.replay(sc.rig, sc.stream, calib_time_offset=False)
+    assert plain.calibration.shape == (0, 4)
+    assert not plain.stats["tracker"]["calib_imu_position"]
+
+
+def test_calibrate_online_writes_the_rig_back(imperfect_unit: dict, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp, sc = imperfect_unit["tmp"], imperfect_unit["sc"]
+    out = tmp / "calibrated.json"
+    rc = main(["calibrate", "online", "--rig", str(tmp / "rig.json"), "--recording", str(tmp / "rec.bin"),
+               "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "camera time offset" in text and "markers moved by" in text
+    rig = json.loads(out.read_text())
+    _core.rig_validate(out.read_text(), str(out))
+    assert rig["camera"]["time_offset"] == pytest.approx(STAMP, abs=5e-4)
+    true_markers = np.array(sc.rig["markers"]) - OFFSET
+    err = np.linalg.norm(np.array(rig["markers"]) - true_markers, axis=1)
+    assert err.max() < 2e-3, err
+    assert rig["calibration"]["online"]["method"] == "online"
+    # The calibrated rig tracks without the online calibration as well as the
+    # nominal one with it, and far better than the nominal one without.
+    plain_nominal = replay.replay(sc.rig, sc.stream, calib_time_offset=False)
+    plain_calibrated = replay.replay(rig, sc.stream, calib_time_offset=False)
+    e_nom, e_cal = _pos_rmse(plain_nominal, sc, 5.0), _pos_rmse(plain_calibrated, sc, 5.0)
+    print(f"hand-held, rig 29.2 mm / 6 ms off: RMSE {e_nom * 1e3:.2f} mm with it, "
+          f"{e_cal * 1e3:.2f} mm with the rig `calibrate online` wrote")
+    assert e_cal < 2e-3 and e_nom > 10e-3
+
+
+def test_calibrate_online_refuses_what_the_recording_cannot_tell(tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    # At rest nothing is observable: nothing is written, and the message says what to record.
+    sc = simulate(ScenarioConfig(kind="static", duration=6.0, seed=2))
+    rig_path = tmp_path / "rig.json"
+    before = json.dumps(sc.rig)
+    rig_path.write_text(before)
+    (tmp_path / "rest.bin").write_bytes(sc.stream)
+    rc = main(["calibrate", "online", "--rig", str(rig_path), "--recording", str(tmp_path / "rest.bin")])
+    err = capsys.readouterr().err
+    assert rc != 0
+    assert "not written" in err and "record the tool moving" in err and "turning about several axes" in err
+    assert rig_path.read_text() == before
