@@ -19,8 +19,8 @@ SRCS    := $(wildcard src/*.c)
 HDRS    := $(wildcard src/*.h)
 
 HOSTCC  ?= cc
-SIMAVR_CFLAGS := $(shell pkg-config --cflags simavr 2>/dev/null || echo -I/usr/include/simavr)
-SIMAVR_LIBS   := $(shell pkg-config --libs simavr 2>/dev/null || echo -lsimavr) -lelf -lutil -lm
+SIMAVR_CFLAGS := -I/usr/include/simavr
+SIMAVR_LIBS   := -lsimavr
 
 ELFS := $(BUILD)/oitrack-fw.elf $(BUILD)/oitrack-fw-1k.elf $(BUILD)/oitrack-fw-slow.elf
 HIL  := $(BUILD)/oitrack-hil

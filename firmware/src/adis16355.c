@@ -54,8 +54,8 @@ uint8_t adis_smpl_prd(void) { return (uint8_t)SMPL_NS; }
 
 void adis_init(void)
 {
+    CS_PORT |= _BV(CS_BIT);                   /* CS high before it becomes an output: no glitch */
     DDRB |= _BV(PB0) | _BV(PB1) | _BV(PB2);   /* CS, SCK, MOSI out; MISO in */
-    CS_PORT |= _BV(CS_BIT);
     SPCR = _BV(SPE) | _BV(MSTR) | _BV(CPOL) | _BV(CPHA) | _BV(SPR0);   /* mode 3, /16 */
     SPSR = 0;
     write_reg(R_SMPL_PRD, (uint8_t)SMPL_NS);

@@ -48,10 +48,12 @@ static volatile uint32_t cam_t_us;
 static volatile uint32_t imu_samples;
 static volatile uint16_t imu_stale, imu_alarms;
 static volatile uint16_t imu_alarm_status;
+static volatile uint8_t cam_phase_pending, cam_running, cameras_ready;
+static uint8_t cam_countdown;
 
 static void text(const char *fmt, ...)
 {
-    char buf[120];
+    char buf[160];
     va_list ap;
     va_start(ap, fmt);
     int n = vsnprintf(buf, sizeof buf, fmt, ap);
@@ -81,9 +83,21 @@ ISR(TIMER5_CAPT_vect)
         for (uint8_t i = 0; i < 6; i++) { p[2 * i] = (uint8_t)s.v[i]; p[2 * i + 1] = (uint8_t)(s.v[i] >> 8); }
         wire_send(WIRE_IMU, seq_imu++, t, p, sizeof p);
     }
-    if (imu_samples % CAM_EVERY == 0) {
-        cam_t_us = t;
-        cam_due = 1;
+    /* The cameras expose every CAM_EVERY-th sample, counted from the first sample
+     * after their reset was released (they start their frame timing there). */
+    if (cam_phase_pending) {
+        cam_phase_pending = 0;
+        cam_countdown = 0;
+        cam_running = 1;
+    }
+    if (cam_running) {
+        if (cam_countdown == 0) {
+            cam_countdown = CAM_EVERY - 1;
+            cam_t_us = t;
+            cam_due = cameras_ready;
+        } else {
+            cam_countdown--;
+        }
     }
     imu_samples++;
     PORTB &= ~_BV(PIN_IMU_BUSY);
@@ -173,7 +187,14 @@ int main(void)
     if (!adis_check())
         text("IMU: SPI registers do not read back, ADIS16355 missing?");
 
-    PORTA |= _BV(PIN_CAM_RESET);
+    /* IMU samples flow from here on; the cameras are set up meanwhile. */
+    TIFR5 = _BV(ICF5);       /* forget an edge from before the set-up */
+    TIMSK5 |= _BV(ICIE5);
+
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+        PORTA |= _BV(PIN_CAM_RESET);
+        cam_phase_pending = 1;
+    }
     for (uint8_t i = 0; i < 20; i++) { _delay_ms(1); wdt_reset(); }
     twi_init();
     for (uint8_t c = 0; c < N_CAMERAS; c++) {
@@ -181,9 +202,7 @@ int main(void)
         if (r != TWI_OK)
             text("camera %u (I2C switch channel %u): %s at initialisation, sending empty slots", c, c, twi_err(r));
     }
-
-    TIFR5 = _BV(ICF5);       /* forget an edge from before the set-up */
-    TIMSK5 |= _BV(ICIE5);
+    cameras_ready = 1;
 
     uint16_t dropped_told = 0, stale_told = 0, alarms_told = 0;
     uint32_t next_report = clock_us();

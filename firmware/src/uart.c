@@ -17,10 +17,12 @@ volatile uint16_t uart_dropped;
 
 void uart_init(void)
 {
-    /* Double speed (U2X): 115200 is 117647 (+2.1 %), 500000 and 1000000 are exact. */
-    UBRR0 = (uint16_t)((F_CPU + 4UL * BAUD) / (8UL * BAUD) - 1);
+    /* Double speed (U2X): 115200 is 117647 (+2.1 %), 500000 and 1000000 are exact.
+     * The frame format first, the divider last (simavr derives its byte time when
+     * UBRR is written). */
     UCSR0A = _BV(U2X0);
     UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);   /* 8N1 */
+    UBRR0 = (uint16_t)((F_CPU + 4UL * BAUD) / (8UL * BAUD) - 1);
     UCSR0B = _BV(TXEN0);
 }
 
