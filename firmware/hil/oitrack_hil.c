@@ -125,6 +125,7 @@ static double t_of(avr_cycle_count_t c) { return ((double)c - (double)t0_cyc) / 
 
 /* ---------------------------------------------------------------- UART out */
 static FILE *out;
+static avr_cycle_count_t last_uart_cycle;
 static int out_fd = -1;
 static uint8_t fdbuf[512];
 static size_t fdlen;
@@ -151,6 +152,7 @@ static void uart_out(struct avr_irq_t *irq, uint32_t v, void *param)
     uint8_t b = (uint8_t)v;
     fputc(b, out);
     uart_bytes++;
+    last_uart_cycle = avr->cycle;
     if (out_fd >= 0) {
         fdbuf[fdlen++] = b;
         if (fdlen == sizeof fdbuf) fd_flush();
@@ -629,6 +631,11 @@ int main(int argc, char **argv)
         state = avr_run(avr);
         if (state == cpu_Done || state == cpu_Crashed) break;
     }
+    /* The trace is over (no more samples): let the UART drain so that the stream ends
+     * on a frame boundary, as when a device stops sampling (at most 2 s more). */
+    while (state != cpu_Done && state != cpu_Crashed && avr->cycle < end + 2 * (avr_cycle_count_t)F_CPU &&
+           avr->cycle - last_uart_cycle < 5000 * CYC_PER_US)
+        state = avr_run(avr);
     clock_gettime(CLOCK_MONOTONIC, &w1);
     if (out_fd >= 0 && fdlen) fd_flush();
     fclose(out);

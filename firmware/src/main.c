@@ -205,7 +205,7 @@ int main(void)
     cameras_ready = 1;
 
     uint16_t dropped_told = 0, stale_told = 0, alarms_told = 0;
-    uint32_t next_report = clock_us();
+    uint32_t next_drop = 0, next_stale = 0, next_alarm = 0;
     set_sleep_mode(SLEEP_MODE_IDLE);
     for (;;) {
         wdt_reset();
@@ -216,24 +216,24 @@ int main(void)
             ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { t = cam_t_us; cam_due = 0; }
             read_cameras(t);
         }
-        /* Warnings, at most once a second each. */
+        /* Warnings: at once, then at most once a second each while it goes on. */
         uint32_t now = clock_us();
-        if ((int32_t)(now - next_report) >= 0) {
-            next_report = now + 1000000UL;
-            uint16_t d, st, al, status;
-            ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { d = uart_dropped; st = imu_stale; al = imu_alarms; status = imu_alarm_status; }
-            if (al != alarms_told) {
-                text("IMU alarm: STATUS 0x%04x in %u samples", status, (unsigned)(uint16_t)(al - alarms_told));
-                alarms_told = al;
-            }
-            if (st != stale_told) {
-                text("IMU: %u samples without new data (ND clear), not sent", (unsigned)(uint16_t)(st - stale_told));
-                stale_told = st;
-            }
-            if (d != dropped_told) {
-                text("UART: %u frames dropped, transmit buffer full", (unsigned)(uint16_t)(d - dropped_told));
-                ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { dropped_told = uart_dropped; }
-            }
+        uint16_t d, st, al, status;
+        ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { d = uart_dropped; st = imu_stale; al = imu_alarms; status = imu_alarm_status; }
+        if (al != alarms_told && (int32_t)(now - next_alarm) >= 0) {
+            text("IMU alarm: STATUS 0x%04x in %u samples", status, (unsigned)(uint16_t)(al - alarms_told));
+            alarms_told = al;
+            next_alarm = now + 1000000UL;
+        }
+        if (st != stale_told && (int32_t)(now - next_stale) >= 0) {
+            text("IMU: %u samples without new data (ND clear), not sent", (unsigned)(uint16_t)(st - stale_told));
+            stale_told = st;
+            next_stale = now + 1000000UL;
+        }
+        if (d != dropped_told && (int32_t)(now - next_drop) >= 0) {
+            text("UART: transmit buffer full, %u frames dropped", (unsigned)(uint16_t)(d - dropped_told));
+            dropped_told = d;
+            next_drop = now + 1000000UL;
         }
         cli();
         if (!cam_due) {

@@ -11,6 +11,8 @@
 #error "TX_RING must be a power of two"
 #endif
 
+#define RESERVE 160
+
 static uint8_t ring[TX_RING];
 static volatile uint16_t head, tail;   /* head: next write, tail: next send */
 volatile uint16_t uart_dropped;
@@ -64,7 +66,11 @@ uint8_t wire_send(uint8_t type, uint16_t seq, uint32_t t_us, const uint8_t *payl
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
         uint16_t h = head;
         uint16_t used = (h - tail) & (TX_RING - 1);
-        if (used + len <= TX_RING - 1) {
+        /* IMU frames leave RESERVE bytes free: on an overloaded link IMU samples are
+         * dropped first, and CAMERA frames (the filter's corrections) and TEXT (the
+         * overrun warning) still get through. */
+        uint16_t room = type == WIRE_IMU ? TX_RING - 1 - RESERVE : TX_RING - 1;
+        if (used + len <= room) {
             for (uint8_t i = 0; i < 10; i++) { ring[h] = hdr[i]; h = (h + 1) & (TX_RING - 1); }
             for (uint8_t i = 0; i < n; i++) { ring[h] = payload[i]; h = (h + 1) & (TX_RING - 1); }
             ring[h] = (uint8_t)crc; h = (h + 1) & (TX_RING - 1);
