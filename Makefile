@@ -9,7 +9,7 @@ export CMAKE_BUILD_PARALLEL_LEVEL ?= 2
 
 CXX_SOURCES := $(shell find cpp bindings tests/cpp bench cmake -type f \( -name '*.hpp' -o -name '*.cpp' -o -name '*.c' -o -name 'CMakeLists.txt' -o -name '*.cmake' \) 2>/dev/null) CMakeLists.txt
 
-.PHONY: all setup demo test test-cpp test-python bench bench-latency bench-memory clean
+.PHONY: all setup demo demo-hil firmware test test-cpp test-python bench bench-latency bench-memory clean
 all: setup
 
 $(BUILD)/.sysdeps: scripts/sysdeps.sh
@@ -38,10 +38,19 @@ demo: setup
 
 test: test-cpp test-python
 
+# The acquisition firmware (avr-gcc) and its simulated hardware-in-the-loop harness
+# (libsimavr): built for the tests; without the AVR tools the firmware tests say so.
+firmware: $(BUILD)/.sysdeps
+	@$(MAKE) -s -C firmware all || echo "oitrack: firmware not built (see the message above); its tests will say so" >&2
+
+# The rail experiment through the firmware in simavr (about a minute).
+demo-hil: setup firmware
+	@$(BIN)/oitrack hil --scenario rail --duration 20 --out out/hil
+
 test-cpp: setup
 	@cd $(BUILD) && $(abspath $(BIN))/ctest --output-on-failure --no-tests=error -j2
 
-test-python: setup
+test-python: setup firmware
 	@$(BIN)/pytest -q
 
 # Benchmarks (not tests: these machines are shared and noisy; medians and
@@ -60,4 +69,4 @@ bench-memory: setup
 	@$(BIN)/python bench/bench_memory.py --minutes 60 --json $(BUILD)/bench_memory.json
 
 clean:
-	rm -rf $(BUILD) $(VENV)
+	rm -rf $(BUILD) $(VENV) firmware/build

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Installs the Debian 12 packages the C++ build needs, or says how to.
+# Installs the Debian 12 packages the C++ build and the firmware need, or says how to.
 set -euo pipefail
 pkgs=(libeigen3-dev libopencv-calib3d-dev libopencv-imgcodecs-dev libgtest-dev
-      libbenchmark-dev nlohmann-json3-dev libopenigtlink-dev pkg-config)
+      libbenchmark-dev nlohmann-json3-dev libopenigtlink-dev pkg-config
+      gcc-avr avr-libc binutils-avr simavr libsimavr-dev)   # the last line: firmware/ and its HIL
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

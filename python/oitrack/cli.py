@@ -17,6 +17,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("record", "oitrack.record", "record a serial port's raw stream"),
     ("report", "oitrack.report", "run the experiments and write a report"),
     ("rig", "oitrack.rig_check", "check a rig file: marker layout (tool design)"),
+    ("hil", "oitrack.hil", "run the acquisition firmware in simavr against a simulated scenario"),
 ]
 
 
