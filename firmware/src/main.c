@@ -10,6 +10,7 @@
  * (idle) when there is nothing to do and feeds the watchdog. */
 #include <avr/io.h>
 #include <avr/interrupt.h>
+#include <avr/pgmspace.h>
 #include <avr/sleep.h>
 #include <avr/wdt.h>
 #include <util/atomic.h>
@@ -51,12 +52,13 @@ static volatile uint16_t imu_alarm_status;
 static volatile uint8_t cam_phase_pending, cam_running, cameras_ready;
 static uint8_t cam_countdown;
 
-static void text(const char *fmt, ...)
+/* A TEXT frame; the format lives in flash (PSTR). */
+static void text_P(const char *fmt, ...)
 {
     char buf[160];
     va_list ap;
     va_start(ap, fmt);
-    int n = vsnprintf(buf, sizeof buf, fmt, ap);
+    int n = vsnprintf_P(buf, sizeof buf, fmt, ap);
     va_end(ap);
     if (n < 0) return;
     if (n >= (int)sizeof buf) n = sizeof buf - 1;
@@ -141,7 +143,7 @@ static void read_cameras(uint32_t t_exp)
         if (!cam_ok[c]) {
             wii_empty(b[c]);
             if ((int32_t)(clock_us() - cam_retry_us[c]) >= 0 && camera_init(c) == TWI_OK)
-                text("camera %u: answering again, re-initialised", c);
+                text_P(PSTR("camera %u: answering again, re-initialised"), c);
             continue;
         }
         uint8_t r = wii_select(c);
@@ -151,7 +153,7 @@ static void read_cameras(uint32_t t_exp)
             cam_ok[c] = 0;
             cam_failures[c]++;
             cam_retry_us[c] = clock_us() + CAM_RETRY_US;
-            text("camera %u (I2C switch channel %u): %s, sending empty slots", c, c, twi_err(r));
+            text_P(PSTR("camera %u (I2C switch channel %u): %s, sending empty slots"), c, c, twi_err(r));
         }
     }
     uint8_t p[5 * N_CAMERAS * N_SLOTS], *q = p;
@@ -175,8 +177,8 @@ int main(void)
     sei();
 
     /* The boot banner is the first frame after any reset (TEXT, seq 0). */
-    text("oitrack-fw " FW_VERSION " ATmega2560: ADIS16355 SMPL_PRD 0x%02x (nominal %u Hz), "
-         "cameras every %u samples, %lu baud; reset: %s",
+    text_P(PSTR("oitrack-fw " FW_VERSION " ATmega2560: ADIS16355 SMPL_PRD 0x%02x (nominal %u Hz), "
+         "cameras every %u samples, %lu baud; reset: %s"),
          adis_smpl_prd(), (unsigned)IMU_RATE_HZ, (unsigned)CAM_EVERY, (unsigned long)BAUD,
          cause_text(reset_cause));
     wdt_enable(WDTO_500MS);
@@ -185,7 +187,7 @@ int main(void)
     for (uint8_t i = 0; i < 150; i++) { _delay_ms(1); wdt_reset(); }
     adis_init();
     if (!adis_check())
-        text("IMU: SPI registers do not read back, ADIS16355 missing?");
+        text_P(PSTR("IMU: SPI registers do not read back, ADIS16355 missing?"));
 
     /* IMU samples flow from here on; the cameras are set up meanwhile. */
     TIFR5 = _BV(ICF5);       /* forget an edge from before the set-up */
@@ -200,7 +202,7 @@ int main(void)
     for (uint8_t c = 0; c < N_CAMERAS; c++) {
         uint8_t r = camera_init(c);
         if (r != TWI_OK)
-            text("camera %u (I2C switch channel %u): %s at initialisation, sending empty slots", c, c, twi_err(r));
+            text_P(PSTR("camera %u (I2C switch channel %u): %s at initialisation, sending empty slots"), c, c, twi_err(r));
     }
     cameras_ready = 1;
 
@@ -221,17 +223,17 @@ int main(void)
         uint16_t d, st, al, status;
         ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { d = uart_dropped; st = imu_stale; al = imu_alarms; status = imu_alarm_status; }
         if (al != alarms_told && (int32_t)(now - next_alarm) >= 0) {
-            text("IMU alarm: STATUS 0x%04x in %u samples", status, (unsigned)(uint16_t)(al - alarms_told));
+            text_P(PSTR("IMU alarm: STATUS 0x%04x in %u samples"), status, (unsigned)(uint16_t)(al - alarms_told));
             alarms_told = al;
             next_alarm = now + 1000000UL;
         }
         if (st != stale_told && (int32_t)(now - next_stale) >= 0) {
-            text("IMU: %u samples without new data (ND clear), not sent", (unsigned)(uint16_t)(st - stale_told));
+            text_P(PSTR("IMU: %u samples without new data (ND clear), not sent"), (unsigned)(uint16_t)(st - stale_told));
             stale_told = st;
             next_stale = now + 1000000UL;
         }
         if (d != dropped_told && (int32_t)(now - next_drop) >= 0) {
-            text("UART: transmit buffer full, %u frames dropped", (unsigned)(uint16_t)(d - dropped_told));
+            text_P(PSTR("UART: transmit buffer full, %u frames dropped"), (unsigned)(uint16_t)(d - dropped_told));
             dropped_told = d;
             next_drop = now + 1000000UL;
         }
