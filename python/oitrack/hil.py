@@ -12,8 +12,11 @@ hardware would run, with every part but the chip simulated:
    sends on its UART go into a pseudo-terminal (and ``DIR/stream.bin``);
 3. ``oitrack-rt`` reads the pseudo-terminal like a serial port and writes its poses;
 4. the poses are compared with the truth, and with ``oitrack-rt`` on the same scenario
-   streamed directly (the simulator's measurements at full resolution, every camera
-   exposure the firmware read, encoded as ``oitrack simulate`` encodes them).
+   streamed directly (every sample, the camera exposures the firmware read, encoded
+   as ``oitrack simulate`` encodes them): once with the sensor values the trace holds
+   (``direct-sensor.bin``: what the firmware itself costs) and once with the
+   simulator's 1/16-pixel blobs (``direct.bin``: adds the cost of the sensor's whole
+   pixels).
 
 DIR gets what ``oitrack simulate`` leaves (``rig.json``, ``truth.tum`` on the
 firmware's clock, ``stream.bin``: the firmware's bytes, replayable), plus ``trace.bin``,
@@ -140,6 +143,14 @@ def trace_from_stream(stream: bytes, cameras: int = 2) -> Trace:
     ct = np.asarray(cam_t, dtype=np.int64)[order] - t0
     keep = ct >= 0
     b, ct = b[keep], ct[keep]
+    # Exposures are at sample instants; the simulator rounds both clocks to 1 µs on
+    # its own, so snap to the sample (the harness and the tests look them up exactly).
+    rel = t_imu - t0
+    near = np.clip(np.searchsorted(rel, ct), 1, len(rel) - 1) if len(rel) > 1 else np.zeros(len(ct), int)
+    if len(rel) > 1:
+        near = np.where(np.abs(rel[near - 1] - ct) <= np.abs(rel[near] - ct), near - 1, near)
+    snap = np.abs(rel[near] - ct) <= 2
+    ct = np.where(snap, rel[near], ct)
     x16, y16, s16 = b["x"], b["y"], b["s"]
     empty = x16 == EMPTY
     # The sensor reports whole pixels of its 1024 × 768 grid and a 4-bit size.
@@ -157,12 +168,13 @@ def trace_from_stream(stream: bytes, cameras: int = 2) -> Trace:
 # --- the direct stream -----------------------------------------------------------------
 
 
-def direct_stream(trace: Trace, cam_every: int, stamps_us: np.ndarray | None = None,
-                  banner: str = "oitrack hil: direct stream") -> bytes:
+def direct_stream(trace: Trace, cam_every: int, stamps_us: np.ndarray | None = None, *,
+                  full_resolution: bool = True, banner: str = "oitrack hil: direct stream") -> bytes:
     """The same measurements streamed without the firmware: every IMU sample, the
-    exposure of every ``cam_every``-th sample at the simulator's full resolution, the
-    CAMERA frame right after its IMU frame. ``stamps_us``: device times per sample
-    (default: the trace's)."""
+    exposure of every ``cam_every``-th sample, the CAMERA frame right after its IMU
+    frame. ``full_resolution``: the simulator's 1/16-pixel blobs (``oitrack simulate``'s
+    stream); otherwise the sensor's whole pixels (what the trace's sensors report).
+    ``stamps_us``: device times per sample (default: the trace's)."""
     t = trace.imu_t_us.astype(np.int64) if stamps_us is None else np.asarray(stamps_us, dtype=np.int64)
     cam_index = {int(ct): j for j, ct in enumerate(trace.cam_t_us)}
     out = bytearray(encode_frame(TYPE_TEXT, 0, int(t[0]), banner.encode()))
@@ -174,7 +186,10 @@ def direct_stream(trace: Trace, cam_every: int, stamps_us: np.ndarray | None = N
             if j is None:
                 continue
             rec = np.zeros((trace.cameras, trace.slots), dtype=[("x", "<u2"), ("y", "<u2"), ("s", "u1")])
-            rec["x"], rec["y"], rec["s"] = trace.cam_x16[j], trace.cam_y16[j], trace.cam_s16[j]
+            if full_resolution:
+                rec["x"], rec["y"], rec["s"] = trace.cam_x16[j], trace.cam_y16[j], trace.cam_s16[j]
+            else:
+                rec["x"], rec["y"], rec["s"] = trace.wire_blobs(j)
             out += encode_frame(TYPE_CAMERA, seq_c, int(t[k]), rec.tobytes())
             seq_c += 1
     return bytes(out)
@@ -233,14 +248,15 @@ class HilRun:
 def run_harness(trace_path: Path, out_path: Path, variant: str = "250", *, nack: Sequence[str] = (),
                 alarm: str | None = None, hang_at: float | None = None, start_ms: float = 400.0,
                 tail_ms: float = 100.0, fd: int | None = None, build: Path | None = None,
-                timeout: float = 600.0) -> HilRun:
+                cam_every: int | None = None, timeout: float = 600.0) -> HilRun:
     """The firmware ``variant`` in the harness on a trace file; the UART bytes go to
     ``out_path`` (and ``fd``). Fault options as the harness takes them."""
     build = build or build_firmware()
     elf = build / VARIANTS[variant][0]
     stats_path = out_path.with_name(out_path.stem + "-stats.json")
     cmd = [str(build / "oitrack-hil"), "--elf", str(elf), "--trace", str(trace_path), "--out", str(out_path),
-           "--stats", str(stats_path), "--start-ms", str(start_ms), "--tail-ms", str(tail_ms)]
+           "--stats", str(stats_path), "--start-ms", str(start_ms), "--tail-ms", str(tail_ms),
+           "--cam-every", str(cam_every or VARIANTS[variant][2])]
     for n in nack:
         cmd += ["--nack", n]
     if alarm:
@@ -303,7 +319,6 @@ def match_imu(dec: Decoded, trace: Trace, first: int = 0) -> np.ndarray:
     """Trace sample index of each decoded IMU frame from ``first`` on, found by the
     stamps (the device clock runs at a constant offset to the trace within an epoch)."""
     t = dec.imu_t[first:]
-    off = int(t[0]) - int(trace.imu_t_us[np.argmin(np.abs(trace.imu_t_us.astype(np.int64) - 0))])
     # The first frame of the epoch: its counts identify the sample (unique with noise).
     match = np.flatnonzero((trace.imu == dec.imu[first]).all(axis=1))
     if len(match) == 0:
@@ -415,6 +430,8 @@ def run(args: argparse.Namespace) -> int:
                 rt_proc.wait(timeout=10)
         rt_err = (out / "rt.err").read_text()
     dec = decode(h.stream, trace.cameras)
+    if len(sc.t) != len(trace.imu_t_us):
+        raise ValueError("the scenario and its trace differ in IMU samples")
     timing, k = imu_timing(dec, trace)
     # Truth on the firmware's clock: a constant offset to the trace within one epoch.
     t_fw = (trace.imu_t_us.astype(np.int64) + round(timing.offset_us)) / 1e6
@@ -424,24 +441,31 @@ def run(args: argparse.Namespace) -> int:
         f.write("# oitrack hil ground truth on the firmware's clock: t tx ty tz qx qy qz qw\n")
         for ti, pi, qi in zip(truth.t, truth.p, truth.q):
             f.write(f"{ti:.6f} {pi[0]:.9f} {pi[1]:.9f} {pi[2]:.9f} {qi[0]:.9f} {qi[1]:.9f} {qi[2]:.9f} {qi[3]:.9f}\n")
-    direct = direct_stream(trace, cam_every, trace.imu_t_us.astype(np.int64) + round(timing.offset_us))
-    (out / "direct.bin").write_bytes(direct)
+    stamps = trace.imu_t_us.astype(np.int64) + round(timing.offset_us)
+    (out / "direct.bin").write_bytes(direct_stream(trace, cam_every, stamps))
+    (out / "direct-sensor.bin").write_bytes(direct_stream(trace, cam_every, stamps, full_resolution=False))
     d_p = _rt_file(rt, rig_path, out / "direct.bin", out / "direct.tum", baud)
+    s_p = _rt_file(rt, rig_path, out / "direct-sensor.bin", out / "direct-sensor.tum", baud)
     settle = float(truth.t[0]) + 2.0
     res: dict[str, Any] = {"scenario": args.scenario, "duration": args.duration, "imu_rate": imu_rate,
                            "cam_every": cam_every, "baud": baud, "harness": h.stats,
                            "imu_timing": timing.__dict__, "frames": {"imu": len(dec.imu_t), "camera": len(dec.cam_t),
                                                                       "text": len(dec.texts)},
                            "texts": [t for _, _, t in dec.texts]}
-    for name, path, err in (("hil", hil_tum, rt_err), ("direct", out / "direct.tum", d_p.stderr)):
+    runs = (("hil", hil_tum, rt_err), ("direct", out / "direct.tum", d_p.stderr),
+            ("direct_sensor", out / "direct-sensor.tum", s_p.stderr))
+    for name, path, err in runs:
         try:
             est = read_tum(path)
             r = pose_rmse(est, truth, t_min=settle)
             res[name] = {"position_rmse_m": r.position, "orientation_rmse_deg": r.orientation_deg, "n": r.n}
         except (OSError, ValueError) as exc:
             res[name] = {"error": str(exc), "rt_stderr": err[-2000:]}
-    if "position_rmse_m" in res["hil"] and "position_rmse_m" in res["direct"]:
-        res["position_ratio"] = res["hil"]["position_rmse_m"] / res["direct"]["position_rmse_m"]
+    if all("position_rmse_m" in res[n] for n, _, _ in runs):
+        # Against the same sensor values streamed directly (the firmware's own cost) and
+        # against the simulator's full-resolution stream (adds the sensor's whole pixels).
+        res["position_ratio"] = res["hil"]["position_rmse_m"] / res["direct_sensor"]["position_rmse_m"]
+        res["position_ratio_full_resolution"] = res["hil"]["position_rmse_m"] / res["direct"]["position_rmse_m"]
     (out / "hil.json").write_text(json.dumps(res, indent=2) + "\n")
     st = h.stats
     cyc = 1e6 / st["f_cpu"]
@@ -455,16 +479,19 @@ def run(args: argparse.Namespace) -> int:
     print(f"  CPU: IMU sample {ib['mean']:.0f} cycles (max {ib['max']}, {ib['mean'] * cyc:.0f} µs, "
           f"{100 * ib['mean'] * imu_rate / st['f_cpu']:.1f} % at {imu_rate} Hz); camera read {cb['mean']:.0f} cycles "
           f"(max {cb['max']}, {cb['mean'] * cyc:.0f} µs)")
-    for name in ("hil", "direct"):
+    labels = {"hil": "through the firmware", "direct_sensor": "direct, sensor pixels",
+              "direct": "direct, 1/16 px (simulate)"}
+    for name, _, _ in runs:
         r = res[name]
         if "position_rmse_m" in r:
-            print(f"  {name:6s}: position RMSE {r['position_rmse_m'] * 1e3:.3f} mm, orientation "
+            print(f"  {labels[name]:27s}: position RMSE {r['position_rmse_m'] * 1e3:.3f} mm, orientation "
                   f"{r['orientation_rmse_deg']:.3f}° ({r['n']} poses)")
         else:
-            print(f"  {name:6s}: {r['error']}")
+            print(f"  {labels[name]:27s}: {r['error']}")
     if "position_ratio" in res:
-        print(f"  firmware / direct position RMSE: {res['position_ratio']:.3f}")
-    print(f"  wrote {out}/rig.json, truth.tum, stream.bin, hil.tum, direct.tum, hil.json")
+        print(f"  position RMSE ratio: firmware / direct {res['position_ratio']:.3f} (same sensor values), "
+              f"{res['position_ratio_full_resolution']:.3f} (against 1/16 px)")
+    print(f"  wrote {out}/rig.json, truth.tum, stream.bin, hil.tum, direct.tum, direct-sensor.tum, hil.json")
     return 0
 
 
