@@ -211,7 +211,8 @@ def build_firmware(fw_dir: Path | None = None, quiet: bool = True) -> Path:
     p = subprocess.run(["make", "-s", "-C", str(fw_dir), "all"], capture_output=True, text=True)
     if p.returncode != 0:
         msg = (p.stderr.strip() or p.stdout.strip()).splitlines()
-        raise OSError("firmware build failed: " + (msg[-1] if msg else f"make exit {p.returncode}"))
+        ours = [m for m in msg if m.startswith("firmware: ")]   # the Makefile's check-tools
+        raise OSError("firmware build failed: " + (ours[0] if ours else msg[-1] if msg else f"make exit {p.returncode}"))
     if not quiet and p.stdout.strip():
         print(p.stdout.strip(), file=sys.stderr)
     return fw_dir / "build"
@@ -383,7 +384,7 @@ def simulate_trace(kind: str, duration: float, seed: int, imu_rate: float):
     return sc, trace_from_stream(sc.stream, len(sc.rig["cameras"]))
 
 
-def _rt_file(rt: str, rig: Path, stream: Path, tum: Path, baud: int) -> subprocess.CompletedProcess:
+def _rt_file(rt: str, rig: Path, stream: Path, tum: Path) -> subprocess.CompletedProcess:
     return subprocess.run([rt, "--rig", str(rig), "--input", str(stream), "--output", str(tum)],
                           capture_output=True, text=True, timeout=600)
 
@@ -409,7 +410,7 @@ def run(args: argparse.Namespace) -> int:
     kw = dict(nack=args.nack, alarm=args.alarm, hang_at=args.hang_at, build=build)
     if args.file:
         h = run_harness(trace_path, stream_path, variant, **kw)
-        rt_p = _rt_file(rt, rig_path, stream_path, hil_tum, baud)
+        rt_p = _rt_file(rt, rig_path, stream_path, hil_tum)
         rt_err = rt_p.stderr
     else:
         master, slave = os.openpty()
@@ -444,8 +445,8 @@ def run(args: argparse.Namespace) -> int:
     stamps = trace.imu_t_us.astype(np.int64) + round(timing.offset_us)
     (out / "direct.bin").write_bytes(direct_stream(trace, cam_every, stamps))
     (out / "direct-sensor.bin").write_bytes(direct_stream(trace, cam_every, stamps, full_resolution=False))
-    d_p = _rt_file(rt, rig_path, out / "direct.bin", out / "direct.tum", baud)
-    s_p = _rt_file(rt, rig_path, out / "direct-sensor.bin", out / "direct-sensor.tum", baud)
+    d_p = _rt_file(rt, rig_path, out / "direct.bin", out / "direct.tum")
+    s_p = _rt_file(rt, rig_path, out / "direct-sensor.bin", out / "direct-sensor.tum")
     settle = float(truth.t[0]) + 2.0
     res: dict[str, Any] = {"scenario": args.scenario, "duration": args.duration, "imu_rate": imu_rate,
                            "cam_every": cam_every, "baud": baud, "harness": h.stats,
