@@ -106,7 +106,10 @@ static double start_ms = 400, tail_ms = 100;
 struct window { int cam; double t0, t1; };
 static struct window nack[8];
 static int n_nack;
-static double alarm_t0 = -1, alarm_t1 = -1, hang_at = -1;
+static double alarm_t0 = -1, alarm_t1 = -1, hang_at = -1, stale_t0 = -1, stale_t1 = -1;
+static struct window hold[8];
+static int n_hold;
+static uint64_t twi_held, stale_edges;
 static int hang_done;
 
 struct stat_acc { uint64_t n, sum, min, max; };
@@ -267,13 +270,16 @@ static uint8_t tw_status, tw_rx;
 
 static int wii_configured(const struct wii *w) { return w->reg[0x30] == 0x08 && w->reg[0x33] == 0x03; }
 
-static int nacking(int c)
+static int in_window(const struct window *w, int n, int c)
 {
     double t = t_of(avr->cycle);
-    for (int i = 0; i < n_nack; i++)
-        if (nack[i].cam == c && t >= nack[i].t0 && t < nack[i].t1) return 1;
+    for (int i = 0; i < n; i++)
+        if (w[i].cam == c && t >= w[i].t0 && t < w[i].t1) return 1;
     return 0;
 }
+static int nacking(int c) { return in_window(nack, n_nack, c); }
+/* A sensor that holds SCL low (clock stretching without end) once addressed. */
+static int holding(int c) { return c >= 0 && c < MAXCAM && in_window(hold, n_hold, c); }
 
 static void wii_snapshot(int c)
 {
@@ -395,6 +401,9 @@ static void twcr_write(avr_t *a, avr_io_addr_t addr, uint8_t v, void *param)
         int ack = tw_address(a->data[A_TWDR]);
         if (!ack) twi_nacks++;
         tw_status = tw_rd ? (ack ? 0x40 : 0x48) : (ack ? 0x18 : 0x20);
+    } else if (holding(tw_target)) {
+        twi_held++;
+        return;   /* SCL held low: the byte never completes, TWINT never comes */
     } else if (!tw_rd) {
         tw_status = tw_write_byte(a->data[A_TWDR]) ? 0x28 : 0x30;
     } else {
@@ -445,8 +454,11 @@ static avr_cycle_count_t dr_rise(avr_t *a, avr_cycle_count_t when, void *param)
 {
     (void)param;
     uint32_t k = cur_sample;
-    /* The output registers update and data-ready rises at the sample instant. */
-    load_sample(k);
+    /* The output registers update and data-ready rises at the sample instant; in a
+     * --stale window data-ready pulses without new registers (ND stays clear). */
+    double ts = imu[k].t_us * 1e-6;
+    if (stale_t0 >= 0 && ts >= stale_t0 && ts < stale_t1) stale_edges++;
+    else load_sample(k);
     last_dr_k = k;
     if (grid_pending) { grid_k0 = k; grid_pending = 0; grid_set = 1; }
     avr_raise_irq(irq_dr, 1);
@@ -541,7 +553,8 @@ static void usage(void)
 {
     fprintf(stderr,
             "usage: oitrack-hil --elf FW.elf --trace TRACE.bin --out STREAM.bin [--fd N] [--stats FILE.json]\n"
-            "                   [--cam-every N] [--start-ms MS] [--tail-ms MS] [--nack CAM:T0:T1] [--alarm T0:T1] [--hang-at T]\n"
+            "                   [--cam-every N] [--start-ms MS] [--tail-ms MS] [--nack CAM:T0:T1] [--hold CAM:T0:T1]\n"
+            "                   [--alarm T0:T1] [--stale T0:T1] [--hang-at T]\n"
             "                   [--realtime]\n"
             "Times T are seconds after the trace's first IMU sample.\n");
     exit(2);
@@ -574,6 +587,11 @@ int main(int argc, char **argv)
         else if (!strcmp(a, "--hang-at")) hang_at = atof(v);
         else if (!strcmp(a, "--cam-every")) cam_every = (unsigned)atoi(v) ? (unsigned)atoi(v) : 1;
         else if (!strcmp(a, "--alarm")) { if (sscanf(v, "%lf:%lf", &alarm_t0, &alarm_t1) != 2) usage(); }
+        else if (!strcmp(a, "--stale")) { if (sscanf(v, "%lf:%lf", &stale_t0, &stale_t1) != 2) usage(); }
+        else if (!strcmp(a, "--hold")) {
+            if (n_hold == 8 || sscanf(v, "%d:%lf:%lf", &hold[n_hold].cam, &hold[n_hold].t0, &hold[n_hold].t1) != 3) usage();
+            n_hold++;
+        }
         else if (!strcmp(a, "--nack")) {
             if (n_nack == 8 || sscanf(v, "%d:%lf:%lf", &nack[n_nack].cam, &nack[n_nack].t0, &nack[n_nack].t1) != 3) usage();
             n_nack++;
@@ -660,8 +678,9 @@ int main(int argc, char **argv)
             (unsigned long long)spi_transfers, spi_sclk_max, (unsigned long long)spi_fast,
             (unsigned long long)spi_mode_errors, (unsigned long long)spi_stall_short, adis_reg[0x36] & 0xFF,
             adis_reg[0x34] & 0xFF);
-    fprintf(sf, "  \"twi\": {\"scl_max_hz\": %u, \"nacks\": %llu, \"conflicts\": %llu},\n", twi_scl_max,
-            (unsigned long long)twi_nacks, (unsigned long long)twi_conflicts);
+    fprintf(sf, "  \"twi\": {\"scl_max_hz\": %u, \"nacks\": %llu, \"conflicts\": %llu, \"held\": %llu},\n",
+            twi_scl_max, (unsigned long long)twi_nacks, (unsigned long long)twi_conflicts, (unsigned long long)twi_held);
+    fprintf(sf, "  \"stale_edges\": %llu,\n", (unsigned long long)stale_edges);
     fprintf(sf, "  \"cameras\": [");
     for (int c = 0; c < MAXCAM; c++)
         fprintf(sf, "%s{\"configured\": %s, \"reads\": %llu, \"sens1\": \"%02x%02x%02x%02x%02x%02x%02x%02x%02x\", "

@@ -140,12 +140,8 @@ static void read_cameras(uint32_t t_exp)
     PORTB |= _BV(PIN_CAM_BUSY);
     struct blob b[N_CAMERAS][N_SLOTS];
     for (uint8_t c = 0; c < N_CAMERAS; c++) {
-        if (!cam_ok[c]) {
-            wii_empty(b[c]);
-            if ((int32_t)(clock_us() - cam_retry_us[c]) >= 0 && camera_init(c) == TWI_OK)
-                text_P(PSTR("camera %u: answering again, re-initialised"), c);
-            continue;
-        }
+        wii_empty(b[c]);
+        if (!cam_ok[c]) continue;
         uint8_t r = wii_select(c);
         if (r == TWI_OK) r = wii_read(b[c]);
         if (r != TWI_OK) {
@@ -164,6 +160,15 @@ static void read_cameras(uint32_t t_exp)
             *q++ = b[c][s].size;
         }
     wire_send(WIRE_CAMERA, seq_cam++, t_exp, p, sizeof p);
+    /* A silent camera is re-initialised after the frame is out (it takes ~40 ms, less
+     * than a camera period, so the next frame is still read from its own exposure),
+     * one camera per frame. */
+    for (uint8_t c = 0; c < N_CAMERAS; c++) {
+        if (cam_ok[c] || (int32_t)(clock_us() - cam_retry_us[c]) < 0) continue;
+        if (camera_init(c) == TWI_OK)
+            text_P(PSTR("camera %u: answering again, re-initialised"), c);
+        break;
+    }
     PORTB &= ~_BV(PIN_CAM_BUSY);
 }
 

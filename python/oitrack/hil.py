@@ -247,7 +247,7 @@ class HilRun:
 
 
 def run_harness(trace_path: Path, out_path: Path, variant: str = "250", *, nack: Sequence[str] = (),
-                alarm: str | None = None, hang_at: float | None = None, start_ms: float = 400.0,
+                hold: Sequence[str] = (), alarm: str | None = None, stale: str | None = None, hang_at: float | None = None, start_ms: float = 400.0,
                 tail_ms: float = 100.0, fd: int | None = None, build: Path | None = None,
                 cam_every: int | None = None, timeout: float = 600.0) -> HilRun:
     """The firmware ``variant`` in the harness on a trace file; the UART bytes go to
@@ -260,8 +260,12 @@ def run_harness(trace_path: Path, out_path: Path, variant: str = "250", *, nack:
            "--cam-every", str(cam_every or VARIANTS[variant][2])]
     for n in nack:
         cmd += ["--nack", n]
+    for n in hold:
+        cmd += ["--hold", n]
     if alarm:
         cmd += ["--alarm", alarm]
+    if stale:
+        cmd += ["--stale", stale]
     if hang_at is not None:
         cmd += ["--hang-at", str(hang_at)]
     pass_fds: tuple[int, ...] = ()
@@ -369,7 +373,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "pseudo-terminal while it runs")
     parser.add_argument("--nack", action="append", default=[], metavar="CAM:T0:T1",
                         help="camera CAM does not answer on I2C from T0 to T1 s (repeatable)")
+    parser.add_argument("--hold", action="append", default=[], metavar="CAM:T0:T1",
+                        help="camera CAM holds the I2C clock low once addressed, from T0 to T1 s (repeatable)")
     parser.add_argument("--alarm", metavar="T0:T1", help="the IMU's alarm flag from T0 to T1 s")
+    parser.add_argument("--stale", metavar="T0:T1", help="the IMU's data-ready pulses without new data from T0 to T1 s")
     parser.add_argument("--hang-at", type=float, metavar="T", help="the firmware locks up at T s (watchdog reset)")
 
 
@@ -407,7 +414,7 @@ def run(args: argparse.Namespace) -> int:
     rig_path.write_text(json.dumps(rig, indent=2) + "\n")
     stream_path = out / "stream.bin"
     hil_tum = out / "hil.tum"
-    kw = dict(nack=args.nack, alarm=args.alarm, hang_at=args.hang_at, build=build)
+    kw = dict(nack=args.nack, hold=args.hold, alarm=args.alarm, stale=args.stale, hang_at=args.hang_at, build=build)
     if args.file:
         h = run_harness(trace_path, stream_path, variant, **kw)
         rt_p = _rt_file(rt, rig_path, stream_path, hil_tum)

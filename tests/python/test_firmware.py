@@ -204,6 +204,34 @@ def test_nacking_camera_warns_sends_empty_slots_and_never_hangs(work, build, tra
     assert c.run.stats["twi"]["nacks"] >= 2
 
 
+def test_camera_holding_the_bus_times_out_and_never_hangs(work, build, trace8):
+    tr, p = trace8
+    c = _case(work, build, "hold", tr, p, "250", hold=["0:2.0:3.0"])
+    timing, _ = hil.imu_timing(c.dec, c.trace)
+    assert timing.missed == 0 and timing.seq_gaps == 0 and timing.n == len(tr.imu_t_us)
+    assert np.all(np.diff(c.dec.cam_seq) == 1) and len(c.dec.cam_t) == (len(tr.imu_t_us) + 9) // 10
+    assert c.run.stats["twi"]["held"] >= 1
+    warn = [t for t in c.dec.texts if t[2].startswith("camera 0 (I2C switch channel 0): timeout")]
+    assert len(warn) == 1 and 2.0 <= (warn[0][1] - timing.offset_us) / 1e6 < 2.045
+    t_cam = (c.dec.cam_t - timing.offset_us) / 1e6
+    during = (t_cam > 2.04) & (t_cam < 3.0)
+    assert (c.dec.cam["x"][during, 0] == 0xFFFF).all()
+    _check_cameras_exact(c, timing, cams=(1,))   # the other camera is untouched
+
+
+def test_imu_without_new_data_is_not_sent(work, build, trace8):
+    tr, p = trace8
+    c = _case(work, build, "stale", tr, p, "250", stale="4.0:4.2")
+    assert c.run.stats["stale_edges"] == 50
+    timing, k = hil.imu_timing(c.dec, c.trace)
+    np.testing.assert_array_equal(c.dec.imu, tr.imu[k])
+    skipped = (tr.imu_t_us >= 4_000_000) & (tr.imu_t_us < 4_200_000)
+    assert set(np.flatnonzero(~np.isin(np.arange(len(tr.imu_t_us)), k))) == set(np.flatnonzero(skipped))
+    n = sum(int(re.search(r"IMU: (\d+) samples without new data", t[2]).group(1))
+            for t in c.dec.texts if "without new data" in t[2])
+    assert n == 50
+
+
 def test_imu_alarm_bit_is_reported(work, build, trace8):
     tr, p = trace8
     c = _case(work, build, "alarm", tr, p, "250", alarm="3.0:3.5")
