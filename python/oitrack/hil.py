@@ -391,6 +391,15 @@ def simulate_trace(kind: str, duration: float, seed: int, imu_rate: float):
     return sc, trace_from_stream(sc.stream, len(sc.rig["cameras"]))
 
 
+def hil_rig(sc: Any, variant: str = "250") -> dict[str, Any]:
+    """The scenario's rig with the camera rate the firmware reads at (the trace's
+    scenario exposes at every IMU sample; the firmware reads every cam_every-th)."""
+    _, imu_rate, cam_every, _ = VARIANTS[variant]
+    rig = json.loads(json.dumps(sc.rig))
+    rig["camera"] = {**rig.get("camera", {}), "rate_hz": imu_rate / cam_every}
+    return rig
+
+
 def _rt_file(rt: str, rig: Path, stream: Path, tum: Path) -> subprocess.CompletedProcess:
     return subprocess.run([rt, "--rig", str(rig), "--input", str(stream), "--output", str(tum)],
                           capture_output=True, text=True, timeout=600)
@@ -408,8 +417,7 @@ def run(args: argparse.Namespace) -> int:
     rt = find_rt()
     sc, trace = simulate_trace(args.scenario, args.duration, args.seed, imu_rate)
     trace_path = trace.write(out / "trace.bin")
-    rig = dict(sc.rig)
-    rig["camera"] = {**rig.get("camera", {}), "rate_hz": imu_rate / cam_every}
+    rig = hil_rig(sc, variant)
     rig_path = out / "rig.json"
     rig_path.write_text(json.dumps(rig, indent=2) + "\n")
     stream_path = out / "stream.bin"
@@ -504,4 +512,4 @@ def run(args: argparse.Namespace) -> int:
 
 
 __all__ = ["Trace", "trace_from_stream", "direct_stream", "build_firmware", "find_rt", "run_harness", "decode",
-           "imu_timing", "simulate_trace", "VARIANTS", "add_arguments", "run"]
+           "imu_timing", "simulate_trace", "hil_rig", "VARIANTS", "add_arguments", "run"]

@@ -264,10 +264,16 @@ def test_watchdog_reset_and_the_host_resumes(work, build, trace8):
         assert np.all(np.diff(k) == 1)
     # After the reset: clock and seq near 0 again.
     assert c.dec.imu_seq[ep[1]] == 0 and c.dec.imu_t[ep[1]] < 1_000_000
+    # CAMERA frames of both epochs are exact against the exposures of their stamps.
+    cam_ep = int(np.flatnonzero(np.diff(c.dec.cam_seq) < 0)[0]) + 1
+    assert c.dec.cam_seq[cam_ep] == 0
+    for (a, b), (ca, cb) in (((ep[0], ep[1]), (0, cam_ep)), ((ep[1], len(c.dec.imu_t)), (cam_ep, len(c.dec.cam_t)))):
+        timing, _ = hil.imu_timing(c.dec, c.trace, a, b)
+        _check_cameras_exact(c, timing, np.arange(ca, cb))
     # The host: oitrack-rt counts one device reset and tracks on after it.
     rig = work / "hang-rig.json"
-    sc, _ = hil.simulate_trace("rail", 0.5, 5, 250)
-    rig.write_text(json.dumps(sc.rig))
+    sc8 = hil.simulate_trace("rail", 8.0, 5, 250)[0]
+    rig.write_text(json.dumps(hil.hil_rig(sc8)))
     tum = work / "hang.tum"
     r = subprocess.run([hil.find_rt(), "--rig", str(rig), "--input", str(work / "hang.bin"), "--output", str(tum)],
                        capture_output=True, text=True, timeout=120)
@@ -278,6 +284,15 @@ def test_watchdog_reset_and_the_host_resumes(work, build, trace8):
     after = poses.t > t_reset_host
     assert after.sum() > 0.5 * (len(c.dec.imu_t) - ep[1]), "poses go on after the reset"
     assert np.all(np.diff(poses.t) > 0), "host time never repeats or goes back"
+    # Accurate again once re-initialised: match the poses after the reset to the truth by
+    # sample (the host's time there is the device's plus an offset chosen at the reset).
+    _, k2 = hil.imu_timing(c.dec, c.trace, ep[1])
+    t_dev = poses.t[after]
+    t_dev = t_dev - t_dev[-1] + c.dec.imu_t[-1] / 1e6   # the last pose is the last IMU frame
+    kk = k2[np.searchsorted(c.dec.imu_t[ep[1]:] / 1e6, t_dev - 1e-7)]
+    err = np.linalg.norm(poses.p[after] - sc8.p[kk], axis=1)
+    print(f"after the watchdog reset: median position error {np.median(err[len(err) // 2:]) * 1e3:.3f} mm")
+    assert np.median(err[len(err) // 2:]) < 0.005, np.median(err)
 
 
 # --- end to end ---------------------------------------------------------------------------
