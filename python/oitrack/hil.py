@@ -249,7 +249,7 @@ class HilRun:
 def run_harness(trace_path: Path, out_path: Path, variant: str = "250", *, nack: Sequence[str] = (),
                 hold: Sequence[str] = (), alarm: str | None = None, stale: str | None = None, hang_at: float | None = None, start_ms: float = 400.0,
                 tail_ms: float = 100.0, fd: int | None = None, build: Path | None = None,
-                cam_every: int | None = None, timeout: float = 600.0) -> HilRun:
+                cam_every: int | None = None, realtime: bool = False, timeout: float = 600.0) -> HilRun:
     """The firmware ``variant`` in the harness on a trace file; the UART bytes go to
     ``out_path`` (and ``fd``). Fault options as the harness takes them."""
     build = build or build_firmware()
@@ -268,6 +268,8 @@ def run_harness(trace_path: Path, out_path: Path, variant: str = "250", *, nack:
         cmd += ["--stale", stale]
     if hang_at is not None:
         cmd += ["--hang-at", str(hang_at)]
+    if realtime:
+        cmd.append("--realtime")
     pass_fds: tuple[int, ...] = ()
     if fd is not None:
         cmd += ["--fd", str(fd)]
@@ -371,6 +373,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--file", action="store_true",
                         help="hand the firmware's bytes to oitrack-rt as a file after the run, not through a "
                              "pseudo-terminal while it runs")
+    parser.add_argument("--realtime", action="store_true",
+                        help="pace the simulation to the wall clock (default: as fast as simavr runs)")
     parser.add_argument("--nack", action="append", default=[], metavar="CAM:T0:T1",
                         help="camera CAM does not answer on I2C from T0 to T1 s (repeatable)")
     parser.add_argument("--hold", action="append", default=[], metavar="CAM:T0:T1",
@@ -422,7 +426,8 @@ def run(args: argparse.Namespace) -> int:
     rig_path.write_text(json.dumps(rig, indent=2) + "\n")
     stream_path = out / "stream.bin"
     hil_tum = out / "hil.tum"
-    kw = dict(nack=args.nack, hold=args.hold, alarm=args.alarm, stale=args.stale, hang_at=args.hang_at, build=build)
+    kw = dict(nack=args.nack, hold=args.hold, alarm=args.alarm, stale=args.stale, hang_at=args.hang_at, build=build,
+              realtime=args.realtime)
     if args.file:
         h = run_harness(trace_path, stream_path, variant, **kw)
         rt_p = _rt_file(rt, rig_path, stream_path, hil_tum)
