@@ -46,7 +46,6 @@ static uint16_t seq_imu, seq_cam, seq_text;
 /* Set by the capture interrupt, consumed by the main loop. */
 static volatile uint8_t cam_due;
 static volatile uint32_t cam_t_us;
-static volatile uint32_t imu_samples;
 static volatile uint16_t imu_stale, imu_alarms;
 static volatile uint16_t imu_alarm_status;
 static volatile uint8_t cam_phase_pending, cam_running, cameras_ready;
@@ -101,7 +100,6 @@ ISR(TIMER5_CAPT_vect)
             cam_countdown--;
         }
     }
-    imu_samples++;
     PORTB &= ~_BV(PIN_IMU_BUSY);
 }
 

@@ -4,7 +4,7 @@
 #include <avr/io.h>
 #include "fw.h"
 
-#define TWI_STEP_US 400u   /* one byte at 400 kHz is 22.5 µs; SCL stretching allowed */
+#define TWI_STEP_US 1000u   /* a byte at 400 kHz is 22.5 µs; room for the IMU interrupt (0.3 ms) and stretching */
 
 #define ST_START 0x08
 #define ST_RESTART 0x10
