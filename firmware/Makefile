@@ -20,7 +20,7 @@ HDRS    := $(wildcard src/*.h)
 
 HOSTCC  ?= cc
 SIMAVR_CFLAGS := -I/usr/include/simavr
-SIMAVR_LIBS   := -lsimavr
+SIMAVR_LIBS   := -lsimavr -lutil
 
 ELFS := $(BUILD)/oitrack-fw.elf $(BUILD)/oitrack-fw-1k.elf $(BUILD)/oitrack-fw-slow.elf
 HIL  := $(BUILD)/oitrack-hil

@@ -25,6 +25,8 @@
 #include <string.h>
 #include <time.h>
 #include <unistd.h>
+#include <pty.h>
+#include <termios.h>
 
 #include <sim_avr.h>
 #include <sim_elf.h>
@@ -555,7 +557,8 @@ static void usage(void)
             "usage: oitrack-hil --elf FW.elf --trace TRACE.bin --out STREAM.bin [--fd N] [--stats FILE.json]\n"
             "                   [--cam-every N] [--start-ms MS] [--tail-ms MS] [--nack CAM:T0:T1] [--hold CAM:T0:T1]\n"
             "                   [--alarm T0:T1] [--stale T0:T1] [--hang-at T]\n"
-            "                   [--realtime]\n"
+            "                   [--realtime] [--pty]\n"
+            "--pty: also send the UART into a new pseudo-terminal, its path printed first on stdout.\n"
             "Times T are seconds after the trace's first IMU sample.\n");
     exit(2);
 }
@@ -570,11 +573,12 @@ static void print_acc(FILE *f, const char *name, const struct stat_acc *a, int l
 int main(int argc, char **argv)
 {
     const char *elf = NULL, *trace = NULL, *outp = NULL, *statsp = NULL;
-    int realtime = 0;
+    int realtime = 0, want_pty = 0, pty_slave = -1;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(a, "--realtime")) { realtime = 1; continue; }
+        if (!strcmp(a, "--pty")) { want_pty = 1; continue; }
         if (!v) usage();
         i++;
         if (!strcmp(a, "--elf")) elf = v;
@@ -598,6 +602,16 @@ int main(int argc, char **argv)
         } else usage();
     }
     if (!elf || !trace || !outp) usage();
+    if (want_pty) {
+        /* A pseudo-terminal like a USB serial port: raw, its slave's path first on stdout. */
+        struct termios tio;
+        if (openpty(&out_fd, &pty_slave, NULL, NULL, NULL) != 0) { perror("oitrack-hil: openpty"); return 2; }
+        tcgetattr(pty_slave, &tio);
+        cfmakeraw(&tio);
+        tcsetattr(pty_slave, TCSANOW, &tio);
+        printf("%s\n", ttyname(pty_slave));
+        fflush(stdout);
+    }
     load_trace(trace);
     if (!n_imu) { fprintf(stderr, "oitrack-hil: the trace has no IMU sample\n"); return 2; }
     out = fopen(outp, "wb");
@@ -657,6 +671,11 @@ int main(int argc, char **argv)
     clock_gettime(CLOCK_MONOTONIC, &w1);
     if (out_fd >= 0 && fdlen) fd_flush();
     fclose(out);
+    if (pty_slave >= 0) {
+        tcdrain(out_fd);
+        close(out_fd);   /* the reader sees the port go away */
+        close(pty_slave);
+    }
     double wall = (double)(w1.tv_sec - w0.tv_sec) + 1e-9 * (double)(w1.tv_nsec - w0.tv_nsec);
     if (state == cpu_Crashed) fprintf(stderr, "oitrack-hil: the firmware crashed at cycle %llu\n", (unsigned long long)avr->cycle);
 
