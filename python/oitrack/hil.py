@@ -302,15 +302,20 @@ class Decoded:
 
 
 def decode(stream: bytes, cameras: int = 2) -> Decoded:
+    """The CRC-valid frames of a stream by type; ``gaps`` counts the bytes outside them."""
     imu_s, imu_t, imu_v, cam_s, cam_t, cam_b, texts = [], [], [], [], [], [], []
     pos, gaps = 0, 0
     for f in scan_frames(stream):
         gaps += f.start - pos
         pos = f.end
         if f.ftype == TYPE_IMU:
-            imu_s.append(f.seq), imu_t.append(f.t_us), imu_v.append(struct.unpack("<6h", f.payload(stream)))
+            imu_s.append(f.seq)
+            imu_t.append(f.t_us)
+            imu_v.append(struct.unpack("<6h", f.payload(stream)))
         elif f.ftype == TYPE_CAMERA:
-            cam_s.append(f.seq), cam_t.append(f.t_us), cam_b.append(_payload_blobs(f.payload(stream), cameras))
+            cam_s.append(f.seq)
+            cam_t.append(f.t_us)
+            cam_b.append(_payload_blobs(f.payload(stream), cameras))
         elif f.ftype == TYPE_TEXT:
             texts.append((f.seq, f.t_us, f.payload(stream).decode("utf-8", "replace")))
     gaps += len(stream) - pos
