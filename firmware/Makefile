@@ -5,6 +5,7 @@
 #   oitrack-fw.elf        250 Hz IMU, camera every 10th sample, 115200 baud (the paper)
 #   oitrack-fw-1k.elf     1 kHz IMU, camera every 40th sample, 500000 baud
 #   oitrack-fw-slow.elf   the 250 Hz firmware at 57600 baud: too slow, for the overflow test
+#   oitrack-fw-wrap.elf   the 250 Hz firmware with its clock 3.3 s before the 2^32 µs wrap (test)
 # Any other: make fw VARIANT=NAME IMU_RATE_HZ=.. CAM_EVERY=.. BAUD=..
 BUILD   ?= build
 MCU     := atmega2560
@@ -22,7 +23,7 @@ HOSTCC  ?= cc
 SIMAVR_CFLAGS := -I/usr/include/simavr
 SIMAVR_LIBS   := -lsimavr -lutil
 
-ELFS := $(BUILD)/oitrack-fw.elf $(BUILD)/oitrack-fw-1k.elf $(BUILD)/oitrack-fw-slow.elf
+ELFS := $(BUILD)/oitrack-fw.elf $(BUILD)/oitrack-fw-1k.elf $(BUILD)/oitrack-fw-slow.elf $(BUILD)/oitrack-fw-wrap.elf
 HIL  := $(BUILD)/oitrack-hil
 
 .PHONY: all firmware hil check-tools flash size clean
@@ -44,6 +45,10 @@ endef
 $(eval $(call variant,oitrack-fw,250,10,115200))
 $(eval $(call variant,oitrack-fw-1k,1000,40,500000))
 $(eval $(call variant,oitrack-fw-slow,250,10,57600))
+# The 250 Hz firmware whose clock starts 100 overflows (3.3 s) before its 2^32 µs wrap.
+$(BUILD)/oitrack-fw-wrap.elf: $(SRCS) $(HDRS) Makefile
+	@mkdir -p $(BUILD)
+	$(CC) $(CFLAGS) -DIMU_RATE_HZ=250 -DCAM_EVERY=10 -DBAUD=115200UL -DCLOCK_START_OVF=130972UL $(LDFLAGS) -o $@ $(SRCS)
 
 $(BUILD)/%.hex: $(BUILD)/%.elf
 	$(OBJCOPY) -O ihex -R .eeprom $< $@

@@ -8,7 +8,11 @@
 #include <util/atomic.h>
 #include "fw.h"
 
-static volatile uint32_t overflows;
+/* CLOCK_START_OVF: a test build starts the clock just before its wrap-around. */
+#ifndef CLOCK_START_OVF
+#define CLOCK_START_OVF 0
+#endif
+static volatile uint32_t overflows = CLOCK_START_OVF;
 
 ISR(TIMER5_OVF_vect) { overflows++; }
 

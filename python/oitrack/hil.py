@@ -56,7 +56,18 @@ VARIANTS: dict[str, tuple[str, int, int, int]] = {
     "250": ("oitrack-fw.elf", 250, 10, 115200),
     "1k": ("oitrack-fw-1k.elf", 1000, 40, 500000),
     "slow": ("oitrack-fw-slow.elf", 250, 10, 57600),
+    "wrap": ("oitrack-fw-wrap.elf", 250, 10, 115200),
 }
+
+
+def unwrap_us(t: np.ndarray) -> np.ndarray:
+    """32-bit µs stamps of one epoch, unwrapped (a backwards step of more than 2^31 is a wrap)."""
+    t = np.asarray(t, dtype=np.int64)
+    if len(t) < 2:
+        return t
+    d = np.diff(t) % (1 << 32)
+    d = np.where(d >= 1 << 31, d - (1 << 32), d)
+    return np.concatenate(([t[0]], t[0] + np.cumsum(d)))
 
 
 @dataclass
@@ -330,7 +341,7 @@ def decode(stream: bytes, cameras: int = 2) -> Decoded:
 def match_imu(dec: Decoded, trace: Trace, first: int = 0) -> np.ndarray:
     """Trace sample index of each decoded IMU frame from ``first`` on, found by the
     stamps (the device clock runs at a constant offset to the trace within an epoch)."""
-    t = dec.imu_t[first:]
+    t = unwrap_us(dec.imu_t[first:])
     # The first frame of the epoch: its counts identify the sample (unique with noise).
     match = np.flatnonzero((trace.imu == dec.imu[first]).all(axis=1))
     if len(match) == 0:
@@ -357,7 +368,7 @@ def imu_timing(dec: Decoded, trace: Trace, first: int = 0, last: int | None = No
     sub = Decoded(dec.imu_seq[first:last], dec.imu_t[first:last], dec.imu[first:last], dec.cam_seq, dec.cam_t,
                   dec.cam)
     k = match_imu(sub, trace)
-    d = sub.imu_t - trace.imu_t_us[k].astype(np.int64)
+    d = unwrap_us(sub.imu_t) - trace.imu_t_us[k].astype(np.int64)
     off = float(np.median(d))
     dev = d - off
     missed = int(k[-1] - k[0] + 1 - len(np.unique(k)))
@@ -522,4 +533,4 @@ def run(args: argparse.Namespace) -> int:
 
 
 __all__ = ["Trace", "trace_from_stream", "direct_stream", "build_firmware", "find_rt", "run_harness", "decode",
-           "imu_timing", "simulate_trace", "hil_rig", "VARIANTS", "add_arguments", "run"]
+           "imu_timing", "unwrap_us", "simulate_trace", "hil_rig", "VARIANTS", "add_arguments", "run"]

@@ -98,7 +98,9 @@ def _camera_samples(c: Case, cam_t: np.ndarray, offset_us: float) -> np.ndarray:
 
 def _check_cameras_exact(c: Case, timing: hil.Timing, frames: np.ndarray | None = None, cams=(0, 1)) -> None:
     sel = np.arange(len(c.dec.cam_t)) if frames is None else frames
-    k = _camera_samples(c, c.dec.cam_t[sel], timing.offset_us)
+    # (stamps unwrapped against the first IMU frame's, for the clock-wrap build)
+    cam_t = hil.unwrap_us(np.concatenate(([c.dec.imu_t[0]], c.dec.cam_t)))[1:]
+    k = _camera_samples(c, cam_t[sel], timing.offset_us)
     assert np.all(np.diff(k) == c.cam_every), "a camera frame every cam_every-th sample"
     j = np.searchsorted(c.trace.cam_t_us, c.trace.imu_t_us[k])
     x, y, s = c.trace.wire_blobs(j)
@@ -324,3 +326,27 @@ def test_oitrack_hil_end_to_end_accuracy(tmp_path):
     assert r.returncode == 0, r.stderr
     a, b = read_tum(tum), read_tum(out / "hil.tum")
     assert len(a) == len(b) and np.allclose(a.p, b.p, atol=1e-9)
+
+
+def test_device_clock_wraps_at_2_to_32_us(work, build, trace8):
+    """A build whose clock starts 3.3 s before 2^32 µs: the stamps wrap in the run,
+    stay exact, and oitrack-rt tracks straight through."""
+    tr, p = trace8
+    c = _case(work, build, "wrap", tr, p, "wrap")
+    assert np.any(np.diff(c.dec.imu_t) < 0), "the clock wrapped during the run"
+    assert c.dec.imu_t[0] > (1 << 32) - 4_000_000
+    timing, k = hil.imu_timing(c.dec, c.trace)
+    assert timing.missed == 0 and timing.jitter_pp_us <= 1.0 and timing.n == len(tr.imu_t_us)
+    np.testing.assert_array_equal(c.dec.imu, tr.imu[k])
+    _check_cameras_exact(c, timing)
+    rig = work / "wrap-rig.json"
+    rig.write_text(json.dumps(hil.hil_rig(hil.simulate_trace("rail", 1.0, 5, 250)[0])))
+    tum = work / "wrap.tum"
+    r = subprocess.run([hil.find_rt(), "--rig", str(rig), "--input", str(work / "wrap.bin"), "--output", str(tum)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    from oitrack.analysis.io import read_tum
+
+    poses = read_tum(tum)
+    assert np.all(np.diff(poses.t) > 0) and poses.t[-1] > 4294.967296, "unwrapped, continuous"
+    assert len(poses) > 0.7 * len(tr.imu_t_us)
