@@ -258,8 +258,8 @@ class HilRun:
 
 
 def run_harness(trace_path: Path, out_path: Path, variant: str = "250", *, nack: Sequence[str] = (),
-                hold: Sequence[str] = (), alarm: str | None = None, stale: str | None = None, hang_at: float | None = None, start_ms: float = 400.0,
-                tail_ms: float = 100.0, fd: int | None = None, build: Path | None = None,
+                hold: Sequence[str] = (), alarm: str | None = None, stale: str | None = None,
+                hang_at: float | None = None, start_ms: float = 400.0, tail_ms: float = 100.0, fd: int | None = None, build: Path | None = None,
                 cam_every: int | None = None, realtime: bool = False, timeout: float = 600.0) -> HilRun:
     """The firmware ``variant`` in the harness on a trace file; the UART bytes go to
     ``out_path`` (and ``fd``). Fault options as the harness takes them."""
@@ -307,9 +307,12 @@ class Decoded:
     gaps: int = 0  # bytes between frames that are no frame
 
     def epochs(self) -> list[int]:
-        """Start indices (into the IMU arrays) of each device epoch (a reset restarts seq)."""
-        starts = [0] + [i for i in range(1, len(self.imu_seq)) if self.imu_seq[i] < self.imu_seq[i - 1]]
-        return starts
+        """Start indices (into the IMU arrays) of each device epoch: a device reset sets
+        the clock back (by more than 100 ms and less than 2^31 µs, which would be a wrap)
+        and restarts seq."""
+        back = (self.imu_t[:-1] - self.imu_t[1:]) % (1 << 32)
+        reset = (back > 100_000) & (back < 1 << 31) & (self.imu_seq[1:] < self.imu_seq[:-1])
+        return [0] + [int(i) + 1 for i in np.flatnonzero(reset)]
 
 
 def decode(stream: bytes, cameras: int = 2) -> Decoded:
