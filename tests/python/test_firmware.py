@@ -1,7 +1,8 @@
 """The acquisition firmware (firmware/), run as its real ELF in simavr (firmware/hil/)
 against sensor traces from the simulator: the frames decode bit for bit to the trace,
-stamps, CPU budget, UART overflow, faults (a NACKing camera, the IMU's alarm, a
-watchdog reset the host resumes from) and the RIEKF's accuracy through the firmware.
+stamps, CPU budget, UART overflow, faults (a NACKing camera, a camera holding the bus,
+the IMU's alarm and new-data bits, a watchdog reset the host resumes from), the clock's
+2^32 µs wrap and the RIEKF's accuracy through the firmware.
 
 Needs avr-gcc / avr-libc and libsimavr-dev (scripts/sysdeps.sh installs them); without
 them the module is skipped with that reason. The 60 s runs the issue asks for are
