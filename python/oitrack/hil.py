@@ -423,6 +423,22 @@ def hil_rig(sc: Any, variant: str = "250") -> dict[str, Any]:
     return rig
 
 
+def _drain(slave: int, linger: float = 5.0) -> None:
+    """Wait until the pseudo-terminal's reader has taken every byte (quiet for 0.1 s)."""
+    import array
+    import fcntl
+    import termios
+    import time
+
+    deadline = time.monotonic() + linger
+    quiet = 0
+    while time.monotonic() < deadline and quiet < 5:
+        buf = array.array("i", [0])
+        fcntl.ioctl(slave, termios.FIONREAD, buf, True)
+        quiet = quiet + 1 if buf[0] == 0 else 0
+        time.sleep(0.02)
+
+
 def _rt_file(rt: str, rig: Path, stream: Path, tum: Path) -> subprocess.CompletedProcess:
     return subprocess.run([rt, "--rig", str(rig), "--input", str(stream), "--output", str(tum)],
                           capture_output=True, text=True, timeout=600)
@@ -460,6 +476,7 @@ def run(args: argparse.Namespace) -> int:
                                         "--output", str(hil_tum)], stderr=err)
             try:
                 h = run_harness(trace_path, stream_path, variant, fd=master, **kw)
+                _drain(slave)   # closing the master would drop what the reader has not taken
             finally:
                 os.close(master)
                 os.close(slave)
