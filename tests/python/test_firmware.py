@@ -6,7 +6,8 @@ the IMU's alarm and new-data bits, a watchdog reset the host resumes from), the 
 
 Needs avr-gcc / avr-libc and libsimavr-dev (scripts/sysdeps.sh installs them); without
 them the module is skipped with that reason. The 60 s runs the issue asks for are
-measured by bench/bench_firmware.py; the tests run 20 s (250 Hz) and 10 s (1 kHz).
+measured by the tests at 250 Hz and by bench/bench_firmware.py at 1 kHz (the tests run
+20 s there, to stay well under a minute).
 """
 from __future__ import annotations
 
@@ -61,7 +62,7 @@ def _case(work: Path, build: Path, name: str, trace: hil.Trace, tpath: Path, var
 
 @pytest.fixture(scope="module")
 def trace250(work):
-    return _trace(work, "rail250", 20.0, 250)
+    return _trace(work, "rail250", 60.0, 250)
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +72,7 @@ def rail250(work, build, trace250) -> Case:
 
 @pytest.fixture(scope="module")
 def rail1k(work, build) -> Case:
-    tr, p = _trace(work, "rail1k", 10.0, 1000)
+    tr, p = _trace(work, "rail1k", 20.0, 1000)
     return _case(work, build, "rail1k", tr, p, "1k")
 
 
