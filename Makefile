@@ -43,7 +43,7 @@ test: test-cpp test-python
 firmware: $(BUILD)/.sysdeps
 	@$(MAKE) -s -C firmware all || echo "oitrack: firmware not built (see the message above); its tests will say so" >&2
 
-# The rail experiment through the firmware in simavr (about a minute).
+# The rail experiment through the firmware in simavr (a few seconds; not part of `make demo`).
 demo-hil: setup firmware
 	@$(BIN)/oitrack hil --scenario rail --duration 20 --out out/hil
 
