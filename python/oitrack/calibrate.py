@@ -370,7 +370,7 @@ def run_gravity(args: argparse.Namespace) -> int:
 
 # The online calibration is written back only when it is this well determined.
 _ONLINE_MAX_SIGMA_TIME = 0.5e-3  # s
-_ONLINE_MAX_SIGMA_POSITION = 1.0e-3  # m, per axis
+_ONLINE_MAX_SIGMA_POSITION = 2.0e-3  # m, per axis
 
 
 def run_online(args: argparse.Namespace) -> int:

@@ -104,7 +104,9 @@ class Trajectory:
     accel: Array = field(default_factory=lambda: np.zeros((0, 3)))   # (n, 3) acceleration in C
     resolver_t: Array = field(default_factory=lambda: np.zeros(0))    # rail resolver samples (truth)
     resolver_um: NDArray[np.int32] = field(default_factory=lambda: np.zeros(0, np.int32))
-    associations: dict[str, NDArray[Any]] | None = None  # with record_associations=True
+    # With record_associations=True: t (the exposure on the IMU's clock: the stamp less
+    # camera.time_offset and the online time-offset estimate), marker, camera, px, source.
+    associations: dict[str, NDArray[Any]] | None = None
     final: dict[str, Any] | None = None  # the estimator after the last frame (late frames folded in)
     # Online calibration per pose ((0, 4) when off): [camera time offset beyond the
     # rig's (s), marker offset x y z in B (m)] and their σ.
@@ -117,6 +119,19 @@ class Trajectory:
     @property
     def coasting(self) -> NDArray[np.bool_]:
         return (self.flags & FLAG_COASTING) != 0
+
+    def marker_origin(self) -> Array:
+        """(n, 3) the origin of the rig's marker coordinates in C: ``p`` plus the
+        online marker offset b̂ turned into C (markers sit at Bm + b̂ in the IMU
+        frame, so the rig's origin is at p + R(q)·b̂). Equals ``p`` without
+        the IMU-position calibration. This is the point an optical tracker of
+        the same markers reports."""
+        if self.calibration.shape[0] != len(self):
+            return self.p
+        b = self.calibration[:, 1:]
+        u, w = self.q[:, :3], self.q[:, 3:4]
+        t = 2.0 * np.cross(u, b)
+        return self.p + b + w * t + np.cross(u, t)
 
     def status_of(self, i: int) -> "PoseStatus":
         """The status of pose i as a :class:`PoseStatus`."""

@@ -451,6 +451,8 @@ TEST(Tracker, PendingFrameBetweenImuSamplesEqualsLateFrame) {
 TEST(Tracker, OutputIsCausal) {
   // CAMERA frames sent 30 ms *before* their exposure time (impossible for a
   // device, a test of the pending buffer): no pose before t_c may change.
+  // Without the online time offset, whose estimate at a frame's arrival
+  // places it on the IMU clock (so with it the two runs differ slightly).
   sim::ScenarioConfig c = rail(6.0, 9);
   c.readout_delay = 0.0;
   const sim::ScenarioOutput sc = sim::run_scenario(c);
@@ -460,7 +462,9 @@ TEST(Tracker, OutputIsCausal) {
   for (const Frame& f : frames) keyed.emplace_back(f.type == FrameType::Camera ? f.t - 0.03 : f.t, f);
   std::stable_sort(keyed.begin(), keyed.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
   for (auto& kf : keyed) early.push_back(kf.second);
-  const TrackRun a = run_frames(sc, frames, TrackerOptions{}), b = run_frames(sc, early, TrackerOptions{});
+  TrackerOptions opt;
+  opt.calib_time_offset = false;
+  const TrackRun a = run_frames(sc, frames, opt), b = run_frames(sc, early, opt);
   // Index b's poses by time.
   std::size_t checked = 0;
   std::size_t ib = 0;
@@ -572,9 +576,12 @@ TEST(Tracker, HandheldWithHiddenMarkerAndSpuriousBlobsAssociatesCorrectly) {
   ASSERT_TRUE(all_finite(r));
   int wrong = 0, matched = 0;
   for (const AssociationRecord& a : r.assoc) {
-    // The labelled observation with this camera and pixel in that frame.
-    const auto it = std::lower_bound(sc.camera_t.begin(), sc.camera_t.end(), a.t - 1e-7);
-    ASSERT_NE(it, sc.camera_t.end());
+    // The labelled observation with this camera and pixel in that frame (the
+    // record's t is the exposure on the IMU's clock: the stamp less the online
+    // time-offset estimate, within a few ms of it).
+    auto it = std::lower_bound(sc.camera_t.begin(), sc.camera_t.end(), a.t);
+    if (it == sc.camera_t.end() || (it != sc.camera_t.begin() && a.t - *(it - 1) < *it - a.t)) --it;
+    ASSERT_LT(std::abs(*it - a.t), 0.01);
     const int frame = static_cast<int>(it - sc.camera_t.begin());
     bool found = false;
     for (const sim::LabelledObs& o : sc.observations)

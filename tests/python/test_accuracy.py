@@ -203,7 +203,11 @@ def test_handheld_with_hidden_marker_and_spurious_blobs() -> None:
     a = tr.associations
     assert a is not None
     # Label of every associated blob from the simulator's labelled observations.
-    frame = np.searchsorted(sc.camera_t, a["t"] - 1e-7)
+    # The nearest exposure (a["t"] is the exposure on the IMU's clock: the stamp
+    # less the online time-offset estimate).
+    k = np.clip(np.searchsorted(sc.camera_t, a["t"]), 1, len(sc.camera_t) - 1)
+    frame = np.where(np.abs(sc.camera_t[k - 1] - a["t"]) < np.abs(sc.camera_t[k] - a["t"]), k - 1, k)
+    assert np.abs(sc.camera_t[frame] - a["t"]).max() < 0.01
     sent = sc.obs_slot >= 0
     lut: dict[tuple[int, int, int, int], int] = {}
     for f, c, px, m in zip(sc.obs_frame[sent], sc.obs_camera[sent], sc.obs_px[sent], sc.obs_marker[sent]):
@@ -244,6 +248,40 @@ def test_broad_fast_translation(broad_dir: Any) -> None:
           f"re-inits {st['reinitialisations']}, divergences {st['divergences']}")
     assert ep <= op_p / 5.0
     assert eq <= 1.0
+
+
+def test_broad_fast_translation_as_built(broad_dir: Any) -> None:
+    """The sensor unit as built: the rig's noise figures are the rest-phase
+    ones of the myon IMU (no tuning), the markers fixed to the optical body
+    frame, so the IMU sits where the recording has it (BROAD's README: ~3.5 ms
+    clock offset, mm to cm from the optical origin). The online calibration of
+    the time offset and the IMU position makes up for both; the positions are
+    compared at the rig's marker origin (``Trajectory.marker_origin``), the
+    point the optical truth is of."""
+    from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
+
+    trial = load_trial(broad_dir / "15_undisturbed_fast_translation_A.hdf5")
+    sc = to_stream(trial, markers=TRACKING_MARKERS)
+    plain = replay(sc.rig, sc.stream, "riekf", calib_time_offset=False)
+    ri = replay(sc.rig, sc.stream, "riekf", calib_imu_position=True)
+    op = replay(sc.rig, sc.stream, "optical")
+    i, j = _matched(ri, sc, SETTLE)
+    err = np.linalg.norm(ri.marker_origin()[i] - sc.p[j], axis=1)
+    ep = float(np.sqrt(np.mean(err ** 2)))
+    eq = orientation_rmse_deg(ri, sc)
+    op_p, e_plain = position_rmse(op, sc), position_rmse(plain, sc)
+    ok = ri.status[i] == 0
+    st, st_plain = ri.stats["tracker"], plain.stats["tracker"]
+    print(f"\n[BROAD 15 as built, {len(ri)} poses] RIEKF with the online calibration {ep * 1e3:.2f} mm, {eq:.3f} deg "
+          f"(ratio to optical only {ep / op_p:.3f}); OK {100 * ok.mean():.1f} %, worst OK {err[ok].max() * 1e3:.1f} mm; "
+          f"divergences {st['divergences']}; {st['summary'].split('; ')[-1]}. Without it: {e_plain * 1e3:.1f} mm, "
+          f"divergences {st_plain['divergences']}")
+    assert ep <= op_p / 5.0
+    assert eq <= 1.0
+    assert st["divergences"] == 0
+    assert err[ok].max() <= 0.020
+    # The calibration is what makes the difference.
+    assert e_plain > 5 * ep and st_plain["divergences"] > 0
 
 
 # --------------------------------------------------------------------------- timing and robustness

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from oitrack import _core, replay
+from oitrack import _core
 from oitrack.cli import main
+from oitrack.replay import Trajectory, replay
 from oitrack.sim import ScenarioConfig, simulate
 
 OFFSET = np.array([0.020, -0.015, 0.015])  # m: the rig's markers − the true ones (29.2 mm)
@@ -28,7 +29,7 @@ def imperfect_unit(tmp_path_factory: pytest.TempPathFactory) -> dict:
     return {"tmp": tmp, "sc": sc}
 
 
-def _pos_rmse(traj: replay.Trajectory, sc, t_from: float) -> float:
+def _pos_rmse(traj: Trajectory, sc, t_from: float) -> float:
     idx = np.searchsorted(sc.t, traj.t - 1e-7)
     keep = (traj.t - sc.t[0] >= t_from) & (idx < len(sc.t))
     return float(np.sqrt(np.mean(np.sum((traj.p[keep] - sc.p[idx[keep]]) ** 2, axis=1))))
@@ -36,7 +37,7 @@ def _pos_rmse(traj: replay.Trajectory, sc, t_from: float) -> float:
 
 def test_trajectory_carries_the_calibration(imperfect_unit: dict) -> None:
     sc = imperfect_unit["sc"]
-    traj = replay.replay(sc.rig, sc.stream, calib_imu_position=True)
+    traj = replay(sc.rig, sc.stream, calib_imu_position=True)
     assert traj.calibration.shape == (len(traj), 4) and traj.calibration_sigma.shape == (len(traj), 4)
     # The time offset converges to the stamp offset, the marker offset to −OFFSET.
     assert traj.calibration[-1, 0] == pytest.approx(STAMP, abs=5e-4)
@@ -48,7 +49,7 @@ def test_trajectory_carries_the_calibration(imperfect_unit: dict) -> None:
     assert tracker["calib_time_offset"] and tracker["calib_imu_position"]
     assert "online calibration: camera time offset" in tracker["summary"]
     # Off: no columns (and the default leaves the IMU position alone).
-    plain = replay.replay(sc.rig, sc.stream, calib_time_offset=False)
+    plain = replay(sc.rig, sc.stream, calib_time_offset=False)
     assert plain.calibration.shape == (0, 4)
     assert not plain.stats["tracker"]["calib_imu_position"]
 
@@ -70,10 +71,10 @@ def test_calibrate_online_writes_the_rig_back(imperfect_unit: dict, capsys: pyte
     assert rig["calibration"]["online"]["method"] == "online"
     # The calibrated rig tracks without the online calibration as well as the
     # nominal one with it, and far better than the nominal one without.
-    plain_nominal = replay.replay(sc.rig, sc.stream, calib_time_offset=False)
-    plain_calibrated = replay.replay(rig, sc.stream, calib_time_offset=False)
+    plain_nominal = replay(sc.rig, sc.stream, calib_time_offset=False)
+    plain_calibrated = replay(rig, sc.stream, calib_time_offset=False)
     e_nom, e_cal = _pos_rmse(plain_nominal, sc, 5.0), _pos_rmse(plain_calibrated, sc, 5.0)
-    print(f"hand-held, rig 29.2 mm / 6 ms off: RMSE {e_nom * 1e3:.2f} mm with it, "
+    print(f"hand-held, rig 29.2 mm / 6 ms off, online calibration off: RMSE {e_nom * 1e3:.2f} mm with the nominal rig, "
           f"{e_cal * 1e3:.2f} mm with the rig `calibrate online` wrote")
     assert e_cal < 2e-3 and e_nom > 10e-3
 
