@@ -16,6 +16,9 @@ if(SKBUILD)
   set(OITRACK_BUILD_PYTHON ON)
 endif()
 
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.2 REQUIRED)
 find_package(Threads REQUIRED)
@@ -25,15 +28,41 @@ include(cmake/FindOpenCVDebian.cmake)
 add_library(oitrack_core INTERFACE)
 add_library(oitrack::core ALIAS oitrack_core)
 target_include_directories(oitrack_core INTERFACE
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>)
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(oitrack_core INTERFACE Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
-target_compile_options(oitrack_core INTERFACE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+target_compile_features(oitrack_core INTERFACE cxx_std_17)
+target_compile_options(oitrack_core INTERFACE $<BUILD_INTERFACE:$<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>>)
+set_target_properties(oitrack_core PROPERTIES EXPORT_NAME core)
 
 # Calibration and the OpenCV cross-checks need OpenCV's calib3d; kept apart so
 # the estimator never pulls it in.
 add_library(oitrack_calibration INTERFACE)
 add_library(oitrack::calibration ALIAS oitrack_calibration)
 target_link_libraries(oitrack_calibration INTERFACE oitrack::core oitrack::opencv)
+set_target_properties(oitrack_calibration PROPERTIES EXPORT_NAME calibration)
+
+# Installation for other CMake projects: the headers and find_package(oitrack)
+# with oitrack::core (header-only: Eigen, nlohmann_json) and
+# oitrack::calibration (adds OpenCV). Component oitrack_dev; a wheel build
+# (scikit-build) leaves it out unless asked for by component.
+set(_oitrack_dev_excl)
+if(SKBUILD)
+  set(_oitrack_dev_excl EXCLUDE_FROM_ALL)
+endif()
+set(OITRACK_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/oitrack)
+install(DIRECTORY cpp/include/oitrack DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
+        COMPONENT oitrack_dev ${_oitrack_dev_excl})
+install(TARGETS oitrack_core oitrack_calibration oitrack_opencv EXPORT oitrackTargets
+        COMPONENT oitrack_dev ${_oitrack_dev_excl})
+install(EXPORT oitrackTargets NAMESPACE oitrack:: DESTINATION ${OITRACK_CMAKE_DIR}
+        COMPONENT oitrack_dev ${_oitrack_dev_excl})
+configure_package_config_file(cmake/oitrackConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/oitrackConfig.cmake
+                              INSTALL_DESTINATION ${OITRACK_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/oitrackConfigVersion.cmake
+                                 COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/oitrackConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/oitrackConfigVersion.cmake
+        DESTINATION ${OITRACK_CMAKE_DIR} COMPONENT oitrack_dev ${_oitrack_dev_excl})
 
 add_subdirectory(cpp)
 
@@ -44,6 +73,11 @@ endif()
 if(OITRACK_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests/cpp)
+  # A separate project built against a staged install of this one.
+  add_test(NAME cmake_consumer COMMAND ${CMAKE_COMMAND}
+    -DBUILD_DIR=${CMAKE_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}/tests/cmake_consumer
+    -DWORK_DIR=${CMAKE_BINARY_DIR}/cmake_consumer -DCXX=${CMAKE_CXX_COMPILER} -DGENERATOR=${CMAKE_GENERATOR}
+    -DMAKE_PROGRAM=${CMAKE_MAKE_PROGRAM} -P ${PROJECT_SOURCE_DIR}/tests/cmake_consumer/run_consumer_test.cmake)
 endif()
 
 if(OITRACK_BUILD_BENCH)

@@ -2,6 +2,7 @@
 # libopencv-calib3d-dev / libopencv-imgcodecs-dev packages carry headers and
 # libraries alone. Find the few modules we need directly.
 find_package(OpenCV QUIET COMPONENTS core imgproc calib3d imgcodecs)
+set(OITRACK_OPENCV_CONFIG ${OpenCV_FOUND})  # the package config then finds it the same way
 if(OpenCV_FOUND)
   add_library(oitrack_opencv INTERFACE)
   target_include_directories(oitrack_opencv INTERFACE ${OpenCV_INCLUDE_DIRS})
@@ -18,3 +19,4 @@ else()
   target_link_libraries(oitrack_opencv INTERFACE ${_libs})
 endif()
 add_library(oitrack::opencv ALIAS oitrack_opencv)
+set_target_properties(oitrack_opencv PROPERTIES EXPORT_NAME opencv)
