@@ -20,15 +20,21 @@ $(BUILD)/.sysdeps: scripts/sysdeps.sh
 $(VENV)/.pydeps: pyproject.toml $(BUILD)/.sysdeps
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	@$(PIP) install scikit-build-core==1.1.2 pybind11==3.1.0 cmake==4.5.1 ninja==1.13.2
-	@$(PIP) install numpy==2.4.6 pyserial==3.5 matplotlib==3.11.2 tqdm==4.70.1 h5py==3.16.0 \
-	    pytest==9.2.0 pyigtl==0.3.4 scipy==1.17.1
+	@$(PIP) install numpy==2.4.6 scipy==1.17.1 pyserial==3.5 tqdm==4.70.1 matplotlib==3.11.2 h5py==3.16.0 \
+	    pytest==9.2.0 pyigtl==0.3.4
 	@touch $@
 
 # Editable install with a fixed build folder: CMake rebuilds incrementally and
-# Python sources are used in place.
+# Python sources are used in place. Unlike a plain `pip install .`, it builds
+# the tests and benchmarks too. Progress: ninja's [n/N] line per step (the
+# whole output is in build/build.log).
 $(VENV)/.installed: $(VENV)/.pydeps $(CXX_SOURCES) pyproject.toml
-	@echo "oitrack: building (C++ core, oitrack-rt, Python module, tests, benchmarks)"
-	@$(PIP) install --no-build-isolation --no-deps -e . -Cbuild-dir=$(BUILD) -Ccmake.build-type=Release
+	@echo "oitrack: building (C++ core, oitrack-rt, Python module, tests, benchmarks) in $(BUILD)/"
+	@{ $(BIN)/python -m pip --disable-pip-version-check install -v --no-build-isolation --no-deps -e . -Cbuild-dir=$(BUILD) -Ccmake.build-type=Release \
+	    -Ccmake.define.OITRACK_BUILD_TESTS=ON -Ccmake.define.OITRACK_BUILD_BENCH=ON 2>&1; echo $$? >$(BUILD)/.pip-rc; } \
+	    | tee $(BUILD)/build.log | grep -E --line-buffered '^ *\[[0-9]+/[0-9]+\]' || true
+	@rc=$$(cat $(BUILD)/.pip-rc); if [ "$$rc" != 0 ]; then tail -n 60 $(BUILD)/build.log; \
+	    echo "oitrack: the build failed (exit $$rc); the whole log is $(BUILD)/build.log" >&2; exit 1; fi
 	@touch $@
 
 setup: $(VENV)/.installed

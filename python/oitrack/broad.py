@@ -100,10 +100,9 @@ class BroadTrial:
 
 def load_trial(path: str | Path) -> BroadTrial:
     """Read a BROAD HDF5 file (needs h5py)."""
-    try:
-        import h5py
-    except ImportError as exc:  # pragma: no cover - h5py is a dependency
-        raise OSError("reading BROAD trials needs h5py (pip install h5py)") from exc
+    from oitrack._extras import require
+
+    h5py = require("h5py", "broad", "reading BROAD trials")
     p = Path(path)
     if not p.is_file():
         raise OSError(f"{p}: no such BROAD trial file")

@@ -120,7 +120,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=1, help="simulation seed (default 1)")
     parser.add_argument("--imu-rate", type=float, default=250.0, help="IMU rate, Hz (default 250)")
     parser.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default out/demo)")
-    parser.add_argument("--no-report", action="store_true", help="skip the report at the end")
+    parser.add_argument("--no-report", action="store_true",
+                        help="skip the report at the end (the report needs matplotlib: pip install 'oitrack[report]')")
 
 
 def _pct(x: np.ndarray) -> str:
@@ -136,6 +137,10 @@ def run(args: argparse.Namespace) -> int:
     from oitrack.replay import replay
     from oitrack.sim import ScenarioConfig, simulate
 
+    if not args.no_report:  # fail before the run, not after it
+        from oitrack._extras import require
+
+        require("matplotlib", "report", "the demo's report (or run it with --no-report)")
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     print(f"oitrack demo: simulating {args.duration:.0f} s of the paper's rail experiment "

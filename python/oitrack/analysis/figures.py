@@ -20,8 +20,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+from oitrack._extras import require
 
+matplotlib = require("matplotlib", "report", "oitrack.analysis.figures (the report's figures)")
 matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
