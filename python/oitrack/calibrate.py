@@ -347,13 +347,9 @@ def run_sensor_unit(args: argparse.Namespace) -> int:
 
 
 def run_gravity(args: argparse.Namespace) -> int:
+    bias = _vec3("--accel-bias", args.accel_bias) if args.accel_bias is not None else [0.0, 0.0, 0.0]
     text, rig = _read_rig(args.rig)
     data = _read_recording(args.recording)
-    bias = [0.0, 0.0, 0.0]
-    if args.accel_bias:
-        bias = [float(x) for x in args.accel_bias.split(",")]
-        if len(bias) != 3:
-            raise ValueError(f"--accel-bias must be three numbers x,y,z in m/s^2, got {args.accel_bias!r}")
     g = _core.estimate_gravity(text, data, _time(args.start), _time(args.end), bias)
     rig["gravity"] = _round(g["gravity"], 5)
     figures = {k: _round(g[k]) for k in ("mean_accel", "mean_gyro", "gyro_std", "accel_std", "frames_used",
@@ -369,6 +365,22 @@ def run_gravity(args: argparse.Namespace) -> int:
 
 
 # --- argument parsing ------------------------------------------------------
+
+# Options whose value is a list of numbers that may start with '-': the
+# command line joins "--accel-bias -0.1,0,0" into "--accel-bias=-0.1,0,0".
+NUMBER_LIST_OPTIONS = ("--accel-bias",)
+
+
+def _vec3(option: str, text: str) -> list[float]:
+    """'x,y,z' (commas, optional spaces) → three finite floats; ValueError naming the option."""
+    parts = [p for p in text.replace(" ", ",").split(",") if p]
+    try:
+        v = [float(p) for p in parts]
+    except ValueError:
+        v = []
+    if len(v) != 3 or not all(x == x and abs(x) != float("inf") for x in v):
+        raise ValueError(f"{option}: expected three numbers x,y,z in m/s^2, got {text!r}")
+    return v
 
 
 def _add_flag_options(p: argparse.ArgumentParser) -> None:
@@ -438,7 +450,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     def recording_options(p: argparse.ArgumentParser) -> None:
         p.add_argument("--rig", required=True, help="the rig file (cameras calibrated)")
         p.add_argument("--recording", required=True, help="a wire-protocol recording (oitrack record)")
-        p.add_argument("--out", default=None, help="the rig file to write (default: update --rig in place)")
+        p.add_argument("--out", default=None,
+                       help="the rig file to write; without it the --rig file is overwritten in place")
         p.add_argument("--start", type=float, default=None, metavar="S", help="use frames from this device time, s")
         p.add_argument("--end", type=float, default=None, metavar="S", help="use frames up to this device time, s")
 
@@ -446,7 +459,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        description="Sensor-unit calibration: estimate the marker positions in the IMU body frame "
                                    "(bundle adjustment of the markers, gyro hand-eye rotation, accelerometer lever "
                                    "arm) from a recording in which the unit is turned about at least two axes in "
-                                   "view of both cameras.")
+                                   "view of both cameras. Writes the markers into the --rig file in place, "
+                                   "or into --out if given.")
     recording_options(p)
     p.add_argument("--write-gravity", action="store_true", help="also write the gravity it estimates to the rig")
     p.add_argument("--min-rotation", type=float, default=None, metavar="RAD",
@@ -456,10 +470,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     p = sub.add_parser("gravity", help="the rig's gravity, from a recording at rest",
                        description="Estimate gravity in camera 0's frame from a recording of the sensor unit at "
-                                   "rest in view of both cameras, and write it to the rig's \"gravity\".")
+                                   "rest in view of both cameras, and write it to the rig's \"gravity\" in "
+                                   "the --rig file in place, or into --out if given.")
     recording_options(p)
     p.add_argument("--accel-bias", default=None, metavar="X,Y,Z",
-                   help="known accelerometer bias in m/s^2 (e.g. from sensor-unit), subtracted")
+                   help="known accelerometer bias in m/s^2, body frame (e.g. from sensor-unit), subtracted; "
+                        "e.g. --accel-bias -0.0086,0.012,0")
     p.set_defaults(_calibrate=run_gravity)
 
 

@@ -50,6 +50,7 @@ import argparse
 import array
 import errno
 import fcntl
+import logging
 import os
 import random
 import select
@@ -64,6 +65,8 @@ import tty
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Sequence
+
+log = logging.getLogger(__name__)
 
 SYNC = b"\xa5\x5a"
 HEADER = 10
@@ -768,10 +771,9 @@ def run(args: argparse.Namespace) -> int:
         if args.output is None:
             sys.stdout.write(port.path + "\n")
             sys.stdout.flush()
-        print(f"oitrack emulate: device {port.path}" + (f" (link {port.link})" if port.link else "")
-              + f", rig {rig_path}, {len(stream)} B over {chunks[-1].t:.1f} s"
-              + "".join(f"; device reset at {r.at:g} s ({r.gap:g} s reboot)" for r in resets),
-              file=sys.stderr, flush=True)
+        log.info("%s", f"oitrack emulate: device {port.path}" + (f" (link {port.link})" if port.link else "")
+                 + f", rig {rig_path}, {len(stream)} B over {chunks[-1].t:.1f} s"
+                 + "".join(f"; device reset at {r.at:g} s ({r.gap:g} s reboot)" for r in resets))
         res = play(port, chunks, faults, args.start_delay, wait_reader=not args.no_wait)
         if not (res.disconnected or res.reader_gone or res.interrupted):
             # Bytes written to the master reach the slave's buffer a little later
@@ -790,10 +792,9 @@ def run(args: argparse.Namespace) -> int:
     how = ("disconnected" if res.disconnected else "interrupted" if res.interrupted
            else "reader gone" if res.reader_gone else "done")
     lost = sum(r.lost_frames for r in resets)
-    print(f"oitrack emulate: {how}: sent {res.bytes} B in {res.chunks} writes ({res.frames} frames), "
-          f"{res.write_errors} writes not taken, {left} B unread at close, worst lateness {res.late_max * 1e3:.2f} ms; "
-          f"faults: {faults.report()}" + (f"; {len(resets)} device reset(s), {lost} frames lost to them" if resets else ""),
-          file=sys.stderr, flush=True)
+    log.info("%s", f"oitrack emulate: {how}: sent {res.bytes} B in {res.chunks} writes ({res.frames} frames), "
+             f"{res.write_errors} writes not taken, {left} B unread at close, worst lateness {res.late_max * 1e3:.2f} ms; "
+             f"faults: {faults.report()}" + (f"; {len(resets)} device reset(s), {lost} frames lost to them" if resets else ""))
     return 0
 
 

@@ -12,6 +12,7 @@ everything received), and prints a summary.
 from __future__ import annotations
 
 import argparse
+import logging
 import signal
 import struct
 import sys
@@ -116,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     bar = None
-    if not args.quiet:
+    if not args.quiet and logging.getLogger("oitrack").isEnabledFor(logging.INFO):
         from tqdm import tqdm
 
         bar = tqdm(total=args.duration, unit="s", desc="recording", file=sys.stderr, dynamic_ncols=True,
@@ -152,8 +153,8 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
         port.close()
     elapsed = time.monotonic() - t0
-    print(f"oitrack record: {stop['why']}: {counter.bytes} B in {elapsed:.1f} s to {args.out}; {counter.line()}",
-          file=sys.stderr, flush=True)
+    logging.getLogger(__name__).info("oitrack record: %s: %d B in %.1f s to %s; %s", stop["why"], counter.bytes,
+                                     elapsed, args.out, counter.line())
     return 0
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 from collections.abc import Mapping
@@ -26,6 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from oitrack import _core
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "Trajectory",
@@ -174,6 +177,20 @@ def read_stream(source: SourceLike) -> bytes | memoryview | NDArray[np.uint8]:
     raise ValueError(f"source must be a path or bytes, not {type(source).__name__}")
 
 
+#: Options whose default 0 means "derived from the rig" (TrackerOptions).
+FROM_RIG: dict[str, str] = {
+    "max_imu_rate_hz": "max(1000, 2 x the rig's IMU rate)",
+    "max_camera_rate_hz": "max(200, 2 x the rig's camera rate)",
+    "rest_gyro_std": "max(3 gyro_noise sqrt(rate), 0.005)",
+    "rest_accel_std": "max(3 accel_noise sqrt(rate), 0.05)",
+    "pixel_noise": "the rig's camera.pixel_noise",
+    "accel_noise": "the rig's imu.accel_noise",
+    "gyro_noise": "the rig's imu.gyro_noise",
+    "accel_bias_walk": "the rig's imu.accel_bias_walk",
+    "gyro_bias_walk": "the rig's imu.gyro_bias_walk",
+}
+
+
 def tracker_defaults() -> dict[str, Any]:
     """The tracker's default options (0 means 'from the rig' where documented)."""
     return dict(_core.tracker_defaults())
@@ -251,13 +268,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="tracker option, repeatable (e.g. -O history_s=0.2); see --list-options",
     )
     parser.add_argument("--list-options", action="store_true", help="print the tracker options and exit")
-    parser.add_argument("--quiet", action="store_true", help="no summary on standard error")
+    parser.add_argument("--quiet", action="store_true", help="no summary on standard error (as oitrack -q)")
 
 
 def run(args: argparse.Namespace) -> int:
     if getattr(args, "list_options", False):
+        print("# KEY = DEFAULT; (rig) = 0 means derived from the rig file, as noted")
         for k, v in tracker_defaults().items():
-            print(f"{k} = {v}")
+            note = f"  (rig) 0: {FROM_RIG[k]}" if k in FROM_RIG and v == 0 else ""
+            print(f"{k} = {v}{note}")
         return 0
     if args.status == "-" and args.out == "-":
         raise ValueError("--status - and --out - cannot both be standard output")
@@ -275,8 +294,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         st = traj.stats
         counts = np.bincount(traj.status, minlength=len(PoseStatus)) if len(traj) else np.zeros(len(PoseStatus), int)
-        print(f"oitrack replay: {len(traj)} poses ({traj.filter}); status "
-              + ", ".join(f"{s.name} {int(counts[int(s)])}" for s in PoseStatus), file=sys.stderr)
-        print(st["decoder"]["summary"], file=sys.stderr)
-        print(st["tracker"]["summary"], file=sys.stderr)
+        log.info("oitrack replay: %d poses (%s); status %s", len(traj), traj.filter,
+                 ", ".join(f"{s.name} {int(counts[int(s)])}" for s in PoseStatus))
+        log.info("%s", st["decoder"]["summary"])
+        log.info("%s", st["tracker"]["summary"])
     return 0
