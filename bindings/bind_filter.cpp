@@ -372,7 +372,7 @@ void wrap_filter(py::module_& m) {
 rig_json: the rig file's JSON text. filter: riekf, mekf, indirect or optical.
 options: TrackerOptions by name (see tracker_defaults()). Returns a
 ReplayColumns whose attributes are numpy arrays, one row per IMU sample after initialisation (exactly the poses
-oitrack-rt prints): t, p (n,3), q (n,4, x y z w), v, accel_bias, gyro_bias,
+oitrack-rt prints): t, p (n,3), q (n,4, x y z w, w >= 0), v, accel_bias, gyro_bias,
 w_body, accel (n,3), cov_diag (n,15), flags (n,), status (n,) uint8 PoseStatus,
 reasons (n,) uint32 StatusReason bits; resolver_t, resolver_um; with
 record_associations the (marker, camera, px) pairs used in corrections; final:

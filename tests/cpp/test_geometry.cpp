@@ -101,3 +101,16 @@ TEST(Geometry, DistanceIsSymmetricAndShortest) {
   neg.coeffs() = -neg.coeffs();  // same rotation
   EXPECT_NEAR(quat_distance(a, neg), 0.0, 1e-7);
 }
+
+TEST(Geometry, PositiveWIsTheSameRotationWithWAtLeastZero) {
+  // A rotation by 300° about (1, 2, 3): its quaternion from exp has w < 0.
+  const Quat q = rotvec_to_quat(Vec3(1, 2, 3).normalized() * (300.0 * M_PI / 180.0));
+  ASSERT_LT(q.w(), 0.0);
+  const Quat c = positive_w(q);
+  EXPECT_GT(c.w(), 0.0);
+  EXPECT_TRUE(c.coeffs().isApprox(-q.coeffs(), 1e-15));
+  EXPECT_TRUE(c.toRotationMatrix().isApprox(q.toRotationMatrix(), 1e-12));
+  const Quat p = rotvec_to_quat(Vec3(0.1, -0.2, 0.3));  // w > 0: unchanged
+  EXPECT_EQ(positive_w(p).coeffs(), p.coeffs());
+  EXPECT_EQ(positive_w(c).coeffs(), c.coeffs());  // idempotent
+}

@@ -255,6 +255,25 @@ def test_replay_one_pose_per_imu_frame_in_order(rail, rail_run):
     assert "poses written by the writer thread" in s  # a recording: the estimator only estimates
 
 
+def test_replay_and_rt_agree_row_by_row_with_one_sign_convention(rail, rail_run, tmp_path):
+    # One quaternion convention (qw >= 0, each row on its own) for oitrack-rt,
+    # oitrack.replay() and `oitrack replay`: the same rows, the same signs.
+    import oitrack
+    from oitrack.cli import main
+
+    rt = rail_run.poses
+    traj = oitrack.replay(rail.rig, rail.stream)
+    assert len(traj) == len(rt) > 1000
+    np.testing.assert_array_equal(np.round(traj.t, 6), rt[:, 0])
+    np.testing.assert_allclose(traj.p, rt[:, 1:4], rtol=0, atol=1e-9)
+    assert np.all(traj.q[:, 3] >= 0) and np.all(rt[:, 7] >= 0)
+    np.testing.assert_allclose(traj.q, rt[:, 4:8], rtol=0, atol=1e-9)
+    out = tmp_path / "replay.tum"
+    assert main(["-q", "replay", "--rig", str(rail.rig), "--input", str(rail.stream), "--out", str(out)]) == 0
+    cli = np.loadtxt(out)
+    np.testing.assert_allclose(cli, rt, rtol=0, atol=1.5e-9)
+
+
 def test_pose_reader_that_goes_away_ends_a_replay(rail):
     # `oitrack-rt … | head -n 5`: the replay stops at the closed pipe, exit 0.
     p = subprocess.Popen([RT, "--rig", str(rail.rig), "--input", str(rail.stream)], stdout=subprocess.PIPE,

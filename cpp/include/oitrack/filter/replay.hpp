@@ -78,10 +78,11 @@ inline ReplayResult replay(const Rig& rig, const std::uint8_t* data, std::size_t
       r.w_body.push_back(e.w_body[k]);
       r.a.push_back(e.a[k]);
     }
-    r.q.push_back(e.q.x());
-    r.q.push_back(e.q.y());
-    r.q.push_back(e.q.z());
-    r.q.push_back(e.q.w());
+    const Quat q = positive_w(e.q);  // as oitrack-rt prints it
+    r.q.push_back(q.x());
+    r.q.push_back(q.y());
+    r.q.push_back(q.z());
+    r.q.push_back(q.w());
     for (int k = 0; k < 15; ++k) r.P_diag.push_back(e.P_diag[k]);
     r.flags.push_back(e.flags);
     r.status.push_back(static_cast<std::uint8_t>(e.status));

@@ -114,8 +114,7 @@ inline int format_tum_line(char* buf, std::size_t cap, double t, const Vec3& p, 
   if (buf == nullptr || cap == 0) return -1;
   const double n = q.norm();
   if (!(n > 0.0) || !std::isfinite(n) || !std::isfinite(t) || !p.allFinite()) return -1;
-  Eigen::Vector4d c = q.coeffs() / n;  // x y z w
-  if (c[3] < 0.0) c = -c;
+  const Eigen::Vector4d c = positive_w(Quat(Eigen::Vector4d(q.coeffs() / n))).coeffs();  // x y z w, w >= 0
   char* const end = buf + cap - 1;  // room for the NUL
   char* w = tum_detail::put_fixed(buf, end, t, 6);
   for (int i = 0; i < 3; ++i) w = tum_detail::put_fixed(tum_detail::put_char(w, end, ' '), end, p[i], 9);

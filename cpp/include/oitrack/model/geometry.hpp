@@ -71,6 +71,13 @@ inline Vec3 quat_log(const Quat& q_in) {
   return (std::atan2(n, q.w()) / n) * v;
 }
 
+/// The sign convention of every pose the library hands out (oitrack-rt's
+/// TUM, UDP and --predict lines, replay's arrays, hence the Python API):
+/// q and −q are the same rotation, and the one with w ≥ 0 is given. Each
+/// pose is canonical on its own, whatever the poses before it (a consumer
+/// that joins a stream late sees the same numbers).
+inline Quat positive_w(const Quat& q) { return q.w() < 0.0 ? Quat(Eigen::Vector4d(-q.coeffs())) : q; }
+
 /// Rotation vector φ (axis·angle) → unit quaternion: exp(φ/2).
 inline Quat rotvec_to_quat(const Vec3& phi) { return quat_exp(0.5 * phi); }
 
