@@ -346,6 +346,9 @@ def run_sensor_unit(args: argparse.Namespace) -> int:
     return 0
 
 
+STANDARD_GRAVITY = 9.80665  # m/s^2
+
+
 def run_gravity(args: argparse.Namespace) -> int:
     bias = _vec3("--accel-bias", args.accel_bias) if args.accel_bias is not None else [0.0, 0.0, 0.0]
     text, rig = _read_rig(args.rig)
@@ -354,12 +357,19 @@ def run_gravity(args: argparse.Namespace) -> int:
     rig["gravity"] = _round(g["gravity"], 5)
     figures = {k: _round(g[k]) for k in ("mean_accel", "mean_gyro", "gyro_std", "accel_std", "frames_used",
                                          "imu_used", "duration")}
-    figures.update({"method": "rest", "recording": args.recording, "accel_bias": bias})
+    n = sum(x * x for x in g["gravity"]) ** 0.5
+    absorbed = args.accel_bias is None
+    figures.update({"method": "rest", "recording": args.recording, "accel_bias": bias, "norm": _round(n),
+                    "accel_bias_absorbed": absorbed})
     out = args.out or args.rig
     _update_rig(rig, out, "gravity", figures)
-    n = sum(x * x for x in g["gravity"]) ** 0.5
     print(f"gravity: [{', '.join(f'{x:.4f}' for x in g['gravity'])}] m/s^2 (|G| {n:.4f}) from "
           f"{g['frames_used']} camera frames and {g['imu_used']} IMU samples over {g['duration']:.2f} s at rest")
+    print(f"  |G| - 9.80665 (standard gravity; local values are 9.78-9.83) = {n - STANDARD_GRAVITY:+.4f} m/s^2")
+    if absorbed:
+        print("  no --accel-bias: the accelerometer bias is absorbed into this gravity (along G it changes |G|, "
+              "across G it tilts G); pass the accel_bias of `oitrack calibrate sensor-unit` as --accel-bias X,Y,Z "
+              "to take it out")
     print(f"wrote {out}")
     return 0
 

@@ -6,6 +6,7 @@ import subprocess
 import sys
 import types
 
+import numpy as np
 import pytest
 
 from oitrack import cli
@@ -127,10 +128,21 @@ def test_gravity_takes_a_negative_accel_bias_without_equals(tmp_path, capsys):
     (tmp_path / "rest.bin").write_bytes(sc.stream)
     rc = cli.main(["calibrate", "gravity", "--rig", str(tmp_path / "rig.json"), "--recording",
                    str(tmp_path / "rest.bin"), "--accel-bias", "-0.0086,0.012,0", "--out", str(tmp_path / "g.json")])
-    assert rc == 0, capsys.readouterr().err
+    out = capsys.readouterr().out
+    assert rc == 0
     rig = json.loads((tmp_path / "g.json").read_text())
     assert rig["calibration"]["gravity"]["accel_bias"] == [-0.0086, 0.012, 0.0]
+    assert rig["calibration"]["gravity"]["accel_bias_absorbed"] is False
     assert "gravity" not in json.loads((tmp_path / "rig.json").read_text())  # --out: --rig untouched
+    n = float(np.linalg.norm(rig["gravity"]))
+    assert f"|G| - 9.80665 (standard gravity; local values are 9.78-9.83) = {n - 9.80665:+.4f} m/s^2" in out
+    assert "absorbed" not in out
+    # Without the bias: said, and recorded in the rig's calibration report.
+    assert cli.main(["calibrate", "gravity", "--rig", str(tmp_path / "rig.json"), "--recording",
+                     str(tmp_path / "rest.bin")]) == 0
+    out = capsys.readouterr().out
+    assert "no --accel-bias: the accelerometer bias is absorbed into this gravity" in out
+    assert json.loads((tmp_path / "rig.json").read_text())["calibration"]["gravity"]["accel_bias_absorbed"] is True
 
 
 def test_accel_bias_needs_three_numbers(capsys):
