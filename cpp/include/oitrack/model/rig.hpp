@@ -48,6 +48,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -59,6 +60,7 @@
 #include <utility>
 #include <vector>
 
+#include <Eigen/Eigenvalues>
 #include <nlohmann/json.hpp>
 
 #include "oitrack/error.hpp"
@@ -508,12 +510,19 @@ inline Rig Rig::from_json(const json& j, const std::string& where) {
       if ((rig.markers[a] - rig.markers[b]).norm() < L::min_marker_separation)
         rig_fail(where, "markers", "markers " + std::to_string(a) + " and " + std::to_string(b) + " coincide");
   {
-    // Three or more markers on one line leave the rotation about it unobservable.
-    Eigen::MatrixXd M(3, mk.size());
-    for (std::size_t i = 0; i < mk.size(); ++i) M.col(i) = rig.markers[i];
-    const Vec3 c = M.rowwise().mean();
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(M.colwise() - c);
-    if (svd.singularValues()(1) < 1e-4) rig_fail(where, "markers", "all markers lie on one line");
+    // Three or more markers on one line leave the rotation about it unobservable:
+    // the second singular value of the centred markers, the square root of the
+    // middle eigenvalue of their 3×3 scatter matrix (closed form: a JacobiSVD
+    // of a dynamic matrix here cost every file that includes the rig seconds
+    // of compile time).
+    Vec3 c = Vec3::Zero();
+    for (const Vec3& m : rig.markers) c += m;
+    c /= static_cast<double>(rig.markers.size());
+    Mat3 S = Mat3::Zero();
+    for (const Vec3& m : rig.markers) S += (m - c) * (m - c).transpose();
+    Eigen::SelfAdjointEigenSolver<Mat3> es;
+    es.computeDirect(S, Eigen::EigenvaluesOnly);
+    if (std::sqrt(std::max(es.eigenvalues()(1), 0.0)) < 1e-4) rig_fail(where, "markers", "all markers lie on one line");
   }
 
   static const char kZeroNoise[] = "a zero noise figure makes the filter's covariance singular";

@@ -46,19 +46,32 @@ bool umeyama_well_posed(const M& src_demeaned) {
   return d < 2 || ev[d - 2] > 1e-10 * top;
 }
 
+/// The same test for 3D points, on their 3×3 scatter matrix in closed form
+/// (no iterative eigensolver of a dynamic matrix in every file that tracks).
+template <typename M>
+bool umeyama_well_posed_3d(const M& src_demeaned) {
+  const Mat3 C = src_demeaned * src_demeaned.transpose();
+  Eigen::SelfAdjointEigenSolver<Mat3> es;
+  es.computeDirect(C, Eigen::EigenvaluesOnly);
+  const Vec3 ev = es.eigenvalues();  // ascending
+  return ev[2] > 0.0 && ev[1] > 1e-10 * ev[2];
+}
+
 }  // namespace detail
 
 /// General-dimension Umeyama fit of the columns of src (d×n) to dst (d×n),
-/// for the paper's 2D example and for tests. d ≤ 8.
-inline Similarity umeyama_fit(const Eigen::MatrixXd& src, const Eigen::MatrixXd& dst, bool with_scale = true) {
+/// for the paper's 2D example and for tests. d ≤ 8. (A template so that only
+/// the files that call it compile its dynamic-size SVD and eigensolver.)
+template <typename MatrixXd = Eigen::MatrixXd>
+Similarity umeyama_fit(const MatrixXd& src, const MatrixXd& dst, bool with_scale = true) {
   Similarity out;
   const Eigen::Index d = src.rows(), n = src.cols();
   if (d < 1 || d > 8 || dst.rows() != d || dst.cols() != n || n < 2 || !src.allFinite() || !dst.allFinite())
     return out;
-  const Eigen::MatrixXd demeaned = src.colwise() - src.rowwise().mean();
+  const MatrixXd demeaned = src.colwise() - src.rowwise().mean();
   if (!detail::umeyama_well_posed(demeaned)) return out;
-  const Eigen::MatrixXd T = Eigen::umeyama(src, dst, with_scale);
-  const Eigen::MatrixXd cR = T.topLeftCorner(d, d);
+  const MatrixXd T = Eigen::umeyama(src, dst, with_scale);
+  const MatrixXd cR = T.topLeftCorner(d, d);
   out.c = with_scale ? std::pow(std::abs(cR.determinant()), 1.0 / static_cast<double>(d)) : 1.0;
   out.R = cR / out.c;
   out.t = T.topRightCorner(d, 1);
@@ -79,7 +92,7 @@ inline PoseFit fit_pose(const Vec3* body, const Vec3* cam, int n, bool with_scal
     }
     if (!B.allFinite() || !Cm.allFinite()) return;
     const Vec3 mean = B.rowwise().mean();
-    if (!detail::umeyama_well_posed((B.colwise() - mean).eval())) return;
+    if (!detail::umeyama_well_posed_3d((B.colwise() - mean).eval())) return;
     const Eigen::Matrix4d T = Eigen::umeyama(B, Cm, with_scale);
     const Mat3 sR = T.topLeftCorner<3, 3>();
     const double s = with_scale ? std::cbrt(sR.determinant()) : 1.0;

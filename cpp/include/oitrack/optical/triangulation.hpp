@@ -41,7 +41,12 @@ inline Vec3 triangulate_dlt(const Mat34* P, const Vec2* x, int n) {
     A.row(2 * k) = x[k].x() * P[k].row(2) - P[k].row(0);
     A.row(2 * k + 1) = x[k].y() * P[k].row(2) - P[k].row(1);
   }
-  Eigen::JacobiSVD<MatA> svd(A, Eigen::ComputeFullV);
+  // The right singular vectors of A are those of R in A = QR: a 4×4 SVD
+  // (the one triangulate() uses for two views) instead of a JacobiSVD of a
+  // dynamic matrix with its QR preconditioners, which cost every file that
+  // includes this header many seconds of compile time.
+  const Eigen::Matrix4d R = Eigen::HouseholderQR<MatA>(A).matrixQR().topRows<4>().triangularView<Eigen::Upper>();
+  Eigen::JacobiSVD<Eigen::Matrix4d> svd(R, Eigen::ComputeFullV);
   const Vec4 h = svd.matrixV().col(3);
   if (!(std::abs(h[3]) > 1e-300) || !h.allFinite()) return Vec3::Constant(nan);
   return h.head<3>() / h[3];
