@@ -11,6 +11,10 @@ endif()
 
 option(OITRACK_BUILD_TESTS "Build the gtest suite" ON)
 option(OITRACK_BUILD_BENCH "Build the Google Benchmark executable" ON)
+# OFF: the test and benchmark executables are left out of the default build
+# (`make demo` needs neither); `cmake --build B --target oitrack_tests` and
+# `--target oitrack_bench` build them (the Makefile does so).
+option(OITRACK_TESTS_IN_ALL "Build the tests and benchmarks with the default target" ON)
 option(OITRACK_BUILD_PYTHON "Build the pybind11 module" OFF)
 if(SKBUILD)
   set(OITRACK_BUILD_PYTHON ON)
@@ -70,9 +74,17 @@ if(OITRACK_BUILD_PYTHON)
   add_subdirectory(bindings)
 endif()
 
+set(_oitrack_excl)
+if(NOT OITRACK_TESTS_IN_ALL)
+  set(_oitrack_excl EXCLUDE_FROM_ALL)
+endif()
+
 if(OITRACK_BUILD_TESTS)
   enable_testing()
-  add_subdirectory(tests/cpp)
+  add_subdirectory(tests/cpp ${_oitrack_excl})
+  get_property(_oitrack_test_targets DIRECTORY tests/cpp PROPERTY BUILDSYSTEM_TARGETS)
+  add_custom_target(oitrack_tests)
+  add_dependencies(oitrack_tests ${_oitrack_test_targets})
   # A separate project built against a staged install of this one.
   add_test(NAME cmake_consumer COMMAND ${CMAKE_COMMAND}
     -DBUILD_DIR=${CMAKE_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}/tests/cmake_consumer
@@ -81,5 +93,5 @@ if(OITRACK_BUILD_TESTS)
 endif()
 
 if(OITRACK_BUILD_BENCH)
-  add_subdirectory(bench)
+  add_subdirectory(bench ${_oitrack_excl})
 endif()

@@ -25,13 +25,16 @@ $(VENV)/.pydeps: pyproject.toml $(BUILD)/.sysdeps
 	@touch $@
 
 # Editable install with a fixed build folder: CMake rebuilds incrementally and
-# Python sources are used in place. Unlike a plain `pip install .`, it builds
-# the tests and benchmarks too. Progress: ninja's [n/N] line per step (the
-# whole output is in build/build.log).
+# Python sources are used in place. Unlike a plain `pip install .`, it
+# configures the tests and benchmarks too; they are built by test-cpp and
+# bench (targets oitrack_tests, oitrack_bench), so `make demo` builds only
+# the module and oitrack-rt. Progress: ninja's [n/N] line per step (the whole
+# output of the install is in build/build.log).
 $(VENV)/.installed: $(VENV)/.pydeps $(CXX_SOURCES) pyproject.toml
-	@echo "oitrack: building (C++ core, oitrack-rt, Python module, tests, benchmarks) in $(BUILD)/"
+	@echo "oitrack: building the Python module and oitrack-rt in $(BUILD)/"
 	@{ $(BIN)/python -m pip --disable-pip-version-check install -v --no-build-isolation --no-deps -e . -Cbuild-dir=$(BUILD) -Ccmake.build-type=Release \
-	    -Ccmake.define.OITRACK_BUILD_TESTS=ON -Ccmake.define.OITRACK_BUILD_BENCH=ON 2>&1; echo $$? >$(BUILD)/.pip-rc; } \
+	    -Ccmake.define.OITRACK_BUILD_TESTS=ON -Ccmake.define.OITRACK_BUILD_BENCH=ON \
+	    -Ccmake.define.OITRACK_TESTS_IN_ALL=OFF 2>&1; echo $$? >$(BUILD)/.pip-rc; } \
 	    | tee $(BUILD)/build.log | grep -E --line-buffered '^ *\[[0-9]+/[0-9]+\]' || true
 	@rc=$$(cat $(BUILD)/.pip-rc); if [ "$$rc" != 0 ]; then tail -n 60 $(BUILD)/build.log; \
 	    echo "oitrack: the build failed (exit $$rc); the whole log is $(BUILD)/build.log" >&2; exit 1; fi
@@ -45,6 +48,8 @@ demo: setup
 test: test-cpp test-python
 
 test-cpp: setup
+	@echo "oitrack: building the C++ tests in $(BUILD)/"
+	@$(BIN)/cmake --build $(BUILD) --target oitrack_tests
 	@cd $(BUILD) && $(abspath $(BIN))/ctest --output-on-failure --no-tests=error -j2
 
 test-python: setup
@@ -55,6 +60,7 @@ test-python: setup
 # and the replay throughput (about a minute); bench-latency (about 3 min) and
 # bench-memory (an hour of data, a few minutes) are separate.
 bench: setup
+	@$(BIN)/cmake --build $(BUILD) --target oitrack_bench
 	@$(BUILD)/bench/oitrack_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
 	    --benchmark_out=$(BUILD)/bench.json --benchmark_out_format=json
 	@$(BIN)/python bench/bench_replay.py

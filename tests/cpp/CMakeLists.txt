@@ -17,3 +17,19 @@ foreach(name IN LISTS OITRACK_TESTS)
     OITRACK_SHARED_DATA="${PROJECT_SOURCE_DIR}/../shared/data")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endforeach()
+
+# One precompiled header for all the test files (gtest, Eigen, nlohmann_json:
+# parsed once, not in each of them). They share compile flags, so the first
+# test's PCH serves them all.
+option(OITRACK_TEST_PCH "Precompile the headers every test includes" ON)
+if(OITRACK_TEST_PCH)
+  list(GET OITRACK_TESTS 0 _oitrack_pch_owner)
+  target_precompile_headers(${_oitrack_pch_owner} PRIVATE
+    <gtest/gtest.h> <Eigen/Dense> <Eigen/Geometry> <nlohmann/json.hpp>
+    <algorithm> <cmath> <random> <string> <vector>)
+  foreach(name IN LISTS OITRACK_TESTS)
+    if(NOT name STREQUAL _oitrack_pch_owner)
+      target_precompile_headers(${name} REUSE_FROM ${_oitrack_pch_owner})
+    endif()
+  endforeach()
+endif()
