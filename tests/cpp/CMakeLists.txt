@@ -18,6 +18,15 @@ foreach(name IN LISTS OITRACK_TESTS)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endforeach()
 
+# The test files are built with -O2 in Release builds (the library code they
+# test is the same; -O3 costs about 25 % more compile time: test_rig 21.7 s
+# at -O3, 17.1 s at -O2, 12.5 s at -O1). oitrack-rt and the module keep the
+# build type's flags.
+set(OITRACK_TEST_OPT_FLAGS "-O2" CACHE STRING "Optimisation flags of the test files in Release builds")
+foreach(name IN LISTS OITRACK_TESTS)
+  target_compile_options(${name} PRIVATE $<$<CONFIG:Release>:${OITRACK_TEST_OPT_FLAGS}>)
+endforeach()
+
 # One precompiled header for all the test files (gtest, Eigen, nlohmann_json:
 # parsed once, not in each of them). They share compile flags, so the first
 # test's PCH serves them all.
