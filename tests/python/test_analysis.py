@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import time
 from pathlib import Path
 
@@ -337,6 +338,12 @@ def test_quick_report_end_to_end(tmp_path: Path) -> None:
     for png in ("fig2.png", "fig3.png", "bandwidth.png", "occlusion.png"):
         assert (tmp_path / "out" / png).stat().st_size > 5000
     assert elapsed < 45
+    # Every experiment shortened, the occlusion runs too (8 s in the full report).
+    from oitrack.analysis.report import ReportConfig
+
+    run = json.loads((tmp_path / "out" / "report.json").read_text())["occlusion_run"]
+    assert run["duration_s"] == 5.0 < ReportConfig().occlusion_duration
+    assert "Markers hidden during 5 s of hand-held motion, from 2.5 s on" in md
 
 
 @pytest.mark.skipif(not _can_simulate_and_replay(), reason="needs oitrack.sim and oitrack.replay")

@@ -45,6 +45,8 @@ class ReportConfig:
     freqs: tuple[float, ...] = (0.5, 1.0, 2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0)
     bandwidth_cycles: float = 20.0
     occlusion_length: float = 0.5
+    occlusion_duration: float = 8.0  # s of hand-held motion per case
+    occlusion_start: float = 4.0     # s into it when the markers go
     filters: tuple[str, ...] = ex.FILTERS
     broad_trials: tuple[str, ...] = ("15_undisturbed_fast_translation_A.hdf5",)
     broad_duration: float | None = None  # s of the trial used (None: all of it)
@@ -66,6 +68,8 @@ class ReportConfig:
             handheld_duration=8.0,
             freqs=(1.0, 5.0, 10.0, 20.0, 40.0),
             bandwidth_cycles=10.0,
+            occlusion_duration=5.0,
+            occlusion_start=2.5,
             broad_duration=10.0,
             tune_recordings=("rail",),
             tune_keys=("pixel_noise", "accel_bias_walk"),
@@ -254,8 +258,11 @@ def _bandwidth_section(bw: dict[str, ex.BandwidthResult], out: Path, data: dict[
     return L
 
 
-def _occlusion_section(cases: list[ex.OcclusionCase], out: Path, data: dict[str, Any]) -> list[str]:
+def _occlusion_section(cases: list[ex.OcclusionCase], out: Path, data: dict[str, Any],
+                       cfg: ReportConfig) -> list[str]:
     figures.occlusion_plot({c.name: c.traces for c in cases}, out / "occlusion.png")
+    data["occlusion_run"] = {"duration_s": cfg.occlusion_duration, "start_s": cfg.occlusion_start,
+                             "length_s": cfg.occlusion_length}
     data["occlusion"] = {c.name: {n: {"before_m": t.before_rms, "peak_m": t.peak, "at_end_m": t.at_end,
                                       "recovery_s": t.recovery} for n, t in c.traces.items()} for c in cases}
     rows = []
@@ -264,7 +271,8 @@ def _occlusion_section(cases: list[ex.OcclusionCase], out: Path, data: dict[str,
             rows.append([c.name, n, tr.before_rms * 1e3, tr.peak * 1e3, tr.at_end * 1e3, tr.recovery,
                          tr.coasting_fraction])
     return ["## Occlusion", "",
-            "Markers hidden for a while during hand-held motion: " + "; ".join(c.description for c in cases)
+            f"Markers hidden during {cfg.occlusion_duration:g} s of hand-held motion, from "
+            f"{cfg.occlusion_start:g} s on: " + "; ".join(c.description for c in cases)
             + ". Error before (RMS over the second before), peak while hidden, at the end of the occlusion, and "
             "the time after it until the error's RMS over the next 0.2 s is back under max(1.5 × before, 1 mm); the "
             "fraction of the poses while hidden that the tracker flagged coasting or lost.", "",
@@ -313,8 +321,9 @@ def _simulated(cfg: ReportConfig, out: Path, progress_enabled: bool, data: dict[
                           progress=bar)
         L += _bandwidth_section(bw, out, data, float(rail_rec.rig.get("camera", {}).get("rate_hz", 25.0)))
 
-        occ = ex.occlusion(("riekf", "optical"), length=cfg.occlusion_length, seed=cfg.seed + 2, progress=bar)
-        L += _occlusion_section(occ, out, data)
+        occ = ex.occlusion(("riekf", "optical"), length=cfg.occlusion_length, duration=cfg.occlusion_duration,
+                           start=cfg.occlusion_start, seed=cfg.seed + 2, progress=bar)
+        L += _occlusion_section(occ, out, data, cfg)
 
         hand = ex.simulate("handheld", duration=cfg.handheld_duration, seed=cfg.seed + 1)
         cases: dict[str, Recording] = {"hand-held": hand}
