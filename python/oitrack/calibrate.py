@@ -252,9 +252,68 @@ def run_stereo(args: argparse.Namespace) -> int:
     return 0
 
 
+def points_flags(args: argparse.Namespace) -> tuple[int, list[str]]:
+    """The flags of a point-list calibration and the distortion terms it fits beyond k1, k2.
+
+    A few LEDs per view (the Wiimote target has 4) cannot pin down k3 or the
+    tangential terms: they are fixed at 0 unless --fit-k3 / --fit-tangent-dist.
+    """
+    table = _core.calibration_flags()
+    flags = calibration_flags(args)
+    extra: list[str] = []
+    if args.fit_k3 and not args.fix_k3:
+        extra.append("k3")
+    else:
+        flags |= table["FIX_K3"]
+    if args.fit_tangent_dist and not args.zero_tangent_dist:
+        extra.append("p1, p2")
+    else:
+        flags |= table["ZERO_TANGENT_DIST"]
+    if args.rational_model:
+        extra.append("k4, k5, k6")
+    return flags, extra
+
+
+# Below this many target points per view, distortion terms beyond k1, k2 are
+# poorly determined (the Wiimote target has 4).
+FEW_POINTS_PER_VIEW = 8
+
+
+def _warn_points_conditioning(extra: list[str], csv: str, dists: list[list[float]]) -> None:
+    if not extra:
+        return
+    n_points = _points_per_view(csv)
+    if n_points == 0 or n_points >= FEW_POINTS_PER_VIEW:
+        return
+    shown = "; ".join("dist [" + ", ".join(f"{d:.4g}" for d in dist) + "]" for dist in dists)
+    print(f"  warning: {', '.join(extra)} fitted from {n_points} points per view: a poorly conditioned fit "
+          f"({shown}); unless the views fill the image out to its corners, leave them fixed (without "
+          f"--fit-k3 / --fit-tangent-dist / --rational-model)", file=sys.stderr)
+
+
+def _points_per_view(csv: str) -> int:
+    """The largest number of points of one (view, camera) in the point list."""
+    counts: dict[tuple[str, str], int] = {}
+    columns: tuple[int, int] | None = None
+    with open(csv, encoding="utf-8") as f:
+        for line in f:
+            if not line.strip() or line.lstrip().startswith("#"):
+                continue
+            cells = [c.strip() for c in line.split(",")]
+            if columns is None:
+                if "view" not in cells or "camera" not in cells:
+                    return 0
+                columns = (cells.index("view"), cells.index("camera"))
+                continue
+            if len(cells) > max(columns):
+                key = (cells[columns[0]], cells[columns[1]])
+                counts[key] = counts.get(key, 0) + 1
+    return max(counts.values(), default=0)
+
+
 def run_points(args: argparse.Namespace) -> int:
     size0 = parse_size(args.size)
-    flags = calibration_flags(args)
+    flags, extra = points_flags(args)
     if args.stereo:
         if args.camera is not None:
             raise ValueError("--camera selects the camera of a mono calibration; with --stereo use --cam0/--cam1")
@@ -266,6 +325,7 @@ def run_points(args: argparse.Namespace) -> int:
         rig = _finish_rig(text, args.out, base, {"method": "point-list", "csv": args.csv, "target": args.target,
                                            "point_cameras": [cam0, cam1], "refine": bool(args.refine)})
         _report_rig(rig, args.out, "points --stereo")
+        _warn_points_conditioning(extra, args.csv, [c["dist"] for c in rig["cameras"][:2]])
         return 0
     if args.size1 or args.refine or args.names or args.cam0 or args.cam1:
         raise ValueError("--cam0, --cam1, --size1, --refine and --names are for --stereo; "
@@ -279,6 +339,7 @@ def run_points(args: argparse.Namespace) -> int:
     print(f"  camera {_fmt_camera(report['camera'])}")
     _print_rejected(cal["rejected"], "view")
     print(f"wrote {args.out}")
+    _warn_points_conditioning(extra, args.csv, [report["camera"]["dist"]])
     return 0
 
 
@@ -455,6 +516,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--names", default=None, metavar="NAME0,NAME1", help="--stereo: camera names (default cam0,cam1)")
     p.add_argument("--refine", action="store_true", help="--stereo: refine the intrinsics in the stereo step")
     _add_flag_options(p)
+    p.add_argument("--fit-k3", action="store_true",
+                   help="fit k3 too (default for point lists: k3 = 0; a few points per view cannot determine it)")
+    p.add_argument("--fit-tangent-dist", action="store_true",
+                   help="fit p1, p2 too (default for point lists: p1 = p2 = 0)")
     p.set_defaults(_calibrate=run_points)
 
     def recording_options(p: argparse.ArgumentParser) -> None:

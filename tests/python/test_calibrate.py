@@ -190,6 +190,32 @@ def test_points_mono_recovers_the_camera(tmp_path: Path, capsys: pytest.CaptureF
     assert "left out partial" in stdout
 
 
+def test_points_fix_k3_and_tangential_terms_unless_asked(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Pixel noise on 4 LEDs per view: free k3 / p1 p2 would soak it up.
+    k_true = (1334.0, 1329.0, 515.3, 380.7)
+    rig = truth_rig(k_true, [-0.06, 0.03, 0.0, 0.0, 0.0], k_true, [], np.eye(3), [-0.2, 0.0, 0.0])
+    rng = np.random.default_rng(11)
+    rows = []
+    for row in synthesise(rig, 12, (0,), seed=6):
+        v, c, i, x, y = row.split(",")
+        rows.append(f"{v},{c},{i},{float(x) + rng.normal(0, 0.3):.6f},{float(y) + rng.normal(0, 0.3):.6f}")
+    csv = tmp_path / "views.csv"
+    csv.write_text("# four LEDs\nview,camera,point,x,y\n" + "\n".join(rows) + "\n")
+    target = str(write_target(tmp_path / "t.csv", LEDS))
+    rc, _, err = run_cli(["points", "--csv", str(csv), "--target", target, "--out", str(tmp_path / "a.json")], capsys)
+    assert rc == 0, err
+    dist = json.loads((tmp_path / "a.json").read_text())["camera"]["dist"]
+    assert dist[2] == 0.0 and dist[3] == 0.0 and dist[4] == 0.0  # p1, p2, k3 fixed
+    assert dist[0] != 0.0 and "warning" not in err
+    rc, _, err = run_cli(["points", "--csv", str(csv), "--target", target, "--out", str(tmp_path / "b.json"),
+                          "--fit-k3", "--fit-tangent-dist"], capsys)
+    assert rc == 0
+    dist = json.loads((tmp_path / "b.json").read_text())["camera"]["dist"]
+    assert dist[4] != 0.0 and dist[2] != 0.0
+    assert err.startswith("  warning: k3, p1, p2 fitted from 4 points per view: a poorly conditioned fit"), err
+    assert len(err.splitlines()) == 1
+
+
 def test_points_stereo_updates_a_rig_and_keeps_its_keys(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     r_true = rotation(0.01, 0.12, -0.02)
     t_true = [-0.25, 0.01, 0.03]
