@@ -307,6 +307,30 @@ def test_figures_are_written(tmp_path: Path) -> None:
     assert 0.0 <= t0 <= 10.0
 
 
+def test_figure_panels_labels_and_layers() -> None:
+    from oitrack.analysis import figures
+
+    t = np.arange(0, 10, DT)
+    ev = _fake_rail(t)
+    b = figures.BiasTrace(t, np.zeros((len(t), 3)), np.zeros((len(t), 3)))
+    fig = figures.fig2_figure(ev, b)
+    ax_y, ax_a, ax_g = fig.axes[:3]
+    # One naming for both bias panels, both in the body frame.
+    assert [x.get_text() for x in ax_a.get_legend().get_texts()] == ["accel X", "accel Y", "accel Z"]
+    assert [x.get_text() for x in ax_g.get_legend().get_texts()] == ["gyro X", "gyro Y", "gyro Z"]
+    assert "body frame" in ax_a.get_ylabel() and "body frame" in ax_g.get_ylabel()
+    # The RIEKF above optical tracking, not hidden under it.
+    z = {ln.get_label(): ln.get_zorder() for ln in ax_y.get_lines()}
+    assert z[figures._label("riekf")] > z[figures._label("optical")]
+    # errors.png: one panel per estimator on shared axes, so close curves do not hide each other.
+    errs = {"riekf": np.full(len(t), 1.0), "mekf": np.full(len(t), 1.01), "indirect": np.full(len(t), 0.99)}
+    fig = figures.error_figure(t, errs)
+    assert len(fig.axes) == 3
+    assert [ax.get_title(loc="left") for ax in fig.axes] == [figures._label(n) for n in errs]
+    assert all(len(ax.get_lines()) == 1 for ax in fig.axes)
+    assert len({ax.get_ylim() for ax in fig.axes}) == 1  # shared y axis
+
+
 # --------------------------------------------------------------------------- quick report end to end
 
 

@@ -31,7 +31,8 @@ from numpy.typing import ArrayLike, NDArray  # noqa: E402
 
 from oitrack.analysis.rail import RailEvaluation  # noqa: E402
 
-__all__ = ["BiasTrace", "fig2", "fig3", "pick_detail_window", "bandwidth_plot", "occlusion_plot", "error_plot"]
+__all__ = ["BiasTrace", "fig2", "fig2_figure", "fig3", "pick_detail_window", "bandwidth_plot", "occlusion_plot",
+           "error_plot", "error_figure"]
 
 Array = NDArray[np.float64]
 
@@ -89,35 +90,43 @@ def fig2(
     ev: RailEvaluation, biases: BiasTrace, path: str | Path, *, names: Sequence[str] = ("riekf", "optical")
 ) -> Path:
     """The paper's Fig. 2: Y (mm) of the estimates and the resolver; RIEKF bias estimates."""
+    return _save(fig2_figure(ev, biases, names=names), path)
+
+
+def fig2_figure(ev: RailEvaluation, biases: BiasTrace, *, names: Sequence[str] = ("riekf", "optical")) -> Figure:
+    """The figure :func:`fig2` writes. The RIEKF is drawn last, above optical
+    tracking (which it would otherwise hide under); the biases are in the body frame."""
     fig = Figure(figsize=(8.0, 7.5), layout="constrained")
     ax_y, ax_a, ax_g = fig.subplots(3, 1, sharex=True)
     for name in names:
         if name not in ev.results:
             continue
         r = ev.results[name]
-        ax_y.plot(r.t, r.p[:, 1] * 1e3, color=_color(name), lw=0.9, label=_label(name))
+        top = name == "riekf"
+        ax_y.plot(r.t, r.p[:, 1] * 1e3, color=_color(name), lw=0.8 if top else 1.6, alpha=1.0 if top else 0.6,
+                  zorder=3 if top else 2, label=_label(name))
     tr = ev.resolver_t
-    ax_y.plot(tr, _y_resolver(ev, tr) * 1e3, color="black", lw=0.8, ls="--", label="resolver")
+    ax_y.plot(tr, _y_resolver(ev, tr) * 1e3, color="black", lw=0.8, ls="--", label="resolver", zorder=4)
     ax_y.set_ylabel("Y (mm)")
     ax_y.legend(loc="upper right", fontsize=8)
     axes = ("X", "Y", "Z")
     cols = ("tab:red", "tab:green", "tab:blue")
     for k in range(3):
-        ax_a.plot(biases.t, biases.accel[:, k], color=cols[k], lw=0.9, label=f"a{axes[k]}")
+        ax_a.plot(biases.t, biases.accel[:, k], color=cols[k], lw=0.9, label=f"accel {axes[k]}")
         ax_g.plot(biases.t, np.degrees(biases.gyro[:, k]), color=cols[k], lw=0.9, label=f"gyro {axes[k]}")
         tt = biases.t_truth if biases.t_truth is not None else biases.t
         if biases.accel_truth is not None:
             ax_a.plot(tt, biases.accel_truth[:, k], color=cols[k], lw=0.7, ls=":")
         if biases.gyro_truth is not None:
             ax_g.plot(tt, np.degrees(biases.gyro_truth[:, k]), color=cols[k], lw=0.7, ls=":")
-    ax_a.set_ylabel("accelerometer bias (m/s²)")
-    ax_g.set_ylabel("gyroscope bias (°/s)")
+    ax_a.set_ylabel("accelerometer bias,\nbody frame (m/s²)")
+    ax_g.set_ylabel("gyroscope bias,\nbody frame (°/s)")
     ax_g.set_xlabel("t (s)")
     ax_a.legend(loc="upper right", fontsize=8, ncols=3)
     ax_g.legend(loc="upper right", fontsize=8, ncols=3)
     if biases.accel_truth is not None or biases.gyro_truth is not None:
         ax_a.set_title("dotted: true biases", fontsize=8, loc="left")
-    return _save(fig, path)
+    return fig
 
 
 def _moving_mean(x: Array, w: int) -> Array:
@@ -260,16 +269,28 @@ def error_plot(
     *,
     ylabel: str = "|p̂ − p| (mm)",
 ) -> Path:
-    """Error norms (already in display units) against time, one line per estimator.
+    """Error norms (already in display units) against time: one panel per
+    estimator, on shared axes (one plot would hide the close ones under each other).
 
     ``t``: common time stamps, or one array per estimator (same keys as ``errors``).
     """
-    fig = Figure(figsize=(8.0, 3.0), layout="constrained")
-    ax = fig.subplots()
-    for name, e in errors.items():
+    return _save(error_figure(t, errors, ylabel=ylabel), path)
+
+
+def error_figure(
+    t: ArrayLike | Mapping[str, ArrayLike],
+    errors: Mapping[str, ArrayLike],
+    *,
+    ylabel: str = "|p̂ − p| (mm)",
+) -> Figure:
+    """The figure :func:`error_plot` writes; each panel is titled with its estimator."""
+    n = max(len(errors), 1)
+    fig = Figure(figsize=(8.0, 1.2 + 1.4 * n), layout="constrained")
+    axs = np.atleast_1d(fig.subplots(n, 1, sharex=True, sharey=True, squeeze=False)[:, 0])
+    for ax, (name, e) in zip(axs, errors.items()):
         tt = t[name] if isinstance(t, Mapping) else t
-        ax.plot(tt, e, color=_color(name), lw=0.8, label=_label(name))
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel(ylabel)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+        ax.plot(tt, np.asarray(e, float), color=_color(name), lw=0.8)
+        ax.set_title(_label(name), fontsize=8, loc="left")
+        ax.set_ylabel(ylabel, fontsize=8)
+    axs[-1].set_xlabel("t (s)")
+    return fig
