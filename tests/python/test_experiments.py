@@ -71,3 +71,21 @@ def test_riekf_follows_10_to_20_hz_where_optical_lags() -> None:
     assert optical.delay[0] > 0.02 and optical.amplitude[0] < 0.85
     assert optical.delay[1] > 0.02 and optical.amplitude[1] < 0.5
     assert np.all(optical.delay > riekf.delay + 0.015)
+
+
+def _tune(scores: list[float]) -> ex.TuneResult:
+    base = {"pixel_noise": 0.5}
+    settings = [{"pixel_noise": 0.25}, dict(base), {"pixel_noise": 1.0}]
+    z = np.zeros((3, 1))
+    return ex.TuneResult(settings, np.array(scores), z, z, z, ["rail"], base)
+
+
+def test_tuning_best_must_beat_the_baseline():
+    tr = _tune([1.0, 1.0, 1.3])  # a tie with the baseline: keep the baseline
+    assert tr.baseline_index == 1 and tr.best == {"pixel_noise": 0.5} and not tr.beats_baseline
+    tr = _tune([0.995, 1.0, 1.3])  # within 1 %: still the baseline
+    assert tr.best_index == 1 and not tr.beats_baseline
+    tr = _tune([0.95, 1.0, 1.3])
+    assert tr.best == {"pixel_noise": 0.25} and tr.beats_baseline
+    tr = _tune([1.2, np.inf, 1.1])  # the baseline gave no poses: the best of the others
+    assert tr.best == {"pixel_noise": 1.0}

@@ -486,13 +486,33 @@ class TuneResult:
     recordings: list[str]
     baseline: dict[str, float]
 
+    #: A setting must score this fraction below the baseline to replace it:
+    #: a tie (or a difference within the runs' noise) keeps the rig's figures.
+    min_gain: float = 0.01
+
     @property
-    def best(self) -> dict[str, float]:
-        return self.settings[int(np.nanargmin(self.scores))]
+    def baseline_index(self) -> int:
+        """Index of the setting equal to the baseline, -1 if the sweep has none."""
+        for i, s in enumerate(self.settings):
+            if all(s.get(k) == v for k, v in self.baseline.items()):
+                return i
+        return -1
 
     @property
     def best_index(self) -> int:
-        return int(np.nanargmin(self.scores))
+        i = int(np.nanargmin(self.scores))
+        b = self.baseline_index
+        if b >= 0 and np.isfinite(self.scores[b]) and not self.scores[i] < self.scores[b] * (1.0 - self.min_gain):
+            return b
+        return i
+
+    @property
+    def best(self) -> dict[str, float]:
+        return self.settings[self.best_index]
+
+    @property
+    def beats_baseline(self) -> bool:
+        return self.best_index != self.baseline_index
 
 
 def _with_noise(rig: dict[str, Any], setting: dict[str, float]) -> dict[str, Any]:

@@ -291,14 +291,22 @@ def _tuning_section(tr: ex.TuneResult, data: dict[str, Any], workers: int = 2) -
         rows.append([label, float(tr.scores[i]), _nanmean(tr.position_rmse[i]) * 1e3,
                      float(np.degrees(_nanmean(tr.orientation_rmse[i]))), _nanmean(tr.nees[i])])
     best = tr.best
-    data["tuning"] = {"best": best, "baseline": tr.baseline, "best_score": float(tr.scores[tr.best_index])}
+    data["tuning"] = {"best": best, "baseline": tr.baseline, "best_score": float(tr.scores[tr.best_index]),
+                      "beats_baseline": tr.beats_baseline}
+    if tr.beats_baseline:
+        changed = {k: v for k, v in best.items() if v != tr.baseline.get(k)}
+        verdict = ("Best settings: " + ", ".join(f"`{k}` = {v:.3g}" for k, v in changed.items())
+                   + f" (score {float(tr.scores[tr.best_index]):.3f}; the baseline 1 by definition).")
+    else:
+        verdict = (f"No setting scores more than {tr.min_gain:.0%} below the baseline: keep the rig's noise "
+                   "figures.")
     L = ["## Tuning", "",
          f"One-at-a-time sweep of the rig's noise figures (RIEKF) over the recordings {', '.join(tr.recordings)}, "
          f"run in {workers} worker process{'es' if workers > 1 else ''}. Score: mean over recordings of "
          "(position RMSE / baseline + orientation RMSE / baseline) / 2; lower is better; ∞: the tracker gave "
          "no poses with that setting.", "",
          _table(["setting", "score", "pos. RMSE (mm)", "orient. RMSE (°)", "NEES/dof"], rows), "",
-         "Best settings: " + ", ".join(f"`{k}` = {v:.3g}" for k, v in best.items()) + ".", ""]
+         verdict, ""]
     return L
 
 
