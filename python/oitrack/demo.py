@@ -134,6 +134,7 @@ def _pct(x: np.ndarray) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from oitrack.analysis import Poses, Truth, delay, pose_rmse
+    from oitrack.analysis.experiments import WARMUP_S
     from oitrack.replay import replay
     from oitrack.sim import ScenarioConfig, simulate
 
@@ -164,13 +165,17 @@ def run(args: argparse.Namespace) -> int:
 
     truth = Truth(sc.t, sc.p, sc.q, "truth")
     est = Poses(live.t, live.p, live.q, "riekf (live)")
-    acc = pose_rmse(est, truth)
-    d = delay(live.t, live.p, sc.t, sc.p)
+    # The report's definition: from WARMUP_S after each estimate's first pose.
+    on = live.t >= live.t[0] + WARMUP_S
+    acc = pose_rmse(est, truth, t_min=float(live.t[0]) + WARMUP_S)
+    d = delay(live.t[on], live.p[on], sc.t, sc.p)
     opt = replay(sc.rig, sc.stream, filter="optical")
-    acc_opt = pose_rmse(Poses.of(opt), truth)
-    d_opt = delay(opt.t, opt.p, sc.t, sc.p)
+    on_opt = opt.t >= opt.t[0] + WARMUP_S
+    acc_opt = pose_rmse(Poses.of(opt), truth, t_min=float(opt.t[0]) + WARMUP_S)
+    d_opt = delay(opt.t[on_opt], opt.p[on_opt], sc.t, sc.p)
     print()
-    print(f"Live tracking, {len(live.t)} poses at {args.imu_rate:.0f} Hz (written to {out / 'live.tum'}):")
+    print(f"Live tracking, {len(live.t)} poses at {args.imu_rate:.0f} Hz (written to {out / 'live.tum'}); "
+          f"accuracy from {WARMUP_S:g} s after the first pose:")
     print(f"  RIEKF        position RMSE {acc.position * 1e3:6.3f} mm, orientation RMSE {acc.orientation_deg:5.3f}°,"
           f" delay {d * 1e3:6.2f} ms")
     print(f"  optical only position RMSE {acc_opt.position * 1e3:6.3f} mm, orientation RMSE "

@@ -388,3 +388,14 @@ def test_report_on_an_existing_recording(tmp_path: Path) -> None:
     assert (out / "fig2.png").stat().st_size > 5000
     ev = io.load_recording(rec)
     assert ev.live is not None and ev.truth is not None and ev.truth.resolver_um is not None
+    # One RMSE definition (warm-up left out): the live poses are the offline
+    # RIEKF's here, so the live line and the table's riekf row agree.
+    import re
+
+    m = re.search(r"Live track against the truth \(from 1 s after its first pose\): position RMSE ([0-9.]+) mm, "
+                  r"orientation RMSE ([0-9.]+)°", md)
+    assert m, md
+    row = next(r for r in json.loads((out / "report.json").read_text())["compare"] if r["filter"] == "riekf")
+    assert float(m.group(1)) == float(f"{row['position_rmse'] * 1e3:.3g}")
+    assert float(m.group(2)) == float(f"{np.degrees(row['orientation_rmse']):.3g}")
+    assert "Accuracy from 1 s after each estimator's first pose on" in md

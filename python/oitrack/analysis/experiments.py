@@ -401,7 +401,12 @@ def _nees(run: Run, truth: Truth, t_min: float) -> tuple[float, int]:
     return float(np.mean(metrics.nees(e[ok], d[ok])) / len(cols)), len(cols)
 
 
-def evaluate_run(case: str, run: Run, truth: Truth, *, settle: float = 1.0) -> CompareRow:
+#: The warm-up left out of every accuracy figure (RMSE, delay, NEES): the
+#: first second after the first pose, while the filter converges.
+WARMUP_S = 1.0
+
+
+def evaluate_run(case: str, run: Run, truth: Truth, *, settle: float = WARMUP_S) -> CompareRow:
     """Metrics of one run against the truth, skipping ``settle`` s after the first pose."""
     te = np.asarray(run.traj.t, float)
     if len(te) == 0:
@@ -450,7 +455,7 @@ def rail_run(
     rec: Recording,
     filters: Sequence[str] = ("riekf", "optical"),
     *,
-    settle: float = 1.0,
+    settle: float = WARMUP_S,
     progress: Progress = _noop,
 ) -> RailRun:
     """Replay a rail recording and compare every estimate with its RESOLVER frames.

@@ -108,7 +108,7 @@ def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
 
 
 def _compare_table(rows: Sequence[ex.CompareRow]) -> str:
-    return _table(
+    return f"Accuracy from {ex.WARMUP_S:g} s after each estimator's first pose on (the warm-up left out).\n\n" + _table(
         ["case", "estimator", "pos. RMSE (mm)", "orient. RMSE (°)", "delay (ms)", "NEES/dof", "dof",
          "µs / IMU sample", "poses"],
         [[r.case, r.filter, r.position_rmse * 1e3, float(np.degrees(r.orientation_rmse)), r.delay * 1e3,
@@ -301,7 +301,9 @@ def _tuning_section(tr: ex.TuneResult, data: dict[str, Any], workers: int = 2) -
         verdict = (f"No setting scores more than {tr.min_gain:.0%} below the baseline: keep the rig's noise "
                    "figures.")
     L = ["## Tuning", "",
-         f"One-at-a-time sweep of the rig's noise figures (RIEKF) over the recordings {', '.join(tr.recordings)}, "
+         f"One-at-a-time sweep of the rig's noise figures (RIEKF) over the recordings {', '.join(tr.recordings)} "
+         f"(simulated for the sweep, so its RMSEs are not those of the tables above; {ex.WARMUP_S:g} s warm-up "
+         "left out as there), "
          f"run in {workers} worker process{'es' if workers > 1 else ''}. Score: mean over recordings of "
          "(position RMSE / baseline + orientation RMSE / baseline) / 2; lower is better; ∞: the tracker gave "
          "no poses with that setting.", "",
@@ -434,10 +436,13 @@ def _recording_mode(rec: Recording, cfg: ReportConfig, out: Path, progress_enabl
                           float(np.max(np.linalg.norm(dp, axis=1)) * 1e3) if len(dp) else float("nan"),
                           float(np.degrees(np.max(np.linalg.norm(dr, axis=1)))) if len(dr) else float("nan")])
         if rec.truth is not None:
-            r = metrics.pose_rmse(live, rec.truth)
-            lag = metrics.delay(live.t, live.p, rec.truth.t, rec.truth.p)
-            L += [f"Live track against the truth: position RMSE {r.position * 1e3:.3g} mm, orientation RMSE "
-                  f"{r.orientation_deg:.3g}°, delay {lag * 1e3:.3g} ms.", ""]
+            t_min = float(live.t[0]) + ex.WARMUP_S
+            r = metrics.pose_rmse(live, rec.truth, t_min=t_min)
+            on = np.asarray(live.t) >= t_min
+            lag = metrics.delay(np.asarray(live.t)[on], np.asarray(live.p)[on], rec.truth.t, rec.truth.p)
+            L += [f"Live track against the truth (from {ex.WARMUP_S:g} s after its first pose): position RMSE "
+                  f"{r.position * 1e3:.3g} mm, orientation RMSE {r.orientation_deg:.3g}°, delay {lag * 1e3:.3g} ms.",
+                  ""]
         if rows2:
             L += [_table(["comparison", "poses", "max. Δp (mm)", "max. Δθ (°)"], rows2), ""]
     L += ["The replayed trajectories are in `<estimator>.tum` beside this report "
