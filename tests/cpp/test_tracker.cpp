@@ -709,7 +709,7 @@ TEST(Tracker, ReplayMatchesTheTracker) {
   for (std::size_t k = 0; k < rr.n; k += 97) {
     EXPECT_EQ(rr.t[k], r.est[k].t);
     EXPECT_EQ(rr.p[3 * k + 1], r.est[k].p.y());
-    EXPECT_EQ(rr.q[4 * k + 3], r.est[k].q.w());
+    EXPECT_EQ(rr.q[4 * k + 3], positive_w(r.est[k].q).w());  // replay hands out qw >= 0
     EXPECT_EQ(rr.flags[k], r.est[k].flags);
   }
   EXPECT_EQ(rr.tracker.poses, rr.n);
