@@ -252,9 +252,68 @@ def run_stereo(args: argparse.Namespace) -> int:
     return 0
 
 
+def points_flags(args: argparse.Namespace) -> tuple[int, list[str]]:
+    """The flags of a point-list calibration and the distortion terms it fits beyond k1, k2.
+
+    A few LEDs per view (the Wiimote target has 4) cannot pin down k3 or the
+    tangential terms: they are fixed at 0 unless --fit-k3 / --fit-tangent-dist.
+    """
+    table = _core.calibration_flags()
+    flags = calibration_flags(args)
+    extra: list[str] = []
+    if args.fit_k3 and not args.fix_k3:
+        extra.append("k3")
+    else:
+        flags |= table["FIX_K3"]
+    if args.fit_tangent_dist and not args.zero_tangent_dist:
+        extra.append("p1, p2")
+    else:
+        flags |= table["ZERO_TANGENT_DIST"]
+    if args.rational_model:
+        extra.append("k4, k5, k6")
+    return flags, extra
+
+
+# Below this many target points per view, distortion terms beyond k1, k2 are
+# poorly determined (the Wiimote target has 4).
+FEW_POINTS_PER_VIEW = 8
+
+
+def _warn_points_conditioning(extra: list[str], csv: str, dists: list[list[float]]) -> None:
+    if not extra:
+        return
+    n_points = _points_per_view(csv)
+    if n_points == 0 or n_points >= FEW_POINTS_PER_VIEW:
+        return
+    shown = "; ".join("dist [" + ", ".join(f"{d:.4g}" for d in dist) + "]" for dist in dists)
+    print(f"  warning: {', '.join(extra)} fitted from {n_points} points per view: a poorly conditioned fit "
+          f"({shown}); unless the views fill the image out to its corners, leave them fixed (without "
+          f"--fit-k3 / --fit-tangent-dist / --rational-model)", file=sys.stderr)
+
+
+def _points_per_view(csv: str) -> int:
+    """The largest number of points of one (view, camera) in the point list."""
+    counts: dict[tuple[str, str], int] = {}
+    columns: tuple[int, int] | None = None
+    with open(csv, encoding="utf-8") as f:
+        for line in f:
+            if not line.strip() or line.lstrip().startswith("#"):
+                continue
+            cells = [c.strip() for c in line.split(",")]
+            if columns is None:
+                if "view" not in cells or "camera" not in cells:
+                    return 0
+                columns = (cells.index("view"), cells.index("camera"))
+                continue
+            if len(cells) > max(columns):
+                key = (cells[columns[0]], cells[columns[1]])
+                counts[key] = counts.get(key, 0) + 1
+    return max(counts.values(), default=0)
+
+
 def run_points(args: argparse.Namespace) -> int:
     size0 = parse_size(args.size)
-    flags = calibration_flags(args)
+    flags, extra = points_flags(args)
     if args.stereo:
         if args.camera is not None:
             raise ValueError("--camera selects the camera of a mono calibration; with --stereo use --cam0/--cam1")
@@ -266,6 +325,7 @@ def run_points(args: argparse.Namespace) -> int:
         rig = _finish_rig(text, args.out, base, {"method": "point-list", "csv": args.csv, "target": args.target,
                                            "point_cameras": [cam0, cam1], "refine": bool(args.refine)})
         _report_rig(rig, args.out, "points --stereo")
+        _warn_points_conditioning(extra, args.csv, [c["dist"] for c in rig["cameras"][:2]])
         return 0
     if args.size1 or args.refine or args.names or args.cam0 or args.cam1:
         raise ValueError("--cam0, --cam1, --size1, --refine and --names are for --stereo; "
@@ -279,6 +339,7 @@ def run_points(args: argparse.Namespace) -> int:
     print(f"  camera {_fmt_camera(report['camera'])}")
     _print_rejected(cal["rejected"], "view")
     print(f"wrote {args.out}")
+    _warn_points_conditioning(extra, args.csv, [report["camera"]["dist"]])
     return 0
 
 
@@ -346,24 +407,30 @@ def run_sensor_unit(args: argparse.Namespace) -> int:
     return 0
 
 
+STANDARD_GRAVITY = 9.80665  # m/s^2
+
+
 def run_gravity(args: argparse.Namespace) -> int:
+    bias = _vec3("--accel-bias", args.accel_bias) if args.accel_bias is not None else [0.0, 0.0, 0.0]
     text, rig = _read_rig(args.rig)
     data = _read_recording(args.recording)
-    bias = [0.0, 0.0, 0.0]
-    if args.accel_bias:
-        bias = [float(x) for x in args.accel_bias.split(",")]
-        if len(bias) != 3:
-            raise ValueError(f"--accel-bias must be three numbers x,y,z in m/s^2, got {args.accel_bias!r}")
     g = _core.estimate_gravity(text, data, _time(args.start), _time(args.end), bias)
     rig["gravity"] = _round(g["gravity"], 5)
     figures = {k: _round(g[k]) for k in ("mean_accel", "mean_gyro", "gyro_std", "accel_std", "frames_used",
                                          "imu_used", "duration")}
-    figures.update({"method": "rest", "recording": args.recording, "accel_bias": bias})
+    n = sum(x * x for x in g["gravity"]) ** 0.5
+    absorbed = args.accel_bias is None
+    figures.update({"method": "rest", "recording": args.recording, "accel_bias": bias, "norm": _round(n),
+                    "accel_bias_absorbed": absorbed})
     out = args.out or args.rig
     _update_rig(rig, out, "gravity", figures)
-    n = sum(x * x for x in g["gravity"]) ** 0.5
     print(f"gravity: [{', '.join(f'{x:.4f}' for x in g['gravity'])}] m/s^2 (|G| {n:.4f}) from "
           f"{g['frames_used']} camera frames and {g['imu_used']} IMU samples over {g['duration']:.2f} s at rest")
+    print(f"  |G| - 9.80665 (standard gravity; local values are 9.78-9.83) = {n - STANDARD_GRAVITY:+.4f} m/s^2")
+    if absorbed:
+        print("  no --accel-bias: the accelerometer bias is absorbed into this gravity (along G it changes |G|, "
+              "across G it tilts G); pass the accel_bias of `oitrack calibrate sensor-unit` as --accel-bias X,Y,Z "
+              "to take it out")
     print(f"wrote {out}")
     return 0
 
@@ -422,6 +489,22 @@ def run_online(args: argparse.Namespace) -> int:
 
 
 # --- argument parsing ------------------------------------------------------
+
+# Options whose value is a list of numbers that may start with '-': the
+# command line joins "--accel-bias -0.1,0,0" into "--accel-bias=-0.1,0,0".
+NUMBER_LIST_OPTIONS = ("--accel-bias",)
+
+
+def _vec3(option: str, text: str) -> list[float]:
+    """'x,y,z' (commas, optional spaces) → three finite floats; ValueError naming the option."""
+    parts = [p for p in text.replace(" ", ",").split(",") if p]
+    try:
+        v = [float(p) for p in parts]
+    except ValueError:
+        v = []
+    if len(v) != 3 or not all(x == x and abs(x) != float("inf") for x in v):
+        raise ValueError(f"{option}: expected three numbers x,y,z in m/s^2, got {text!r}")
+    return v
 
 
 def _add_flag_options(p: argparse.ArgumentParser) -> None:
@@ -486,12 +569,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--names", default=None, metavar="NAME0,NAME1", help="--stereo: camera names (default cam0,cam1)")
     p.add_argument("--refine", action="store_true", help="--stereo: refine the intrinsics in the stereo step")
     _add_flag_options(p)
+    p.add_argument("--fit-k3", action="store_true",
+                   help="fit k3 too (default for point lists: k3 = 0; a few points per view cannot determine it)")
+    p.add_argument("--fit-tangent-dist", action="store_true",
+                   help="fit p1, p2 too (default for point lists: p1 = p2 = 0)")
     p.set_defaults(_calibrate=run_points)
 
     def recording_options(p: argparse.ArgumentParser) -> None:
         p.add_argument("--rig", required=True, help="the rig file (cameras calibrated)")
         p.add_argument("--recording", required=True, help="a wire-protocol recording (oitrack record)")
-        p.add_argument("--out", default=None, help="the rig file to write (default: update --rig in place)")
+        p.add_argument("--out", default=None,
+                       help="the rig file to write; without it the --rig file is overwritten in place")
         p.add_argument("--start", type=float, default=None, metavar="S", help="use frames from this device time, s")
         p.add_argument("--end", type=float, default=None, metavar="S", help="use frames up to this device time, s")
 
@@ -499,7 +587,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        description="Sensor-unit calibration: estimate the marker positions in the IMU body frame "
                                    "(bundle adjustment of the markers, gyro hand-eye rotation, accelerometer lever "
                                    "arm) from a recording in which the unit is turned about at least two axes in "
-                                   "view of both cameras.")
+                                   "view of both cameras. Writes the markers into the --rig file in place, "
+                                   "or into --out if given.")
     recording_options(p)
     p.add_argument("--write-gravity", action="store_true", help="also write the gravity it estimates to the rig")
     p.add_argument("--min-rotation", type=float, default=None, metavar="RAD",
@@ -509,10 +598,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     p = sub.add_parser("gravity", help="the rig's gravity, from a recording at rest",
                        description="Estimate gravity in camera 0's frame from a recording of the sensor unit at "
-                                   "rest in view of both cameras, and write it to the rig's \"gravity\".")
+                                   "rest in view of both cameras, and write it to the rig's \"gravity\" in "
+                                   "the --rig file in place, or into --out if given.")
     recording_options(p)
     p.add_argument("--accel-bias", default=None, metavar="X,Y,Z",
-                   help="known accelerometer bias in m/s^2 (e.g. from sensor-unit), subtracted")
+                   help="known accelerometer bias in m/s^2, body frame (e.g. from sensor-unit), subtracted; "
+                        "e.g. --accel-bias -0.0086,0.012,0")
     p.set_defaults(_calibrate=run_gravity)
 
     p = sub.add_parser("online", help="the camera time offset and the IMU position, from a recording in motion",

@@ -120,7 +120,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=1, help="simulation seed (default 1)")
     parser.add_argument("--imu-rate", type=float, default=250.0, help="IMU rate, Hz (default 250)")
     parser.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default out/demo)")
-    parser.add_argument("--no-report", action="store_true", help="skip the report at the end")
+    parser.add_argument("--no-report", action="store_true",
+                        help="skip the report at the end (the report needs matplotlib: pip install 'oitrack[report]')")
 
 
 def _pct(x: np.ndarray) -> str:
@@ -133,9 +134,14 @@ def _pct(x: np.ndarray) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from oitrack.analysis import Poses, Truth, delay, pose_rmse
+    from oitrack.analysis.experiments import WARMUP_S
     from oitrack.replay import replay
     from oitrack.sim import ScenarioConfig, simulate
 
+    if not args.no_report:  # fail before the run, not after it
+        from oitrack._extras import require
+
+        require("matplotlib", "report", "the demo's report (or run it with --no-report)")
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     print(f"oitrack demo: simulating {args.duration:.0f} s of the paper's rail experiment "
@@ -159,13 +165,17 @@ def run(args: argparse.Namespace) -> int:
 
     truth = Truth(sc.t, sc.p, sc.q, "truth")
     est = Poses(live.t, live.p, live.q, "riekf (live)")
-    acc = pose_rmse(est, truth)
-    d = delay(live.t, live.p, sc.t, sc.p)
+    # The report's definition: from WARMUP_S after each estimate's first pose.
+    on = live.t >= live.t[0] + WARMUP_S
+    acc = pose_rmse(est, truth, t_min=float(live.t[0]) + WARMUP_S)
+    d = delay(live.t[on], live.p[on], sc.t, sc.p)
     opt = replay(sc.rig, sc.stream, filter="optical")
-    acc_opt = pose_rmse(Poses.of(opt), truth)
-    d_opt = delay(opt.t, opt.p, sc.t, sc.p)
+    on_opt = opt.t >= opt.t[0] + WARMUP_S
+    acc_opt = pose_rmse(Poses.of(opt), truth, t_min=float(opt.t[0]) + WARMUP_S)
+    d_opt = delay(opt.t[on_opt], opt.p[on_opt], sc.t, sc.p)
     print()
-    print(f"Live tracking, {len(live.t)} poses at {args.imu_rate:.0f} Hz (written to {out / 'live.tum'}):")
+    print(f"Live tracking, {len(live.t)} poses at {args.imu_rate:.0f} Hz (written to {out / 'live.tum'}); "
+          f"accuracy from {WARMUP_S:g} s after the first pose:")
     print(f"  RIEKF        position RMSE {acc.position * 1e3:6.3f} mm, orientation RMSE {acc.orientation_deg:5.3f}°,"
           f" delay {d * 1e3:6.2f} ms")
     print(f"  optical only position RMSE {acc_opt.position * 1e3:6.3f} mm, orientation RMSE "

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import time
 from pathlib import Path
 
@@ -306,6 +307,30 @@ def test_figures_are_written(tmp_path: Path) -> None:
     assert 0.0 <= t0 <= 10.0
 
 
+def test_figure_panels_labels_and_layers() -> None:
+    from oitrack.analysis import figures
+
+    t = np.arange(0, 10, DT)
+    ev = _fake_rail(t)
+    b = figures.BiasTrace(t, np.zeros((len(t), 3)), np.zeros((len(t), 3)))
+    fig = figures.fig2_figure(ev, b)
+    ax_y, ax_a, ax_g = fig.axes[:3]
+    # One naming for both bias panels, both in the body frame.
+    assert [x.get_text() for x in ax_a.get_legend().get_texts()] == ["accel X", "accel Y", "accel Z"]
+    assert [x.get_text() for x in ax_g.get_legend().get_texts()] == ["gyro X", "gyro Y", "gyro Z"]
+    assert "body frame" in ax_a.get_ylabel() and "body frame" in ax_g.get_ylabel()
+    # The RIEKF above optical tracking, not hidden under it.
+    z = {ln.get_label(): ln.get_zorder() for ln in ax_y.get_lines()}
+    assert z[figures._label("riekf")] > z[figures._label("optical")]
+    # errors.png: one panel per estimator on shared axes, so close curves do not hide each other.
+    errs = {"riekf": np.full(len(t), 1.0), "mekf": np.full(len(t), 1.01), "indirect": np.full(len(t), 0.99)}
+    fig = figures.error_figure(t, errs)
+    assert len(fig.axes) == 3
+    assert [ax.get_title(loc="left") for ax in fig.axes] == [figures._label(n) for n in errs]
+    assert all(len(ax.get_lines()) == 1 for ax in fig.axes)
+    assert len({ax.get_ylim() for ax in fig.axes}) == 1  # shared y axis
+
+
 # --------------------------------------------------------------------------- quick report end to end
 
 
@@ -337,6 +362,12 @@ def test_quick_report_end_to_end(tmp_path: Path) -> None:
     for png in ("fig2.png", "fig3.png", "bandwidth.png", "occlusion.png"):
         assert (tmp_path / "out" / png).stat().st_size > 5000
     assert elapsed < 45
+    # Every experiment shortened, the occlusion runs too (8 s in the full report).
+    from oitrack.analysis.report import ReportConfig
+
+    run = json.loads((tmp_path / "out" / "report.json").read_text())["occlusion_run"]
+    assert run["duration_s"] == 5.0 < ReportConfig().occlusion_duration
+    assert "Markers hidden during 5 s of hand-held motion, from 2.5 s on" in md
 
 
 @pytest.mark.skipif(not _can_simulate_and_replay(), reason="needs oitrack.sim and oitrack.replay")
@@ -357,3 +388,14 @@ def test_report_on_an_existing_recording(tmp_path: Path) -> None:
     assert (out / "fig2.png").stat().st_size > 5000
     ev = io.load_recording(rec)
     assert ev.live is not None and ev.truth is not None and ev.truth.resolver_um is not None
+    # One RMSE definition (warm-up left out): the live poses are the offline
+    # RIEKF's here, so the live line and the table's riekf row agree.
+    import re
+
+    m = re.search(r"Live track against the truth \(from 1 s after its first pose\): position RMSE ([0-9.]+) mm, "
+                  r"orientation RMSE ([0-9.]+)°", md)
+    assert m, md
+    row = next(r for r in json.loads((out / "report.json").read_text())["compare"] if r["filter"] == "riekf")
+    assert float(m.group(1)) == float(f"{row['position_rmse'] * 1e3:.3g}")
+    assert float(m.group(2)) == float(f"{np.degrees(row['orientation_rmse']):.3g}")
+    assert "Accuracy from 1 s after each estimator's first pose on" in md

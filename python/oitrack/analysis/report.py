@@ -45,6 +45,8 @@ class ReportConfig:
     freqs: tuple[float, ...] = (0.5, 1.0, 2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0)
     bandwidth_cycles: float = 20.0
     occlusion_length: float = 0.5
+    occlusion_duration: float = 8.0  # s of hand-held motion per case
+    occlusion_start: float = 4.0     # s into it when the markers go
     filters: tuple[str, ...] = ex.FILTERS
     broad_trials: tuple[str, ...] = ("15_undisturbed_fast_translation_A.hdf5",)
     broad_duration: float | None = None  # s of the trial used (None: all of it)
@@ -66,6 +68,8 @@ class ReportConfig:
             handheld_duration=8.0,
             freqs=(1.0, 5.0, 10.0, 20.0, 40.0),
             bandwidth_cycles=10.0,
+            occlusion_duration=5.0,
+            occlusion_start=2.5,
             broad_duration=10.0,
             tune_recordings=("rail",),
             tune_keys=("pixel_noise", "accel_bias_walk"),
@@ -104,7 +108,7 @@ def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
 
 
 def _compare_table(rows: Sequence[ex.CompareRow]) -> str:
-    return _table(
+    return f"Accuracy from {ex.WARMUP_S:g} s after each estimator's first pose on (the warm-up left out).\n\n" + _table(
         ["case", "estimator", "pos. RMSE (mm)", "orient. RMSE (°)", "delay (ms)", "NEES/dof", "dof",
          "µs / IMU sample", "poses"],
         [[r.case, r.filter, r.position_rmse * 1e3, float(np.degrees(r.orientation_rmse)), r.delay * 1e3,
@@ -254,8 +258,11 @@ def _bandwidth_section(bw: dict[str, ex.BandwidthResult], out: Path, data: dict[
     return L
 
 
-def _occlusion_section(cases: list[ex.OcclusionCase], out: Path, data: dict[str, Any]) -> list[str]:
+def _occlusion_section(cases: list[ex.OcclusionCase], out: Path, data: dict[str, Any],
+                       cfg: ReportConfig) -> list[str]:
     figures.occlusion_plot({c.name: c.traces for c in cases}, out / "occlusion.png")
+    data["occlusion_run"] = {"duration_s": cfg.occlusion_duration, "start_s": cfg.occlusion_start,
+                             "length_s": cfg.occlusion_length}
     data["occlusion"] = {c.name: {n: {"before_m": t.before_rms, "peak_m": t.peak, "at_end_m": t.at_end,
                                       "recovery_s": t.recovery} for n, t in c.traces.items()} for c in cases}
     rows = []
@@ -264,7 +271,8 @@ def _occlusion_section(cases: list[ex.OcclusionCase], out: Path, data: dict[str,
             rows.append([c.name, n, tr.before_rms * 1e3, tr.peak * 1e3, tr.at_end * 1e3, tr.recovery,
                          tr.coasting_fraction])
     return ["## Occlusion", "",
-            "Markers hidden for a while during hand-held motion: " + "; ".join(c.description for c in cases)
+            f"Markers hidden during {cfg.occlusion_duration:g} s of hand-held motion, from "
+            f"{cfg.occlusion_start:g} s on: " + "; ".join(c.description for c in cases)
             + ". Error before (RMS over the second before), peak while hidden, at the end of the occlusion, and "
             "the time after it until the error's RMS over the next 0.2 s is back under max(1.5 × before, 1 mm); the "
             "fraction of the poses while hidden that the tracker flagged coasting or lost.", "",
@@ -283,14 +291,24 @@ def _tuning_section(tr: ex.TuneResult, data: dict[str, Any], workers: int = 2) -
         rows.append([label, float(tr.scores[i]), _nanmean(tr.position_rmse[i]) * 1e3,
                      float(np.degrees(_nanmean(tr.orientation_rmse[i]))), _nanmean(tr.nees[i])])
     best = tr.best
-    data["tuning"] = {"best": best, "baseline": tr.baseline, "best_score": float(tr.scores[tr.best_index])}
+    data["tuning"] = {"best": best, "baseline": tr.baseline, "best_score": float(tr.scores[tr.best_index]),
+                      "beats_baseline": tr.beats_baseline}
+    if tr.beats_baseline:
+        changed = {k: v for k, v in best.items() if v != tr.baseline.get(k)}
+        verdict = ("Best settings: " + ", ".join(f"`{k}` = {v:.3g}" for k, v in changed.items())
+                   + f" (score {float(tr.scores[tr.best_index]):.3f}; the baseline 1 by definition).")
+    else:
+        verdict = (f"No setting scores more than {tr.min_gain:.0%} below the baseline: keep the rig's noise "
+                   "figures.")
     L = ["## Tuning", "",
-         f"One-at-a-time sweep of the rig's noise figures (RIEKF) over the recordings {', '.join(tr.recordings)}, "
+         f"One-at-a-time sweep of the rig's noise figures (RIEKF) over the recordings {', '.join(tr.recordings)} "
+         f"(simulated for the sweep, so its RMSEs are not those of the tables above; {ex.WARMUP_S:g} s warm-up "
+         "left out as there), "
          f"run in {workers} worker process{'es' if workers > 1 else ''}. Score: mean over recordings of "
          "(position RMSE / baseline + orientation RMSE / baseline) / 2; lower is better; ∞: the tracker gave "
          "no poses with that setting.", "",
          _table(["setting", "score", "pos. RMSE (mm)", "orient. RMSE (°)", "NEES/dof"], rows), "",
-         "Best settings: " + ", ".join(f"`{k}` = {v:.3g}" for k, v in best.items()) + ".", ""]
+         verdict, ""]
     return L
 
 
@@ -313,8 +331,9 @@ def _simulated(cfg: ReportConfig, out: Path, progress_enabled: bool, data: dict[
                           progress=bar)
         L += _bandwidth_section(bw, out, data, float(rail_rec.rig.get("camera", {}).get("rate_hz", 25.0)))
 
-        occ = ex.occlusion(("riekf", "optical"), length=cfg.occlusion_length, seed=cfg.seed + 2, progress=bar)
-        L += _occlusion_section(occ, out, data)
+        occ = ex.occlusion(("riekf", "optical"), length=cfg.occlusion_length, duration=cfg.occlusion_duration,
+                           start=cfg.occlusion_start, seed=cfg.seed + 2, progress=bar)
+        L += _occlusion_section(occ, out, data, cfg)
 
         hand = ex.simulate("handheld", duration=cfg.handheld_duration, seed=cfg.seed + 1)
         cases: dict[str, Recording] = {"hand-held": hand}
@@ -417,10 +436,13 @@ def _recording_mode(rec: Recording, cfg: ReportConfig, out: Path, progress_enabl
                           float(np.max(np.linalg.norm(dp, axis=1)) * 1e3) if len(dp) else float("nan"),
                           float(np.degrees(np.max(np.linalg.norm(dr, axis=1)))) if len(dr) else float("nan")])
         if rec.truth is not None:
-            r = metrics.pose_rmse(live, rec.truth)
-            lag = metrics.delay(live.t, live.p, rec.truth.t, rec.truth.p)
-            L += [f"Live track against the truth: position RMSE {r.position * 1e3:.3g} mm, orientation RMSE "
-                  f"{r.orientation_deg:.3g}°, delay {lag * 1e3:.3g} ms.", ""]
+            t_min = float(live.t[0]) + ex.WARMUP_S
+            r = metrics.pose_rmse(live, rec.truth, t_min=t_min)
+            on = np.asarray(live.t) >= t_min
+            lag = metrics.delay(np.asarray(live.t)[on], np.asarray(live.p)[on], rec.truth.t, rec.truth.p)
+            L += [f"Live track against the truth (from {ex.WARMUP_S:g} s after its first pose): position RMSE "
+                  f"{r.position * 1e3:.3g} mm, orientation RMSE {r.orientation_deg:.3g}°, delay {lag * 1e3:.3g} ms.",
+                  ""]
         if rows2:
             L += [_table(["comparison", "poses", "max. Δp (mm)", "max. Δθ (°)"], rows2), ""]
     L += ["The replayed trajectories are in `<estimator>.tum` beside this report "
