@@ -177,6 +177,33 @@ TEST(OnlineCalibration, AugmentedCorrectionEqualsTheDenseBatchUpdate) {
   EXPECT_LT((P_after - P_ref).cwiseAbs().maxCoeff(), 1e-9 * Pj.cwiseAbs().maxCoeff());
 }
 
+template <class Filter>
+void check_cross_covariance_propagation() {
+  // P_xc ← Φ P_xc by the block pattern equals the dense product.
+  Filter f(make_rig(), make_config());
+  ASSERT_TRUE(f.enable_calibration(both_on()));
+  f.initialize(moving_state(), Mat15::Identity() * 1e-4, 0.0);
+  CalibrationBlock cb = *f.calibration();
+  std::mt19937_64 g(3);
+  std::normal_distribution<double> n(0.0, 1e-4);
+  for (int i = 0; i < kErrDim; ++i)
+    for (int j = 0; j < kCalDim; ++j) cb.Pxc(i, j) = n(g);
+  f.set_calibration(cb);
+  ImuSample u;
+  u.gyro = Vec3(0.9, -0.4, 0.3);
+  u.accel = Vec3(0.5, -9.7, 0.4);
+  Mat15 Phi;
+  f.discretize(u, 0.004, &Phi, nullptr);
+  f.propagate(u, 0.004);
+  const Mat15xC ref = Phi * cb.Pxc;
+  EXPECT_LT((f.calibration()->Pxc - ref).cwiseAbs().maxCoeff(), 1e-12 * (1.0 + ref.cwiseAbs().maxCoeff()));
+  const VecC walk = both_on().walk();
+  EXPECT_LT((f.calibration()->Pcc.diagonal() - cb.Pcc.diagonal() - 0.004 * walk).cwiseAbs().maxCoeff(), 1e-18);
+}
+
+TEST(OnlineCalibration, CrossCovariancePropagationRiekf) { check_cross_covariance_propagation<Riekf>(); }
+TEST(OnlineCalibration, CrossCovariancePropagationMekf) { check_cross_covariance_propagation<Mekf>(); }
+
 TEST(OnlineCalibration, IndirectEkfHasNoAugmentation) {
   IndirectEkf f(make_rig(), make_config());
   EXPECT_FALSE(f.enable_calibration(both_on()));

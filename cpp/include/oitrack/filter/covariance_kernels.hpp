@@ -26,10 +26,12 @@
 #include <immintrin.h>
 #define OITRACK_X86_DISPATCH 1
 #define OITRACK_KERNEL_INLINE inline __attribute__((always_inline))
+#define OITRACK_LAMBDA_INLINE __attribute__((always_inline))
 #define OITRACK_TARGET_AVX2 __attribute__((target("avx2,fma")))
 #else
 #define OITRACK_X86_DISPATCH 0
 #define OITRACK_KERNEL_INLINE inline
+#define OITRACK_LAMBDA_INLINE
 #endif
 
 namespace oitrack {

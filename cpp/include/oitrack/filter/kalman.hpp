@@ -163,7 +163,9 @@ class SkewExp {
     return G;
   }
   /// (g₀, g₁, g₂) with gram(i, j) = g₀ I + g₁ K + g₂ K².
-  Vec3 gram_coeffs(int i, int j) const {
+  // Always inlined: in the prediction's flattened AVX2 step GCC otherwise
+  // keeps it out of line once the translation unit is large (4× slower).
+  OITRACK_KERNEL_INLINE Vec3 gram_coeffs(int i, int j) const {
     const auto& c = detail::kGramTable.c[i][j];
     const int nt = th2_ < 1e-4 ? 4 : th2_ < 1e-2 ? 6 : th2_ < 1e-1 ? 9 : 13;  // 2·nt+1 < kGramTerms
     double s_odd = 0.0, s_even = 0.0;
@@ -262,6 +264,27 @@ struct StructuredPhi {
     b.qq_identity = qq_identity;
     b.bias_identity = bias_identity;
     return b;
+  }
+
+  /// Φ X for a 15×C block (P_xc of the online calibration) by the pattern:
+  /// ten 3×3 products instead of a dense 15×15 one.
+  template <int C>
+  Eigen::Matrix<double, kErrDim, C> apply(const Eigen::Matrix<double, kErrDim, C>& X) const {
+    Eigen::Matrix<double, kErrDim, C> Y;
+    const auto xp = X.template middleRows<3>(kP), xv = X.template middleRows<3>(kV), xq = X.template middleRows<3>(kQ),
+               xa = X.template middleRows<3>(kBA), xw = X.template middleRows<3>(kBW);
+    Y.template middleRows<3>(kP).noalias() = xp + t * xv + pq * xq + pa * xa + pw * xw;
+    Y.template middleRows<3>(kV).noalias() = xv + vq * xq + va * xa + vw * xw;
+    if (qq_identity) Y.template middleRows<3>(kQ).noalias() = xq + qw * xw;
+    else Y.template middleRows<3>(kQ).noalias() = qq * xq + qw * xw;
+    if (bias_identity) {
+      Y.template middleRows<3>(kBA) = xa;
+      Y.template middleRows<3>(kBW) = xw;
+    } else {
+      Y.template middleRows<3>(kBA).noalias() = aa * xa;
+      Y.template middleRows<3>(kBW).noalias() = ww * xw;
+    }
+    return Y;
   }
 
   Mat15 dense() const {
@@ -580,13 +603,7 @@ class MarkerFilter : public Estimator {
       return;
     }
     if (aug_) {
-      // P_xc ← Φ P_xc, P_cc ← P_cc + q_c Δt (online_calibration.hpp).
-      const Mat15xC Pxc = Model::transition(Model::linearize(x_, u, dt)).dense() * cal_.Pxc;
-      if (!Pxc.allFinite()) {
-        ++stats_.rejected_propagations;
-        return;
-      }
-      cal_.Pxc = Pxc;
+      cal_.Pxc = pxc_next_;
       cal_.Pcc.diagonal() += cal_walk_ * dt;
     }
     x_ = x;
@@ -861,9 +878,12 @@ class MarkerFilter : public Estimator {
     const typename Model::Lin lin = Model::linearize(x_, u, dt);
     Model::propagate_state(lin, u, cfg_.gravity, x);
     PaddedMat15 Pn;
-    Kernels::phi_p_phit(cov().data(), Model::transition(lin).blocks(), &Pn);
+    const StructuredPhi F = Model::transition(lin);
+    Kernels::phi_p_phit(cov().data(), F.blocks(), &Pn);
     Model::add_noise(lin, cfg_, UpperSink{&Pn});
-    return Kernels::store_upper_symmetric(Pn, spare().data()) && x->finite();
+    // Online calibration: P_xc ← Φ P_xc with the same Φ (online_calibration.hpp).
+    if (aug_) pxc_next_ = F.apply(cal_.Pxc);
+    return Kernels::store_upper_symmetric(Pn, spare().data()) && x->finite() && (!aug_ || pxc_next_.allFinite());
   }
 #if OITRACK_X86_DISPATCH
   /// The whole step compiled for AVX2 + FMA (the 3×3 and state arithmetic
@@ -912,6 +932,7 @@ class MarkerFilter : public Estimator {
   bool aug_ = false;
   CalibrationBlock cal_;
   VecC cal_walk_ = VecC::Zero();
+  Mat15xC pxc_next_ = Mat15xC::Zero();  // Φ P_xc of the step in progress
   double t_ins_ = 0.0;             // t̂_d with which the frame being corrected was placed
   Vec3 gyro_ctx_ = Vec3::Zero();   // gyro held over the interval ending at it
 };

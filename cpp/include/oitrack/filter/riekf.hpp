@@ -211,11 +211,11 @@ struct Model {
                g31 = E.gram_coeffs(3, 1), g32 = E.gram_coeffs(3, 2), g33 = E.gram_coeffs(3, 3);
     // Columns: ν̃_a → v: [sI; I]·qa.  ½ν̃_ω → δ: [−s²a; −2sa; I]·qw.
     // ν̃_ab → e_a: [−Γ₂; −Γ₁; 0; Γ₀]·qab.  ν̃_ωb → e_ω: [aΓ₃; aΓ₂; −½Γ₁; 0; Γ₀]·qwb.
-    auto iso = [&](double ci, double ck, double ck2, double ca, double cak, double cak2) {
+    auto iso = [&](double ci, double ck, double ck2, double ca, double cak, double cak2) OITRACK_LAMBDA_INLINE {
       return weighted_sum(ci, {ck, ck2, ca, cak, cak2}, {&K, &K2, &aaT, &aKaT, &aK2aT});
     };
-    auto lin_a = [&](double c0, double c1, double c2) { return sp.a_gamma(Vec3(c0, c1, c2)); };
-    auto lin_k = [&](double c0, double c1, double c2) { return weighted_sum(c0, {c1, c2}, {&K, &K2}); };
+    auto lin_a = [&](double c0, double c1, double c2) OITRACK_LAMBDA_INLINE { return sp.a_gamma(Vec3(c0, c1, c2)); };
+    auto lin_k = [&](double c0, double c1, double c2) OITRACK_LAMBDA_INLINE { return weighted_sum(c0, {c1, c2}, {&K, &K2}); };
     Q.block(kP, kP, iso(qa * t3 / 3.0 + qab * g22[0], qab * g22[1], qab * g22[2],
                         qw * t2 * t3 / 5.0 + qwb * g33[0], qwb * g33[1], qwb * g33[2]));
     Q.block(kP, kV, iso(qa * t2 / 2.0 + qab * g21[0], qab * g21[1], qab * g21[2],
