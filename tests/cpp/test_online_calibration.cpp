@@ -65,7 +65,7 @@ void check_calibration_jacobian() {
       EXPECT_LT((H.leftCols<kErrDim>() - H15).norm(), 1e-12);
       // ∂ŷ/∂ĉ by central differences (ĉ − c is the error, so H_c = ∂ŷ/∂ĉ).
       for (int k = 0; k < kCalDim; ++k) {
-        const double h = k == kCalT ? 1e-6 : 1e-6;
+        const double h = 1e-6;
         Vec2 yp, ym;
         CalibrationBlock p = cb, q = cb;
         p.c[k] += h;

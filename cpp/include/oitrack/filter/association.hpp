@@ -28,6 +28,9 @@
 //     G = HL, S = GGᵀ + σ²I and, by the matrix inversion lemma,
 //     νᵀS⁻¹ν = (νᵀν − (Gᵀν)ᵀ(σ²I₁₅ + GᵀG)⁻¹(Gᵀν)) / σ².
 //
+// With the online calibration (online_calibration.hpp) the predictions, gates
+// and batch NIS use the augmented rows and the joint 19×19 covariance.
+//
 // Everything is fixed size: no heap per camera frame.
 #include <algorithm>
 #include <array>
