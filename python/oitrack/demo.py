@@ -25,7 +25,11 @@ __all__ = ["add_arguments", "run", "LiveRun", "track_live"]
 
 
 def find_rt() -> str:
-    """The ``oitrack-rt`` of this environment (beside the Python executable), else PATH's."""
+    """``$OITRACK_RT``, else the ``oitrack-rt`` of this environment (beside the Python
+    executable), else PATH's."""
+    env = os.environ.get("OITRACK_RT")
+    if env:
+        return env
     here = Path(sys.executable).parent / "oitrack-rt"
     if here.exists():
         return str(here)

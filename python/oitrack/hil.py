@@ -31,11 +31,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import struct
 import subprocess
 import sys
-import sysconfig
 import tty
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,6 +42,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from oitrack.emulate import TYPE_CAMERA, TYPE_IMU, TYPE_TEXT, encode_frame, scan_frames
+from oitrack.demo import find_rt  # the one search for oitrack-rt
 
 TRACE_MAGIC = b"OITRACE1"
 EMPTY = 0xFFFF
@@ -227,23 +226,6 @@ def build_firmware(fw_dir: Path | None = None, quiet: bool = True) -> Path:
     if not quiet and p.stdout.strip():
         print(p.stdout.strip(), file=sys.stderr)
     return fw_dir / "build"
-
-
-def find_rt() -> str:
-    env = os.environ.get("OITRACK_RT")
-    if env:
-        return env
-    for c in (Path(sysconfig.get_path("scripts")) / "oitrack-rt", Path(sys.prefix) / "bin" / "oitrack-rt",
-              REPO / ".venv" / "bin" / "oitrack-rt"):
-        if c.is_file() and os.access(c, os.X_OK):
-            return str(c)
-    w = shutil.which("oitrack-rt")
-    if w:
-        return w
-    for c in sorted(REPO.glob("build*/**/oitrack-rt")):
-        if c.is_file() and os.access(c, os.X_OK):
-            return str(c)
-    raise OSError("oitrack-rt not found (build the project, or set OITRACK_RT)")
 
 
 # --- running the firmware ------------------------------------------------------------
