@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(REPO / "build" / "bench_replay.json"), help="JSON output")
     args = ap.parse_args(argv)
 
-    from oitrack.replay import replay
+    from oitrack.offline import replay
     from oitrack.sim import ScenarioConfig, simulate
 
     sc = simulate(ScenarioConfig(kind="rail", duration=args.duration, seed=1))

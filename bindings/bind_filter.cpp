@@ -1,5 +1,6 @@
 // oitrack._core: the estimator side — offline replay of a wire stream through
-// the tracker (one call, no Python per sample), the tracker's options.
+// the tracker (one call, no Python per sample); the tracker's options and
+// statistics and the estimator kinds as typed records and enums (fields.hpp).
 #include <cstring>
 #include <functional>
 #include <map>
@@ -12,6 +13,8 @@
 
 #include "bindings.hpp"
 #include "byte_view.hpp"
+#include "fields.hpp"
+#include "numpy_convert.hpp"
 #include "oitrack/filter/pose_status.hpp"
 #include "oitrack/filter/replay.hpp"
 #include "oitrack/filter/tracker.hpp"
@@ -20,223 +23,146 @@ namespace oitrack::py_bind {
 
 namespace {
 
-/// A numpy array that takes over a std::vector (no copy).
-template <class T>
-py::array_t<T> adopt(std::vector<T>&& v, std::vector<py::ssize_t> shape) {
-  auto* holder = new std::vector<T>(std::move(v));
-  py::capsule owner(holder, [](void* p) { delete static_cast<std::vector<T>*>(p); });
-  std::vector<py::ssize_t> strides(shape.size());
-  py::ssize_t s = sizeof(T);
-  for (std::size_t k = shape.size(); k-- > 0;) {
-    strides[k] = s;
-    s *= shape[k];
-  }
-  return py::array_t<T>(shape, strides, holder->data(), owner);
-}
-
-using Setter = std::function<void(TrackerOptions&, const py::handle&)>;
-
-template <class M>
-Setter number(M TrackerOptions::*field) {
-  return [field](TrackerOptions& o, const py::handle& v) {
-    if (!py::isinstance<py::int_>(v) && !py::isinstance<py::float_>(v))
-      throw Error("must be a number, got " + std::string(py::str(py::type::of(v).attr("__name__"))));
-    if constexpr (std::is_same_v<M, int>) {
-      o.*field = v.cast<int>();
-    } else {
-      const double x = v.cast<double>();
-      if (!std::isfinite(x)) throw Error("must be finite");
-      o.*field = x;
-    }
-  };
-}
-
-Setter flag(bool TrackerOptions::*field) {
-  return [field](TrackerOptions& o, const py::handle& v) {
-    // True/False, or 1/0 (the command lines pass numbers).
-    if (py::isinstance<py::bool_>(v)) {
-      o.*field = v.cast<bool>();
-      return;
-    }
-    if (py::isinstance<py::int_>(v) || py::isinstance<py::float_>(v)) {
-      const double x = v.cast<double>();
-      if (x == 0.0 || x == 1.0) {
-        o.*field = x == 1.0;
-        return;
-      }
-    }
-    throw Error("must be True or False (1 or 0), got " + std::string(py::str(v)));
-  };
-}
-
-const std::map<std::string, Setter>& option_setters() {
-  static const std::map<std::string, Setter> m = {
-      {"history_s", number(&TrackerOptions::history_s)},
-      {"max_imu_rate_hz", number(&TrackerOptions::max_imu_rate_hz)},
-      {"max_camera_rate_hz", number(&TrackerOptions::max_camera_rate_hz)},
-      {"gate_chi2", number(&TrackerOptions::gate_chi2)},
-      {"ambiguity_margin", number(&TrackerOptions::ambiguity_margin)},
-      {"batch_prob", number(&TrackerOptions::batch_prob)},
-      {"coast_after_s", number(&TrackerOptions::coast_after_s)},
-      {"lost_after_s", number(&TrackerOptions::lost_after_s)},
-      {"coast_limit_s", number(&TrackerOptions::coast_limit_s)},
-      {"ok_sigma_p", number(&TrackerOptions::ok_sigma_p)},
-      {"ok_sigma_deg", number(&TrackerOptions::ok_sigma_deg)},
-      {"max_imu_gap_s", number(&TrackerOptions::max_imu_gap_s)},
-      {"max_track_sigma", number(&TrackerOptions::max_track_sigma)},
-      {"max_nis_failures", number(&TrackerOptions::max_nis_failures)},
-      {"diverge_sigma_p", number(&TrackerOptions::diverge_sigma_p)},
-      {"diverge_sigma_v", number(&TrackerOptions::diverge_sigma_v)},
-      {"rest_duration_s", number(&TrackerOptions::rest_duration_s)},
-      {"rest_gyro_std", number(&TrackerOptions::rest_gyro_std)},
-      {"rest_accel_std", number(&TrackerOptions::rest_accel_std)},
-      {"init_sigma_v", number(&TrackerOptions::init_sigma_v)},
-      {"init_sigma_ba", number(&TrackerOptions::init_sigma_ba)},
-      {"init_sigma_bw", number(&TrackerOptions::init_sigma_bw)},
-      {"pixel_noise", number(&TrackerOptions::pixel_noise)},
-      {"accel_noise", number(&TrackerOptions::accel_noise)},
-      {"gyro_noise", number(&TrackerOptions::gyro_noise)},
-      {"accel_bias_walk", number(&TrackerOptions::accel_bias_walk)},
-      {"gyro_bias_walk", number(&TrackerOptions::gyro_bias_walk)},
-      {"calib_time_offset", flag(&TrackerOptions::calib_time_offset)},
-      {"calib_imu_position", flag(&TrackerOptions::calib_imu_position)},
-      {"calib_sigma_time_offset", number(&TrackerOptions::calib_sigma_time_offset)},
-      {"calib_sigma_imu_position", number(&TrackerOptions::calib_sigma_imu_position)},
-  };
-  return m;
-}
-
-TrackerOptions options_from(const std::string& filter, const py::dict& d) {
-  TrackerOptions o;
-  o.kind = parse_estimator_kind(filter);
-  for (const auto& kv : d) {
-    const std::string key = py::str(kv.first);
-    if (key == "filter" || key == "kind") {
-      o.kind = parse_estimator_kind(py::str(kv.second));
-      continue;
-    }
-    const auto& setters = option_setters();
-    const auto it = setters.find(key);
-    if (it == setters.end()) {
-      std::string known;
-      for (const auto& s : setters) known += (known.empty() ? "" : ", ") + s.first;
-      throw Error("unknown tracker option '" + key + "' (known: " + known + ").");
-    }
+/// The estimator kind: an EstimatorKind, or its name ("riekf", "mekf", "indirect", "optical").
+struct KindCodec {
+  // (Names are taken too; the stub shows the enum.)
+  static constexpr auto name = py::detail::const_name<EstimatorKind>();
+  static EstimatorKind from(const py::handle& v, const Slot& s) {
+    if (py::isinstance<py::str>(v)) return parse_estimator_kind(v.cast<std::string>());
     try {
-      it->second(o, kv.second);
+      return v.cast<EstimatorKind>();
     } catch (const py::cast_error&) {
-      throw Error("tracker option '" + key + "' has the wrong type.");
-    } catch (const Error& e) {
-      throw Error("tracker option '" + key + "' " + e.what() + ".");
+      throw Error(s.label + " must be an EstimatorKind or its name, got " + type_name(v) + ".");
     }
   }
-  return o;
+  static py::object to(EstimatorKind k) { return py::cast(k); }
+  static py::object plain(EstimatorKind k) { return py::str(to_string(k)); }
+};
+
+/// The estimator kind as its name (the statistics, which read like the command line).
+struct KindNameCodec {
+  static constexpr auto name = py::detail::const_name("str");
+  static py::object to(EstimatorKind k) { return py::str(to_string(k)); }
+};
+
+/// replay()'s statistics: the decoder's and the tracker's, one object.
+struct ReplayStats {
+  DecoderStats decoder;
+  TrackerStats tracker;
+  EstimatorKind filter = EstimatorKind::RIEKF;
+  Vec3 gravity = Vec3::Zero();
+};
+
+void bind_options(py::module_& m) {
+  // A new TrackerOptions field is one line here (it then appears in the stub,
+  // in TrackerOptions.fields, tracker_defaults() and `oitrack replay --list-options`).
+  using O = TrackerOptions;
+  Fields<O>(m, "TrackerOptions",
+            "The tracker's options (filter/tracker.hpp TrackerOptions); 0 means 'from the rig' where noted.",
+            Policy::options("tracker option"))
+      .field<KindCodec>("filter", &O::kind, "the estimator")
+      .field("history_s", &O::history_s, "s, how late a CAMERA frame may be (>= the protocol's 0.1 s)")
+      .field("max_imu_rate_hz", &O::max_imu_rate_hz, "sizes the history ring; 0: max(1000, 2 x the rig's rate)")
+      .field("max_camera_rate_hz", &O::max_camera_rate_hz, "sizes the camera ring; 0: max(200, 2 x the rig's rate)")
+      .field("gate_chi2", &O::gate_chi2, "per-pair gate, chi2(2) 99.9 %")
+      .field("ambiguity_margin", &O::ambiguity_margin, "d2 difference below which two arrangements are ambiguous")
+      .field("batch_prob", &O::batch_prob, "batch NIS test probability")
+      .field("coast_after_s", &O::coast_after_s, "s without a correction before FLAG_COASTING")
+      .field("lost_after_s", &O::lost_after_s, "s without a correction before identifying again")
+      .field("coast_limit_s", &O::coast_limit_s, "s IMU-only since the last accepted camera frame before INVALID")
+      .field("ok_sigma_p", &O::ok_sigma_p, "m, position sigma (largest axis) above which a pose is not verified")
+      .field("ok_sigma_deg", &O::ok_sigma_deg, "deg, attitude sigma above which a pose is not verified")
+      .field("max_imu_gap_s", &O::max_imu_gap_s, "s, an IMU clock jump beyond this holds the pose, re-initialises")
+      .field("max_track_sigma", &O::max_track_sigma, "m, position sigma above which association is not trusted")
+      .field("max_nis_failures", &O::max_nis_failures, "consecutive batch-NIS failures that make a divergence")
+      .field("diverge_sigma_p", &O::diverge_sigma_p, "m")
+      .field("diverge_sigma_v", &O::diverge_sigma_v, "m/s")
+      .field("rest_duration_s", &O::rest_duration_s, "s of rest needed at the start when the rig has no gravity")
+      .field("rest_gyro_std", &O::rest_gyro_std, "rad/s per axis; 0: max(3 gyro_noise sqrt(rate), 0.005)")
+      .field("rest_accel_std", &O::rest_accel_std, "m/s2 per axis; 0: max(3 accel_noise sqrt(rate), 0.05)")
+      .field("init_sigma_v", &O::init_sigma_v, "m/s, prior on v at initialisation")
+      .field("init_sigma_ba", &O::init_sigma_ba, "m/s2, prior on the accelerometer bias")
+      .field("init_sigma_bw", &O::init_sigma_bw, "rad/s, prior on the gyro bias")
+      .field("pixel_noise", &O::pixel_noise, "px; 0: the rig's")
+      .field("accel_noise", &O::accel_noise, "0: the rig's")
+      .field("gyro_noise", &O::gyro_noise, "0: the rig's")
+      .field("accel_bias_walk", &O::accel_bias_walk, "0: the rig's")
+      .field("gyro_bias_walk", &O::gyro_bias_walk, "0: the rig's")
+      .field("calib_time_offset", &O::calib_time_offset, "estimate the camera time offset online")
+      .field("calib_imu_position", &O::calib_imu_position, "estimate the IMU's position to the markers online")
+      .field("calib_sigma_time_offset", &O::calib_sigma_time_offset, "s, prior sigma")
+      .field("calib_sigma_imu_position", &O::calib_sigma_imu_position, "m, prior sigma per axis")
+      .finish();
 }
 
-py::dict options_to_dict(const TrackerOptions& o) {
-  py::dict d;
-  d["filter"] = to_string(o.kind);
-  d["history_s"] = o.history_s;
-  d["max_imu_rate_hz"] = o.max_imu_rate_hz;
-  d["max_camera_rate_hz"] = o.max_camera_rate_hz;
-  d["gate_chi2"] = o.gate_chi2;
-  d["ambiguity_margin"] = o.ambiguity_margin;
-  d["batch_prob"] = o.batch_prob;
-  d["coast_after_s"] = o.coast_after_s;
-  d["lost_after_s"] = o.lost_after_s;
-  d["coast_limit_s"] = o.coast_limit_s;
-  d["ok_sigma_p"] = o.ok_sigma_p;
-  d["ok_sigma_deg"] = o.ok_sigma_deg;
-  d["max_imu_gap_s"] = o.max_imu_gap_s;
-  d["max_track_sigma"] = o.max_track_sigma;
-  d["max_nis_failures"] = o.max_nis_failures;
-  d["diverge_sigma_p"] = o.diverge_sigma_p;
-  d["diverge_sigma_v"] = o.diverge_sigma_v;
-  d["rest_duration_s"] = o.rest_duration_s;
-  d["rest_gyro_std"] = o.rest_gyro_std;
-  d["rest_accel_std"] = o.rest_accel_std;
-  d["init_sigma_v"] = o.init_sigma_v;
-  d["init_sigma_ba"] = o.init_sigma_ba;
-  d["init_sigma_bw"] = o.init_sigma_bw;
-  d["pixel_noise"] = o.pixel_noise;
-  d["calib_time_offset"] = o.calib_time_offset;
-  d["calib_imu_position"] = o.calib_imu_position;
-  d["calib_sigma_time_offset"] = o.calib_sigma_time_offset;
-  d["calib_sigma_imu_position"] = o.calib_sigma_imu_position;
-  d["accel_noise"] = o.accel_noise;
-  d["gyro_noise"] = o.gyro_noise;
-  d["accel_bias_walk"] = o.accel_bias_walk;
-  d["gyro_bias_walk"] = o.gyro_bias_walk;
-  return d;
-}
+void bind_stats(py::module_& m) {
+  // A new TrackerStats counter is one line here.
+  using S = TrackerStats;
+  Fields<S>(m, "TrackerStats", "The tracker's counters (filter/tracker.hpp TrackerStats), read-only.",
+            Policy::keys("TrackerStats"))
+      .readonly("imu", &S::imu, "IMU frames")
+      .readonly("camera", &S::camera, "CAMERA frames")
+      .readonly("resolver", &S::resolver, "RESOLVER frames")
+      .readonly("text", &S::text, "TEXT frames")
+      .readonly("other", &S::other, "frames of other types")
+      .readonly("imu_out_of_order", &S::imu_out_of_order, "IMU frames not newer than the last one: dropped")
+      .readonly("imu_invalid", &S::imu_invalid, "non-finite IMU values: dropped")
+      .readonly("poses", &S::poses, "estimates output")
+      .readonly("corrections", &S::corrections, "camera corrections applied")
+      .readonly("observations_used", &S::observations_used, "(marker, camera) observations in them")
+      .readonly("blobs_rejected", &S::blobs_rejected, "blobs not associated while tracking")
+      .readonly("ambiguous", &S::ambiguous, "pairs dropped as ambiguous")
+      .readonly("nis_removed", &S::nis_removed, "pairs removed by the batch NIS test")
+      .readonly("batches_rejected", &S::batches_rejected, "camera frames whose batch failed the NIS test")
+      .readonly("camera_late", &S::camera_late, "arrived after a newer IMU frame: rewound, re-propagated")
+      .readonly("camera_too_old", &S::camera_too_old, "older than the history: dropped")
+      .readonly("camera_pending", &S::camera_pending, "ahead of the IMU: waited for it")
+      .readonly("camera_overflow", &S::camera_overflow, "dropped because the camera ring was full")
+      .readonly("camera_no_markers", &S::camera_no_markers, "frames that gave no correction while initialised")
+      .readonly("camera_reapplied", &S::camera_reapplied, "frames re-applied during a re-propagation")
+      .readonly("identifications", &S::identifications, "successful identifications")
+      .readonly("init_attempts", &S::init_attempts, "frames tried for the initialisation")
+      .readonly("reinitialisations", &S::reinitialisations, "")
+      .readonly("reacquisitions", &S::reacquisitions, "lost track regained by a correction")
+      .readonly("divergences", &S::divergences, "")
+      .readonly("status_ok", &S::status_ok, "poses OK")
+      .readonly("status_coasting", &S::status_coasting, "poses COASTING")
+      .readonly("status_invalid", &S::status_invalid, "poses INVALID")
+      .readonly("clock_jumps", &S::clock_jumps, "forward IMU clock jumps beyond max_imu_gap_s")
+      .readonly("device_resets", &S::device_resets, "device resets seen")
+      .readonly("imu_saturated", &S::imu_saturated, "IMU samples with a count at the sensor's range")
+      .readonly("id_fail_cameras", &S::id_fail_cameras, "identification failed: markers in fewer than two cameras")
+      .readonly("id_fail_markers", &S::id_fail_markers, "... fewer than three markers seen by two cameras")
+      .readonly("id_fail_ambiguous", &S::id_fail_ambiguous, "... several labelings fit equally well")
+      .readonly("id_fail_geometry", &S::id_fail_geometry, "... no labeling matched the rig's markers")
+      .readonly("id_fail_residual", &S::id_fail_residual, "... the best labeling's residuals exceeded the gate")
+      .readonly("coasting_samples", &S::coasting_samples, "poses output with FLAG_COASTING")
+      .readonly("lost_samples", &S::lost_samples, "poses output with FLAG_LOST")
+      .readonly("rewinds", &S::rewinds, "history rewinds")
+      .readonly("repropagated_samples", &S::repropagated_samples, "")
+      .readonly("init_time", &S::init_time, "device time of the first initialisation (NaN: none)")
+      .readonly("gravity_estimated", &S::gravity_estimated, "gravity was estimated at rest")
+      .readonly("gravity", &S::gravity, "G in C used by the filter, m/s2")
+      .readonly("calib_time_offset", &S::calib_time_offset, "the time-offset calibration ran")
+      .readonly("calib_imu_position", &S::calib_imu_position, "the IMU-position calibration ran")
+      .readonly("rig_time_offset", &S::rig_time_offset, "the rig's camera.time_offset, s")
+      .readonly("calibration", &S::calib, "newest online calibration [time offset s, marker offset x y z m]")
+      .readonly("calibration_sigma", &S::calib_sigma, "its standard deviations")
+      .readonly("nis_sum", &S::nis_sum, "sum of the batch NIS of the applied corrections")
+      .readonly("nis_dof", &S::nis_dof, "sum of their degrees of freedom")
+      .computed("mean_nis_per_dof",
+                [](const S& s) { return s.nis_dof > 0 ? s.nis_sum / static_cast<double>(s.nis_dof) : std::nan(""); },
+                "nis_sum / nis_dof (NaN without corrections)")
+      .computed("summary", [](const S& s) { return s.summary(); }, "one line for a log")
+      .finish();
 
-py::dict decoder_stats(const DecoderStats& s) {
-  auto counts = [](const FrameCounts& c) {
-    py::dict d;
-    d["imu"] = c.imu;
-    d["camera"] = c.camera;
-    d["resolver"] = c.resolver;
-    d["text"] = c.text;
-    d["unknown"] = c.unknown;
-    return d;
-  };
-  py::dict d;
-  d["bytes"] = s.bytes;
-  d["frames"] = counts(s.frames_by_type);
-  d["crc_errors"] = s.crc_errors;
-  d["malformed"] = s.malformed;
-  d["lost"] = s.lost;
-  d["lost_by_type"] = counts(s.lost_by_type);
-  d["late_dropped"] = s.late_dropped;
-  d["wraps"] = s.wraps;
-  d["garbage_bytes"] = s.garbage_bytes;
-  d["truncated"] = s.truncated;
-  d["device_resets"] = s.device_resets;
-  d["summary"] = s.summary();
-  return d;
-}
-
-py::dict tracker_stats(const TrackerStats& s) {
-  py::dict d;
-  d["imu"] = s.imu;
-  d["camera"] = s.camera;
-  d["resolver"] = s.resolver;
-  d["text"] = s.text;
-  d["imu_out_of_order"] = s.imu_out_of_order;
-  d["imu_invalid"] = s.imu_invalid;
-  d["poses"] = s.poses;
-  d["corrections"] = s.corrections;
-  d["observations_used"] = s.observations_used;
-  d["blobs_rejected"] = s.blobs_rejected;
-  d["ambiguous"] = s.ambiguous;
-  d["nis_removed"] = s.nis_removed;
-  d["batches_rejected"] = s.batches_rejected;
-  d["camera_late"] = s.camera_late;
-  d["camera_too_old"] = s.camera_too_old;
-  d["camera_pending"] = s.camera_pending;
-  d["camera_overflow"] = s.camera_overflow;
-  d["camera_no_markers"] = s.camera_no_markers;
-  d["camera_reapplied"] = s.camera_reapplied;
-  d["identifications"] = s.identifications;
-  d["init_attempts"] = s.init_attempts;
-  d["reinitialisations"] = s.reinitialisations;
-  d["reacquisitions"] = s.reacquisitions;
-  d["divergences"] = s.divergences;
-  d["coasting_samples"] = s.coasting_samples;
-  d["lost_samples"] = s.lost_samples;
-  d["rewinds"] = s.rewinds;
-  d["repropagated_samples"] = s.repropagated_samples;
-  d["init_time"] = s.init_time;
-  d["gravity_estimated"] = s.gravity_estimated;
-  d["gravity"] = std::vector<double>{s.gravity.x(), s.gravity.y(), s.gravity.z()};
-  d["calib_time_offset"] = s.calib_time_offset;
-  d["calib_imu_position"] = s.calib_imu_position;
-  d["rig_time_offset"] = s.rig_time_offset;
-  d["calibration"] = std::vector<double>(s.calib.data(), s.calib.data() + kCalDim);
-  d["calibration_sigma"] = std::vector<double>(s.calib_sigma.data(), s.calib_sigma.data() + kCalDim);
-  d["mean_nis_per_dof"] = s.nis_dof > 0 ? s.nis_sum / static_cast<double>(s.nis_dof) : std::nan("");
-  d["summary"] = s.summary();
-  return d;
+  Fields<ReplayStats>(m, "ReplayStats", "replay()'s statistics: decoder, tracker, filter, gravity.",
+                      Policy::keys("ReplayStats"))
+      .readonly<RecordCodec<DecoderStats>>("decoder", &ReplayStats::decoder, "the decoder's counters")
+      .readonly<RecordCodec<TrackerStats>>("tracker", &ReplayStats::tracker, "the tracker's counters")
+      .readonly<KindNameCodec>("filter", &ReplayStats::filter, "the estimator's name (riekf, mekf, indirect, optical)")
+      .readonly("gravity", &ReplayStats::gravity, "G in C, m/s2")
+      .finish();
 }
 
 /// status_reason's bits as a type, for a Python enum.IntFlag.
@@ -264,7 +190,7 @@ struct ReplayColumns {
   py::array_t<std::int32_t> resolver_um;
   py::object associations = py::none();  // dict of arrays, or None
   py::object final_state = py::none();   // dict, or None
-  py::dict stats;
+  ReplayStats stats;
 };
 
 }  // namespace
@@ -290,6 +216,18 @@ void wrap_filter(py::module_& m) {
       .value("INCONSISTENT", StatusReason::Inconsistent)
       .finalize();
 
+  py::native_enum<EstimatorKind>(m, "EstimatorKind", "enum.Enum", "The estimators (filter/estimator.hpp).")
+      .value("RIEKF", EstimatorKind::RIEKF, "the right-invariant EKF (the paper's)")
+      .value("MEKF", EstimatorKind::MEKF, "the multiplicative EKF")
+      .value("INDIRECT", EstimatorKind::IndirectEKF, "the indirect (error-state) EKF")
+      .value("OPTICAL", EstimatorKind::OpticalOnly, "triangulation + Umeyama per frame, no IMU")
+      .finalize();
+  m.def(
+      "estimator_name", [](EstimatorKind k) { return std::string(to_string(k)); }, py::arg("kind"),
+      "The estimator's name as the command lines take it (riekf, mekf, indirect, optical).");
+  bind_options(m);
+  bind_stats(m);
+
   py::class_<ReplayColumns>(m, "ReplayColumns",
                             "The result of replay(): numpy arrays with one row per pose, the final state and stats.")
       .def_readonly("t", &ReplayColumns::t)
@@ -311,7 +249,7 @@ void wrap_filter(py::module_& m) {
       .def_readonly("resolver_um", &ReplayColumns::resolver_um)
       .def_readonly("associations", &ReplayColumns::associations)
       .def_readonly("final", &ReplayColumns::final_state)
-      .def_readonly("stats", &ReplayColumns::stats);
+      .def_readonly("stats", &ReplayColumns::stats, "a ReplayStats");
 
   m.attr("FLAG_COASTING") = kCoasting;
   m.attr("FLAG_JUST_INITIALISED") = kJustInitialised;
@@ -323,15 +261,9 @@ void wrap_filter(py::module_& m) {
   m.attr("FLAG_BATCH_REJECTED") = kBatchRejected;
 
   m.def(
-      "tracker_defaults", []() { return options_to_dict(TrackerOptions{}); },
-      "The tracker's default options (TrackerOptions) as a dict; 0 means 'from the rig' where documented.");
-
-  m.def(
       "replay",
-      [](const std::string& rig_json, const py::object& data, const std::string& filter, const py::dict& options,
-         bool record_associations) {
+      [](const std::string& rig_json, const py::object& data, const TrackerOptions& opt, bool record_associations) {
         const Rig rig = Rig::from_string(rig_json, "rig");
-        const TrackerOptions opt = options_from(filter, options);
         const ByteView stream = byte_view(data, "replay: the stream");
         const std::uint8_t* bytes = stream.data;
         const std::size_t nbytes = stream.size;
@@ -395,27 +327,20 @@ void wrap_filter(py::module_& m) {
           fin["cov_diag"] = std::vector<double>(r.final_P_diag.data(), r.final_P_diag.data() + 15);
           out.final_state = fin;
         }
-        py::dict stats;
-        stats["decoder"] = decoder_stats(r.decoder);
-        stats["tracker"] = tracker_stats(r.tracker);
-        stats["filter"] = to_string(r.kind);
-        stats["gravity"] = std::vector<double>{r.gravity.x(), r.gravity.y(), r.gravity.z()};
-        out.stats = stats;
+        out.stats = ReplayStats{r.decoder, r.tracker, r.kind, r.gravity};
         return out;
       },
-      py::arg("rig_json"), py::arg("data"), py::arg("filter") = "riekf", py::arg("options") = py::dict(),
-      py::arg("record_associations") = false,
+      py::arg("rig_json"), py::arg("data"), py::arg("options") = TrackerOptions{}, py::arg("record_associations") = false,
       R"doc(Replay a wire-protocol stream (bytes-like) through the tracker.
 
-rig_json: the rig file's JSON text. filter: riekf, mekf, indirect or optical.
-options: TrackerOptions by name (see tracker_defaults()). Returns a
+rig_json: the rig file's JSON text. options: a TrackerOptions (its filter: the estimator). Returns a
 ReplayColumns whose attributes are numpy arrays, one row per IMU sample after initialisation (exactly the poses
 oitrack-rt prints): t, p (n,3), q (n,4, x y z w, w >= 0), v, accel_bias, gyro_bias,
 w_body, accel (n,3), cov_diag (n,15), flags (n,), status (n,) uint8 PoseStatus,
 reasons (n,) uint32 StatusReason bits; resolver_t, resolver_um; with
 record_associations the (marker, camera, px) pairs used in corrections; final:
 the estimator after the last frame (late frames folded in) or None; and stats
-(decoder, tracker). The GIL is released while it runs.)doc");
+(a ReplayStats: decoder, tracker, filter, gravity). The GIL is released while it runs.)doc");
 }
 
 }  // namespace oitrack::py_bind

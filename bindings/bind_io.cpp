@@ -1,6 +1,8 @@
 // Python access to the wire protocol and TUM files: offline decoding of
-// recordings into numpy arrays, the CRC, and trajectory read/write.
+// recordings into numpy arrays, a streaming decoder, the frame encoder, the
+// CRC, the decoder statistics (typed records, fields.hpp) and TUM read/write.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -13,7 +15,10 @@
 #include "oitrack/io/crc16.hpp"
 #include "oitrack/io/tum.hpp"
 #include "oitrack/io/wire_decoder.hpp"
+#include "oitrack/io/wire_encoder.hpp"
 #include "byte_view.hpp"
+#include "fields.hpp"
+#include "numpy_convert.hpp"
 
 namespace oitrack::py_bind {
 namespace {
@@ -22,37 +27,34 @@ std::string path_arg(const py::object& path) {
   return py::module_::import("os").attr("fspath")(path).cast<std::string>();
 }
 
-template <class T>
-py::array_t<T> to_array(const std::vector<T>& v, std::vector<py::ssize_t> shape) {
-  py::array_t<T> a(shape);
-  if (!v.empty()) std::memcpy(a.mutable_data(), v.data(), v.size() * sizeof(T));
-  return a;
-}
-
-py::dict counts_dict(const FrameCounts& c) {
-  py::dict d;
-  d["imu"] = c.imu;
-  d["camera"] = c.camera;
-  d["resolver"] = c.resolver;
-  d["text"] = c.text;
-  d["unknown"] = c.unknown;
-  return d;
-}
-
-py::dict stats_dict(const DecoderStats& s) {
-  py::dict d;
-  d["bytes"] = s.bytes;
-  d["frames_by_type"] = counts_dict(s.frames_by_type);
-  d["crc_errors"] = s.crc_errors;
-  d["malformed"] = s.malformed;
-  d["lost"] = s.lost;
-  d["lost_by_type"] = counts_dict(s.lost_by_type);
-  d["late_dropped"] = s.late_dropped;
-  d["wraps"] = s.wraps;
-  d["garbage_bytes"] = s.garbage_bytes;
-  d["truncated"] = s.truncated;
-  d["device_resets"] = s.device_resets;
-  return d;
+void bind_decoder_stats(py::module_& m) {
+  Fields<FrameCounts>(m, "FrameCounts", "Frames by type (io/wire_decoder.hpp FrameCounts), read-only.",
+                      Policy::keys("FrameCounts"))
+      .readonly("imu", &FrameCounts::imu, "")
+      .readonly("camera", &FrameCounts::camera, "")
+      .readonly("resolver", &FrameCounts::resolver, "")
+      .readonly("text", &FrameCounts::text, "")
+      .readonly("unknown", &FrameCounts::unknown, "all types a v1 reader does not know")
+      .computed("total", [](const FrameCounts& c) { return c.total(); }, "all of them")
+      .finish();
+  // A new DecoderStats counter is one line here.
+  using S = DecoderStats;
+  Fields<S>(m, "DecoderStats", "The wire decoder's counters (io/wire_decoder.hpp DecoderStats), read-only.",
+            Policy::keys("DecoderStats"))
+      .readonly("bytes", &S::bytes, "bytes fed")
+      .readonly<RecordCodec<FrameCounts>>("frames_by_type", &S::frames_by_type, "frames emitted, by type")
+      .readonly("crc_errors", &S::crc_errors, "")
+      .readonly("malformed", &S::malformed, "CRC fine, length wrong for the type")
+      .readonly("lost", &S::lost, "sequence gaps: frames that never arrived intact")
+      .readonly<RecordCodec<FrameCounts>>("lost_by_type", &S::lost_by_type, "")
+      .readonly("late_dropped", &S::late_dropped, "frames more than 100 ms late: dropped")
+      .readonly("wraps", &S::wraps, "device clock wrap-arounds seen")
+      .readonly("garbage_bytes", &S::garbage_bytes, "skipped while searching for sync")
+      .readonly("truncated", &S::truncated, "partial frame at the end of the input")
+      .readonly("device_resets", &S::device_resets, "device resets recognised")
+      .computed("summary", [](const S& s) { return s.summary(); }, "one line for a log")
+      .alias<RecordCodec<FrameCounts>>("frames", &S::frames_by_type, "frames_by_type")
+      .finish();
 }
 
 py::dict decode(const py::object& data, int n_cameras) {
@@ -148,7 +150,7 @@ py::dict decode(const py::object& data, int n_cameras) {
     text.append(py::make_tuple(t, py::reinterpret_steal<py::str>(u)));
   }
   out["text"] = text;
-  out["stats"] = stats_dict(stats);
+  out["stats"] = py::cast(stats);
   return out;
 }
 
@@ -168,8 +170,6 @@ py::tuple read_tum_py(const py::object& path) {
   return py::make_tuple(t, p, q);
 }
 
-using DArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
-
 DArray numbers(const py::object& obj, const char* name) {
   DArray a = DArray::ensure(obj);
   if (!a) {
@@ -179,48 +179,113 @@ DArray numbers(const py::object& obj, const char* name) {
   return a;
 }
 
-void write_tum_py(const py::object& path, const py::object& t_obj, const py::object& p_obj, const py::object& q_obj,
-                  const std::string& comment) {
-  const DArray t = numbers(t_obj, "t"), p = numbers(p_obj, "p"), q = numbers(q_obj, "q");
-  if (t.ndim() != 1) throw py::value_error("t must be a 1-D array of times in seconds.");
-  const py::ssize_t n = t.shape(0);
-  if (p.ndim() != 2 || p.shape(0) != n || p.shape(1) != 3)
-    throw py::value_error("p must have shape (" + std::to_string(n) + ", 3) to match t.");
-  if (q.ndim() != 2 || q.shape(0) != n || q.shape(1) != 4)
-    throw py::value_error("q must have shape (" + std::to_string(n) + ", 4), scalar last, to match t.");
-  const auto tt = t.unchecked<1>();
-  const auto pp = p.unchecked<2>();
-  const auto qq = q.unchecked<2>();
-  auto row = [&](py::ssize_t i, double* t_i, Vec3* p_i, Quat* q_i) {
+/// The poses as TUM rows (t, p, q), each checked first so a bad one never
+/// leaves half an output; row(i, &t, &p, &q) fills pose i.
+struct TumRows {
+  DArray t, p, q;
+  py::ssize_t n = 0;
+  TumRows(const py::object& t_obj, const py::object& p_obj, const py::object& q_obj)
+      : t(numbers(t_obj, "t")), p(numbers(p_obj, "p")), q(numbers(q_obj, "q")) {
+    if (t.ndim() != 1) throw py::value_error("t must be a 1-D array of times in seconds.");
+    n = t.shape(0);
+    if (p.ndim() != 2 || p.shape(0) != n || p.shape(1) != 3)
+      throw py::value_error("p must have shape (" + std::to_string(n) + ", 3) to match t.");
+    if (q.ndim() != 2 || q.shape(0) != n || q.shape(1) != 4)
+      throw py::value_error("q must have shape (" + std::to_string(n) + ", 4), scalar last, to match t.");
+    char buf[TumWriter::kLineCap];
+    for (py::ssize_t i = 0; i < n; ++i)
+      if (line(i, buf) < 0)
+        throw py::value_error("Pose " + std::to_string(i) +
+                              " cannot be written: a value is not finite, out of range, or its quaternion is zero.");
+  }
+  void row(py::ssize_t i, double* t_i, Vec3* p_i, Quat* q_i) const {
+    const auto tt = t.unchecked<1>();
+    const auto pp = p.unchecked<2>();
+    const auto qq = q.unchecked<2>();
     *t_i = tt(i);
     *p_i = Vec3(pp(i, 0), pp(i, 1), pp(i, 2));
     *q_i = Quat(qq(i, 3), qq(i, 0), qq(i, 1), qq(i, 2));
-  };
-  // Check every row first so a bad one never leaves a half-written file.
-  char buf[TumWriter::kLineCap];
-  for (py::ssize_t i = 0; i < n; ++i) {
-    double ti;
-    Vec3 pi;
-    Quat qi;
-    row(i, &ti, &pi, &qi);
-    if (format_tum_line(buf, sizeof buf, ti, pi, qi) < 0)
-      throw py::value_error("Pose " + std::to_string(i) +
-                            " cannot be written: a value is not finite, out of range, or its quaternion is zero.");
   }
-  TumWriter w(path_arg(path), false, comment);
-  for (py::ssize_t i = 0; i < n; ++i) {
+  int line(py::ssize_t i, char* buf) const {
     double ti;
     Vec3 pi;
     Quat qi;
     row(i, &ti, &pi, &qi);
+    return format_tum_line(buf, TumWriter::kLineCap, ti, pi, qi);
+  }
+};
+
+void write_tum_py(const py::object& path, const py::object& t_obj, const py::object& p_obj, const py::object& q_obj,
+                  const std::string& comment) {
+  const TumRows rows(t_obj, p_obj, q_obj);
+  TumWriter w(path_arg(path), false, comment);
+  for (py::ssize_t i = 0; i < rows.n; ++i) {
+    double ti;
+    Vec3 pi;
+    Quat qi;
+    rows.row(i, &ti, &pi, &qi);
     w.write(ti, pi, qi);
   }
   w.close();
 }
 
+std::string format_tum_py(const py::object& t_obj, const py::object& p_obj, const py::object& q_obj) {
+  const TumRows rows(t_obj, p_obj, q_obj);
+  std::string out;
+  out.reserve(static_cast<std::size_t>(rows.n) * 100);
+  char buf[TumWriter::kLineCap];
+  for (py::ssize_t i = 0; i < rows.n; ++i) out.append(buf, static_cast<std::size_t>(rows.line(i, buf)));
+  return out;
+}
+
 }  // namespace
 
 void wrap_io(py::module_& m) {
+  bind_decoder_stats(m);
+
+  py::class_<Decoder>(m, "StreamDecoder",
+                      "The wire decoder (io/wire_decoder.hpp) fed in pieces of any size, e.g. from a serial port: "
+                      "the same resynchronisation, CRC, length, sequence and lateness rules as decode() and oitrack-rt.")
+      .def(py::init<int>(), py::arg("n_cameras") = 2, "n_cameras: the rig's (it fixes a CAMERA payload's layout).")
+      .def(
+          "feed",
+          [](Decoder& d, const py::object& data) {
+            const ByteView v = byte_view(data, "data");
+            std::uint64_t frames = 0;
+            d.feed(v.data, v.size, [&](const Frame&) { ++frames; });
+            return frames;
+          },
+          py::arg("data"), "Feed bytes; returns the number of frames they completed.")
+      .def(
+          "finish",
+          [](Decoder& d) {
+            std::uint64_t frames = 0;
+            d.finish([&](const Frame&) { ++frames; });
+            return frames;
+          },
+          "End of input: frames behind a partial one are still counted; returns their number.")
+      .def_property_readonly("stats", [](const Decoder& d) { return d.stats(); }, "a copy of the counters")
+      .def_property_readonly("n_cameras", &Decoder::n_cameras);
+  m.def(
+      "encode_frame",
+      [](int type, long long seq, long long t_us, const py::object& payload) {
+        if (type < 0 || type > 255) throw py::value_error("encode_frame: type must be 0..255, got " + std::to_string(type) + ".");
+        if (seq < 0 || seq > 0xFFFF) throw py::value_error("encode_frame: seq must be 0..65535, got " + std::to_string(seq) + ".");
+        if (t_us < 0 || t_us > 0xFFFFFFFFll)
+          throw py::value_error("encode_frame: t_us must be 0..2^32-1, got " + std::to_string(t_us) + ".");
+        const ByteView v = byte_view(payload, "encode_frame: the payload");
+        if (v.size > kMaxPayload)
+          throw py::value_error("encode_frame: a payload of " + std::to_string(v.size) +
+                                " bytes does not fit one frame (at most 255).");
+        std::array<std::uint8_t, kMaxFrameSize> buf;
+        const std::size_t n = encode_frame(static_cast<std::uint8_t>(type), static_cast<std::uint16_t>(seq),
+                                           static_cast<std::uint32_t>(t_us), v.data, v.size, buf.data());
+        return py::bytes(reinterpret_cast<const char*>(buf.data()), n);
+      },
+      py::arg("type"), py::arg("seq"), py::arg("t_us"), py::arg("payload"),
+      "One wire-protocol frame (io/wire_encoder.hpp, the firmware's encoder): sync, type, length, seq, t_us, "
+      "payload, CRC-16/CCITT-FALSE. Used by the device emulator.");
+
   m.def("decode", &decode, py::arg("data"), py::arg("n_cameras"),
         "Decode a wire-protocol byte stream (wire-protocol.md) for a rig with n_cameras cameras.\n\n"
         "Returns a dict of numpy arrays: imu_t (n,) s, imu_seq, imu_gyro and imu_accel (n, 3) int16 counts; "
@@ -243,6 +308,8 @@ void wrap_io(py::module_& m) {
         py::arg("comment") = "",
         "Write a TUM trajectory file: t (n,) s, p (n, 3) m, q (n, 4) scalar last (normalised, written with "
         "qw >= 0). comment goes into the '#' header.");
+  m.def("format_tum", &format_tum_py, py::arg("t"), py::arg("p"), py::arg("q"),
+        "The TUM lines (no header) write_tum and oitrack-rt write for these poses, as one string.");
 }
 
 }  // namespace oitrack::py_bind

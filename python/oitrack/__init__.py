@@ -4,7 +4,9 @@ Claasen, Martin & Picard (2011), a C++/Eigen engine with a thin Python layer.
 Quaternions are Hamilton, **scalar last** (x, y, z, w) everywhere in Python,
 as in TUM files and ``scipy.spatial.transform.Rotation``.
 
-- :func:`replay` runs a recording through an estimator (one call into C++);
+- :func:`replay` runs a recording through an estimator (one call into C++;
+  :mod:`oitrack.offline` holds it with :class:`Trajectory` and
+  :class:`TrackerOptions`);
 - :mod:`oitrack.sim` simulates streams, rigs and ground truth;
 - :mod:`oitrack.broad` turns BROAD trials into streams;
 - :mod:`oitrack.analysis` holds the metrics, the paper's rail evaluation,
@@ -12,8 +14,27 @@ as in TUM files and ``scipy.spatial.transform.Rotation``.
 """
 from __future__ import annotations
 
-from oitrack import _core
 from oitrack._core import __version__
-from oitrack.replay import PoseStatus, StatusReason, Trajectory, replay
+from oitrack.offline import (
+    EstimatorKind,
+    PoseStatus,
+    ReplayStats,
+    StatusReason,
+    TrackerOptions,
+    TrackerStats,
+    Trajectory,
+    replay,
+)
 
-__all__ = ["__version__", "_core", "PoseStatus", "StatusReason", "Trajectory", "replay"]
+# oitrack._core (the C++ module) is private: the modules of this package wrap it.
+__all__ = [
+    "__version__",
+    "EstimatorKind",
+    "PoseStatus",
+    "ReplayStats",
+    "StatusReason",
+    "TrackerOptions",
+    "TrackerStats",
+    "Trajectory",
+    "replay",
+]

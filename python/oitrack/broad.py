@@ -10,6 +10,7 @@ package's **scalar-last** order on loading (the file stores w, x, y, z).
 """
 from __future__ import annotations
 
+import builtins
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +18,9 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from oitrack.sim import Occlusion, Scenario
+from oitrack import _core
+from oitrack._core import Occlusion
+from oitrack.scenario import Scenario
 
 # The rig figures sim/broad.hpp uses for the myon aktos-t (see its header).
 MYON_GYRO_NOISE = 1.1e-4  # rad/s/√Hz, estimated from the trials' rest phase
@@ -32,7 +35,7 @@ TRACKING_MARKERS = np.array([[0.16, 0.0, 0.03], [-0.06, 0.10, 0.03], [-0.10, -0.
 # the real sensor's scale-factor and misalignment errors, which the fast
 # motion brings out, so the filter is tuned with larger white-noise densities
 # (the rig file calls these tuning parameters).
-FAST_TUNING = {"accel_noise": 0.1, "gyro_noise": 1e-3}
+FAST_TUNING: dict[str, Any] = {"accel_noise": 0.1, "gyro_noise": 1e-3}
 
 
 @dataclass
@@ -80,7 +83,7 @@ class BroadTrial:
         """The first ``seconds`` of the trial."""
         return self.slice(0, max(2, int(round(seconds * self.rate)) + 1))
 
-    def rest_slice(self, margin: float = 1.0) -> slice:
+    def rest_slice(self, margin: float = 1.0) -> builtins.slice:
         """The samples at rest before the movement, less ``margin`` seconds."""
         first = int(np.argmax(self.movement)) if self.movement.any() else len(self)
         return slice(0, max(0, first - int(margin * self.rate)))
@@ -167,8 +170,6 @@ def to_stream(
     accel_noise, gyro_bias_walk, accel_bias_walk, baseline_ratio, margin,
     min_distance, gravity, boot_banner).
     """
-    from oitrack import _core
-
     cfg: dict[str, Any] = {
         "name": trial.name,
         "seed": int(seed),

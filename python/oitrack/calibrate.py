@@ -88,8 +88,7 @@ def expand_images(patterns: Sequence[str], option: str) -> list[str]:
             out.append(pat)
         else:
             raise ValueError(f"{pat}: no such image ({option})")
-    seen: set[str] = set()
-    unique = [p for p in out if not (p in seen or seen.add(p))]
+    unique = list(dict.fromkeys(out))  # first occurrences, in order
     if not unique:
         raise ValueError(f"no images given ({option})")
     return unique
@@ -441,7 +440,7 @@ _ONLINE_MAX_SIGMA_POSITION = 2.0e-3  # m, per axis
 
 
 def run_online(args: argparse.Namespace) -> int:
-    from .replay import replay  # the tracker with its online calibration
+    from .offline import replay  # the tracker with its online calibration
 
     text, rig = _read_rig(args.rig)
     data = _read_recording(args.recording)

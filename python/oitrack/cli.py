@@ -28,7 +28,7 @@ from oitrack._extras import MissingExtra
 COMMANDS: list[tuple[str, str, str]] = [
     ("demo", "oitrack.demo", "simulate the paper's rail experiment and track it"),
     ("simulate", "oitrack.sim", "write a simulated stream, rig and ground truth"),
-    ("replay", "oitrack.replay", "run a recording through an estimator"),
+    ("replay", "oitrack.offline", "run a recording through an estimator"),
     ("calibrate", "oitrack.calibrate", "calibrate cameras, stereo rig, sensor unit"),
     ("emulate", "oitrack.emulate", "play a stream into a pseudo-terminal in real time"),
     ("record", "oitrack.record", "record a serial port's raw stream"),

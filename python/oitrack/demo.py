@@ -139,7 +139,7 @@ def _pct(x: np.ndarray) -> str:
 def run(args: argparse.Namespace) -> int:
     from oitrack.analysis import Poses, Truth, delay, pose_rmse
     from oitrack.analysis.experiments import WARMUP_S
-    from oitrack.replay import replay
+    from oitrack.offline import replay
     from oitrack.sim import ScenarioConfig, simulate
 
     if not args.no_report:  # fail before the run, not after it

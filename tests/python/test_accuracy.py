@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from oitrack.replay import FLAG_COASTING, Trajectory, replay
+from oitrack.offline import FLAG_COASTING, Trajectory, replay
 from oitrack.sim import Occlusion, ScenarioConfig, simulate
 
 SETTLE = 3.0  # s after the start before errors are counted

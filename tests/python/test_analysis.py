@@ -342,14 +342,14 @@ def _have(module: str) -> bool:
 
 
 def _can_simulate_and_replay() -> bool:
-    """oitrack.sim and oitrack.replay, and a _core built with their bindings."""
+    """oitrack.sim and oitrack.offline, and a _core built with their bindings."""
     from oitrack import _core
 
-    return _have("oitrack.sim") and _have("oitrack.replay") and all(
+    return _have("oitrack.sim") and _have("oitrack.offline") and all(
         hasattr(_core, f) for f in ("simulate", "replay", "broad_to_stream"))
 
 
-@pytest.mark.skipif(not _can_simulate_and_replay(), reason="needs oitrack.sim and oitrack.replay")
+@pytest.mark.skipif(not _can_simulate_and_replay(), reason="needs oitrack.sim and oitrack.offline")
 def test_quick_report_end_to_end(tmp_path: Path) -> None:
     from oitrack import cli
 
@@ -370,7 +370,7 @@ def test_quick_report_end_to_end(tmp_path: Path) -> None:
     assert "Markers hidden during 5 s of hand-held motion, from 2.5 s on" in md
 
 
-@pytest.mark.skipif(not _can_simulate_and_replay(), reason="needs oitrack.sim and oitrack.replay")
+@pytest.mark.skipif(not _can_simulate_and_replay(), reason="needs oitrack.sim and oitrack.offline")
 def test_report_on_an_existing_recording(tmp_path: Path) -> None:
     from oitrack import cli, replay, sim
 

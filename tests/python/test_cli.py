@@ -162,7 +162,7 @@ def test_calibration_help_says_rig_is_overwritten_unless_out(capsys):
 
 
 def test_list_options_marks_the_values_from_the_rig(capsys):
-    from oitrack.replay import FROM_RIG, tracker_defaults
+    from oitrack.offline import FROM_RIG, tracker_defaults
 
     defaults = tracker_defaults()
     assert set(FROM_RIG) <= set(defaults)

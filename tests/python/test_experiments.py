@@ -22,15 +22,15 @@ def _have(module: str) -> bool:
 
 
 def _can_simulate_and_replay() -> bool:
-    """oitrack.sim and oitrack.replay, and a _core built with their bindings."""
+    """oitrack.sim and oitrack.offline, and a _core built with their bindings."""
     from oitrack import _core
 
-    return _have("oitrack.sim") and _have("oitrack.replay") and all(
+    return _have("oitrack.sim") and _have("oitrack.offline") and all(
         hasattr(_core, f) for f in ("simulate", "replay", "broad_to_stream"))
 
 
 needs_sim = pytest.mark.skipif(not _can_simulate_and_replay(),
-                               reason="needs oitrack.sim and oitrack.replay")
+                               reason="needs oitrack.sim and oitrack.offline")
 
 
 def test_fit_sinusoid_recovers_amplitude_and_phase() -> None:

@@ -12,7 +12,7 @@ import pytest
 
 from oitrack import _core
 from oitrack.cli import main
-from oitrack.replay import Trajectory, replay
+from oitrack.offline import Trajectory, replay
 from oitrack.sim import ScenarioConfig, simulate
 
 OFFSET = np.array([0.020, -0.015, 0.015])  # m: the rig's markers − the true ones (29.2 mm)

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from oitrack.replay import (
+from oitrack.offline import (
     FILTERS,
     FLAG_COASTING,
     FLAG_JUST_INITIALISED,

@@ -1,7 +1,7 @@
 """The experiments of the report: bandwidth, occlusion, estimator comparison, tuning.
 
 Every experiment simulates its scenarios with :mod:`oitrack.sim` and runs the
-stream through the tracker with :func:`oitrack.replay.replay` — the same code
+stream through the tracker with :func:`oitrack.replay` — the same code
 path as ``oitrack-rt`` — for the estimators the paper compares:
 
 - ``riekf``: the paper's direct right-invariant EKF;
@@ -102,7 +102,7 @@ class Run:
     """One estimator over one recording."""
 
     filter: str
-    traj: Any  # oitrack.replay.Trajectory
+    traj: Any  # oitrack.offline.Trajectory
     seconds: float  # wall-clock time of the replay
     n_imu: int  # IMU frames in the stream
 
@@ -125,8 +125,8 @@ def _n_imu(traj: Any) -> int:
 
 
 def run_filter(rec: Recording, filter: str, rig: dict[str, Any] | None = None, **options: Any) -> Run:
-    """Replay a recording through one estimator (``oitrack.replay.replay``), timed."""
-    from oitrack.replay import replay as _replay  # the function; `oitrack.replay` is re-exported as one
+    """Replay a recording through one estimator (``oitrack.replay``), timed."""
+    from oitrack.offline import replay as _replay
 
     start = time.perf_counter()
     traj = _replay(rig if rig is not None else rec.rig, rec.stream, filter=filter, **options)

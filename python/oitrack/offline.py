@@ -1,6 +1,7 @@
 """Run a recording (wire-protocol stream) through an estimator, offline.
 
-``oitrack.replay(rig, source, filter="riekf", **options)`` decodes the stream
+``oitrack.replay(rig, source, filter="riekf", options=TrackerOptions(...))``
+(or the options as keywords, ``history_s=0.2``) decodes the stream
 and runs the tracker in one call into the C++ core — the same poses, one per
 IMU frame after initialisation, that ``oitrack-rt`` prints for that input —
 and returns a :class:`Trajectory` of numpy arrays. Quaternions are Hamilton,
@@ -27,17 +28,32 @@ import numpy as np
 from numpy.typing import NDArray
 
 from oitrack import _core
+from oitrack._core import (
+    DecoderStats,
+    EstimatorKind,
+    PoseStatus,
+    ReplayStats,
+    StatusReason,
+    TrackerOptions,
+    TrackerStats,
+)
 
 log = logging.getLogger(__name__)
 
 __all__ = [
     "Trajectory",
+    "TrackerOptions",
+    "TrackerStats",
+    "DecoderStats",
+    "ReplayStats",
+    "EstimatorKind",
     "PoseStatus",
     "StatusReason",
     "replay",
     "rig_json",
     "read_stream",
     "tracker_defaults",
+    "tracker_options",
     "FILTERS",
     "FLAG_COASTING",
     "FLAG_JUST_INITIALISED",
@@ -51,7 +67,13 @@ __all__ = [
     "run",
 ]
 
-FILTERS = ("riekf", "mekf", "indirect", "optical")
+# EstimatorKind: the estimators (an ``enum.Enum`` made by the C++ core); FILTERS: their names.
+FILTERS: tuple[str, ...] = tuple(_core.estimator_name(k) for k in EstimatorKind)
+
+# TrackerOptions: the tracker's options, a typed record made by the C++ core: each
+# field is an attribute (``TrackerOptions(history_s=0.2).gate_chi2``), ``fields``
+# lists them. ReplayStats, TrackerStats, DecoderStats: replay()'s statistics
+# (read-only records; ``stats["tracker"]["poses"]`` reads them by name too).
 
 FLAG_COASTING: int = int(_core.FLAG_COASTING)
 FLAG_JUST_INITIALISED: int = int(_core.FLAG_JUST_INITIALISED)
@@ -62,16 +84,13 @@ FLAG_LATE_CORRECTION: int = int(_core.FLAG_LATE_CORRECTION)
 FLAG_DIVERGED: int = int(_core.FLAG_DIVERGED)
 FLAG_BATCH_REJECTED: int = int(_core.FLAG_BATCH_REJECTED)
 
-#: Pose status (an ``enum.IntEnum`` made by the C++ core: OK = 0, COASTING = 1,
-#: INVALID = 2); ``Trajectory.status`` holds these values, ``PoseStatus(v).name``
-#: is the word ``oitrack-rt --status`` writes.
-PoseStatus = _core.PoseStatus
-#: Why a pose is not OK (an ``enum.IntFlag``): the bits of ``Trajectory.reasons``.
-StatusReason = _core.StatusReason
+# PoseStatus: an ``enum.IntEnum`` made by the C++ core (OK = 0, COASTING = 1,
+# INVALID = 2); ``Trajectory.status`` holds these values, ``PoseStatus(v).name``
+# is the word ``oitrack-rt --status`` writes. StatusReason: why a pose is not OK
+# (an ``enum.IntFlag``), the bits of ``Trajectory.reasons``.
 
 # The TUM time column's format: the status file prints t with it too.
 _T_FMT = "%.6f"
-_POSE_FMT = [_T_FMT] + ["%.9f"] * 7
 
 RigLike = Union[str, os.PathLike, Mapping, Any]
 SourceLike = Union[str, os.PathLike, bytes, bytearray, memoryview, NDArray[np.uint8]]
@@ -101,7 +120,7 @@ class Trajectory:
     flags: NDArray[np.uint32]     # (n,)
     status: NDArray[np.uint8]     # (n,) PoseStatus values (0 OK, 1 COASTING, 2 INVALID)
     reasons: NDArray[np.uint32]   # (n,) StatusReason bits: why a pose is not OK
-    stats: dict[str, Any]         # {"decoder": {...}, "tracker": {...}, "filter": str, "gravity": [..]}
+    stats: ReplayStats            # .decoder, .tracker, .filter, .gravity (also by name: stats["tracker"]["poses"])
     filter: str = "riekf"
     w_body: Array = field(default_factory=lambda: np.zeros((0, 3)))  # (n, 3) bias-corrected rate, B
     accel: Array = field(default_factory=lambda: np.zeros((0, 3)))   # (n, 3) acceleration in C
@@ -143,10 +162,12 @@ class Trajectory:
     def to_tum(self, path: str | os.PathLike) -> Path:
         """Write ``t tx ty tz qx qy qz qw`` lines (TUM; microsecond resolution)."""
         path = Path(path)
-        data = np.column_stack([self.t, self.p, self.q])
-        header = f"oitrack replay, filter {self.filter}: t tx ty tz qx qy qz qw"
-        np.savetxt(path, data, fmt=_POSE_FMT, header=header, comments="# ")
+        _core.write_tum(path, self.t, self.p, self.q, f"oitrack replay, filter {self.filter}: t tx ty tz qx qy qz qw")
         return path
+
+    def tum_lines(self) -> str:
+        """The TUM lines (no header), exactly as :meth:`to_tum` and oitrack-rt write them."""
+        return str(_core.format_tum(self.t, self.p, self.q))
 
     def status_lines(self) -> list[str]:
         """``t STATUS`` per pose, t formatted exactly as in the TUM output."""
@@ -182,7 +203,7 @@ def rig_json(rig: RigLike) -> str:
     raise ValueError(f"rig must be a path, JSON text or a dict, not {type(rig).__name__}")
 
 
-def read_stream(source: SourceLike) -> bytes | memoryview | NDArray[np.uint8]:
+def read_stream(source: SourceLike) -> bytes | bytearray | memoryview | NDArray[np.uint8]:
     """The stream's bytes from a path or a bytes-like object."""
     if isinstance(source, (bytes, bytearray, memoryview)):
         return source
@@ -211,29 +232,44 @@ FROM_RIG: dict[str, str] = {
 
 
 def tracker_defaults() -> dict[str, Any]:
-    """The tracker's default options (0 means 'from the rig' where documented)."""
-    return dict(_core.tracker_defaults())
+    """The tracker's default options as plain values (0 means 'from the rig' where documented)."""
+    return TrackerOptions().to_dict()
+
+
+def tracker_options(
+    options: TrackerOptions | None = None, filter: str | EstimatorKind | None = None, **overrides: Any  # noqa: A002
+) -> TrackerOptions:
+    """A :class:`TrackerOptions` from ``options`` (default: the defaults), the
+    estimator ``filter`` and options by name; an unknown name or a bad value
+    raises ``ValueError`` naming it."""
+    if options is not None and not isinstance(options, TrackerOptions):
+        raise ValueError(f"options must be a TrackerOptions, not {type(options).__name__}")
+    base = TrackerOptions() if options is None else options
+    if filter is not None:
+        overrides = {"filter": filter, **overrides}
+    return base.replace(**overrides) if overrides else base
 
 
 def replay(
     rig: RigLike,
     source: SourceLike,
-    filter: str = "riekf",  # noqa: A002 - the public name
+    filter: str | EstimatorKind | None = None,  # noqa: A002 - the public name
     *,
+    options: TrackerOptions | None = None,
     record_associations: bool = False,
-    **options: float,
+    **overrides: Any,
 ) -> Trajectory:
     """Replay a wire-protocol recording through an estimator.
 
     rig: a rig file path, its JSON text, or a dict. source: a recording path
-    or the stream's bytes. filter: ``riekf`` (the paper's), ``mekf``,
-    ``indirect`` or ``optical`` (triangulation + Umeyama per frame). options:
-    tracker options by name (see :func:`tracker_defaults`), e.g.
+    or the stream's bytes. filter: ``riekf`` (the paper's, the default),
+    ``mekf``, ``indirect`` or ``optical`` (triangulation + Umeyama per frame),
+    or an :class:`EstimatorKind`; it overrides ``options.filter``. options: a
+    :class:`TrackerOptions`; overrides: its fields by name, e.g.
     ``history_s=0.15``, ``lost_after_s=0.5``, ``gate_chi2=13.8``.
     """
-    if filter not in FILTERS:
-        raise ValueError(f"unknown filter {filter!r} (expected one of {', '.join(FILTERS)})")
-    r = _core.replay(rig_json(rig), read_stream(source), filter, dict(options), record_associations)
+    opt = tracker_options(options, filter, **overrides)
+    r = _core.replay(rig_json(rig), read_stream(source), opt, record_associations)
     return Trajectory(
         t=r.t,
         p=r.p,
@@ -245,8 +281,8 @@ def replay(
         flags=r.flags,
         status=r.status,
         reasons=r.reasons,
-        stats=dict(r.stats),
-        filter=filter,
+        stats=r.stats,
+        filter=_core.estimator_name(opt.filter),
         w_body=r.w_body,
         accel=r.accel,
         resolver_t=r.resolver_t,
@@ -303,10 +339,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--status - and --out - cannot both be standard output")
     source: SourceLike
     source = sys.stdin.buffer.read() if args.input == "-" else args.input
-    traj = replay(args.rig, source, args.filter, **dict(args.option))
+    traj = replay(args.rig, source, args.filter, options=tracker_options(None, None, **dict(args.option)))
     if args.out == "-":
-        data = np.column_stack([traj.t, traj.p, traj.q])
-        np.savetxt(sys.stdout, data, fmt=_POSE_FMT)
+        sys.stdout.write(traj.tum_lines())
         sys.stdout.flush()
     else:
         traj.to_tum(args.out)
@@ -317,6 +352,6 @@ def run(args: argparse.Namespace) -> int:
         counts = np.bincount(traj.status, minlength=len(PoseStatus)) if len(traj) else np.zeros(len(PoseStatus), int)
         log.info("oitrack replay: %d poses (%s); status %s", len(traj), traj.filter,
                  ", ".join(f"{s.name} {int(counts[int(s)])}" for s in PoseStatus))
-        log.info("%s", st["decoder"]["summary"])
-        log.info("%s", st["tracker"]["summary"])
+        log.info("%s", st.decoder.summary)
+        log.info("%s", st.tracker.summary)
     return 0
