@@ -64,7 +64,9 @@ import time
 import tty
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Callable, Iterator, Sequence
+
+from oitrack import _core
 
 log = logging.getLogger(__name__)
 
@@ -72,72 +74,20 @@ SYNC = b"\xa5\x5a"
 HEADER = 10
 TYPE_IMU, TYPE_CAMERA, TYPE_RESOLVER, TYPE_TEXT = 1, 2, 3, 4
 
-# --- wire protocol helpers (wire-protocol.md) --------------------------------
-
-
-def _make_crc_table() -> list[int]:
-    table = []
-    for i in range(256):
-        c = i << 8
-        for _ in range(8):
-            c = ((c << 1) ^ 0x1021) if c & 0x8000 else (c << 1)
-        table.append(c & 0xFFFF)
-    return table
-
-
-_CRC_TABLE = _make_crc_table()
-
-
-def _crc16_py(data: bytes, crc: int = 0xFFFF) -> int:
-    t = _CRC_TABLE
-    for b in data:
-        crc = ((crc << 8) & 0xFFFF) ^ t[((crc >> 8) ^ b) & 0xFF]
-    return crc
-
-
-def _native_crc16():
-    try:
-        from oitrack import _core
-
-        if hasattr(_core, "crc16"):
-            return _core.crc16
-    except ImportError:  # pragma: no cover - the module is not built
-        pass
-    return None
-
-
-_CRC_NATIVE = _native_crc16()
+# --- wire protocol helpers (wire-protocol.md): the C++ implementation --------------
 
 
 def crc16(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection): ``crc16(b"123456789") == 0x29B1``."""
-    if _CRC_NATIVE is not None:
-        return int(_CRC_NATIVE(bytes(data), crc))
-    return _crc16_py(data, crc)
-
-
-def _native_encoder():
-    try:
-        from oitrack import _core
-
-        return getattr(_core, "encode_frame", None)
-    except ImportError:  # pragma: no cover - the module is not built
-        return None
-
-
-_ENCODE_NATIVE = _native_encoder()
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection), io/crc16.hpp:
+    ``crc16(b"123456789") == 0x29B1``."""
+    return int(_core.crc16(data, crc))
 
 
 def encode_frame(ftype: int, seq: int, t_us: int, payload: bytes) -> bytes:
-    """One frame: sync, type, length, seq, t_us, payload, CRC (little-endian). The C++
-    encoder (io/wire_encoder.hpp, through ``_core.encode_frame``) when the module is
-    built; seq and t_us are taken modulo 2**16 and 2**32 as on the wire."""
-    if len(payload) > 255:
-        raise ValueError(f"payload of {len(payload)} bytes does not fit one frame (at most 255)")
-    if _ENCODE_NATIVE is not None:
-        return bytes(_ENCODE_NATIVE(int(ftype), int(seq) & 0xFFFF, int(t_us) & 0xFFFFFFFF, bytes(payload)))
-    body = struct.pack("<BBHI", ftype, len(payload), seq & 0xFFFF, t_us & 0xFFFFFFFF) + bytes(payload)
-    return SYNC + body + struct.pack("<H", crc16(body))
+    """One frame: sync, type, length, seq, t_us, payload, CRC (little-endian), by the
+    C++ encoder (io/wire_encoder.hpp, the firmware's); seq and t_us are taken modulo
+    2**16 and 2**32 as on the wire. A payload over 255 bytes raises ValueError."""
+    return bytes(_core.encode_frame(int(ftype), int(seq) & 0xFFFF, int(t_us) & 0xFFFFFFFF, payload))
 
 
 @dataclass
@@ -433,7 +383,7 @@ class PtyPort:
         p.register(self.master, select.POLLOUT)
         return not any(ev & (select.POLLHUP | select.POLLERR | select.POLLNVAL) for _, ev in p.poll(0))
 
-    def wait_reader(self, stop: "callable[[], bool]") -> bool:
+    def wait_reader(self, stop: Callable[[], bool]) -> bool:
         """Block until a reader has the slave open (False if stopped first)."""
         while not self.reader_present():
             if stop():
@@ -457,7 +407,7 @@ class PtyPort:
             os.close(probe)
         return int(buf[0])
 
-    def write(self, data: bytes, stop: "callable[[], bool]" = lambda: False, patience: float = 1.0) -> bool:
+    def write(self, data: bytes, stop: Callable[[], bool] = lambda: False, patience: float = 1.0) -> bool:
         """Writes all of ``data``; False when some could not go out: nobody took bytes
         for ``patience`` seconds (a device does not wait for its host: the rest is lost),
         the reader went away (``self.hung_up``), or the port failed."""
@@ -522,9 +472,9 @@ class FdPort:
                 raise OSError(f"--output {output}: not a FIFO (use a FIFO or '-')")
             self.fd = -1
             self._wait = wait
-        self._blocking_before = None
+        self._blocking_before: bool | None = None
 
-    def _open(self, stop: "callable[[], bool]") -> bool:
+    def _open(self, stop: Callable[[], bool]) -> bool:
         if self.fd >= 0:
             return True
         while True:
@@ -545,7 +495,7 @@ class FdPort:
         p.register(self.fd, select.POLLOUT)
         return not any(ev & (select.POLLERR | select.POLLHUP | select.POLLNVAL) for _, ev in p.poll(0))
 
-    def wait_reader(self, stop: "callable[[], bool]") -> bool:
+    def wait_reader(self, stop: Callable[[], bool]) -> bool:
         return self._open(stop)
 
     def unread(self) -> int:
@@ -558,7 +508,7 @@ class FdPort:
             return 0
         return int(buf[0])
 
-    def write(self, data: bytes, stop: "callable[[], bool]" = lambda: False, patience: float = 1.0) -> bool:
+    def write(self, data: bytes, stop: Callable[[], bool] = lambda: False, patience: float = 1.0) -> bool:
         if self.fd < 0 and not self._open(lambda: True):
             return False  # --no-wait and nobody reading yet: lost, like on a serial line
         if self._blocking_before is None:

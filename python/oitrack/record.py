@@ -14,75 +14,56 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
-import struct
 import sys
 import time
-from dataclasses import dataclass, field
 
-from oitrack.emulate import HEADER, SYNC, crc16
-
-_TYPES = {1: "imu", 2: "camera", 3: "resolver", 4: "text"}
+from oitrack import _core
 
 
-@dataclass
 class FrameCounter:
-    """Counts frames in a byte stream fed in arbitrary pieces (wire-protocol.md's
-    resynchronisation rules; camera payload checks need the rig, so lengths are only
-    checked for IMU and RESOLVER)."""
+    """Counts frames in a byte stream fed in arbitrary pieces, with the C++ wire
+    decoder (io/wire_decoder.hpp: the resynchronisation, CRC, length, sequence and
+    lateness rules of ``_core.decode`` and oitrack-rt). ``n_cameras`` fixes how a
+    CAMERA payload splits (the rig's; 2 for the sensor unit)."""
 
-    frames: dict[str, int] = field(default_factory=lambda: {"imu": 0, "camera": 0, "resolver": 0, "text": 0, "unknown": 0})
-    crc_errors: int = 0
-    malformed: int = 0
-    lost: int = 0
-    garbage_bytes: int = 0
-    bytes: int = 0
-    _buf: bytearray = field(default_factory=bytearray, repr=False)
-    _last_seq: dict[int, int] = field(default_factory=dict, repr=False)
+    def __init__(self, n_cameras: int = 2) -> None:
+        self._dec = _core.StreamDecoder(n_cameras)
 
     def feed(self, data: bytes) -> None:
-        self.bytes += len(data)
-        buf = self._buf
-        buf += data
-        pos = 0
-        n = len(buf)
-        while True:
-            i = buf.find(SYNC, pos)
-            if i < 0:
-                # Keep a trailing 0xA5: it may start a sync.
-                keep = n - 1 if n > pos and buf[n - 1] == 0xA5 else n
-                self.garbage_bytes += keep - pos
-                pos = keep
-                break
-            self.garbage_bytes += i - pos
-            pos = i
-            if n - pos < 4:
-                break
-            total = HEADER + buf[pos + 3] + 2
-            if n - pos < total:
-                break
-            (crc,) = struct.unpack_from("<H", buf, pos + total - 2)
-            if crc16(bytes(buf[pos + 2 : pos + total - 2])) != crc:
-                self.crc_errors += 1
-                self.garbage_bytes += 1
-                pos += 1
-                continue
-            ftype, length, seq = buf[pos + 2], buf[pos + 3], struct.unpack_from("<H", buf, pos + 4)[0]
-            if (ftype == 1 and length != 12) or (ftype == 3 and length != 4):
-                self.malformed += 1
-                self.garbage_bytes += 1
-                pos += 1
-                continue
-            last = self._last_seq.get(ftype)
-            if last is not None and seq != last:
-                self.lost += (seq - last - 1) & 0xFFFF
-            self._last_seq[ftype] = seq
-            self.frames[_TYPES.get(ftype, "unknown")] += 1
-            pos += total
-        del buf[:pos]
+        self._dec.feed(data)
+
+    @property
+    def stats(self) -> _core.DecoderStats:
+        return self._dec.stats
+
+    @property
+    def frames(self) -> dict[str, int]:
+        c = self._dec.stats.frames_by_type
+        return {"imu": c.imu, "camera": c.camera, "resolver": c.resolver, "text": c.text, "unknown": c.unknown}
+
+    @property
+    def crc_errors(self) -> int:
+        return int(self._dec.stats.crc_errors)
+
+    @property
+    def malformed(self) -> int:
+        return int(self._dec.stats.malformed)
+
+    @property
+    def lost(self) -> int:
+        return int(self._dec.stats.lost)
+
+    @property
+    def garbage_bytes(self) -> int:
+        return int(self._dec.stats.garbage_bytes)
+
+    @property
+    def bytes(self) -> int:
+        return int(self._dec.stats.bytes)
 
     @property
     def total(self) -> int:
-        return sum(self.frames.values())
+        return int(self._dec.stats.frames_by_type.total)
 
     def line(self) -> str:
         f = self.frames
