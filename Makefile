@@ -9,7 +9,7 @@ export CMAKE_BUILD_PARALLEL_LEVEL ?= 2
 
 CXX_SOURCES := $(shell find cpp bindings tests/cpp bench cmake -type f \( -name '*.hpp' -o -name '*.cpp' -o -name '*.c' -o -name 'CMakeLists.txt' -o -name '*.cmake' \) 2>/dev/null) CMakeLists.txt
 
-.PHONY: all setup demo demo-hil firmware test test-cpp test-python bench bench-latency bench-memory clean
+.PHONY: all setup stubs demo demo-hil firmware test test-cpp test-python bench bench-latency bench-memory clean
 all: setup
 
 $(BUILD)/.sysdeps: scripts/sysdeps.sh
@@ -21,7 +21,7 @@ $(VENV)/.pydeps: pyproject.toml $(BUILD)/.sysdeps
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	@$(PIP) install scikit-build-core==1.1.2 pybind11==3.1.0 cmake==4.5.1 ninja==1.13.2
 	@$(PIP) install numpy==2.4.6 scipy==1.17.1 pyserial==3.5 tqdm==4.70.1 matplotlib==3.11.2 h5py==3.16.0 \
-	    pytest==9.2.0 pyigtl==0.3.4
+	    pytest==9.2.0 pyigtl==0.3.4 pybind11-stubgen==3.0.0 mypy==2.4.1
 	@touch $@
 
 # Editable install with a fixed build folder: CMake rebuilds incrementally and
@@ -41,6 +41,11 @@ $(VENV)/.installed: $(VENV)/.pydeps $(CXX_SOURCES) pyproject.toml
 	@touch $@
 
 setup: $(VENV)/.installed
+
+# The typing stub of the C++ module, python/oitrack/_core.pyi (committed;
+# tests/python/test_typing.py fails when it differs from a fresh one).
+stubs: setup
+	@$(BIN)/python scripts/make_stub.py
 
 demo: setup
 	@$(BIN)/oitrack demo

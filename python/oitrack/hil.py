@@ -112,7 +112,7 @@ class Trace:
             f.write(cam.tobytes())
         return path
 
-    def wire_blobs(self, i: np.ndarray | slice) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def wire_blobs(self, i: int | np.ndarray | slice) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exposures ``i`` as the firmware must put them on the wire: x, y in 1/16 px
         (sensor pixel × 16; empty 0xFFFF) and size (0 for an empty slot)."""
         x, y, s = self.cam_x[i], self.cam_y[i], self.cam_s[i]

@@ -6,7 +6,7 @@
   ``truth.tum`` (simulator ground truth) and TUM files tracked live;
 - a *trajectory* is anything with ``t`` (n,), ``p`` (n, 3) and ``q`` (n, 4,
   scalar last): a :class:`Poses`, a :class:`Truth`, or a
-  ``oitrack.replay.Trajectory``;
+  ``oitrack.offline.Trajectory``;
 - BROAD trials (``../shared/data/broad``) through :mod:`oitrack.broad`.
 
 Quaternions are Hamilton, body → camera 0, **scalar last** (x, y, z, w), as in
@@ -45,9 +45,12 @@ Array = NDArray[np.float64]
 class PoseLike(Protocol):
     """A time-stamped pose sequence (scalar-last quaternions)."""
 
-    t: Array
-    p: Array
-    q: Array
+    @property
+    def t(self) -> Array: ...
+    @property
+    def p(self) -> Array: ...
+    @property
+    def q(self) -> Array: ...
 
 
 # --------------------------------------------------------------------------- rotations
@@ -294,13 +297,14 @@ def recording_from_scenario(sc: Any, path: Path | None = None) -> Recording:
         return None if v is None else np.asarray(v, dtype=float)
 
     truth = None
-    if arr("t") is not None and arr("p") is not None and arr("q") is not None:
+    t, p, q = arr("t"), arr("p"), arr("q")
+    if t is not None and p is not None and q is not None:
         truth = Truth(
-            arr("t"), arr("p"), normalize_quat(arr("q")), "truth",
+            t, p, normalize_quat(q), "truth",
             v=arr("v"), accel_bias=arr("accel_bias"), gyro_bias=arr("gyro_bias"),
             resolver_t=arr("resolver_t"), resolver_um=arr("resolver_um"),
         )
     rig = get("rig")
     if isinstance(rig, str):
         rig = json.loads(rig)
-    return Recording(path, bytes(get("stream")), dict(rig), truth)
+    return Recording(path, bytes(get("stream")), dict(rig), truth)  # type: ignore[arg-type]

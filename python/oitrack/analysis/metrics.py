@@ -54,7 +54,7 @@ Array = NDArray[np.float64]
 # --------------------------------------------------------------------------- association
 
 
-def _increasing(t: Array, *values: ArrayLike) -> Array:
+def _increasing(t: ArrayLike, *values: ArrayLike) -> NDArray[np.intp]:
     """Indices of a strictly increasing subsequence of finite samples.
 
     Drops repeated or backward time stamps and the rows where ``t`` or any of
@@ -74,7 +74,7 @@ def _increasing(t: Array, *values: ArrayLike) -> Array:
     return idx[keep]
 
 
-def _valid_queries(t: Array, tq: Array, max_gap: float | None) -> Array:
+def _valid_queries(t: Array, tq: Array, max_gap: float | None) -> NDArray[np.bool_]:
     """Queries inside [t0, t_end], and (with max_gap) not inside a gap wider than max_gap."""
     ok = (tq >= t[0]) & (tq <= t[-1]) if len(t) else np.zeros(len(tq), dtype=bool)
     if max_gap is not None and len(t) > 1:
@@ -111,7 +111,7 @@ class Association:
     q_est: Array
     p_ref: Array
     q_ref: Array
-    index: Array  # indices of these instants in the truth
+    index: NDArray[np.intp]  # indices of these instants in the truth
 
     def __len__(self) -> int:
         return len(self.t)
@@ -384,7 +384,7 @@ ERROR_CONVENTIONS: dict[str, tuple[str, bool, bool]] = {
 }
 
 
-def state_errors(est: Any, truth: PoseLike, *, filter: str = "riekf") -> tuple[Array, Array]:
+def state_errors(est: Any, truth: PoseLike, *, filter: str = "riekf") -> tuple[Array, NDArray[np.intp]]:
     """15-dim estimation errors δe = [e_p, e_v, e_q, e_a, e_ω] at the estimate's time stamps.
 
     ``est`` has ``t``, ``p``, ``q`` and, for the other blocks, ``v``,

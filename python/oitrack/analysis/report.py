@@ -437,11 +437,12 @@ def _recording_mode(rec: Recording, cfg: ReportConfig, out: Path, progress_enabl
                           float(np.degrees(np.max(np.linalg.norm(dr, axis=1)))) if len(dr) else float("nan")])
         if rec.truth is not None:
             t_min = float(live.t[0]) + ex.WARMUP_S
-            r = metrics.pose_rmse(live, rec.truth, t_min=t_min)
+            live_rmse = metrics.pose_rmse(live, rec.truth, t_min=t_min)
             on = np.asarray(live.t) >= t_min
             lag = metrics.delay(np.asarray(live.t)[on], np.asarray(live.p)[on], rec.truth.t, rec.truth.p)
             L += [f"Live track against the truth (from {ex.WARMUP_S:g} s after its first pose): position RMSE "
-                  f"{r.position * 1e3:.3g} mm, orientation RMSE {r.orientation_deg:.3g}°, delay {lag * 1e3:.3g} ms.",
+                  f"{live_rmse.position * 1e3:.3g} mm, orientation RMSE {live_rmse.orientation_deg:.3g}°, "
+                  f"delay {lag * 1e3:.3g} ms.",
                   ""]
         if rows2:
             L += [_table(["comparison", "poses", "max. Δp (mm)", "max. Δθ (°)"], rows2), ""]

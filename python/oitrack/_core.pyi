@@ -1,0 +1,2204 @@
+"""
+oitrack native core (C++/Eigen): model, filter, optical, calibration, io, sim
+"""
+from __future__ import annotations
+import collections.abc
+import enum
+import numpy
+import numpy.typing
+import typing
+__all__: list[str] = ['BroadConfig', 'DecoderStats', 'EstimatorKind', 'FLAG_BATCH_REJECTED', 'FLAG_COASTING', 'FLAG_CORRECTED', 'FLAG_DIVERGED', 'FLAG_JUST_INITIALISED', 'FLAG_LATE_CORRECTION', 'FLAG_LOST', 'FLAG_REINITIALISED', 'FrameCounts', 'HandheldParams', 'Occlusion', 'PoseStatus', 'RailParams', 'ReplayColumns', 'ReplayStats', 'ScenarioConfig', 'SinusoidParams', 'StaticParams', 'StatusReason', 'StreamDecoder', 'TrackerOptions', 'TrackerStats', 'broad_to_stream', 'calibrate_mono_images', 'calibrate_points', 'calibrate_points_stereo', 'calibrate_sensor_unit', 'calibrate_stereo_images', 'calibration_flags', 'camera_project', 'check_tool_design', 'crc16', 'decode', 'encode_frame', 'estimate_gravity', 'estimator_name', 'find_chessboard', 'format_tum', 'pair_images', 'read_tum', 'replay', 'rig_validate', 'sim_default_rig', 'simulate', 'triangulate_dlt', 'typical_working_distance', 'umeyama', 'write_tum']
+class FrameCounts:
+    """
+    Frames by type (io/wire_decoder.hpp FrameCounts), read-only.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('imu', 'camera', 'resolver', 'text', 'unknown', 'total')
+    @staticmethod
+    def from_dict(d: dict) -> FrameCounts:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> FrameCounts:
+        ...
+    def __deepcopy__(self, memo: dict) -> FrameCounts:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A FrameCounts with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> FrameCounts:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> FrameCounts:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def camera(self) -> int:
+        ...
+    @property
+    def imu(self) -> int:
+        ...
+    @property
+    def resolver(self) -> int:
+        ...
+    @property
+    def text(self) -> int:
+        ...
+    @property
+    def total(self) -> int:
+        """
+        all of them
+        """
+    @property
+    def unknown(self) -> int:
+        """
+        all types a v1 reader does not know
+        """
+class DecoderStats:
+    """
+    The wire decoder's counters (io/wire_decoder.hpp DecoderStats), read-only.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('bytes', 'frames_by_type', 'crc_errors', 'malformed', 'lost', 'lost_by_type', 'late_dropped', 'wraps', 'garbage_bytes', 'truncated', 'device_resets', 'summary')
+    @staticmethod
+    def from_dict(d: dict) -> DecoderStats:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> DecoderStats:
+        ...
+    def __deepcopy__(self, memo: dict) -> DecoderStats:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A DecoderStats with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> DecoderStats:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> DecoderStats:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def bytes(self) -> int:
+        """
+        bytes fed
+        """
+    @property
+    def crc_errors(self) -> int:
+        ...
+    @property
+    def device_resets(self) -> int:
+        """
+        device resets recognised
+        """
+    @property
+    def frames(self) -> FrameCounts:
+        """
+        Same as frames_by_type.
+        """
+    @property
+    def frames_by_type(self) -> FrameCounts:
+        """
+        frames emitted, by type
+        """
+    @property
+    def garbage_bytes(self) -> int:
+        """
+        skipped while searching for sync
+        """
+    @property
+    def late_dropped(self) -> int:
+        """
+        frames more than 100 ms late: dropped
+        """
+    @property
+    def lost(self) -> int:
+        """
+        sequence gaps: frames that never arrived intact
+        """
+    @property
+    def lost_by_type(self) -> FrameCounts:
+        ...
+    @property
+    def malformed(self) -> int:
+        """
+        CRC fine, length wrong for the type
+        """
+    @property
+    def summary(self) -> str:
+        """
+        one line for a log
+        """
+    @property
+    def truncated(self) -> int:
+        """
+        partial frame at the end of the input
+        """
+    @property
+    def wraps(self) -> int:
+        """
+        device clock wrap-arounds seen
+        """
+class StreamDecoder:
+    """
+    The wire decoder (io/wire_decoder.hpp) fed in pieces of any size, e.g. from a serial port: the same resynchronisation, CRC, length, sequence and lateness rules as decode() and oitrack-rt.
+    """
+    def __init__(self, n_cameras: typing.SupportsInt | typing.SupportsIndex = 2) -> None:
+        """
+        n_cameras: the rig's (it fixes a CAMERA payload's layout).
+        """
+    def feed(self, data: typing.Any) -> int:
+        """
+        Feed bytes; returns the number of frames they completed.
+        """
+    def finish(self) -> int:
+        """
+        End of input: frames behind a partial one are still counted; returns their number.
+        """
+    @property
+    def n_cameras(self) -> int:
+        ...
+    @property
+    def stats(self) -> DecoderStats:
+        """
+        a copy of the counters
+        """
+class Occlusion:
+    """
+    Hide markers from cameras for t0 <= t < t1 (seconds since the start); masks: None for all, a list of indices, or an int bit mask.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('t0', 't1', 'markers', 'cameras')
+    @staticmethod
+    def from_dict(d: dict) -> Occlusion:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> Occlusion:
+        ...
+    def __deepcopy__(self, memo: dict) -> Occlusion:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A Occlusion with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> Occlusion:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> Occlusion:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def cameras(self) -> list[int] | None:
+        """
+        None: all
+        """
+    @cameras.setter
+    def cameras(self, arg1: list[int] | int | str | None) -> None:
+        ...
+    @property
+    def markers(self) -> list[int] | None:
+        """
+        None: all
+        """
+    @markers.setter
+    def markers(self, arg1: list[int] | int | str | None) -> None:
+        ...
+    @property
+    def t0(self) -> float:
+        """
+        s since the start
+        """
+    @t0.setter
+    def t0(self, arg1: float) -> None:
+        ...
+    @property
+    def t1(self) -> float:
+        """
+        s since the start
+        """
+    @t1.setter
+    def t1(self, arg1: float) -> None:
+        ...
+class StaticParams:
+    """
+    A tool held still.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('p', 'q')
+    @staticmethod
+    def from_dict(d: dict) -> StaticParams:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> StaticParams:
+        ...
+    def __deepcopy__(self, memo: dict) -> StaticParams:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A StaticParams with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> StaticParams:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> StaticParams:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def p(self) -> tuple[float, ...]:
+        """
+        C, m
+        """
+    @p.setter
+    def p(self, arg1: collections.abc.Sequence[float]) -> None:
+        ...
+    @property
+    def q(self) -> tuple[float, float, float, float]:
+        """
+        body -> C, scalar last
+        """
+    @q.setter
+    def q(self, arg1: collections.abc.Sequence[float]) -> None:
+        ...
+class RailParams:
+    """
+    The paper's rail: min-jerk strokes with pauses, carriage wobble while moving.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('origin', 'direction', 'attitude', 'half_length', 'min_stroke', 'min_speed', 'max_speed', 'max_accel', 'min_pause', 'max_pause', 'rest_start', 'wobble_position', 'wobble_angle', 'wobble_f_lo', 'wobble_f_hi')
+    @staticmethod
+    def from_dict(d: dict) -> RailParams:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> RailParams:
+        ...
+    def __deepcopy__(self, memo: dict) -> RailParams:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A RailParams with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> RailParams:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> RailParams:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def attitude(self) -> tuple[float, float, float, float]:
+        """
+        carriage attitude body -> C, scalar last
+        """
+    @attitude.setter
+    def attitude(self, arg1: collections.abc.Sequence[float]) -> None:
+        ...
+    @property
+    def direction(self) -> tuple[float, ...]:
+        """
+        C (normalised)
+        """
+    @direction.setter
+    def direction(self, arg1: collections.abc.Sequence[float]) -> None:
+        ...
+    @property
+    def half_length(self) -> float:
+        """
+        m, carriage travel +-half_length
+        """
+    @half_length.setter
+    def half_length(self, arg1: float) -> None:
+        ...
+    @property
+    def max_accel(self) -> float:
+        """
+        m/s2, caps short fast strokes
+        """
+    @max_accel.setter
+    def max_accel(self, arg1: float) -> None:
+        ...
+    @property
+    def max_pause(self) -> float:
+        """
+        s
+        """
+    @max_pause.setter
+    def max_pause(self, arg1: float) -> None:
+        ...
+    @property
+    def max_speed(self) -> float:
+        """
+        m/s
+        """
+    @max_speed.setter
+    def max_speed(self, arg1: float) -> None:
+        ...
+    @property
+    def min_pause(self) -> float:
+        """
+        s
+        """
+    @min_pause.setter
+    def min_pause(self, arg1: float) -> None:
+        ...
+    @property
+    def min_speed(self) -> float:
+        """
+        m/s, peak speeds of the strokes drawn in [min_speed, max_speed]
+        """
+    @min_speed.setter
+    def min_speed(self, arg1: float) -> None:
+        ...
+    @property
+    def min_stroke(self) -> float:
+        """
+        m
+        """
+    @min_stroke.setter
+    def min_stroke(self, arg1: float) -> None:
+        ...
+    @property
+    def origin(self) -> tuple[float, ...]:
+        """
+        rail centre in C, m
+        """
+    @origin.setter
+    def origin(self, arg1: collections.abc.Sequence[float]) -> None:
+        ...
+    @property
+    def rest_start(self) -> float:
+        """
+        s at rest first
+        """
+    @rest_start.setter
+    def rest_start(self, arg1: float) -> None:
+        ...
+    @property
+    def wobble_angle(self) -> float:
+        """
+        rad at max speed
+        """
+    @wobble_angle.setter
+    def wobble_angle(self, arg1: float) -> None:
+        ...
+    @property
+    def wobble_f_hi(self) -> float:
+        """
+        Hz
+        """
+    @wobble_f_hi.setter
+    def wobble_f_hi(self, arg1: float) -> None:
+        ...
+    @property
+    def wobble_f_lo(self) -> float:
+        """
+        Hz
+        """
+    @wobble_f_lo.setter
+    def wobble_f_lo(self, arg1: float) -> None:
+        ...
+    @property
+    def wobble_position(self) -> float:
+        """
+        m at max speed
+        """
+    @wobble_position.setter
+    def wobble_position(self, arg1: float) -> None:
+        ...
+class SinusoidParams:
+    """
+    One translation axis (C) and optionally one rotation axis (B).
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('center', 'attitude', 'axis', 'frequency', 'amplitude', 'rotation_axis', 'rotation_frequency', 'rotation_amplitude', 'phase', 'rest_start', 'ramp')
+    @staticmethod
+    def from_dict(d: dict) -> SinusoidParams:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> SinusoidParams:
+        ...
+    def __deepcopy__(self, memo: dict) -> SinusoidParams:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A SinusoidParams with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> SinusoidParams:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> SinusoidParams:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def amplitude(self) -> float:
+        """
+        m
+        """
+    @amplitude.setter
+    def amplitude(self, arg1: float) -> None:
+        ...
+    @property
+    def attitude(self) -> tuple[float, float, float, float]:
+        """
+        scalar last
+        """
+    @attitude.setter
+    def attitude(self, arg1: collections.abc.Sequence[float]) -> None:
+        ...
+    @property
+    def axis(self) -> tuple[float, ...]:
+        """
+        translation direction in C
+        """
+    @axis.setter
+    def axis(self, arg1: collections.abc.Sequence[float]) -> None:
+        ...
+    @property
+    def center(self) -> tuple[float, ...]:
+        """
+        C, m
+        """
+    @center.setter
+    def center(self, arg1: collections.abc.Sequence[float]) -> None:
+        ...
+    @property
+    def frequency(self) -> float:
+        """
+        Hz
+        """
+    @frequency.setter
+    def frequency(self, arg1: float) -> None:
+        ...
+    @property
+    def phase(self) -> float:
+        """
+        rad, both
+        """
+    @phase.setter
+    def phase(self, arg1: float) -> None:
+        ...
+    @property
+    def ramp(self) -> float:
+        """
+        s
+        """
+    @ramp.setter
+    def ramp(self, arg1: float) -> None:
+        ...
+    @property
+    def rest_start(self) -> float:
+        """
+        s at rest, then a C2 fade-in
+        """
+    @rest_start.setter
+    def rest_start(self, arg1: float) -> None:
+        ...
+    @property
+    def rotation_amplitude(self) -> float:
+        """
+        rad; 0: no rotation
+        """
+    @rotation_amplitude.setter
+    def rotation_amplitude(self, arg1: float) -> None:
+        ...
+    @property
+    def rotation_axis(self) -> tuple[float, ...]:
+        """
+        B
+        """
+    @rotation_axis.setter
+    def rotation_axis(self, arg1: collections.abc.Sequence[float]) -> None:
+        ...
+    @property
+    def rotation_frequency(self) -> float:
+        """
+        Hz
+        """
+    @rotation_frequency.setter
+    def rotation_frequency(self, arg1: float) -> None:
+        ...
+class HandheldParams:
+    """
+    Sums of sinusoids in a band, a few cm and +-25 deg, after a rest.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('center', 'attitude', 'position_amplitude', 'angle_amplitude', 'f_lo', 'f_hi', 'components', 'exponent', 'rest_start', 'ramp')
+    @staticmethod
+    def from_dict(d: dict) -> HandheldParams:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> HandheldParams:
+        ...
+    def __deepcopy__(self, memo: dict) -> HandheldParams:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A HandheldParams with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> HandheldParams:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> HandheldParams:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def angle_amplitude(self) -> float:
+        """
+        rad bound per axis
+        """
+    @angle_amplitude.setter
+    def angle_amplitude(self, arg1: float) -> None:
+        ...
+    @property
+    def attitude(self) -> tuple[float, float, float, float]:
+        """
+        scalar last
+        """
+    @attitude.setter
+    def attitude(self, arg1: collections.abc.Sequence[float]) -> None:
+        ...
+    @property
+    def center(self) -> tuple[float, ...]:
+        """
+        C, m
+        """
+    @center.setter
+    def center(self, arg1: collections.abc.Sequence[float]) -> None:
+        ...
+    @property
+    def components(self) -> int:
+        """
+        sinusoids per axis
+        """
+    @components.setter
+    def components(self, arg1: int) -> None:
+        ...
+    @property
+    def exponent(self) -> float:
+        """
+        amplitude ~ f^-exponent
+        """
+    @exponent.setter
+    def exponent(self, arg1: float) -> None:
+        ...
+    @property
+    def f_hi(self) -> float:
+        """
+        Hz
+        """
+    @f_hi.setter
+    def f_hi(self, arg1: float) -> None:
+        ...
+    @property
+    def f_lo(self) -> float:
+        """
+        Hz
+        """
+    @f_lo.setter
+    def f_lo(self, arg1: float) -> None:
+        ...
+    @property
+    def position_amplitude(self) -> float:
+        """
+        m bound per axis
+        """
+    @position_amplitude.setter
+    def position_amplitude(self, arg1: float) -> None:
+        ...
+    @property
+    def ramp(self) -> float:
+        """
+        s
+        """
+    @ramp.setter
+    def ramp(self, arg1: float) -> None:
+        ...
+    @property
+    def rest_start(self) -> float:
+        """
+        s
+        """
+    @rest_start.setter
+    def rest_start(self, arg1: float) -> None:
+        ...
+class ScenarioConfig:
+    """
+    A simulated recording's configuration (sim/scenario.hpp). None: the engine's default (the rig's noise figures, random initial biases, ...). Times are seconds since the start.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('kind', 'duration', 'seed', 'imu_rate', 'camera_rate', 'camera_phase', 'readout_delay', 'gyro_noise', 'accel_noise', 'gyro_bias_walk', 'accel_bias_walk', 'pixel_noise', 'accel_bias', 'gyro_bias', 'occlusions', 'spurious_rate', 'slots', 'resolver_rate', 'gravity_in_rig', 'gravity', 'boot_banner', 't0_us', 'imu_count_limit', 'device_reset_at', 'reset_gap', 'reset_t0_us', 'reset_banner', 'clock_jump_at', 'clock_jump_by', 'saturate_from', 'saturate_duration', 'blackout_from', 'blackout_duration', 'camera_stamp_offset', 'rig_marker_offset', 'rig', 'static', 'rail', 'sinusoid', 'handheld')
+    seed: int
+    @staticmethod
+    def from_dict(d: dict) -> ScenarioConfig:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> ScenarioConfig:
+        ...
+    def __deepcopy__(self, memo: dict) -> ScenarioConfig:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A ScenarioConfig with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> ScenarioConfig:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> ScenarioConfig:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def accel_bias(self) -> tuple[float, ...] | None:
+        """
+        initial, B, m/s2; None: random
+        """
+    @accel_bias.setter
+    def accel_bias(self, arg1: collections.abc.Sequence[float] | None) -> None:
+        ...
+    @property
+    def accel_bias_walk(self) -> float | None:
+        """
+        m/s3/sqrt(Hz); None: the rig's
+        """
+    @accel_bias_walk.setter
+    def accel_bias_walk(self, arg1: float | None) -> None:
+        ...
+    @property
+    def accel_noise(self) -> float | None:
+        """
+        m/s2/sqrt(Hz); None: the rig's
+        """
+    @accel_noise.setter
+    def accel_noise(self, arg1: float | None) -> None:
+        ...
+    @property
+    def blackout_duration(self) -> float:
+        """
+        ... for this long, s
+        """
+    @blackout_duration.setter
+    def blackout_duration(self, arg1: float) -> None:
+        ...
+    @property
+    def blackout_from(self) -> float | None:
+        """
+        fault: no blobs in any camera ... (None: off)
+        """
+    @blackout_from.setter
+    def blackout_from(self, arg1: float | None) -> None:
+        ...
+    @property
+    def boot_banner(self) -> bool:
+        """
+        a TEXT frame first
+        """
+    @boot_banner.setter
+    def boot_banner(self, arg1: bool) -> None:
+        ...
+    @property
+    def camera_phase(self) -> float:
+        """
+        s, first exposure after the start
+        """
+    @camera_phase.setter
+    def camera_phase(self, arg1: float) -> None:
+        ...
+    @property
+    def camera_rate(self) -> float:
+        """
+        Hz, any ratio to the IMU rate
+        """
+    @camera_rate.setter
+    def camera_rate(self, arg1: float) -> None:
+        ...
+    @property
+    def camera_stamp_offset(self) -> float:
+        """
+        s, CAMERA stamps - true exposure (|.| <= 0.05)
+        """
+    @camera_stamp_offset.setter
+    def camera_stamp_offset(self, arg1: float) -> None:
+        ...
+    @property
+    def clock_jump_at(self) -> float | None:
+        """
+        fault: the device clock jumps forward ... (None: off)
+        """
+    @clock_jump_at.setter
+    def clock_jump_at(self, arg1: float | None) -> None:
+        ...
+    @property
+    def clock_jump_by(self) -> float:
+        """
+        ... by this many seconds (> 0, at most 86400)
+        """
+    @clock_jump_by.setter
+    def clock_jump_by(self, arg1: float) -> None:
+        ...
+    @property
+    def device_reset_at(self) -> float | None:
+        """
+        fault: the device restarts (None: off)
+        """
+    @device_reset_at.setter
+    def device_reset_at(self, arg1: float | None) -> None:
+        ...
+    @property
+    def duration(self) -> float:
+        """
+        s
+        """
+    @duration.setter
+    def duration(self, arg1: float) -> None:
+        ...
+    @property
+    def gravity(self) -> tuple[float, ...] | None:
+        """
+        G in C; None: the rig's, else [0, 9.81, 0]
+        """
+    @gravity.setter
+    def gravity(self, arg1: collections.abc.Sequence[float] | None) -> None:
+        ...
+    @property
+    def gravity_in_rig(self) -> bool:
+        """
+        False: the tracker must estimate gravity at rest
+        """
+    @gravity_in_rig.setter
+    def gravity_in_rig(self, arg1: bool) -> None:
+        ...
+    @property
+    def gyro_bias(self) -> tuple[float, ...] | None:
+        """
+        initial, B, rad/s; None: random
+        """
+    @gyro_bias.setter
+    def gyro_bias(self, arg1: collections.abc.Sequence[float] | None) -> None:
+        ...
+    @property
+    def gyro_bias_walk(self) -> float | None:
+        """
+        rad/s2/sqrt(Hz); None: the rig's
+        """
+    @gyro_bias_walk.setter
+    def gyro_bias_walk(self, arg1: float | None) -> None:
+        ...
+    @property
+    def gyro_noise(self) -> float | None:
+        """
+        rad/s/sqrt(Hz); None: the rig's
+        """
+    @gyro_noise.setter
+    def gyro_noise(self, arg1: float | None) -> None:
+        ...
+    @property
+    def handheld(self) -> HandheldParams:
+        """
+        kind handheld
+        """
+    @handheld.setter
+    def handheld(self, arg1: HandheldParams) -> None:
+        ...
+    @property
+    def imu_count_limit(self) -> int:
+        """
+        IMU saturation, counts
+        """
+    @imu_count_limit.setter
+    def imu_count_limit(self, arg1: int) -> None:
+        ...
+    @property
+    def imu_rate(self) -> float:
+        """
+        Hz
+        """
+    @imu_rate.setter
+    def imu_rate(self, arg1: float) -> None:
+        ...
+    @property
+    def kind(self) -> str:
+        """
+        static, rail, sinusoid or handheld
+        """
+    @kind.setter
+    def kind(self, arg1: str) -> None:
+        ...
+    @property
+    def occlusions(self) -> list[Occlusion]:
+        """
+        a list of Occlusion (a copy: assign it again)
+        """
+    @occlusions.setter
+    def occlusions(self, arg1: list[Occlusion]) -> None:
+        ...
+    @property
+    def pixel_noise(self) -> float | None:
+        """
+        px; None: the rig's
+        """
+    @pixel_noise.setter
+    def pixel_noise(self, arg1: float | None) -> None:
+        ...
+    @property
+    def rail(self) -> RailParams:
+        """
+        kind rail
+        """
+    @rail.setter
+    def rail(self, arg1: RailParams) -> None:
+        ...
+    @property
+    def readout_delay(self) -> float:
+        """
+        s, 0 ... 0.1
+        """
+    @readout_delay.setter
+    def readout_delay(self, arg1: float) -> None:
+        ...
+    @property
+    def reset_banner(self) -> bool:
+        """
+        False: no boot banner after the reset
+        """
+    @reset_banner.setter
+    def reset_banner(self, arg1: bool) -> None:
+        ...
+    @property
+    def reset_gap(self) -> float:
+        """
+        s without any frame while it reboots
+        """
+    @reset_gap.setter
+    def reset_gap(self, arg1: float) -> None:
+        ...
+    @property
+    def reset_t0_us(self) -> int:
+        """
+        device clock when it is back
+        """
+    @reset_t0_us.setter
+    def reset_t0_us(self, arg1: int) -> None:
+        ...
+    @property
+    def resolver_rate(self) -> float:
+        """
+        Hz, rail only (0: none)
+        """
+    @resolver_rate.setter
+    def resolver_rate(self, arg1: float) -> None:
+        ...
+    @property
+    def rig(self) -> dict[str, typing.Any] | None:
+        """
+        a rig file (dict or JSON text); None: the simulator's
+        """
+    @rig.setter
+    def rig(self, arg1: dict[str, typing.Any] | str | None) -> None:
+        ...
+    @property
+    def rig_marker_offset(self) -> tuple[float, ...]:
+        """
+        m, B: the rig file's markers - the true ones
+        """
+    @rig_marker_offset.setter
+    def rig_marker_offset(self, arg1: collections.abc.Sequence[float]) -> None:
+        ...
+    @property
+    def saturate_duration(self) -> float:
+        """
+        ... for this long, s
+        """
+    @saturate_duration.setter
+    def saturate_duration(self, arg1: float) -> None:
+        ...
+    @property
+    def saturate_from(self) -> float | None:
+        """
+        fault: IMU counts at +-imu_count_limit ... (None: off)
+        """
+    @saturate_from.setter
+    def saturate_from(self, arg1: float | None) -> None:
+        ...
+    @property
+    def sinusoid(self) -> SinusoidParams:
+        """
+        kind sinusoid
+        """
+    @sinusoid.setter
+    def sinusoid(self, arg1: SinusoidParams) -> None:
+        ...
+    @property
+    def slots(self) -> int:
+        """
+        blob records per camera
+        """
+    @slots.setter
+    def slots(self, arg1: int) -> None:
+        ...
+    @property
+    def spurious_rate(self) -> float:
+        """
+        blobs per camera per frame
+        """
+    @spurious_rate.setter
+    def spurious_rate(self, arg1: float) -> None:
+        ...
+    @property
+    def static(self) -> StaticParams:
+        """
+        kind static
+        """
+    @static.setter
+    def static(self, arg1: StaticParams) -> None:
+        ...
+    @property
+    def t0_us(self) -> int:
+        """
+        device clock at the start (near 2**32 forces a wrap)
+        """
+    @t0_us.setter
+    def t0_us(self, arg1: int) -> None:
+        ...
+class BroadConfig:
+    """
+    How a BROAD trial becomes a stream (sim/broad.hpp).
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('name', 'seed', 'camera_rate', 'camera_phase', 'readout_delay', 'pixel_noise', 'slots', 'spurious_rate', 'occlusions', 'boot_banner', 't0_us', 'gyro_scale', 'accel_scale', 'gyro_noise', 'accel_noise', 'gyro_bias_walk', 'accel_bias_walk', 'markers', 'baseline_ratio', 'margin', 'min_distance', 'gravity')
+    accel_bias_walk: float
+    accel_noise: float
+    boot_banner: bool
+    gyro_bias_walk: float
+    gyro_noise: float
+    name: str
+    seed: int
+    slots: int
+    spurious_rate: float
+    t0_us: int
+    @staticmethod
+    def from_dict(d: dict) -> BroadConfig:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> BroadConfig:
+        ...
+    def __deepcopy__(self, memo: dict) -> BroadConfig:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A BroadConfig with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> BroadConfig:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> BroadConfig:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def accel_scale(self) -> float:
+        """
+        m/s2 per count
+        """
+    @accel_scale.setter
+    def accel_scale(self, arg1: float) -> None:
+        ...
+    @property
+    def baseline_ratio(self) -> float:
+        """
+        stereo baseline / distance to the motion's centre
+        """
+    @baseline_ratio.setter
+    def baseline_ratio(self, arg1: float) -> None:
+        ...
+    @property
+    def camera_phase(self) -> float:
+        """
+        s after the first sample
+        """
+    @camera_phase.setter
+    def camera_phase(self, arg1: float) -> None:
+        ...
+    @property
+    def camera_rate(self) -> float:
+        """
+        Hz
+        """
+    @camera_rate.setter
+    def camera_rate(self, arg1: float) -> None:
+        ...
+    @property
+    def gravity(self) -> float:
+        """
+        m/s2, along -Up
+        """
+    @gravity.setter
+    def gravity(self, arg1: float) -> None:
+        ...
+    @property
+    def gyro_scale(self) -> float:
+        """
+        rad/s per count
+        """
+    @gyro_scale.setter
+    def gyro_scale(self, arg1: float) -> None:
+        ...
+    @property
+    def margin(self) -> float:
+        """
+        image fraction kept free at each border
+        """
+    @margin.setter
+    def margin(self, arg1: float) -> None:
+        ...
+    @property
+    def markers(self) -> list[tuple[float, float, float]]:
+        """
+        B, m; empty: the default rig's three markers
+        """
+    @markers.setter
+    def markers(self, arg1: collections.abc.Sequence[collections.abc.Sequence[float]]) -> None:
+        ...
+    @property
+    def min_distance(self) -> float:
+        """
+        m
+        """
+    @min_distance.setter
+    def min_distance(self, arg1: float) -> None:
+        ...
+    @property
+    def occlusions(self) -> list[Occlusion]:
+        """
+        seconds since the first sample
+        """
+    @occlusions.setter
+    def occlusions(self, arg1: list[Occlusion]) -> None:
+        ...
+    @property
+    def pixel_noise(self) -> float:
+        """
+        px
+        """
+    @pixel_noise.setter
+    def pixel_noise(self, arg1: float) -> None:
+        ...
+    @property
+    def readout_delay(self) -> float:
+        """
+        s
+        """
+    @readout_delay.setter
+    def readout_delay(self, arg1: float) -> None:
+        ...
+class PoseStatus(enum.IntEnum):
+    """
+    Pose status (tracker-cli.md, Pose status): whether a consumer may trust a pose.
+    """
+    COASTING = ...
+    INVALID = ...
+    OK = ...
+    @classmethod
+    def __new__(cls, value):
+        ...
+    def __format__(self, format_spec):
+        ...
+class StatusReason(enum.IntFlag):
+    """
+    Why a pose is not OK: the bits of the reasons column (filter/pose_status.hpp).
+    """
+    AMBIGUOUS = ...
+    CLOCK_JUMP = ...
+    COASTING = ...
+    COAST_LIMIT = ...
+    DEVICE_RESET = ...
+    DIVERGED = ...
+    INCONSISTENT = ...
+    INITIALISING = ...
+    LOST = ...
+    SATURATED = ...
+    @classmethod
+    def __new__(cls, value):
+        ...
+    def __and__(self, other):
+        ...
+    def __format__(self, format_spec):
+        ...
+    def __invert__(self):
+        ...
+    def __or__(self, other):
+        ...
+    def __rand__(self, other):
+        ...
+    def __ror__(self, other):
+        ...
+    def __rxor__(self, other):
+        ...
+    def __xor__(self, other):
+        ...
+class EstimatorKind(enum.Enum):
+    """
+    The estimators (filter/estimator.hpp).
+    """
+    INDIRECT = ...
+    MEKF = ...
+    OPTICAL = ...
+    RIEKF = ...
+    @classmethod
+    def __new__(cls, value):
+        ...
+class TrackerOptions:
+    """
+    The tracker's options (filter/tracker.hpp TrackerOptions); 0 means 'from the rig' where noted.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'coast_after_s', 'lost_after_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'init_sigma_ba', 'init_sigma_bw', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'calib_sigma_time_offset', 'calib_sigma_imu_position')
+    @staticmethod
+    def from_dict(d: dict) -> TrackerOptions:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> TrackerOptions:
+        ...
+    def __deepcopy__(self, memo: dict) -> TrackerOptions:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A TrackerOptions with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> TrackerOptions:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> TrackerOptions:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def accel_bias_walk(self) -> float:
+        """
+        0: the rig's
+        """
+    @accel_bias_walk.setter
+    def accel_bias_walk(self, arg1: float) -> None:
+        ...
+    @property
+    def accel_noise(self) -> float:
+        """
+        0: the rig's
+        """
+    @accel_noise.setter
+    def accel_noise(self, arg1: float) -> None:
+        ...
+    @property
+    def ambiguity_margin(self) -> float:
+        """
+        d2 difference below which two arrangements are ambiguous
+        """
+    @ambiguity_margin.setter
+    def ambiguity_margin(self, arg1: float) -> None:
+        ...
+    @property
+    def batch_prob(self) -> float:
+        """
+        batch NIS test probability
+        """
+    @batch_prob.setter
+    def batch_prob(self, arg1: float) -> None:
+        ...
+    @property
+    def calib_imu_position(self) -> bool:
+        """
+        estimate the IMU's position to the markers online
+        """
+    @calib_imu_position.setter
+    def calib_imu_position(self, arg1: bool) -> None:
+        ...
+    @property
+    def calib_sigma_imu_position(self) -> float:
+        """
+        m, prior sigma per axis
+        """
+    @calib_sigma_imu_position.setter
+    def calib_sigma_imu_position(self, arg1: float) -> None:
+        ...
+    @property
+    def calib_sigma_time_offset(self) -> float:
+        """
+        s, prior sigma
+        """
+    @calib_sigma_time_offset.setter
+    def calib_sigma_time_offset(self, arg1: float) -> None:
+        ...
+    @property
+    def calib_time_offset(self) -> bool:
+        """
+        estimate the camera time offset online
+        """
+    @calib_time_offset.setter
+    def calib_time_offset(self, arg1: bool) -> None:
+        ...
+    @property
+    def coast_after_s(self) -> float:
+        """
+        s without a correction before FLAG_COASTING
+        """
+    @coast_after_s.setter
+    def coast_after_s(self, arg1: float) -> None:
+        ...
+    @property
+    def coast_limit_s(self) -> float:
+        """
+        s IMU-only since the last accepted camera frame before INVALID
+        """
+    @coast_limit_s.setter
+    def coast_limit_s(self, arg1: float) -> None:
+        ...
+    @property
+    def diverge_sigma_p(self) -> float:
+        """
+        m
+        """
+    @diverge_sigma_p.setter
+    def diverge_sigma_p(self, arg1: float) -> None:
+        ...
+    @property
+    def diverge_sigma_v(self) -> float:
+        """
+        m/s
+        """
+    @diverge_sigma_v.setter
+    def diverge_sigma_v(self, arg1: float) -> None:
+        ...
+    @property
+    def filter(self) -> EstimatorKind:
+        """
+        the estimator
+        """
+    @filter.setter
+    def filter(self, arg1: EstimatorKind) -> None:
+        ...
+    @property
+    def gate_chi2(self) -> float:
+        """
+        per-pair gate, chi2(2) 99.9 %
+        """
+    @gate_chi2.setter
+    def gate_chi2(self, arg1: float) -> None:
+        ...
+    @property
+    def gyro_bias_walk(self) -> float:
+        """
+        0: the rig's
+        """
+    @gyro_bias_walk.setter
+    def gyro_bias_walk(self, arg1: float) -> None:
+        ...
+    @property
+    def gyro_noise(self) -> float:
+        """
+        0: the rig's
+        """
+    @gyro_noise.setter
+    def gyro_noise(self, arg1: float) -> None:
+        ...
+    @property
+    def history_s(self) -> float:
+        """
+        s, how late a CAMERA frame may be (>= the protocol's 0.1 s)
+        """
+    @history_s.setter
+    def history_s(self, arg1: float) -> None:
+        ...
+    @property
+    def init_sigma_ba(self) -> float:
+        """
+        m/s2, prior on the accelerometer bias
+        """
+    @init_sigma_ba.setter
+    def init_sigma_ba(self, arg1: float) -> None:
+        ...
+    @property
+    def init_sigma_bw(self) -> float:
+        """
+        rad/s, prior on the gyro bias
+        """
+    @init_sigma_bw.setter
+    def init_sigma_bw(self, arg1: float) -> None:
+        ...
+    @property
+    def init_sigma_v(self) -> float:
+        """
+        m/s, prior on v at initialisation
+        """
+    @init_sigma_v.setter
+    def init_sigma_v(self, arg1: float) -> None:
+        ...
+    @property
+    def lost_after_s(self) -> float:
+        """
+        s without a correction before identifying again
+        """
+    @lost_after_s.setter
+    def lost_after_s(self, arg1: float) -> None:
+        ...
+    @property
+    def max_camera_rate_hz(self) -> float:
+        """
+        sizes the camera ring; 0: max(200, 2 x the rig's rate)
+        """
+    @max_camera_rate_hz.setter
+    def max_camera_rate_hz(self, arg1: float) -> None:
+        ...
+    @property
+    def max_imu_gap_s(self) -> float:
+        """
+        s, an IMU clock jump beyond this holds the pose, re-initialises
+        """
+    @max_imu_gap_s.setter
+    def max_imu_gap_s(self, arg1: float) -> None:
+        ...
+    @property
+    def max_imu_rate_hz(self) -> float:
+        """
+        sizes the history ring; 0: max(1000, 2 x the rig's rate)
+        """
+    @max_imu_rate_hz.setter
+    def max_imu_rate_hz(self, arg1: float) -> None:
+        ...
+    @property
+    def max_nis_failures(self) -> int:
+        """
+        consecutive batch-NIS failures that make a divergence
+        """
+    @max_nis_failures.setter
+    def max_nis_failures(self, arg1: int) -> None:
+        ...
+    @property
+    def max_track_sigma(self) -> float:
+        """
+        m, position sigma above which association is not trusted
+        """
+    @max_track_sigma.setter
+    def max_track_sigma(self, arg1: float) -> None:
+        ...
+    @property
+    def ok_sigma_deg(self) -> float:
+        """
+        deg, attitude sigma above which a pose is not verified
+        """
+    @ok_sigma_deg.setter
+    def ok_sigma_deg(self, arg1: float) -> None:
+        ...
+    @property
+    def ok_sigma_p(self) -> float:
+        """
+        m, position sigma (largest axis) above which a pose is not verified
+        """
+    @ok_sigma_p.setter
+    def ok_sigma_p(self, arg1: float) -> None:
+        ...
+    @property
+    def pixel_noise(self) -> float:
+        """
+        px; 0: the rig's
+        """
+    @pixel_noise.setter
+    def pixel_noise(self, arg1: float) -> None:
+        ...
+    @property
+    def rest_accel_std(self) -> float:
+        """
+        m/s2 per axis; 0: max(3 accel_noise sqrt(rate), 0.05)
+        """
+    @rest_accel_std.setter
+    def rest_accel_std(self, arg1: float) -> None:
+        ...
+    @property
+    def rest_duration_s(self) -> float:
+        """
+        s of rest needed at the start when the rig has no gravity
+        """
+    @rest_duration_s.setter
+    def rest_duration_s(self, arg1: float) -> None:
+        ...
+    @property
+    def rest_gyro_std(self) -> float:
+        """
+        rad/s per axis; 0: max(3 gyro_noise sqrt(rate), 0.005)
+        """
+    @rest_gyro_std.setter
+    def rest_gyro_std(self, arg1: float) -> None:
+        ...
+class TrackerStats:
+    """
+    The tracker's counters (filter/tracker.hpp TrackerStats), read-only.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('imu', 'camera', 'resolver', 'text', 'other', 'imu_out_of_order', 'imu_invalid', 'poses', 'corrections', 'observations_used', 'blobs_rejected', 'ambiguous', 'nis_removed', 'batches_rejected', 'camera_late', 'camera_too_old', 'camera_pending', 'camera_overflow', 'camera_no_markers', 'camera_reapplied', 'identifications', 'init_attempts', 'reinitialisations', 'reacquisitions', 'divergences', 'status_ok', 'status_coasting', 'status_invalid', 'clock_jumps', 'device_resets', 'imu_saturated', 'id_fail_cameras', 'id_fail_markers', 'id_fail_ambiguous', 'id_fail_geometry', 'id_fail_residual', 'coasting_samples', 'lost_samples', 'rewinds', 'repropagated_samples', 'init_time', 'gravity_estimated', 'gravity', 'calib_time_offset', 'calib_imu_position', 'rig_time_offset', 'calibration', 'calibration_sigma', 'nis_sum', 'nis_dof', 'mean_nis_per_dof', 'summary')
+    @staticmethod
+    def from_dict(d: dict) -> TrackerStats:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> TrackerStats:
+        ...
+    def __deepcopy__(self, memo: dict) -> TrackerStats:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A TrackerStats with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> TrackerStats:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> TrackerStats:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def ambiguous(self) -> int:
+        """
+        pairs dropped as ambiguous
+        """
+    @property
+    def batches_rejected(self) -> int:
+        """
+        camera frames whose batch failed the NIS test
+        """
+    @property
+    def blobs_rejected(self) -> int:
+        """
+        blobs not associated while tracking
+        """
+    @property
+    def calib_imu_position(self) -> bool:
+        """
+        the IMU-position calibration ran
+        """
+    @property
+    def calib_time_offset(self) -> bool:
+        """
+        the time-offset calibration ran
+        """
+    @property
+    def calibration(self) -> tuple[float, ...]:
+        """
+        newest online calibration [time offset s, marker offset x y z m]
+        """
+    @property
+    def calibration_sigma(self) -> tuple[float, ...]:
+        """
+        its standard deviations
+        """
+    @property
+    def camera(self) -> int:
+        """
+        CAMERA frames
+        """
+    @property
+    def camera_late(self) -> int:
+        """
+        arrived after a newer IMU frame: rewound, re-propagated
+        """
+    @property
+    def camera_no_markers(self) -> int:
+        """
+        frames that gave no correction while initialised
+        """
+    @property
+    def camera_overflow(self) -> int:
+        """
+        dropped because the camera ring was full
+        """
+    @property
+    def camera_pending(self) -> int:
+        """
+        ahead of the IMU: waited for it
+        """
+    @property
+    def camera_reapplied(self) -> int:
+        """
+        frames re-applied during a re-propagation
+        """
+    @property
+    def camera_too_old(self) -> int:
+        """
+        older than the history: dropped
+        """
+    @property
+    def clock_jumps(self) -> int:
+        """
+        forward IMU clock jumps beyond max_imu_gap_s
+        """
+    @property
+    def coasting_samples(self) -> int:
+        """
+        poses output with FLAG_COASTING
+        """
+    @property
+    def corrections(self) -> int:
+        """
+        camera corrections applied
+        """
+    @property
+    def device_resets(self) -> int:
+        """
+        device resets seen
+        """
+    @property
+    def divergences(self) -> int:
+        ...
+    @property
+    def gravity(self) -> tuple[float, ...]:
+        """
+        G in C used by the filter, m/s2
+        """
+    @property
+    def gravity_estimated(self) -> bool:
+        """
+        gravity was estimated at rest
+        """
+    @property
+    def id_fail_ambiguous(self) -> int:
+        """
+        ... several labelings fit equally well
+        """
+    @property
+    def id_fail_cameras(self) -> int:
+        """
+        identification failed: markers in fewer than two cameras
+        """
+    @property
+    def id_fail_geometry(self) -> int:
+        """
+        ... no labeling matched the rig's markers
+        """
+    @property
+    def id_fail_markers(self) -> int:
+        """
+        ... fewer than three markers seen by two cameras
+        """
+    @property
+    def id_fail_residual(self) -> int:
+        """
+        ... the best labeling's residuals exceeded the gate
+        """
+    @property
+    def identifications(self) -> int:
+        """
+        successful identifications
+        """
+    @property
+    def imu(self) -> int:
+        """
+        IMU frames
+        """
+    @property
+    def imu_invalid(self) -> int:
+        """
+        non-finite IMU values: dropped
+        """
+    @property
+    def imu_out_of_order(self) -> int:
+        """
+        IMU frames not newer than the last one: dropped
+        """
+    @property
+    def imu_saturated(self) -> int:
+        """
+        IMU samples with a count at the sensor's range
+        """
+    @property
+    def init_attempts(self) -> int:
+        """
+        frames tried for the initialisation
+        """
+    @property
+    def init_time(self) -> float:
+        """
+        device time of the first initialisation (NaN: none)
+        """
+    @property
+    def lost_samples(self) -> int:
+        """
+        poses output with FLAG_LOST
+        """
+    @property
+    def mean_nis_per_dof(self) -> float:
+        """
+        nis_sum / nis_dof (NaN without corrections)
+        """
+    @property
+    def nis_dof(self) -> int:
+        """
+        sum of their degrees of freedom
+        """
+    @property
+    def nis_removed(self) -> int:
+        """
+        pairs removed by the batch NIS test
+        """
+    @property
+    def nis_sum(self) -> float:
+        """
+        sum of the batch NIS of the applied corrections
+        """
+    @property
+    def observations_used(self) -> int:
+        """
+        (marker, camera) observations in them
+        """
+    @property
+    def other(self) -> int:
+        """
+        frames of other types
+        """
+    @property
+    def poses(self) -> int:
+        """
+        estimates output
+        """
+    @property
+    def reacquisitions(self) -> int:
+        """
+        lost track regained by a correction
+        """
+    @property
+    def reinitialisations(self) -> int:
+        ...
+    @property
+    def repropagated_samples(self) -> int:
+        ...
+    @property
+    def resolver(self) -> int:
+        """
+        RESOLVER frames
+        """
+    @property
+    def rewinds(self) -> int:
+        """
+        history rewinds
+        """
+    @property
+    def rig_time_offset(self) -> float:
+        """
+        the rig's camera.time_offset, s
+        """
+    @property
+    def status_coasting(self) -> int:
+        """
+        poses COASTING
+        """
+    @property
+    def status_invalid(self) -> int:
+        """
+        poses INVALID
+        """
+    @property
+    def status_ok(self) -> int:
+        """
+        poses OK
+        """
+    @property
+    def summary(self) -> str:
+        """
+        one line for a log
+        """
+    @property
+    def text(self) -> int:
+        """
+        TEXT frames
+        """
+class ReplayStats:
+    """
+    replay()'s statistics: decoder, tracker, filter, gravity.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('decoder', 'tracker', 'filter', 'gravity')
+    @staticmethod
+    def from_dict(d: dict) -> ReplayStats:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> ReplayStats:
+        ...
+    def __deepcopy__(self, memo: dict) -> ReplayStats:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A ReplayStats with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> ReplayStats:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> ReplayStats:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def decoder(self) -> DecoderStats:
+        """
+        the decoder's counters
+        """
+    @property
+    def filter(self) -> str:
+        """
+        the estimator's name (riekf, mekf, indirect, optical)
+        """
+    @property
+    def gravity(self) -> tuple[float, ...]:
+        """
+        G in C, m/s2
+        """
+    @property
+    def tracker(self) -> TrackerStats:
+        """
+        the tracker's counters
+        """
+class ReplayColumns:
+    """
+    The result of replay(): numpy arrays with one row per pose, the final state and stats.
+    """
+    @property
+    def accel(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def accel_bias(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def associations(self) -> typing.Any:
+        ...
+    @property
+    def calibration(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n, 4) online calibration [time offset s, marker offset x y z m] per pose; (0, 4) when off
+        """
+    @property
+    def calibration_sigma(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n, 4) their standard deviations
+        """
+    @property
+    def cov_diag(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def final(self) -> typing.Any:
+        ...
+    @property
+    def flags(self) -> numpy.typing.NDArray[numpy.uint32]:
+        ...
+    @property
+    def gyro_bias(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def p(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def q(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def reasons(self) -> numpy.typing.NDArray[numpy.uint32]:
+        """
+        (n,) uint32, StatusReason bits
+        """
+    @property
+    def resolver_t(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def resolver_um(self) -> numpy.typing.NDArray[numpy.int32]:
+        ...
+    @property
+    def stats(self) -> ReplayStats:
+        """
+        a ReplayStats
+        """
+    @property
+    def status(self) -> numpy.typing.NDArray[numpy.uint8]:
+        """
+        (n,) uint8, PoseStatus values
+        """
+    @property
+    def t(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def v(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def w_body(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+def broad_to_stream(gyro: typing.Any, acc: typing.Any, opt_pos: typing.Any, opt_quat: typing.Any, rate: typing.SupportsFloat | typing.SupportsIndex, config: BroadConfig | dict[str, typing.Any] = ..., t: typing.Any = None, movement: typing.Any = None) -> dict:
+    """
+    Turn a BROAD trial into a stream (sim/broad.hpp); returns the same dict as simulate().
+    
+    gyro (n,3) rad/s and acc (n,3) m/s² in the IMU body frame, opt_pos (n,3) ENU metres (NaN
+    rows: lost), opt_quat (n,4) body→ENU **scalar last (x, y, z, w)**, rate in Hz; optional t
+    (n,) seconds and movement (n,) bools (the rest before the movement gives the bias
+    estimates). config keys: name, seed, camera_rate, camera_phase, readout_delay,
+    pixel_noise, slots, spurious_rate, occlusions, boot_banner, t0_us, gyro_scale,
+    accel_scale, gyro_noise, accel_noise, gyro_bias_walk, accel_bias_walk, markers,
+    baseline_ratio, margin, min_distance, gravity.
+    """
+def calibrate_mono_images(images: collections.abc.Sequence[str], board: tuple[typing.SupportsInt | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex], square: typing.SupportsFloat | typing.SupportsIndex, flags: typing.SupportsInt | typing.SupportsIndex = 0, name: str = 'camera') -> str:
+    """
+    Mono calibration from chessboard images (board = (cols, rows) inner corners, square in metres, flags cv::CALIB_*). Returns JSON text {camera: {name, width, height, K, dist}, calibration: {rms, per_view, rejected, flags, ...}}.
+    """
+def calibrate_points(csv: str, target: str, camera: str = '', size: tuple[typing.SupportsInt | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex] = (1024, 768), flags: typing.SupportsInt | typing.SupportsIndex = 0, name: str = 'camera') -> str:
+    """
+    Mono calibration from a point list (CSV view,camera,point,x,y) and a planar target (file or 'x,y;x,y;...'). camera: which camera of the list ('' = its only one). Returns the same JSON as calibrate_mono_images.
+    """
+def calibrate_points_stereo(csv: str, target: str, cam0: str = '0', cam1: str = '1', size0: tuple[typing.SupportsInt | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex] = (1024, 768), size1: tuple[typing.SupportsInt | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex] = (1024, 768), flags: typing.SupportsInt | typing.SupportsIndex = 0, refine: bool = False, names: tuple[str, str] = ('cam0', 'cam1'), base_rig: str = '', where: str = 'rig') -> str:
+    """
+    Stereo calibration from a point list: cameras cam0 (the reference) and cam1 of the list. Returns the rig file's JSON text as calibrate_stereo_images does.
+    """
+def calibrate_sensor_unit(rig_json: str, data: typing.Any, t0: typing.SupportsFloat | typing.SupportsIndex = ..., t1: typing.SupportsFloat | typing.SupportsIndex = ..., min_rotation_rad: typing.SupportsFloat | typing.SupportsIndex = 0.0, min_frames: typing.SupportsInt | typing.SupportsIndex = 0) -> dict:
+    """
+    Sensor-unit calibration from a wire-stream recording with varied rotations: the markers in the IMU body frame (markers_B), the biases and gravity, and the residuals. t0/t1 limit the recording (device s). Raises ValueError with what to record instead when the motion does not determine them.
+    """
+def calibrate_stereo_images(cam0: collections.abc.Sequence[str], cam1: collections.abc.Sequence[str], board: tuple[typing.SupportsInt | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex], square: typing.SupportsFloat | typing.SupportsIndex, flags: typing.SupportsInt | typing.SupportsIndex = 0, refine: bool = False, names: tuple[str, str] = ('cam0', 'cam1'), base_rig: str = '', where: str = 'rig') -> str:
+    """
+    Stereo calibration from chessboard image pairs, camera 0 (the reference) = cam0. Each camera alone, then stereoCalibrate with CALIB_FIX_INTRINSIC (refine=True: intrinsics refined too). Returns the rig file's JSON text: base_rig's keys with cameras / stereo / calibration replaced and missing required keys defaulted.
+    """
+def calibration_flags() -> dict:
+    """
+    OpenCV's CALIB_* flags by name (without the prefix): {name: bit}.
+    """
+def camera_project(rig_json: str, camera: typing.SupportsInt | typing.SupportsIndex, points: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 3]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]"]:
+    """
+    Project (n,3) points given in camera 0's frame into camera `camera` (pixels, NaN behind it).
+    """
+def check_tool_design(rig_json: str, distance_m: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> dict:
+    """
+    Tool-design check of the rig's markers at distance_m (<= 0: where the camera axes cross, else 1.5 m): distances, collinearity, symmetries and near-symmetric relabelings against the triangulation noise, and warnings (optical/tool_design.hpp).
+    """
+def crc16(data: typing.Any, crc: typing.SupportsInt | typing.SupportsIndex = 65535) -> int:
+    """
+    CRC-16/CCITT-FALSE of data; pass a previous result as crc to continue. crc16(b'123456789') == 0x29B1.
+    """
+def decode(data: typing.Any, n_cameras: typing.SupportsInt | typing.SupportsIndex) -> dict:
+    """
+    Decode a wire-protocol byte stream (wire-protocol.md) for a rig with n_cameras cameras.
+    
+    Returns a dict of numpy arrays: imu_t (n,) s, imu_seq, imu_gyro and imu_accel (n, 3) int16 counts; camera_t (m,), camera_seq, camera_blobs (m, cameras, slots, 3) float64 of x_px, y_px, size with NaN for empty slots; resolver_t, resolver_seq, resolver_um; text, a list of (t, str); and stats, a dict of the decoder's counters.
+    """
+def encode_frame(type: typing.SupportsInt | typing.SupportsIndex, seq: typing.SupportsInt | typing.SupportsIndex, t_us: typing.SupportsInt | typing.SupportsIndex, payload: typing.Any) -> bytes:
+    """
+    One wire-protocol frame (io/wire_encoder.hpp, the firmware's encoder): sync, type, length, seq, t_us, payload, CRC-16/CCITT-FALSE. Used by the device emulator.
+    """
+def estimate_gravity(rig_json: str, data: typing.Any, t0: typing.SupportsFloat | typing.SupportsIndex = ..., t1: typing.SupportsFloat | typing.SupportsIndex = ..., accel_bias: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ...) -> dict:
+    """
+    Gravity in camera 0's frame from a recording of the sensor unit at rest (t0/t1 select the rest period, device s): {gravity, q, p, mean_accel, mean_gyro, ...}. Raises ValueError when the unit was not at rest.
+    """
+def estimator_name(kind: EstimatorKind) -> str:
+    """
+    The estimator's name as the command lines take it (riekf, mekf, indirect, optical).
+    """
+def find_chessboard(path: str, board: tuple[typing.SupportsInt | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]) -> dict:
+    """
+    Find a chessboard of board = (cols, rows) inner corners in an image: {image, found, reason, width, height, corners (n,2) px}. Raises OSError for an unreadable image.
+    """
+def format_tum(t: typing.Any, p: typing.Any, q: typing.Any) -> str:
+    """
+    The TUM lines (no header) write_tum and oitrack-rt write for these poses, as one string.
+    """
+def pair_images(cam0: collections.abc.Sequence[str], cam1: collections.abc.Sequence[str]) -> tuple[list[tuple[str, str]], list, bool]:
+    """
+    Pair camera 0's images with camera 1's, by the number in the file names or else by sorted order: (pairs, rejected [{image, reason}], by_number).
+    """
+def read_tum(path: typing.Any) -> tuple:
+    """
+    Read a TUM trajectory file. Returns (t (n,), p (n, 3), q (n, 4) unit quaternions, scalar last). Raises OSError naming the file and line on a malformed line.
+    """
+def replay(rig_json: str, data: typing.Any, options: TrackerOptions = ..., record_associations: bool = False) -> ReplayColumns:
+    """
+    Replay a wire-protocol stream (bytes-like) through the tracker.
+    
+    rig_json: the rig file's JSON text. options: a TrackerOptions (its filter: the estimator). Returns a
+    ReplayColumns whose attributes are numpy arrays, one row per IMU sample after initialisation (exactly the poses
+    oitrack-rt prints): t, p (n,3), q (n,4, x y z w, w >= 0), v, accel_bias, gyro_bias,
+    w_body, accel (n,3), cov_diag (n,15), flags (n,), status (n,) uint8 PoseStatus,
+    reasons (n,) uint32 StatusReason bits; resolver_t, resolver_um; with
+    record_associations the (marker, camera, px) pairs used in corrections; final:
+    the estimator after the last frame (late frames folded in) or None; and stats
+    (a ReplayStats: decoder, tracker, filter, gravity). The GIL is released while it runs.
+    """
+def rig_validate(text: str, where: str = 'rig') -> str:
+    """
+    Parse and validate a rig file's JSON text (rig-file.md); returns the normalised JSON. Raises ValueError naming the key.
+    """
+def sim_default_rig(imu_rate: typing.SupportsFloat | typing.SupportsIndex = 250.0, camera_rate: typing.SupportsFloat | typing.SupportsIndex = 25.0) -> str:
+    """
+    The simulator's default rig (two Wiimote-like cameras, ADIS16355) as rig-file JSON text.
+    """
+def simulate(config: ScenarioConfig | dict[str, typing.Any] = ...) -> dict:
+    """
+    Simulate a scenario (sim/scenario.hpp) and return a dict:
+    
+    stream (bytes, wire protocol v1), rig (rig-file JSON text), banner, t_start;
+    truth at every IMU sample: t (n,), p, v (n,3) in camera 0's frame, q (n,4) body→C
+    **scalar last**, accel_bias, gyro_bias (n,3) in B; imu_clean_t/gyro/accel (noiseless
+    IMU, physical units); camera_t, camera_p, camera_q (true pose per camera frame);
+    labelled blobs obs_frame, obs_marker (-1: spurious), obs_camera, obs_slot (-1: dropped
+    by the slot limit), obs_px_true (noiseless), obs_px (as sent); resolver_t, resolver_um
+    (rail); rail_origin, rail_direction, gravity, R_C_W, t_C_W, saturated_samples.
+    The device clock (t and camera_t are one continuous physical timeline; the device's
+    own clock differs from it only with clock faults): t_device (n,) s, NaN for samples not
+    sent (device rebooting); device_epoch (n,) uint8, resets before the sample; imu_sent,
+    imu_saturated (n,) bool; camera_t_device, camera_epoch, camera_sent per camera frame;
+    reset_index (first IMU sample sent after the reset, -1: none), camera_reset_index,
+    clock_jump_index (first IMU sample on the jumped clock, -1: none), t_reset, t_boot (NaN:
+    none).
+    
+    config keys (all optional): kind (static|rail|sinusoid|handheld), duration, seed,
+    imu_rate, camera_rate, camera_phase, readout_delay (s, <= 0.1), gyro_noise, accel_noise,
+    gyro_bias_walk, accel_bias_walk, pixel_noise, accel_bias, gyro_bias (initial, B),
+    occlusions ([{t0, t1, markers, cameras}], masks as index lists, int bit masks or "all"),
+    spurious_rate, slots, resolver_rate, gravity_in_rig, gravity, boot_banner, t0_us,
+    imu_count_limit, faults (seconds since the start; see sim/scenario.hpp): device_reset_at,
+    reset_gap (0.2), reset_t0_us (0), reset_banner (true), clock_jump_at, clock_jump_by,
+    saturate_from, saturate_duration, blackout_from, blackout_duration; an imperfect unit:
+    camera_stamp_offset (s, CAMERA stamps - exposure, |.| <= 0.05), rig_marker_offset ([x, y, z] m,
+    the rig's markers - the true ones); rig (JSON text or dict), and per-kind dicts static {p, q}, rail {...},
+    sinusoid {...}, handheld {...}. Unknown keys or bad values raise ValueError.
+    """
+def triangulate_dlt(P: collections.abc.Sequence[typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 4]"]], x: collections.abc.Sequence[typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 1]"]]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[3, 1]"]:
+    """
+    Linear (DLT) triangulation of one point from projection matrices P (list of 3x4) and its image points x (list of 2): the 3D point (NaN when the geometry is degenerate).
+    """
+def typical_working_distance(rig_json: str) -> float:
+    """
+    Where the optical axes of cameras 0 and 1 pass closest (0.3-10 m), else 1.5 m.
+    """
+def umeyama(src: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], dst: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], with_scale: bool = True) -> dict:
+    """
+    Umeyama's least-squares similarity dst ~ c R src + t of the columns of src and dst (d x n, via Eigen::umeyama): {c, R, t, eps2}.
+    """
+def write_tum(path: typing.Any, t: typing.Any, p: typing.Any, q: typing.Any, comment: str = '') -> None:
+    """
+    Write a TUM trajectory file: t (n,) s, p (n, 3) m, q (n, 4) scalar last (normalised, written with qw >= 0). comment goes into the '#' header.
+    """
+FLAG_BATCH_REJECTED: int = 128
+FLAG_COASTING: int = 1
+FLAG_CORRECTED: int = 16
+FLAG_DIVERGED: int = 64
+FLAG_JUST_INITIALISED: int = 2
+FLAG_LATE_CORRECTION: int = 32
+FLAG_LOST: int = 8
+FLAG_REINITIALISED: int = 4
+__version__: str = '0.1.0'
