@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "bindings.hpp"
+#include "numpy_convert.hpp"
 #include "oitrack/calibration/camera_calibration.hpp"
 #include "oitrack/calibration/chessboard.hpp"
 #include "oitrack/calibration/point_list.hpp"
@@ -61,12 +62,10 @@ void wrap_calibration(py::module_& m) {
       "find_chessboard",
       [](const std::string& path, const IntPair& board) {
         const BoardDetection d = find_chessboard(path, board_of(board, 1.0));
-        py::array_t<double> corners({static_cast<py::ssize_t>(d.corners.size()), static_cast<py::ssize_t>(2)});
-        auto c = corners.mutable_unchecked<2>();
-        for (std::size_t i = 0; i < d.corners.size(); ++i) {
-          c(static_cast<py::ssize_t>(i), 0) = d.corners[i].x;
-          c(static_cast<py::ssize_t>(i), 1) = d.corners[i].y;
-        }
+        const py::array_t<double> corners = rows(d.corners.size(), 2, [&](std::size_t i, double* r) {
+          r[0] = d.corners[i].x;
+          r[1] = d.corners[i].y;
+        });
         py::dict out;
         out["image"] = d.image;
         out["found"] = d.found;

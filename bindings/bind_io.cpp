@@ -156,27 +156,14 @@ py::dict decode(const py::object& data, int n_cameras) {
 
 py::tuple read_tum_py(const py::object& path) {
   const std::vector<TumPose> poses = read_tum(path_arg(path));
-  const auto n = static_cast<py::ssize_t>(poses.size());
-  py::array_t<double> t(n), p({n, py::ssize_t{3}}), q({n, py::ssize_t{4}});
-  auto tt = t.mutable_unchecked<1>();
-  auto pp = p.mutable_unchecked<2>();
-  auto qq = q.mutable_unchecked<2>();
-  for (py::ssize_t i = 0; i < n; ++i) {
-    const TumPose& s = poses[static_cast<std::size_t>(i)];
-    tt(i) = s.t;
-    for (int k = 0; k < 3; ++k) pp(i, k) = s.p[k];
-    for (int k = 0; k < 4; ++k) qq(i, k) = s.q.coeffs()[k];  // x y z w
-  }
-  return py::make_tuple(t, p, q);
-}
-
-DArray numbers(const py::object& obj, const char* name) {
-  DArray a = DArray::ensure(obj);
-  if (!a) {
-    PyErr_Clear();
-    throw py::value_error(std::string(name) + " must be an array of numbers.");
-  }
-  return a;
+  const std::size_t n = poses.size();
+  return py::make_tuple(array_of<double>(n, [&](std::size_t i) { return poses[i].t; }),
+                        rows(n, 3, [&](std::size_t i, double* r) {
+                          for (int k = 0; k < 3; ++k) r[k] = poses[i].p[k];
+                        }),
+                        rows(n, 4, [&](std::size_t i, double* r) {
+                          for (int k = 0; k < 4; ++k) r[k] = poses[i].q.coeffs()[k];  // x y z w
+                        }));
 }
 
 /// The poses as TUM rows (t, p, q), each checked first so a bad one never
@@ -185,7 +172,7 @@ struct TumRows {
   DArray t, p, q;
   py::ssize_t n = 0;
   TumRows(const py::object& t_obj, const py::object& p_obj, const py::object& q_obj)
-      : t(numbers(t_obj, "t")), p(numbers(p_obj, "p")), q(numbers(q_obj, "q")) {
+      : t(numbers_array(t_obj, "t")), p(numbers_array(p_obj, "p")), q(numbers_array(q_obj, "q")) {
     if (t.ndim() != 1) throw py::value_error("t must be a 1-D array of times in seconds.");
     n = t.shape(0);
     if (p.ndim() != 2 || p.shape(0) != n || p.shape(1) != 3)

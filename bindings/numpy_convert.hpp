@@ -97,6 +97,16 @@ inline std::vector<double> finite_numbers(const py::handle& v, const std::string
   return out;
 }
 
+/// Any array-like of numbers as a C-contiguous array of doubles (ValueError otherwise).
+inline DArray numbers_array(const py::handle& obj, const std::string& what) {
+  DArray a = DArray::ensure(obj);
+  if (!a) {
+    PyErr_Clear();
+    throw py::value_error(what + " must be an array of numbers.");
+  }
+  return a;
+}
+
 /// An (n, cols) array of doubles (any array-like), n checked when n_expect > 0.
 inline DArray matrix(const py::handle& obj, int cols, std::size_t n_expect, const std::string& what) {
   DArray a;
