@@ -100,6 +100,7 @@ const std::map<std::string, Setter>& option_setters() {
       {"gyro_bias_walk", number(&TrackerOptions::gyro_bias_walk)},
       {"calib_time_offset", flag(&TrackerOptions::calib_time_offset)},
       {"calib_imu_position", flag(&TrackerOptions::calib_imu_position)},
+      {"pose_in_marker_frame", flag(&TrackerOptions::pose_in_marker_frame)},
       {"calib_sigma_time_offset", number(&TrackerOptions::calib_sigma_time_offset)},
       {"calib_sigma_imu_position", number(&TrackerOptions::calib_sigma_imu_position)},
   };
@@ -161,6 +162,7 @@ py::dict options_to_dict(const TrackerOptions& o) {
   d["pixel_noise"] = o.pixel_noise;
   d["calib_time_offset"] = o.calib_time_offset;
   d["calib_imu_position"] = o.calib_imu_position;
+  d["pose_in_marker_frame"] = o.pose_in_marker_frame;
   d["calib_sigma_time_offset"] = o.calib_sigma_time_offset;
   d["calib_sigma_imu_position"] = o.calib_sigma_imu_position;
   d["accel_noise"] = o.accel_noise;
@@ -231,6 +233,7 @@ py::dict tracker_stats(const TrackerStats& s) {
   d["gravity"] = std::vector<double>{s.gravity.x(), s.gravity.y(), s.gravity.z()};
   d["calib_time_offset"] = s.calib_time_offset;
   d["calib_imu_position"] = s.calib_imu_position;
+  d["pose_in_marker_frame"] = s.pose_in_marker_frame;
   d["rig_time_offset"] = s.rig_time_offset;
   d["calibration"] = std::vector<double>(s.calib.data(), s.calib.data() + kCalDim);
   d["calibration_sigma"] = std::vector<double>(s.calib_sigma.data(), s.calib_sigma.data() + kCalDim);

@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import glob
 import json
+import math
 import os
 import re
 import sys
@@ -384,6 +385,19 @@ def _round(v: Any, digits: int = 6) -> Any:
     return v
 
 
+_BETTER = 0.95  # a calibration must lower the tracker's NIS per dof by at least 5 %
+
+
+def _tracker_fit(rig_text: str, data: Any) -> float:
+    """How well a rig explains a recording: the RIEKF's mean NIS per degree of
+    freedom over its corrections (1 for a consistent rig; infinite when it
+    tracks nothing). Wrong marker positions or a wrong IMU origin raise it."""
+    from .replay import replay
+
+    nis = replay(rig_text, data, "riekf").stats["tracker"]["mean_nis_per_dof"]
+    return float(nis) if math.isfinite(nis) else float("inf")
+
+
 def run_sensor_unit(args: argparse.Namespace) -> int:
     text, rig = _read_rig(args.rig)
     data = _read_recording(args.recording)
@@ -391,6 +405,12 @@ def run_sensor_unit(args: argparse.Namespace) -> int:
                                     args.min_rotation or 0.0, args.min_frames or 0)
     old = rig["markers"]
     rig["markers"] = _round(r["markers_B"], 7)
+    fit_old, fit_new = _tracker_fit(text, data), _tracker_fit(json.dumps(rig), data)
+    if not fit_new < _BETTER * fit_old:
+        raise ValueError(f"not written: the calibrated markers fit {args.recording} no better than the rig's "
+                         f"(the tracker's NIS per degree of freedom {fit_old:.3g} with the rig, {fit_new:.3g} with "
+                         "the result): either the rig is already as good as this recording can tell, or the "
+                         "recording is too short or too little varied to improve it")
     if args.write_gravity:
         rig["gravity"] = _round(r["gravity"], 5)
     figures = {k: _round(r[k]) for k in ("accel_bias", "gyro_bias", "gravity", "q_MB", "imu_origin_M",
@@ -400,6 +420,8 @@ def run_sensor_unit(args: argparse.Namespace) -> int:
     out = args.out or args.rig
     _update_rig(rig, out, "sensor_unit", figures)
     print(r["message"])
+    print(f"  tracker's NIS per degree of freedom on the recording: {fit_old:.3g} with the rig, {fit_new:.3g} with "
+          "the result")
     for i, (a, b) in enumerate(zip(old, r["markers_B"])):
         moved = sum((x - y) ** 2 for x, y in zip(a, b)) ** 0.5
         print(f"  marker {i}: [{', '.join(f'{x:.5f}' for x in b)}] m (moved {moved * 1e3:.2f} mm)")

@@ -123,18 +123,32 @@ class Trajectory:
     def coasting(self) -> NDArray[np.bool_]:
         return (self.flags & FLAG_COASTING) != 0
 
-    def marker_origin(self) -> Array:
-        """(n, 3) the origin of the rig's marker coordinates in C: ``p`` plus the
-        online marker offset b̂ turned into C (markers sit at Bm + b̂ in the IMU
-        frame, so the rig's origin is at p + R(q)·b̂). Equals ``p`` without
-        the IMU-position calibration. This is the point an optical tracker of
-        the same markers reports."""
+    @property
+    def in_marker_frame(self) -> bool:
+        """Whether the poses are of the rig's marker frame (tracker option
+        ``pose_in_marker_frame`` with ``calib_imu_position``) rather than of
+        the IMU body frame."""
+        return bool(self.stats.get("tracker", {}).get("pose_in_marker_frame", False))
+
+    def _offset_in_c(self) -> Array:
+        """(n, 3) the online marker offset b̂ turned into C, R(q)·b̂ (zeros without it)."""
         if self.calibration.shape[0] != len(self):
-            return self.p
+            return np.zeros_like(self.p)
         b = self.calibration[:, 1:]
         u, w = self.q[:, :3], self.q[:, 3:4]
         t = 2.0 * np.cross(u, b)
-        return self.p + b + w * t + np.cross(u, t)
+        return b + w * t + np.cross(u, t)
+
+    def marker_origin(self) -> Array:
+        """(n, 3) the origin of the rig's marker coordinates in C (markers sit
+        at Bm + b̂ in the IMU frame, so it is at p_IMU + R(q)·b̂). This is the
+        point an optical tracker of the same markers reports; ``p`` itself
+        when the poses are in the marker frame."""
+        return self.p if self.in_marker_frame else self.p + self._offset_in_c()
+
+    def imu_origin(self) -> Array:
+        """(n, 3) the IMU's origin in C: ``p`` unless the poses are in the marker frame."""
+        return self.p - self._offset_in_c() if self.in_marker_frame else self.p
 
     def status_of(self, i: int) -> "PoseStatus":
         """The status of pose i as a :class:`PoseStatus`."""

@@ -1111,6 +1111,19 @@ TEST(AppOptions, StatusCoastLimitAndIgtlOptions) {
     EXPECT_NE(help.find(k), std::string::npos) << k;
 }
 
+TEST(AppOptions, PoseFrame) {
+  EXPECT_FALSE(parse({"--rig", "r", "--input", "x"}).pose_in_marker_frame);
+  EXPECT_FALSE(parse({"--rig", "r", "--input", "x", "--pose-frame", "imu"}).pose_in_marker_frame);
+  EXPECT_TRUE(parse({"--rig", "r", "--input", "x", "--calib-imu-position", "--pose-frame=markers"}).pose_in_marker_frame);
+  try {
+    parse({"--rig", "r", "--input", "x", "--pose-frame", "tool"});
+    ADD_FAILURE() << "accepted --pose-frame tool";
+  } catch (const UsageError& e) {
+    EXPECT_EQ(std::string(e.what()), "--pose-frame: 'tool' is not imu or markers");
+  }
+  EXPECT_NE(usage_text().find("--pose-frame F"), std::string::npos);
+}
+
 TEST(AppStatusLine, StatusLineAndDatagramCarryTheLinesTime) {
   char line[160];
   const int n = format_tum_line(line, sizeof line, 4294.967297, Vec3(0.1, -0.2, 1.3), Quat(0.9, 0.1, 0.2, 0.3));

@@ -11,6 +11,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "oitrack/filter/estimator.hpp"  // FilterConfig::from_rig of the sensitivity errors
 #include "oitrack/model/rig.hpp"
 
 using namespace oitrack;
@@ -371,6 +372,33 @@ TEST(RigHostile, RealCalibrationsAreStillAccepted) {
   EXPECT_DOUBLE_EQ(rig.cameras[1].dist[6], 30.1);
   EXPECT_DOUBLE_EQ(rig.cameras[0].dist[12], 0.02);
   EXPECT_DOUBLE_EQ(rig.imu.rate_hz, 8000.0);
+}
+
+TEST(RigRanges, SensitivityErrorsAreOptionalAndReachTheFilter) {
+  // Absent: the consumer-MEMS defaults, not written back.
+  const Rig plain = Rig::from_json(spec());
+  EXPECT_DOUBLE_EQ(plain.imu.gyro_sensitivity_error, ImuSpec::kDefaultSensitivityError);
+  EXPECT_DOUBLE_EQ(plain.imu.accel_sensitivity_error, ImuSpec::kDefaultSensitivityError);
+  EXPECT_FALSE(plain.to_json()["imu"].contains("gyro_sensitivity_error"));
+  const Rig tactical = Rig::from_json(with([](json& j) {
+    j["imu"]["gyro_sensitivity_error"] = 0.002;
+    j["imu"]["accel_sensitivity_error"] = 0.0;
+  }));
+  EXPECT_DOUBLE_EQ(tactical.imu.gyro_sensitivity_error, 0.002);
+  EXPECT_DOUBLE_EQ(Rig::from_json(tactical.to_json()).imu.gyro_sensitivity_error, 0.002);
+  EXPECT_DOUBLE_EQ(Rig::from_json(tactical.to_json()).imu.accel_sensitivity_error, 0.0);
+  const FilterConfig cfg = FilterConfig::from_rig(tactical);
+  EXPECT_DOUBLE_EQ(cfg.gyro_sensitivity_error, 0.002);
+  EXPECT_DOUBLE_EQ(cfg.sensitivity_horizon, 1.0 / tactical.camera.rate_hz);
+  // ξ² grows by ε²|ω|²T: 0.002 of 10 rad/s over T.
+  const FilterConfig m = cfg.in_motion(Vec3(0.0, 10.0, 0.0), Vec3(3.0, 0.0, 0.0));
+  EXPECT_NEAR(m.gyro_noise * m.gyro_noise,
+              cfg.gyro_noise * cfg.gyro_noise + 0.002 * 0.002 * 100.0 * cfg.sensitivity_horizon, 1e-15);
+  EXPECT_DOUBLE_EQ(m.accel_noise, cfg.accel_noise);  // ε_a = 0
+  expect_rejected(with([](json& j) { j["imu"]["gyro_sensitivity_error"] = 0.5; }),
+                  {"'imu.gyro_sensitivity_error'", "0.5 is outside the plausible range [0, 0.2]"});
+  expect_rejected(with([](json& j) { j["imu"]["accel_sensitivity_error"] = -0.01; }),
+                  {"'imu.accel_sensitivity_error'", "outside the plausible range"});
 }
 
 TEST(RigRanges, GyroAndAccelRangeAreOptionalAndRoundTrip) {

@@ -250,38 +250,87 @@ def test_broad_fast_translation(broad_dir: Any) -> None:
     assert eq <= 1.0
 
 
-def test_broad_fast_translation_as_built(broad_dir: Any) -> None:
-    """The sensor unit as built: the rig's noise figures are the rest-phase
-    ones of the myon IMU (no tuning), the markers fixed to the optical body
-    frame, so the IMU sits where the recording has it (BROAD's README: ~3.5 ms
-    clock offset, mm to cm from the optical origin). The online calibration of
-    the time offset and the IMU position makes up for both; the positions are
-    compared at the rig's marker origin (``Trajectory.marker_origin``), the
-    point the optical truth is of."""
+def _optical_clock_offset(trial: Any) -> float:
+    """The optical truth's clock minus the IMU's, s, found independently of
+    the tracker: the lag that best aligns the gyro's rate with the rate of
+    the optical attitude (cross-correlation of |ω|, parabola-refined)."""
+    from scipy.spatial.transform import Rotation
+
+    q = trial.opt_quat
+    ok = np.isfinite(q).all(axis=1)
+    R = Rotation.from_quat(np.where(ok[:, None], q, [0.0, 0.0, 0.0, 1.0]))
+    w_opt = np.linalg.norm((R[:-1].inv() * R[1:]).as_rotvec(), axis=1) * trial.rate
+    w_imu = np.linalg.norm(0.5 * (trial.gyr[:-1] + trial.gyr[1:]), axis=1)
+    good = ok[:-1] & ok[1:]
+    a, b = np.where(good, w_opt - w_opt[good].mean(), 0.0), np.where(good, w_imu - w_imu[good].mean(), 0.0)
+    lags = np.arange(-5, 6)
+    c = np.array([np.dot(a[max(k, 0):len(a) + min(k, 0)], b[max(-k, 0):len(b) - max(k, 0)]) for k in lags])
+    m = int(np.argmax(c))
+    frac = 0.5 * (c[m - 1] - c[m + 1]) / (c[m - 1] - 2.0 * c[m] + c[m + 1]) if 0 < m < len(c) - 1 else 0.0
+    return float((lags[m] + frac) / trial.rate)  # the optical at t + offset matches the IMU at t
+
+
+# One sensor unit as built, for every trial: the broad module's rig (the myon
+# IMU's rest-phase noise figures, the rig's default sensitivity errors, the
+# scalene marker set fixed to the optical body frame), the online calibration
+# of the camera time offset and of the IMU's position, and poses reported in
+# the markers' frame (the frame the optical truth is of). No per-trial tuning.
+AS_BUILT = {"calib_imu_position": True, "pose_in_marker_frame": True}
+
+
+@pytest.mark.parametrize("name", ["09_undisturbed_fast_rotation_with_breaks_B", "15_undisturbed_fast_translation_A",
+                                  "02_undisturbed_slow_rotation_B", "10_undisturbed_slow_translation_A"])
+def test_broad_as_built(broad_dir: Any, name: str) -> None:
+    """The real IMU as built (issue 13, item 6): the IMU sits mm to cm from the
+    optical body frame's origin and its clock is about one sample off (BROAD's
+    README), and a real IMU has scale and misalignment errors the rest phase
+    does not show. RMSE ≤ ⅕ of optical-only hold, no divergence, orientation
+    ≤ 1°, ≥ 90 % of the poses OK and none of them more than 20 mm off. The
+    orientation is compared on the IMU's clock: the truth is shifted by the
+    optical clock's offset, measured from the data alone."""
+    from scipy.spatial.transform import Rotation, Slerp
+
     from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
 
-    trial = load_trial(broad_dir / "15_undisturbed_fast_translation_A.hdf5")
+    trial = load_trial(broad_dir / f"{name}.hdf5")
     sc = to_stream(trial, markers=TRACKING_MARKERS)
-    plain = replay(sc.rig, sc.stream, "riekf", calib_time_offset=False)
-    ri = replay(sc.rig, sc.stream, "riekf", calib_imu_position=True)
+    assert "gyro_sensitivity_error" not in sc.rig["imu"]  # the rig's defaults
+    ri = replay(sc.rig, sc.stream, "riekf", **AS_BUILT)
     op = replay(sc.rig, sc.stream, "optical")
+    assert ri.in_marker_frame
     i, j = _matched(ri, sc, SETTLE)
-    err = np.linalg.norm(ri.marker_origin()[i] - sc.p[j], axis=1)
-    ep = float(np.sqrt(np.mean(err ** 2)))
-    eq = orientation_rmse_deg(ri, sc)
-    op_p, e_plain = position_rmse(op, sc), position_rmse(plain, sc)
+    err = np.linalg.norm(ri.p[i] - sc.p[j], axis=1)
+    ep, op_p = float(np.sqrt(np.mean(err ** 2))), position_rmse(op, sc)
+    dt = _optical_clock_offset(trial)
+    fin = np.isfinite(sc.q).all(axis=1)
+    truth_q = Slerp(sc.t[fin], Rotation.from_quat(sc.q[fin]))(np.clip(ri.t[i] + dt, sc.t[fin][0], sc.t[fin][-1]))
+    eq_all = (Rotation.from_quat(ri.q[i]) * truth_q.inv()).magnitude()
+    eq = float(np.degrees(np.sqrt(np.mean(eq_all ** 2))))
     ok = ri.status[i] == 0
-    st, st_plain = ri.stats["tracker"], plain.stats["tracker"]
-    print(f"\n[BROAD 15 as built, {len(ri)} poses] RIEKF with the online calibration {ep * 1e3:.2f} mm, {eq:.3f} deg "
-          f"(ratio to optical only {ep / op_p:.3f}); OK {100 * ok.mean():.1f} %, worst OK {err[ok].max() * 1e3:.1f} mm; "
-          f"divergences {st['divergences']}; {st['summary'].split('; ')[-1]}. Without it: {e_plain * 1e3:.1f} mm, "
-          f"divergences {st_plain['divergences']}")
+    st = ri.stats["tracker"]
+    print(f"\n[BROAD {name[:2]} as built, {len(ri)} poses] RMSE {ep * 1e3:.2f} mm (optical only {op_p * 1e3:.2f} mm, "
+          f"ratio {ep / op_p:.3f}), orientation {eq:.3f} deg (truth clock {dt * 1e3:+.2f} ms); OK {100 * ok.mean():.1f} %, "
+          f"worst OK {err[ok].max() * 1e3:.1f} mm; divergences {st['divergences']}; {st['summary'].split('; ')[-1]}")
     assert ep <= op_p / 5.0
     assert eq <= 1.0
     assert st["divergences"] == 0
+    assert ok.mean() >= 0.90
     assert err[ok].max() <= 0.020
-    # The calibration is what makes the difference.
-    assert e_plain > 5 * ep and st_plain["divergences"] > 0
+
+
+def test_broad_as_built_needs_the_online_calibration(broad_dir: Any) -> None:
+    """Without the online IMU-position calibration the fast rotations of trial
+    09 (up to 21 rad/s about an IMU some mm off the markers' origin) diverge."""
+    from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
+
+    trial = load_trial(broad_dir / "09_undisturbed_fast_rotation_with_breaks_B.hdf5")
+    sc = to_stream(trial, markers=TRACKING_MARKERS)
+    on = replay(sc.rig, sc.stream, "riekf", **AS_BUILT)
+    plain = replay(sc.rig, sc.stream, "riekf")
+    e_on, e_plain = position_rmse(on, sc), position_rmse(plain, sc)
+    print(f"\n[BROAD 09 as built] RMSE {e_on * 1e3:.2f} mm with the IMU-position calibration, {e_plain * 1e3:.2f} mm "
+          f"without ({plain.stats['tracker']['divergences']} divergences)")
+    assert e_plain > 5 * e_on and plain.stats["tracker"]["divergences"] > 0
 
 
 # --------------------------------------------------------------------------- timing and robustness

@@ -92,3 +92,38 @@ def test_calibrate_online_refuses_what_the_recording_cannot_tell(tmp_path: Path,
     assert rc != 0
     assert "not written" in err and "record the tool moving" in err and "turning about several axes" in err
     assert rig_path.read_text() == before
+
+
+def test_poses_in_the_marker_frame_are_ok_before_the_imu_position_is_known(imperfect_unit: dict) -> None:
+    """With `pose_in_marker_frame` the pose is of the frame the rig's markers
+    define, which the cameras fix from the first frames, while the IMU's own
+    origin stays as uncertain as its prior until the tool has turned: so the
+    IMU-frame poses of the first seconds are not OK, the marker-frame ones are
+    (and both are right where they are OK)."""
+    from scipy.spatial.transform import Rotation
+
+    sc = imperfect_unit["sc"]
+    imu = replay(sc.rig, sc.stream, calib_imu_position=True)
+    mk = replay(sc.rig, sc.stream, calib_imu_position=True, pose_in_marker_frame=True)
+    assert mk.in_marker_frame and not imu.in_marker_frame
+    for tr, frame in ((imu, "IMU"), (mk, "marker")):
+        j = np.minimum(np.searchsorted(sc.t, tr.t - 1e-7), len(sc.t) - 1)
+        # The rig's marker origin is where the IMU frame has −OFFSET.
+        origin = sc.p[j] - Rotation.from_quat(sc.q[j]).apply(OFFSET)
+        e_origin = np.linalg.norm(tr.marker_origin() - origin, axis=1)
+        e_imu = np.linalg.norm(tr.imu_origin() - sc.p[j], axis=1)
+        t = tr.t - sc.t[0]
+        first, rest = t < 2.0, t >= 2.0
+        ok = tr.status == 0
+        print(f"\n[{frame} frame] OK {100 * ok[first].mean():.1f} % in the first 2 s, {100 * ok[rest].mean():.1f} % "
+              f"after; marker-origin RMSE after 2 s {np.sqrt(np.mean(e_origin[rest] ** 2)) * 1e3:.2f} mm, IMU-origin "
+              f"RMSE after 20 s {np.sqrt(np.mean(e_imu[t >= 20] ** 2)) * 1e3:.2f} mm")
+        assert np.sqrt(np.mean(e_origin[rest] ** 2)) < 1.5e-3
+        assert np.sqrt(np.mean(e_imu[t >= 20] ** 2)) < 3e-3
+        # OK vouches for σ ≤ 3 mm per axis (ok_sigma_p): the IMU origin, still
+        # settling, within 3σ; the marker origin within the 5 mm of the issue.
+        worst = (e_origin if frame == "marker" else e_imu)[ok]
+        assert worst.max() < (5e-3 if frame == "marker" else 9e-3)
+    assert (imu.status[(imu.t - sc.t[0]) < 1.0] != 0).all()
+    assert (mk.status[(mk.t - sc.t[0]) >= 2.0] == 0).mean() >= 0.99
+    assert np.allclose(mk.p, mk.marker_origin()) and not np.allclose(imu.p, imu.marker_origin())

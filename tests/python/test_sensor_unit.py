@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -67,6 +69,57 @@ def test_sensor_unit_recovers_the_markers_within_a_millimetre(rotations: dict,
     assert fig["frames_used"] > 0.9 * fig["frames"]
     assert rig["extra_key"] == {"kept": True}  # every other key kept
     assert "marker 2" in text and f"wrote {out}" in text
+
+
+def _calibration_recording(true_rig: dict, seed: int, tmp: Path) -> Any:
+    sc = simulate(ScenarioConfig(kind="handheld", duration=60.0, seed=seed, rig=true_rig,
+                                 handheld=HandheldParams(angle_amplitude=0.6)))
+    (tmp / "rec.bin").write_bytes(sc.stream)
+    return sc
+
+
+def test_sensor_unit_from_a_rig_3_cm_off(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 13, item 7: the IMU 3 cm and ≈ 4° from where the nominal rig puts
+    it, each marker up to 2 mm off besides. The frames are identified by the
+    rigid fit on the unlabeled blobs, so the calibration starts from the
+    nominal rig as it is; the result is within a millimetre and fits the
+    recording better than the rig (the tracker's NIS per dof)."""
+    true = true_sensor_unit()
+    d = np.array([0.6, -0.5, 0.62])
+    true["markers"] = (np.array(true["markers"]) + (0.03 / np.linalg.norm(d)) * d - [0.004, -0.003, 0.005]).tolist()
+    sc = _calibration_recording(true, 1, tmp_path)
+    nominal = copy.deepcopy(sc.rig)
+    nominal["markers"] = default_rig()["markers"]
+    (tmp_path / "rig.json").write_text(json.dumps(nominal))
+    rc = main(["calibrate", "sensor-unit", "--rig", str(tmp_path / "rig.json"), "--recording",
+               str(tmp_path / "rec.bin"), "--out", str(tmp_path / "out.json")])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    got = np.array(json.loads((tmp_path / "out.json").read_text())["markers"])
+    err = np.linalg.norm(got - np.array(sc.rig["markers"]), axis=1)
+    before = np.linalg.norm(np.array(nominal["markers"]) - np.array(sc.rig["markers"]), axis=1)
+    fit = re.search(r"freedom on the recording: ([0-9.]+) with the rig, ([0-9.]+) with the result", text)
+    assert fit, text
+    print(f"\n[sensor unit, 3 cm off] marker errors {np.round(err * 1e3, 3)} mm (nominal off by "
+          f"{np.round(before * 1e3, 1)} mm); NIS/dof {fit.group(1)} → {fit.group(2)}")
+    assert (before > 0.025).all()
+    assert (err < 1e-3).all()
+    assert float(fit.group(2)) < float(fit.group(1))
+
+
+def test_sensor_unit_refuses_a_result_no_better_than_the_rig(tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """A rig that is already the true sensor unit: the calibration cannot make
+    it fit better, so nothing is written and the message says why."""
+    sc = _calibration_recording(true_sensor_unit(), 5, tmp_path)
+    (tmp_path / "rig.json").write_text(json.dumps(sc.rig))
+    before = (tmp_path / "rig.json").read_text()
+    rc = main(["calibrate", "sensor-unit", "--rig", str(tmp_path / "rig.json"), "--recording",
+               str(tmp_path / "rec.bin")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "no better than the rig's" in err and len(err.strip().splitlines()) == 1
+    assert (tmp_path / "rig.json").read_text() == before
 
 
 def test_sensor_unit_refuses_a_recording_without_rotation(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

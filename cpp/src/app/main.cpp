@@ -145,6 +145,7 @@ int main(int argc, char** argv) {
     topt.coast_limit_s = opt.coast_limit_s;
     topt.calib_time_offset = opt.calib_time_offset;
     topt.calib_imu_position = opt.calib_imu_position;
+    topt.pose_in_marker_frame = opt.pose_in_marker_frame;
     tracker = std::make_unique<Tracker>(rig, topt);
     // The tool-design check of `oitrack rig check`: a symmetric or
     // near-symmetric marker layout is said before any pose.

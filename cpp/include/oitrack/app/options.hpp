@@ -34,6 +34,7 @@ struct Options {
   double coast_limit_s = 0.5;  // --coast-limit → TrackerOptions::coast_limit_s
   bool calib_time_offset = true;    // --no-calib-time-offset → TrackerOptions::calib_time_offset
   bool calib_imu_position = false;  // --calib-imu-position → TrackerOptions::calib_imu_position
+  bool pose_in_marker_frame = false;  // --pose-frame markers → TrackerOptions::pose_in_marker_frame
   bool realtime = false;
   bool queue_handoff = false;  // --handoff queue
   bool busy_poll = false;      // --busy-poll
@@ -66,6 +67,9 @@ inline const char* usage_text() {
          "                        the summary gives its value; `oitrack calibrate online` writes it)\n"
          "  --calib-imu-position  also estimate the IMU's position relative to the markers\n"
          "                        online (needs the tool to turn; off by default)\n"
+         "  --pose-frame F        imu (default): the pose of the IMU body frame; markers: of the\n"
+         "                        frame the rig's markers define (differs from imu only with\n"
+         "                        --calib-imu-position, by the estimated IMU offset)\n"
          "  --predict MS          extrapolate each output pose MS milliseconds ahead (constant\n"
          "                        acceleration and body rate); the line's t is then t + MS\n"
          "  --udp HOST:PORT       also send each pose as one UDP datagram: its TUM line's 8\n"
@@ -182,6 +186,10 @@ inline Options parse_options(int argc, const char* const* argv) {
     } else if (a == "--no-calib-time-offset" || a == "--calib-imu-position") {
       if (inline_value) throw UsageError(a + " takes no value");
       (a == "--calib-imu-position" ? o.calib_imu_position : o.calib_time_offset) = a == "--calib-imu-position";
+    } else if (a == "--pose-frame") {
+      const std::string v = need("imu or markers");
+      if (v != "imu" && v != "markers") throw UsageError("--pose-frame: '" + v + "' is not imu or markers");
+      o.pose_in_marker_frame = v == "markers";
     } else if (a == "--igtl-valid-only") {
       if (inline_value) throw UsageError("--igtl-valid-only takes no value");
       o.igtl_valid_only = true;

@@ -2,6 +2,7 @@
 // The interface every estimator implements — the RIEKF of the paper and the
 // baselines it is compared with (MEKF, indirect EKF, optical only) — so the
 // tracker, oitrack-rt and oitrack.replay drive any of them the same way.
+#include <cmath>
 #include <string>
 
 #include "oitrack/filter/online_calibration.hpp"
@@ -19,6 +20,17 @@ struct FilterConfig {
   double gyro_bias_walk = 1e-4;    // ξωb
   double pixel_noise = 0.5;        // ξy
   Vec3 gravity = Vec3(0.0, 9.81, 0.0);  // C G
+  // Motion-dependent input noise for Q (26) (docs/model.md §14; the rig's
+  // `imu.*_sensitivity_error`, ε): a relative error ε of the rate ω (scale
+  // factor, misalignment) is nearly constant over the interval T between two
+  // camera frames, so its angle there is ε|ω|T. White noise of density
+  // ε|ω|√T has that variance after T, so ξ² grows by ε²|ω|²T for the gyro,
+  // and by ε²|a|²T with the kinematic acceleration a = R f + g for the
+  // accelerometer (the gravity part of a scale error is a slowly turning
+  // offset the bias walk already covers).
+  double gyro_sensitivity_error = 0.0;   // ε_ω
+  double accel_sensitivity_error = 0.0;  // ε_a
+  double sensitivity_horizon = 0.04;     // T, s: the camera period
 
   static FilterConfig from_rig(const Rig& rig) {
     FilterConfig c;
@@ -27,7 +39,22 @@ struct FilterConfig {
     c.accel_bias_walk = rig.imu.accel_bias_walk;
     c.gyro_bias_walk = rig.imu.gyro_bias_walk;
     c.pixel_noise = rig.camera.pixel_noise;
+    c.gyro_sensitivity_error = rig.imu.gyro_sensitivity_error;
+    c.accel_sensitivity_error = rig.imu.accel_sensitivity_error;
+    c.sensitivity_horizon = 1.0 / rig.camera.rate_hz;
     if (rig.gravity) c.gravity = *rig.gravity;
+    return c;
+  }
+
+  bool motion_dependent() const { return gyro_sensitivity_error > 0.0 || accel_sensitivity_error > 0.0; }
+
+  /// The figures for one step with bias-corrected rate w and kinematic
+  /// acceleration a (either frame: only their norms count).
+  FilterConfig in_motion(const Vec3& w, const Vec3& a) const {
+    FilterConfig c = *this;
+    const double eg = gyro_sensitivity_error, ea = accel_sensitivity_error, T = sensitivity_horizon;
+    c.gyro_noise = std::sqrt(gyro_noise * gyro_noise + eg * eg * w.squaredNorm() * T);
+    c.accel_noise = std::sqrt(accel_noise * accel_noise + ea * ea * a.squaredNorm() * T);
     return c;
   }
 };

@@ -518,6 +518,10 @@ inline void check_config(const FilterConfig& cfg, const char* who) {
                 w + ": gyro_bias_walk must be ≥ 0.");
   OITRACK_CHECK(std::isfinite(cfg.pixel_noise) && cfg.pixel_noise > 0.0, w + ": pixel_noise must be > 0.");
   OITRACK_CHECK(cfg.gravity.allFinite(), w + ": gravity is not finite.");
+  OITRACK_CHECK(std::isfinite(cfg.gyro_sensitivity_error) && cfg.gyro_sensitivity_error >= 0.0 &&
+                    std::isfinite(cfg.accel_sensitivity_error) && cfg.accel_sensitivity_error >= 0.0 &&
+                    std::isfinite(cfg.sensitivity_horizon) && cfg.sensitivity_horizon > 0.0,
+                w + ": the sensitivity errors must be ≥ 0 and their horizon > 0.");
 }
 
 /// Unit quaternion with the given vector part and a non-negative scalar part
@@ -784,7 +788,7 @@ class MarkerFilter : public Estimator {
     if (Phi) *Phi = Model::transition(lin).dense();
     if (Qd) {
       Qd->setZero();
-      Model::add_noise(lin, cfg_, Qd);
+      Model::add_noise(lin, noise_config(u), Qd);
     }
   }
 
@@ -870,6 +874,13 @@ class MarkerFilter : public Estimator {
     return res;
   }
 
+  /// The noise figures of a step with input u: the rig's, grown with the
+  /// rate and acceleration by the sensitivity errors (estimator.hpp).
+  OITRACK_KERNEL_INLINE FilterConfig noise_config(const ImuSample& u) const {
+    if (!cfg_.motion_dependent()) return cfg_;
+    return cfg_.in_motion(u.gyro - x_.bw, x_.q * (u.accel - x_.ba) + cfg_.gravity);
+  }
+
   /// One prediction into x and spare(): Φ P Φᵀ + Q_d on the upper triangle of
   /// a padded matrix, then mirrored into the spare buffer (the current P
   /// survives a refused step). False if the result is not finite.
@@ -880,7 +891,7 @@ class MarkerFilter : public Estimator {
     PaddedMat15 Pn;
     const StructuredPhi F = Model::transition(lin);
     Kernels::phi_p_phit(cov().data(), F.blocks(), &Pn);
-    Model::add_noise(lin, cfg_, UpperSink{&Pn});
+    Model::add_noise(lin, noise_config(u), UpperSink{&Pn});
     // Online calibration: P_xc ← Φ P_xc with the same Φ (online_calibration.hpp).
     if (aug_) pxc_next_ = F.apply(cal_.Pxc);
     return Kernels::store_upper_symmetric(Pn, spare().data()) && x->finite() && (!aug_ || pxc_next_.allFinite());

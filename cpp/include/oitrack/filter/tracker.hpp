@@ -162,6 +162,13 @@ struct TrackerOptions {
   bool calib_imu_position = false;
   double calib_sigma_time_offset = 0.01;   // s, prior σ
   double calib_sigma_imu_position = 0.02;  // m, prior σ per axis
+  // The frame the pose is of: false, the IMU body frame (tracker-cli.md);
+  // true, the frame the rig's markers define (where the rig says the IMU
+  // is: the tool as designed). They differ by the online marker offset b̂
+  // only, so they are the same without calib_imu_position. With it, the
+  // IMU origin stays as uncertain as b̂ until the tool turns, while the
+  // markers' frame is known from the first frames.
+  bool pose_in_marker_frame = false;
   // Noise overrides for the filter (0: the rig's figures).
   double accel_noise = 0.0, gyro_noise = 0.0, accel_bias_walk = 0.0, gyro_bias_walk = 0.0;
 };
@@ -241,6 +248,7 @@ struct TrackerStats {
   Vec3 gravity = Vec3::Zero();          // G in C used by the filter
   // Online calibration (tracker options calib_*): the newest estimate.
   bool calib_time_offset = false, calib_imu_position = false;
+  bool pose_in_marker_frame = false;  // poses are of the rig's marker frame (p + R b̂)
   double rig_time_offset = 0.0;         // the rig's camera.time_offset, s
   VecC calib = VecC::Zero(), calib_sigma = VecC::Zero();
   double nis_sum = 0.0;                 // Σ batch NIS of the applied corrections
@@ -1204,14 +1212,28 @@ class Tracker {
   }
 
   /// The pose block of P within the bounds of a verified pose.
-  bool pose_sigma_ok() const { return pose_sigma_ok(est_->covariance()); }
-  bool pose_sigma_ok(const Mat15& P) const {
+  bool pose_sigma_ok() const {
+    return pose_sigma_ok(est_->covariance(), calib_on_ ? est_->calibration() : nullptr, est_->state().q);
+  }
+  bool pose_sigma_ok(const Mat15& P, const CalibrationBlock* cal, const Quat& q) const {
     const double sp2 = opt_.ok_sigma_p * opt_.ok_sigma_p;
     const double sq = opt_.ok_sigma_deg * 0.017453292519943295 * att_scale_;
     const double sq2 = sq * sq;
+    const Vec3 pp = marker_frame_on() && cal ? marker_origin_cov_diag(P, *cal, q) : Vec3(P.diagonal().segment<3>(kP));
     for (int k = 0; k < 3; ++k)
-      if (!(P(kP + k, kP + k) <= sp2) || !(P(kQ + k, kQ + k) <= sq2)) return false;
+      if (!(pp[k] <= sp2) || !(P(kQ + k, kQ + k) <= sq2)) return false;
     return true;
+  }
+  bool marker_frame_on() const { return opt_.pose_in_marker_frame && calib_on_ && calib_opt_.imu_position; }
+  /// Variances of the marker origin p + R b̂: the position error plus R δb
+  /// with their cross-covariance (the attitude term |b̂|·δθ, a few µm for a
+  /// lever of centimetres, is left out).
+  static Vec3 marker_origin_cov_diag(const Mat15& P, const CalibrationBlock& cal, const Quat& q) {
+    const Mat3 R = q.toRotationMatrix();
+    const Mat3 Ppb = cal.Pxc.template block<3, 3>(kP, kCalB) * R.transpose();
+    const Mat3 C = P.template block<3, 3>(kP, kP) + Ppb + Ppb.transpose() +
+                   R * cal.Pcc.template block<3, 3>(kCalB, kCalB) * R.transpose();
+    return C.diagonal();
   }
 
   void count_id_failure(const BlobSet& b, const Identification& id) {
@@ -1263,6 +1285,14 @@ class Tracker {
       stats_.calib = out->calib;
       stats_.calib_sigma = out->calib_sigma;
     }
+    if (marker_frame_on()) {
+      // The rigid body's point R b̂ from the IMU: p + Rb̂, v + ω×Rb̂, a + ω×(ω×Rb̂)
+      // (the angular acceleration is not estimated).
+      const Vec3 r = x.q * h.cal.marker_offset(), w = x.q * out->w_body, wr = w.cross(r);
+      out->p += r;
+      out->v += wr;
+      out->a += w.cross(wr);
+    }
     std::uint32_t f = next_flags_;
     next_flags_ = 0;
     if (h.t - last_corr_t_ > opt_.coast_after_s) f |= kCoasting;
@@ -1281,7 +1311,8 @@ class Tracker {
     // Not converged since a (re-)initialisation, or (while camera frames come)
     // a pose block too uncertain to vouch for, e.g. between the first frames
     // after a re-initialisation, while the velocity is still unknown.
-    if (!converged_ || (since <= cam_period2_ && !pose_sigma_ok(h.P))) r |= sr::kInitialising;
+    if (!converged_ || (since <= cam_period2_ && !pose_sigma_ok(h.P, calib_on_ ? &h.cal : nullptr, x.q)))
+      r |= sr::kInitialising;
     if (nis_fail_run_ > 0) r |= sr::kInconsistent;
     if (ambiguous_) r |= sr::kAmbiguous;
     out->reasons = r;
@@ -1307,6 +1338,7 @@ class Tracker {
     calib_on_ = e->enable_calibration(calib_opt_);
     stats_.calib_time_offset = calib_on_ && calib_opt_.time_offset;
     stats_.calib_imu_position = calib_on_ && calib_opt_.imu_position;
+    stats_.pose_in_marker_frame = marker_frame_on();
     return e;
   }
   /// Back to the prior: after a divergence the calibration may be its cause.

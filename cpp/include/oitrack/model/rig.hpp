@@ -38,6 +38,7 @@
 // | `imu.accel_noise`                    | [1e-12, 10] m/s²/√Hz                          |
 // | `imu.gyro_bias_walk`                 | [1e-12, 1] rad/s²/√Hz                         |
 // | `imu.accel_bias_walk`                | [1e-12, 10] m/s³/√Hz                          |
+// | `imu.gyro_sensitivity_error`, `accel_sensitivity_error` | optional, [0, 0.2] (default 0.01 and 0.01) |
 // | `camera.rate_hz`                     | [0.1, 10000] Hz                               |
 // | `camera.pixel_noise`                 | [1e-6, 100] px                                |
 // | `camera.time_offset`                 | optional, [-0.1, 0.1] s (default 0)           |
@@ -84,6 +85,16 @@ struct ImuSpec {
   // 8191). A count at or beyond it is saturated.
   double gyro_range = 32767.0;
   double accel_range = 32767.0;
+  // Optional `imu.gyro_sensitivity_error` / `imu.accel_sensitivity_error`:
+  // the RMS relative error of a reading in motion (scale factor, axis
+  // misalignment and cross-axis sensitivity together, as datasheets give
+  // them), e.g. 0.01 for 1 %. The rest-phase noise densities leave these out;
+  // at 20 rad/s a 1 % error is 0.2 rad/s, a thousand times the noise. The
+  // filter turns them into motion-dependent process noise (estimator.hpp).
+  // The defaults are a consumer MEMS IMU's.
+  static constexpr double kDefaultSensitivityError = 0.01;
+  double gyro_sensitivity_error = kDefaultSensitivityError;
+  double accel_sensitivity_error = kDefaultSensitivityError;
 };
 
 struct CameraSpec {
@@ -120,6 +131,7 @@ struct RigLimits {
   static constexpr double min_noise = 1e-12;
   static constexpr double max_gyro_noise = 1.0, max_accel_noise = 10.0;
   static constexpr double max_gyro_bias_walk = 1.0, max_accel_bias_walk = 10.0;
+  static constexpr double max_sensitivity_error = 0.2;
   static constexpr double min_pixel_noise = 1e-6, max_pixel_noise = 100.0;
   static constexpr double max_time_offset = 0.1;  // s, the protocol's lateness window
   static constexpr double min_gravity = 9.0, max_gravity = 10.6;  // m/s²
@@ -551,6 +563,12 @@ inline Rig Rig::from_json(const json& j, const std::string& where) {
       rig_ranged(imu, "gyro_bias_walk", where, "imu", L::min_noise, L::max_gyro_bias_walk, "rad/s²/√Hz", kZeroNoise);
   rig.imu.accel_bias_walk =
       rig_ranged(imu, "accel_bias_walk", where, "imu", L::min_noise, L::max_accel_bias_walk, "m/s³/√Hz", kZeroNoise);
+  if (imu.contains("gyro_sensitivity_error"))
+    rig.imu.gyro_sensitivity_error =
+        rig_ranged(imu, "gyro_sensitivity_error", where, "imu", 0.0, L::max_sensitivity_error, "(a fraction)");
+  if (imu.contains("accel_sensitivity_error"))
+    rig.imu.accel_sensitivity_error =
+        rig_ranged(imu, "accel_sensitivity_error", where, "imu", 0.0, L::max_sensitivity_error, "(a fraction)");
 
   const json& cam = rig_need(j, "camera", where, "");
   rig.camera.rate_hz = rig_ranged(cam, "rate_hz", where, "camera", L::min_camera_rate, L::max_camera_rate, "Hz");
@@ -693,6 +711,10 @@ inline json Rig::to_json() const {
   if (imu.gyro_range != defaults.gyro_range || ij.contains("gyro_range")) ij["gyro_range"] = count_to_json(imu.gyro_range);
   if (imu.accel_range != defaults.accel_range || ij.contains("accel_range"))
     ij["accel_range"] = count_to_json(imu.accel_range);
+  if (imu.gyro_sensitivity_error != defaults.gyro_sensitivity_error || ij.contains("gyro_sensitivity_error"))
+    ij["gyro_sensitivity_error"] = imu.gyro_sensitivity_error;
+  if (imu.accel_sensitivity_error != defaults.accel_sensitivity_error || ij.contains("accel_sensitivity_error"))
+    ij["accel_sensitivity_error"] = imu.accel_sensitivity_error;
   j["imu"] = ij;
   json kj = old_obj("camera");
   kj["rate_hz"] = camera.rate_hz;
