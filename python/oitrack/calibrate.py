@@ -133,13 +133,18 @@ def dumps(obj: Any, indent: int = 0) -> str:
 
 def write_json(path: str | os.PathLike[str], obj: Any) -> None:
     """Writes atomically (a temporary file renamed over the target)."""
+    write_text(path, dumps(obj) + "\n")
+
+
+def write_text(path: str | os.PathLike[str], text: str) -> None:
+    """Writes ``text`` atomically (a temporary file renamed over the target)."""
     target = Path(path)
     if target.parent and not target.parent.exists():
         raise OSError(f"{target}: the folder {target.parent} does not exist")
     fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=str(target.parent or "."))
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(dumps(obj) + "\n")
+            f.write(text)
         os.replace(tmp, target)
     except BaseException:
         if os.path.exists(tmp):
@@ -179,7 +184,7 @@ def _tidy_report(report: dict[str, Any]) -> dict[str, Any]:
     return _ordered(report, ["camera", "calibration"])
 
 
-def _finish_rig(text: str, out: str, base_text: str, extra: dict[str, Any]) -> dict[str, Any]:
+def _finish_rig(text: str, out: str, base_text: str, extra: dict[str, Any], fmt: str = "rig") -> dict[str, Any]:
     rig = json.loads(text)
     rig["calibration"].update(extra)
     rig["calibration"] = _ordered(rig["calibration"], _CALIBRATION_ORDER)
@@ -188,8 +193,44 @@ def _finish_rig(text: str, out: str, base_text: str, extra: dict[str, Any]) -> d
     base_keys = list(json.loads(base_text)) if base_text else []
     rig = _ordered(rig, _RIG_ORDER + [k for k in base_keys if k not in _RIG_ORDER], ["calibration"])
     _core.rig_validate(json.dumps(rig), out)  # raises ValueError naming the key
-    write_json(out, rig)
+    _write_result(out, rig, fmt)
     return rig
+
+
+#: --format of mono, stereo and points: the rig file (or mono report), or another tool's calibration file.
+OUTPUT_FORMATS = ("rig", "opencv", "kalibr", "ros")
+
+
+def _write_result(out: str, result: dict[str, Any], fmt: str) -> None:
+    """Write a rig (stereo) or a {camera, calibration} report (mono) as ``fmt``."""
+    if fmt == "rig":
+        write_json(out, result)
+        return
+    from oitrack import interchange
+
+    rms = {"rms": float(result["calibration"]["rms"])} if "rms" in result.get("calibration", {}) else {}
+    if "cameras" in result:
+        cal = interchange.from_rig(result, out)
+        cal = interchange.Calibration(cal.cameras, cal.extrinsics, None, rms)
+        if fmt == "ros":
+            raise ValueError("--format ros: a ROS camera_info holds one camera and no stereo pose; write the rig and "
+                             "export each camera with: oitrack rig export RIG --format ros --camera INDEX --out FILE")
+        interchange.write(fmt, cal, out)
+        return
+    c = result["camera"]
+    import numpy as np
+
+    cam = interchange.CameraModel(str(c.get("name", "")), int(c["width"]), int(c["height"]), np.array(c["K"]),
+                                  np.array(c["dist"]))
+    interchange.write(fmt, interchange.Calibration((cam,), (), None, rms), out)
+
+
+def _out_base(args: argparse.Namespace) -> str:
+    """The existing rig to update: --out in the rig format, none when --out is another tool's file."""
+    if args.format == "ros":  # checked before the calibration's work
+        raise ValueError("--format ros: a ROS camera_info holds one camera and no stereo pose; write the rig and "
+                         "export each camera with: oitrack rig export RIG --format ros --camera INDEX --out FILE")
+    return _existing_rig(args.out) if args.format == "rig" else ""
 
 
 def _fmt_camera(cam: dict[str, Any]) -> str:
@@ -231,7 +272,7 @@ def run_mono(args: argparse.Namespace) -> int:
     cal = report["calibration"]
     cal.update({"method": "chessboard", "board": list(board), "square": args.square, "images": images})
     report = _tidy_report(report)
-    write_json(args.out, report)
+    _write_result(args.out, report, args.format)
     print(f"mono: {cal['n_views']} of {len(images)} images, RMS {cal['rms']:.4f} px")
     print(f"  camera {_fmt_camera(report['camera'])}")
     _print_rejected(cal["rejected"], "image")
@@ -243,11 +284,12 @@ def run_stereo(args: argparse.Namespace) -> int:
     board = parse_board(args.board)
     cam0 = expand_images(args.cam0, "--cam0")
     cam1 = expand_images(args.cam1, "--cam1")
-    base = _existing_rig(args.out)
+    base = _out_base(args)
     text = _core.calibrate_stereo_images(cam0, cam1, board, args.square, calibration_flags(args), args.refine,
                                          _names(args.names), base, args.out)
     rig = _finish_rig(text, args.out, base, {"method": "chessboard", "board": list(board), "square": args.square,
-                                       "images": {"cam0": cam0, "cam1": cam1}, "refine": bool(args.refine)})
+                                       "images": {"cam0": cam0, "cam1": cam1}, "refine": bool(args.refine)},
+                     args.format)
     _report_rig(rig, args.out, "stereo")
     return 0
 
@@ -318,12 +360,13 @@ def run_points(args: argparse.Namespace) -> int:
         if args.camera is not None:
             raise ValueError("--camera selects the camera of a mono calibration; with --stereo use --cam0/--cam1")
         size1 = parse_size(args.size1, "--size1") if args.size1 else size0
-        base = _existing_rig(args.out)
+        base = _out_base(args)
         cam0, cam1 = args.cam0 or "0", args.cam1 or "1"
         text = _core.calibrate_points_stereo(args.csv, args.target, cam0, cam1, size0, size1, flags,
                                              args.refine, _names(args.names or "cam0,cam1"), base, args.out)
         rig = _finish_rig(text, args.out, base, {"method": "point-list", "csv": args.csv, "target": args.target,
-                                           "point_cameras": [cam0, cam1], "refine": bool(args.refine)})
+                                           "point_cameras": [cam0, cam1], "refine": bool(args.refine)},
+                         args.format)
         _report_rig(rig, args.out, "points --stereo")
         _warn_points_conditioning(extra, args.csv, [c["dist"] for c in rig["cameras"][:2]])
         return 0
@@ -334,7 +377,7 @@ def run_points(args: argparse.Namespace) -> int:
     cal = report["calibration"]
     cal.update({"method": "point-list", "csv": args.csv, "target": args.target, "point_camera": args.camera})
     report = _tidy_report(report)
-    write_json(args.out, report)
+    _write_result(args.out, report, args.format)
     print(f"points: {cal['n_views']} views, RMS {cal['rms']:.4f} px")
     print(f"  camera {_fmt_camera(report['camera'])}")
     _print_rejected(cal["rejected"], "view")
@@ -515,6 +558,14 @@ def _add_flag_options(p: argparse.ArgumentParser) -> None:
         g.add_argument(switch, action="store_true", help=help_text)
 
 
+def _add_format_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--format", default="rig", choices=OUTPUT_FORMATS,
+                   help="what --out is: rig (default; the rig file, or mono's JSON report), opencv (FileStorage "
+                        "YAML as stereoCalibrate / the calibration sample write it), kalibr (camchain.yaml), "
+                        "ros (camera_info YAML, mono only); "
+                        "other formats carry the cameras and the RMS only, and --out is replaced, not updated")
+
+
 def _add_board_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--board", required=True, metavar="COLSxROWS",
                    help="chessboard inner corners, columns x rows (e.g. 9x6 for a 10x7-square board)")
@@ -533,6 +584,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _add_board_options(p)
     p.add_argument("--name", default="camera", help="camera name written to the file (default: camera)")
     p.add_argument("--out", required=True, help="output JSON {camera, calibration}")
+    _add_format_option(p)
     _add_flag_options(p)
     p.set_defaults(_calibrate=run_mono)
 
@@ -548,6 +600,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--refine", action="store_true",
                    help="let stereoCalibrate refine the intrinsics too (default: CALIB_FIX_INTRINSIC)")
     p.add_argument("--out", required=True, help="the rig file to write, or to update if it exists")
+    _add_format_option(p)
     _add_flag_options(p)
     p.set_defaults(_calibrate=run_stereo)
 
@@ -568,6 +621,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--size1", default=None, metavar="WxH", help="--stereo: camera 1's size if not --size")
     p.add_argument("--names", default=None, metavar="NAME0,NAME1", help="--stereo: camera names (default cam0,cam1)")
     p.add_argument("--refine", action="store_true", help="--stereo: refine the intrinsics in the stereo step")
+    _add_format_option(p)
     _add_flag_options(p)
     p.add_argument("--fit-k3", action="store_true",
                    help="fit k3 too (default for point lists: k3 = 0; a few points per view cannot determine it)")

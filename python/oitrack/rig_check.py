@@ -76,9 +76,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("rig", help="rig file (oitrack-rig/1)")
     p.add_argument("--distance", type=float, default=None, metavar="M",
                    help="working distance, m (default: where the camera axes cross, else 1.5)")
+    from oitrack.interchange.cli import add_commands
+
+    add_commands(sub)
 
 
 def run(args: argparse.Namespace) -> int:
+    other = getattr(args, "_rig_run", None)
+    if other is not None:  # rig import / rig export
+        return int(other(args))
     if args.distance is not None and not (args.distance > 0 and math.isfinite(args.distance)):
         raise ValueError(f"--distance must be a positive number of metres, got {args.distance}")
     r = check(Path(args.rig), args.distance)
