@@ -8,6 +8,11 @@ standard error how many frames of each type arrived and how many were damaged or
 ``--duration`` seconds, on Ctrl-C / SIGTERM, or when the port hangs up (the device
 or emulator closed it, a USB adapter was unplugged: "hang-up", exit 0, the file holds
 everything received), and prints a summary.
+
+``--mcap`` writes ``FILE`` as MCAP instead (oitrack.mcapio): the raw bytes go to
+``FILE.part`` while recording; at the end they become the MCAP's raw channel and,
+with ``--rig``, IMU, blobs, the replay's poses and status and the rig attachment,
+and ``FILE.part`` is removed (it is kept if the MCAP cannot be written).
 """
 from __future__ import annotations
 
@@ -97,6 +102,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="recording file to write (raw bytes)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: run on)")
     parser.add_argument("--quiet", action="store_true", help="no live status line, only the summary")
+    parser.add_argument("--mcap", action="store_true",
+                        help="write --out as MCAP (raw frames; with --rig also IMU, blobs, poses, status, the rig)")
+    parser.add_argument("--rig", default=None, help="with --mcap: the rig file, to decode and track the recording")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -104,6 +112,20 @@ def run(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration must be positive, got {args.duration}")
+    rig_text = None
+    if args.rig is not None:
+        if not args.mcap:
+            raise ValueError("--rig is for --mcap (a raw recording is the stream alone)")
+        from oitrack import _core
+        from oitrack.replay import rig_json
+
+        rig_text = rig_json(args.rig)
+        _core.rig_validate(rig_text, args.rig)  # before recording, not after
+    if args.mcap:
+        from oitrack.mcapio import require_mcap
+
+        require_mcap()  # the extra is there before recording
+    raw_path = args.out + ".part" if args.mcap else args.out
     try:
         port = serial.Serial(args.port, baudrate=args.baud, bytesize=serial.EIGHTBITS, parity=serial.PARITY_NONE,
                              stopbits=serial.STOPBITS_ONE, xonxoff=False, rtscts=False, dsrdtr=False, timeout=0.1)
@@ -125,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     last_ui = t0
     try:
-        with open(args.out, "wb") as out:
+        with open(raw_path, "wb") as out:
             while not stop["why"]:
                 now = time.monotonic()
                 if args.duration is not None and now - t0 >= args.duration:
@@ -153,6 +175,19 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
         port.close()
     elapsed = time.monotonic() - t0
+    if args.mcap:
+        from pathlib import Path
+
+        from oitrack.mcapio import write_mcap
+
+        part = Path(raw_path)
+        try:
+            counts = write_mcap(args.out, part.read_bytes(), rig_text)
+        except (ValueError, OSError) as exc:
+            raise type(exc)(f"{exc} (the raw recording is kept in {part})") from None
+        part.unlink()
+        logging.getLogger(__name__).info("oitrack record: MCAP %s: %s", args.out,
+                                         ", ".join(f"{k} {v}" for k, v in counts.items()))
     logging.getLogger(__name__).info("oitrack record: %s: %d B in %.1f s to %s; %s", stop["why"], counter.bytes,
                                      elapsed, args.out, counter.line())
     return 0

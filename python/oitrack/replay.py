@@ -183,8 +183,13 @@ def rig_json(rig: RigLike) -> str:
 
 
 def read_stream(source: SourceLike) -> bytes | memoryview | NDArray[np.uint8]:
-    """The stream's bytes from a path or a bytes-like object."""
+    """The stream's bytes from a path or a bytes-like object; an MCAP file (oitrack
+    export / record --mcap) gives the bytes of its raw channel."""
+    from oitrack import mcapio
+
     if isinstance(source, (bytes, bytearray, memoryview)):
+        if mcapio.is_mcap(source):
+            return mcapio.read_raw(bytes(source))
         return source
     if isinstance(source, np.ndarray):
         return np.ascontiguousarray(source, dtype=np.uint8)
@@ -192,6 +197,8 @@ def read_stream(source: SourceLike) -> bytes | memoryview | NDArray[np.uint8]:
         p = Path(source)
         if not p.exists():
             raise OSError(f"{source}: cannot open the input stream")
+        if mcapio.is_mcap(p):
+            return mcapio.read_raw(p)
         return p.read_bytes()
     raise ValueError(f"source must be a path or bytes, not {type(source).__name__}")
 
@@ -273,8 +280,11 @@ def _option(text: str) -> tuple[str, float]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--rig", required=True, help="rig file (JSON, rig-file.md)")
-    parser.add_argument("--input", required=True, help="recorded wire-protocol stream ('-' for stdin)")
+    parser.add_argument("--rig", default=None,
+                        help="rig file (JSON, rig-file.md); optional for an MCAP input with a rig attachment")
+    parser.add_argument("--input", required=True,
+                        help="recorded wire-protocol stream ('-' for stdin), or an MCAP file of oitrack export / "
+                             "record --mcap (its raw channel)")
     parser.add_argument("--filter", default="riekf", choices=FILTERS, help="estimator (default: riekf)")
     parser.add_argument("--out", default="-", help="TUM trajectory output (default: standard output)")
     parser.add_argument("--status", default=None, metavar="FILE",
@@ -303,7 +313,14 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--status - and --out - cannot both be standard output")
     source: SourceLike
     source = sys.stdin.buffer.read() if args.input == "-" else args.input
-    traj = replay(args.rig, source, args.filter, **dict(args.option))
+    rig = args.rig
+    if rig is None:
+        from oitrack import mcapio
+
+        rig = mcapio.read_rig(source) if mcapio.is_mcap(source) else None
+        if rig is None:
+            raise ValueError("--rig is required (the input is not an MCAP file with a rig.json attachment)")
+    traj = replay(rig, source, args.filter, **dict(args.option))
     if args.out == "-":
         data = np.column_stack([traj.t, traj.p, traj.q])
         np.savetxt(sys.stdout, data, fmt=_POSE_FMT)
