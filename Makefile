@@ -22,7 +22,7 @@ $(VENV)/.pydeps: pyproject.toml $(BUILD)/.sysdeps
 	@$(PIP) install scikit-build-core==1.1.2 pybind11==3.1.0 cmake==4.5.1 ninja==1.13.2
 	@$(PIP) install numpy==2.4.6 scipy==1.17.1 pyserial==3.5 tqdm==4.70.1 matplotlib==3.11.2 h5py==3.16.0 \
 	    pytest==9.2.0 pyigtl==0.3.4 pyyaml==6.0.5 mcap==1.6.0 mcap-ros2-support==0.6.0 \
-	    opencv-python-headless==5.1.0.95
+	    opencv-python-headless==5.1.0.95 rerun-sdk==0.46.1
 	@touch $@
 
 # Editable install with a fixed build folder: CMake rebuilds incrementally and

@@ -32,6 +32,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("calibrate", "oitrack.calibrate", "calibrate cameras, stereo rig, sensor unit"),
     ("emulate", "oitrack.emulate", "play a stream into a pseudo-terminal in real time"),
     ("record", "oitrack.record", "record a serial port's raw stream"),
+    ("view", "oitrack.view", "show a run in rerun: post hoc from a recording, or live from oitrack-rt --udp"),
     ("export", "oitrack.export", "export a recording and its replay as MCAP (ROS 2, Foxglove)"),
     ("report", "oitrack.report", "run the experiments and write a report"),
     ("rig", "oitrack.rig_check", "check a rig file (tool design); import and export calibrations (OpenCV, Kalibr, ROS)"),

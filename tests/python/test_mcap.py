@@ -191,3 +191,14 @@ def test_record_mcap_from_the_emulator(tmp_path: Path) -> None:
     traj = oitrack.replay(paths["rig"], paths["stream"])
     assert len(msgs["/oitrack/pose"]) == len(traj) > 0
     assert mcapio.read_rig(out) == paths["rig"].read_text()
+
+
+def test_rerun_reads_the_mcap(exported: dict[str, Path]) -> None:
+    """A reader other than the mcap library: rerun's MCAP loader decodes every message of every topic."""
+    rr_chunk = pytest.importorskip("rerun.chunk", reason="the view extra (rerun-sdk)")
+    rows: dict[str, int] = {}
+    for c in rr_chunk.McapReader(exported["mcap"]).stream().to_chunks():
+        if not c.is_static:
+            rows[c.entity_path] = rows.get(c.entity_path, 0) + c.num_rows
+    counts = {t: len(v) for t, v in by_topic(exported["mcap"]).items()}
+    assert {k: v for k, v in rows.items() if k.startswith("/oitrack/")} == counts
