@@ -376,6 +376,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration must be positive, got {args.duration}")
+    _rr()  # the extra, before any work
     if args.udp is not None:
         _address(args.udp)
         rig = None

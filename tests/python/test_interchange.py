@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -448,3 +449,41 @@ def test_import_into_an_existing_rig_checks_the_camera(tmp_path: Path, capsys: p
     assert rc == 2 and "no such rig file" in err
     rc, _, err = run(["rig", "export", str(rig), "--format", "ros", "--out", str(tmp_path / "x.yaml")], capsys)
     assert rc == 2 and "a ROS camera_info holds one camera: choose it with --camera INDEX" in err
+
+
+def test_calibrate_points_mono_writes_opencv_and_ros(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from test_calibrate import LEDS, synthesise, truth_rig, write_target
+
+    truth = truth_rig((1334.0, 1329.0, 515.3, 380.7), [-0.06, 0.03, 0.0, 0.0, 0.0], (1334.0, 1329.0, 515.3, 380.7),
+                      [], np.eye(3), [-0.2, 0.0, 0.0])
+    csv = tmp_path / "views.csv"
+    csv.write_text("view,camera,point,x,y\n" + "\n".join(synthesise(truth, 12, (0,), seed=5)) + "\n")
+    common = ["calibrate", "points", "--csv", str(csv), "--target", str(write_target(tmp_path / "t.csv", LEDS)),
+              "--name", "wii"]
+    assert run([*common, "--out", str(tmp_path / "cam.json")], capsys)[0] == 0
+    cam = json.loads((tmp_path / "cam.json").read_text())["camera"]
+    assert run([*common, "--out", str(tmp_path / "cam.yml"), "--format", "opencv"], capsys)[0] == 0
+    got = cv2_read(tmp_path / "cam.yml", "camera_matrix", "distortion_coefficients")
+    assert np.array_equal(got["camera_matrix"], np.array(cam["K"]))
+    assert np.array_equal(got["distortion_coefficients"].ravel(), np.array(cam["dist"]))
+    assert run([*common, "--out", str(tmp_path / "cam.yaml"), "--format", "ros"], capsys)[0] == 0
+    (info,) = ros.read(tmp_path / "cam.yaml").cameras
+    assert info.name == "wii" and np.array_equal(info.K, np.array(cam["K"]))
+
+
+@pytest.mark.parametrize("module,extra,args", [
+    ("yaml", "interchange", ["rig", "export", "RIG", "--format", "kalibr", "--out", "OUT"]),
+    ("mcap_ros2.writer", "mcap", ["export", "--mcap", "OUT", "--rig", "RIG", "--input", "STREAM"]),
+    ("rerun", "view", ["view", "--rig", "RIG", "--input", "STREAM", "--save", "OUT"]),
+])
+def test_a_missing_extra_is_one_line(module: str, extra: str, args: list[str], tmp_path: Path,
+                                     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    from oitrack.sim import ScenarioConfig, simulate
+
+    paths = simulate(ScenarioConfig(kind="static", duration=1.0, seed=1)).write(tmp_path / "run")
+    monkeypatch.setitem(sys.modules, module, None)  # import fails as if not installed
+    subst = {"RIG": str(paths["rig"]), "STREAM": str(paths["stream"]), "OUT": str(tmp_path / "out")}
+    rc, _, err = run([subst.get(a, a) for a in args], capsys)
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert f"pip install 'oitrack[{extra}]'" in err
+    assert not (tmp_path / "out").exists()
