@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import os
 import signal
 import socket
 import time
@@ -73,13 +74,22 @@ def open_recording(save: str | None = None, spawn: bool = False, connect: str | 
     rec = rr.RecordingStream(f"oitrack_{name}")
     sinks: list[Any] = []
     if save:
-        sinks.append(rr.FileSink(save))
+        folder = os.path.dirname(os.path.abspath(save))
+        if not os.path.isdir(folder):
+            raise OSError(f"--save {save}: the folder {folder} does not exist")
+        try:
+            sinks.append(rr.FileSink(save))
+        except RuntimeError as exc:  # rerun's own message, e.g. permission denied
+            raise OSError(f"--save {save}: cannot write the file ({exc})") from None
     if spawn:
         rr.spawn(connect=False, recording=rec)
         sinks.append(rr.GrpcSink())
     if connect:
         sinks.append(rr.GrpcSink(connect))
-    rr.set_sinks(*sinks, recording=rec)
+    try:
+        rr.set_sinks(*sinks, recording=rec)
+    except RuntimeError as exc:  # rerun's message: a file that cannot be created, a bad URL
+        raise OSError(f"cannot open the view's output ({exc})") from None
     return rec
 
 

@@ -153,6 +153,7 @@ def test_datagram_and_bad_use(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         parse_datagram(b"hello")
     for args, want in ((["--udp", "127.0.0.1:99999", "--save", "x.rrd"], "port in 0..65535"),
                        (["--udp", "127.0.0.1:0"], "nowhere to show the view"),
+                       (["--udp", "127.0.0.1:0", "--save", str(tmp_path / "no" / "x.rrd")], "does not exist"),
                        (["--input", str(tmp_path / "none.bin"), "--rig", str(tmp_path / "r.json"), "--save", "x.rrd"],
                         "cannot open")):
         assert main(["view", *args]) == 2, args
