@@ -17,8 +17,9 @@ chunks' log time is the newest device time seen so far (never decreasing,
 so reading in log-time order keeps the byte order). The rig file is the
 attachment ``rig.json`` (its bytes unchanged), and a metadata record
 ``oitrack`` names the filter. The pose covariance (x, y, z, rotation about
-x, y, z of camera 0's frame) is the diagonal of the filter's error
-covariance (position and attitude blocks), off-diagonal terms 0; the IMU
+x, y, z of camera 0's frame) comes from the diagonal of the filter's error
+covariance (:func:`pose_covariance`: each estimator's attitude error turned
+into a rotation about C's axes), position-attitude cross terms 0; the IMU
 covariances are the rig's noise densities squared × its rate (one sample's
 variance), ``orientation_covariance[0] = -1`` (no orientation).
 """
@@ -35,7 +36,7 @@ import numpy as np
 from oitrack._extras import require
 
 __all__ = ["MAGIC", "TOPICS", "MSGDEFS", "RawChunk", "split_raw", "write_mcap", "read_raw", "read_rig",
-           "is_mcap", "require_mcap"]
+           "is_mcap", "require_mcap", "pose_covariance"]
 
 #: The first bytes of every MCAP file.
 MAGIC = b"\x89MCAP0\r\n"
@@ -215,14 +216,34 @@ def _write_decoded(w: Any, schemas: dict[str, Any], rig: dict[str, Any], d: dict
         counts["blobs"] += 1
 
 
+def pose_covariance(traj: Any) -> np.ndarray:
+    """(n, 6, 6) ROS pose covariances (x, y, z, then rotation about camera 0's x, y, z axes, rad²)
+    from a Trajectory's covariance diagonal, in each estimator's error definition:
+    riekf and indirect keep δ, half the rotation vector in C (variance × 4); optical φ, the
+    rotation vector in C; mekf θ, the rotation vector in the body frame (turned into C:
+    R diag(σ²) Rᵀ). Position errors are p̂ − p for all; the cross terms are not in the diagonal (0)."""
+    n = len(traj)
+    cov = np.zeros((n, 6, 6))
+    idx = np.arange(3)
+    cov[:, idx, idx] = traj.cov_diag[:, 0:3]
+    att = traj.cov_diag[:, 6:9]
+    if traj.filter in ("riekf", "indirect"):
+        cov[:, idx + 3, idx + 3] = 4.0 * att
+    elif traj.filter == "mekf":
+        from scipy.spatial.transform import Rotation
+
+        R = Rotation.from_quat(traj.q).as_matrix() if n else np.zeros((0, 3, 3))
+        cov[:, 3:, 3:] = np.einsum("nij,nj,nkj->nik", R, att, R)
+    else:
+        cov[:, idx + 3, idx + 3] = att
+    return cov
+
+
 def _write_poses(w: Any, schemas: dict[str, Any], traj: Any, counts: dict[str, int]) -> None:
     from oitrack.replay import PoseStatus
 
     names = {int(s): s.name for s in PoseStatus}
-    cov = np.zeros((len(traj), 6, 6))
-    idx = np.arange(3)
-    cov[:, idx, idx] = traj.cov_diag[:, 0:3]
-    cov[:, idx + 3, idx + 3] = traj.cov_diag[:, 6:9]
+    cov = pose_covariance(traj)
     for i in range(len(traj)):
         ns = _ns(traj.t[i])
         p, q = traj.p[i].tolist(), traj.q[i].tolist()

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+import oitrack
 from oitrack import _core, mcapio
 from oitrack.cli import main
 
@@ -92,6 +93,9 @@ def test_poses_equal_the_tum_poses(exported: dict[str, Path]) -> None:
     cov = np.array(poses[-1].ros_msg.pose.covariance).reshape(6, 6)
     assert np.all(np.diag(cov) > 0) and np.count_nonzero(cov - np.diag(np.diag(cov))) == 0
     assert np.diag(cov)[:3].max() < 1e-4  # position σ below a centimetre at the end of the rail run
+    # riekf's attitude error is half the rotation vector: the rotation variance is 4 × its variance.
+    traj = oitrack.replay(exported["rig"], exported["stream"])
+    assert np.array_equal(np.diag(cov), np.concatenate([traj.cov_diag[-1, 0:3], 4.0 * traj.cov_diag[-1, 6:9]]))
     # Status: the words of `oitrack replay --status`, pose by pose.
     status = [line.split()[1] for line in exported["status"].read_text().splitlines()]
     got_status = [m.ros_msg.name for m in msgs["/oitrack/pose_status"]]
@@ -186,8 +190,6 @@ def test_record_mcap_from_the_emulator(tmp_path: Path) -> None:
     assert not Path(str(out) + ".part").exists()
     assert mcapio.read_raw(out) == paths["stream"].read_bytes()
     msgs = by_topic(out)
-    import oitrack
-
     traj = oitrack.replay(paths["rig"], paths["stream"])
     assert len(msgs["/oitrack/pose"]) == len(traj) > 0
     assert mcapio.read_rig(out) == paths["rig"].read_text()
@@ -202,3 +204,23 @@ def test_rerun_reads_the_mcap(exported: dict[str, Path]) -> None:
             rows[c.entity_path] = rows.get(c.entity_path, 0) + c.num_rows
     counts = {t: len(v) for t, v in by_topic(exported["mcap"]).items()}
     assert {k: v for k, v in rows.items() if k.startswith("/oitrack/")} == counts
+
+
+def test_pose_covariance_per_error_definition(rail_scenario: Any) -> None:
+    """The rotation block in rad² about camera 0's axes, whatever the estimator's attitude error."""
+    from scipy.spatial.transform import Rotation
+
+    sc = rail_scenario
+    riekf = oitrack.replay(sc.rig_json, sc.stream, "riekf")
+    mekf = oitrack.replay(sc.rig_json, sc.stream, "mekf")
+    i = len(mekf) // 2
+    c = mcapio.pose_covariance(mekf)[i]
+    r = Rotation.from_quat(mekf.q[i]).as_matrix()
+    assert np.allclose(c[3:, 3:], r @ np.diag(mekf.cov_diag[i, 6:9]) @ r.T, rtol=1e-12, atol=0)
+    assert np.allclose(np.linalg.eigvalsh(c[3:, 3:]), np.sort(mekf.cov_diag[i, 6:9]), rtol=1e-9)
+    assert np.array_equal(np.diag(c)[:3], mekf.cov_diag[i, 0:3])
+    # The same data through both filters: the same attitude uncertainty once riekf's half-angle δ is
+    # turned into a rotation (its raw variances are a quarter of the MEKF's).
+    j = int(np.searchsorted(riekf.t, mekf.t[i]))
+    ratio = np.trace(mcapio.pose_covariance(riekf)[j][3:, 3:]) / np.trace(c[3:, 3:])
+    assert 0.95 < ratio < 1.05, ratio
