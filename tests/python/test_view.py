@@ -160,3 +160,17 @@ def test_datagram_and_bad_use(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         err = capsys.readouterr().err
         assert len(err.splitlines()) == 1 and want in err, err
     assert not (tmp_path / "x.rrd").exists()
+
+
+def test_view_of_an_mcap_takes_its_rig_attachment(tmp_path: Path) -> None:
+    pytest.importorskip("mcap_ros2.writer", reason="the mcap extra")
+    sc = simulate(ScenarioConfig(kind="static", duration=2.0, seed=4))
+    paths = sc.write(tmp_path / "run")
+    mcap = tmp_path / "run.mcap"
+    assert main(["export", "--mcap", str(mcap), "--rig", str(paths["rig"]), "--input", str(paths["stream"])]) == 0
+    rrd = tmp_path / "run.rrd"
+    assert main(["view", "--input", str(mcap), "--save", str(rrd)]) == 0
+    ents = read_rrd(rrd)
+    traj = oitrack.replay(paths["rig"], paths["stream"])
+    assert ents["world/body"]["rows"] == len(traj) > 0
+    assert ents["world/cameras/0/image"]["static"] == 1
