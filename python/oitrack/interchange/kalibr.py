@@ -42,12 +42,12 @@ from __future__ import annotations
 
 import os
 import re
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from oitrack.interchange._model import Calibration, CameraModel, Extrinsic, ImuNoise
-from oitrack.interchange._yaml import dump_plain, integer, load, matrix, number, read_text
+from oitrack.interchange._yaml import dump_plain, fmt_float, integer, load, matrix, number, read_text
 
 __all__ = ["read_camchain", "write_camchain", "camchain_loads", "camchain_dumps", "read_imu", "imu_loads",
            "imu_dumps", "IMU_KEYS"]
@@ -185,13 +185,7 @@ def imu_dumps(imu: ImuNoise, rostopic: str = "/imu0") -> str:
     units = {"accelerometer_noise_density": "m/s^2/sqrt(Hz)", "accelerometer_random_walk": "m/s^3/sqrt(Hz)",
              "gyroscope_noise_density": "rad/s/sqrt(Hz)", "gyroscope_random_walk": "rad/s^2/sqrt(Hz)",
              "update_rate": "Hz"}
-    from oitrack.interchange._yaml import fmt_float
-
     for k, field in IMU_KEYS.items():
         lines.append(f"{k}: {fmt_float(getattr(imu, field))}  # {units[k]}, rig imu.{field}")
     lines.append(f"rostopic: {rostopic}")
     return "\n".join(lines) + "\n"
-
-
-def _imu_mapping(imu: ImuNoise) -> Mapping[str, float]:
-    return {k: getattr(imu, f) for k, f in IMU_KEYS.items()}
