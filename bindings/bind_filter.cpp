@@ -101,6 +101,7 @@ const std::map<std::string, Setter>& option_setters() {
       {"calib_time_offset", flag(&TrackerOptions::calib_time_offset)},
       {"calib_imu_position", flag(&TrackerOptions::calib_imu_position)},
       {"pose_in_marker_frame", flag(&TrackerOptions::pose_in_marker_frame)},
+      {"shock_jerk", number(&TrackerOptions::shock_jerk)},
       {"calib_sigma_time_offset", number(&TrackerOptions::calib_sigma_time_offset)},
       {"calib_sigma_imu_position", number(&TrackerOptions::calib_sigma_imu_position)},
   };
@@ -163,6 +164,7 @@ py::dict options_to_dict(const TrackerOptions& o) {
   d["calib_time_offset"] = o.calib_time_offset;
   d["calib_imu_position"] = o.calib_imu_position;
   d["pose_in_marker_frame"] = o.pose_in_marker_frame;
+  d["shock_jerk"] = o.shock_jerk;
   d["calib_sigma_time_offset"] = o.calib_sigma_time_offset;
   d["calib_sigma_imu_position"] = o.calib_sigma_imu_position;
   d["accel_noise"] = o.accel_noise;
@@ -224,6 +226,7 @@ py::dict tracker_stats(const TrackerStats& s) {
   d["reinitialisations"] = s.reinitialisations;
   d["reacquisitions"] = s.reacquisitions;
   d["divergences"] = s.divergences;
+  d["imu_shocks"] = s.imu_shocks;
   d["coasting_samples"] = s.coasting_samples;
   d["lost_samples"] = s.lost_samples;
   d["rewinds"] = s.rewinds;
@@ -254,6 +257,7 @@ enum class StatusReason : std::uint32_t {
   Initialising = status_reason::kInitialising,
   Lost = status_reason::kLost,
   Inconsistent = status_reason::kInconsistent,
+  Shock = status_reason::kShock,
 };
 
 /// The replay's columns as typed attributes (numpy arrays, one row per pose).
@@ -291,6 +295,7 @@ void wrap_filter(py::module_& m) {
       .value("INITIALISING", StatusReason::Initialising)
       .value("LOST", StatusReason::Lost)
       .value("INCONSISTENT", StatusReason::Inconsistent)
+      .value("SHOCK", StatusReason::Shock)
       .finalize();
 
   py::class_<ReplayColumns>(m, "ReplayColumns",

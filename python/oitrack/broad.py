@@ -28,11 +28,6 @@ MYON_ACCEL_NOISE = 3.3e-3  # m/s²/√Hz
 # motion, where the simulator's nearly equilateral 10 cm triangle cannot be
 # identified (identify_markers finds every labeling ambiguous).
 TRACKING_MARKERS = np.array([[0.16, 0.0, 0.03], [-0.06, 0.10, 0.03], [-0.10, -0.12, 0.03]])
-# Filter tuning for the fast trials: the rest-phase noise figures leave out
-# the real sensor's scale-factor and misalignment errors, which the fast
-# motion brings out, so the filter is tuned with larger white-noise densities
-# (the rig file calls these tuning parameters).
-FAST_TUNING = {"accel_noise": 0.1, "gyro_noise": 1e-3}
 
 
 @dataclass
@@ -192,5 +187,4 @@ def to_stream(
     return Scenario.from_core(d, {"broad_trial": trial.path or trial.name, **cfg})
 
 
-__all__ = ["BroadTrial", "load_trial", "to_stream", "MYON_GYRO_NOISE", "MYON_ACCEL_NOISE", "TRACKING_MARKERS",
-           "FAST_TUNING"]
+__all__ = ["BroadTrial", "load_trial", "to_stream", "MYON_GYRO_NOISE", "MYON_ACCEL_NOISE", "TRACKING_MARKERS"]

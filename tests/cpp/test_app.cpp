@@ -1112,9 +1112,15 @@ TEST(AppOptions, StatusCoastLimitAndIgtlOptions) {
 }
 
 TEST(AppOptions, PoseFrame) {
-  EXPECT_FALSE(parse({"--rig", "r", "--input", "x"}).pose_in_marker_frame);
+  const Options d = parse({"--rig", "r", "--input", "x"});
+  EXPECT_TRUE(d.pose_in_marker_frame);
+  EXPECT_TRUE(d.calib_imu_position);
+  EXPECT_TRUE(d.calib_time_offset);
   EXPECT_FALSE(parse({"--rig", "r", "--input", "x", "--pose-frame", "imu"}).pose_in_marker_frame);
-  EXPECT_TRUE(parse({"--rig", "r", "--input", "x", "--calib-imu-position", "--pose-frame=markers"}).pose_in_marker_frame);
+  EXPECT_TRUE(parse({"--rig", "r", "--input", "x", "--pose-frame=markers"}).pose_in_marker_frame);
+  EXPECT_FALSE(parse({"--rig", "r", "--input", "x", "--no-calib-imu-position"}).calib_imu_position);
+  EXPECT_TRUE(parse({"--rig", "r", "--input", "x", "--calib-imu-position"}).calib_imu_position);
+  EXPECT_FALSE(parse({"--rig", "r", "--input", "x", "--no-calib-time-offset"}).calib_time_offset);
   try {
     parse({"--rig", "r", "--input", "x", "--pose-frame", "tool"});
     ADD_FAILURE() << "accepted --pose-frame tool";

@@ -329,8 +329,9 @@ TEST_P(ImuOffset, SeventeenMillimetresFromWhereTheRigSays) {
   c.rig_marker_offset = off;
   const sim::ScenarioOutput sc = sim::run_scenario(c);
   TrackerOptions plain;
-  TrackerOptions lever;
-  lever.calib_imu_position = true;
+  plain.calib_imu_position = false;
+  TrackerOptions lever;  // the default: the IMU position estimated; its pose compared with the IMU's truth
+  lever.pose_in_marker_frame = false;
   const TrackedRun base = track(sc, plain);
   const TrackedRun on = track(sc, lever);
   ASSERT_FALSE(on.est.empty());

@@ -391,10 +391,14 @@ TEST(RigRanges, SensitivityErrorsAreOptionalAndReachTheFilter) {
   EXPECT_DOUBLE_EQ(cfg.gyro_sensitivity_error, 0.002);
   EXPECT_DOUBLE_EQ(cfg.sensitivity_horizon, 1.0 / tactical.camera.rate_hz);
   // ξ² grows by ε²|ω|²T: 0.002 of 10 rad/s over T.
-  const FilterConfig m = cfg.in_motion(Vec3(0.0, 10.0, 0.0), Vec3(3.0, 0.0, 0.0));
+  const FilterConfig m = cfg.in_motion(Vec3(0.0, 10.0, 0.0), Vec3(3.0, 0.0, 0.0), 0.004, false);
   EXPECT_NEAR(m.gyro_noise * m.gyro_noise,
               cfg.gyro_noise * cfg.gyro_noise + 0.002 * 0.002 * 100.0 * cfg.sensitivity_horizon, 1e-15);
   EXPECT_DOUBLE_EQ(m.accel_noise, cfg.accel_noise);  // ε_a = 0
+  // A shock sample: its whole reading doubted over its own interval, ξa² + |a|²Δt.
+  const FilterConfig k = cfg.in_motion(Vec3::Zero(), Vec3(3.0, 0.0, 4.0), 0.004, true);
+  EXPECT_NEAR(k.accel_noise * k.accel_noise, cfg.accel_noise * cfg.accel_noise + 25.0 * 0.004, 1e-15);
+  EXPECT_DOUBLE_EQ(k.gyro_noise, cfg.gyro_noise);
   expect_rejected(with([](json& j) { j["imu"]["gyro_sensitivity_error"] = 0.5; }),
                   {"'imu.gyro_sensitivity_error'", "0.5 is outside the plausible range [0, 0.2]"});
   expect_rejected(with([](json& j) { j["imu"]["accel_sensitivity_error"] = -0.01; }),

@@ -228,16 +228,17 @@ def test_handheld_with_hidden_marker_and_spurious_blobs() -> None:
 # --------------------------------------------------------------------------- BROAD hybrid-real
 
 
-# The tracking case: a scalene virtual marker triangle and the fast-motion
-# tuning (see oitrack.broad.TRACKING_MARKERS / FAST_TUNING for why).
+# The tracking case: a scalene virtual marker triangle (oitrack.broad.TRACKING_MARKERS)
+# and the rig's own noise figures: the rest-phase densities and the default
+# sensitivity errors (no tuning; the IMU position is not calibrated here).
 
 
 def test_broad_fast_translation(broad_dir: Any) -> None:
-    from oitrack.broad import FAST_TUNING, TRACKING_MARKERS, load_trial, to_stream
+    from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
 
     trial = load_trial(broad_dir / "15_undisturbed_fast_translation_A.hdf5")
     sc = to_stream(trial, markers=TRACKING_MARKERS)
-    ri = replay(sc.rig, sc.stream, "riekf", **FAST_TUNING)
+    ri = replay(sc.rig, sc.stream, "riekf")
     op = replay(sc.rig, sc.stream, "optical")
     assert np.isfinite(ri.p).all() and np.isfinite(ri.q).all()
     ep, eq = position_rmse(ri, sc), orientation_rmse_deg(ri, sc)
@@ -272,10 +273,11 @@ def _optical_clock_offset(trial: Any) -> float:
 
 # One sensor unit as built, for every trial: the broad module's rig (the myon
 # IMU's rest-phase noise figures, the rig's default sensitivity errors, the
-# scalene marker set fixed to the optical body frame), the online calibration
-# of the camera time offset and of the IMU's position, and poses reported in
-# the markers' frame (the frame the optical truth is of). No per-trial tuning.
-AS_BUILT = {"calib_imu_position": True, "pose_in_marker_frame": True}
+# scalene marker set fixed to the optical body frame) and the tracker's
+# defaults: the online calibration of the camera time offset and of the IMU's
+# position, poses in the markers' frame (the frame the optical truth is of).
+# No per-trial tuning.
+AS_BUILT: dict[str, Any] = {}
 
 
 @pytest.mark.parametrize("name", ["09_undisturbed_fast_rotation_with_breaks_B", "15_undisturbed_fast_translation_A",
@@ -318,15 +320,47 @@ def test_broad_as_built(broad_dir: Any, name: str) -> None:
     assert err[ok].max() <= 0.020
 
 
+def test_broad_tapping_as_built(broad_dir: Any) -> None:
+    """Trial 24: rotations while the IMU is tapped (accelerometer spikes to
+    158 m/s²). The taps are shocks, not motion: flagged, doubted by the
+    filter and never vouched for, so no OK pose is more than 20 mm off; with
+    the shock detection off, the integrated spikes give OK poses 28 mm off."""
+    from oitrack import StatusReason
+    from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
+
+    trial = load_trial(broad_dir / "24_disturbed_tapping_A.hdf5")
+    sc = to_stream(trial, markers=TRACKING_MARKERS)
+    op_p = position_rmse(replay(sc.rig, sc.stream, "optical"), sc)
+    figures = {}
+    for label, extra in (("shock detection", {}), ("without it", {"shock_jerk": 0.0})):
+        ri = replay(sc.rig, sc.stream, "riekf", **AS_BUILT, **extra)
+        i, j = _matched(ri, sc, SETTLE)
+        err = np.linalg.norm(ri.p[i] - sc.p[j], axis=1)
+        ok = ri.status[i] == 0
+        st = ri.stats["tracker"]
+        figures[label] = (float(np.sqrt(np.mean(err ** 2))), ok.mean(), err[ok].max(), st["divergences"], st["imu_shocks"],
+                          int(np.sum((ri.reasons & int(StatusReason.SHOCK)) != 0)))
+        print(f"\n[BROAD 24 as built, {label}] RMSE {figures[label][0] * 1e3:.2f} mm (optical only {op_p * 1e3:.2f} mm, "
+              f"ratio {figures[label][0] / op_p:.3f}); OK {100 * ok.mean():.1f} %, worst OK {err[ok].max() * 1e3:.1f} mm; "
+              f"divergences {st['divergences']}; IMU shocks {st['imu_shocks']}")
+    rmse, ok_share, worst_ok, divergences, shocks, shock_poses = figures["shock detection"]
+    assert shocks > 0 and shock_poses > 0 and figures["without it"][4] == 0
+    assert worst_ok <= 0.020 and ok_share >= 0.90
+    assert rmse <= op_p / 4.0
+    assert divergences < figures["without it"][3]
+    assert figures["without it"][2] > 0.020  # the integrated taps, vouched for
+
+
 def test_broad_as_built_needs_the_online_calibration(broad_dir: Any) -> None:
-    """Without the online IMU-position calibration the fast rotations of trial
-    09 (up to 21 rad/s about an IMU some mm off the markers' origin) diverge."""
+    """Without the online IMU-position calibration (on by default) the fast
+    rotations of trial 09 (up to 21 rad/s about an IMU some mm off the
+    markers' origin) diverge."""
     from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
 
     trial = load_trial(broad_dir / "09_undisturbed_fast_rotation_with_breaks_B.hdf5")
     sc = to_stream(trial, markers=TRACKING_MARKERS)
     on = replay(sc.rig, sc.stream, "riekf", **AS_BUILT)
-    plain = replay(sc.rig, sc.stream, "riekf")
+    plain = replay(sc.rig, sc.stream, "riekf", calib_imu_position=False)
     e_on, e_plain = position_rmse(on, sc), position_rmse(plain, sc)
     print(f"\n[BROAD 09 as built] RMSE {e_on * 1e3:.2f} mm with the IMU-position calibration, {e_plain * 1e3:.2f} mm "
           f"without ({plain.stats['tracker']['divergences']} divergences)")

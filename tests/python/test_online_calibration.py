@@ -48,10 +48,11 @@ def test_trajectory_carries_the_calibration(imperfect_unit: dict) -> None:
     tracker = traj.stats["tracker"]
     assert tracker["calib_time_offset"] and tracker["calib_imu_position"]
     assert "online calibration: camera time offset" in tracker["summary"]
-    # Off: no columns (and the default leaves the IMU position alone).
-    plain = replay(sc.rig, sc.stream, calib_time_offset=False)
+    # Both off: no columns. The default estimates both.
+    plain = replay(sc.rig, sc.stream, calib_time_offset=False, calib_imu_position=False)
     assert plain.calibration.shape == (0, 4)
     assert not plain.stats["tracker"]["calib_imu_position"]
+    assert replay(sc.rig, sc.stream).stats["tracker"]["calib_imu_position"]
 
 
 def test_calibrate_online_writes_the_rig_back(imperfect_unit: dict, capsys: pytest.CaptureFixture[str]) -> None:
@@ -95,16 +96,16 @@ def test_calibrate_online_refuses_what_the_recording_cannot_tell(tmp_path: Path,
 
 
 def test_poses_in_the_marker_frame_are_ok_before_the_imu_position_is_known(imperfect_unit: dict) -> None:
-    """With `pose_in_marker_frame` the pose is of the frame the rig's markers
-    define, which the cameras fix from the first frames, while the IMU's own
+    """With `pose_in_marker_frame` (the default) the pose is of the frame the rig's
+    markers define, which the cameras fix from the first frames, while the IMU's own
     origin stays as uncertain as its prior until the tool has turned: so the
     IMU-frame poses of the first seconds are not OK, the marker-frame ones are
     (and both are right where they are OK)."""
     from scipy.spatial.transform import Rotation
 
     sc = imperfect_unit["sc"]
-    imu = replay(sc.rig, sc.stream, calib_imu_position=True)
-    mk = replay(sc.rig, sc.stream, calib_imu_position=True, pose_in_marker_frame=True)
+    imu = replay(sc.rig, sc.stream, pose_in_marker_frame=False)
+    mk = replay(sc.rig, sc.stream)
     assert mk.in_marker_frame and not imu.in_marker_frame
     for tr, frame in ((imu, "IMU"), (mk, "marker")):
         j = np.minimum(np.searchsorted(sc.t, tr.t - 1e-7), len(sc.t) - 1)

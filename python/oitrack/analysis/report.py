@@ -385,8 +385,8 @@ def _broad_recording(path: Path, cfg: ReportConfig) -> Recording:
         start = max(0, first - int(2.0 * trial.rate))
         trial = trial.slice(start, start + int(cfg.broad_duration * trial.rate))
     # The tracking case of the tests (test_accuracy.py): identifiable virtual
-    # markers, and the fast-motion tuning written to the rig.
-    sc = broad.to_stream(trial, seed=cfg.seed, markers=broad.TRACKING_MARKERS, **broad.FAST_TUNING)
+    # markers; the rig's rest-phase noise figures and default sensitivity errors.
+    sc = broad.to_stream(trial, seed=cfg.seed, markers=broad.TRACKING_MARKERS)
     return recording_from_scenario(sc, path)
 
 

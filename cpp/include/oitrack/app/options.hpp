@@ -33,8 +33,8 @@ struct Options {
   double stats_s = 0.0;   // 0 = no periodic line
   double coast_limit_s = 0.5;  // --coast-limit → TrackerOptions::coast_limit_s
   bool calib_time_offset = true;    // --no-calib-time-offset → TrackerOptions::calib_time_offset
-  bool calib_imu_position = false;  // --calib-imu-position → TrackerOptions::calib_imu_position
-  bool pose_in_marker_frame = false;  // --pose-frame markers → TrackerOptions::pose_in_marker_frame
+  bool calib_imu_position = true;    // --no-calib-imu-position → TrackerOptions::calib_imu_position
+  bool pose_in_marker_frame = true;  // --pose-frame imu|markers → TrackerOptions::pose_in_marker_frame
   bool realtime = false;
   bool queue_handoff = false;  // --handoff queue
   bool busy_poll = false;      // --busy-poll
@@ -65,11 +65,11 @@ inline const char* usage_text() {
          "                        frame before poses become INVALID (default 0.5; 0 < S <= 3600)\n"
          "  --no-calib-time-offset  do not estimate the camera time offset online (it is on:\n"
          "                        the summary gives its value; `oitrack calibrate online` writes it)\n"
-         "  --calib-imu-position  also estimate the IMU's position relative to the markers\n"
-         "                        online (needs the tool to turn; off by default)\n"
-         "  --pose-frame F        imu (default): the pose of the IMU body frame; markers: of the\n"
-         "                        frame the rig's markers define (differs from imu only with\n"
-         "                        --calib-imu-position, by the estimated IMU offset)\n"
+         "  --no-calib-imu-position  do not estimate the IMU's position relative to the markers\n"
+         "                        online (it is on: observable while the tool turns)\n"
+         "  --pose-frame F        markers (default): the pose of the body frame as the rig's\n"
+         "                        markers define it; imu: of the IMU's own frame as the online\n"
+         "                        calibration locates it (INVALID until the tool has turned)\n"
          "  --predict MS          extrapolate each output pose MS milliseconds ahead (constant\n"
          "                        acceleration and body rate); the line's t is then t + MS\n"
          "  --udp HOST:PORT       also send each pose as one UDP datagram: its TUM line's 8\n"
@@ -183,9 +183,11 @@ inline Options parse_options(int argc, const char* const* argv) {
       o.igtl_device = need("a device name");
       check_igtl_device(o.igtl_device);
       have_igtl_device = true;
-    } else if (a == "--no-calib-time-offset" || a == "--calib-imu-position") {
+    } else if (a == "--no-calib-time-offset" || a == "--no-calib-imu-position" || a == "--calib-imu-position") {
+      // --calib-imu-position: the default since the marker-frame pose; kept for old command lines.
       if (inline_value) throw UsageError(a + " takes no value");
-      (a == "--calib-imu-position" ? o.calib_imu_position : o.calib_time_offset) = a == "--calib-imu-position";
+      if (a == "--no-calib-time-offset") o.calib_time_offset = false;
+      else o.calib_imu_position = a == "--calib-imu-position";
     } else if (a == "--pose-frame") {
       const std::string v = need("imu or markers");
       if (v != "imu" && v != "markers") throw UsageError("--pose-frame: '" + v + "' is not imu or markers");

@@ -48,13 +48,17 @@ struct FilterConfig {
 
   bool motion_dependent() const { return gyro_sensitivity_error > 0.0 || accel_sensitivity_error > 0.0; }
 
-  /// The figures for one step with bias-corrected rate w and kinematic
-  /// acceleration a (either frame: only their norms count).
-  FilterConfig in_motion(const Vec3& w, const Vec3& a) const {
+  /// The figures for one step of length dt with bias-corrected rate w and
+  /// kinematic acceleration a (either frame: only their norms count). A
+  /// shock sample (ImuSample::shock: an impact rings the sensor, and what it
+  /// reads is not the tool's motion) is doubted as a whole over its own
+  /// interval: ξa² grows by |a|²dt, so that one sample adds |a|dt to σ_v.
+  FilterConfig in_motion(const Vec3& w, const Vec3& a, double dt, bool shock) const {
     FilterConfig c = *this;
     const double eg = gyro_sensitivity_error, ea = accel_sensitivity_error, T = sensitivity_horizon;
     c.gyro_noise = std::sqrt(gyro_noise * gyro_noise + eg * eg * w.squaredNorm() * T);
-    c.accel_noise = std::sqrt(accel_noise * accel_noise + ea * ea * a.squaredNorm() * T);
+    c.accel_noise =
+        std::sqrt(accel_noise * accel_noise + a.squaredNorm() * (ea * ea * T + (shock ? std::max(dt, 0.0) : 0.0)));
     return c;
   }
 };

@@ -788,7 +788,7 @@ class MarkerFilter : public Estimator {
     if (Phi) *Phi = Model::transition(lin).dense();
     if (Qd) {
       Qd->setZero();
-      Model::add_noise(lin, noise_config(u), Qd);
+      Model::add_noise(lin, noise_config(u, dt), Qd);
     }
   }
 
@@ -876,9 +876,9 @@ class MarkerFilter : public Estimator {
 
   /// The noise figures of a step with input u: the rig's, grown with the
   /// rate and acceleration by the sensitivity errors (estimator.hpp).
-  OITRACK_KERNEL_INLINE FilterConfig noise_config(const ImuSample& u) const {
-    if (!cfg_.motion_dependent()) return cfg_;
-    return cfg_.in_motion(u.gyro - x_.bw, x_.q * (u.accel - x_.ba) + cfg_.gravity);
+  OITRACK_KERNEL_INLINE FilterConfig noise_config(const ImuSample& u, double dt) const {
+    if (!cfg_.motion_dependent() && !u.shock) return cfg_;
+    return cfg_.in_motion(u.gyro - x_.bw, x_.q * (u.accel - x_.ba) + cfg_.gravity, dt, u.shock);
   }
 
   /// One prediction into x and spare(): Φ P Φᵀ + Q_d on the upper triangle of
@@ -891,7 +891,7 @@ class MarkerFilter : public Estimator {
     PaddedMat15 Pn;
     const StructuredPhi F = Model::transition(lin);
     Kernels::phi_p_phit(cov().data(), F.blocks(), &Pn);
-    Model::add_noise(lin, noise_config(u), UpperSink{&Pn});
+    Model::add_noise(lin, noise_config(u, dt), UpperSink{&Pn});
     // Online calibration: P_xc ← Φ P_xc with the same Φ (online_calibration.hpp).
     if (aug_) pxc_next_ = F.apply(cal_.Pxc);
     return Kernels::store_upper_symmetric(Pn, spare().data()) && x->finite() && (!aug_ || pxc_next_.allFinite());

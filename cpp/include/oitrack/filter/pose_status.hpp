@@ -24,6 +24,7 @@ constexpr std::uint32_t kAmbiguous = 1u << 6;      // identification left severa
 constexpr std::uint32_t kInitialising = 1u << 7;   // (re-)initialised, the filter has not converged yet
 constexpr std::uint32_t kLost = 1u << 8;           // track lost: identifying again
 constexpr std::uint32_t kInconsistent = 1u << 9;   // the last camera frame's innovations failed the NIS test
+constexpr std::uint32_t kShock = 1u << 10;         // an IMU shock (impact) since the last accepted camera frame
 }  // namespace status_reason
 
 inline const char* to_string(PoseStatus s) {
@@ -39,7 +40,7 @@ inline const char* to_string(PoseStatus s) {
 inline std::string reasons_to_string(std::uint32_t r) {
   static const char* const names[] = {"coasting",      "coast-limit", "saturated", "diverged",
                                       "clock-jump",    "device-reset", "ambiguous", "initialising",
-                                      "lost",          "inconsistent"};
+                                      "lost",          "inconsistent", "shock"};
   std::string s;
   for (unsigned k = 0; k < sizeof names / sizeof names[0]; ++k)
     if (r & (1u << k)) {

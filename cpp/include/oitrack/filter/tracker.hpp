@@ -154,21 +154,29 @@ struct TrackerOptions {
   double ok_sigma_p = 0.003;      // m: position σ (largest axis) above which a pose is not verified
   double ok_sigma_deg = 1.0;      // °: attitude σ above which a pose is not verified
   double max_imu_gap_s = 0.25;    // s: an IMU clock jump beyond this holds the pose and re-initialises
+  // An IMU shock: the specific force changes between two samples faster than
+  // this (m/s³). A hand-held tool's rigid motion stays below a few thousand
+  // (BROAD's fast trials: 2,000–7,300 at most); an impact on the housing
+  // rings the sensor at tens of thousands. The sample is doubted in the
+  // filter (estimator.hpp) and poses are INVALID ("shock") until the next
+  // accepted camera frame. 0: off.
+  double shock_jerk = 2.0e4;
   // Online calibration by state augmentation (online_calibration.hpp; the
   // RIEKF and the MEKF): the camera time offset beyond the rig's
   // camera.time_offset, and the IMU's position relative to the markers
-  // (observable only while the tool rotates, so off unless asked).
+  // (observable only while the tool rotates; harmless while it does not,
+  // since the pose is of the markers' frame by default).
   bool calib_time_offset = true;
-  bool calib_imu_position = false;
+  bool calib_imu_position = true;
   double calib_sigma_time_offset = 0.01;   // s, prior σ
   double calib_sigma_imu_position = 0.02;  // m, prior σ per axis
-  // The frame the pose is of: false, the IMU body frame (tracker-cli.md);
-  // true, the frame the rig's markers define (where the rig says the IMU
-  // is: the tool as designed). They differ by the online marker offset b̂
-  // only, so they are the same without calib_imu_position. With it, the
-  // IMU origin stays as uncertain as b̂ until the tool turns, while the
-  // markers' frame is known from the first frames.
-  bool pose_in_marker_frame = false;
+  // The frame the pose is of: true (default), the body frame B as the rig's
+  // markers define it (where the rig says the IMU is: the tool as designed);
+  // false, the IMU's own frame as the online calibration locates it. They
+  // differ by the online marker offset b̂ only, so they are the same without
+  // calib_imu_position. The IMU's own origin stays as uncertain as b̂ until
+  // the tool turns, while the markers' frame is known from the first frames.
+  bool pose_in_marker_frame = true;
   // Noise overrides for the filter (0: the rig's figures).
   double accel_noise = 0.0, gyro_noise = 0.0, accel_bias_walk = 0.0, gyro_bias_walk = 0.0;
 };
@@ -190,7 +198,7 @@ struct Estimate {
   Vec3 ba = Vec3::Zero(), bw = Vec3::Zero();
   Vec3 w_body = Vec3::Zero();  // ω_m − ω̂_b, B, rad/s
   Vec3 a = Vec3::Zero();       // G + R(q̂)(a_m − â_b): acceleration in C, m/s²
-  Vec15 P_diag = Vec15::Zero();  // in the estimator's error definition
+  Vec15 P_diag = Vec15::Zero();  // in the estimator's error definition (position: of the reported point)
   // Online calibration (zero when off): [t̂_d (s), b̂ (m, B)] and their σ.
   VecC calib = VecC::Zero(), calib_sigma = VecC::Zero();
   std::uint32_t flags = 0;
@@ -233,6 +241,7 @@ struct TrackerStats {
   std::uint64_t clock_jumps = 0;        // forward IMU clock jumps beyond max_imu_gap_s: pose held
   std::uint64_t device_resets = 0;      // device resets seen (Frame::device_epoch)
   std::uint64_t imu_saturated = 0;      // IMU samples with a count at the sensor's range
+  std::uint64_t imu_shocks = 0;         // IMU samples flagged as a shock (TrackerOptions::shock_jerk)
   // Why identification failed before the first pose (for "never a silent zero").
   std::uint64_t id_fail_cameras = 0;    // markers in fewer than two cameras
   std::uint64_t id_fail_markers = 0;    // fewer than three markers seen by two cameras
@@ -281,6 +290,7 @@ struct TrackerStats {
     if (clock_jumps) s += "; IMU clock jumps " + u(clock_jumps);
     if (device_resets) s += "; device resets " + u(device_resets);
     if (imu_saturated) s += "; IMU saturated samples " + u(imu_saturated);
+    if (imu_shocks) s += "; IMU shocks " + u(imu_shocks);
     if (gravity_estimated) s += "; gravity estimated at rest";
     if (calib_time_offset || calib_imu_position) s += "; " + calibration_summary();
     if (poses == 0 && camera > 0) s += "; no pose: " + no_pose_cause(0.0);
@@ -403,6 +413,7 @@ class Tracker {
                   "Tracker: coast_limit_s must be positive.");
     OITRACK_CHECK(std::isfinite(opt.max_imu_gap_s) && opt.max_imu_gap_s > 0.0,
                   "Tracker: max_imu_gap_s must be positive.");
+    OITRACK_CHECK(std::isfinite(opt.shock_jerk) && opt.shock_jerk >= 0.0, "Tracker: shock_jerk must be ≥ 0 (0: off).");
     cam_period2_ = 2.0 / rig.camera.rate_hz;
     {
       // The estimator's attitude error for a known small rotation (RIEKF:
@@ -484,6 +495,13 @@ class Tracker {
     ++n_hist_;
     e.t = u.t;
     e.u = u;
+    if (n_hist_ > 1 && opt_.shock_jerk > 0.0) {
+      const ImuSample& prev = hist_at(n_hist_ - 2).u;
+      if ((u.accel - prev.accel).norm() > opt_.shock_jerk * (u.t - prev.t)) {
+        e.u.shock = true;
+        ++stats_.imu_shocks;
+      }
+    }
     e.has_state = false;
     e.flags = 0;
     prune_events();
@@ -589,6 +607,7 @@ class Tracker {
   struct TrackStatus {
     double last_corr_t = 0.0;
     double last_saturated_t = -std::numeric_limits<double>::infinity();
+    double last_shock_t = -std::numeric_limits<double>::infinity();
     int nis_fail_run = 0;
     int verified = 0;  // corrections since the last (re-)initialisation
     std::uint32_t hold_reason = 0;  // status_reason bits; non-zero: the pose is held
@@ -719,6 +738,7 @@ class Tracker {
           last_saturated_t_ = h.t;
           if (!hold_reason_) enter_hold(status_reason::kSaturated, est_->time());
         }
+        if (h.u.shock) last_shock_t_ = h.t;
         if (!hold_reason_) {
           const double dt = h.t - est_->time();
           if (dt > opt_.max_imu_gap_s) enter_hold(status_reason::kClockJump, est_->time());
@@ -741,13 +761,14 @@ class Tracker {
   }
 
   TrackStatus status() const {
-    return TrackStatus{last_corr_t_, last_saturated_t_, nis_fail_run_, verified_, hold_reason_, lost_, diverged_,
-                       converged_, ambiguous_};
+    return TrackStatus{last_corr_t_, last_saturated_t_, last_shock_t_, nis_fail_run_, verified_, hold_reason_,
+                       lost_,        diverged_,         converged_,    ambiguous_};
   }
   // held: the state stored with s (the held pose when s is a hold).
   void restore_status(const TrackStatus& s, const NavState& held) {
     last_corr_t_ = s.last_corr_t;
     last_saturated_t_ = s.last_saturated_t;
+    last_shock_t_ = s.last_shock_t;
     nis_fail_run_ = s.nis_fail_run;
     verified_ = s.verified;
     hold_reason_ = s.hold_reason;
@@ -1292,6 +1313,7 @@ class Tracker {
       out->p += r;
       out->v += wr;
       out->a += w.cross(wr);
+      out->P_diag.segment<3>(kP) = marker_origin_cov_diag(h.P, h.cal, x.q);  // of the reported point
     }
     std::uint32_t f = next_flags_;
     next_flags_ = 0;
@@ -1308,6 +1330,7 @@ class Tracker {
     if (since > cam_period2_) r |= sr::kCoasting;
     if (since > opt_.coast_limit_s) r |= sr::kCoastLimit;
     if (last_saturated_t_ >= last_corr_t_) r |= sr::kSaturated;
+    if (last_shock_t_ >= last_corr_t_) r |= sr::kShock;
     // Not converged since a (re-)initialisation, or (while camera frames come)
     // a pose block too uncertain to vouch for, e.g. between the first frames
     // after a re-initialisation, while the velocity is still unknown.
@@ -1375,6 +1398,7 @@ class Tracker {
   bool lost_ = false, diverged_ = false;
   NavState last_good_;
   double last_saturated_t_ = -std::numeric_limits<double>::infinity();
+  double last_shock_t_ = -std::numeric_limits<double>::infinity();
   std::uint32_t hold_reason_ = 0;  // non-zero: the pose is held (status_reason bits)
   NavState held_x_;
   bool converged_ = false;

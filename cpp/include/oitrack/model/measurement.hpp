@@ -19,6 +19,7 @@ struct ImuSample {
   Vec3 gyro = Vec3::Zero();   // rad/s
   Vec3 accel = Vec3::Zero();  // m/s²
   bool saturated = false;     // a raw count at the sensor's range (the value is a bound, not a reading)
+  bool shock = false;         // the specific force jumped faster than a hand-held tool moves (an impact)
 };
 
 /// One unlabeled blob in one camera (distorted pixel coordinates as measured).
