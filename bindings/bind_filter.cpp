@@ -90,6 +90,8 @@ void bind_options(py::module_& m) {
       .field("gyro_bias_walk", &O::gyro_bias_walk, "0: the rig's")
       .field("calib_time_offset", &O::calib_time_offset, "estimate the camera time offset online")
       .field("calib_imu_position", &O::calib_imu_position, "estimate the IMU's position to the markers online")
+      .field("pose_in_marker_frame", &O::pose_in_marker_frame, "poses of the rig's marker frame, not the IMU's own")
+      .field("shock_jerk", &O::shock_jerk, "m/s3, a change of the specific force faster than this is a shock; 0: off")
       .field("calib_sigma_time_offset", &O::calib_sigma_time_offset, "s, prior sigma")
       .field("calib_sigma_imu_position", &O::calib_sigma_imu_position, "m, prior sigma per axis")
       .finish();
@@ -131,6 +133,7 @@ void bind_stats(py::module_& m) {
       .readonly("clock_jumps", &S::clock_jumps, "forward IMU clock jumps beyond max_imu_gap_s")
       .readonly("device_resets", &S::device_resets, "device resets seen")
       .readonly("imu_saturated", &S::imu_saturated, "IMU samples with a count at the sensor's range")
+      .readonly("imu_shocks", &S::imu_shocks, "IMU samples flagged as a shock (shock_jerk)")
       .readonly("id_fail_cameras", &S::id_fail_cameras, "identification failed: markers in fewer than two cameras")
       .readonly("id_fail_markers", &S::id_fail_markers, "... fewer than three markers seen by two cameras")
       .readonly("id_fail_ambiguous", &S::id_fail_ambiguous, "... several labelings fit equally well")
@@ -145,6 +148,7 @@ void bind_stats(py::module_& m) {
       .readonly("gravity", &S::gravity, "G in C used by the filter, m/s2")
       .readonly("calib_time_offset", &S::calib_time_offset, "the time-offset calibration ran")
       .readonly("calib_imu_position", &S::calib_imu_position, "the IMU-position calibration ran")
+      .readonly("pose_in_marker_frame", &S::pose_in_marker_frame, "poses are of the rig's marker frame")
       .readonly("rig_time_offset", &S::rig_time_offset, "the rig's camera.time_offset, s")
       .readonly("calibration", &S::calib, "newest online calibration [time offset s, marker offset x y z m]")
       .readonly("calibration_sigma", &S::calib_sigma, "its standard deviations")
@@ -177,6 +181,7 @@ enum class StatusReason : std::uint32_t {
   Initialising = status_reason::kInitialising,
   Lost = status_reason::kLost,
   Inconsistent = status_reason::kInconsistent,
+  Shock = status_reason::kShock,
 };
 
 /// The replay's columns as typed attributes (numpy arrays, one row per pose).
@@ -214,6 +219,7 @@ void wrap_filter(py::module_& m) {
       .value("INITIALISING", StatusReason::Initialising)
       .value("LOST", StatusReason::Lost)
       .value("INCONSISTENT", StatusReason::Inconsistent)
+      .value("SHOCK", StatusReason::Shock)
       .finalize();
 
   py::native_enum<EstimatorKind>(m, "EstimatorKind", "enum.Enum", "The estimators (filter/estimator.hpp).")

@@ -142,18 +142,32 @@ class Trajectory:
     def coasting(self) -> NDArray[np.bool_]:
         return (self.flags & FLAG_COASTING) != 0
 
-    def marker_origin(self) -> Array:
-        """(n, 3) the origin of the rig's marker coordinates in C: ``p`` plus the
-        online marker offset b̂ turned into C (markers sit at Bm + b̂ in the IMU
-        frame, so the rig's origin is at p + R(q)·b̂). Equals ``p`` without
-        the IMU-position calibration. This is the point an optical tracker of
-        the same markers reports."""
+    @property
+    def in_marker_frame(self) -> bool:
+        """Whether the poses are of the rig's marker frame (tracker option
+        ``pose_in_marker_frame`` with ``calib_imu_position``) rather than of
+        the IMU body frame."""
+        return bool(self.stats["tracker"]["pose_in_marker_frame"])
+
+    def _offset_in_c(self) -> Array:
+        """(n, 3) the online marker offset b̂ turned into C, R(q)·b̂ (zeros without it)."""
         if self.calibration.shape[0] != len(self):
-            return self.p
+            return np.zeros_like(self.p)
         b = self.calibration[:, 1:]
         u, w = self.q[:, :3], self.q[:, 3:4]
         t = 2.0 * np.cross(u, b)
-        return self.p + b + w * t + np.cross(u, t)
+        return b + w * t + np.cross(u, t)
+
+    def marker_origin(self) -> Array:
+        """(n, 3) the origin of the rig's marker coordinates in C (markers sit
+        at Bm + b̂ in the IMU frame, so it is at p_IMU + R(q)·b̂). This is the
+        point an optical tracker of the same markers reports; ``p`` itself
+        when the poses are in the marker frame."""
+        return self.p if self.in_marker_frame else self.p + self._offset_in_c()
+
+    def imu_origin(self) -> Array:
+        """(n, 3) the IMU's origin in C: ``p`` unless the poses are in the marker frame."""
+        return self.p - self._offset_in_c() if self.in_marker_frame else self.p
 
     def status_of(self, i: int) -> "PoseStatus":
         """The status of pose i as a :class:`PoseStatus`."""
@@ -204,8 +218,13 @@ def rig_json(rig: RigLike) -> str:
 
 
 def read_stream(source: SourceLike) -> bytes | bytearray | memoryview | NDArray[np.uint8]:
-    """The stream's bytes from a path or a bytes-like object."""
+    """The stream's bytes from a path or a bytes-like object; an MCAP file (oitrack
+    export / record --mcap) gives the bytes of its raw channel."""
+    from oitrack import mcapio
+
     if isinstance(source, (bytes, bytearray, memoryview)):
+        if mcapio.is_mcap(source):
+            return mcapio.read_raw(bytes(source))
         return source
     if isinstance(source, np.ndarray):
         return np.ascontiguousarray(source, dtype=np.uint8)
@@ -213,6 +232,8 @@ def read_stream(source: SourceLike) -> bytes | bytearray | memoryview | NDArray[
         p = Path(source)
         if not p.exists():
             raise OSError(f"{source}: cannot open the input stream")
+        if mcapio.is_mcap(p):
+            return mcapio.read_raw(p)
         return p.read_bytes()
     raise ValueError(f"source must be a path or bytes, not {type(source).__name__}")
 
@@ -309,8 +330,11 @@ def _option(text: str) -> tuple[str, float]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--rig", required=True, help="rig file (JSON, rig-file.md)")
-    parser.add_argument("--input", required=True, help="recorded wire-protocol stream ('-' for stdin)")
+    parser.add_argument("--rig", default=None,
+                        help="rig file (JSON, rig-file.md); optional for an MCAP input with a rig attachment")
+    parser.add_argument("--input", required=True,
+                        help="recorded wire-protocol stream ('-' for stdin), or an MCAP file of oitrack export / "
+                             "record --mcap (its raw channel)")
     parser.add_argument("--filter", default="riekf", choices=FILTERS, help="estimator (default: riekf)")
     parser.add_argument("--out", default="-", help="TUM trajectory output (default: standard output)")
     parser.add_argument("--status", default=None, metavar="FILE",
@@ -339,7 +363,14 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--status - and --out - cannot both be standard output")
     source: SourceLike
     source = sys.stdin.buffer.read() if args.input == "-" else args.input
-    traj = replay(args.rig, source, args.filter, options=tracker_options(None, None, **dict(args.option)))
+    rig = args.rig
+    if rig is None:
+        from oitrack import mcapio
+
+        rig = mcapio.read_rig(source) if mcapio.is_mcap(source) else None
+        if rig is None:
+            raise ValueError("--rig is required (the input is not an MCAP file with a rig.json attachment)")
+    traj = replay(rig, source, args.filter, options=tracker_options(None, None, **dict(args.option)))
     if args.out == "-":
         sys.stdout.write(traj.tum_lines())
         sys.stdout.flush()

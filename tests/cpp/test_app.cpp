@@ -1111,6 +1111,25 @@ TEST(AppOptions, StatusCoastLimitAndIgtlOptions) {
     EXPECT_NE(help.find(k), std::string::npos) << k;
 }
 
+TEST(AppOptions, PoseFrame) {
+  const Options d = parse({"--rig", "r", "--input", "x"});
+  EXPECT_TRUE(d.pose_in_marker_frame);
+  EXPECT_TRUE(d.calib_imu_position);
+  EXPECT_TRUE(d.calib_time_offset);
+  EXPECT_FALSE(parse({"--rig", "r", "--input", "x", "--pose-frame", "imu"}).pose_in_marker_frame);
+  EXPECT_TRUE(parse({"--rig", "r", "--input", "x", "--pose-frame=markers"}).pose_in_marker_frame);
+  EXPECT_FALSE(parse({"--rig", "r", "--input", "x", "--no-calib-imu-position"}).calib_imu_position);
+  EXPECT_TRUE(parse({"--rig", "r", "--input", "x", "--calib-imu-position"}).calib_imu_position);
+  EXPECT_FALSE(parse({"--rig", "r", "--input", "x", "--no-calib-time-offset"}).calib_time_offset);
+  try {
+    parse({"--rig", "r", "--input", "x", "--pose-frame", "tool"});
+    ADD_FAILURE() << "accepted --pose-frame tool";
+  } catch (const UsageError& e) {
+    EXPECT_EQ(std::string(e.what()), "--pose-frame: 'tool' is not imu or markers");
+  }
+  EXPECT_NE(usage_text().find("--pose-frame F"), std::string::npos);
+}
+
 TEST(AppStatusLine, StatusLineAndDatagramCarryTheLinesTime) {
   char line[160];
   const int n = format_tum_line(line, sizeof line, 4294.967297, Vec3(0.1, -0.2, 1.3), Quat(0.9, 0.1, 0.2, 0.3));
