@@ -819,6 +819,7 @@ class Tracker {
     Mat15 P0 = J * S * J.transpose();
     if (!P0.allFinite()) P0 = S;
     est_->initialize(x, P0, t);
+    decouple_calibration();
     held_x_ = x;
     hold_reason_ |= reason;
     lost_ = true;
@@ -1048,16 +1049,20 @@ class Tracker {
     }
     // The identified pose put the markers at Bm + b̂; with b̂ uncertain, so is
     // the IMU origin: p_id − p = R(b − b̂), i.e. S_pp += R P_bb Rᵀ and
-    // S_pb = −R P_bb (the calibration's own c and P_cc carry on).
+    // S_pc = −R P_bc (the calibration's own c and P_cc carry on).
     CalibrationBlock cal;
     Mat15xC Sxc = Mat15xC::Zero();
     if (calib_on_) {
+      decouple_calibration();
       cal = *est_->calibration();
       if (calib_opt_.imu_position) {
         const Mat3 R = x0.q.toRotationMatrix();
         const Mat3 Pbb = cal.Pcc.block<3, 3>(kCalB, kCalB);
         S.block<3, 3>(kP, kP) += R * Pbb * R.transpose();
-        Sxc.block<3, 3>(kP, kCalB) = -R * Pbb;
+        // cov(p, c) = −R cov(b, c): the whole rows of b, its correlation with
+        // t_d included (with −R P_bb alone the joint is not positive
+        // semi-definite once t_d and b are correlated, as after a re-initialisation).
+        Sxc.block<3, kCalDim>(kP, 0) = -R * cal.Pcc.block<3, kCalDim>(kCalB, 0);
       }
     }
     S = 0.5 * (S + S.transpose());
@@ -1367,6 +1372,18 @@ class Tracker {
   /// Back to the prior: after a divergence the calibration may be its cause.
   void reset_calibration() {
     if (calib_on_) est_->enable_calibration(calib_opt_);
+  }
+  /// The calibration carries on across a hold, but not its cross-covariance
+  /// with the state the hold replaced by a prior: the joint covariance must
+  /// stay positive definite. A P_cc that is not (rounding in directions the
+  /// motion never excited) goes back to the prior.
+  void decouple_calibration() {
+    if (!calib_on_) return;
+    CalibrationBlock cal = *est_->calibration();
+    cal.Pxc.setZero();
+    cal.Pcc = 0.5 * (cal.Pcc + cal.Pcc.transpose());
+    if (!cal.finite() || cal.Pcc.llt().info() != Eigen::Success) return reset_calibration();
+    est_->set_calibration(cal);
   }
 
   static constexpr int kIdentRing = 64;
