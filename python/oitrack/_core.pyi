@@ -1283,6 +1283,7 @@ class StatusReason(enum.IntFlag):
     INITIALISING = ...
     LOST = ...
     SATURATED = ...
+    SHOCK = ...
     @classmethod
     def __new__(cls, value):
         ...
@@ -1318,7 +1319,7 @@ class TrackerOptions:
     The tracker's options (filter/tracker.hpp TrackerOptions); 0 means 'from the rig' where noted.
     """
     __hash__: typing.ClassVar[None]  # type: ignore[assignment]
-    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'coast_after_s', 'lost_after_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'init_sigma_ba', 'init_sigma_bw', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'calib_sigma_time_offset', 'calib_sigma_imu_position')
+    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'coast_after_s', 'lost_after_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'init_sigma_ba', 'init_sigma_bw', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'shock_jerk', 'calib_sigma_time_offset', 'calib_sigma_imu_position')
     @staticmethod
     def from_dict(d: dict) -> TrackerOptions:
         """
@@ -1589,6 +1590,14 @@ class TrackerOptions:
     def pixel_noise(self, arg1: float) -> None:
         ...
     @property
+    def pose_in_marker_frame(self) -> bool:
+        """
+        poses of the rig's marker frame, not the IMU's own
+        """
+    @pose_in_marker_frame.setter
+    def pose_in_marker_frame(self, arg1: bool) -> None:
+        ...
+    @property
     def rest_accel_std(self) -> float:
         """
         m/s2 per axis; 0: max(3 accel_noise sqrt(rate), 0.05)
@@ -1612,12 +1621,20 @@ class TrackerOptions:
     @rest_gyro_std.setter
     def rest_gyro_std(self, arg1: float) -> None:
         ...
+    @property
+    def shock_jerk(self) -> float:
+        """
+        m/s3, a change of the specific force faster than this is a shock; 0: off
+        """
+    @shock_jerk.setter
+    def shock_jerk(self, arg1: float) -> None:
+        ...
 class TrackerStats:
     """
     The tracker's counters (filter/tracker.hpp TrackerStats), read-only.
     """
     __hash__: typing.ClassVar[None]  # type: ignore[assignment]
-    fields: typing.ClassVar[tuple] = ('imu', 'camera', 'resolver', 'text', 'other', 'imu_out_of_order', 'imu_invalid', 'poses', 'corrections', 'observations_used', 'blobs_rejected', 'ambiguous', 'nis_removed', 'batches_rejected', 'camera_late', 'camera_too_old', 'camera_pending', 'camera_overflow', 'camera_no_markers', 'camera_reapplied', 'identifications', 'init_attempts', 'reinitialisations', 'reacquisitions', 'divergences', 'status_ok', 'status_coasting', 'status_invalid', 'clock_jumps', 'device_resets', 'imu_saturated', 'id_fail_cameras', 'id_fail_markers', 'id_fail_ambiguous', 'id_fail_geometry', 'id_fail_residual', 'coasting_samples', 'lost_samples', 'rewinds', 'repropagated_samples', 'init_time', 'gravity_estimated', 'gravity', 'calib_time_offset', 'calib_imu_position', 'rig_time_offset', 'calibration', 'calibration_sigma', 'nis_sum', 'nis_dof', 'mean_nis_per_dof', 'summary')
+    fields: typing.ClassVar[tuple] = ('imu', 'camera', 'resolver', 'text', 'other', 'imu_out_of_order', 'imu_invalid', 'poses', 'corrections', 'observations_used', 'blobs_rejected', 'ambiguous', 'nis_removed', 'batches_rejected', 'camera_late', 'camera_too_old', 'camera_pending', 'camera_overflow', 'camera_no_markers', 'camera_reapplied', 'identifications', 'init_attempts', 'reinitialisations', 'reacquisitions', 'divergences', 'status_ok', 'status_coasting', 'status_invalid', 'clock_jumps', 'device_resets', 'imu_saturated', 'imu_shocks', 'id_fail_cameras', 'id_fail_markers', 'id_fail_ambiguous', 'id_fail_geometry', 'id_fail_residual', 'coasting_samples', 'lost_samples', 'rewinds', 'repropagated_samples', 'init_time', 'gravity_estimated', 'gravity', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'rig_time_offset', 'calibration', 'calibration_sigma', 'nis_sum', 'nis_dof', 'mean_nis_per_dof', 'summary')
     @staticmethod
     def from_dict(d: dict) -> TrackerStats:
         """
@@ -1809,6 +1826,11 @@ class TrackerStats:
         IMU samples with a count at the sensor's range
         """
     @property
+    def imu_shocks(self) -> int:
+        """
+        IMU samples flagged as a shock (shock_jerk)
+        """
+    @property
     def init_attempts(self) -> int:
         """
         frames tried for the initialisation
@@ -1852,6 +1874,11 @@ class TrackerStats:
     def other(self) -> int:
         """
         frames of other types
+        """
+    @property
+    def pose_in_marker_frame(self) -> bool:
+        """
+        poses are of the rig's marker frame
         """
     @property
     def poses(self) -> int:

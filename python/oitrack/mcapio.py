@@ -133,11 +133,11 @@ def write_mcap(out: str | os.PathLike[str] | IO[bytes], stream: bytes, rig_text:
     traj = decoded = None
     if rig_text is not None:
         from oitrack import _core
-        from oitrack.offline import replay
+        from oitrack.offline import replay, tracker_options
 
         _core.rig_validate(rig_text, "rig")
         assert rig is not None
-        traj = replay(rig_text, stream, filter, **(options or {}))
+        traj = replay(rig_text, stream, filter, options=tracker_options(None, None, **(options or {})))
         decoded = _core.decode(stream, len(rig["cameras"]))
     f: IO[bytes]
     own = not hasattr(out, "write")

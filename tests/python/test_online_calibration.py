@@ -128,3 +128,22 @@ def test_poses_in_the_marker_frame_are_ok_before_the_imu_position_is_known(imper
     assert (imu.status[(imu.t - sc.t[0]) < 1.0] != 0).all()
     assert (mk.status[(mk.t - sc.t[0]) >= 2.0] == 0).mean() >= 0.99
     assert np.allclose(mk.p, mk.marker_origin()) and not np.allclose(imu.p, imu.marker_origin())
+
+
+@pytest.mark.parametrize("jump", [10.0, 3600.0])
+def test_the_calibration_survives_a_clock_jump_and_a_device_reset(jump: float) -> None:
+    """A clock jump (10 s) or a device reset (an hour: taken as one) holds the
+    pose and re-initialises with the learned calibration, whose time offset
+    and IMU position are correlated by then: the joint covariance must stay
+    positive definite (a cross-covariance with the IMU position alone made it
+    indefinite, and the re-initialisation failed), and the track OK again."""
+    sc = simulate(ScenarioConfig(kind="rail", duration=14.0, seed=9, clock_jump_at=6.0, clock_jump_by=jump))
+    traj = replay(sc.rig, sc.stream)
+    # From 2 s after the jump (output time jumps with the IMU clock).
+    k = int(np.argmax(np.diff(traj.t) > 1.0)) + 1 if jump < 1000 else int(np.argmax(traj.t - traj.t[0] > 6.0))
+    after = traj.t > traj.t[k] + 2.0
+    assert after.sum() > 1000
+    assert (traj.status[after] == 0).mean() >= 0.98
+    sd = traj.calibration_sigma[-1]
+    assert np.isfinite(sd).all() and (sd > 0).all()
+    assert abs(traj.calibration[-1, 0]) < 3 * sd[0] + 1e-3  # no time offset in this unit

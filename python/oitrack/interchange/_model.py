@@ -271,7 +271,8 @@ def to_rig(cal: Calibration, base: Mapping[str, Any] | None = None, *, camera: i
         cams[camera] = _camera_json(cal.cameras[0], old, camera)
         rig["cameras"] = cams
     elif len(cal.cameras) > 1:
-        old_cams = rig.get("cameras") if isinstance(rig.get("cameras"), list) else []
+        got = rig.get("cameras")
+        old_cams: list[Any] = got if isinstance(got, list) else []
         rig["cameras"] = [_camera_json(c, old_cams[i] if i < len(old_cams) and isinstance(old_cams[i], dict) else None, i)
                           for i, c in enumerate(cal.cameras)]
         if len(cal.extrinsics) != len(cal.cameras) - 1:

@@ -47,7 +47,7 @@ def read_text(path: str | os.PathLike[str], what: str) -> str:
 def _loader() -> type:
     y = yaml()
 
-    class OpenCVLoader(y.SafeLoader):  # type: ignore[misc,name-defined]
+    class OpenCVLoader(y.SafeLoader):  # type: ignore[name-defined]
         """SafeLoader that also builds ``!!opencv-matrix`` nodes (``tag:yaml.org,2002:opencv-matrix``)."""
 
     def construct_matrix(loader: Any, node: Any) -> NDArray[np.float64]:
@@ -161,7 +161,7 @@ def dump_plain(obj: Any) -> str:
     """Plain YAML (Kalibr's, ROS's files): block mappings, leaf lists in flow style, keys in order."""
     y = yaml()
 
-    class Dumper(y.SafeDumper):  # type: ignore[misc,name-defined]
+    class Dumper(y.SafeDumper):  # type: ignore[name-defined]
         pass
 
     def represent_float(dumper: Any, v: float) -> Any:
