@@ -1127,7 +1127,7 @@ TEST(AppOptions, PoseFrame) {
   } catch (const UsageError& e) {
     EXPECT_EQ(std::string(e.what()), "--pose-frame: 'tool' is not imu or markers");
   }
-  EXPECT_NE(usage_text().find("--pose-frame F"), std::string::npos);
+  EXPECT_NE(std::string(usage_text()).find("--pose-frame F"), std::string::npos);
 }
 
 TEST(AppStatusLine, StatusLineAndDatagramCarryTheLinesTime) {
