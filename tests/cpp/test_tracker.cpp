@@ -616,7 +616,7 @@ TEST(Tracker, MonteCarloNeesOfTheRiekfIsConsistent) {
     c.seed = 100 + static_cast<std::uint64_t>(run_i);
     // The simulated IMU has no scale-factor or misalignment error: the rig
     // says so, or the filter's motion-dependent noise (sized for a real
-    // MEKF IMU) makes it conservative and NEES cannot test consistency.
+    // MEMS IMU) makes it conservative and NEES cannot test consistency.
     Rig rig = sim::default_rig();
     rig.imu.gyro_sensitivity_error = rig.imu.accel_sensitivity_error = 0.0;
     c.rig = rig;
