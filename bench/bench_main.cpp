@@ -71,8 +71,8 @@ OnlineCalibrationOptions calib_on() {
 }
 
 template <class F>
-void predict(benchmark::State& st, bool calib = false) {
-  F f(bench_rig(), FilterConfig{});
+void predict(benchmark::State& st, bool calib = false, const FilterConfig& cfg = FilterConfig{}) {
+  F f(bench_rig(), cfg);
   if (calib) f.enable_calibration(calib_on());
   const NavState x0 = bench_state();
   const Mat15 P0 = bench_cov();
@@ -124,6 +124,9 @@ void correct_3x2(benchmark::State& st, bool calib = false) {
 void BM_RIEKF_Predict(benchmark::State& st) { predict<Riekf>(st); }
 void BM_RIEKF_Correct_3x2(benchmark::State& st) { correct_3x2<Riekf>(st); }
 void BM_RIEKF_Predict_Calib(benchmark::State& st) { predict<Riekf>(st, true); }
+// As the tracker runs it: the rig's figures with its (default) sensitivity
+// errors, so every step's noise grows with the motion, and the calibration on.
+void BM_RIEKF_Predict_Tracker(benchmark::State& st) { predict<Riekf>(st, true, FilterConfig::from_rig(bench_rig())); }
 void BM_RIEKF_Correct_3x2_Calib(benchmark::State& st) { correct_3x2<Riekf>(st, true); }
 void BM_MEKF_Predict(benchmark::State& st) { predict<Mekf>(st); }
 void BM_MEKF_Correct_3x2(benchmark::State& st) { correct_3x2<Mekf>(st); }
@@ -192,6 +195,7 @@ void BM_CovarianceStructuredGeneric(benchmark::State& st) {
 BENCHMARK(BM_RIEKF_Predict);
 BENCHMARK(BM_RIEKF_Correct_3x2);
 BENCHMARK(BM_RIEKF_Predict_Calib);
+BENCHMARK(BM_RIEKF_Predict_Tracker);
 BENCHMARK(BM_RIEKF_Correct_3x2_Calib);
 BENCHMARK(BM_MEKF_Predict);
 BENCHMARK(BM_MEKF_Correct_3x2);
