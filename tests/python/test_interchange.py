@@ -6,7 +6,6 @@ tools' documented layouts, and round trips OpenCV ↔ rig ↔ Kalibr exact to
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -16,16 +15,9 @@ import pytest
 from oitrack import _core, interchange
 from oitrack.cli import main
 from oitrack.interchange import kalibr, opencv, ros
+from test_calibrate import rotation  # the one Euler-angle helper of the tests
 
 cv2 = pytest.importorskip("cv2", reason="opencv-python-headless (the test extra) reads and writes OpenCV's files")
-
-
-def rotation(ax: float, ay: float, az: float) -> np.ndarray:
-    cx, sx, cy, sy, cz, sz = math.cos(ax), math.sin(ax), math.cos(ay), math.sin(ay), math.cos(az), math.sin(az)
-    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return rz @ ry @ rx
 
 
 # A stereo calibration with full-precision numbers (no value is "round").
