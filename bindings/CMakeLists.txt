@@ -5,4 +5,14 @@ pybind11_add_module(_core MODULE
   module.cpp bind_model.cpp bind_io.cpp bind_sim.cpp bind_optical.cpp
   bind_filter.cpp bind_calibration.cpp)
 target_link_libraries(_core PRIVATE oitrack::core oitrack::calibration)
+# Two unity translation units, compiled in parallel: the files that include
+# the identification and the tracker together (their Eigen decompositions are
+# instantiated once, not once per file), and the rest.
+option(OITRACK_MODULE_UNITY "Build the module's files as two unity translation units" ON)
+if(OITRACK_MODULE_UNITY)
+  set_target_properties(_core PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
+  set_source_files_properties(bind_filter.cpp bind_optical.cpp PROPERTIES UNITY_GROUP estimation)
+  set_source_files_properties(module.cpp bind_model.cpp bind_io.cpp bind_sim.cpp bind_calibration.cpp
+                              PROPERTIES UNITY_GROUP rest)
+endif()
 install(TARGETS _core DESTINATION oitrack)

@@ -7,6 +7,8 @@
 
 #include "oitrack/optical/absolute_orientation.hpp"
 
+namespace test_absolute_orientation {  // one namespace per test file: the files also build as one unity translation unit
+
 namespace {
 
 using namespace oitrack;
@@ -137,3 +139,4 @@ TEST(Umeyama, DegenerateInputsAreRejected) {
 }
 
 }  // namespace
+}  // namespace test_absolute_orientation

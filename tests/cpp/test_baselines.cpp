@@ -13,6 +13,7 @@
 #include "oitrack/filter/riekf.hpp"
 
 namespace oitrack {
+namespace test_baselines {  // one namespace per test file: the files also build as one unity translation unit
 namespace {
 
 using namespace filter_test;
@@ -217,4 +218,5 @@ TEST(IndirectEkfScenario, ConvergesAndTracksWithKnownAssociations) {
 }
 
 }  // namespace
+}  // namespace test_baselines
 }  // namespace oitrack

@@ -23,6 +23,8 @@
 #include "oitrack/calibration/point_list.hpp"
 #include "oitrack/model/rig.hpp"
 
+namespace test_calibration {  // one namespace per test file: the files also build as one unity translation unit
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -514,3 +516,4 @@ TEST(CalibrationPoints, BadPointListsSayWhatToFix) {
 }
 
 }  // namespace
+}  // namespace test_calibration

@@ -10,6 +10,8 @@
 
 #include "oitrack/model/camera.hpp"
 
+namespace test_camera {  // one namespace per test file: the files also build as one unity translation unit
+
 namespace {
 
 using namespace oitrack;
@@ -172,3 +174,4 @@ TEST(Camera, InImage) {
 }
 
 }  // namespace
+}  // namespace test_camera

@@ -11,6 +11,8 @@
 #include "oitrack/filter/mekf.hpp"
 #include "oitrack/filter/riekf.hpp"
 
+namespace test_covariance_kernels {  // one namespace per test file: the files also build as one unity translation unit
+
 namespace {
 
 using namespace oitrack;
@@ -202,3 +204,4 @@ TEST(CovarianceKernels, RiekfPropagateEqualsDiscretize) { check_propagate_equals
 TEST(CovarianceKernels, MekfPropagateEqualsDiscretize) { check_propagate_equals_discretize<Mekf>(32); }
 
 }  // namespace
+}  // namespace test_covariance_kernels

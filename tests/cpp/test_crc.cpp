@@ -8,6 +8,8 @@
 
 #include "oitrack/io/crc16.hpp"
 
+namespace test_crc {  // one namespace per test file: the files also build as one unity translation unit
+
 namespace {
 
 using oitrack::crc16_ccitt;
@@ -72,3 +74,4 @@ TEST(Crc16, DetectsEverySingleBitFlip) {
 }
 
 }  // namespace
+}  // namespace test_crc

@@ -6,6 +6,8 @@
 
 #include "oitrack/model/geometry.hpp"
 
+namespace test_geometry {  // one namespace per test file: the files also build as one unity translation unit
+
 using namespace oitrack;
 
 namespace {
@@ -114,3 +116,4 @@ TEST(Geometry, PositiveWIsTheSameRotationWithWAtLeastZero) {
   EXPECT_EQ(positive_w(p).coeffs(), p.coeffs());
   EXPECT_EQ(positive_w(c).coeffs(), c.coeffs());  // idempotent
 }
+}  // namespace test_geometry

@@ -23,6 +23,8 @@
 #include "oitrack/optical/tool_design.hpp"
 #include "oitrack/sim/scenario.hpp"
 
+namespace test_identification {  // one namespace per test file: the files also build as one unity translation unit
+
 namespace {
 
 using namespace oitrack;
@@ -854,3 +856,4 @@ TEST(ToolDesign, TypicalWorkingDistanceIsWhereTheAxesCross) {
 }
 
 }  // namespace
+}  // namespace test_identification

@@ -16,6 +16,8 @@
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/sim/scenario.hpp"
 
+namespace test_online_calibration {  // one namespace per test file: the files also build as one unity translation unit
+
 namespace {
 
 using namespace oitrack;
@@ -358,3 +360,4 @@ TEST_P(ImuOffset, SeventeenMillimetresFromWhereTheRigSays) {
 INSTANTIATE_TEST_SUITE_P(OnlineCalibration, ImuOffset, ::testing::Values(4u, 7u, 11u));
 
 }  // namespace
+}  // namespace test_online_calibration

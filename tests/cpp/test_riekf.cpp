@@ -16,6 +16,7 @@
 #include "oitrack/filter/riekf.hpp"
 
 namespace oitrack {
+namespace test_riekf {  // one namespace per test file: the files also build as one unity translation unit
 namespace {
 
 using namespace filter_test;
@@ -655,4 +656,5 @@ TEST(RiekfScenario, ConvergesAndTracksWithKnownAssociations) {
 }
 
 }  // namespace
+}  // namespace test_riekf
 }  // namespace oitrack

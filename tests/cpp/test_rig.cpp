@@ -14,6 +14,8 @@
 #include "oitrack/filter/estimator.hpp"  // FilterConfig::from_rig of the sensitivity errors
 #include "oitrack/model/rig.hpp"
 
+namespace test_rig {  // one namespace per test file: the files also build as one unity translation unit
+
 using namespace oitrack;
 
 namespace {
@@ -449,3 +451,4 @@ TEST(RigRanges, GyroAndAccelRangeAreOptionalAndRoundTrip) {
   bad.imu.gyro_range = 100.25;
   EXPECT_THROW(bad.validate(), RigError);
 }
+}  // namespace test_rig

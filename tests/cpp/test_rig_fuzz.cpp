@@ -17,6 +17,8 @@
 #include "oitrack/model/rig.hpp"
 #include "oitrack/sim/scenario.hpp"
 
+namespace test_rig_fuzz {  // one namespace per test file: the files also build as one unity translation unit
+
 using namespace oitrack;
 
 namespace {
@@ -298,3 +300,4 @@ TEST(RigFuzz, MutatedRigFilesAreAcceptedPlausibleOrRefusedWithARigError) {
   EXPECT_GT(refused, 0u);
   EXPECT_LT(slowest_ms, 500.0);  // linear in the (≤ 16 MiB) text: no round comes near a hang
 }
+}  // namespace test_rig_fuzz

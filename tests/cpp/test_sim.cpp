@@ -15,6 +15,8 @@
 #include "oitrack/sim/scenario.hpp"
 #include "oitrack/sim/trajectory.hpp"
 
+namespace test_sim {  // one namespace per test file: the files also build as one unity translation unit
+
 using namespace oitrack;
 using namespace oitrack::sim;
 
@@ -1059,3 +1061,4 @@ TEST(SimFaults, BadFaultSettingsAreRejectedWithASentence) {
   bad([](ScenarioConfig& c) { c.saturate_from = 1.0; c.saturate_duration = -1; }, "saturate_duration");
   bad([](ScenarioConfig& c) { c.blackout_from = 1.0; c.blackout_duration = INFINITY; }, "blackout_duration");
 }
+}  // namespace test_sim

@@ -18,6 +18,8 @@
 #include "oitrack/io/wire_encoder.hpp"
 #include "oitrack/sim/scenario.hpp"
 
+namespace test_tracker {  // one namespace per test file: the files also build as one unity translation unit
+
 namespace {
 
 using namespace oitrack;
@@ -1099,3 +1101,4 @@ TEST(PoseStatus, EquilateralTriangleOnTheRailIsResolvedByGravity) {
   EXPECT_LT(eq, 0.3);
   EXPECT_LT(worst, 5e-3);
 }
+}  // namespace test_tracker

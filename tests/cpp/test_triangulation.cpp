@@ -10,6 +10,8 @@
 
 #include "oitrack/optical/triangulation.hpp"
 
+namespace test_triangulation {  // one namespace per test file: the files also build as one unity translation unit
+
 namespace {
 
 using namespace oitrack;
@@ -240,3 +242,4 @@ TEST(Triangulation, DegenerateGeometryIsRejected) {
 }
 
 }  // namespace
+}  // namespace test_triangulation

@@ -12,6 +12,8 @@
 
 #include "oitrack/io/tum.hpp"
 
+namespace test_tum {  // one namespace per test file: the files also build as one unity translation unit
+
 namespace {
 
 using namespace oitrack;
@@ -252,3 +254,4 @@ TEST(TumIo, EmptyFileHasNoPoses) {
 }
 
 }  // namespace
+}  // namespace test_tum

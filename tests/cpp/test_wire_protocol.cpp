@@ -19,6 +19,8 @@
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/io/wire_encoder.hpp"
 
+namespace test_wire_protocol {  // one namespace per test file: the files also build as one unity translation unit
+
 namespace {
 
 using namespace oitrack;
@@ -1062,3 +1064,4 @@ TEST(WireFuzz, RandomMutations) {
 }
 
 }  // namespace
+}  // namespace test_wire_protocol
