@@ -21,7 +21,7 @@ $(VENV)/.pydeps: pyproject.toml $(BUILD)/.sysdeps
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	@$(PIP) install scikit-build-core==1.1.2 pybind11==3.1.0 cmake==4.5.1 ninja==1.13.2
 	@$(PIP) install numpy==2.4.6 scipy==1.17.1 pyserial==3.5 tqdm==4.70.1 matplotlib==3.11.2 h5py==3.16.0 \
-	    pytest==9.2.0 pyigtl==0.3.4 pyyaml==6.0.5 mcap==1.6.0 mcap-ros2-support==0.6.0 \
+	    pytest==9.2.0 pytest-xdist==3.9.0 pyigtl==0.3.4 pyyaml==6.0.5 mcap==1.6.0 mcap-ros2-support==0.6.0 \
 	    opencv-python-headless==5.1.0.95 rerun-sdk==0.46.1 pybind11-stubgen==3.0.0 mypy==2.4.1
 	@touch $@
 
@@ -67,8 +67,10 @@ test-cpp: setup
 	@$(BIN)/cmake --build $(BUILD) --target oitrack_tests
 	@cd $(BUILD) && $(abspath $(BIN))/ctest --output-on-failure --no-tests=error -j2
 
+# Two pytest workers: a third of the suite waits on real-time streams.
+PYTEST_WORKERS ?= 2
 test-python: setup firmware
-	@$(BIN)/pytest -q
+	@$(BIN)/pytest -q -n $(PYTEST_WORKERS)
 
 # Benchmarks (not tests: these machines are shared and noisy; medians and
 # side-by-side ratios only). `make bench` runs the estimator micro-benchmarks

@@ -1,9 +1,11 @@
 # (c) The Python module oitrack._core.
 find_package(Python REQUIRED COMPONENTS Interpreter Development.Module)
 find_package(pybind11 CONFIG REQUIRED)
+# The heavy pair first: ninja starts jobs in this order, and the long one
+# should not wait behind the short one for a core.
 pybind11_add_module(_core MODULE
-  module.cpp bind_model.cpp bind_io.cpp bind_sim.cpp bind_optical.cpp
-  bind_filter.cpp bind_calibration.cpp)
+  bind_filter.cpp bind_optical.cpp
+  module.cpp bind_model.cpp bind_io.cpp bind_sim.cpp bind_calibration.cpp)
 target_link_libraries(_core PRIVATE oitrack::core oitrack::calibration)
 # Two unity translation units, compiled in parallel: the files that include
 # the identification and the tracker together (their Eigen decompositions are

@@ -143,6 +143,17 @@ void wrap_calibration(py::module_& m) {
       "camera: which camera of the list ('' = its only one). Returns the same JSON as calibrate_mono_images.");
 
   m.def(
+      "read_target",
+      [](const std::string& target) {
+        const std::vector<Vec3> pts = read_target(target);
+        make_planar_target(pts, target);  // the same checks as a calibration's
+        return vec3_rows(pts);
+      },
+      py::arg("target"),
+      "The planar target's points (n, 3), metres, from a target file or 'x,y;x,y;...', checked as calibrate_points "
+      "checks them.");
+
+  m.def(
       "calibrate_points_stereo",
       [](const std::string& csv, const std::string& target, const std::string& cam0, const std::string& cam1,
          const IntPair& size0, const IntPair& size1, int flags, bool refine, const Names& names,

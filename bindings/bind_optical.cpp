@@ -9,6 +9,7 @@
 
 #include "bindings.hpp"
 #include "byte_view.hpp"
+#include "fields.hpp"
 #include "oitrack/calibration/gravity.hpp"
 #include "oitrack/calibration/sensor_unit.hpp"
 #include "oitrack/io/wire_decoder.hpp"
@@ -217,6 +218,47 @@ void wrap_optical(py::module_& m) {
       py::arg("accel_bias") = Vec3::Zero(),
       "Gravity in camera 0's frame from a recording of the sensor unit at rest (t0/t1 select the rest period, "
       "device s): {gravity, q, p, mean_accel, mean_gyro, ...}. Raises ValueError when the unit was not at rest.");
+
+  using GB = GravityBiasEstimate;
+  Fields<GB>(m, "GravityBias", "Gravity and the accelerometer bias from rests in several poses.",
+             Policy::keys("GravityBias"))
+      .readonly("gravity", &GB::gravity_C, "G in camera 0's frame, m/s^2")
+      .readonly("accel_bias", &GB::accel_bias_B, "accelerometer bias in the IMU frame, m/s^2")
+      .readonly("gravity_sigma", &GB::gravity_sigma_C, "1 sigma per axis, m/s^2")
+      .readonly("accel_bias_sigma", &GB::accel_bias_sigma_B, "1 sigma per axis, m/s^2")
+      .readonly("windows", &GB::windows, "still windows used")
+      .readonly("poses", &GB::poses, "distinct attitudes among them")
+      .readonly("max_tilt", &GB::max_tilt_rad, "largest angle between two poses' gravity directions in B, rad")
+      .readonly("rms_residual", &GB::rms_residual, "of the mean specific forces against the fit, m/s^2")
+      .readonly("chi2_dof", &GB::chi2_dof, "the residual against the IMU and attitude noise (about 1 when it fits)")
+      .finish();
+
+  m.def(
+      "estimate_gravity_and_bias",
+      [](const std::string& rig_json, const std::vector<py::object>& recordings, double t0, double t1) {
+        const Rig rig = Rig::from_string(rig_json, "rig");
+        std::vector<ByteView> streams;
+        for (const py::object& r : recordings) streams.push_back(byte_view(r, "estimate_gravity_and_bias: a recording"));
+        OITRACK_CHECK(!streams.empty(), "estimate_gravity_and_bias: no recording given.");
+        py::gil_scoped_release release;
+        const GravityBiasOptions opt;
+        std::vector<GravityEstimate> windows;
+        for (const ByteView& s : streams) {
+          const Decoded d = decode_stream(rig, s, t0, t1);
+          const std::vector<GravityEstimate> w = rest_windows(rig, d.imu, d.frames, opt);
+          windows.insert(windows.end(), w.begin(), w.end());
+        }
+        GB out;
+        out.windows = static_cast<int>(windows.size());
+        out.poses = static_cast<int>(rest_poses(windows, opt).size());
+        if (out.poses <= 1) return out;  // one pose: nothing to separate
+        return estimate_gravity_and_bias(rig, windows, opt);
+      },
+      py::arg("rig_json"), py::arg("recordings"), py::arg("t0") = std::nan(""), py::arg("t1") = std::nan(""),
+      "Gravity in camera 0's frame and the accelerometer bias from rests at several attitudes, in one or more "
+      "recordings (each cut into 1 s windows; the still ones are the rests). With rests in one pose only, returns "
+      "just the counts (poses <= 1: the bias cannot be separated); raises ValueError when several poses do not "
+      "determine the bias, saying which to add.");
 }
 
 }  // namespace oitrack::py_bind

@@ -7,7 +7,7 @@ import enum
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BroadConfig', 'DecoderStats', 'EstimatorKind', 'FLAG_BATCH_REJECTED', 'FLAG_COASTING', 'FLAG_CORRECTED', 'FLAG_DIVERGED', 'FLAG_JUST_INITIALISED', 'FLAG_LATE_CORRECTION', 'FLAG_LOST', 'FLAG_REINITIALISED', 'FrameCounts', 'HandheldParams', 'Occlusion', 'PoseStatus', 'RailParams', 'ReplayColumns', 'ReplayStats', 'ScenarioConfig', 'SinusoidParams', 'StaticParams', 'StatusReason', 'StreamDecoder', 'TrackerOptions', 'TrackerStats', 'broad_to_stream', 'calibrate_mono_images', 'calibrate_points', 'calibrate_points_stereo', 'calibrate_sensor_unit', 'calibrate_stereo_images', 'calibration_flags', 'camera_project', 'check_tool_design', 'crc16', 'decode', 'encode_frame', 'estimate_gravity', 'estimator_name', 'find_chessboard', 'format_tum', 'pair_images', 'read_tum', 'replay', 'rig_validate', 'sim_default_rig', 'simulate', 'triangulate_dlt', 'typical_working_distance', 'umeyama', 'write_tum']
+__all__: list[str] = ['BroadConfig', 'DecoderStats', 'EstimatorKind', 'FLAG_BATCH_REJECTED', 'FLAG_COASTING', 'FLAG_CORRECTED', 'FLAG_DIVERGED', 'FLAG_JUST_INITIALISED', 'FLAG_LATE_CORRECTION', 'FLAG_LOST', 'FLAG_REINITIALISED', 'FrameCounts', 'GravityBias', 'HandheldParams', 'Occlusion', 'PoseStatus', 'RailParams', 'ReplayColumns', 'ReplayStats', 'ScenarioConfig', 'SinusoidParams', 'StaticParams', 'StatusReason', 'StreamDecoder', 'TrackerOptions', 'TrackerStats', 'broad_to_stream', 'calibrate_mono_images', 'calibrate_points', 'calibrate_points_stereo', 'calibrate_sensor_unit', 'calibrate_stereo_images', 'calibration_flags', 'camera_project', 'check_tool_design', 'crc16', 'decode', 'encode_frame', 'estimate_gravity', 'estimate_gravity_and_bias', 'estimator_name', 'find_chessboard', 'format_tum', 'pair_images', 'read_target', 'read_tum', 'replay', 'rig_validate', 'sim_default_rig', 'simulate', 'triangulate_dlt', 'typical_working_distance', 'umeyama', 'write_tum']
 class FrameCounts:
     """
     Frames by type (io/wire_decoder.hpp FrameCounts), read-only.
@@ -1257,6 +1257,94 @@ class BroadConfig:
     @readout_delay.setter
     def readout_delay(self, arg1: float) -> None:
         ...
+class GravityBias:
+    """
+    Gravity and the accelerometer bias from rests in several poses.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('gravity', 'accel_bias', 'gravity_sigma', 'accel_bias_sigma', 'windows', 'poses', 'max_tilt', 'rms_residual', 'chi2_dof')
+    @staticmethod
+    def from_dict(d: dict) -> GravityBias:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> GravityBias:
+        ...
+    def __deepcopy__(self, memo: dict) -> GravityBias:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A GravityBias with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> GravityBias:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> GravityBias:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def accel_bias(self) -> tuple[float, ...]:
+        """
+        accelerometer bias in the IMU frame, m/s^2
+        """
+    @property
+    def accel_bias_sigma(self) -> tuple[float, ...]:
+        """
+        1 sigma per axis, m/s^2
+        """
+    @property
+    def chi2_dof(self) -> float:
+        """
+        the residual against the IMU and attitude noise (about 1 when it fits)
+        """
+    @property
+    def gravity(self) -> tuple[float, ...]:
+        """
+        G in camera 0's frame, m/s^2
+        """
+    @property
+    def gravity_sigma(self) -> tuple[float, ...]:
+        """
+        1 sigma per axis, m/s^2
+        """
+    @property
+    def max_tilt(self) -> float:
+        """
+        largest angle between two poses' gravity directions in B, rad
+        """
+    @property
+    def poses(self) -> int:
+        """
+        distinct attitudes among them
+        """
+    @property
+    def rms_residual(self) -> float:
+        """
+        of the mean specific forces against the fit, m/s^2
+        """
+    @property
+    def windows(self) -> int:
+        """
+        still windows used
+        """
 class PoseStatus(enum.IntEnum):
     """
     Pose status (tracker-cli.md, Pose status): whether a consumer may trust a pose.
@@ -2132,6 +2220,10 @@ def estimate_gravity(rig_json: str, data: typing.Any, t0: typing.SupportsFloat |
     """
     Gravity in camera 0's frame from a recording of the sensor unit at rest (t0/t1 select the rest period, device s): {gravity, q, p, mean_accel, mean_gyro, ...}. Raises ValueError when the unit was not at rest.
     """
+def estimate_gravity_and_bias(rig_json: str, recordings: collections.abc.Sequence[typing.Any], t0: typing.SupportsFloat | typing.SupportsIndex = ..., t1: typing.SupportsFloat | typing.SupportsIndex = ...) -> GravityBias:
+    """
+    Gravity in camera 0's frame and the accelerometer bias from rests at several attitudes, in one or more recordings (each cut into 1 s windows; the still ones are the rests). With rests in one pose only, returns just the counts (poses <= 1: the bias cannot be separated); raises ValueError when several poses do not determine the bias, saying which to add.
+    """
 def estimator_name(kind: EstimatorKind) -> str:
     """
     The estimator's name as the command lines take it (riekf, mekf, indirect, optical).
@@ -2147,6 +2239,10 @@ def format_tum(t: typing.Any, p: typing.Any, q: typing.Any) -> str:
 def pair_images(cam0: collections.abc.Sequence[str], cam1: collections.abc.Sequence[str]) -> tuple[list[tuple[str, str]], list, bool]:
     """
     Pair camera 0's images with camera 1's, by the number in the file names or else by sorted order: (pairs, rejected [{image, reason}], by_number).
+    """
+def read_target(target: str) -> numpy.typing.NDArray[numpy.float64]:
+    """
+    The planar target's points (n, 3), metres, from a target file or 'x,y;x,y;...', checked as calibrate_points checks them.
     """
 def read_tum(path: typing.Any) -> tuple:
     """

@@ -6,8 +6,9 @@ Sub-commands::
     oitrack calibrate stereo --cam0 'DIR/right*.jpg' --cam1 'DIR/left*.jpg' --board 9x6 --square 0.025 --out rig.json
     oitrack calibrate points --csv views.csv --target target.csv --out cam.json [--camera ID]
     oitrack calibrate points --stereo --csv views.csv --target target.csv --out rig.json [--cam0 ID --cam1 ID]
+    oitrack calibrate points --stereo --record target.bin --target target.csv --out rig.json [--save-csv views.csv]
     oitrack calibrate sensor-unit --rig rig.json --recording rotations.bin [--out rig.json]
-    oitrack calibrate gravity --rig rig.json --recording rest.bin [--start S --end S] [--out rig.json]
+    oitrack calibrate gravity --rig rig.json --recording rest.bin [--recording rest2.bin ...] [--start S --end S] [--out rig.json]
 
 ``mono`` writes ``{"camera": {name, width, height, K, dist}, "calibration": {...}}``.
 ``stereo`` and ``points --stereo`` write a rig file (``oitrack-rig/1``) whose
@@ -25,13 +26,17 @@ recording in which the unit is turned about varied axes in view of both
 cameras; it writes them to the rig's ``markers`` and its figures (biases,
 residuals) under ``calibration.sensor_unit``. ``gravity`` estimates the rig's
 ``gravity`` (camera 0's frame) from a recording with the unit at rest, and
-keeps its figures under ``calibration.gravity``. Both update the rig in place
+keeps its figures under ``calibration.gravity``; rests in three or more
+orientations give the accelerometer bias as well. Both update the rig in place
 unless ``--out`` names another file, keeping every other key.
 
 Point lists (the paper's Wiimote sensors report blob coordinates, not
 images) are CSV ``view,camera,point,x,y`` (pixels), with a target file of the
 planar target's points ``x,y[,z]`` in metres, one row per ``point`` index, or
 inline ``'x,y;x,y;x,y;x,y'``; see calibration/point_list.hpp for the details.
+``--record`` makes the point list from a recording of the target moved in
+front of the cameras, labelling its blobs by the target's geometry
+(target_views.py).
 """
 from __future__ import annotations
 
@@ -45,6 +50,8 @@ import sys
 import tempfile
 from pathlib import Path
 from typing import Any, Callable, Sequence
+
+import numpy as np
 
 from oitrack import _core
 
@@ -218,8 +225,6 @@ def _write_result(out: str, result: dict[str, Any], fmt: str) -> None:
         interchange.write(fmt, cal, out)
         return
     c = result["camera"]
-    import numpy as np
-
     cam = interchange.CameraModel(str(c.get("name", "")), int(c["width"]), int(c["height"]), np.array(c["K"]),
                                   np.array(c["dist"]))
     interchange.write(fmt, interchange.Calibration((cam,), (), None, rms), out)
@@ -353,9 +358,37 @@ def _points_per_view(csv: str) -> int:
     return max(counts.values(), default=0)
 
 
+def _points_from_recording(args: argparse.Namespace) -> str:
+    """Writes the point list of --record (target_views.py) and returns its path."""
+    from . import target_views
+
+    target = np.asarray(_core.read_target(args.target))
+    cameras = None
+    if not args.stereo and args.camera is not None:
+        try:
+            cameras = [int(args.camera)]
+        except ValueError:
+            raise ValueError(f"--camera {args.camera!r}: with --record, cameras are numbered 0..{args.cameras - 1}")
+    if args.max_views < 1:
+        raise ValueError(f"--max-views {args.max_views}: must be at least 1")
+    views = target_views.views_from_recording(_read_recording(args.record), target, args.cameras, cameras,
+                                              max_views=args.max_views)
+    path = args.save_csv or str(Path(args.out).with_suffix(".points.csv"))
+    target_views.write_point_list(path, views, args.record)
+    print(f"points: {views.summary()}; wrote {path}")
+    if views.views == 0:
+        raise ValueError(f"{args.record}: no view of the target could be labelled ({views.summary()}); move the "
+                         "whole target through the view of the cameras, all its LEDs visible")
+    return path
+
+
 def run_points(args: argparse.Namespace) -> int:
     size0 = parse_size(args.size)
     flags, extra = points_flags(args)
+    if args.record is not None:
+        args.csv = _points_from_recording(args)
+    elif args.save_csv is not None or args.max_views != 40 or args.cameras != 2:
+        raise ValueError("--save-csv, --max-views and --cameras are for --record")
     if args.stereo:
         if args.camera is not None:
             raise ValueError("--camera selects the camera of a mono calibration; with --stereo use --cam0/--cam1")
@@ -474,27 +507,58 @@ def run_sensor_unit(args: argparse.Namespace) -> int:
 STANDARD_GRAVITY = 9.80665  # m/s^2
 
 
+def _print_absorbed_note() -> None:
+    print("  no --accel-bias: the accelerometer bias is absorbed into this gravity (along G it changes |G|, "
+          "across G it tilts G); rest the unit in three orientations (e.g. flat, on one side, on one end; "
+          "one recording or several --recording) to estimate both, or pass the accel_bias of "
+          "`oitrack calibrate sensor-unit` as --accel-bias X,Y,Z")
+
+
 def run_gravity(args: argparse.Namespace) -> int:
+    recordings = list(args.recording)
     bias = _vec3("--accel-bias", args.accel_bias) if args.accel_bias is not None else [0.0, 0.0, 0.0]
     text, rig = _read_rig(args.rig)
-    data = _read_recording(args.recording)
-    g = _core.estimate_gravity(text, data, _time(args.start), _time(args.end), bias)
+    datas = [_read_recording(r) for r in recordings]
+    out = args.out or args.rig
+    if args.accel_bias is None:
+        # Rests in several poses separate gravity and the accelerometer bias.
+        gb = _core.estimate_gravity_and_bias(text, datas, _time(args.start), _time(args.end))
+        if gb.poses > 1:
+            g_vec, bias = list(gb.gravity), list(gb.accel_bias)
+            n = sum(x * x for x in g_vec) ** 0.5
+            rig["gravity"] = _round(g_vec, 5)
+            figures = {"method": "rest poses", "recording": recordings if len(recordings) > 1 else recordings[0],
+                       "accel_bias": _round(bias), "accel_bias_sigma": _round(list(gb.accel_bias_sigma)),
+                       "gravity_sigma": _round(list(gb.gravity_sigma)), "poses": gb.poses, "windows": gb.windows,
+                       "max_tilt_deg": _round(gb.max_tilt * 180.0 / math.pi, 2),
+                       "rms_residual": _round(gb.rms_residual), "chi2_dof": _round(gb.chi2_dof, 3), "norm": _round(n),
+                       "accel_bias_absorbed": False}
+            _update_rig(rig, out, "gravity", figures)
+            sg, sb = max(gb.gravity_sigma), max(gb.accel_bias_sigma)
+            print(f"gravity: [{', '.join(f'{x:.4f}' for x in g_vec)}] m/s^2 (|G| {n:.4f}, sigma <= {sg:.4f}) and "
+                  f"accelerometer bias [{', '.join(f'{x:+.4f}' for x in bias)}] m/s^2 (sigma <= {sb:.4f}) from "
+                  f"{gb.poses} rest poses ({gb.windows} still 1 s windows; largest tilt between them "
+                  f"{math.degrees(gb.max_tilt):.0f} deg; residual {gb.rms_residual:.4f} m/s^2 rms)")
+            print(f"  |G| - 9.80665 (standard gravity; local values are 9.78-9.83) = {n - STANDARD_GRAVITY:+.4f} m/s^2")
+            print(f"wrote {out}")
+            return 0
+    if len(recordings) > 1:
+        raise ValueError("--recording: several recordings are for rests in several poses, and these rest in one pose"
+                         + (" (with --accel-bias, give one recording)" if args.accel_bias is not None else ""))
+    g = _core.estimate_gravity(text, datas[0], _time(args.start), _time(args.end), bias)
     rig["gravity"] = _round(g["gravity"], 5)
     figures = {k: _round(g[k]) for k in ("mean_accel", "mean_gyro", "gyro_std", "accel_std", "frames_used",
                                          "imu_used", "duration")}
     n = sum(x * x for x in g["gravity"]) ** 0.5
     absorbed = args.accel_bias is None
-    figures.update({"method": "rest", "recording": args.recording, "accel_bias": bias, "norm": _round(n),
+    figures.update({"method": "rest", "recording": recordings[0], "accel_bias": bias, "norm": _round(n),
                     "accel_bias_absorbed": absorbed})
-    out = args.out or args.rig
     _update_rig(rig, out, "gravity", figures)
     print(f"gravity: [{', '.join(f'{x:.4f}' for x in g['gravity'])}] m/s^2 (|G| {n:.4f}) from "
           f"{g['frames_used']} camera frames and {g['imu_used']} IMU samples over {g['duration']:.2f} s at rest")
     print(f"  |G| - 9.80665 (standard gravity; local values are 9.78-9.83) = {n - STANDARD_GRAVITY:+.4f} m/s^2")
     if absorbed:
-        print("  no --accel-bias: the accelerometer bias is absorbed into this gravity (along G it changes |G|, "
-              "across G it tilts G); pass the accel_bias of `oitrack calibrate sensor-unit` as --accel-bias X,Y,Z "
-              "to take it out")
+        _print_absorbed_note()
     print(f"wrote {out}")
     return 0
 
@@ -628,7 +692,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("points", help="a camera or stereo rig from blob point lists of a planar target",
                        description="Calibrate from point lists (CSV view,camera,point,x,y) of a planar target, "
                                    "as the paper did for its Wiimote sensors with four LEDs.")
-    p.add_argument("--csv", required=True, help="point list: CSV with header view,camera,point,x,y (pixels)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--csv", help="point list: CSV with header view,camera,point,x,y (pixels)")
+    src.add_argument("--record", metavar="RECORDING",
+                     help="make the point list from a wire-protocol recording of the target moved in front of the "
+                          "cameras (oitrack record): its unlabeled blobs are labelled by the target's geometry, and "
+                          "the list is written to --save-csv")
+    p.add_argument("--save-csv", default=None, metavar="PATH",
+                   help="--record: where to write the point list (default: --out with the suffix .points.csv)")
+    p.add_argument("--cameras", type=int, default=2, metavar="N",
+                   help="--record: cameras in the recording's CAMERA frames (default 2)")
+    p.add_argument("--max-views", type=int, default=40, metavar="N",
+                   help="--record: keep at most this many views, the most spread out (default 40)")
     p.add_argument("--target", required=True,
                    help="planar target: CSV x,y[,z] in metres, one row per point index, or inline 'x,y;x,y;...'")
     p.add_argument("--out", required=True, help="output JSON (mono) or rig file (--stereo; updated if it exists)")
@@ -650,9 +725,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="fit p1, p2 too (default for point lists: p1 = p2 = 0)")
     p.set_defaults(_calibrate=run_points)
 
-    def recording_options(p: argparse.ArgumentParser) -> None:
+    def recording_options(p: argparse.ArgumentParser, several: bool = False) -> None:
         p.add_argument("--rig", required=True, help="the rig file (cameras calibrated)")
-        p.add_argument("--recording", required=True, help="a wire-protocol recording (oitrack record)")
+        if several:
+            p.add_argument("--recording", required=True, action="append",
+                           help="a wire-protocol recording (oitrack record); repeat it for rests in several poses")
+        else:
+            p.add_argument("--recording", required=True, help="a wire-protocol recording (oitrack record)")
         p.add_argument("--out", default=None,
                        help="the rig file to write; without it the --rig file is overwritten in place")
         p.add_argument("--start", type=float, default=None, metavar="S", help="use frames from this device time, s")
@@ -674,8 +753,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("gravity", help="the rig's gravity, from a recording at rest",
                        description="Estimate gravity in camera 0's frame from a recording of the sensor unit at "
                                    "rest in view of both cameras, and write it to the rig's \"gravity\" in "
-                                   "the --rig file in place, or into --out if given.")
-    recording_options(p)
+                                   "the --rig file in place, or into --out if given. When the unit rests in "
+                                   "three or more orientations (in one recording, or one --recording per "
+                                   "rest), the accelerometer bias is estimated with it (kept under "
+                                   "calibration.gravity); from one orientation the bias is absorbed into "
+                                   "gravity unless --accel-bias gives it.")
+    recording_options(p, several=True)
     p.add_argument("--accel-bias", default=None, metavar="X,Y,Z",
                    help="known accelerometer bias in m/s^2, body frame (e.g. from sensor-unit), subtracted; "
                         "e.g. --accel-bias -0.0086,0.012,0")

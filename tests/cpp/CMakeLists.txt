@@ -56,8 +56,12 @@ endforeach()
 # at -O3, 17.1 s at -O2, 12.5 s at -O1). oitrack-rt and the module keep the
 # build type's flags.
 set(OITRACK_TEST_OPT_FLAGS "-O2" CACHE STRING "Optimisation flags of the test files in Release builds")
+# GCC 12 reports -Wmaybe-uninitialized inside Eigen's fixed-capacity
+# reductions once the test files are inlined together: a known false
+# positive, kept out of the test output.
 foreach(name IN LISTS OITRACK_TESTS)
-  target_compile_options(${name} PRIVATE $<$<CONFIG:Release>:${OITRACK_TEST_OPT_FLAGS}>)
+  target_compile_options(${name} PRIVATE $<$<CONFIG:Release>:${OITRACK_TEST_OPT_FLAGS}>
+                         $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
 endforeach()
 
 # One precompiled header for the one-per-file test programs (gtest, Eigen,

@@ -20,6 +20,7 @@
 
 #include "oitrack/calibration/camera_calibration.hpp"
 #include "oitrack/calibration/chessboard.hpp"
+#include "oitrack/calibration/gravity.hpp"
 #include "oitrack/calibration/point_list.hpp"
 #include "oitrack/model/rig.hpp"
 
@@ -516,4 +517,53 @@ TEST(CalibrationPoints, BadPointListsSayWhatToFix) {
 }
 
 }  // namespace
+// Gravity and the accelerometer bias from rests in several poses: noiseless
+// windows give both back exactly; rests that do not determine the bias are refused.
+GravityEstimate rest_at(const Quat& q, const Vec3& G, const Vec3& b) {
+  GravityEstimate w;
+  w.q = q;
+  w.mean_accel_B = b - q.conjugate() * G;  // (10) at rest
+  w.imu_used = 2500;  // 10 s at 250 Hz
+  w.attitude_var = 1e-8;
+  return w;
+}
+
+TEST(GravityAndBias, RestsInThreePosesGiveBothBack) {
+  const Rig rig;
+  const Vec3 G(0.8, 9.7, -1.2), b(0.06, -0.09, 0.04);
+  const Quat q0 = rotvec_to_quat(Vec3(0.3, -0.2, 0.1));
+  const std::vector<GravityEstimate> w = {
+      rest_at(q0, G, b), rest_at(q0, G, b),  // two windows of one rest
+      rest_at(q0 * rotvec_to_quat(Vec3(0.7, 0.0, 0.0)), G, b),
+      rest_at(q0 * rotvec_to_quat(Vec3(0.0, 0.7, 0.0)), G, b)};
+  const GravityBiasEstimate e = estimate_gravity_and_bias(rig, w);
+  EXPECT_EQ(e.poses, 3);
+  EXPECT_EQ(e.windows, 4);
+  EXPECT_LT((e.gravity_C - G).norm(), 1e-9);
+  EXPECT_LT((e.accel_bias_B - b).norm(), 1e-9);
+  EXPECT_LT(e.rms_residual, 1e-9);
+  EXPECT_GT(e.accel_bias_sigma_B.minCoeff(), 0.0);
+  EXPECT_GT(e.max_tilt_rad, 0.3);
+  EXPECT_LT(e.max_tilt_rad, M_PI);
+}
+
+TEST(GravityAndBias, RestsThatLeaveTheBiasOpenAreRefused) {
+  const Rig rig;
+  const Vec3 G(0.0, 9.81, 0.0), b(0.06, -0.09, 0.04);
+  const Quat q0 = Quat::Identity();
+  // Two poses: fewer than three.
+  EXPECT_THROW(estimate_gravity_and_bias(rig, {rest_at(q0, G, b), rest_at(rotvec_to_quat(Vec3(0.7, 0, 0)), G, b)}),
+               Error);
+  // Three poses turned about one axis: one direction of the bias stays open.
+  const std::vector<GravityEstimate> one_axis = {rest_at(q0, G, b), rest_at(rotvec_to_quat(Vec3(0.6, 0, 0)), G, b),
+                                                 rest_at(rotvec_to_quat(Vec3(-0.6, 0, 0)), G, b)};
+  try {
+    estimate_gravity_and_bias(rig, one_axis);
+    ADD_FAILURE() << "three rests about one axis were accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("tilt"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(estimate_gravity_and_bias(rig, {}), Error);
+}
+
 }  // namespace test_calibration

@@ -7,6 +7,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -245,6 +247,110 @@ def test_points_stereo_updates_a_rig_and_keeps_its_keys(tmp_path: Path, capsys: 
     assert k_of(rig["cameras"][1]) == pytest.approx((1310.0, 1312.0, 505.0, 390.0), abs=0.05)
     assert rig["calibration"]["per_view"][0]["view"] == "f0"
     assert "wrote" in stdout
+
+
+def _camera_frame(seq: int, per_camera: list[np.ndarray], slots: int = 4) -> bytes:
+    """One CAMERA frame (wire-protocol.md) with these blobs per camera, in the given slot order."""
+    payload = bytearray()
+    for blobs in per_camera:
+        for k in range(slots):
+            if k < len(blobs):
+                x, y = blobs[k]
+                payload += struct.pack("<HHB", round(x * 16), round(y * 16), 3)
+            else:
+                payload += struct.pack("<HHB", 0xFFFF, 0xFFFF, 0)
+    return _core.encode_frame(2, seq, 40_000 * seq, bytes(payload))
+
+
+def _moving_target(rig: dict, placements: int, seed: int, steps: int = 10) -> tuple[bytes, list[dict[int, np.ndarray]]]:
+    """A recording of the LED target moved smoothly through random placements that both cameras see
+    whole (`steps` frames at 25 Hz from one to the next), its blobs in a new random slot order each frame,
+    with each frame's true blob positions per camera."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    text = json.dumps(rig)
+    k = rig["cameras"][0]["K"]
+    rng = np.random.default_rng(seed)
+
+    def project(r: np.ndarray, t: np.ndarray) -> list[np.ndarray] | None:
+        x0 = LEDS @ r.T + t
+        px = [np.asarray(_core.camera_project(text, c, x0)) for c in (0, 1)]
+        ok = all(np.all(np.isfinite(p)) and np.all(p >= 0) and np.all(p[:, 0] <= 1023) and np.all(p[:, 1] <= 767)
+                 for p in px)
+        return px if ok else None
+
+    def placement() -> tuple[np.ndarray, np.ndarray]:
+        r = rotation(rng.uniform(-0.7, 0.7), rng.uniform(-0.7, 0.7), rng.uniform(-1.5, 1.5))
+        u, v, z = rng.uniform(150, 874), rng.uniform(120, 648), rng.uniform(0.7, 1.5)
+        return r, z * np.array([(u - k[0][2]) / k[0][0], (v - k[1][2]) / k[1][1], 1.0]) - r @ LEDS.mean(axis=0)
+
+    frames: list[dict[int, np.ndarray]] = []
+    r0, t0 = placement()
+    while project(r0, t0) is None:
+        r0, t0 = placement()
+    while len(frames) < placements * steps:
+        r1, t1 = placement()
+        slerp = Slerp([0.0, 1.0], Rotation.from_matrix([r0, r1]))
+        path = [project(slerp(s).as_matrix(), (1 - s) * t0 + s * t1) for s in np.arange(1, steps + 1) / steps]
+        if any(p is None for p in path):
+            continue
+        frames += [{0: p[0], 1: p[1]} for p in path if p is not None]
+        r0, t0 = r1, t1
+    stream = b""
+    for seq, f in enumerate(frames):
+        stream += _camera_frame(seq, [f[c][rng.permutation(4)] for c in (0, 1)])
+    # The last placement again with a stray blob (a reflection) in camera 0: five blobs there.
+    stream += _camera_frame(len(frames), [np.vstack([frames[-1][0], [[900.0, 700.0]]]), frames[-1][1]], slots=5)
+    return stream, frames
+
+
+def test_points_record_labels_the_blobs_and_calibrates(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    r_true = rotation(0.01, 0.12, -0.02)
+    t_true = [-0.25, 0.01, 0.03]
+    k0, k1 = (1334.0, 1334.0, 511.5, 383.5), (1310.0, 1312.0, 505.0, 390.0)
+    truth = truth_rig(k0, [-0.04, 0.0, 0.0, 0.0, 0.0], k1, [-0.03, 0.01, 0.0, 0.0, 0.0], r_true, t_true)
+    stream, frames = _moving_target(truth, 20, seed=3)
+    rec = tmp_path / "target.bin"
+    rec.write_bytes(stream)
+    out = tmp_path / "rig.json"
+    rc, stdout, err = run_cli(["points", "--stereo", "--record", str(rec), "--target",
+                               str(write_target(tmp_path / "t.csv", LEDS)), "--out", str(out)], capsys)
+    assert rc == 0, err
+    summary = re.search(r"points: (\d+) views from (\d+) camera frames \(left out: (\d+) near-copies of the previous "
+                        r"view, (\d+) beyond the most spread-out ones; per camera (\d+) without exactly the target's "
+                        r"points, (\d+) not clearly labelled\)", stdout)
+    assert summary, stdout
+    views, n_frames, unmoved, thinned, not_all, unclear = (int(x) for x in summary.groups())
+    print(f"points --record: {summary.group(0)}")
+    # The stray blob's frame: one camera without exactly four blobs; a few frames that neither the tracking
+    # nor a face-on view labels (they count once per camera); 40 views kept of those labelled.
+    assert n_frames == len(frames) + 1 and not_all == 1 and unclear <= 0.1 * 2 * n_frames
+    assert views == 40 and unmoved >= 1 and views + thinned + unmoved >= 0.8 * n_frames
+    # Every listed blob carries its true label (to the wire's 1/16 px).
+    listed = (tmp_path / "rig.points.csv").read_text().splitlines()
+    assert listed[1] == "view,camera,point,x,y" and len(listed) >= 2 + views * 4
+    for row in listed[2:]:
+        v, c, i, x, y = row.split(",")
+        want = frames[int(v[1:])][int(c)][int(i)]
+        assert np.abs(np.array([float(x), float(y)]) - want).max() < 1.0 / 32 + 1e-9, row
+    rig = json.loads(out.read_text())
+    # 40 views of four LEDs, blobs to 1/16 px: the intrinsics within 0.2 %.
+    assert k_of(rig["cameras"][0]) == pytest.approx(k0, abs=2.5)
+    assert k_of(rig["cameras"][1]) == pytest.approx(k1, abs=2.5)
+    assert np.allclose(rig["stereo"]["T"], t_true, atol=2e-3)
+
+
+def test_points_record_refuses_a_symmetric_target(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rec = tmp_path / "target.bin"
+    rec.write_bytes(_camera_frame(0, [np.array([[100.0, 100], [200, 100], [200, 200], [100, 200]])] * 2))
+    square = "0,0;0.1,0;0.1,0.1;0,0.1"
+    rc, _, err = run_cli(["points", "--record", str(rec), "--target", square, "--camera", "0",
+                          "--out", str(tmp_path / "c.json")], capsys)
+    assert rc == 2 and "symmetric under an affine map" in err and len(err.strip().splitlines()) == 1
+    # A target it can label, but a recording without a whole view of it.
+    rc, _, err = run_cli(["points", "--record", str(rec), "--target", str(write_target(tmp_path / "t.csv", LEDS)),
+                          "--camera", "0", "--out", str(tmp_path / "c.json")], capsys)
+    assert rc == 2 and "no view of the target could be labelled" in err
 
 
 # --- bad input: one line, exit status 2 ----------------------------------------

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from oitrack import _core
 from oitrack.cli import main
-from oitrack.sim import HandheldParams, ScenarioConfig, default_rig, simulate
+from oitrack.sim import HandheldParams, ScenarioConfig, StaticParams, default_rig, simulate
 
 
 def true_sensor_unit() -> dict:
@@ -152,6 +152,65 @@ def test_gravity_at_rest(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
 
     tr = replay(rig, sc.stream)
     assert not tr.stats["tracker"]["gravity_estimated"]
+
+
+def _rests_in_poses(tilts: list[tuple[str, float]], bias: np.ndarray, g_true: np.ndarray,
+                    duration: float = 3.0) -> tuple[dict, list[bytes]]:
+    """One static recording per pose, each pose the default one turned about a body axis, with one bias."""
+    base = StaticParams()
+    q0 = Rotation.from_quat(list(base.q))
+    rig: dict = {}
+    streams = []
+    for k, (axis, deg) in enumerate(tilts):
+        q = q0 * Rotation.from_euler(axis, deg, degrees=True)
+        sc = simulate(ScenarioConfig(kind="static", duration=duration, seed=20 + k, gravity=tuple(g_true),
+                                     gravity_in_rig=False, accel_bias=tuple(bias), accel_bias_walk=0.0,
+                                     static=StaticParams(p=base.p, q=tuple(q.as_quat()))))
+        rig = sc.rig
+        streams.append(sc.stream)
+    return rig, streams
+
+
+G_TRUE = np.array([0.8, 9.7, -1.2]) / np.linalg.norm([0.8, 9.7, -1.2]) * 9.81
+BIAS_TRUE = np.array([0.06, -0.09, 0.04])
+
+
+def test_gravity_and_accel_bias_from_rests_in_three_poses(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # 10 s per rest: the ADIS16355-like accelerometer scatters by 0.29 m/s² per sample.
+    rig, streams = _rests_in_poses([("x", 0.0), ("x", 60.0), ("y", 60.0)], BIAS_TRUE, G_TRUE, duration=10.0)
+    (tmp_path / "rig.json").write_text(json.dumps(rig))
+    args = ["calibrate", "gravity", "--rig", str(tmp_path / "rig.json")]
+    for k, s in enumerate(streams):
+        (tmp_path / f"rest{k}.bin").write_bytes(s)
+        args += ["--recording", str(tmp_path / f"rest{k}.bin")]
+    assert main(args) == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    assert "from 3 rest poses" in printed and "accelerometer bias" in printed
+    out = json.loads((tmp_path / "rig.json").read_text())
+    fig = out["calibration"]["gravity"]
+    bias, sigma = np.array(fig["accel_bias"]), np.array(fig["accel_bias_sigma"])
+    print(f"3 rests of 10 s (0, 60 deg about x, 60 deg about y): bias error {np.abs(bias - BIAS_TRUE).max():.4f} m/s^2 "
+          f"(sigma {sigma.max():.4f}), gravity error {np.linalg.norm(np.array(out['gravity']) - G_TRUE):.4f} m/s^2")
+    assert np.all(np.abs(bias - BIAS_TRUE) < 4.0 * sigma + 1e-3)
+    assert np.abs(bias - BIAS_TRUE).max() < 0.04 and sigma.max() < 0.03
+    assert np.linalg.norm(np.array(out["gravity"]) - G_TRUE) < 0.06
+    assert fig["poses"] == 3 and not fig["accel_bias_absorbed"]
+    # The same three rests from one pose each absorb the bias: each gravity is off by about |bias|.
+    single = _core.estimate_gravity(json.dumps(rig), streams[1])
+    assert np.linalg.norm(np.array(single["gravity"]) - G_TRUE) > 0.05
+
+
+def test_two_rest_poses_do_not_determine_the_bias(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rig, streams = _rests_in_poses([("x", 0.0), ("x", 40.0)], BIAS_TRUE, G_TRUE)
+    with pytest.raises(ValueError, match="2 poses .*need 3"):
+        _core.estimate_gravity_and_bias(json.dumps(rig), streams)
+    # Three rests tilted about one axis leave one direction of the bias open.
+    rig, streams = _rests_in_poses([("x", 0.0), ("x", 30.0), ("x", -30.0)], BIAS_TRUE, G_TRUE)
+    with pytest.raises(ValueError, match="another axis|two different axes"):
+        _core.estimate_gravity_and_bias(json.dumps(rig), streams)
+    # One pose: only the counts, and the CLI falls back to gravity with the bias absorbed.
+    one = _core.estimate_gravity_and_bias(json.dumps(rig), streams[:1])
+    assert one.poses == 1 and one.windows >= 2
 
 
 @pytest.mark.parametrize("case", ["moving", "no rig", "empty recording", "bad bias"])

@@ -47,7 +47,8 @@ struct GravityEstimate {
   double gyro_std = 0.0, accel_std = 0.0;       // largest per-axis sample std
   double gyro_limit = 0.0, accel_limit = 0.0;   // the thresholds used
   int frames_used = 0, imu_used = 0;
-  double duration = 0.0;  // s
+  double duration = 0.0;      // s
+  double attitude_var = 0.0;  // rad² per axis, of q: the frames' own, averaged (independent pixel noise)
 };
 
 namespace detail {
@@ -158,6 +159,8 @@ inline GravityEstimate estimate_gravity_detailed(const Rig& rig, const std::vect
     worst_p = std::max(worst_p, std::sqrt(dp.dot(Cp.ldlt().solve(dp)) / 3.0));
     worst_q = std::max(worst_q, std::sqrt(dq.dot(Cq.ldlt().solve(dq)) / 3.0));
   }
+  for (const Mat6& c : covs) est.attitude_var += c.bottomRightCorner<3, 3>().trace() / 3.0;
+  est.attitude_var /= static_cast<double>(covs.size()) * static_cast<double>(covs.size());
   if (worst_p > opt.pose_factor || worst_q > opt.pose_factor)
     throw Error("estimate_gravity: the sensor unit was not at rest: its optical pose moves by " +
                 fmt_g(std::max(worst_p, worst_q)) + " standard deviations (limit " + fmt_g(opt.pose_factor) +
@@ -175,6 +178,163 @@ inline GravityEstimate estimate_gravity_detailed(const Rig& rig, const std::vect
 inline Vec3 estimate_gravity(const Rig& rig, const std::vector<ImuSample>& imu, const std::vector<BlobSet>& frames,
                              const GravityOptions& opt = {}) {
   return estimate_gravity_detailed(rig, imu, frames, opt).gravity_C;
+}
+
+// ---------------------------------------------------------------------------
+// Gravity and the accelerometer bias from several rest poses. At rest i the
+// model (10) gives  ā_i = a_b − R(q_i)ᵀ G,  linear in (G, a_b). One pose
+// determines only G − R(q)·a_b (the bias is absorbed into G, as above); poses
+// tilted about two different axes separate them. Each rest is a window of the
+// recording that estimate_gravity_detailed accepts (its stillness tests are
+// the one rest criterion); windows at the same attitude are one pose.
+
+struct GravityBiasOptions {
+  GravityOptions rest;          // per-window acceptance (its accel_bias_B is not used)
+  double window_s = 1.0;        // recordings are cut into windows this long
+  double same_pose_rad = 0.087;  // windows within 5° of attitude are one pose
+  int min_poses = 3;
+  double max_bias_sigma = 0.03;  // m/s² per axis: refused beyond this
+};
+
+struct GravityBiasEstimate {
+  Vec3 gravity_C = Vec3::Zero(), accel_bias_B = Vec3::Zero();  // m/s²
+  Vec3 gravity_sigma_C = Vec3::Zero(), accel_bias_sigma_B = Vec3::Zero();  // 1σ per axis
+  int windows = 0;           // still windows used
+  int poses = 0;             // distinct attitudes among them
+  double max_tilt_rad = 0.0;  // largest angle between two poses' gravity directions in B
+  double rms_residual = 0.0;  // m/s², of ā_i against the fit
+  double chi2_dof = 0.0;      // the residual against the model's noise (1: as expected)
+};
+
+/// One attitude the unit rested in: its still windows pooled.
+struct RestPose {
+  Quat q = Quat::Identity();
+  Vec3 mean_accel_B = Vec3::Zero();
+  double n_imu = 0.0;         // IMU samples
+  double attitude_var = 0.0;  // rad² per axis, of q
+  int windows = 0;
+};
+
+/// The still windows of one recording (window_s long), each as estimate_gravity_detailed sees it.
+/// Windows that are not at rest, or show too few identified frames, are left out.
+inline std::vector<GravityEstimate> rest_windows(const Rig& rig, const std::vector<ImuSample>& imu,
+                                                 const std::vector<BlobSet>& frames, const GravityBiasOptions& opt) {
+  std::vector<GravityEstimate> out;
+  if (imu.empty() || frames.empty() || !(opt.window_s > 0.0)) return out;
+  GravityOptions wo = opt.rest;
+  wo.accel_bias_B = Vec3::Zero();
+  wo.min_duration_s = std::min(wo.min_duration_s, 0.5 * opt.window_s);
+  std::size_t fi = 0, ii = 0;
+  for (double t = frames.front().t; t <= frames.back().t; t += opt.window_s) {
+    const double t1 = t + opt.window_s;
+    std::vector<BlobSet> wf;
+    std::vector<ImuSample> wi;
+    while (fi < frames.size() && frames[fi].t < t) ++fi;
+    for (std::size_t k = fi; k < frames.size() && frames[k].t < t1; ++k) wf.push_back(frames[k]);
+    while (ii < imu.size() && imu[ii].t < t) ++ii;
+    for (std::size_t k = ii; k < imu.size() && imu[k].t < t1; ++k) wi.push_back(imu[k]);
+    if (wf.size() < static_cast<std::size_t>(wo.min_frames) || wi.size() < 10) continue;
+    try {
+      out.push_back(estimate_gravity_detailed(rig, wi, wf, wo));
+    } catch (const Error&) {
+      // not at rest, or the markers not identified: not a rest window
+    }
+  }
+  return out;
+}
+
+/// The rest windows grouped by attitude (within opt.same_pose_rad), pooled
+/// with their IMU sample counts as weights.
+inline std::vector<RestPose> rest_poses(const std::vector<GravityEstimate>& windows, const GravityBiasOptions& opt) {
+  std::vector<RestPose> poses;
+  for (const GravityEstimate& w : windows) {
+    RestPose* hit = nullptr;
+    for (RestPose& p : poses)
+      if (quat_to_rotvec(w.q * p.q.conjugate()).norm() < opt.same_pose_rad) hit = &p;
+    const double n = static_cast<double>(w.imu_used);
+    if (!hit) {
+      poses.push_back({w.q, w.mean_accel_B, n, w.attitude_var, 1});
+      continue;
+    }
+    const double a = n / (hit->n_imu + n);
+    hit->mean_accel_B = (1.0 - a) * hit->mean_accel_B + a * w.mean_accel_B;
+    hit->q = hit->q.slerp(a, w.q);
+    // The frames' attitude errors are independent (pixel noise), so the windows' combine.
+    hit->attitude_var = (hit->attitude_var > 0.0 && w.attitude_var > 0.0)
+                            ? 1.0 / (1.0 / hit->attitude_var + 1.0 / w.attitude_var)
+                            : std::max(hit->attitude_var, w.attitude_var);
+    hit->n_imu += n;
+    ++hit->windows;
+  }
+  return poses;
+}
+
+/// Gravity in C and the accelerometer bias in B from rest windows at several
+/// attitudes (see above). Throws Error saying which poses to add when they do
+/// not determine the bias.
+inline GravityBiasEstimate estimate_gravity_and_bias(const Rig& rig, const std::vector<GravityEstimate>& windows,
+                                                     const GravityBiasOptions& opt = {}) {
+  using detail::fmt_g;
+  GravityBiasEstimate est;
+  est.windows = static_cast<int>(windows.size());
+  OITRACK_CHECK(!windows.empty(), "estimate_gravity_and_bias: no window of the recording was at rest with the markers "
+                                  "identified; rest the sensor unit still for a few seconds in each pose.");
+  const std::vector<RestPose> poses = rest_poses(windows, opt);
+  est.poses = static_cast<int>(poses.size());
+  for (std::size_t i = 0; i < poses.size(); ++i)
+    for (std::size_t j = i + 1; j < poses.size(); ++j) {
+      const Vec3 a = poses[i].mean_accel_B.normalized(), b = poses[j].mean_accel_B.normalized();
+      est.max_tilt_rad = std::max(est.max_tilt_rad, std::atan2(a.cross(b).norm(), a.dot(b)));
+    }
+  if (est.poses < opt.min_poses)
+    throw Error("estimate_gravity_and_bias: the recording rests in " + std::to_string(est.poses) + " pose" +
+                (est.poses == 1 ? "" : "s") + " (need " + std::to_string(opt.min_poses) +
+                " at different attitudes: e.g. flat, on one side, on one end); with one pose the bias is absorbed into "
+                "gravity, or give the accelerometer bias.");
+
+  // Weighted least squares on [−R_iᵀ  I]·[G; a_b] = ā_i. The noise of ā_i:
+  // the accelerometer's white noise over the rest, and the optical attitude
+  // error of the pose times |G|.
+  const double sa2 = std::pow(rig.imu.accel_noise, 2) * rig.imu.rate_hz + std::pow(rig.imu.accel_scale, 2) / 12.0;
+  Mat6 N = Mat6::Zero();
+  Vec6 rhs = Vec6::Zero();
+  std::vector<double> var(poses.size());
+  for (std::size_t i = 0; i < poses.size(); ++i) {
+    Eigen::Matrix<double, 3, 6> A;
+    A << -poses[i].q.toRotationMatrix().transpose(), Mat3::Identity();
+    var[i] = sa2 / std::max(1.0, poses[i].n_imu) + poses[i].mean_accel_B.squaredNorm() * poses[i].attitude_var + 1e-8;
+    N.noalias() += A.transpose() * A / var[i];
+    rhs.noalias() += A.transpose() * poses[i].mean_accel_B / var[i];
+  }
+  const Eigen::LDLT<Mat6> ldlt(N);
+  OITRACK_CHECK(ldlt.info() == Eigen::Success && ldlt.isPositive(),
+                "estimate_gravity_and_bias: the rest poses do not determine the bias; tilt the unit about two "
+                "different axes between them.");
+  const Vec6 x = ldlt.solve(rhs);
+  const Mat6 cov = ldlt.solve(Mat6::Identity());
+  double chi2 = 0.0, rss = 0.0;
+  for (std::size_t i = 0; i < poses.size(); ++i) {
+    const Vec3 r = poses[i].mean_accel_B - (x.tail<3>() - poses[i].q.conjugate() * x.head<3>());
+    chi2 += r.squaredNorm() / var[i];
+    rss += r.squaredNorm();
+  }
+  const int dof = 3 * est.poses - 6;
+  est.chi2_dof = dof > 0 ? chi2 / dof : 0.0;
+  est.rms_residual = std::sqrt(rss / (3.0 * est.poses));
+  const double inflate = std::max(1.0, est.chi2_dof);  // the model's noise, or the residual's if larger
+  est.gravity_C = x.head<3>();
+  est.accel_bias_B = x.tail<3>();
+  est.gravity_sigma_C = (inflate * cov.diagonal().head<3>()).cwiseMax(0.0).cwiseSqrt();
+  est.accel_bias_sigma_B = (inflate * cov.diagonal().tail<3>()).cwiseMax(0.0).cwiseSqrt();
+  if (!(est.accel_bias_sigma_B.maxCoeff() <= opt.max_bias_sigma))
+    throw Error("estimate_gravity_and_bias: the " + std::to_string(est.poses) +
+                " rest poses leave the accelerometer bias uncertain by " + fmt_g(est.accel_bias_sigma_B.maxCoeff()) +
+                " m/s² (limit " + fmt_g(opt.max_bias_sigma) + "; largest tilt between them " +
+                fmt_g(est.max_tilt_rad * 180.0 / M_PI) + "°); add rests tilted about another axis, ideally 90° apart.");
+  const double n = est.gravity_C.norm();
+  if (!(n >= opt.rest.min_norm && n <= opt.rest.max_norm))
+    throw Error("estimate_gravity_and_bias: |G| comes out as " + fmt_g(n) + " m/s², not gravity; check imu.accel_scale.");
+  return est;
 }
 
 }  // namespace oitrack
