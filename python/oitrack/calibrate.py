@@ -543,8 +543,11 @@ def run_gravity(args: argparse.Namespace) -> int:
             print(f"wrote {out}")
             return 0
     if len(recordings) > 1:
-        raise ValueError("--recording: several recordings are for rests in several poses, and these rest in one pose"
-                         + (" (with --accel-bias, give one recording)" if args.accel_bias is not None else ""))
+        if args.accel_bias is not None:
+            raise ValueError("--accel-bias: give one --recording (several are for rests in several poses, which "
+                             "estimate the bias)")
+        raise ValueError(f"--recording: the {len(recordings)} recordings rest in one pose; several recordings are "
+                         "for rests in several poses (tilted about two axes)")
     g = _core.estimate_gravity(text, datas[0], _time(args.start), _time(args.end), bias)
     rig["gravity"] = _round(g["gravity"], 5)
     figures = {k: _round(g[k]) for k in ("mean_accel", "mean_gyro", "gyro_std", "accel_std", "frames_used",

@@ -211,6 +211,15 @@ def test_two_rest_poses_do_not_determine_the_bias(tmp_path: Path, capsys: pytest
     # One pose: only the counts, and the CLI falls back to gravity with the bias absorbed.
     one = _core.estimate_gravity_and_bias(json.dumps(rig), streams[:1])
     assert one.poses == 1 and one.windows >= 2
+    # Two recordings of one pose: the CLI says what several recordings are for.
+    rig, streams = _rests_in_poses([("x", 0.0), ("x", 0.0)], BIAS_TRUE, G_TRUE)
+    (tmp_path / "rig.json").write_text(json.dumps(rig))
+    args = ["calibrate", "gravity", "--rig", str(tmp_path / "rig.json")]
+    for k, s in enumerate(streams):
+        (tmp_path / f"same{k}.bin").write_bytes(s)
+        args += ["--recording", str(tmp_path / f"same{k}.bin")]
+    assert main(args) == 2
+    assert "the 2 recordings rest in one pose" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("case", ["moving", "no rig", "empty recording", "bad bias"])
