@@ -248,11 +248,14 @@ void wrap_optical(py::module_& m) {
           const std::vector<GravityEstimate> w = rest_windows(rig, d.imu, d.frames, opt);
           windows.insert(windows.end(), w.begin(), w.end());
         }
-        GB out;
-        out.windows = static_cast<int>(windows.size());
-        out.poses = static_cast<int>(rest_poses(windows, opt).size());
-        if (out.poses <= 1) return out;  // one pose: nothing to separate
-        return estimate_gravity_and_bias(rig, windows, opt);
+        const std::vector<RestPose> poses = rest_poses(windows, opt);
+        if (poses.size() <= 1) {  // one pose: nothing to separate
+          GB out;
+          out.windows = static_cast<int>(windows.size());
+          out.poses = static_cast<int>(poses.size());
+          return out;
+        }
+        return estimate_gravity_and_bias(rig, poses, static_cast<int>(windows.size()), opt);
       },
       py::arg("rig_json"), py::arg("recordings"), py::arg("t0") = std::nan(""), py::arg("t1") = std::nan(""),
       "Gravity in camera 0's frame and the accelerometer bias from rests at several attitudes, in one or more "

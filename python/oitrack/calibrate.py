@@ -53,7 +53,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from oitrack import _core
+from oitrack import _core, target_views
 
 # Named switches for the common OpenCV calibrateCamera flags.
 _FLAG_SWITCHES: list[tuple[str, str, str]] = [
@@ -360,8 +360,6 @@ def _points_per_view(csv: str) -> int:
 
 def _points_from_recording(args: argparse.Namespace) -> str:
     """Writes the point list of --record (target_views.py) and returns its path."""
-    from . import target_views
-
     target = np.asarray(_core.read_target(args.target))
     cameras = None
     if not args.stereo and args.camera is not None:
@@ -387,7 +385,8 @@ def run_points(args: argparse.Namespace) -> int:
     flags, extra = points_flags(args)
     if args.record is not None:
         args.csv = _points_from_recording(args)
-    elif args.save_csv is not None or args.max_views != 40 or args.cameras != 2:
+    elif (args.save_csv is not None or args.max_views != target_views.DEFAULT_MAX_VIEWS
+          or args.cameras != target_views.DEFAULT_CAMERAS):
         raise ValueError("--save-csv, --max-views and --cameras are for --record")
     if args.stereo:
         if args.camera is not None:
@@ -507,6 +506,10 @@ def run_sensor_unit(args: argparse.Namespace) -> int:
 STANDARD_GRAVITY = 9.80665  # m/s^2
 
 
+def _print_norm(n: float) -> None:
+    print(f"  |G| - 9.80665 (standard gravity; local values are 9.78-9.83) = {n - STANDARD_GRAVITY:+.4f} m/s^2")
+
+
 def _print_absorbed_note() -> None:
     print("  no --accel-bias: the accelerometer bias is absorbed into this gravity (along G it changes |G|, "
           "across G it tilts G); rest the unit in three orientations (e.g. flat, on one side, on one end; "
@@ -539,7 +542,7 @@ def run_gravity(args: argparse.Namespace) -> int:
                   f"accelerometer bias [{', '.join(f'{x:+.4f}' for x in bias)}] m/s^2 (sigma <= {sb:.4f}) from "
                   f"{gb.poses} rest poses ({gb.windows} still 1 s windows; largest tilt between them "
                   f"{math.degrees(gb.max_tilt):.0f} deg; residual {gb.rms_residual:.4f} m/s^2 rms)")
-            print(f"  |G| - 9.80665 (standard gravity; local values are 9.78-9.83) = {n - STANDARD_GRAVITY:+.4f} m/s^2")
+            _print_norm(n)
             print(f"wrote {out}")
             return 0
     if len(recordings) > 1:
@@ -559,7 +562,7 @@ def run_gravity(args: argparse.Namespace) -> int:
     _update_rig(rig, out, "gravity", figures)
     print(f"gravity: [{', '.join(f'{x:.4f}' for x in g['gravity'])}] m/s^2 (|G| {n:.4f}) from "
           f"{g['frames_used']} camera frames and {g['imu_used']} IMU samples over {g['duration']:.2f} s at rest")
-    print(f"  |G| - 9.80665 (standard gravity; local values are 9.78-9.83) = {n - STANDARD_GRAVITY:+.4f} m/s^2")
+    _print_norm(n)
     if absorbed:
         _print_absorbed_note()
     print(f"wrote {out}")
@@ -703,10 +706,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           "the list is written to --save-csv")
     p.add_argument("--save-csv", default=None, metavar="PATH",
                    help="--record: where to write the point list (default: --out with the suffix .points.csv)")
-    p.add_argument("--cameras", type=int, default=2, metavar="N",
-                   help="--record: cameras in the recording's CAMERA frames (default 2)")
-    p.add_argument("--max-views", type=int, default=40, metavar="N",
-                   help="--record: keep at most this many views, the most spread out (default 40)")
+    p.add_argument("--cameras", type=int, default=target_views.DEFAULT_CAMERAS, metavar="N",
+                   help="--record: cameras in the recording's CAMERA frames (default %(default)s)")
+    p.add_argument("--max-views", type=int, default=target_views.DEFAULT_MAX_VIEWS, metavar="N",
+                   help="--record: keep at most this many views, the most spread out (default %(default)s)")
     p.add_argument("--target", required=True,
                    help="planar target: CSV x,y[,z] in metres, one row per point index, or inline 'x,y;x,y;...'")
     p.add_argument("--out", required=True, help="output JSON (mono) or rig file (--stereo; updated if it exists)")

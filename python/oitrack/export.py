@@ -31,16 +31,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def rig_and_stream(rig: str | None, source: str) -> tuple[str, bytes]:
     """The rig's text (--rig, else an MCAP input's attachment) and the stream's bytes."""
-    from oitrack import mcapio
-    from oitrack.offline import read_stream, rig_json
+    from oitrack.offline import read_stream, rig_json, rig_or_attachment
 
     stream = bytes(read_stream(source))
-    if rig is not None:
-        return rig_json(rig), stream
-    text = mcapio.read_rig(source) if mcapio.is_mcap(source) else None
-    if text is None:
-        raise ValueError("--rig is required (the input is not an MCAP file with a rig.json attachment)")
-    return text, stream
+    return rig_json(rig_or_attachment(rig, source)), stream
 
 
 def run(args: argparse.Namespace) -> int:

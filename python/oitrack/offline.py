@@ -51,6 +51,7 @@ __all__ = [
     "StatusReason",
     "replay",
     "rig_json",
+    "rig_or_attachment",
     "read_stream",
     "tracker_defaults",
     "tracker_options",
@@ -217,6 +218,18 @@ def rig_json(rig: RigLike) -> str:
     raise ValueError(f"rig must be a path, JSON text or a dict, not {type(rig).__name__}")
 
 
+def rig_or_attachment(rig: RigLike | None, source: str | os.PathLike[str] | bytes) -> RigLike:
+    """The rig given (--rig), or else the rig attachment of an MCAP input (oitrack export / record --mcap)."""
+    if rig is not None:
+        return rig
+    from oitrack import mcapio
+
+    text = mcapio.read_rig(source) if mcapio.is_mcap(source) else None
+    if text is None:
+        raise ValueError("--rig is required (the input is not an MCAP file with a rig.json attachment)")
+    return text
+
+
 def read_stream(source: SourceLike) -> bytes | bytearray | memoryview | NDArray[np.uint8]:
     """The stream's bytes from a path or a bytes-like object; an MCAP file (oitrack
     export / record --mcap) gives the bytes of its raw channel."""
@@ -363,14 +376,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--status - and --out - cannot both be standard output")
     source: SourceLike
     source = sys.stdin.buffer.read() if args.input == "-" else args.input
-    rig = args.rig
-    if rig is None:
-        from oitrack import mcapio
-
-        rig = mcapio.read_rig(source) if mcapio.is_mcap(source) else None
-        if rig is None:
-            raise ValueError("--rig is required (the input is not an MCAP file with a rig.json attachment)")
-    traj = replay(rig, source, args.filter, options=tracker_options(None, None, **dict(args.option)))
+    traj = replay(rig_or_attachment(args.rig, source), source, args.filter, options=tracker_options(None, None, **dict(args.option)))
     if args.out == "-":
         sys.stdout.write(traj.tum_lines())
         sys.stdout.flush()

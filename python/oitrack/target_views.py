@@ -33,6 +33,8 @@ import numpy as np
 from . import _core
 
 MAX_TARGET_POINTS = 6  # 6! labellings per view and camera
+DEFAULT_CAMERAS = 2     # the paper's stereo pair
+DEFAULT_MAX_VIEWS = 40  # OpenCV's calibration time grows with the views, its accuracy hardly beyond this
 
 
 @dataclass
@@ -82,25 +84,29 @@ def _fits(op: np.ndarray, perms: np.ndarray, blobs: np.ndarray) -> np.ndarray:
     return np.einsum("pik,pik->p", r, r)
 
 
-def check_target(target: np.ndarray) -> None:
-    """Refuses targets whose views cannot be labelled (too many points, or an affine symmetry)."""
+def labeller(target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The affine-residual operator of the target's plane and its labellings (permutations).
+
+    Refuses targets whose views cannot be labelled (too many points, or an affine symmetry)."""
     plane = target_plane(target)
     n = len(plane)
     if not 4 <= n <= MAX_TARGET_POINTS:
         raise ValueError(f"--record labels targets of 4 to {MAX_TARGET_POINTS} points; this one has {n}")
-    perms = _labellings(n)
-    fits = _fits(_residual_operator(plane), perms, plane)
+    op, perms = _residual_operator(plane), _labellings(n)
+    fits = _fits(op, perms, plane)
     scale = float(np.sum(plane**2))
     symmetric = [p for p, f in zip(perms, fits) if f < 1e-4 * scale and not np.array_equal(p, np.arange(n))]
     if symmetric:
         raise ValueError("the target's points are symmetric under an affine map (as a square or a parallelogram "
                          f"is; e.g. point order {list(symmetric[0])}), so its unlabeled blobs cannot be told apart: "
                          "use a target with no such symmetry, e.g. a trapezoid with one point off its axis")
+    return op, perms
 
 
-def views_from_recording(data: bytes, target: np.ndarray, n_cameras: int = 2, cameras: list[int] | None = None,
-                         min_motion_px: float = 20.0, max_fit: float = 0.03, clear_ratio: float = 0.3,
-                         track_ratio: float = 0.5, max_views: int = 40) -> TargetViews:
+def views_from_recording(data: bytes, target: np.ndarray, n_cameras: int = DEFAULT_CAMERAS,
+                         cameras: list[int] | None = None, min_motion_px: float = 20.0, max_fit: float = 0.03,
+                         clear_ratio: float = 0.3, track_ratio: float = 0.5,
+                         max_views: int = DEFAULT_MAX_VIEWS) -> TargetViews:
     """The labelled views of the target in a wire-protocol recording (see the top of this file).
 
     max_fit: a (re)start's RMS affine residual, as a fraction of the blobs' RMS spread;
@@ -109,10 +115,8 @@ def views_from_recording(data: bytes, target: np.ndarray, n_cameras: int = 2, ca
     min_motion_px: a frame is a new view when some camera's blobs moved this far (RMS) since the last view;
     max_views: at most this many views, the most spread out (views every camera saw first).
     """
-    check_target(target)
-    plane = target_plane(target)
-    n = len(plane)
-    op, perms = _residual_operator(plane), _labellings(n)
+    op, perms = labeller(target)
+    n = perms.shape[1]
     d = _core.decode(data, n_cameras)
     blobs_all = d["camera_blobs"]  # (frames, cameras, slots, 3)
     cams = list(range(n_cameras)) if cameras is None else cameras

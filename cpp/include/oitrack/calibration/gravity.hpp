@@ -59,6 +59,12 @@ inline std::string fmt_g(double x) {
   return b;
 }
 
+/// The per-sample σ of an IMU axis at rest: white noise of density `noise`
+/// sampled at `rate`, plus the quantisation of one count `scale`.
+inline double sample_sigma(double noise, double scale, double rate) {
+  return std::hypot(noise * std::sqrt(rate), scale / std::sqrt(12.0));
+}
+
 inline double max_axis_std(const std::vector<Vec3>& v, Vec3* mean) {
   Vec3 m = Vec3::Zero();
   for (const Vec3& x : v) m += x;
@@ -132,8 +138,8 @@ inline GravityEstimate estimate_gravity_detailed(const Rig& rig, const std::vect
   double rate = rig.imu.rate_hz;
   if (imu.size() > 2 && imu.back().t > imu.front().t)
     rate = static_cast<double>(imu.size() - 1) / (imu.back().t - imu.front().t);
-  const double sg = std::hypot(rig.imu.gyro_noise * std::sqrt(rate), rig.imu.gyro_scale / std::sqrt(12.0));
-  const double sa = std::hypot(rig.imu.accel_noise * std::sqrt(rate), rig.imu.accel_scale / std::sqrt(12.0));
+  const double sg = detail::sample_sigma(rig.imu.gyro_noise, rig.imu.gyro_scale, rate);
+  const double sa = detail::sample_sigma(rig.imu.accel_noise, rig.imu.accel_scale, rate);
   est.gyro_limit = opt.noise_factor * sg + 2e-3;  // + 0.1 °/s for bias drift over the period
   est.accel_limit = opt.noise_factor * sa + 0.02;
   est.gyro_std = detail::max_axis_std(gy, &est.mean_gyro_B);
@@ -212,7 +218,6 @@ struct RestPose {
   Vec3 mean_accel_B = Vec3::Zero();
   double n_imu = 0.0;         // IMU samples
   double attitude_var = 0.0;  // rad² per axis, of q
-  int windows = 0;
 };
 
 /// The still windows of one recording (window_s long), each as estimate_gravity_detailed sees it.
@@ -253,7 +258,7 @@ inline std::vector<RestPose> rest_poses(const std::vector<GravityEstimate>& wind
       if (quat_to_rotvec(w.q * p.q.conjugate()).norm() < opt.same_pose_rad) hit = &p;
     const double n = static_cast<double>(w.imu_used);
     if (!hit) {
-      poses.push_back({w.q, w.mean_accel_B, n, w.attitude_var, 1});
+      poses.push_back({w.q, w.mean_accel_B, n, w.attitude_var});
       continue;
     }
     const double a = n / (hit->n_imu + n);
@@ -264,22 +269,20 @@ inline std::vector<RestPose> rest_poses(const std::vector<GravityEstimate>& wind
                             ? 1.0 / (1.0 / hit->attitude_var + 1.0 / w.attitude_var)
                             : std::max(hit->attitude_var, w.attitude_var);
     hit->n_imu += n;
-    ++hit->windows;
   }
   return poses;
 }
 
-/// Gravity in C and the accelerometer bias in B from rest windows at several
-/// attitudes (see above). Throws Error saying which poses to add when they do
-/// not determine the bias.
-inline GravityBiasEstimate estimate_gravity_and_bias(const Rig& rig, const std::vector<GravityEstimate>& windows,
+/// Gravity in C and the accelerometer bias in B from rest poses at several
+/// attitudes (rest_poses of `windows` still windows; see above). Throws Error
+/// saying which poses to add when they do not determine the bias.
+inline GravityBiasEstimate estimate_gravity_and_bias(const Rig& rig, const std::vector<RestPose>& poses, int windows,
                                                      const GravityBiasOptions& opt = {}) {
   using detail::fmt_g;
   GravityBiasEstimate est;
-  est.windows = static_cast<int>(windows.size());
-  OITRACK_CHECK(!windows.empty(), "estimate_gravity_and_bias: no window of the recording was at rest with the markers "
-                                  "identified; rest the sensor unit still for a few seconds in each pose.");
-  const std::vector<RestPose> poses = rest_poses(windows, opt);
+  est.windows = windows;
+  OITRACK_CHECK(!poses.empty(), "estimate_gravity_and_bias: no window of the recording was at rest with the markers "
+                                "identified; rest the sensor unit still for a few seconds in each pose.");
   est.poses = static_cast<int>(poses.size());
   for (std::size_t i = 0; i < poses.size(); ++i)
     for (std::size_t j = i + 1; j < poses.size(); ++j) {
@@ -295,7 +298,7 @@ inline GravityBiasEstimate estimate_gravity_and_bias(const Rig& rig, const std::
   // Weighted least squares on [−R_iᵀ  I]·[G; a_b] = ā_i. The noise of ā_i:
   // the accelerometer's white noise over the rest, and the optical attitude
   // error of the pose times |G|.
-  const double sa2 = std::pow(rig.imu.accel_noise, 2) * rig.imu.rate_hz + std::pow(rig.imu.accel_scale, 2) / 12.0;
+  const double sa2 = std::pow(detail::sample_sigma(rig.imu.accel_noise, rig.imu.accel_scale, rig.imu.rate_hz), 2);
   Mat6 N = Mat6::Zero();
   Vec6 rhs = Vec6::Zero();
   std::vector<double> var(poses.size());
@@ -335,6 +338,12 @@ inline GravityBiasEstimate estimate_gravity_and_bias(const Rig& rig, const std::
   if (!(n >= opt.rest.min_norm && n <= opt.rest.max_norm))
     throw Error("estimate_gravity_and_bias: |G| comes out as " + fmt_g(n) + " m/s², not gravity; check imu.accel_scale.");
   return est;
+}
+
+/// The same from the still windows themselves.
+inline GravityBiasEstimate estimate_gravity_and_bias(const Rig& rig, const std::vector<GravityEstimate>& windows,
+                                                     const GravityBiasOptions& opt = {}) {
+  return estimate_gravity_and_bias(rig, rest_poses(windows, opt), static_cast<int>(windows.size()), opt);
 }
 
 }  // namespace oitrack
