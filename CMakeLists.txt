@@ -28,16 +28,31 @@ find_package(nlohmann_json 3.2 REQUIRED)
 find_package(Threads REQUIRED)
 include(cmake/FindOpenCVDebian.cmake)
 
-# (a) The header-heavy library: model, filter, optical, io, sim.
-add_library(oitrack_core INTERFACE)
+# (a) The library: model, filter, optical, io, sim. Header-heavy: what is
+# small, or a template, stays inline in cpp/include; the larger functions
+# (the tracker, the estimator factory, the identification, triangulation and
+# the sensor-unit calibrations) are compiled once here (cpp/src), so a
+# program that includes their headers does not instantiate their Eigen
+# decompositions again (docs/benchmarks.md, "Build time").
+# The longest translation units first: ninja starts them in this order.
+add_library(oitrack_core STATIC
+  cpp/src/filter/make_estimator.cpp
+  cpp/src/optical/identification.cpp
+  cpp/src/calibration/sensor_unit.cpp
+  cpp/src/filter/tracker.cpp
+  cpp/src/filter/association.cpp
+  cpp/src/optical/triangulation.cpp
+  cpp/src/calibration/gravity.cpp
+  cpp/src/optical/tool_design.cpp
+  cpp/src/optical/absolute_orientation.cpp)
 add_library(oitrack::core ALIAS oitrack_core)
-target_include_directories(oitrack_core INTERFACE
+target_include_directories(oitrack_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(oitrack_core INTERFACE Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
-target_compile_features(oitrack_core INTERFACE cxx_std_17)
-target_compile_options(oitrack_core INTERFACE $<BUILD_INTERFACE:$<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>>)
-set_target_properties(oitrack_core PROPERTIES EXPORT_NAME core)
+target_link_libraries(oitrack_core PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
+target_compile_features(oitrack_core PUBLIC cxx_std_17)
+target_compile_options(oitrack_core PUBLIC $<BUILD_INTERFACE:$<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>>)
+set_target_properties(oitrack_core PROPERTIES EXPORT_NAME core OUTPUT_NAME oitrack)
 
 # Calibration and the OpenCV cross-checks need OpenCV's calib3d; kept apart so
 # the estimator never pulls it in.
@@ -46,8 +61,8 @@ add_library(oitrack::calibration ALIAS oitrack_calibration)
 target_link_libraries(oitrack_calibration INTERFACE oitrack::core oitrack::opencv)
 set_target_properties(oitrack_calibration PROPERTIES EXPORT_NAME calibration)
 
-# Installation for other CMake projects: the headers and find_package(oitrack)
-# with oitrack::core (header-only: Eigen, nlohmann_json) and
+# Installation for other CMake projects: the headers, liboitrack.a and
+# find_package(oitrack) with oitrack::core (Eigen, nlohmann_json, threads) and
 # oitrack::calibration (adds OpenCV). Component oitrack_dev; a wheel build
 # (scikit-build) leaves it out unless asked for by component.
 set(_oitrack_dev_excl)

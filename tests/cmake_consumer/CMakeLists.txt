@@ -11,4 +11,4 @@ foreach(t oitrack::core oitrack::calibration)
 endforeach()
 
 add_executable(consumer consumer.cpp)
-target_link_libraries(consumer PRIVATE oitrack::core)  # header-only; no OpenCV
+target_link_libraries(consumer PRIVATE oitrack::core)  # no OpenCV

@@ -1,5 +1,5 @@
 # ctest's cmake_consumer: stage the development install of the build tree
-# (headers, oitrack::core, package config), configure and build the consumer
+# (headers, liboitrack.a, package config), configure and build the consumer
 # against it, and run it.
 #   cmake -DBUILD_DIR=... -DSOURCE_DIR=... -DWORK_DIR=... -DCXX=... -DGENERATOR=... [-DMAKE_PROGRAM=...] -P this
 foreach(v BUILD_DIR SOURCE_DIR WORK_DIR CXX GENERATOR)
@@ -18,6 +18,10 @@ endfunction()
 run(${CMAKE_COMMAND} --install "${BUILD_DIR}" --component oitrack_dev --prefix "${WORK_DIR}/stage")
 if(NOT EXISTS "${WORK_DIR}/stage/include/oitrack/filter/riekf.hpp")
   message(FATAL_ERROR "the staged install has no headers")
+endif()
+file(GLOB_RECURSE _lib "${WORK_DIR}/stage/*/liboitrack.a")
+if(NOT _lib)
+  message(FATAL_ERROR "the staged install has no liboitrack.a")
 endif()
 set(make_program)
 if(MAKE_PROGRAM)

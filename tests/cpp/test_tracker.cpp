@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "oitrack/filter/association.hpp"
+#include "oitrack/filter/batch_nis.hpp"
 #include "oitrack/filter/optical_only.hpp"
 #include "oitrack/filter/replay.hpp"
 #include "oitrack/filter/tracker.hpp"

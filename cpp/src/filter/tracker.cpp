@@ -1,0 +1,989 @@
+// The tracker's implementation (filter/tracker.hpp describes what it does and
+// why). Compiled once into the oitrack engine library: its Eigen-heavy
+// bodies are instantiated here, not in every program that includes the header.
+#include "oitrack/filter/tracker.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+
+#include "oitrack/filter/kalman.hpp"
+
+namespace oitrack {
+
+std::string TrackerStats::summary() const {
+  auto u = [](std::uint64_t v) { return std::to_string(v); };
+  std::string s;
+  s.reserve(512);
+  s += "tracker: imu " + u(imu) + ", camera " + u(camera) + ", resolver " + u(resolver) + ", text " + u(text);
+  s += "; poses " + u(poses) + " (status OK " + u(status_ok) + ", COASTING " + u(status_coasting) + ", INVALID " +
+       u(status_invalid) + ")";
+  s += "; corrections " + u(corrections) + " with " + u(observations_used) + " observations";
+  if (nis_dof > 0) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.2f", nis_sum / static_cast<double>(nis_dof));
+    s += " (NIS/dof " + std::string(b) + ")";
+  }
+  s += "; blobs rejected " + u(blobs_rejected) + ", ambiguous " + u(ambiguous) + ", NIS-removed " + u(nis_removed) +
+       ", batches rejected " + u(batches_rejected);
+  // A CAMERA frame read out after later IMU frames is normal (wire-protocol.md):
+  // only the frames that could not be used are problems.
+  s += "; camera frames applied at their exposure time " + u(camera_late + camera_pending);
+  if (camera_too_old) s += ", too old for the history (dropped) " + u(camera_too_old);
+  if (camera_overflow) s += ", dropped on a full camera ring " + u(camera_overflow);
+  if (imu_out_of_order) s += "; imu out of order " + u(imu_out_of_order);
+  if (imu_invalid) s += "; imu invalid " + u(imu_invalid);
+  s += "; init attempts " + u(init_attempts) + ", re-initialisations " + u(reinitialisations) + ", re-acquisitions " +
+       u(reacquisitions) + ", divergences " + u(divergences);
+  if (clock_jumps) s += "; IMU clock jumps " + u(clock_jumps);
+  if (device_resets) s += "; device resets " + u(device_resets);
+  if (imu_saturated) s += "; IMU saturated samples " + u(imu_saturated);
+  if (imu_shocks) s += "; IMU shocks " + u(imu_shocks);
+  if (gravity_estimated) s += "; gravity estimated at rest";
+  if (calib_time_offset || calib_imu_position) s += "; " + calibration_summary();
+  if (poses == 0 && camera > 0) s += "; no pose: " + no_pose_cause(0.0);
+  return s;
+}
+
+std::string TrackerStats::calibration_summary() const {
+  char b[256];
+  std::string s = "online calibration:";
+  if (calib_time_offset) {
+    std::snprintf(b, sizeof b, " camera time offset %+.2f ± %.2f ms (stamps − exposure, rig %+.2f ms)",
+                  1e3 * (rig_time_offset + calib[kCalT]), 1e3 * calib_sigma[kCalT], 1e3 * rig_time_offset);
+    s += b;
+  }
+  if (calib_imu_position) {
+    std::snprintf(b, sizeof b, "%s marker offset [%+.2f, %+.2f, %+.2f] ± [%.2f, %.2f, %.2f] mm (IMU frame)",
+                  calib_time_offset ? "," : "", 1e3 * calib[kCalB], 1e3 * calib[kCalB + 1], 1e3 * calib[kCalB + 2],
+                  1e3 * calib_sigma[kCalB], 1e3 * calib_sigma[kCalB + 1], 1e3 * calib_sigma[kCalB + 2]);
+    s += b;
+  }
+  return s;
+}
+
+std::string TrackerStats::no_pose_cause(double pixel_noise) const {
+  const std::uint64_t c[] = {id_fail_cameras, id_fail_markers, id_fail_ambiguous, id_fail_geometry, id_fail_residual};
+  int k = -1;
+  for (int i = 0; i < 5; ++i)
+    if (c[i] > 0 && (k < 0 || c[i] > c[k])) k = i;
+  char px[48] = "";
+  if (pixel_noise > 0.0) std::snprintf(px, sizeof px, " for pixel_noise %.3g px", pixel_noise);
+  std::string why;
+  switch (k) {
+    case 0: why = "the markers were seen in fewer than two cameras"; break;
+    case 1: why = "fewer than three markers were seen by two cameras (occluded, out of view, or too few LEDs lit)"; break;
+    case 2:
+      why = "ambiguous labelings: several poses of the tool fit the blobs equally well (a symmetric marker layout; "
+            "see `oitrack rig check`)";
+      break;
+    case 3: why = "no labeling of the blobs matches the rig's marker geometry (check `markers` and the stereo calibration)"; break;
+    case 4: why = std::string("the best labeling's reprojection residuals are above the gate") + px; break;
+    default:
+      if (identifications > 0 && gravity_estimated == false && !std::isfinite(init_time))
+        why = "waiting for the unit to rest (the rig has no gravity)";
+      else
+        why = "no CAMERA frame could be identified";
+  }
+  if (k >= 0) why += " (" + std::to_string(c[k]) + " of " + std::to_string(init_attempts) + " frames tried)";
+  return why;
+}
+
+Mat15 error_jacobian(const Estimator& est) {
+  const NavState x = est.state();
+  Mat15 J;
+  const double h = 1e-6;
+  for (int k = 0; k < kErrDim; ++k) {
+    Vec15 e[2];
+    for (int s = 0; s < 2; ++s) {
+      Vec15 d = Vec15::Zero();
+      d[k] = s == 0 ? h : -h;
+      NavState tr = x;
+      tr.p = x.p + d.segment<3>(kP);
+      tr.v = x.v + d.segment<3>(kV);
+      tr.q = (quat_exp(0.5 * d.segment<3>(kQ)) * x.q).normalized();
+      tr.ba = x.ba + d.segment<3>(kBA);
+      tr.bw = x.bw + d.segment<3>(kBW);
+      e[s] = est.error(tr);
+    }
+    J.col(k) = (e[0] - e[1]) / (2.0 * h);
+  }
+  return J;
+}
+
+Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(opt) {
+  OITRACK_CHECK(rig.n_cameras() >= 2, "Tracker: the rig needs at least two cameras.");
+  OITRACK_CHECK(rig.n_markers() >= 3, "Tracker: the rig needs at least three markers.");
+  OITRACK_CHECK(std::isfinite(opt.history_s) && opt.history_s >= 0.0 && opt.history_s <= 10.0,
+                "Tracker: history_s must be between 0 and 10 s.");
+  OITRACK_CHECK(opt.gate_chi2 > 0.0 && opt.batch_prob > 0.0 && opt.batch_prob < 1.0,
+                "Tracker: gate_chi2 must be positive and batch_prob in (0, 1).");
+  OITRACK_CHECK(opt.rest_duration_s > 0.0 && opt.rest_duration_s <= 60.0,
+                "Tracker: rest_duration_s must be in (0, 60] s.");
+  cfg_ = FilterConfig::from_rig(rig);
+  if (opt.accel_noise > 0.0) cfg_.accel_noise = opt.accel_noise;
+  if (opt.gyro_noise > 0.0) cfg_.gyro_noise = opt.gyro_noise;
+  if (opt.accel_bias_walk > 0.0) cfg_.accel_bias_walk = opt.accel_bias_walk;
+  if (opt.gyro_bias_walk > 0.0) cfg_.gyro_bias_walk = opt.gyro_bias_walk;
+  if (opt.pixel_noise > 0.0) cfg_.pixel_noise = opt.pixel_noise;
+  sigma_px_ = cfg_.pixel_noise;
+  gravity_known_ = rig.gravity.has_value();
+  OITRACK_CHECK(std::isfinite(opt.calib_sigma_time_offset) && opt.calib_sigma_time_offset > 0.0 &&
+                    opt.calib_sigma_time_offset <= 0.1,
+                "Tracker: calib_sigma_time_offset must be in (0, 0.1] s.");
+  OITRACK_CHECK(std::isfinite(opt.calib_sigma_imu_position) && opt.calib_sigma_imu_position > 0.0 &&
+                    opt.calib_sigma_imu_position <= 0.5,
+                "Tracker: calib_sigma_imu_position must be in (0, 0.5] m.");
+  calib_opt_.time_offset = opt.calib_time_offset;
+  calib_opt_.imu_position = opt.calib_imu_position;
+  calib_opt_.sigma_time_offset = opt.calib_sigma_time_offset;
+  calib_opt_.sigma_imu_position = opt.calib_sigma_imu_position;
+  rig_id_ = rig_;
+  est_ = new_estimator();
+  stats_.rig_time_offset = rig.camera.time_offset;
+  stats_.gravity = cfg_.gravity;
+  OITRACK_CHECK(std::isfinite(opt.coast_limit_s) && opt.coast_limit_s > 0.0,
+                "Tracker: coast_limit_s must be positive.");
+  OITRACK_CHECK(std::isfinite(opt.max_imu_gap_s) && opt.max_imu_gap_s > 0.0,
+                "Tracker: max_imu_gap_s must be positive.");
+  OITRACK_CHECK(std::isfinite(opt.shock_jerk) && opt.shock_jerk >= 0.0, "Tracker: shock_jerk must be ≥ 0 (0: off).");
+  cam_period2_ = 2.0 / rig.camera.rate_hz;
+  {
+    // The estimator's attitude error for a known small rotation (RIEKF:
+    // the quaternion's vector part, θ/2; MEKF: θ).
+    const double th = 1e-4;
+    est_->initialize(NavState{}, Mat15::Identity(), 0.0);
+    NavState tr;
+    tr.q = quat_exp(Vec3(0.5 * th, 0.0, 0.0));
+    const double e = est_->error(tr).segment<3>(kQ).norm();
+    att_scale_ = e > 0.0 && std::isfinite(e) ? e / th : 1.0;
+    est_ = new_estimator();
+  }
+
+  AssociationOptions ao;
+  ao.gate_chi2 = opt.gate_chi2;
+  ao.ambiguity_margin = opt.ambiguity_margin;
+  ao.batch_prob = opt.batch_prob;
+  assoc_.set_options(ao);
+
+  const double imu_rate = opt.max_imu_rate_hz > 0.0 ? opt.max_imu_rate_hz : std::max(1000.0, 2.0 * rig.imu.rate_hz);
+  const double cam_rate =
+      opt.max_camera_rate_hz > 0.0 ? opt.max_camera_rate_hz : std::max(200.0, 2.0 * rig.camera.rate_hz);
+  hist_.resize(static_cast<std::size_t>(std::ceil(opt.history_s * imu_rate)) + 4);
+  events_.resize(static_cast<std::size_t>(std::ceil(opt.history_s * cam_rate)) + 8);
+  order_.resize(events_.size());
+  if (!gravity_known_) {
+    rest_.resize(static_cast<std::size_t>(std::ceil(opt.rest_duration_s * imu_rate)) + 4);
+    const double rate = rig.imu.rate_hz;
+    rest_gyro_std_ = opt.rest_gyro_std > 0.0 ? opt.rest_gyro_std : std::max(3.0 * cfg_.gyro_noise * std::sqrt(rate), 0.005);
+    rest_accel_std_ =
+        opt.rest_accel_std > 0.0 ? opt.rest_accel_std : std::max(3.0 * cfg_.accel_noise * std::sqrt(rate), 0.05);
+  }
+}
+
+bool Tracker::push(const Frame& f, Estimate* out) {
+  if (f.device_epoch != epoch_) {
+    epoch_ = f.device_epoch;
+    on_device_reset();
+  }
+  switch (f.type) {
+    case FrameType::Imu: return push_imu(to_imu_sample(f, rig_.imu), out);
+    case FrameType::Camera: push_camera(to_blob_set(f)); return false;
+    case FrameType::Resolver: ++stats_.resolver; return false;
+    case FrameType::Text: ++stats_.text; return false;
+  }
+  ++stats_.other;
+  return false;
+}
+
+bool Tracker::push_imu(const ImuSample& u, Estimate* out) {
+  ++stats_.imu;
+  if (!std::isfinite(u.t) || !u.gyro.allFinite() || !u.accel.allFinite()) {
+    ++stats_.imu_invalid;
+    return false;
+  }
+  if (n_hist_ > 0 && !(u.t > hist_at(n_hist_ - 1).t)) {
+    ++stats_.imu_out_of_order;
+    return false;
+  }
+  if (u.saturated) ++stats_.imu_saturated;
+  if (n_hist_ > 0 && u.t - hist_at(n_hist_ - 1).t > opt_.max_imu_gap_s) {
+    // A forward jump of the IMU clock: never integrate across it.
+    ++stats_.clock_jumps;
+    if (initialized_) enter_hold(status_reason::kClockJump, hist_at(n_hist_ - 1).t);
+    clear_rings();
+  }
+  // Append to the ring (the oldest entry falls out when it is full).
+  if (n_hist_ == static_cast<int>(hist_.size())) {
+    head_ = (head_ + 1) % static_cast<int>(hist_.size());
+    --n_hist_;
+  }
+  Entry& e = hist_at(n_hist_);
+  ++n_hist_;
+  e.t = u.t;
+  e.u = u;
+  if (n_hist_ > 1 && opt_.shock_jerk > 0.0) {
+    const ImuSample& prev = hist_at(n_hist_ - 2).u;
+    if ((u.accel - prev.accel).norm() > opt_.shock_jerk * (u.t - prev.t)) {
+      e.u.shock = true;
+      ++stats_.imu_shocks;
+    }
+  }
+  e.has_state = false;
+  e.flags = 0;
+  prune_events();
+
+  int start = n_hist_ - 1;
+  if (!initialized_ && !gravity_known_) {
+    double t_init;
+    if (rest_update(u, &t_init)) start = first_index_at_or_after(t_init);
+  }
+  forward_from(start);
+  if (!initialized_) return false;
+  const Entry& h = hist_at(n_hist_ - 1);
+  if (!h.has_state) return false;
+  if (out) fill_estimate(h, out);
+  return true;
+}
+
+void Tracker::push_camera(const BlobSet& stamped) {
+  ++stats_.camera;
+  if (!std::isfinite(stamped.t)) return;
+  // On the IMU's clock: the exposure is the stamp less the rig's offset and
+  // the online estimate of the rest (fixed per frame, so the history stays
+  // ordered; the filter accounts for later changes of the estimate).
+  const double used = calib_on_ ? est_->calibration()->time_offset() : 0.0;
+  BlobSet bs = stamped;
+  bs.t -= rig_.camera.time_offset + used;
+  if (!std::isfinite(first_camera_t_)) first_camera_t_ = bs.t;
+  const double newest = n_hist_ > 0 ? hist_at(n_hist_ - 1).t : -std::numeric_limits<double>::infinity();
+  if (bs.t > newest) {
+    // Ahead of the IMU: wait until an IMU sample passes it.
+    if (insert_event(bs, used) >= 0) ++stats_.camera_pending;
+    return;
+  }
+  // Late: rewind, apply, re-propagate.
+  const double oldest_ok = std::max(newest - opt_.history_s, hist_at(0).t);
+  if (bs.t < oldest_ok || (initialized_ && bs.t < anchor_t_)) {
+    ++stats_.camera_too_old;
+    return;
+  }
+  const int ev = insert_event(bs, used);
+  if (ev < 0) return;
+  events_[static_cast<std::size_t>(ev)].late = true;
+  ++stats_.camera_late;
+  ++stats_.rewinds;
+  next_flags_ |= kLateCorrection;
+  if (initialized_) {
+    // The newest history entry at or before t_c that carries a state not
+    // older than the last (re)initialisation; else the initialisation anchor.
+    int k = -1;
+    for (int j = n_hist_ - 1; j >= 0; --j) {
+      const Entry& h = hist_at(j);
+      if (h.t <= bs.t) {
+        if (h.has_state && h.t >= anchor_t_) k = j;
+        break;
+      }
+    }
+    double t0;
+    if (k >= 0) {
+      const Entry& h = hist_at(k);
+      est_->restore(h.x, h.P, h.t);
+      if (calib_on_) est_->set_calibration(h.cal);
+      restore_status(h.st, h.x);
+      t0 = h.t;
+    } else {
+      est_->restore(anchor_x_, anchor_P_, anchor_t_);
+      if (calib_on_) est_->set_calibration(anchor_cal_);
+      restore_status(anchor_st_, anchor_x_);
+      t0 = anchor_t_;
+      k = first_index_at_or_after(anchor_t_);
+    }
+    unapply_events_after(t0);
+    stats_.repropagated_samples += static_cast<std::uint64_t>(n_hist_ - k);
+    forward_from(k);
+  } else {
+    forward_from(first_index_at_or_after(bs.t));
+  }
+}
+
+bool Tracker::take_warning(std::string* msg) {
+  if (warning_.empty()) return false;
+  *msg = std::move(warning_);
+  warning_.clear();
+  return true;
+}
+
+std::size_t Tracker::ring_index(int i) const {
+  const int n = static_cast<int>(hist_.size());
+  const int k = head_ + i;
+  return static_cast<std::size_t>(k >= n ? k - n : k);
+}
+
+int Tracker::first_index_at_or_after(double t) const {
+  int j = n_hist_;
+  while (j > 0 && hist_at(j - 1).t >= t) --j;
+  return j;
+}
+
+int Tracker::insert_event(const BlobSet& bs, double offset_used) {
+  if (n_events_ == static_cast<int>(events_.size())) {
+    // Full: drop the oldest (it is the least useful).
+    ++stats_.camera_overflow;
+    remove_event_at(0);
+  }
+  int slot = -1;
+  for (int s = 0; s < static_cast<int>(events_.size()); ++s) {
+    bool used = false;
+    for (int k = 0; k < n_events_ && !used; ++k) used = order_[static_cast<std::size_t>(k)] == s;
+    if (!used) {
+      slot = s;
+      break;
+    }
+  }
+  if (slot < 0) return -1;
+  CamEvent& e = events_[static_cast<std::size_t>(slot)];
+  e.b = bs;
+  e.offset_used = offset_used;
+  e.applied = false;
+  e.seen = false;
+  e.late = false;
+  int pos = n_events_;
+  while (pos > 0 && events_[static_cast<std::size_t>(order_[static_cast<std::size_t>(pos - 1)])].b.t > bs.t) --pos;
+  for (int k = n_events_; k > pos; --k) order_[static_cast<std::size_t>(k)] = order_[static_cast<std::size_t>(k - 1)];
+  order_[static_cast<std::size_t>(pos)] = slot;
+  ++n_events_;
+  return slot;
+}
+
+void Tracker::prune_events() {
+  if (n_hist_ == 0) return;
+  const double newest = hist_at(n_hist_ - 1).t;
+  const double keep_from = std::max(newest - opt_.history_s, hist_at(0).t);
+  while (n_events_ > 0 && event(0).applied && event(0).b.t < keep_from) remove_event_at(0);
+}
+
+void Tracker::forward_from(int j0) {
+  if (j0 < 0) j0 = 0;
+  int ev = 0;
+  for (int j = j0; j < n_hist_; ++j) {
+    Entry& h = hist_at(j);
+    ImuSample hold = h.u;
+    if (j > 0) {
+      const Entry& prev = hist_at(j - 1);
+      hold.gyro = 0.5 * (prev.u.gyro + h.u.gyro);
+      hold.accel = 0.5 * (prev.u.accel + h.u.accel);
+    }
+    std::uint32_t flags = 0;
+    while (ev < n_events_ && event(ev).b.t <= h.t) {
+      CamEvent& e = event(ev);
+      if (!e.applied) {
+        if (initialized_ && !hold_reason_) {
+          const double dt = e.b.t - est_->time();
+          if (dt > opt_.max_imu_gap_s) enter_hold(status_reason::kClockJump, est_->time());
+          else if (dt > 0.0) propagate_checked(hold, dt, &flags);
+        }
+        flags |= process_camera(e, hold.gyro);
+        e.applied = true;
+        e.seen = true;
+      }
+      ++ev;
+    }
+    if (initialized_) {
+      if (h.u.saturated) {
+        // The sample is a bound, not a reading: integrating it would drive
+        // the state anywhere. Hold the last good pose; a camera frame after
+        // the saturation re-initialises.
+        last_saturated_t_ = h.t;
+        if (!hold_reason_) enter_hold(status_reason::kSaturated, est_->time());
+      }
+      if (h.u.shock) last_shock_t_ = h.t;
+      if (!hold_reason_) {
+        const double dt = h.t - est_->time();
+        if (dt > opt_.max_imu_gap_s) enter_hold(status_reason::kClockJump, est_->time());
+        else if (dt > 0.0) propagate_checked(hold, dt, &flags);
+        if (!hold_reason_) check_blowup(&flags);
+      }
+      if (hold_reason_) est_->restore(held_x_, est_->covariance(), h.t);  // held, not propagated
+      h.x = est_->state();
+      // memcpy: glibc's wide copy, ≈ 2× Eigen's 16-byte assignment loop here.
+      std::memcpy(h.P.data(), est_->covariance().data(), sizeof(Mat15));
+      if (calib_on_) h.cal = *est_->calibration();
+      h.has_state = true;
+      h.st = status();
+    } else {
+      h.has_state = false;
+    }
+    h.flags = flags;
+    next_flags_ |= flags;
+  }
+}
+
+void Tracker::restore_status(const TrackStatus& s, const NavState& held) {
+  last_corr_t_ = s.last_corr_t;
+  last_saturated_t_ = s.last_saturated_t;
+  last_shock_t_ = s.last_shock_t;
+  nis_fail_run_ = s.nis_fail_run;
+  verified_ = s.verified;
+  hold_reason_ = s.hold_reason;
+  lost_ = s.lost;
+  diverged_ = s.diverged;
+  converged_ = s.converged;
+  ambiguous_ = s.ambiguous;
+  if (hold_reason_) held_x_ = held;
+}
+
+void Tracker::propagate_checked(const ImuSample& u, double dt, std::uint32_t* flags) {
+  const double t_after = est_->time() + dt;
+  est_->propagate(u, dt);
+  if (!est_->state().finite() || !kalman::all_finite(est_->covariance())) diverge(t_after, flags);
+}
+
+void Tracker::check_blowup(std::uint32_t* flags) {
+  const Mat15& P = est_->covariance();
+  const double sp = std::sqrt(std::max({P(kP, kP), P(kP + 1, kP + 1), P(kP + 2, kP + 2)}));
+  const double sv = std::sqrt(std::max({P(kV, kV), P(kV + 1, kV + 1), P(kV + 2, kV + 2)}));
+  if (!(sp <= opt_.diverge_sigma_p) || !(sv <= opt_.diverge_sigma_v) || !est_->state().finite())
+    diverge(est_->time(), flags);
+}
+
+void Tracker::diverge(double t, std::uint32_t* flags) {
+  ++stats_.divergences;
+  enter_hold(status_reason::kDiverged, t);
+  reset_calibration();
+  diverged_ = true;
+  *flags |= kDiverged;
+}
+
+void Tracker::enter_hold(std::uint32_t reason, double t) {
+  NavState x = last_good_.finite() ? last_good_ : last_stored_finite(t);
+  x.v.setZero();
+  if (!x.ba.allFinite()) x.ba.setZero();
+  if (!x.bw.allFinite()) x.bw.setZero();
+  Mat15 S = prior_std(Eigen::Matrix<double, 6, 6>::Identity() * 0.01);
+  est_->initialize(x, Mat15::Identity(), t);
+  const Mat15 J = error_jacobian(*est_);
+  Mat15 P0 = J * S * J.transpose();
+  if (!P0.allFinite()) P0 = S;
+  est_->initialize(x, P0, t);
+  decouple_calibration();
+  held_x_ = x;
+  hold_reason_ |= reason;
+  lost_ = true;
+  converged_ = false;
+  nis_fail_run_ = 0;
+}
+
+void Tracker::clear_rings() {
+  n_hist_ = 0;
+  head_ = 0;
+  n_events_ = 0;
+  n_rest_ = 0;
+  rest_head_ = 0;
+  for (int k = 0; k < 3; ++k) sg_[k] = sg2_[k] = sa_[k] = sa2_[k] = 0.0;
+}
+
+void Tracker::on_device_reset() {
+  ++stats_.device_resets;
+  if (initialized_) enter_hold(status_reason::kDeviceReset, est_->time());
+  clear_rings();
+}
+
+NavState Tracker::last_stored_finite(double t) const {
+  for (int j = n_hist_ - 1; j >= 0; --j) {
+    const Entry& h = hist_at(j);
+    if (h.has_state && h.t < t && h.x.finite()) return h.x;
+  }
+  return last_good_.finite() ? last_good_ : anchor_x_;
+}
+
+Mat15 Tracker::prior_std(const Eigen::Matrix<double, 6, 6>& pose_cov) const {
+  Mat15 S = Mat15::Zero();
+  S.block<3, 3>(kP, kP) = pose_cov.topLeftCorner<3, 3>();
+  S.block<3, 3>(kP, kQ) = pose_cov.topRightCorner<3, 3>();
+  S.block<3, 3>(kQ, kP) = pose_cov.bottomLeftCorner<3, 3>();
+  S.block<3, 3>(kQ, kQ) = pose_cov.bottomRightCorner<3, 3>();
+  S.block<3, 3>(kV, kV) = Mat3::Identity() * (opt_.init_sigma_v * opt_.init_sigma_v);
+  S.block<3, 3>(kBA, kBA) = Mat3::Identity() * (opt_.init_sigma_ba * opt_.init_sigma_ba);
+  S.block<3, 3>(kBW, kBW) = Mat3::Identity() * (opt_.init_sigma_bw * opt_.init_sigma_bw);
+  return S;
+}
+
+int Tracker::cameras_seen(const MarkerObs* obs, int n) {
+  unsigned mask = 0;
+  for (int k = 0; k < n; ++k) mask |= 1u << static_cast<unsigned>(obs[k].camera);
+  int c = 0;
+  for (; mask; mask &= mask - 1) ++c;
+  return c;
+}
+
+bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, int source, std::uint32_t* flags, bool count,
+                        double nis_hint, int dof_hint) {
+  const NavState before = est_->state();
+  const Mat15 P_before = est_->covariance();
+  const double t_before = est_->time();
+  const CorrectionResult r = est_->correct(obs, n);
+  if (!est_->state().finite() || !kalman::all_finite(est_->covariance())) {
+    est_->restore(before, P_before, t_before);
+    return false;
+  }
+  if (!r.applied) return false;
+  last_good_ = est_->state();
+  last_corr_t_ = std::max(last_corr_t_, t);
+  nis_fail_run_ = 0;
+  lost_ = false;
+  // Converged: a few consistent corrections since the (re-)initialisation
+  // (its velocity prior is wide) and a well determined pose.
+  if (verified_ < kMinVerified) ++verified_;
+  converged_ = verified_ >= kMinVerified && pose_sigma_ok();
+  *flags |= kCorrected;
+  if (count) {
+    ++stats_.corrections;
+    stats_.observations_used += static_cast<std::uint64_t>(r.used > 0 ? r.used : n);
+    if (dof_hint > 0 && std::isfinite(nis_hint)) {
+      stats_.nis_sum += nis_hint;
+      stats_.nis_dof += static_cast<std::uint64_t>(dof_hint);
+    }
+  }
+  log_obs(t, obs, n, source);
+  return true;
+}
+
+std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
+  const bool count = !e.seen;
+  if (calib_on_) est_->set_exposure(e.offset_used, gyro);
+  if (!count) ++stats_.camera_reapplied;
+  std::uint32_t flags = 0;
+  if (!initialized_) {
+    if (count) ++stats_.init_attempts;
+    try_initialise(e.b, &flags);
+    return flags;
+  }
+  const double t = e.b.t;
+  if (opt_.kind == EstimatorKind::OpticalOnly) {
+    const Identification id = identify(e.b);
+    if (id.ok && id.n_obs > 0) {
+      if (count) ++stats_.identifications;
+      if (apply_correction(id.obs.data(), id.n_obs, t, 1, &flags, count, 0.0, 0)) return flags;
+    }
+    if (count) ++stats_.camera_no_markers;
+    return flags;
+  }
+  const bool stale = t - last_corr_t_ > opt_.lost_after_s;
+  if (stale || position_sigma() > opt_.max_track_sigma) lost_ = true;
+  if (!lost_ && !diverged_) {
+    const AssociationResult a = assoc_.associate(*est_, rig_, e.b, sigma_px_);
+    if (count) {
+      stats_.blobs_rejected += static_cast<std::uint64_t>(a.blobs_rejected);
+      stats_.ambiguous += static_cast<std::uint64_t>(a.ambiguous);
+      stats_.nis_removed += static_cast<std::uint64_t>(a.nis_removed);
+    }
+    if (a.n > 0 && apply_correction(a.obs.data(), a.n, t, 0, &flags, count, a.nis, a.dof)) return flags;
+    // Evidence against the state: a batch that failed the NIS test, or
+    // blobs enough for the markers while none fell in a gate.
+    const bool unexplained = a.assigned == 0 && a.predicted > 0 && e.b.n >= std::min(3, rig_.n_markers());
+    if (a.batch_rejected || unexplained) {
+      if (a.batch_rejected) flags |= kBatchRejected;
+      if (count && a.batch_rejected) ++stats_.batches_rejected;
+      if (++nis_fail_run_ >= opt_.max_nis_failures) {
+        if (count) ++stats_.divergences;
+        enter_hold(status_reason::kDiverged, t);
+        reset_calibration();
+        diverged_ = true;
+        flags |= kDiverged;
+      }
+    }
+    if (count) ++stats_.camera_no_markers;
+    return flags;
+  }
+  // Lost, diverged or held: identify.
+  const Identification id = identify(e.b);
+  ambiguous_ = id.ambiguous;
+  if (!id.ok || id.n_obs <= 0 || cameras_seen(id.obs.data(), id.n_obs) < 2) {
+    if (count) ++stats_.camera_no_markers;
+    return flags;
+  }
+  if (count) ++stats_.identifications;
+  if (!diverged_ && !hold_reason_ && consistent_with_prediction(id)) {
+    if (apply_correction(id.obs.data(), id.n_obs, t, 1, &flags, count, 0.0, 0)) {
+      if (count) ++stats_.reacquisitions;
+      return flags;
+    }
+  }
+  // The prediction disagrees with the identified pose: re-initialise on it.
+  // The biases survive a plain loss when they are plausible and the last
+  // (re)initialisation is not recent; never a divergence.
+  const bool keep = !diverged_ && !(hold_reason_ & status_reason::kDeviceReset) && t - anchor_t_ > 2.0 &&
+                    biases_plausible();
+  initialise_from(id, t, keep, &flags);
+  if (count) ++stats_.reinitialisations;
+  flags |= kReinitialised;
+  return flags;
+}
+
+bool Tracker::consistent_with_prediction(const Identification& id) const {
+  const NavState& x = est_->state();
+  const Mat15 J = error_jacobian(*est_);
+  Eigen::FullPivLU<Mat15> lu(J);
+  if (!lu.isInvertible()) return false;
+  const Mat15 Ji = lu.inverse();
+  const Mat15 Ps = Ji * est_->covariance() * Ji.transpose();
+  Eigen::Matrix<double, 6, 6> C;
+  C << Ps.block<3, 3>(kP, kP), Ps.block<3, 3>(kP, kQ), Ps.block<3, 3>(kQ, kP), Ps.block<3, 3>(kQ, kQ);
+  const double sp = std::sqrt(std::max(C.topLeftCorner<3, 3>().diagonal().maxCoeff(), 0.0));
+  const double sq = std::sqrt(std::max(C.bottomRightCorner<3, 3>().diagonal().maxCoeff(), 0.0));
+  if (!(sp < opt_.max_track_sigma) || !(sq < 5.0 * 0.017453292519943295)) return false;
+  Eigen::Matrix<double, 6, 1> d;
+  d.head<3>() = id.p - x.p;
+  d.tail<3>() = quat_to_rotvec(id.q * x.q.conjugate());
+  const Eigen::Matrix<double, 6, 6> S = C + id.cov;
+  Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(S);
+  if (ldlt.info() != Eigen::Success) return false;
+  const double d2 = d.dot(ldlt.solve(d));
+  return std::isfinite(d2) && d2 < chi2_quantile(6, 0.999);
+}
+
+bool Tracker::biases_plausible() const {
+  const NavState& x = est_->state();
+  return x.ba.allFinite() && x.bw.allFinite() && x.ba.cwiseAbs().maxCoeff() < 4.0 * opt_.init_sigma_ba &&
+         x.bw.cwiseAbs().maxCoeff() < 4.0 * opt_.init_sigma_bw;
+}
+
+void Tracker::initialise_from(const Identification& id, double t, bool keep, std::uint32_t* flags) {
+  NavState x0;
+  x0.p = id.p;
+  x0.q = id.q.normalized();
+  Mat15 S = prior_std(id.cov);
+  if (initialized_ && keep) {
+    const NavState& x = est_->state();
+    const Mat15 J = error_jacobian(*est_);
+    Eigen::FullPivLU<Mat15> lu(J);
+    if (lu.isInvertible() && x.finite()) {
+      const Mat15 Ji = lu.inverse();
+      const Mat15 Ps = Ji * est_->covariance() * Ji.transpose();
+      x0.ba = x.ba;
+      x0.bw = x.bw;
+      S.block<3, 3>(kBA, kBA) = Ps.block<3, 3>(kBA, kBA);
+      S.block<3, 3>(kBW, kBW) = Ps.block<3, 3>(kBW, kBW);
+      S.block<3, 3>(kBA, kBW) = Ps.block<3, 3>(kBA, kBW);
+      S.block<3, 3>(kBW, kBA) = Ps.block<3, 3>(kBW, kBA);
+    }
+  } else if (have_rest_bw_) {
+    x0.bw = rest_bw_;
+    S.block<3, 3>(kBW, kBW) = Mat3::Identity() * (rest_bw_sigma_ * rest_bw_sigma_);
+  }
+  // The identified pose put the markers at Bm + b̂; with b̂ uncertain, so is
+  // the IMU origin: p_id − p = R(b − b̂), i.e. S_pp += R P_bb Rᵀ and
+  // S_pc = −R P_bc (the calibration's own c and P_cc carry on).
+  CalibrationBlock cal;
+  Mat15xC Sxc = Mat15xC::Zero();
+  if (calib_on_) {
+    decouple_calibration();
+    cal = *est_->calibration();
+    if (calib_opt_.imu_position) {
+      const Mat3 R = x0.q.toRotationMatrix();
+      const Mat3 Pbb = cal.Pcc.block<3, 3>(kCalB, kCalB);
+      S.block<3, 3>(kP, kP) += R * Pbb * R.transpose();
+      // cov(p, c) = −R cov(b, c): the whole rows of b, its correlation with
+      // t_d included (with −R P_bb alone the joint is not positive
+      // semi-definite once t_d and b are correlated, as after a re-initialisation).
+      Sxc.block<3, kCalDim>(kP, 0) = -R * cal.Pcc.block<3, kCalDim>(kCalB, 0);
+    }
+  }
+  S = 0.5 * (S + S.transpose());
+  est_->initialize(x0, Mat15::Identity(), t);
+  const Mat15 J = error_jacobian(*est_);
+  Mat15 P0 = J * S * J.transpose();
+  P0 = 0.5 * (P0 + P0.transpose());
+  est_->initialize(x0, P0, t);
+  if (calib_on_) {
+    // J maps the standard perturbation (truth − estimate) to the
+    // estimator's error; the calibration's error ĉ − c is minus it.
+    cal.Pxc = -(J * Sxc);
+    est_->set_calibration(cal);
+  }
+  anchor_x_ = x0;
+  anchor_P_ = P0;
+  if (calib_on_) anchor_cal_ = *est_->calibration();
+  anchor_t_ = t;
+  last_good_ = x0;
+  last_corr_t_ = t;
+  nis_fail_run_ = 0;
+  lost_ = false;
+  diverged_ = false;
+  hold_reason_ = 0;
+  ambiguous_ = false;
+  converged_ = false;  // until corrections leave the pose well determined
+  verified_ = 0;
+  anchor_st_ = status();
+  // Frames after t were tried before; run them again on the new state.
+  unapply_events_after(t);
+  log_obs(t, id.obs.data(), id.n_obs, 1);
+  *flags |= kCorrected;
+}
+
+void Tracker::try_initialise(const BlobSet& b, std::uint32_t* flags) {
+  const Identification id = identify(b);
+  if (!id.ok || id.n_obs <= 0 || cameras_seen(id.obs.data(), id.n_obs) < 2) {
+    count_id_failure(b, id);
+    maybe_warn(b.t);
+    return;
+  }
+  ++stats_.identifications;
+  if (!gravity_known_) {
+    // Remember it for the rest detector; initialise once the unit is at rest.
+    IdentRecord& r = idents_[static_cast<std::size_t>(ident_head_ % kIdentRing)];
+    r.t = b.t;
+    r.p = id.p;
+    r.q = id.q;
+    r.cov = id.cov;
+    ++ident_head_;
+    last_ident_ = id;
+    have_last_ident_ = true;
+    maybe_warn(b.t);
+    return;
+  }
+  initialise_from(id, b.t, false, flags);
+  initialized_ = true;
+  stats_.init_time = b.t;
+  next_flags_ |= kJustInitialised;
+}
+
+bool Tracker::rest_update(const ImuSample& u, double* t_init) {
+  const int cap = static_cast<int>(rest_.size());
+  if (n_rest_ == cap) pop_rest();
+  rest_[static_cast<std::size_t>((rest_head_ + n_rest_) % cap)] = u;
+  ++n_rest_;
+  for (int k = 0; k < 3; ++k) {
+    sg_[k] += u.gyro[k];
+    sg2_[k] += u.gyro[k] * u.gyro[k];
+    sa_[k] += u.accel[k];
+    sa2_[k] += u.accel[k] * u.accel[k];
+  }
+  // Keep the window just over rest_duration_s.
+  while (n_rest_ > 2 && u.t - rest_[static_cast<std::size_t>((rest_head_ + 1) % cap)].t >= opt_.rest_duration_s)
+    pop_rest();
+  const double t0 = rest_[static_cast<std::size_t>(rest_head_)].t;
+  if (u.t - t0 < opt_.rest_duration_s * 0.999 || n_rest_ < 10) return false;
+  const double n = n_rest_;
+  Vec3 mg, ma;
+  for (int k = 0; k < 3; ++k) {
+    mg[k] = sg_[k] / n;
+    ma[k] = sa_[k] / n;
+    const double vg = std::max(sg2_[k] / n - mg[k] * mg[k], 0.0);
+    const double va = std::max(sa2_[k] / n - ma[k] * ma[k], 0.0);
+    if (std::sqrt(vg) > rest_gyro_std_ || std::sqrt(va) > rest_accel_std_) return false;
+  }
+  const double gn = ma.norm();
+  if (gn < 9.0 || gn > 10.6) return false;
+  // The identified poses in the window must agree (the unit did not move).
+  if (!have_last_ident_ || last_ident_t() < t0) return false;
+  const int ni = std::min(ident_head_, kIdentRing);
+  int used = 0;
+  double chi2 = 0.0;
+  const IdentRecord& ref = idents_[static_cast<std::size_t>((ident_head_ - 1) % kIdentRing)];
+  for (int k = 0; k < ni; ++k) {
+    const IdentRecord& r = idents_[static_cast<std::size_t>((ident_head_ - 1 - k) % kIdentRing)];
+    if (r.t < t0) break;
+    if (k == 0) continue;
+    Eigen::Matrix<double, 6, 1> d;
+    d.head<3>() = r.p - ref.p;
+    d.tail<3>() = quat_to_rotvec(r.q * ref.q.conjugate());
+    const Eigen::Matrix<double, 6, 6> S = 4.0 * (r.cov + ref.cov);
+    chi2 += d.dot(S.ldlt().solve(d));
+    ++used;
+  }
+  if (used > 0 && chi2 > chi2_quantile(6 * used, 0.99999)) return false;
+  // At rest: G_C = −R(q̂)·mean specific force; ω̂_b = mean gyro.
+  cfg_.gravity = -(last_ident_.q.normalized() * ma);
+  est_ = new_estimator();
+  stats_.gravity = cfg_.gravity;
+  stats_.gravity_estimated = true;
+  gravity_known_ = true;
+  rest_bw_ = mg;
+  rest_bw_sigma_ = std::sqrt(4.0 * cfg_.gyro_noise * cfg_.gyro_noise / (u.t - t0) + 1e-6);
+  have_rest_bw_ = true;
+  const double ti = last_ident_t();
+  std::uint32_t flags = 0;
+  // Initialise at the identified frame when the history still holds the IMU
+  // samples after it; otherwise at the newest sample (the unit is at rest).
+  const double t_at = (ti >= hist_at(0).t) ? ti : u.t;
+  initialise_from(last_ident_, t_at, false, &flags);
+  initialized_ = true;
+  stats_.init_time = t_at;
+  next_flags_ |= kJustInitialised | flags;
+  *t_init = t_at;
+  return true;
+}
+
+void Tracker::pop_rest() {
+  const ImuSample& o = rest_[static_cast<std::size_t>(rest_head_)];
+  for (int k = 0; k < 3; ++k) {
+    sg_[k] -= o.gyro[k];
+    sg2_[k] -= o.gyro[k] * o.gyro[k];
+    sa_[k] -= o.accel[k];
+    sa2_[k] -= o.accel[k] * o.accel[k];
+  }
+  rest_head_ = (rest_head_ + 1) % static_cast<int>(rest_.size());
+  --n_rest_;
+}
+
+Identification Tracker::identify(const BlobSet& b) const {
+  IdentifyOptions io;
+  if (gravity_known_ && n_hist_ > 0) {
+    Vec3 a = Vec3::Zero();
+    int n = 0;
+    for (int j = n_hist_ - 1; j >= 0 && n < 8; --j) {
+      const Entry& h = hist_at(j);
+      if (h.t > b.t + 0.02) continue;
+      if (h.t < b.t - 0.05) break;
+      a += h.u.accel;
+      ++n;
+    }
+    if (n > 0) {
+      a /= n;
+      if (std::abs(a.norm() - cfg_.gravity.norm()) < 1.5) {
+        io.accel_B = a;
+        io.gravity_C = cfg_.gravity;
+      }
+    }
+  }
+  if (calib_on_ && calib_opt_.imu_position) {
+    // Identify with the markers where the calibration now puts them.
+    const Vec3 off = est_->calibration()->marker_offset();
+    for (std::size_t i = 0; i < rig_.markers.size(); ++i) rig_id_.markers[i] = rig_.markers[i] + off;
+  }
+  return identify_markers(rig_id_, b, sigma_px_, io);
+}
+
+bool Tracker::pose_sigma_ok(const Mat15& P, const CalibrationBlock* cal, const Quat& q) const {
+  const double sp2 = opt_.ok_sigma_p * opt_.ok_sigma_p;
+  const double sq = opt_.ok_sigma_deg * 0.017453292519943295 * att_scale_;
+  const double sq2 = sq * sq;
+  const Vec3 pp = marker_frame_on() && cal ? marker_origin_cov_diag(P, *cal, q) : Vec3(P.diagonal().segment<3>(kP));
+  for (int k = 0; k < 3; ++k)
+    if (!(pp[k] <= sp2) || !(P(kQ + k, kQ + k) <= sq2)) return false;
+  return true;
+}
+
+Vec3 Tracker::marker_origin_cov_diag(const Mat15& P, const CalibrationBlock& cal, const Quat& q) {
+  const Mat3 R = q.toRotationMatrix();
+  const Mat3 Ppb = cal.Pxc.template block<3, 3>(kP, kCalB) * R.transpose();
+  const Mat3 C = P.template block<3, 3>(kP, kP) + Ppb + Ppb.transpose() +
+                 R * cal.Pcc.template block<3, 3>(kCalB, kCalB) * R.transpose();
+  return C.diagonal();
+}
+
+void Tracker::count_id_failure(const BlobSet& b, const Identification& id) {
+  unsigned mask = 0;
+  for (int k = 0; k < b.n; ++k) mask |= 1u << static_cast<unsigned>(b.blobs[static_cast<std::size_t>(k)].camera);
+  int cams = 0;
+  for (; mask; mask &= mask - 1) ++cams;
+  if (cams < 2) ++stats_.id_fail_cameras;
+  else if (id.ambiguous) ++stats_.id_fail_ambiguous;
+  else if (id.hypotheses == 0 && id.markers_triangulated < 3) {
+    // Fewer candidate points than markers, or none consistent with the rig.
+    int per_cam[kMaxCameras] = {};
+    for (int k = 0; k < b.n; ++k) ++per_cam[b.blobs[static_cast<std::size_t>(k)].camera];
+    int both = 0;
+    for (int c = 0; c < rig_.n_cameras() && c < kMaxCameras; ++c) both += per_cam[c] >= 3 ? 1 : 0;
+    if (both < 2) ++stats_.id_fail_markers;
+    else ++stats_.id_fail_geometry;
+  } else if (id.hypotheses == 0) {
+    ++stats_.id_fail_geometry;
+  } else {
+    ++stats_.id_fail_residual;
+  }
+}
+
+void Tracker::maybe_warn(double t) {
+  if (warned_ || stats_.poses > 0 || !std::isfinite(first_camera_t_) || t - first_camera_t_ < kNoPoseWarnAfter) return;
+  warned_ = true;
+  char head[96];
+  std::snprintf(head, sizeof head, "no pose %.0f s after the first CAMERA frame: ", t - first_camera_t_);
+  warning_ = head + stats_.no_pose_cause(sigma_px_);
+}
+
+void Tracker::fill_estimate(const Entry& h, Estimate* out) {
+  const NavState& x = h.x;
+  out->t = h.t;
+  out->p = x.p;
+  out->v = x.v;
+  out->q = x.q;
+  out->ba = x.ba;
+  out->bw = x.bw;
+  out->w_body = h.u.gyro - x.bw;
+  out->a = cfg_.gravity + x.q * (h.u.accel - x.ba);
+  out->P_diag = h.P.diagonal();
+  if (calib_on_) {
+    out->calib = h.cal.c;
+    out->calib_sigma = h.cal.sigma();
+    stats_.calib = out->calib;
+    stats_.calib_sigma = out->calib_sigma;
+  }
+  if (marker_frame_on()) {
+    // The rigid body's point R b̂ from the IMU: p + Rb̂, v + ω×Rb̂, a + ω×(ω×Rb̂)
+    // (the angular acceleration is not estimated).
+    const Vec3 r = x.q * h.cal.marker_offset(), w = x.q * out->w_body, wr = w.cross(r);
+    out->p += r;
+    out->v += wr;
+    out->a += w.cross(wr);
+    out->P_diag.segment<3>(kP) = marker_origin_cov_diag(h.P, h.cal, x.q);  // of the reported point
+  }
+  std::uint32_t f = next_flags_;
+  next_flags_ = 0;
+  if (h.t - last_corr_t_ > opt_.coast_after_s) f |= kCoasting;
+  if (lost_ || diverged_) f |= kLost;
+  out->flags = f;
+  // Pose status (see the header comment).
+  namespace sr = status_reason;
+  std::uint32_t r = hold_reason_;
+  const double since = h.t - last_corr_t_;
+  // Lost for staleness alone is coasting, bounded by the coast limit; lost
+  // for any other cause (σ too large, a hold) is INVALID.
+  if (lost_ && since <= opt_.lost_after_s) r |= sr::kLost;
+  if (since > cam_period2_) r |= sr::kCoasting;
+  if (since > opt_.coast_limit_s) r |= sr::kCoastLimit;
+  if (last_saturated_t_ >= last_corr_t_) r |= sr::kSaturated;
+  if (last_shock_t_ >= last_corr_t_) r |= sr::kShock;
+  // Not converged since a (re-)initialisation, or (while camera frames come)
+  // a pose block too uncertain to vouch for, e.g. between the first frames
+  // after a re-initialisation, while the velocity is still unknown.
+  if (!converged_ || (since <= cam_period2_ && !pose_sigma_ok(h.P, calib_on_ ? &h.cal : nullptr, x.q)))
+    r |= sr::kInitialising;
+  if (nis_fail_run_ > 0) r |= sr::kInconsistent;
+  if (ambiguous_) r |= sr::kAmbiguous;
+  out->reasons = r;
+  if (r & ~sr::kCoasting) {
+    out->status = PoseStatus::Invalid;
+    ++stats_.status_invalid;
+  } else if (r & sr::kCoasting) {
+    out->status = PoseStatus::Coasting;
+    ++stats_.status_coasting;
+  } else {
+    out->status = PoseStatus::Ok;
+    ++stats_.status_ok;
+  }
+  ++stats_.poses;
+  if (f & kCoasting) ++stats_.coasting_samples;
+  if (f & kLost) ++stats_.lost_samples;
+}
+
+std::unique_ptr<Estimator> Tracker::new_estimator() {
+  std::unique_ptr<Estimator> e = make_estimator(opt_.kind, rig_, cfg_);
+  calib_on_ = e->enable_calibration(calib_opt_);
+  stats_.calib_time_offset = calib_on_ && calib_opt_.time_offset;
+  stats_.calib_imu_position = calib_on_ && calib_opt_.imu_position;
+  stats_.pose_in_marker_frame = marker_frame_on();
+  return e;
+}
+
+void Tracker::decouple_calibration() {
+  if (!calib_on_) return;
+  CalibrationBlock cal = *est_->calibration();
+  cal.Pxc.setZero();
+  cal.Pcc = 0.5 * (cal.Pcc + cal.Pcc.transpose());
+  if (!cal.finite() || cal.Pcc.llt().info() != Eigen::Success) return reset_calibration();
+  est_->set_calibration(cal);
+}
+
+}  // namespace oitrack
