@@ -4,6 +4,7 @@
 #include <cstring>
 #include <functional>
 #include <map>
+#include <optional>
 #include <memory>
 #include <string>
 #include <utility>
@@ -184,9 +185,70 @@ enum class StatusReason : std::uint32_t {
   Shock = status_reason::kShock,
 };
 
+/// The filter-health log (filter/filter_health.hpp) as numpy columns.
+struct FilterHealthColumns {
+  // One row per camera frame processed while initialised.
+  py::array_t<double> t, nis, nis_threshold;
+  py::array_t<std::uint8_t> source, outcome;
+  py::array_t<std::int32_t> blobs, predicted, assigned, kept, ambiguous, nis_removed, blobs_rejected, dof;
+  // One row per kept pair of a tracking correction.
+  py::array_t<std::int32_t> innovation_frame, innovation_marker, innovation_camera;
+  py::array_t<double> innovation, innovation_cov, innovation_d2;
+};
+
+FilterHealthColumns health_columns(const FilterHealthLog& log) {
+  FilterHealthColumns h;
+  const std::size_t nf = log.frames.size(), ni = log.innovations.size();
+  std::vector<double> t(nf), nis(nf), thr(nf);
+  std::vector<std::uint8_t> src(nf), out(nf);
+  std::vector<std::int32_t> cnt[8];
+  for (auto& c : cnt) c.resize(nf);
+  for (std::size_t k = 0; k < nf; ++k) {
+    const CorrectionRecord& r = log.frames[k];
+    t[k] = r.t;
+    nis[k] = r.nis;
+    thr[k] = r.nis_threshold;
+    src[k] = static_cast<std::uint8_t>(r.source);
+    out[k] = static_cast<std::uint8_t>(r.outcome);
+    const int v[8] = {r.blobs, r.predicted, r.assigned, r.kept, r.ambiguous, r.nis_removed, r.blobs_rejected, r.dof};
+    for (int j = 0; j < 8; ++j) cnt[j][k] = v[j];
+  }
+  const auto F = static_cast<py::ssize_t>(nf);
+  h.t = adopt(std::move(t), {F});
+  h.nis = adopt(std::move(nis), {F});
+  h.nis_threshold = adopt(std::move(thr), {F});
+  h.source = adopt(std::move(src), {F});
+  h.outcome = adopt(std::move(out), {F});
+  py::array_t<std::int32_t>* dst[8] = {&h.blobs,     &h.predicted,   &h.assigned,       &h.kept,
+                                       &h.ambiguous, &h.nis_removed, &h.blobs_rejected, &h.dof};
+  for (int j = 0; j < 8; ++j) *dst[j] = adopt(std::move(cnt[j]), {F});
+  std::vector<std::int32_t> fr(ni), mk(ni), cam(ni);
+  std::vector<double> nu(2 * ni), S(4 * ni), d2(ni);
+  for (std::size_t k = 0; k < ni; ++k) {
+    const InnovationRecord& r = log.innovations[k];
+    fr[k] = r.frame;
+    mk[k] = r.marker;
+    cam[k] = r.camera;
+    nu[2 * k] = r.innovation.x();
+    nu[2 * k + 1] = r.innovation.y();
+    for (int a = 0; a < 2; ++a)
+      for (int b = 0; b < 2; ++b) S[4 * k + static_cast<std::size_t>(2 * a + b)] = r.S(a, b);
+    d2[k] = r.d2;
+  }
+  const auto I = static_cast<py::ssize_t>(ni);
+  h.innovation_frame = adopt(std::move(fr), {I});
+  h.innovation_marker = adopt(std::move(mk), {I});
+  h.innovation_camera = adopt(std::move(cam), {I});
+  h.innovation = adopt(std::move(nu), {I, 2});
+  h.innovation_cov = adopt(std::move(S), {I, 2, 2});
+  h.innovation_d2 = adopt(std::move(d2), {I});
+  return h;
+}
+
 /// The replay's columns as typed attributes (numpy arrays, one row per pose).
 struct ReplayColumns {
   py::array_t<double> t, p, q, v, accel_bias, gyro_bias, w_body, accel, cov_diag;
+  py::array_t<double> cov;  // (n, 15, 15) with record_covariance, else (0, 15, 15)
   py::array_t<std::uint32_t> flags;
   py::array_t<std::uint8_t> status;    // PoseStatus values
   py::array_t<std::uint32_t> reasons;  // StatusReason bits
@@ -194,6 +256,7 @@ struct ReplayColumns {
   py::array_t<double> resolver_t;
   py::array_t<std::int32_t> resolver_um;
   py::object associations = py::none();  // dict of arrays, or None
+  std::optional<FilterHealthColumns> health;  // with record_health
   py::object final_state = py::none();   // dict, or None
   ReplayStats stats;
 };
@@ -228,6 +291,42 @@ void wrap_filter(py::module_& m) {
       .value("INDIRECT", EstimatorKind::IndirectEKF, "the indirect (error-state) EKF")
       .value("OPTICAL", EstimatorKind::OpticalOnly, "triangulation + Umeyama per frame, no IMU")
       .finalize();
+  py::native_enum<FrameOutcome>(m, "FrameOutcome", "enum.IntEnum",
+                                "What a camera frame did to the track (filter/filter_health.hpp).")
+      .value("APPLIED", FrameOutcome::Applied, "the correction was applied")
+      .value("BATCH_REJECTED", FrameOutcome::BatchRejected, "tracking: the kept pairs failed the batch NIS test")
+      .value("NO_ASSOCIATION", FrameOutcome::NoAssociation, "tracking: no pair fell in a gate, or none was kept")
+      .value("NOT_IDENTIFIED", FrameOutcome::NotIdentified, "lost or held: the identification found no pose")
+      .value("REINITIALISED", FrameOutcome::Reinitialised, "lost or held: re-initialised on the identified pose")
+      .value("REFUSED", FrameOutcome::Refused, "the estimator refused the update")
+      .finalize();
+  py::native_enum<CorrectionSource>(m, "CorrectionSource", "enum.IntEnum",
+                                    "How a frame's observations were found (filter/filter_health.hpp).")
+      .value("TRACKING", CorrectionSource::Tracking, "gated global-nearest-neighbour association")
+      .value("IDENTIFICATION", CorrectionSource::Identification, "identify_markers")
+      .finalize();
+  py::class_<FilterHealthColumns>(m, "FilterHealth",
+                                  "The filter-health log of a replay (filter/filter_health.hpp): one row per camera "
+                                  "frame processed while initialised, and one per kept pair of a tracking correction.")
+      .def_readonly("t", &FilterHealthColumns::t, "(f,) exposure time on the IMU's clock, s")
+      .def_readonly("source", &FilterHealthColumns::source, "(f,) uint8 CorrectionSource values")
+      .def_readonly("outcome", &FilterHealthColumns::outcome, "(f,) uint8 FrameOutcome values")
+      .def_readonly("blobs", &FilterHealthColumns::blobs, "(f,) blobs in the frame")
+      .def_readonly("predicted", &FilterHealthColumns::predicted, "(f,) tracking: pairs predicted inside the image")
+      .def_readonly("assigned", &FilterHealthColumns::assigned, "(f,) tracking: pairs the assignment made")
+      .def_readonly("kept", &FilterHealthColumns::kept, "(f,) observations in the correction")
+      .def_readonly("ambiguous", &FilterHealthColumns::ambiguous, "(f,) tracking: pairs dropped as ambiguous")
+      .def_readonly("nis_removed", &FilterHealthColumns::nis_removed, "(f,) tracking: pairs the batch NIS test removed")
+      .def_readonly("blobs_rejected", &FilterHealthColumns::blobs_rejected, "(f,) tracking: blobs not used")
+      .def_readonly("nis", &FilterHealthColumns::nis, "(f,) batch NIS of the kept pairs (NaN without)")
+      .def_readonly("dof", &FilterHealthColumns::dof, "(f,) its degrees of freedom, 2 per kept pair")
+      .def_readonly("nis_threshold", &FilterHealthColumns::nis_threshold, "(f,) the test's chi2(dof) at batch_prob")
+      .def_readonly("innovation_frame", &FilterHealthColumns::innovation_frame, "(m,) row of the pair's frame")
+      .def_readonly("innovation_marker", &FilterHealthColumns::innovation_marker, "(m,) marker")
+      .def_readonly("innovation_camera", &FilterHealthColumns::innovation_camera, "(m,) camera")
+      .def_readonly("innovation", &FilterHealthColumns::innovation, "(m, 2) y_m - y_hat, px")
+      .def_readonly("innovation_cov", &FilterHealthColumns::innovation_cov, "(m, 2, 2) S = H P H^T + xi_y^2 I, px^2")
+      .def_readonly("innovation_d2", &FilterHealthColumns::innovation_d2, "(m,) nu^T S^-1 nu");
   m.def(
       "estimator_name", [](EstimatorKind k) { return std::string(to_string(k)); }, py::arg("kind"),
       "The estimator's name as the command lines take it (riekf, mekf, indirect, optical).");
@@ -245,6 +344,7 @@ void wrap_filter(py::module_& m) {
       .def_readonly("w_body", &ReplayColumns::w_body)
       .def_readonly("accel", &ReplayColumns::accel)
       .def_readonly("cov_diag", &ReplayColumns::cov_diag)
+      .def_readonly("cov", &ReplayColumns::cov, "(n, 15, 15) full covariance with record_covariance, else (0, 15, 15)")
       .def_readonly("flags", &ReplayColumns::flags)
       .def_readonly("status", &ReplayColumns::status, "(n,) uint8, PoseStatus values")
       .def_readonly("reasons", &ReplayColumns::reasons, "(n,) uint32, StatusReason bits")
@@ -254,6 +354,7 @@ void wrap_filter(py::module_& m) {
       .def_readonly("resolver_t", &ReplayColumns::resolver_t)
       .def_readonly("resolver_um", &ReplayColumns::resolver_um)
       .def_readonly("associations", &ReplayColumns::associations)
+      .def_readonly("health", &ReplayColumns::health, "a FilterHealth with record_health, else None")
       .def_readonly("final", &ReplayColumns::final_state)
       .def_readonly("stats", &ReplayColumns::stats, "a ReplayStats");
 
@@ -268,13 +369,16 @@ void wrap_filter(py::module_& m) {
 
   m.def(
       "replay",
-      [](const std::string& rig_json, const py::object& data, const TrackerOptions& opt, bool record_associations) {
+      [](const std::string& rig_json, const py::object& data, const TrackerOptions& opt, bool record_associations,
+         bool record_health, bool record_covariance) {
         const Rig rig = Rig::from_string(rig_json, "rig");
         const ByteView stream = byte_view(data, "replay: the stream");
         const std::uint8_t* bytes = stream.data;
         const std::size_t nbytes = stream.size;
         ReplayOptions ro;
         ro.record_associations = record_associations;
+        ro.record_health = record_health;
+        ro.record_covariance = record_covariance;
         ReplayResult r;
         {
           py::gil_scoped_release release;
@@ -291,6 +395,9 @@ void wrap_filter(py::module_& m) {
         out.w_body = adopt(std::move(r.w_body), {n, 3});
         out.accel = adopt(std::move(r.a), {n, 3});
         out.cov_diag = adopt(std::move(r.P_diag), {n, 15});
+        const auto ncov = static_cast<py::ssize_t>(r.P.size() / (kErrDim * kErrDim));
+        out.cov = adopt(std::move(r.P), {ncov, kErrDim, kErrDim});
+        if (record_health) out.health = health_columns(r.health);
         out.flags = adopt(std::move(r.flags), {n});
         out.status = adopt(std::move(r.status), {n});
         out.reasons = adopt(std::move(r.reasons), {n});
@@ -337,6 +444,7 @@ void wrap_filter(py::module_& m) {
         return out;
       },
       py::arg("rig_json"), py::arg("data"), py::arg("options") = TrackerOptions{}, py::arg("record_associations") = false,
+      py::arg("record_health") = false, py::arg("record_covariance") = false,
       R"doc(Replay a wire-protocol stream (bytes-like) through the tracker.
 
 rig_json: the rig file's JSON text. options: a TrackerOptions (its filter: the estimator). Returns a
@@ -344,7 +452,9 @@ ReplayColumns whose attributes are numpy arrays, one row per IMU sample after in
 oitrack-rt prints): t, p (n,3), q (n,4, x y z w, w >= 0), v, accel_bias, gyro_bias,
 w_body, accel (n,3), cov_diag (n,15), flags (n,), status (n,) uint8 PoseStatus,
 reasons (n,) uint32 StatusReason bits; resolver_t, resolver_um; with
-record_associations the (marker, camera, px) pairs used in corrections; final:
+record_associations the (marker, camera, px) pairs used in corrections; with
+record_health a FilterHealth (per camera frame: outcome, counts, batch NIS; per
+kept pair: innovation, S); with record_covariance cov (n,15,15); final:
 the estimator after the last frame (late frames folded in) or None; and stats
 (a ReplayStats: decoder, tracker, filter, gravity). The GIL is released while it runs.)doc");
 }

@@ -17,6 +17,8 @@ from __future__ import annotations
 from oitrack._core import __version__
 from oitrack.offline import (
     EstimatorKind,
+    FilterHealth,
+    FrameOutcome,
     PoseStatus,
     ReplayStats,
     StatusReason,
@@ -30,6 +32,8 @@ from oitrack.offline import (
 __all__ = [
     "__version__",
     "EstimatorKind",
+    "FilterHealth",
+    "FrameOutcome",
     "PoseStatus",
     "ReplayStats",
     "StatusReason",

@@ -7,7 +7,7 @@ import enum
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BroadConfig', 'DecoderStats', 'EstimatorKind', 'FLAG_BATCH_REJECTED', 'FLAG_COASTING', 'FLAG_CORRECTED', 'FLAG_DIVERGED', 'FLAG_JUST_INITIALISED', 'FLAG_LATE_CORRECTION', 'FLAG_LOST', 'FLAG_REINITIALISED', 'FrameCounts', 'GravityBias', 'HandheldParams', 'Occlusion', 'PoseStatus', 'RailParams', 'ReplayColumns', 'ReplayStats', 'ScenarioConfig', 'SinusoidParams', 'StaticParams', 'StatusReason', 'StreamDecoder', 'TrackerOptions', 'TrackerStats', 'broad_to_stream', 'calibrate_mono_images', 'calibrate_points', 'calibrate_points_stereo', 'calibrate_sensor_unit', 'calibrate_stereo_images', 'calibration_flags', 'camera_project', 'check_tool_design', 'crc16', 'decode', 'encode_frame', 'estimate_gravity', 'estimate_gravity_and_bias', 'estimator_name', 'find_chessboard', 'format_tum', 'pair_images', 'read_target', 'read_tum', 'replay', 'rig_validate', 'sim_default_rig', 'simulate', 'triangulate_dlt', 'typical_working_distance', 'umeyama', 'write_tum']
+__all__: list[str] = ['BroadConfig', 'CorrectionSource', 'DecoderStats', 'EstimatorKind', 'FLAG_BATCH_REJECTED', 'FLAG_COASTING', 'FLAG_CORRECTED', 'FLAG_DIVERGED', 'FLAG_JUST_INITIALISED', 'FLAG_LATE_CORRECTION', 'FLAG_LOST', 'FLAG_REINITIALISED', 'FilterHealth', 'FrameCounts', 'FrameOutcome', 'GravityBias', 'HandheldParams', 'Occlusion', 'PoseStatus', 'RailParams', 'ReplayColumns', 'ReplayStats', 'ScenarioConfig', 'SinusoidParams', 'StaticParams', 'StatusReason', 'StreamDecoder', 'TrackerOptions', 'TrackerStats', 'broad_to_stream', 'calibrate_mono_images', 'calibrate_points', 'calibrate_points_stereo', 'calibrate_sensor_unit', 'calibrate_stereo_images', 'calibration_flags', 'camera_project', 'check_tool_design', 'crc16', 'decode', 'encode_frame', 'estimate_gravity', 'estimate_gravity_and_bias', 'estimator_name', 'find_chessboard', 'format_tum', 'pair_images', 'read_target', 'read_tum', 'replay', 'rig_validate', 'sim_default_rig', 'simulate', 'triangulate_dlt', 'typical_working_distance', 'umeyama', 'write_tum']
 class FrameCounts:
     """
     Frames by type (io/wire_decoder.hpp FrameCounts), read-only.
@@ -1402,6 +1402,131 @@ class EstimatorKind(enum.Enum):
     @classmethod
     def __new__(cls, value):
         ...
+class FrameOutcome(enum.IntEnum):
+    """
+    What a camera frame did to the track (filter/filter_health.hpp).
+    """
+    APPLIED = ...
+    BATCH_REJECTED = ...
+    NOT_IDENTIFIED = ...
+    NO_ASSOCIATION = ...
+    REFUSED = ...
+    REINITIALISED = ...
+    @classmethod
+    def __new__(cls, value):
+        ...
+    def __format__(self, format_spec):
+        ...
+class CorrectionSource(enum.IntEnum):
+    """
+    How a frame's observations were found (filter/filter_health.hpp).
+    """
+    IDENTIFICATION = ...
+    TRACKING = ...
+    @classmethod
+    def __new__(cls, value):
+        ...
+    def __format__(self, format_spec):
+        ...
+class FilterHealth:
+    """
+    The filter-health log of a replay (filter/filter_health.hpp): one row per camera frame processed while initialised, and one per kept pair of a tracking correction.
+    """
+    @property
+    def ambiguous(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (f,) tracking: pairs dropped as ambiguous
+        """
+    @property
+    def assigned(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (f,) tracking: pairs the assignment made
+        """
+    @property
+    def blobs(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (f,) blobs in the frame
+        """
+    @property
+    def blobs_rejected(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (f,) tracking: blobs not used
+        """
+    @property
+    def dof(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (f,) its degrees of freedom, 2 per kept pair
+        """
+    @property
+    def innovation(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (m, 2) y_m - y_hat, px
+        """
+    @property
+    def innovation_camera(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (m,) camera
+        """
+    @property
+    def innovation_cov(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (m, 2, 2) S = H P H^T + xi_y^2 I, px^2
+        """
+    @property
+    def innovation_d2(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (m,) nu^T S^-1 nu
+        """
+    @property
+    def innovation_frame(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (m,) row of the pair's frame
+        """
+    @property
+    def innovation_marker(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (m,) marker
+        """
+    @property
+    def kept(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (f,) observations in the correction
+        """
+    @property
+    def nis(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (f,) batch NIS of the kept pairs (NaN without)
+        """
+    @property
+    def nis_removed(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (f,) tracking: pairs the batch NIS test removed
+        """
+    @property
+    def nis_threshold(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (f,) the test's chi2(dof) at batch_prob
+        """
+    @property
+    def outcome(self) -> numpy.typing.NDArray[numpy.uint8]:
+        """
+        (f,) uint8 FrameOutcome values
+        """
+    @property
+    def predicted(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (f,) tracking: pairs predicted inside the image
+        """
+    @property
+    def source(self) -> numpy.typing.NDArray[numpy.uint8]:
+        """
+        (f,) uint8 CorrectionSource values
+        """
+    @property
+    def t(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (f,) exposure time on the IMU's clock, s
+        """
 class TrackerOptions:
     """
     The tracker's options (filter/tracker.hpp TrackerOptions); 0 means 'from the rig' where noted.
@@ -2111,6 +2236,11 @@ class ReplayColumns:
         (n, 4) their standard deviations
         """
     @property
+    def cov(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n, 15, 15) full covariance with record_covariance, else (0, 15, 15)
+        """
+    @property
     def cov_diag(self) -> numpy.typing.NDArray[numpy.float64]:
         ...
     @property
@@ -2122,6 +2252,11 @@ class ReplayColumns:
     @property
     def gyro_bias(self) -> numpy.typing.NDArray[numpy.float64]:
         ...
+    @property
+    def health(self) -> FilterHealth | None:
+        """
+        a FilterHealth with record_health, else None
+        """
     @property
     def p(self) -> numpy.typing.NDArray[numpy.float64]:
         ...
@@ -2248,7 +2383,7 @@ def read_tum(path: typing.Any) -> tuple:
     """
     Read a TUM trajectory file. Returns (t (n,), p (n, 3), q (n, 4) unit quaternions, scalar last). Raises OSError naming the file and line on a malformed line.
     """
-def replay(rig_json: str, data: typing.Any, options: TrackerOptions = ..., record_associations: bool = False) -> ReplayColumns:
+def replay(rig_json: str, data: typing.Any, options: TrackerOptions = ..., record_associations: bool = False, record_health: bool = False, record_covariance: bool = False) -> ReplayColumns:
     """
     Replay a wire-protocol stream (bytes-like) through the tracker.
     
@@ -2257,7 +2392,9 @@ def replay(rig_json: str, data: typing.Any, options: TrackerOptions = ..., recor
     oitrack-rt prints): t, p (n,3), q (n,4, x y z w, w >= 0), v, accel_bias, gyro_bias,
     w_body, accel (n,3), cov_diag (n,15), flags (n,), status (n,) uint8 PoseStatus,
     reasons (n,) uint32 StatusReason bits; resolver_t, resolver_um; with
-    record_associations the (marker, camera, px) pairs used in corrections; final:
+    record_associations the (marker, camera, px) pairs used in corrections; with
+    record_health a FilterHealth (per camera frame: outcome, counts, batch NIS; per
+    kept pair: innovation, S); with record_covariance cov (n,15,15); final:
     the estimator after the last frame (late frames folded in) or None; and stats
     (a ReplayStats: decoder, tracker, filter, gravity). The GIL is released while it runs.
     """

@@ -29,8 +29,11 @@ from numpy.typing import NDArray
 
 from oitrack import _core
 from oitrack._core import (
+    CorrectionSource,
     DecoderStats,
     EstimatorKind,
+    FilterHealth,
+    FrameOutcome,
     PoseStatus,
     ReplayStats,
     StatusReason,
@@ -49,6 +52,9 @@ __all__ = [
     "EstimatorKind",
     "PoseStatus",
     "StatusReason",
+    "FilterHealth",
+    "FrameOutcome",
+    "CorrectionSource",
     "replay",
     "rig_json",
     "rig_or_attachment",
@@ -135,6 +141,13 @@ class Trajectory:
     # rig's (s), marker offset x y z in B (m)] and their σ.
     calibration: Array = field(default_factory=lambda: np.zeros((0, 4)))
     calibration_sigma: Array = field(default_factory=lambda: np.zeros((0, 4)))
+    # With record_health=True: the filter-health log (per camera frame: its FrameOutcome,
+    # the association's counts, the batch NIS and its chi-square threshold; per kept pair:
+    # the innovation and its covariance S), else None.
+    health: FilterHealth | None = None
+    # With record_covariance=True: (n, 15, 15) full error covariance per pose (cov_diag's
+    # matrix), else (0, 15, 15).
+    cov: Array = field(default_factory=lambda: np.zeros((0, 15, 15)))
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -291,6 +304,8 @@ def replay(
     *,
     options: TrackerOptions | None = None,
     record_associations: bool = False,
+    record_health: bool = False,
+    record_covariance: bool = False,
     **overrides: Any,
 ) -> Trajectory:
     """Replay a wire-protocol recording through an estimator.
@@ -301,9 +316,12 @@ def replay(
     or an :class:`EstimatorKind`; it overrides ``options.filter``. options: a
     :class:`TrackerOptions`; overrides: its fields by name, e.g.
     ``history_s=0.15``, ``lost_after_s=0.5``, ``gate_chi2=13.8``.
+    record_associations, record_health and record_covariance fill
+    ``Trajectory.associations``, ``.health`` (a :class:`FilterHealth`) and
+    ``.cov`` (they cost memory, not the tracker's time when off).
     """
     opt = tracker_options(options, filter, **overrides)
-    r = _core.replay(rig_json(rig), read_stream(source), opt, record_associations)
+    r = _core.replay(rig_json(rig), read_stream(source), opt, record_associations, record_health, record_covariance)
     return Trajectory(
         t=r.t,
         p=r.p,
@@ -324,6 +342,8 @@ def replay(
         associations=None if r.associations is None else dict(r.associations),
         calibration=r.calibration,
         calibration_sigma=r.calibration_sigma,
+        health=r.health,
+        cov=r.cov,
         final=None if r.final is None else {k: (np.asarray(v) if isinstance(v, list) else v)
                                               for k, v in dict(r.final).items()},
     )

@@ -733,6 +733,91 @@ TEST(Tracker, ReplayMatchesTheTracker) {
   EXPECT_EQ(rr.decoder.crc_errors, 0u);
 }
 
+// The filter-health log (filter_health.hpp): one record per camera frame
+// processed while initialised, the kept pairs' innovations, and their
+// consistency on a clean simulation.
+TEST(FilterHealth, RecordsEveryFrameAndConsistentInnovations) {
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(20.0, 33));
+  ReplayOptions ro;
+  ro.record_health = true;
+  ro.record_covariance = true;
+  const ReplayResult rr = replay(sc.rig, sc.stream.data(), sc.stream.size(), TrackerOptions{}, ro);
+  const FilterHealthLog& h = rr.health;
+  // Every camera frame processed after the initialisation is logged once
+  // (one still pending at the end of the stream may never be processed).
+  const std::size_t processed = rr.tracker.camera - rr.tracker.init_attempts - rr.tracker.camera_too_old;
+  ASSERT_LE(h.frames.size(), processed);
+  ASSERT_GE(h.frames.size() + 1, processed);
+  std::size_t applied = 0, pairs = 0;
+  double nis = 0.0, dof = 0.0;
+  for (std::size_t k = 0; k < h.frames.size(); ++k) {
+    const CorrectionRecord& f = h.frames[k];
+    if (k > 0) {
+      EXPECT_GE(f.t, h.frames[k - 1].t - 0.2);  // arrival order, late frames within the history
+    }
+    if (f.outcome != FrameOutcome::Applied || f.source != CorrectionSource::Tracking) continue;
+    ++applied;
+    pairs += static_cast<std::size_t>(f.kept);
+    EXPECT_EQ(f.dof, 2 * f.kept);
+    ASSERT_TRUE(std::isfinite(f.nis));
+    EXPECT_LE(f.nis, f.nis_threshold);  // an applied batch passed the test
+    EXPECT_LE(f.kept, f.assigned);
+    nis += f.nis;
+    dof += f.dof;
+  }
+  EXPECT_GT(applied, 0.95 * static_cast<double>(h.frames.size()));
+  EXPECT_EQ(h.innovations.size(), pairs);
+  const double nis_per_dof = nis / dof;
+  EXPECT_GT(nis_per_dof, 0.6);
+  EXPECT_LT(nis_per_dof, 1.5);
+  // Each pair's S and ν give the association's own Mahalanobis distance, and
+  // the whitened innovations have unit variance.
+  double w2 = 0.0;
+  for (const InnovationRecord& in : h.innovations) {
+    ASSERT_GE(in.frame, 0);
+    ASSERT_LT(in.frame, static_cast<int>(h.frames.size()));
+    EXPECT_NEAR(in.innovation.dot(in.S.ldlt().solve(in.innovation)), in.d2, 1e-9 * (1.0 + in.d2));
+    EXPECT_GT(in.S.determinant(), 0.0);
+    w2 += in.d2;
+  }
+  EXPECT_GT(w2 / (2.0 * static_cast<double>(pairs)), 0.6);
+  EXPECT_LT(w2 / (2.0 * static_cast<double>(pairs)), 1.5);
+  // The full covariance: symmetric, its diagonal the reported one.
+  ASSERT_EQ(rr.P.size(), rr.n * 225);
+  for (std::size_t k = 0; k < rr.n; k += 101) {
+    const Eigen::Map<const Mat15> P(rr.P.data() + 225 * k);
+    EXPECT_LT((P - P.transpose()).cwiseAbs().maxCoeff(), 1e-12 * P.cwiseAbs().maxCoeff());
+    for (int i = 0; i < 15; ++i) EXPECT_DOUBLE_EQ(P(i, i), rr.P_diag[15 * k + static_cast<std::size_t>(i)]);
+    EXPECT_EQ(P.llt().info(), Eigen::Success);
+  }
+}
+
+// An over-confident pixel noise shows in the health log: NIS well above its
+// degrees of freedom (the gates cut the tails) and batches the test rejects.
+TEST(FilterHealth, OverconfidentPixelNoiseShowsInTheNis) {
+  sim::ScenarioConfig c = rail(12.0, 35);
+  c.pixel_noise = 1.0;
+  const sim::ScenarioOutput sc = sim::run_scenario(c);
+  TrackerOptions opt;
+  opt.pixel_noise = 0.2;  // the filter believes 0.2 px; the blobs have 1 px
+  ReplayOptions ro;
+  ro.record_health = true;
+  const ReplayResult rr = replay(sc.rig, sc.stream.data(), sc.stream.size(), opt, ro);
+  double nis = 0.0, dof = 0.0;
+  std::size_t rejected = 0;
+  for (const CorrectionRecord& f : rr.health.frames) {
+    if (f.outcome == FrameOutcome::BatchRejected) ++rejected;
+    if (std::isfinite(f.nis) && f.dof > 0) {
+      nis += f.nis;
+      dof += f.dof;
+    }
+  }
+  ASSERT_GT(dof, 0.0);
+  EXPECT_GT(nis / dof, 2.0);
+  EXPECT_GT(rejected, rr.health.frames.size() / 10);
+  EXPECT_EQ(rejected, rr.tracker.batches_rejected);
+}
+
 // ---------------------------------------------------------------------------
 // Pose status (tracker-cli.md "Pose status") and faults
 // ---------------------------------------------------------------------------

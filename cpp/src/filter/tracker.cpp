@@ -559,11 +559,18 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
     return flags;
   }
   const double t = e.b.t;
+  constexpr CorrectionSource kId = CorrectionSource::Identification;
   if (opt_.kind == EstimatorKind::OpticalOnly) {
     const Identification id = identify(e.b);
     if (id.ok && id.n_obs > 0) {
       if (count) ++stats_.identifications;
-      if (apply_correction(id.obs.data(), id.n_obs, t, 1, &flags, count, 0.0, 0)) return flags;
+      if (apply_correction(id.obs.data(), id.n_obs, t, 1, &flags, count, 0.0, 0)) {
+        log_health(e, kId, FrameOutcome::Applied, id.n_obs, nullptr);
+        return flags;
+      }
+      log_health(e, kId, FrameOutcome::Refused, id.n_obs, nullptr);
+    } else {
+      log_health(e, kId, FrameOutcome::NotIdentified, 0, nullptr);
     }
     if (count) ++stats_.camera_no_markers;
     return flags;
@@ -577,7 +584,16 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       stats_.ambiguous += static_cast<std::uint64_t>(a.ambiguous);
       stats_.nis_removed += static_cast<std::uint64_t>(a.nis_removed);
     }
-    if (a.n > 0 && apply_correction(a.obs.data(), a.n, t, 0, &flags, count, a.nis, a.dof)) return flags;
+    if (a.n > 0) {
+      if (apply_correction(a.obs.data(), a.n, t, 0, &flags, count, a.nis, a.dof)) {
+        log_health(e, CorrectionSource::Tracking, FrameOutcome::Applied, a.n, &a);
+        return flags;
+      }
+      log_health(e, CorrectionSource::Tracking, FrameOutcome::Refused, a.n, &a);
+    } else {
+      log_health(e, CorrectionSource::Tracking,
+                 a.batch_rejected ? FrameOutcome::BatchRejected : FrameOutcome::NoAssociation, 0, &a);
+    }
     // Evidence against the state: a batch that failed the NIS test, or
     // blobs enough for the markers while none fell in a gate.
     const bool unexplained = a.assigned == 0 && a.predicted > 0 && e.b.n >= std::min(3, rig_.n_markers());
@@ -599,12 +615,14 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   const Identification id = identify(e.b);
   ambiguous_ = id.ambiguous;
   if (!id.ok || id.n_obs <= 0 || cameras_seen(id.obs.data(), id.n_obs) < 2) {
+    log_health(e, kId, FrameOutcome::NotIdentified, 0, nullptr);
     if (count) ++stats_.camera_no_markers;
     return flags;
   }
   if (count) ++stats_.identifications;
   if (!diverged_ && !hold_reason_ && consistent_with_prediction(id)) {
     if (apply_correction(id.obs.data(), id.n_obs, t, 1, &flags, count, 0.0, 0)) {
+      log_health(e, kId, FrameOutcome::Applied, id.n_obs, nullptr);
       if (count) ++stats_.reacquisitions;
       return flags;
     }
@@ -615,9 +633,45 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   const bool keep = !diverged_ && !(hold_reason_ & status_reason::kDeviceReset) && t - anchor_t_ > 2.0 &&
                     biases_plausible();
   initialise_from(id, t, keep, &flags);
+  log_health(e, kId, FrameOutcome::Reinitialised, id.n_obs, nullptr);
   if (count) ++stats_.reinitialisations;
   flags |= kReinitialised;
   return flags;
+}
+
+void Tracker::log_health(const CamEvent& e, CorrectionSource source, FrameOutcome outcome, int kept,
+                         const AssociationResult* a) {
+  if (!health_log_ || e.seen) return;
+  CorrectionRecord r;
+  r.t = e.b.t;
+  r.source = source;
+  r.outcome = outcome;
+  r.blobs = e.b.n;
+  r.kept = kept;
+  if (a) {
+    r.predicted = a->predicted;
+    r.assigned = a->assigned;
+    r.ambiguous = a->ambiguous;
+    r.nis_removed = a->nis_removed;
+    r.blobs_rejected = a->blobs_rejected;
+    if (a->n > 0) {
+      r.nis = a->nis;
+      r.dof = a->dof;
+      r.nis_threshold = assoc_.batch_threshold(a->n);
+    }
+  }
+  const int frame = static_cast<int>(health_log_->frames.size());
+  health_log_->frames.push_back(r);
+  if (!a) return;
+  for (int k = 0; k < a->n; ++k) {
+    InnovationRecord in;
+    in.frame = frame;
+    in.marker = a->obs[static_cast<std::size_t>(k)].marker;
+    in.camera = a->obs[static_cast<std::size_t>(k)].camera;
+    assoc_.innovation(*a, k, &in.innovation, &in.S);
+    in.d2 = a->d2[static_cast<std::size_t>(k)];
+    health_log_->innovations.push_back(in);
+  }
 }
 
 bool Tracker::consistent_with_prediction(const Identification& id) const {
@@ -859,18 +913,33 @@ bool Tracker::pose_sigma_ok(const Mat15& P, const CalibrationBlock* cal, const Q
   const double sp2 = opt_.ok_sigma_p * opt_.ok_sigma_p;
   const double sq = opt_.ok_sigma_deg * 0.017453292519943295 * att_scale_;
   const double sq2 = sq * sq;
-  const Vec3 pp = marker_frame_on() && cal ? marker_origin_cov_diag(P, *cal, q) : Vec3(P.diagonal().segment<3>(kP));
+  const Vec3 pp = marker_frame_on() && cal ? Vec3(marker_origin_cov(P, *cal, q).diagonal()) : Vec3(P.diagonal().segment<3>(kP));
   for (int k = 0; k < 3; ++k)
     if (!(pp[k] <= sp2) || !(P(kQ + k, kQ + k) <= sq2)) return false;
   return true;
 }
 
-Vec3 Tracker::marker_origin_cov_diag(const Mat15& P, const CalibrationBlock& cal, const Quat& q) {
+Mat3 Tracker::marker_origin_cov(const Mat15& P, const CalibrationBlock& cal, const Quat& q) {
   const Mat3 R = q.toRotationMatrix();
   const Mat3 Ppb = cal.Pxc.template block<3, 3>(kP, kCalB) * R.transpose();
-  const Mat3 C = P.template block<3, 3>(kP, kP) + Ppb + Ppb.transpose() +
-                 R * cal.Pcc.template block<3, 3>(kCalB, kCalB) * R.transpose();
-  return C.diagonal();
+  return P.template block<3, 3>(kP, kP) + Ppb + Ppb.transpose() +
+         R * cal.Pcc.template block<3, 3>(kCalB, kCalB) * R.transpose();
+}
+
+Mat15 Tracker::pose_covariance() const {
+  if (!last_out_) return Mat15::Constant(std::numeric_limits<double>::quiet_NaN());
+  const Entry& h = *last_out_;
+  Mat15 P = h.P;
+  if (marker_frame_on()) {
+    // The reported point p + R b̂: δp' = δp + R δb (as P_diag, without the
+    // lever arm of the attitude error), so Cov(δp', δx) = P_px + R P_bx.
+    const Mat3 R = h.x.q.toRotationMatrix();
+    const Eigen::Matrix<double, 3, kErrDim> Rbx = R * h.cal.Pxc.template middleCols<3>(kCalB).transpose();
+    P.middleRows<3>(kP) += Rbx;
+    P.middleCols<3>(kP) += Rbx.transpose();
+    P.block<3, 3>(kP, kP) = marker_origin_cov(h.P, h.cal, h.x.q);
+  }
+  return P;
 }
 
 void Tracker::count_id_failure(const BlobSet& b, const Identification& id) {
@@ -904,6 +973,7 @@ void Tracker::maybe_warn(double t) {
 }
 
 void Tracker::fill_estimate(const Entry& h, Estimate* out) {
+  last_out_ = &h;
   const NavState& x = h.x;
   out->t = h.t;
   out->p = x.p;
@@ -927,7 +997,7 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
     out->p += r;
     out->v += wr;
     out->a += w.cross(wr);
-    out->P_diag.segment<3>(kP) = marker_origin_cov_diag(h.P, h.cal, x.q);  // of the reported point
+    out->P_diag.segment<3>(kP) = marker_origin_cov(h.P, h.cal, x.q).diagonal();  // of the reported point
   }
   std::uint32_t f = next_flags_;
   next_flags_ = 0;

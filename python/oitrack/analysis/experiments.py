@@ -373,19 +373,22 @@ class CompareRow:
 
 
 def _nees(run: Run, truth: Truth, t_min: float) -> tuple[float, int]:
-    """Average NEES per degree of freedom of a run, from the diagonal of its covariance.
+    """Average NEES per degree of freedom of a run, eᵀ P⁻¹ e over the blocks the truth has.
 
-    Uses the blocks the truth has (all 15 for a simulation; position and
-    attitude for motion capture); the optical-only estimator is scored on its
-    pose blocks (it estimates no biases).
+    Uses the full covariance when the run recorded it (``record_covariance``),
+    else its diagonal; the blocks the truth has (all 15 for a simulation;
+    position and attitude for motion capture); the optical-only estimator is
+    scored on its pose blocks (it estimates no biases).
     """
     tr = run.traj
-    cov = np.asarray(getattr(tr, "cov_diag", np.empty((0, 15))), float)
-    if cov.ndim != 2 or len(cov) != len(tr.t) or len(tr.t) == 0:
+    diag = np.asarray(getattr(tr, "cov_diag", np.empty((0, 15))), float)
+    full = np.asarray(getattr(tr, "cov", np.empty((0, 15, 15))), float)
+    n = len(tr.t)
+    if n == 0 or diag.ndim != 2 or len(diag) != n:
         return float("nan"), 0
     err, idx = metrics.state_errors(tr, truth, filter=run.filter)
     keep = np.asarray(tr.t, float)[idx] >= t_min
-    err, d = err[keep], cov[idx][keep]
+    err = err[keep]
     if len(err) == 0:
         return float("nan"), 0
     # the blocks the truth has (finite on most rows); then the rows where they all are
@@ -394,8 +397,15 @@ def _nees(run: Run, truth: Truth, t_min: float) -> tuple[float, int]:
         cols = np.intersect1d(cols, np.r_[0:3, 6:9])
     if len(cols) == 0:
         return float("nan"), 0
-    e, d = err[:, cols], d[:, cols]
+    e = err[:, cols]
+    d = diag[idx][keep][:, cols]
     ok = np.all(d > 0, axis=1) & np.all(np.isfinite(e), axis=1)
+    if full.ndim == 3 and len(full) == n:
+        P = full[idx][keep][:, cols][:, :, cols]
+        ok &= np.all(np.isfinite(P), axis=(1, 2))
+        if not ok.any():
+            return float("nan"), len(cols)
+        return float(np.mean(metrics.nees(e[ok], P[ok])) / len(cols)), len(cols)
     if not ok.any():
         return float("nan"), len(cols)
     return float(np.mean(metrics.nees(e[ok], d[ok])) / len(cols)), len(cols)
@@ -434,7 +444,7 @@ def compare(
             raise ValueError(f"case '{case}' has no ground truth to compare with")
         for f in filters:
             progress(f"compare {case} {f}")
-            rows.append(evaluate_run(case, run_filter(rec, f), rec.truth))
+            rows.append(evaluate_run(case, run_filter(rec, f, record_covariance=True), rec.truth))
     return rows
 
 
@@ -466,7 +476,7 @@ def rail_run(
     runs: dict[str, Run] = {}
     for f in dict.fromkeys(("riekf", *filters)):
         progress(f"rail {f}")
-        runs[f] = run_filter(rec, f)
+        runs[f] = run_filter(rec, f, record_health=f == "riekf", record_covariance=rec.truth is not None)
     res = rec.resolver()
     if res is None:
         raise ValueError("the recording has no RESOLVER frames: not a rail run")

@@ -7,7 +7,10 @@
   follows a motion at once and optical tracking late (constant offsets
   compensated, as the paper's caption says);
 - :func:`bandwidth_plot`: amplitude ratio and phase delay against frequency;
-- :func:`occlusion_plot`: position error while markers are hidden.
+- :func:`occlusion_plot`: position error while markers are hidden;
+- :func:`health_plot`: the filter's health — batch NIS per camera frame in
+  its χ² band, the innovations in their ±2σ envelope, and the whitened
+  innovations against N(0, 1).
 
 Each function writes one PNG and returns its path. The pyplot state machine
 is not used (figures are created from :class:`matplotlib.figure.Figure`), so
@@ -32,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray  # noqa: E402
 from oitrack.analysis.rail import RailEvaluation  # noqa: E402
 
 __all__ = ["BiasTrace", "fig2", "fig2_figure", "fig3", "pick_detail_window", "bandwidth_plot", "occlusion_plot",
-           "error_plot", "error_figure"]
+           "error_plot", "error_figure", "health_plot", "health_figure"]
 
 Array = NDArray[np.float64]
 
@@ -293,4 +296,65 @@ def error_figure(
         ax.set_title(_label(name), fontsize=8, loc="left")
         ax.set_ylabel(ylabel, fontsize=8)
     axs[-1].set_xlabel("t (s)")
+    return fig
+
+
+def health_plot(health: Any, path: str | Path, *, t_min: float | None = None, alpha: float = 0.05) -> Path:
+    """The filter-health figure of a replay's ``Trajectory.health`` (see :func:`health_figure`)."""
+    return _save(health_figure(health, t_min=t_min, alpha=alpha), path)
+
+
+def health_figure(health: Any, *, t_min: float | None = None, alpha: float = 0.05) -> Figure:
+    """Top: batch NIS per camera frame with its two-sided 1 − alpha χ²(dof) band and the
+    tracker's own test threshold; middle: the innovations ν (px) of the kept pairs with
+    ±2√S; bottom: histogram of the whitened innovations L⁻¹ν against N(0, 1)."""
+    from scipy import stats
+
+    from oitrack.analysis.metrics import whitened_innovations
+
+    t = np.asarray(health.t, float)
+    keep = np.ones(len(t), bool) if t_min is None else t >= t_min
+    nis, dof = np.asarray(health.nis, float), np.asarray(health.dof, float)
+    has = keep & np.isfinite(nis) & (dof > 0)
+    fig = Figure(figsize=(8.0, 7.5), layout="constrained")
+    ax0, ax1, ax2 = fig.subplots(3, 1)
+    if has.any():
+        th, d = t[has], dof[has]
+        ax0.plot(th, nis[has], ".", ms=2, color="tab:blue", label="batch NIS")
+        ax0.fill_between(th, stats.chi2.ppf(alpha / 2, d), stats.chi2.ppf(1 - alpha / 2, d), step="mid",
+                         color="tab:green", alpha=0.25, lw=0, label=f"χ²(dof) {100 * (1 - alpha):.0f} %")
+        ax0.step(th, np.asarray(health.nis_threshold, float)[has], where="mid", color="tab:red", lw=0.7,
+                 label="the tracker's test")
+        ax0.set_yscale("log")
+        ax0.legend(fontsize=8, loc="upper right")
+    ax0.set_ylabel("NIS")
+    ax0.set_title("batch NIS per camera frame (tracking corrections)", fontsize=9, loc="left")
+    frame_of = np.asarray(health.innovation_frame, int)
+    pk = keep[frame_of] if len(frame_of) else np.zeros(0, bool)
+    nu = np.asarray(health.innovation, float)[pk]
+    S = np.asarray(health.innovation_cov, float)[pk]
+    tp = t[frame_of[pk]] if len(frame_of) else np.zeros(0)
+    for k, (axis, color) in enumerate((("x", "tab:blue"), ("y", "tab:orange"))):
+        if len(nu):
+            ax1.plot(tp, nu[:, k], ".", ms=1.5, color=color, label=f"ν_{axis}")
+            order = np.argsort(tp, kind="stable")
+            ax1.plot(tp[order], 2 * np.sqrt(np.maximum(S[order, k, k], 0)), lw=0.5, color=color, alpha=0.6)
+            ax1.plot(tp[order], -2 * np.sqrt(np.maximum(S[order, k, k], 0)), lw=0.5, color=color, alpha=0.6)
+    if len(nu):
+        ax1.legend(fontsize=8, loc="upper right", markerscale=4)
+    ax1.set_ylabel("innovation (px)")
+    ax1.set_xlabel("t (s)")
+    ax1.set_title("innovations of the kept pairs, with ±2√S", fontsize=9, loc="left")
+    w = whitened_innovations(nu, S) if len(nu) else np.zeros((0, 2))
+    w = w[np.all(np.isfinite(w), axis=1)]
+    if len(w):
+        bins = np.linspace(-5, 5, 51)
+        for k, (axis, color) in enumerate((("x", "tab:blue"), ("y", "tab:orange"))):
+            ax2.hist(np.clip(w[:, k], -5, 5), bins=bins, density=True, histtype="step", color=color,
+                     label=f"(L⁻¹ν)_{axis}, σ = {w[:, k].std():.2f}")
+        xs = np.linspace(-5, 5, 201)
+        ax2.plot(xs, stats.norm.pdf(xs), color="black", lw=0.8, label="N(0, 1)")
+        ax2.legend(fontsize=8, loc="upper right")
+    ax2.set_xlabel("whitened innovation")
+    ax2.set_title("whitened innovations (consistent: N(0, 1))", fontsize=9, loc="left")
     return fig

@@ -43,6 +43,9 @@ __all__ = [
     "nees",
     "nis",
     "consistency",
+    "HealthSummary",
+    "whitened_innovations",
+    "health_summary",
     "state_errors",
     "ERROR_CONVENTIONS",
     "bias_summary",
@@ -371,6 +374,65 @@ def consistency(values: ArrayLike, dof: float | ArrayLike, *, alpha: float = 0.0
     s_lo, s_hi = stats.chi2.ppf(alpha / 2, d), stats.chi2.ppf(1 - alpha / 2, d)
     inside = float(np.mean((v >= s_lo) & (v <= s_hi)))
     return Consistency(float(v.mean()), total / n, n, float(lo), float(hi), inside)
+
+
+def whitened_innovations(innovations: ArrayLike, covariances: ArrayLike) -> Array:
+    """L⁻¹ ν with S = L Lᵀ (Cholesky) per row: ~ N(0, I) for a consistent filter.
+
+    ``innovations`` (m, k), ``covariances`` (m, k, k); rows whose S is not
+    positive definite are NaN.
+    """
+    nu = np.asarray(innovations, float)
+    S = np.asarray(covariances, float)
+    if nu.ndim != 2 or S.shape != nu.shape + (nu.shape[1],):
+        raise ValueError(f"covariances {S.shape} do not match innovations {nu.shape}")
+    out = np.full_like(nu, np.nan)
+    if len(nu) == 0:
+        return out
+    ok = np.all(np.isfinite(S), axis=(1, 2)) & np.all(np.isfinite(nu), axis=1)
+    ok[ok] &= np.all(np.linalg.eigvalsh(S[ok]) > 0, axis=1)
+    if ok.any():
+        L = np.linalg.cholesky(S[ok])
+        out[ok] = np.linalg.solve(L, nu[ok][..., None])[..., 0]
+    return out
+
+
+@dataclass
+class HealthSummary:
+    """The filter-health log of a replay (``Trajectory.health``) in figures."""
+
+    frames: int                 # camera frames processed while initialised
+    outcomes: dict[str, int]    # FrameOutcome name → frames
+    nis: Consistency            # batch NIS of the applied tracking corrections, against χ²(dof)
+    batch_rejected: float       # fraction of the frames whose batch failed the tracker's NIS test
+    pairs: int                  # kept pairs with an innovation
+    whitened_std: Array         # (2,) standard deviation of L⁻¹ν per image axis (1: consistent)
+    whitened_mean: Array        # (2,)
+
+
+def health_summary(health: Any, *, t_min: float | None = None) -> HealthSummary:
+    """Outcome counts, the NIS test and the whitened innovations of a :class:`oitrack.FilterHealth`.
+
+    ``t_min``: frames (and their pairs) before it are left out (the warm-up).
+    """
+    from oitrack.offline import FrameOutcome
+
+    t = np.asarray(health.t, float)
+    keep = np.ones(len(t), bool) if t_min is None else t >= t_min
+    outcome = np.asarray(health.outcome)[keep]
+    outcomes = {o.name: int(np.sum(outcome == int(o))) for o in FrameOutcome}
+    nis = np.asarray(health.nis, float)[keep]
+    dof = np.asarray(health.dof, float)[keep]
+    has = np.isfinite(nis) & (dof > 0)
+    cons = consistency(nis[has], dof[has])
+    rej = outcomes["BATCH_REJECTED"] / len(outcome) if len(outcome) else float("nan")
+    frame_of = np.asarray(health.innovation_frame, int)
+    pk = keep[frame_of] if len(frame_of) else np.zeros(0, bool)
+    w = whitened_innovations(np.asarray(health.innovation, float)[pk], np.asarray(health.innovation_cov, float)[pk])
+    w = w[np.all(np.isfinite(w), axis=1)]
+    nan2 = np.full(2, np.nan)
+    return HealthSummary(int(keep.sum()), outcomes, cons, rej, len(w),
+                         w.std(axis=0) if len(w) > 1 else nan2, w.mean(axis=0) if len(w) else nan2)
 
 
 # Error definitions of the estimators (cpp/include/oitrack/filter/*.hpp, error()):

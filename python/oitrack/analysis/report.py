@@ -220,6 +220,7 @@ def _rail_section(
           _table(["bias", "estimate", "spread", "truth", "error", "settling time (s)"], rows), ""]
     if rr.rows and truth_table:
         L += ["Against the full ground truth:", "", _compare_table(rr.rows), ""]
+    L += _health_section(riekf, out, data)
     return L
 
 
@@ -315,6 +316,39 @@ def _tuning_section(tr: ex.TuneResult, data: dict[str, Any], workers: int = 2) -
 # --------------------------------------------------------------------------- the two modes
 
 
+def _health_section(traj: Any, out: Path, data: dict[str, Any], name: str = "riekf") -> list[str]:
+    """The filter's health on one replay (its ``health`` log): outcomes, NIS test, innovations."""
+    h = getattr(traj, "health", None)
+    if h is None or len(h.t) == 0:
+        return []
+    t_min = float(traj.t[0]) + ex.WARMUP_S if len(traj.t) else None
+    s = metrics.health_summary(h, t_min=t_min)
+    fig = f"health_{name}.png"
+    figures.health_plot(h, out / fig, t_min=t_min)
+    data.setdefault("health", {})[name] = {
+        "frames": s.frames, "outcomes": s.outcomes, "mean_nis_per_dof": s.nis.normalised,
+        "nis_inside_95": s.nis.inside, "batch_rejected": s.batch_rejected, "pairs": s.pairs,
+        "whitened_std": s.whitened_std.tolist(), "whitened_mean": s.whitened_mean.tolist()}
+    outcomes = ", ".join(f"{k.lower().replace('_', ' ')} {v}" for k, v in s.outcomes.items() if v)
+    L = [f"### Filter health ({figures.LABELS.get(name, name)})", "",
+         f"Camera frames after the warm-up: {s.frames} ({outcomes}). A consistent filter has each frame's "
+         "batch NIS νᵀS⁻¹ν distributed as χ²(dof) and each whitened innovation L⁻¹ν (S = LLᵀ) as N(0, I); "
+         "the association's gates cut the tails, so an over-confident filter shows as NIS above its dof, "
+         "frames outside the band and rejected batches.", "",
+         _table(["measure", "value", "consistent"],
+                [["mean NIS / dof", s.nis.normalised, "1"],
+                 ["frames with NIS inside the two-sided 95 % χ²(dof) interval", s.nis.inside, "0.95"],
+                 ["frames whose batch failed the tracker's NIS test", s.batch_rejected, "≈ 1 − batch_prob"],
+                 ["whitened innovation σ (x, y)", np.array2string(s.whitened_std, precision=3), "1, 1"],
+                 ["whitened innovation mean (x, y)", np.array2string(s.whitened_mean, precision=3), "0, 0"],
+                 ["kept pairs", s.pairs, ""]]), "",
+         f"![filter health]({fig})", "",
+         "**Filter health** — top: batch NIS per camera frame, its χ²(dof) 95 % band and the tracker's test "
+         "threshold; middle: innovations of the kept pairs with ±2√S; bottom: whitened innovations against "
+         "N(0, 1).", ""]
+    return L
+
+
 def _simulated(cfg: ReportConfig, out: Path, progress_enabled: bool, data: dict[str, Any]) -> list[str]:
     nf = len(cfg.filters)
     broad_paths = [shared_data_dir() / "broad" / n for n in cfg.broad_trials]
@@ -350,7 +384,7 @@ def _simulated(cfg: ReportConfig, out: Path, progress_enabled: bool, data: dict[
         L += ["## Comparison of the estimators", "",
               "Position and orientation RMSE after associating the estimate with the truth (slerp), delay of the "
               "position behind the truth (cross-correlation of velocities, parabolic refinement), NEES per degree "
-              "of freedom from the diagonal of the estimator's covariance in its own error definition (1 = "
+              "of freedom from the estimator's full covariance in its own error definition (1 = "
               "consistent; all 15 error states where the truth has them, position and attitude otherwise, pose "
               "only for optical tracking), and replay compute time per IMU sample (decoding + tracking). The "
               "first second after initialisation is left out.", "",
@@ -404,7 +438,7 @@ def _recording_mode(rec: Recording, cfg: ReportConfig, out: Path, progress_enabl
             runs = {}
             for f in cfg.filters:
                 bar(f"replay {f}")
-                runs[f] = ex.run_filter(rec, f)
+                runs[f] = ex.run_filter(rec, f, record_health=f == "riekf", record_covariance=rec.truth is not None)
     finally:
         bar.close()
     for f, r in runs.items():
@@ -424,6 +458,8 @@ def _recording_mode(rec: Recording, cfg: ReportConfig, out: Path, progress_enabl
             ts[f] = a.t
         figures.error_plot(ts, errs, out / "errors.png")
         L += ["![errors](errors.png)", ""]
+    if res is None and "riekf" in runs:  # (the rail section has it)
+        L += _health_section(runs["riekf"].traj, out, data)
     if rec.live is not None:
         live = rec.live
         L += ["## The live track", ""]

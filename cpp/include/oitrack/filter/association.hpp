@@ -85,6 +85,14 @@ class Associator {
   /// at its current time (the caller propagates to the exposure time first).
   AssociationResult associate(const Estimator& est, const Rig& rig, const BlobSet& blobs, double pixel_noise);
 
+  /// The innovation ν = y_m − ŷ and S = H P Hᵀ + ξy² I of kept pair k of the
+  /// last associate() call (res its result), for the health log.
+  void innovation(const AssociationResult& res, int k, Vec2* nu, Mat2* S) const {
+    const Pred& pr = pred_[static_cast<std::size_t>(obs_pred_[k])];
+    *nu = res.obs[static_cast<std::size_t>(k)].px - pr.y;
+    *S = pr.S_inv.inverse();
+  }
+
  private:
   static constexpr double kInf = 1e12;
   static constexpr int kMaxCols = kMaxMarkers + static_cast<int>(kMaxBlobs);

@@ -15,6 +15,8 @@ namespace oitrack {
 
 struct ReplayOptions {
   bool record_associations = false;  // fill ReplayResult::associations
+  bool record_health = false;        // fill ReplayResult::health (filter_health.hpp)
+  bool record_covariance = false;    // fill ReplayResult::P (the full covariance per pose)
   bool keep_resolver = true;         // fill resolver_t / resolver_um
 };
 
@@ -26,6 +28,7 @@ struct ReplayResult {
   std::vector<double> ba, bw;     // n×3, B
   std::vector<double> w_body, a;  // n×3: bias-corrected rate (B), acceleration (C)
   std::vector<double> P_diag;     // n×15, the estimator's error definition
+  std::vector<double> P;          // n×15×15 with record_covariance (Tracker::pose_covariance), else empty
   std::vector<std::uint32_t> flags;  // n
   std::vector<std::uint8_t> status;    // n, PoseStatus
   std::vector<std::uint32_t> reasons;  // n, status_reason bits
@@ -33,6 +36,7 @@ struct ReplayResult {
   std::vector<double> resolver_t;
   std::vector<std::int32_t> resolver_um;
   std::vector<AssociationRecord> associations;
+  FilterHealthLog health;  // with record_health
   // The estimator after the last frame (late CAMERA frames that arrived after
   // the last IMU frame folded in); valid when initialised.
   bool initialised = false;
@@ -70,6 +74,12 @@ inline ReplayResult replay(const Rig& rig, const std::uint8_t* data, std::size_t
     r.associations.reserve(n / 50 * 8 + 16);
     tracker.set_association_log(&r.associations);
   }
+  if (ro.record_health) {
+    r.health.frames.reserve(n / 50 + 16);
+    r.health.innovations.reserve(n / 50 * 8 + 16);
+    tracker.set_health_log(&r.health);
+  }
+  if (ro.record_covariance) r.P.reserve(kErrDim * kErrDim * cap);
   Estimate e;
   auto on_frame = [&](const Frame& f) {
     if (f.type == FrameType::Resolver && ro.keep_resolver) {
@@ -92,6 +102,10 @@ inline ReplayResult replay(const Rig& rig, const std::uint8_t* data, std::size_t
     r.q.push_back(q.z());
     r.q.push_back(q.w());
     for (int k = 0; k < 15; ++k) r.P_diag.push_back(e.P_diag[k]);
+    if (ro.record_covariance) {
+      const Mat15 P = tracker.pose_covariance();
+      r.P.insert(r.P.end(), P.data(), P.data() + kErrDim * kErrDim);
+    }
     r.flags.push_back(e.flags);
     r.status.push_back(static_cast<std::uint8_t>(e.status));
     r.reasons.push_back(e.reasons);

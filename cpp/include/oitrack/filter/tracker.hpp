@@ -95,6 +95,7 @@
 #include "oitrack/error.hpp"
 #include "oitrack/filter/association.hpp"
 #include "oitrack/filter/estimator.hpp"
+#include "oitrack/filter/filter_health.hpp"
 #include "oitrack/filter/pose_status.hpp"
 #include "oitrack/filter/state.hpp"
 #include "oitrack/io/frame.hpp"
@@ -299,6 +300,14 @@ class Tracker {
   /// Optional log of every association used in a correction (heap: for tests
   /// and offline analysis only). nullptr switches it off.
   void set_association_log(std::vector<AssociationRecord>* log) { assoc_log_ = log; }
+  /// Optional filter-health log (filter_health.hpp; heap: for offline
+  /// analysis only). nullptr switches it off.
+  void set_health_log(FilterHealthLog* log) { health_log_ = log; }
+  /// The full 15×15 error covariance of the pose push() last wrote, in the
+  /// estimator's error definition (with the pose in the marker frame, the
+  /// position rows are of the reported point, as Estimate::P_diag); NaN
+  /// before the first pose. Valid until the next push.
+  Mat15 pose_covariance() const;
 
  private:
   // Status of the track that the re-propagation must roll back with the state.
@@ -416,6 +425,10 @@ class Tracker {
 
   /// One camera frame at est_->time() == e.b.t (or before initialisation).
   std::uint32_t process_camera(CamEvent& e, const Vec3& gyro);
+  // The frame's health record (first processing only) and, for a tracking
+  // correction, its kept pairs' innovations; a = nullptr for identification.
+  void log_health(const CamEvent& e, CorrectionSource source, FrameOutcome outcome, int kept,
+                  const AssociationResult* a);
 
   /// Does an identified pose agree with the filter's prediction, whose pose
   /// uncertainty is small enough for a linear correction?
@@ -451,7 +464,7 @@ class Tracker {
   /// Variances of the marker origin p + R b̂: the position error plus R δb
   /// with their cross-covariance (the attitude term |b̂|·δθ, a few µm for a
   /// lever of centimetres, is left out).
-  static Vec3 marker_origin_cov_diag(const Mat15& P, const CalibrationBlock& cal, const Quat& q);
+  static Mat3 marker_origin_cov(const Mat15& P, const CalibrationBlock& cal, const Quat& q);
 
   void count_id_failure(const BlobSet& b, const Identification& id);
 
@@ -536,6 +549,8 @@ class Tracker {
 
   TrackerStats stats_;
   std::vector<AssociationRecord>* assoc_log_ = nullptr;
+  FilterHealthLog* health_log_ = nullptr;
+  const Entry* last_out_ = nullptr;  // the history entry of the last pose written
 };
 
 }  // namespace oitrack
