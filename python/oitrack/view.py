@@ -155,6 +155,24 @@ def log_trail(rec: Any, t: NDArray[np.float64], p: NDArray[np.float64], start: f
     return due
 
 
+def log_health(rec: Any, health: Any) -> None:
+    """The batch NIS per camera frame with its two-sided 95 % χ²(dof) band and the
+    tracker's test threshold (a replay's ``Trajectory.health``; nothing without it)."""
+    if health is None:
+        return
+    from scipy import stats
+
+    nis, dof = np.asarray(health.nis, np.float64), np.asarray(health.dof, np.float64)
+    ok = np.isfinite(nis) & (dof > 0)
+    if not ok.any():
+        return
+    t = np.asarray(health.t, np.float64)[ok]
+    _series(rec, "plots/nis/batch", t, nis[ok])
+    _series(rec, "plots/nis/chi2_lower", t, stats.chi2.ppf(0.025, dof[ok]))
+    _series(rec, "plots/nis/chi2_upper", t, stats.chi2.ppf(0.975, dof[ok]))
+    _series(rec, "plots/nis/test", t, np.asarray(health.nis_threshold, np.float64)[ok])
+
+
 def log_replay(rec: Any, rig: dict[str, Any], rig_text: str, stream: bytes, traj: Any) -> dict[str, int]:
     """Everything of a post-hoc view; returns counts of what was logged."""
     from oitrack import _core
@@ -168,6 +186,7 @@ def log_replay(rec: Any, rig: dict[str, Any], rig_text: str, stream: bytes, traj
         _series(rec, f"plots/position_sigma/{a}", traj.t, sig[:, k])
         _series(rec, f"plots/accel_bias/{a}", traj.t, traj.accel_bias[:, k])
         _series(rec, f"plots/gyro_bias/{a}", traj.t, traj.gyro_bias[:, k])
+    log_health(rec, traj.health)
     d = _core.decode(stream, len(rig["cameras"]))
     cam_t = np.asarray(d["camera_t"], dtype=np.float64)
     blobs = np.asarray(d["camera_blobs"], dtype=np.float64)
@@ -255,9 +274,22 @@ class _LiveBuffer:
     p: list[tuple[float, float, float]] = field(default_factory=list)
     q: list[tuple[float, float, float, float]] = field(default_factory=list)
     s: list[int] = field(default_factory=list)
+    lag: list[float] = field(default_factory=list)  # arrival delay beyond the smallest so far, ms
     trail_t: list[float] = field(default_factory=list)
     trail_p: list[tuple[float, float, float]] = field(default_factory=list)
     trail_due: float | None = None
+    min_lag: float = math.inf  # smallest (receive time − pose time) so far, s
+
+    def take(self, pose: LivePose, received: float) -> None:
+        """One datagram, received at host time ``received`` (s, monotonic)."""
+        self.t.append(pose.t)
+        self.p.append(pose.p)
+        self.q.append(pose.q)
+        self.s.append(pose.status)
+        # The host and device clocks differ by an unknown offset: what can be
+        # seen is how much later than the quickest pose so far one arrives.
+        self.min_lag = min(self.min_lag, received - pose.t)
+        self.lag.append(1e3 * (received - pose.t - self.min_lag))
 
 
 def _flush(rec: Any, buf: _LiveBuffer) -> None:
@@ -266,13 +298,14 @@ def _flush(rec: Any, buf: _LiveBuffer) -> None:
     t = np.array(buf.t)
     p = np.array(buf.p)
     log_poses(rec, t, p, np.array(buf.q), np.array(buf.s))
+    _series(rec, "plots/latency/arrival_ms", t, np.array(buf.lag))
     buf.trail_t += buf.t
     buf.trail_p += buf.p
     tt, pp = np.array(buf.trail_t), np.array(buf.trail_p)
     buf.trail_due = log_trail(rec, tt, pp, buf.trail_due)
     keep = tt > tt[-1] - TRAIL_S - TRAIL_EVERY_S
     buf.trail_t, buf.trail_p = tt[keep].tolist(), [tuple(x) for x in pp[keep].tolist()]
-    buf.t, buf.p, buf.q, buf.s = [], [], [], []
+    buf.t, buf.p, buf.q, buf.s, buf.lag = [], [], [], [], []
 
 
 def _address(text: str) -> tuple[str, int]:
@@ -325,10 +358,7 @@ def run_live(rec: Any, address: str, duration: float | None) -> dict[str, int]:
                     except ValueError:
                         counts["bad_datagrams"] += 1
                     else:
-                        buf.t.append(pose.t)
-                        buf.p.append(pose.p)
-                        buf.q.append(pose.q)
-                        buf.s.append(pose.status)
+                        buf.take(pose, time.monotonic())
                         counts["poses"] += 1
                 if now - last_flush >= 0.1:
                     _flush(rec, buf)
@@ -345,10 +375,7 @@ def run_live(rec: Any, address: str, duration: float | None) -> dict[str, int]:
                 except ValueError:
                     counts["bad_datagrams"] += 1
                     continue
-                buf.t.append(pose.t)
-                buf.p.append(pose.p)
-                buf.q.append(pose.q)
-                buf.s.append(pose.status)
+                buf.take(pose, time.monotonic())
                 counts["poses"] += 1
             _flush(rec, buf)
         finally:
@@ -408,7 +435,8 @@ def run(args: argparse.Namespace) -> int:
         rig_text, stream = rig_and_stream(args.rig, args.input)
         if not (args.save or args.spawn or args.connect):
             open_recording()  # the message: nowhere to show it
-        traj = replay(rig_text, stream, args.filter, record_associations=True, **dict(args.option))
+        traj = replay(rig_text, stream, args.filter, record_associations=True, record_health=True,
+                      **dict(args.option))
         rec = open_recording(args.save, args.spawn, args.connect, "replay")
         counts = log_replay(rec, json.loads(rig_text), rig_text, stream, traj)
     rec.flush()

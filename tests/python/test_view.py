@@ -36,7 +36,8 @@ def read_rrd(path: Path) -> dict[str, dict[str, Any]]:
         else:
             assert "device" in c.timeline_names, c.entity_path
             e["rows"] += c.num_rows
-            e.setdefault("device", []).extend(rb.column("device").to_pylist())
+            # the duration timeline in seconds (its nanoseconds; timedelta stops at µs)
+            e.setdefault("device", []).extend((rb.column("device").cast("int64").to_numpy() * 1e-9).tolist())
         for name in rb.schema.names:
             if ":" in name:
                 e["cols"].setdefault(name, []).extend(rb.column(name).to_pylist())
@@ -50,7 +51,7 @@ def viewed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, Any, dict[str
     paths = sc.write(tmp_path_factory.mktemp("view"))
     rrd = paths["stream"].parent / "run.rrd"
     assert main(["view", "--rig", str(paths["rig"]), "--input", str(paths["stream"]), "--save", str(rrd)]) == 0
-    traj = oitrack.replay(paths["rig"], paths["stream"], record_associations=True)
+    traj = oitrack.replay(paths["rig"], paths["stream"], record_associations=True, record_health=True)
     return sc, traj, read_rrd(rrd)
 
 
@@ -71,7 +72,7 @@ def test_the_rrd_holds_the_scene(viewed: tuple[Any, Any, dict[str, dict[str, Any
     # The pose on the device timeline, pose by pose.
     body = ents["world/body"]
     assert body["rows"] == len(traj)
-    device = np.array([d.total_seconds() for d in body["device"]])  # a duration timeline (µs resolution here)
+    device = np.array(body["device"])
     assert np.abs(device - traj.t).max() < 1e-6
     # rerun keeps transforms in float32.
     assert np.array_equal(np.array(body["cols"]["Transform3D:translation"]).reshape(-1, 3), traj.p.astype(np.float32))
@@ -91,6 +92,17 @@ def test_time_series(viewed: tuple[Any, Any, dict[str, dict[str, Any]]]) -> None
         sig = np.ravel(ents[f"plots/position_sigma/{a}"]["cols"]["Scalars:scalars"])
         assert np.array_equal(sig, np.sqrt(traj.cov_diag[:, k]))
     assert np.array_equal(np.ravel(ents["plots/status"]["cols"]["Scalars:scalars"]), traj.status.astype(float))
+    # The filter's health: batch NIS per camera frame inside its χ² band, on the device timeline.
+    h = traj.health
+    ok = np.isfinite(h.nis) & (h.dof > 0)
+    assert ok.sum() > 50
+    nis = ents["plots/nis/batch"]
+    assert np.array_equal(np.ravel(nis["cols"]["Scalars:scalars"]), h.nis[ok])
+    assert np.abs(np.array(nis["device"]) - h.t[ok]).max() < 1e-6
+    lo = np.ravel(ents["plots/nis/chi2_lower"]["cols"]["Scalars:scalars"])
+    hi = np.ravel(ents["plots/nis/chi2_upper"]["cols"]["Scalars:scalars"])
+    assert np.all(lo < h.dof[ok]) and np.all(h.dof[ok] < hi)
+    assert np.array_equal(np.ravel(ents["plots/nis/test"]["cols"]["Scalars:scalars"]), h.nis_threshold[ok])
 
 
 def test_blobs_associations_and_predictions(viewed: tuple[Any, Any, dict[str, dict[str, Any]]]) -> None:
@@ -144,6 +156,9 @@ def test_live_from_oitrack_rt_udp(tmp_path: Path) -> None:
     assert np.array_equal(got, ref[:, 1:4].astype(np.float32))  # rerun's float32 of the datagrams' numbers
     assert ents["world/cameras/1/image"]["static"] == 1  # the rig's cameras
     assert len(ents["plots/status"]["cols"]["Scalars:scalars"]) == len(ref)
+    # The arrival delay beyond the quickest pose so far: one per pose, ≥ 0, the first 0.
+    lag = np.ravel(ents["plots/latency/arrival_ms"]["cols"]["Scalars:scalars"])
+    assert len(lag) == len(ref) and lag[0] == 0.0 and np.all(np.isfinite(lag) & (lag >= 0.0))
 
 
 def test_datagram_and_bad_use(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -247,6 +247,7 @@ struct TrackerStats {
   double nis_sum = 0.0;                 // Σ batch NIS of the applied corrections
   std::uint64_t nis_dof = 0;            // Σ their degrees of freedom
 
+  /// One line: the counts, the NIS, the online calibration, why there is no pose.
   std::string summary() const;
 
   /// "online calibration: …" with the estimates and their σ.
