@@ -403,7 +403,7 @@ class HealthSummary:
 
     frames: int                 # camera frames processed while initialised
     outcomes: dict[str, int]    # FrameOutcome name → frames
-    nis: Consistency            # batch NIS of the applied tracking corrections, against χ²(dof)
+    nis: Consistency            # batch NIS of the tracking corrections (their kept pairs), against χ²(dof)
     batch_rejected: float       # fraction of the frames whose batch failed the tracker's NIS test
     pairs: int                  # kept pairs with an innovation
     whitened_std: Array         # (2,) standard deviation of L⁻¹ν per image axis (1: consistent)
