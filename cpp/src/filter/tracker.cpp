@@ -1,6 +1,6 @@
 // The tracker's implementation (filter/tracker.hpp describes what it does and
-// why). Compiled once into the oitrack engine library: its Eigen-heavy
-// bodies are instantiated here, not in every program that includes the header.
+// why). Compiled once into liboitrack.a: its Eigen-heavy bodies are
+// instantiated here, not in every program that includes the header.
 #include "oitrack/filter/tracker.hpp"
 
 #include <Eigen/Cholesky>
