@@ -15,11 +15,6 @@ option(OITRACK_BUILD_BENCH "Build the Google Benchmark executable" ON)
 # (`make demo` needs neither); `cmake --build B --target oitrack_tests` and
 # `--target oitrack_bench` build them (the Makefile does so).
 option(OITRACK_TESTS_IN_ALL "Build the tests and benchmarks with the default target" ON)
-# The benchmarks follow OITRACK_TESTS_IN_ALL unless set: `make test` builds the
-# tests with the module in one ninja run (two jobs kept busy), not the benchmarks.
-if(NOT DEFINED OITRACK_BENCH_IN_ALL)
-  set(OITRACK_BENCH_IN_ALL ${OITRACK_TESTS_IN_ALL})
-endif()
 option(OITRACK_BUILD_PYTHON "Build the pybind11 module" OFF)
 if(SKBUILD)
   set(OITRACK_BUILD_PYTHON ON)
@@ -113,9 +108,5 @@ if(OITRACK_BUILD_TESTS)
 endif()
 
 if(OITRACK_BUILD_BENCH)
-  set(_oitrack_bench_excl)
-  if(NOT OITRACK_BENCH_IN_ALL)
-    set(_oitrack_bench_excl EXCLUDE_FROM_ALL)
-  endif()
-  add_subdirectory(bench ${_oitrack_bench_excl})
+  add_subdirectory(bench ${_oitrack_excl})
 endif()

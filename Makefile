@@ -27,19 +27,15 @@ $(VENV)/.pydeps: pyproject.toml $(BUILD)/.sysdeps
 
 # Editable install with a fixed build folder: CMake rebuilds incrementally and
 # Python sources are used in place. Unlike a plain `pip install .`, it
-# configures the tests and benchmarks too. `make demo` builds only the module
-# and oitrack-rt; `make test` builds the C++ tests in the same ninja run (its
-# two jobs stay busy while the module links; TESTS_IN_ALL below), and
-# test-cpp's own build of oitrack_tests is then a no-op (after a `make demo`
-# it builds them). `make bench` builds oitrack_bench. Progress: ninja's [n/N]
-# line per step (the whole output of the install is in build/build.log).
-TESTS_IN_ALL ?= OFF
-test: TESTS_IN_ALL = ON
+# configures the tests and benchmarks too; they are built by test-cpp and
+# bench (targets oitrack_tests, oitrack_bench), so `make demo` builds only
+# the module and oitrack-rt. Progress: ninja's [n/N] line per step (the whole
+# output of the install is in build/build.log).
 $(VENV)/.installed: $(VENV)/.pydeps $(CXX_SOURCES) pyproject.toml
-	@echo "oitrack: building the Python module and oitrack-rt$(if $(filter ON,$(TESTS_IN_ALL)), and the C++ tests,) in $(BUILD)/"
+	@echo "oitrack: building the Python module and oitrack-rt in $(BUILD)/"
 	@{ $(BIN)/python -m pip --disable-pip-version-check install -v --no-build-isolation --no-deps -e . -Cbuild-dir=$(BUILD) -Ccmake.build-type=Release \
 	    -Ccmake.define.OITRACK_BUILD_TESTS=ON -Ccmake.define.OITRACK_BUILD_BENCH=ON \
-	    -Ccmake.define.OITRACK_TESTS_IN_ALL=$(TESTS_IN_ALL) -Ccmake.define.OITRACK_BENCH_IN_ALL=OFF 2>&1; echo $$? >$(BUILD)/.pip-rc; } \
+	    -Ccmake.define.OITRACK_TESTS_IN_ALL=OFF 2>&1; echo $$? >$(BUILD)/.pip-rc; } \
 	    | tee $(BUILD)/build.log | grep -E --line-buffered '^ *\[[0-9]+/[0-9]+\]' || true
 	@rc=$$(cat $(BUILD)/.pip-rc); if [ "$$rc" != 0 ]; then tail -n 60 $(BUILD)/build.log; \
 	    echo "oitrack: the build failed (exit $$rc); the whole log is $(BUILD)/build.log" >&2; exit 1; fi
