@@ -359,8 +359,9 @@ def test_quick_report_end_to_end(tmp_path: Path) -> None:
     assert rc == 0
     md = (tmp_path / "out" / "report.md").read_text()
     assert "Fig. 2" in md and "Fig. 3" in md and "| riekf" in md.lower()
-    for png in ("fig2.png", "fig3.png", "bandwidth.png", "occlusion.png"):
+    for png in ("fig2.png", "fig3.png", "bandwidth.png", "occlusion.png", "health_riekf.png"):
         assert (tmp_path / "out" / png).stat().st_size > 5000
+    assert "### Filter health (direct RIEKF)" in md and "![filter health](health_riekf.png)" in md
     assert elapsed < 45
     # Every experiment shortened, the occlusion runs too (8 s in the full report).
     from oitrack.analysis.report import ReportConfig
@@ -386,6 +387,9 @@ def test_report_on_an_existing_recording(tmp_path: Path) -> None:
     est = io.read_tum(out / "riekf.tum")  # evo-readable export, same poses as the replay
     assert len(est) == len(live) and np.allclose(est.p, live.p, atol=1e-8)
     assert (out / "fig2.png").stat().st_size > 5000
+    assert "### Filter health (direct RIEKF)" in md and (out / "health_riekf.png").stat().st_size > 5000
+    health = json.loads((out / "report.json").read_text())["health"]["riekf"]
+    assert 0.5 < health["mean_nis_per_dof"] < 2.0 and health["frames"] > 100
     ev = io.load_recording(rec)
     assert ev.live is not None and ev.truth is not None and ev.truth.resolver_um is not None
     # One RMSE definition (warm-up left out): the live poses are the offline
