@@ -310,10 +310,10 @@ def health_figure(health: Any, *, t_min: float | None = None, alpha: float = 0.0
     ±2√S; bottom: histogram of the whitened innovations L⁻¹ν against N(0, 1)."""
     from scipy import stats
 
-    from oitrack.analysis.metrics import whitened_innovations
+    from oitrack.analysis.metrics import health_rows, whitened_innovations
 
     t = np.asarray(health.t, float)
-    keep = np.ones(len(t), bool) if t_min is None else t >= t_min
+    keep, pk = health_rows(health, t_min)
     nis, dof = np.asarray(health.nis, float), np.asarray(health.dof, float)
     has = keep & np.isfinite(nis) & (dof > 0)
     fig = Figure(figsize=(8.0, 7.5), layout="constrained")
@@ -330,10 +330,9 @@ def health_figure(health: Any, *, t_min: float | None = None, alpha: float = 0.0
     ax0.set_ylabel("NIS")
     ax0.set_title("batch NIS per camera frame (tracking corrections)", fontsize=9, loc="left")
     frame_of = np.asarray(health.innovation_frame, int)
-    pk = keep[frame_of] if len(frame_of) else np.zeros(0, bool)
     nu = np.asarray(health.innovation, float)[pk]
     S = np.asarray(health.innovation_cov, float)[pk]
-    tp = t[frame_of[pk]] if len(frame_of) else np.zeros(0)
+    tp = t[frame_of[pk]]
     for k, (axis, color) in enumerate((("x", "tab:blue"), ("y", "tab:orange"))):
         if len(nu):
             ax1.plot(tp, nu[:, k], ".", ms=1.5, color=color, label=f"ν_{axis}")

@@ -45,6 +45,7 @@ __all__ = [
     "consistency",
     "HealthSummary",
     "whitened_innovations",
+    "health_rows",
     "health_summary",
     "state_errors",
     "ERROR_CONVENTIONS",
@@ -410,6 +411,15 @@ class HealthSummary:
     whitened_mean: Array        # (2,)
 
 
+def health_rows(health: Any, t_min: float | None = None) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Which frames of a :class:`oitrack.FilterHealth` are at or after ``t_min`` (all
+    without it), and which kept pairs belong to them."""
+    t = np.asarray(health.t, float)
+    keep = np.ones(len(t), bool) if t_min is None else t >= t_min
+    frame_of = np.asarray(health.innovation_frame, int)
+    return keep, (keep[frame_of] if len(frame_of) else np.zeros(0, bool))
+
+
 def health_summary(health: Any, *, t_min: float | None = None) -> HealthSummary:
     """Outcome counts, the NIS test and the whitened innovations of a :class:`oitrack.FilterHealth`.
 
@@ -417,8 +427,7 @@ def health_summary(health: Any, *, t_min: float | None = None) -> HealthSummary:
     """
     from oitrack.offline import FrameOutcome
 
-    t = np.asarray(health.t, float)
-    keep = np.ones(len(t), bool) if t_min is None else t >= t_min
+    keep, pk = health_rows(health, t_min)
     outcome = np.asarray(health.outcome)[keep]
     outcomes = {o.name: int(np.sum(outcome == int(o))) for o in FrameOutcome}
     nis = np.asarray(health.nis, float)[keep]
@@ -426,8 +435,6 @@ def health_summary(health: Any, *, t_min: float | None = None) -> HealthSummary:
     has = np.isfinite(nis) & (dof > 0)
     cons = consistency(nis[has], dof[has])
     rej = outcomes["BATCH_REJECTED"] / len(outcome) if len(outcome) else float("nan")
-    frame_of = np.asarray(health.innovation_frame, int)
-    pk = keep[frame_of] if len(frame_of) else np.zeros(0, bool)
     w = whitened_innovations(np.asarray(health.innovation, float)[pk], np.asarray(health.innovation_cov, float)[pk])
     w = w[np.all(np.isfinite(w), axis=1)]
     nan2 = np.full(2, np.nan)
