@@ -40,6 +40,7 @@ add_library(oitrack_core STATIC
   cpp/src/optical/identification.cpp
   cpp/src/calibration/sensor_unit.cpp
   cpp/src/filter/tracker.cpp
+  cpp/src/filter/hypothesis_bank.cpp
   cpp/src/filter/association.cpp
   cpp/src/optical/triangulation.cpp
   cpp/src/calibration/gravity.cpp

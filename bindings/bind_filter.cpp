@@ -95,6 +95,9 @@ void bind_options(py::module_& m) {
       .field("shock_jerk", &O::shock_jerk, "m/s3, a change of the specific force faster than this is a shock; 0: off")
       .field("calib_sigma_time_offset", &O::calib_sigma_time_offset, "s, prior sigma")
       .field("calib_sigma_imu_position", &O::calib_sigma_imu_position, "m, prior sigma per axis")
+      .field("max_hypotheses", &O::max_hypotheses, "a symmetric tool's k poses run as a bank of k tracks up to this k; 0: off")
+      .field("hypothesis_margin", &O::hypothesis_margin, "chi2 by which the selected hypothesis must beat every other")
+      .field("hypothesis_window_s", &O::hypothesis_window_s, "s, forgetting time of the hypotheses' evidence")
       .finish();
 }
 
@@ -126,6 +129,7 @@ void bind_stats(py::module_& m) {
       .readonly("identifications", &S::identifications, "successful identifications")
       .readonly("init_attempts", &S::init_attempts, "frames tried for the initialisation")
       .readonly("reinitialisations", &S::reinitialisations, "")
+      .readonly("reinit_unexplained", &S::reinit_unexplained, "... at once: no blob in a gate, the tool identified elsewhere")
       .readonly("reacquisitions", &S::reacquisitions, "lost track regained by a correction")
       .readonly("divergences", &S::divergences, "")
       .readonly("status_ok", &S::status_ok, "poses OK")
@@ -140,6 +144,9 @@ void bind_stats(py::module_& m) {
       .readonly("id_fail_ambiguous", &S::id_fail_ambiguous, "... several labelings fit equally well")
       .readonly("id_fail_geometry", &S::id_fail_geometry, "... no labeling matched the rig's markers")
       .readonly("id_fail_residual", &S::id_fail_residual, "... the best labeling's residuals exceeded the gate")
+      .readonly("hypothesis_banks", &S::hypothesis_banks, "banks of pose hypotheses started (symmetric tool)")
+      .readonly("hypothesis_decisions", &S::hypothesis_decisions, "... decided by the innovations")
+      .readonly("hypothesis_decision_s", &S::hypothesis_decision_s, "s from the last decided bank's start to its decision")
       .readonly("coasting_samples", &S::coasting_samples, "poses output with FLAG_COASTING")
       .readonly("lost_samples", &S::lost_samples, "poses output with FLAG_LOST")
       .readonly("rewinds", &S::rewinds, "history rewinds")

@@ -1532,7 +1532,7 @@ class TrackerOptions:
     The tracker's options (filter/tracker.hpp TrackerOptions); 0 means 'from the rig' where noted.
     """
     __hash__: typing.ClassVar[None]  # type: ignore[assignment]
-    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'coast_after_s', 'lost_after_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'init_sigma_ba', 'init_sigma_bw', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'shock_jerk', 'calib_sigma_time_offset', 'calib_sigma_imu_position')
+    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'coast_after_s', 'lost_after_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'init_sigma_ba', 'init_sigma_bw', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'shock_jerk', 'calib_sigma_time_offset', 'calib_sigma_imu_position', 'max_hypotheses', 'hypothesis_margin', 'hypothesis_window_s')
     @staticmethod
     def from_dict(d: dict) -> TrackerOptions:
         """
@@ -1707,6 +1707,22 @@ class TrackerOptions:
     def history_s(self, arg1: float) -> None:
         ...
     @property
+    def hypothesis_margin(self) -> float:
+        """
+        chi2 by which the selected hypothesis must beat every other
+        """
+    @hypothesis_margin.setter
+    def hypothesis_margin(self, arg1: float) -> None:
+        ...
+    @property
+    def hypothesis_window_s(self) -> float:
+        """
+        s, forgetting time of the hypotheses' evidence
+        """
+    @hypothesis_window_s.setter
+    def hypothesis_window_s(self, arg1: float) -> None:
+        ...
+    @property
     def init_sigma_ba(self) -> float:
         """
         m/s2, prior on the accelerometer bias
@@ -1745,6 +1761,14 @@ class TrackerOptions:
         """
     @max_camera_rate_hz.setter
     def max_camera_rate_hz(self, arg1: float) -> None:
+        ...
+    @property
+    def max_hypotheses(self) -> int:
+        """
+        a symmetric tool's k poses run as a bank of k tracks up to this k; 0: off
+        """
+    @max_hypotheses.setter
+    def max_hypotheses(self, arg1: int) -> None:
         ...
     @property
     def max_imu_gap_s(self) -> float:
@@ -1847,7 +1871,7 @@ class TrackerStats:
     The tracker's counters (filter/tracker.hpp TrackerStats), read-only.
     """
     __hash__: typing.ClassVar[None]  # type: ignore[assignment]
-    fields: typing.ClassVar[tuple] = ('imu', 'camera', 'resolver', 'text', 'other', 'imu_out_of_order', 'imu_invalid', 'poses', 'corrections', 'observations_used', 'blobs_rejected', 'ambiguous', 'nis_removed', 'batches_rejected', 'camera_late', 'camera_too_old', 'camera_pending', 'camera_overflow', 'camera_no_markers', 'camera_reapplied', 'identifications', 'init_attempts', 'reinitialisations', 'reacquisitions', 'divergences', 'status_ok', 'status_coasting', 'status_invalid', 'clock_jumps', 'device_resets', 'imu_saturated', 'imu_shocks', 'id_fail_cameras', 'id_fail_markers', 'id_fail_ambiguous', 'id_fail_geometry', 'id_fail_residual', 'coasting_samples', 'lost_samples', 'rewinds', 'repropagated_samples', 'init_time', 'gravity_estimated', 'gravity', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'rig_time_offset', 'calibration', 'calibration_sigma', 'nis_sum', 'nis_dof', 'mean_nis_per_dof', 'summary')
+    fields: typing.ClassVar[tuple] = ('imu', 'camera', 'resolver', 'text', 'other', 'imu_out_of_order', 'imu_invalid', 'poses', 'corrections', 'observations_used', 'blobs_rejected', 'ambiguous', 'nis_removed', 'batches_rejected', 'camera_late', 'camera_too_old', 'camera_pending', 'camera_overflow', 'camera_no_markers', 'camera_reapplied', 'identifications', 'init_attempts', 'reinitialisations', 'reinit_unexplained', 'reacquisitions', 'divergences', 'status_ok', 'status_coasting', 'status_invalid', 'clock_jumps', 'device_resets', 'imu_saturated', 'imu_shocks', 'id_fail_cameras', 'id_fail_markers', 'id_fail_ambiguous', 'id_fail_geometry', 'id_fail_residual', 'hypothesis_banks', 'hypothesis_decisions', 'hypothesis_decision_s', 'coasting_samples', 'lost_samples', 'rewinds', 'repropagated_samples', 'init_time', 'gravity_estimated', 'gravity', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'rig_time_offset', 'calibration', 'calibration_sigma', 'nis_sum', 'nis_dof', 'mean_nis_per_dof', 'summary')
     @staticmethod
     def from_dict(d: dict) -> TrackerStats:
         """
@@ -1989,6 +2013,21 @@ class TrackerStats:
         gravity was estimated at rest
         """
     @property
+    def hypothesis_banks(self) -> int:
+        """
+        banks of pose hypotheses started (symmetric tool)
+        """
+    @property
+    def hypothesis_decision_s(self) -> float:
+        """
+        s from the last decided bank's start to its decision
+        """
+    @property
+    def hypothesis_decisions(self) -> int:
+        """
+        ... decided by the innovations
+        """
+    @property
     def id_fail_ambiguous(self) -> int:
         """
         ... several labelings fit equally well
@@ -2102,6 +2141,11 @@ class TrackerStats:
     def reacquisitions(self) -> int:
         """
         lost track regained by a correction
+        """
+    @property
+    def reinit_unexplained(self) -> int:
+        """
+        ... at once: no blob in a gate, the tool identified elsewhere
         """
     @property
     def reinitialisations(self) -> int:

@@ -1188,3 +1188,172 @@ TEST(PoseStatus, EquilateralTriangleOnTheRailIsResolvedByGravity) {
   EXPECT_LT(worst, 5e-3);
 }
 }  // namespace test_tracker
+
+namespace test_tracker {
+namespace {
+
+// Under cameras that look down (gravity along camera 0's optical axis), a
+// tool facing them holds its marker plane horizontal: an equilateral
+// triangle's symmetry axis is vertical and gravity cannot tell its three
+// 120° rotations apart. The tilt stays below what the identification's
+// gravity test resolves (≈ 17°), so only the motion decides.
+sim::ScenarioConfig equilateral_under_cameras(sim::ScenarioKind kind, double duration, std::uint64_t seed) {
+  sim::ScenarioConfig c;
+  c.kind = kind;
+  c.duration = duration;
+  c.seed = seed;
+  c.gravity = Vec3(0.0, 0.0, 9.81);
+  Rig rig = sim::default_rig();
+  rig.markers.clear();
+  for (int k = 0; k < 3; ++k) {
+    const double a = 2.0 * 3.14159265358979323846 * k / 3.0;
+    rig.markers.push_back(Vec3(0.05 * std::cos(a), 0.05 * std::sin(a), 0.02));
+  }
+  c.rig = rig;
+  c.handheld.angle_amplitude = 8.0 / kRad2Deg;
+  return c;
+}
+
+}  // namespace
+
+TEST(HypothesisBank, SelectsOnlyAClearConsistentWinner) {
+  HypothesisOptions o;
+  std::array<HypothesisEvidence, 3> ev{};
+  std::array<bool, 3> alive{true, true, true}, conv{true, true, true};
+  // Ten frames of 6 dof each: hypothesis 1 consistent, the others not.
+  for (int f = 0; f < 10; ++f) {
+    const double t = 0.04 * f;
+    ev[0].add(t, 30.0, 6, 0, 13.8, o.window_s);
+    ev[1].add(t, 6.0, 6, 0, 13.8, o.window_s);
+    ev[2].add(t, 6.0, 4, 1, 13.8, o.window_s);
+  }
+  EXPECT_EQ(select_hypothesis(ev.data(), alive.data(), conv.data(), 3, o), 1);
+  // Not before it has converged, nor with a rival within the margin.
+  conv[1] = false;
+  EXPECT_EQ(select_hypothesis(ev.data(), alive.data(), conv.data(), 3, o), -1);
+  conv[1] = true;
+  HypothesisEvidence close = ev[1];
+  close.cost += 0.5 * o.margin;
+  std::array<HypothesisEvidence, 3> ev2{ev[0], ev[1], close};
+  EXPECT_EQ(select_hypothesis(ev2.data(), alive.data(), conv.data(), 3, o), -1);
+  // A rival that is out does not count; a winner whose own NIS is too large never wins.
+  alive[2] = false;
+  EXPECT_EQ(select_hypothesis(ev2.data(), alive.data(), conv.data(), 3, o), 1);
+  std::array<HypothesisEvidence, 2> bad{};
+  for (int f = 0; f < 10; ++f) {
+    bad[0].add(0.04 * f, 40.0, 6, 0, 13.8, o.window_s);
+    bad[1].add(0.04 * f, 200.0, 6, 0, 13.8, o.window_s);
+  }
+  EXPECT_EQ(select_hypothesis(bad.data(), alive.data(), conv.data(), 2, o), -1);
+  // Forgetting: old evidence fades with the window.
+  HypothesisEvidence e;
+  e.add(0.0, 100.0, 6, 0, 13.8, 2.0);
+  e.add(2.0, 0.0, 6, 0, 13.8, 2.0);
+  EXPECT_NEAR(e.cost, 100.0 * std::exp(-1.0), 1e-9);
+}
+
+TEST(HypothesisBank, EquilateralTriangleUnderCamerasIsResolvedByTheMotion) {
+  // Hand-held after a second at rest (the first bank decides once it moves);
+  // hidden completely for 2 s at 7 s (the re-identification is ambiguous
+  // again; the attitude the gyro kept picks the pose); the IMU saturated for
+  // 50 ms at 13 s (the pose is held and nothing of it trusted: another bank
+  // decides).
+  sim::ScenarioConfig cfg = equilateral_under_cameras(sim::ScenarioKind::Handheld, 20.0, 7);
+  cfg.occlusions.push_back(sim::Occlusion{7.0, 9.0});
+  cfg.saturate_from = 13.0;
+  cfg.saturate_duration = 0.05;
+  const sim::ScenarioOutput sc = sim::run_scenario(cfg);
+  const TrackRun r = run(sc);
+  const StatusCount a = count_status(r, sc, 4.0, 7.0), b = count_status(r, sc, 10.0, 13.0),
+                    c = count_status(r, sc, 14.5, 20.0);
+  double worst = 0.0, wq = 0.0;
+  for (std::size_t k = 0; k < r.est.size(); ++k) {
+    const Estimate& e = r.est[k];
+    if (e.status != PoseStatus::Ok || r.idx[k] >= sc.t.size()) continue;
+    worst = std::max(worst, (e.p - sc.p[r.idx[k]]).norm());
+    wq = std::max(wq, quat_distance(e.q, sc.q[r.idx[k]]) * kRad2Deg);
+  }
+  TrackerOptions off;
+  off.max_hypotheses = 0;
+  const TrackRun r0 = run(sc, off);
+  std::printf("[equilateral under cameras] initialised at %.2f s; OK %zu/%zu in 4–7 s, %zu/%zu in 10–13 s, %zu/%zu in "
+              "14.5–20 s; RMSE after 14.5 s %.3f mm / %.3f deg; worst OK %.2f mm / %.2f deg; without the bank: %zu "
+              "poses\n[equilateral under cameras] %s\n",
+              r.stats.init_time - sc.t_start, a.ok, a.n(), b.ok, b.n(), c.ok, c.n(), pos_rmse(r, sc, 14.5) * 1e3,
+              ori_rmse_deg(r, sc, 14.5), worst * 1e3, wq, r0.est.size(), r.stats.summary().c_str());
+  // The first bank after the saturation may see its last saturated samples
+  // (its tracks hold and are out); the next one, 0.25 s later, decides.
+  EXPECT_GE(r.stats.hypothesis_banks, 2u);
+  EXPECT_EQ(r.stats.hypothesis_decisions, 2u);
+  EXPECT_LT(r.stats.init_time - sc.t_start, 4.0);  // 1 s rest, 1 s fade-in, then at most 2 s of motion
+  EXPECT_LT(r.stats.hypothesis_decision_s, 1.0);   // the last bank: the tool was moving
+  for (const StatusCount* s : {&a, &b, &c}) EXPECT_GE(s->ok * 100, s->n() * 99);
+  EXPECT_LT(pos_rmse(r, sc, 14.5), 1.5e-3);
+  EXPECT_LT(ori_rmse_deg(r, sc, 14.5), 0.8);
+  EXPECT_LT(worst, 5e-3);
+  EXPECT_LT(wq, 2.0);
+  EXPECT_EQ(r0.est.size(), 0u);
+}
+
+TEST(HypothesisBank, AtRestNothingIsDecided) {
+  // The same tool at rest: no motion tells the three poses apart, so no pose
+  // is written and the warning says why.
+  const sim::ScenarioConfig cfg = equilateral_under_cameras(sim::ScenarioKind::Static, 12.0, 5);
+  const sim::ScenarioOutput sc = sim::run_scenario(cfg);
+  Tracker tr(sc.rig);
+  Estimate e;
+  std::size_t poses = 0;
+  std::string msg, w;
+  for (const Frame& f : frames_of(sc)) {
+    poses += tr.push(f, &e) ? 1 : 0;
+    while (tr.take_warning(&w)) msg = w;
+  }
+  std::printf("[equilateral at rest] %s\n[equilateral at rest] %s\n", msg.c_str(), tr.stats().summary().c_str());
+  EXPECT_EQ(poses, 0u);
+  EXPECT_GE(tr.stats().hypothesis_banks, 1u);
+  EXPECT_EQ(tr.stats().hypothesis_decisions, 0u);
+  EXPECT_NE(msg.find("ambiguous"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("bank of pose hypotheses"), std::string::npos) << msg;
+}
+
+TEST(PoseStatus, PredictionFailureReinitialisesAtOnce) {
+  // 0.16 s of a 30 m/s² accelerometer error that ramps in and out below the
+  // shock threshold (a motion beyond the IMU's model): the prediction runs
+  // away, then out of the images, and no blob falls in a gate. The blobs
+  // still identify the tool (the default rig's nearly equilateral triangle
+  // by the attitude the gyro kept, since the accelerometer now misleads the
+  // gravity hint), so the tracker re-initialises on the first such frame
+  // rather than coasting away for lost_after_s. The poses between the
+  // onset and the next camera frame cannot know: they are the IMU's alone,
+  // within two camera periods of an accepted frame.
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(14.0, 31));
+  std::vector<Frame> frames = frames_of(sc);
+  const double scale = sc.rig.imu.accel_scale;
+  for (Frame& f : frames) {
+    const double t = f.t - sc.t_start;
+    if (f.type != FrameType::Imu || t < 6.0 || t > 6.16) continue;
+    const double ramp = std::min({1.0, (t - 6.0) / 0.02, (6.16 - t) / 0.02});
+    f.imu.accel[0] = static_cast<std::int16_t>(std::clamp(f.imu.accel[0] + ramp * 30.0 / scale, -32000.0, 32000.0));
+  }
+  const TrackRun r = run_frames(sc, frames, TrackerOptions{});
+  double worst = 0.0, first_ok = std::nan("");
+  for (std::size_t k = 0; k < r.est.size(); ++k) {
+    const double t = r.est[k].t - sc.t_start;
+    if (t < 6.06 || r.est[k].status != PoseStatus::Ok) continue;
+    worst = std::max(worst, (r.est[k].p - sc.p[r.idx[k]]).norm());
+    if (std::isnan(first_ok) && t > 6.1) first_ok = t;
+  }
+  const StatusCount c = count_status(r, sc, 6.6, 14.0);
+  std::printf("[prediction failure] first OK pose again at %.2f s; OK %zu of %zu after 6.6 s; worst OK after the first "
+              "frame %.2f mm; %s\n",
+              first_ok, c.ok, c.n(), worst * 1e3, r.stats.summary().c_str());
+  ASSERT_TRUE(all_finite(r));
+  EXPECT_EQ(r.stats.imu_shocks, 0u);
+  EXPECT_GE(r.stats.reinit_unexplained, 1u);
+  EXPECT_EQ(r.stats.divergences, 0u);
+  EXPECT_LT(worst, 5e-3);
+  EXPECT_LT(first_ok, 6.6);
+  EXPECT_GE(c.ok * 100, c.n() * 99);
+}
+
+}  // namespace test_tracker

@@ -261,3 +261,29 @@ def test_cli_status_file_mirrors_the_tum_time_column(short_rail: Any, tmp_path: 
     # Both on standard output is refused with a sentence.
     assert main(["replay", "--rig", str(rig), "--input", str(stream), "--status", "-"]) == 2
     assert "--status" in capsys.readouterr().err
+
+
+def test_a_symmetric_tool_under_cameras_that_look_down_is_resolved_by_the_motion() -> None:
+    """An equilateral triangle held flat under cameras that look down: gravity
+    cannot pick one of its three poses, the hypothesis bank does once the tool
+    turns; with the bank off there is no pose at all."""
+    import math
+
+    from oitrack.sim import default_rig
+
+    rig = default_rig()
+    rig["markers"] = [[0.05 * math.cos(2 * math.pi * k / 3), 0.05 * math.sin(2 * math.pi * k / 3), 0.02]
+                      for k in range(3)]
+    cfg = ScenarioConfig(kind="handheld", duration=8.0, seed=3, gravity=[0.0, 0.0, 9.81], rig=rig)
+    cfg.handheld.angle_amplitude = math.radians(8.0)
+    sc = simulate(cfg)
+    tr = replay(sc.rig, sc.stream)
+    st = tr.stats.tracker
+    assert st.hypothesis_banks == 1 and st.hypothesis_decisions == 1
+    assert 0.0 < st.hypothesis_decision_s < 4.0
+    i = np.searchsorted(sc.t, tr.t - 1e-7)
+    ok = tr.status == PoseStatus.OK
+    angle = 2.0 * np.arccos(np.clip(np.abs(np.sum(tr.q * sc.q[i], axis=1)), 0.0, 1.0))
+    assert ok.mean() > 0.9 and np.degrees(angle[ok]).max() < 2.0
+    assert len(replay(sc.rig, sc.stream, max_hypotheses=0)) == 0
+    assert "decided by the motion" in tr.stats.tracker.summary

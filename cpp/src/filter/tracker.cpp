@@ -32,13 +32,23 @@ std::string TrackerStats::summary() const {
   if (camera_overflow) s += ", dropped on a full camera ring " + u(camera_overflow);
   if (imu_out_of_order) s += "; imu out of order " + u(imu_out_of_order);
   if (imu_invalid) s += "; imu invalid " + u(imu_invalid);
-  s += "; init attempts " + u(init_attempts) + ", re-initialisations " + u(reinitialisations) + ", re-acquisitions " +
-       u(reacquisitions) + ", divergences " + u(divergences);
+  s += "; init attempts " + u(init_attempts) + ", re-initialisations " + u(reinitialisations);
+  if (reinit_unexplained) s += " (" + u(reinit_unexplained) + " on blobs the prediction left unexplained)";
+  s += ", re-acquisitions " + u(reacquisitions) + ", divergences " + u(divergences);
   if (clock_jumps) s += "; IMU clock jumps " + u(clock_jumps);
   if (device_resets) s += "; device resets " + u(device_resets);
   if (imu_saturated) s += "; IMU saturated samples " + u(imu_saturated);
   if (imu_shocks) s += "; IMU shocks " + u(imu_shocks);
   if (gravity_estimated) s += "; gravity estimated at rest";
+  if (hypothesis_banks) {
+    s += "; symmetric tool: " + u(hypothesis_banks) + " bank(s) of pose hypotheses, " + u(hypothesis_decisions) +
+         " decided by the motion";
+    if (std::isfinite(hypothesis_decision_s)) {
+      char b[48];
+      std::snprintf(b, sizeof b, " (the last after %.2f s)", hypothesis_decision_s);
+      s += b;
+    }
+  }
   if (calib_time_offset || calib_imu_position) s += "; " + calibration_summary();
   if (poses == 0 && camera > 0) s += "; no pose: " + no_pose_cause(0.0);
   return s;
@@ -75,6 +85,7 @@ std::string TrackerStats::no_pose_cause(double pixel_noise) const {
     case 2:
       why = "ambiguous labelings: several poses of the tool fit the blobs equally well (a symmetric marker layout; "
             "see `oitrack rig check`)";
+      if (hypothesis_banks > 0) why += "; a bank of pose hypotheses waits for a motion that tells them apart (a rotation not about the symmetry axis)";
       break;
     case 3: why = "no labeling of the blobs matches the rig's marker geometry (check `markers` and the stereo calibration)"; break;
     case 4: why = std::string("the best labeling's reprojection residuals are above the gate") + px; break;
@@ -146,6 +157,14 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(op
   OITRACK_CHECK(std::isfinite(opt.max_imu_gap_s) && opt.max_imu_gap_s > 0.0,
                 "Tracker: max_imu_gap_s must be positive.");
   OITRACK_CHECK(std::isfinite(opt.shock_jerk) && opt.shock_jerk >= 0.0, "Tracker: shock_jerk must be ≥ 0 (0: off).");
+  OITRACK_CHECK(opt.max_hypotheses >= 0 && opt.max_hypotheses <= kMaxPoseCandidates,
+                "Tracker: max_hypotheses must be in 0.." + std::to_string(kMaxPoseCandidates) + ".");
+  OITRACK_CHECK(std::isfinite(opt.hypothesis_margin) && opt.hypothesis_margin > 0.0,
+                "Tracker: hypothesis_margin must be positive.");
+  OITRACK_CHECK(std::isfinite(opt.hypothesis_window_s) && opt.hypothesis_window_s > 0.0,
+                "Tracker: hypothesis_window_s must be positive.");
+  hyp_opt_.margin = opt.hypothesis_margin;
+  hyp_opt_.window_s = opt.hypothesis_window_s;
   cam_period2_ = 2.0 / rig.camera.rate_hz;
   {
     // The estimator's attitude error for a known small rotation (RIEKF:
@@ -196,6 +215,19 @@ bool Tracker::push(const Frame& f, Estimate* out) {
 }
 
 bool Tracker::push_imu(const ImuSample& u, Estimate* out) {
+  for (int i = 0; i < n_bank_; ++i)
+    if (!bank_out_[static_cast<std::size_t>(i)]) bank_[static_cast<std::size_t>(i)]->push_imu(u, nullptr);
+  const bool taken = ingest_imu(u);
+  if (bank_requested_) start_bank();
+  if (n_bank_) update_bank();
+  if (!taken || !initialized_) return false;
+  const Entry& h = hist_at(n_hist_ - 1);
+  if (!h.has_state) return false;
+  if (out) fill_estimate(h, out);
+  return true;
+}
+
+bool Tracker::ingest_imu(const ImuSample& u) {
   ++stats_.imu;
   if (!std::isfinite(u.t) || !u.gyro.allFinite() || !u.accel.allFinite()) {
     ++stats_.imu_invalid;
@@ -238,14 +270,18 @@ bool Tracker::push_imu(const ImuSample& u, Estimate* out) {
     if (rest_update(u, &t_init)) start = first_index_at_or_after(t_init);
   }
   forward_from(start);
-  if (!initialized_) return false;
-  const Entry& h = hist_at(n_hist_ - 1);
-  if (!h.has_state) return false;
-  if (out) fill_estimate(h, out);
   return true;
 }
 
 void Tracker::push_camera(const BlobSet& stamped) {
+  for (int i = 0; i < n_bank_; ++i)
+    if (!bank_out_[static_cast<std::size_t>(i)]) bank_[static_cast<std::size_t>(i)]->push_camera(stamped);
+  ingest_camera(stamped);
+  if (bank_requested_) start_bank();
+  if (n_bank_) update_bank();
+}
+
+void Tracker::ingest_camera(const BlobSet& stamped) {
   ++stats_.camera;
   if (!std::isfinite(stamped.t)) return;
   // On the IMU's clock: the exposure is the stamp less the rig's offset and
@@ -484,6 +520,8 @@ void Tracker::clear_rings() {
 
 void Tracker::on_device_reset() {
   ++stats_.device_resets;
+  end_bank();
+  bank_requested_ = false;
   if (initialized_) enter_hold(status_reason::kDeviceReset, est_->time());
   clear_rings();
 }
@@ -555,7 +593,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   std::uint32_t flags = 0;
   if (!initialized_) {
     if (count) ++stats_.init_attempts;
-    try_initialise(e.b, &flags);
+    try_initialise(e.b, &flags, count);
     return flags;
   }
   const double t = e.b.t;
@@ -579,6 +617,8 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   if (stale || position_sigma() > opt_.max_track_sigma) lost_ = true;
   if (!lost_ && !diverged_) {
     const AssociationResult a = assoc_.associate(*est_, rig_, e.b, sigma_px_);
+    if (hypothesis_ && count)
+      evidence_.add(t, a.n > 0 ? a.nis : 0.0, a.n > 0 ? a.dof : 0, e.b.n - a.n, opt_.gate_chi2, hyp_opt_.window_s);
     if (count) {
       stats_.blobs_rejected += static_cast<std::uint64_t>(a.blobs_rejected);
       stats_.ambiguous += static_cast<std::uint64_t>(a.ambiguous);
@@ -590,13 +630,39 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
         return flags;
       }
       log_health(e, CorrectionSource::Tracking, FrameOutcome::Refused, a.n, &a);
-    } else {
-      log_health(e, CorrectionSource::Tracking,
-                 a.batch_rejected ? FrameOutcome::BatchRejected : FrameOutcome::NoAssociation, 0, &a);
     }
     // Evidence against the state: a batch that failed the NIS test, or
     // blobs enough for the markers while none fell in a gate.
-    const bool unexplained = a.assigned == 0 && a.predicted > 0 && e.b.n >= std::min(3, rig_.n_markers());
+    // (Predicted outside every image while the tool's blobs are seen counts:
+    // a prediction that ran away must not stop the count.)
+    const bool unexplained = a.assigned == 0 && e.b.n >= std::min(3, rig_.n_markers());
+    if (unexplained) {
+      // The blobs may still identify the tool. When they do, uniquely (or,
+      // for a symmetric layout, one candidate has the predicted attitude,
+      // which the gyro keeps when the accelerometer misleads), and away from
+      // the prediction, it is the prediction that is wrong (an impact, a
+      // motion beyond the IMU's model): re-initialise on them now rather than
+      // hold after max_nis_failures frames of running away.
+      Identification id = identify(e.b);
+      if (id.ambiguous) {
+        const int c = candidate_by_attitude(id);
+        if (c >= 0) id = candidate_identification(id, c);
+      }
+      if (id.ok && id.n_obs > 0 && cameras_seen(id.obs.data(), id.n_obs) >= 2 && !consistent_with_prediction(id)) {
+        initialise_from(id, t, t - anchor_t_ > 2.0 && biases_plausible(), &flags);
+        log_health(e, kId, FrameOutcome::Reinitialised, id.n_obs, nullptr);
+        if (count) {
+          ++stats_.identifications;
+          ++stats_.reinitialisations;
+          ++stats_.reinit_unexplained;
+        }
+        flags |= kReinitialised;
+        return flags;
+      }
+    }
+    if (a.n == 0)
+      log_health(e, CorrectionSource::Tracking,
+                 a.batch_rejected ? FrameOutcome::BatchRejected : FrameOutcome::NoAssociation, 0, &a);
     if (a.batch_rejected || unexplained) {
       if (a.batch_rejected) flags |= kBatchRejected;
       if (count && a.batch_rejected) ++stats_.batches_rejected;
@@ -612,8 +678,15 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
     return flags;
   }
   // Lost, diverged or held: identify.
-  const Identification id = identify(e.b);
+  Identification id = identify(e.b);
   ambiguous_ = id.ambiguous;
+  if (id.ambiguous) {
+    const int c = resolve_ambiguity(id, t, count);
+    if (c >= 0) {
+      id = candidate_identification(id, c);
+      ambiguous_ = false;
+    }
+  }
   if (!id.ok || id.n_obs <= 0 || cameras_seen(id.obs.data(), id.n_obs) < 2) {
     log_health(e, kId, FrameOutcome::NotIdentified, 0, nullptr);
     if (count) ++stats_.camera_no_markers;
@@ -674,15 +747,40 @@ void Tracker::log_health(const CamEvent& e, CorrectionSource source, FrameOutcom
   }
 }
 
-bool Tracker::consistent_with_prediction(const Identification& id) const {
-  const NavState& x = est_->state();
+bool Tracker::predicted_pose_cov(Eigen::Matrix<double, 6, 6>* C) const {
   const Mat15 J = error_jacobian(*est_);
   Eigen::FullPivLU<Mat15> lu(J);
   if (!lu.isInvertible()) return false;
   const Mat15 Ji = lu.inverse();
   const Mat15 Ps = Ji * est_->covariance() * Ji.transpose();
+  *C << Ps.block<3, 3>(kP, kP), Ps.block<3, 3>(kP, kQ), Ps.block<3, 3>(kQ, kP), Ps.block<3, 3>(kQ, kQ);
+  return C->allFinite();
+}
+
+int Tracker::candidate_by_attitude(const Identification& id) const {
   Eigen::Matrix<double, 6, 6> C;
-  C << Ps.block<3, 3>(kP, kP), Ps.block<3, 3>(kP, kQ), Ps.block<3, 3>(kQ, kP), Ps.block<3, 3>(kQ, kQ);
+  if (!predicted_pose_cov(&C)) return -1;
+  const double sq = std::sqrt(std::max(C.bottomRightCorner<3, 3>().diagonal().maxCoeff(), 0.0));
+  if (!(sq < 5.0 * 0.017453292519943295)) return -1;
+  const Quat& q = est_->state().q;
+  int pick = -1;
+  for (int i = 0; i < std::max(id.n_candidates, id.ok ? 1 : 0); ++i) {
+    const PoseCandidate& c = id.candidates[static_cast<std::size_t>(i)];
+    const Vec3 d = quat_to_rotvec(c.q * q.conjugate());
+    const Eigen::LDLT<Mat3> ldlt(Mat3(C.bottomRightCorner<3, 3>() + c.cov.bottomRightCorner<3, 3>()));
+    if (ldlt.info() != Eigen::Success) return -1;
+    const double d2 = d.dot(ldlt.solve(d));
+    if (!(std::isfinite(d2) && d2 < chi2_quantile(3, 0.999))) continue;
+    if (pick >= 0) return -1;  // two agree: the attitude does not decide
+    pick = i;
+  }
+  return pick;
+}
+
+bool Tracker::consistent_with_prediction(const Identification& id) const {
+  const NavState& x = est_->state();
+  Eigen::Matrix<double, 6, 6> C;
+  if (!predicted_pose_cov(&C)) return false;
   const double sp = std::sqrt(std::max(C.topLeftCorner<3, 3>().diagonal().maxCoeff(), 0.0));
   const double sq = std::sqrt(std::max(C.bottomRightCorner<3, 3>().diagonal().maxCoeff(), 0.0));
   if (!(sp < opt_.max_track_sigma) || !(sq < 5.0 * 0.017453292519943295)) return false;
@@ -775,8 +873,9 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
   *flags |= kCorrected;
 }
 
-void Tracker::try_initialise(const BlobSet& b, std::uint32_t* flags) {
+void Tracker::try_initialise(const BlobSet& b, std::uint32_t* flags, bool count) {
   const Identification id = identify(b);
+  if (id.ambiguous && gravity_known_) resolve_ambiguity(id, b.t, count);
   if (!id.ok || id.n_obs <= 0 || cameras_seen(id.obs.data(), id.n_obs) < 2) {
     count_id_failure(b, id);
     maybe_warn(b.t);

@@ -220,8 +220,9 @@ ToolDesignReport check_tool_design(const Rig& rig, double distance_m) {
   if (kept_sym > 0) {
     std::snprintf(buf, sizeof buf,
                   "the markers are %d-fold symmetric at %.2f m (%d rotation%s map%s them onto themselves within the noise "
-                  "σ = %s): %d poses are optically indistinguishable; identification reports them as ambiguous unless a "
-                  "gravity hint picks one; make the layout asymmetric",
+                  "σ = %s): %d poses are optically indistinguishable; the tracker picks one by the gravity direction when "
+                  "the symmetry axis is not vertical, else by the motion (a bank of pose hypotheses; no pose "
+                  "before it decides); make the layout asymmetric",
                   r.symmetry_order, D, kept_sym, kept_sym > 1 ? "s" : "", kept_sym > 1 ? "" : "s",
                   mm(r.sigma_marker_m).c_str(), r.symmetry_order);
     r.warnings.push_back(buf);

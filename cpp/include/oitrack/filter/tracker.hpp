@@ -52,6 +52,10 @@
 //     divergence.
 //   * Coasting: no correction for coast_after_s → flag kCoasting; the IMU
 //     alone carries the estimate and P grows.
+//   * Prediction failure: a frame whose blobs (≥ 3) all fall outside the
+//     gates but identify the tool, uniquely and away from the prediction:
+//     re-initialised on it at once (an impact or a motion beyond the IMU's
+//     model moved the prediction; the blobs did not move).
 //   * Divergence: max_nis_failures consecutive camera frames whose batch NIS
 //     fails or whose blobs (≥ 3) all fall outside the gates, a non-finite state or covariance, or σ_p > diverge_sigma_p /
 //     σ_v > diverge_sigma_v: the pose is held at the last finite value with
@@ -96,6 +100,7 @@
 #include "oitrack/filter/association.hpp"
 #include "oitrack/filter/estimator.hpp"
 #include "oitrack/filter/filter_health.hpp"
+#include "oitrack/filter/hypothesis_bank.hpp"
 #include "oitrack/filter/pose_status.hpp"
 #include "oitrack/filter/state.hpp"
 #include "oitrack/io/frame.hpp"
@@ -161,6 +166,14 @@ struct TrackerOptions {
   // calib_imu_position. The IMU's own origin stays as uncertain as b̂ until
   // the tool turns, while the markers' frame is known from the first frames.
   bool pose_in_marker_frame = true;
+  // A symmetric tool whose identification leaves k poses that neither gravity
+  // nor the prediction separates (its symmetry axis near vertical): a bank of
+  // k tracks runs on the same frames until one explains the blobs clearly
+  // better (hypothesis_bank.hpp); no pose is OK before. Off for k beyond
+  // max_hypotheses (0: off).
+  int max_hypotheses = 4;
+  double hypothesis_margin = 30.0;   // χ² by which the selected hypothesis must beat every other
+  double hypothesis_window_s = 2.0;  // s, forgetting time of their evidence
   // Noise overrides for the filter (0: the rig's figures).
   double accel_noise = 0.0, gyro_noise = 0.0, accel_bias_walk = 0.0, gyro_bias_walk = 0.0;
 };
@@ -219,6 +232,7 @@ struct TrackerStats {
   std::uint64_t identifications = 0;    // identify_markers calls that succeeded
   std::uint64_t init_attempts = 0;      // frames tried for the initialisation
   std::uint64_t reinitialisations = 0;
+  std::uint64_t reinit_unexplained = 0;  // ... of them at once: no blob in a gate, but the tool identified elsewhere
   std::uint64_t reacquisitions = 0;     // lost track regained by a correction (no re-init)
   std::uint64_t divergences = 0;
   std::uint64_t status_ok = 0, status_coasting = 0, status_invalid = 0;  // poses by PoseStatus
@@ -232,6 +246,10 @@ struct TrackerStats {
   std::uint64_t id_fail_ambiguous = 0;  // several labelings fit equally well
   std::uint64_t id_fail_geometry = 0;   // no labeling matched the rig's markers
   std::uint64_t id_fail_residual = 0;   // the best labeling's residuals exceeded the gate
+  // Symmetric tools (TrackerOptions::max_hypotheses).
+  std::uint64_t hypothesis_banks = 0;      // banks of pose hypotheses started
+  std::uint64_t hypothesis_decisions = 0;  // ... decided by the innovations
+  double hypothesis_decision_s = std::nan("");  // the last decision's time after its bank started, s
   std::uint64_t coasting_samples = 0;   // poses output with kCoasting
   std::uint64_t lost_samples = 0;       // poses output with kLost
   std::uint64_t rewinds = 0;            // history rewinds
@@ -434,6 +452,12 @@ class Tracker {
   /// Does an identified pose agree with the filter's prediction, whose pose
   /// uncertainty is small enough for a linear correction?
   bool consistent_with_prediction(const Identification& id) const;
+  /// The prediction's covariance of [δp; θ] in the standard perturbation.
+  bool predicted_pose_cov(Eigen::Matrix<double, 6, 6>* C) const;
+  /// Of the identification's candidates (a unique one: itself), the only one
+  /// whose attitude agrees with the prediction's (χ²₃ at 0.999), else −1;
+  /// −1 too when the predicted attitude is uncertain (σ ≥ 5°).
+  int candidate_by_attitude(const Identification& id) const;
 
   /// Bias estimates within 4σ of their priors (per axis).
   bool biases_plausible() const;
@@ -442,7 +466,7 @@ class Tracker {
   /// prior. keep: keep the biases with their covariance.
   void initialise_from(const Identification& id, double t, bool keep, std::uint32_t* flags);
 
-  void try_initialise(const BlobSet& b, std::uint32_t* flags);
+  void try_initialise(const BlobSet& b, std::uint32_t* flags, bool count);
 
   /// Rest detector (gravity unknown). Returns true and the initialisation time
   /// when the unit has rested for rest_duration_s with an identified pose.
@@ -468,6 +492,30 @@ class Tracker {
   static Mat3 marker_origin_cov(const Mat15& P, const CalibrationBlock& cal, const Quat& q);
 
   void count_id_failure(const BlobSet& b, const Identification& id);
+
+  // ---- symmetric tools: the bank of pose hypotheses (hypothesis_bank.hpp;
+  // filter/hypothesis_bank.cpp). Each hypothesis is a whole track of its own
+  // (late frames, online calibration and status included) fed the same frames.
+  /// The sample or frame itself (push_imu and push_camera feed the bank around it).
+  bool ingest_imu(const ImuSample& u);
+  void ingest_camera(const BlobSet& stamped);
+  /// An ambiguous identification at t: of its candidates the one the
+  /// prediction agrees with (index), else −1 and a bank is asked for (started
+  /// after the current push, when every frame up to t is in the history).
+  int resolve_ambiguity(const Identification& id, double t, bool count);
+  void start_bank();
+  /// Adopts the selected hypothesis, or ends a bank that is moot.
+  void update_bank();
+  void end_bank() {
+    n_bank_ = 0;
+    bank_.clear();
+  }
+  /// This track as candidate `candidate` at t of parent's ambiguous identification.
+  void seed_hypothesis(const Tracker& parent, int candidate, double t);
+  /// Still in the running: tracking, not lost, held or diverged.
+  bool hypothesis_alive() const;
+  /// Takes over hypothesis h's state at its newest time.
+  void adopt(const Tracker& h);
 
   /// Never a silent zero: once, kNoPoseWarnAfter s after the first CAMERA
   /// frame with no pose yet, say why.
@@ -547,6 +595,18 @@ class Tracker {
   Vec3 rest_bw_ = Vec3::Zero();
   double rest_bw_sigma_ = 0.0;
   bool have_rest_bw_ = false;
+
+  // The bank (allocated when it starts).
+  std::vector<std::unique_ptr<Tracker>> bank_;
+  int n_bank_ = 0;                 // hypotheses running (0: no bank)
+  std::array<bool, kMaxPoseCandidates> bank_out_{};  // lost, held or diverged: out for good
+  Identification bank_id_{};       // the ambiguous identification it started from
+  double bank_t_ = 0.0;            // its time
+  bool bank_requested_ = false;
+  double bank_started_ = -std::numeric_limits<double>::infinity();  // device time of the last start
+  HypothesisOptions hyp_opt_;
+  bool hypothesis_ = false;        // this track is one of a bank: it collects evidence
+  HypothesisEvidence evidence_;
 
   TrackerStats stats_;
   std::vector<AssociationRecord>* assoc_log_ = nullptr;

@@ -198,4 +198,27 @@ int associate_with_pose(const Rig& rig, const BlobSet& blobs, const Quat& q, con
 Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pixel_noise,
                                 const IdentifyOptions& opt = {});
 
+/// Candidate i of an ambiguous identification as a unique result, for a
+/// caller that decided among them by other knowledge (the tracker's
+/// prediction, or a bank of hypotheses: filter/hypothesis_bank.hpp).
+inline Identification candidate_identification(const Identification& id, int i) {
+  const PoseCandidate& c = id.candidates[static_cast<std::size_t>(i)];
+  Identification r;
+  r.ok = true;
+  r.q = c.q;
+  r.p = c.p;
+  r.cov = c.cov;
+  r.n_obs = c.n_obs;
+  r.obs = c.obs;
+  r.rms_px = c.rms_px;
+  r.markers_found = c.markers_found;
+  r.markers_triangulated = c.markers_triangulated;
+  r.hypotheses = id.hypotheses;
+  r.chi2 = c.chi2;
+  r.score_margin = 0.0;
+  r.n_candidates = 1;
+  r.candidates[0] = c;
+  return r;
+}
+
 }  // namespace oitrack

@@ -1,0 +1,164 @@
+// The tracker's bank of pose hypotheses for symmetric tools
+// (filter/hypothesis_bank.hpp says how they are told apart; tracker.hpp how
+// the rest of the track works). Each hypothesis is a whole Tracker, seeded
+// with one candidate pose and fed the same frames, so late frames, the
+// online calibration and the divergence tests work in it as in any track.
+// The bank is allocated when it starts (at most four times a second), never per
+// sample.
+#include <Eigen/LU>
+
+#include "oitrack/filter/tracker.hpp"
+
+namespace oitrack {
+
+namespace {
+constexpr double kBankCooldownS = 0.25;  // s between two bank starts
+}  // namespace
+
+int Tracker::resolve_ambiguity(const Identification& id, double t, bool count) {
+  if (id.n_candidates < 2) return -1;
+  if (initialized_ && !diverged_ && !hold_reason_) {
+    // After a loss the coasted prediction may still tell the candidates
+    // apart: by the whole pose, else by the attitude alone (the gyro keeps it
+    // for many seconds; the k poses differ by a rotation).
+    int pick = -1;
+    for (int i = 0; i < id.n_candidates; ++i) {
+      if (!consistent_with_prediction(candidate_identification(id, i))) continue;
+      if (pick >= 0) {
+        pick = -1;  // two agree: the pose does not decide
+        break;
+      }
+      pick = i;
+    }
+    if (pick < 0) pick = candidate_by_attitude(id);
+    if (pick >= 0) return pick;
+  }
+  if (count && !hypothesis_ && n_bank_ == 0 && !bank_requested_ && gravity_known_ &&
+      opt_.kind != EstimatorKind::OpticalOnly && id.n_candidates <= opt_.max_hypotheses &&
+      t - bank_started_ >= kBankCooldownS) {
+    bank_id_ = id;
+    bank_t_ = t;
+    bank_requested_ = true;
+  }
+  return -1;
+}
+
+void Tracker::start_bank() {
+  bank_requested_ = false;
+  if (initialized_ && !lost_ && !diverged_ && !hold_reason_) return;  // the track was found meanwhile
+  const int k = bank_id_.n_candidates;
+  TrackerOptions o = opt_;
+  o.max_hypotheses = 0;
+  bank_.clear();
+  for (int i = 0; i < k; ++i) {
+    bank_.push_back(std::make_unique<Tracker>(rig_, o));
+    bank_.back()->seed_hypothesis(*this, i, bank_t_);
+    bank_out_[static_cast<std::size_t>(i)] = false;
+  }
+  n_bank_ = k;
+  bank_started_ = bank_t_;
+  ++stats_.hypothesis_banks;
+}
+
+void Tracker::seed_hypothesis(const Tracker& parent, int candidate, double t) {
+  hypothesis_ = true;
+  warned_ = true;
+  cfg_ = parent.cfg_;
+  gravity_known_ = true;
+  sigma_px_ = parent.sigma_px_;
+  est_ = new_estimator();
+  epoch_ = parent.epoch_;
+  first_camera_t_ = parent.first_camera_t_;
+  have_rest_bw_ = parent.have_rest_bw_;
+  rest_bw_ = parent.rest_bw_;
+  rest_bw_sigma_ = parent.rest_bw_sigma_;
+  // The parent's inputs (the states will be this hypothesis' own) and the
+  // camera frames after t that it has not processed yet.
+  head_ = 0;
+  n_hist_ = std::min(parent.n_hist_, static_cast<int>(hist_.size()));
+  for (int j = 0; j < n_hist_; ++j) {
+    const Entry& src = parent.hist_at(parent.n_hist_ - n_hist_ + j);
+    Entry& e = hist_at(j);
+    e.t = src.t;
+    e.u = src.u;
+    e.has_state = false;
+    e.flags = 0;
+  }
+  for (int k = 0; k < parent.n_events_; ++k) {
+    const CamEvent& ev = parent.events_[static_cast<std::size_t>(parent.order_[static_cast<std::size_t>(k)])];
+    if (ev.b.t > t) insert_event(ev.b, ev.offset_used);
+  }
+  // Start from the parent's biases and calibration when it had a plausible track.
+  const bool keep = parent.initialized_ && !parent.diverged_ &&
+                    !(parent.hold_reason_ & status_reason::kDeviceReset) && parent.biases_plausible();
+  if (keep) est_->restore(parent.est_->state(), parent.est_->covariance(), parent.est_->time());
+  if (calib_on_ && parent.calib_on_) est_->set_calibration(*parent.est_->calibration());
+  initialized_ = keep;
+  std::uint32_t flags = 0;
+  initialise_from(candidate_identification(parent.bank_id_, candidate), t, keep, &flags);
+  initialized_ = true;
+  stats_.init_time = t;
+  forward_from(first_index_at_or_after(t));
+}
+
+bool Tracker::hypothesis_alive() const {
+  return initialized_ && !hold_reason_ && !diverged_ && !lost_;
+}
+
+void Tracker::update_bank() {
+  if (initialized_ && !lost_ && !diverged_ && !hold_reason_) return end_bank();  // identified on its own
+  std::array<bool, kMaxPoseCandidates> alive{}, converged{};
+  std::array<HypothesisEvidence, kMaxPoseCandidates> ev{};
+  int n_alive = 0;
+  for (int i = 0; i < n_bank_; ++i) {
+    const std::size_t s = static_cast<std::size_t>(i);
+    const Tracker& h = *bank_[s];
+    if (!h.hypothesis_alive()) bank_out_[s] = true;  // out for good: lost, held or diverged
+    alive[s] = !bank_out_[s];
+    converged[s] = h.converged_ && h.nis_fail_run_ == 0;
+    ev[s] = h.evidence_;
+    n_alive += alive[s] ? 1 : 0;
+  }
+  if (n_alive == 0) return end_bank();
+  const int w = select_hypothesis(ev.data(), alive.data(), converged.data(), n_bank_, hyp_opt_);
+  if (w < 0) return;
+  const Tracker& h = *bank_[static_cast<std::size_t>(w)];
+  ++stats_.hypothesis_decisions;
+  stats_.hypothesis_decision_s = h.est_->time() - bank_t_;
+  adopt(h);
+  end_bank();
+}
+
+void Tracker::adopt(const Tracker& h) {
+  const double t = h.est_->time();
+  est_->restore(h.est_->state(), h.est_->covariance(), t);
+  if (calib_on_ && h.calib_on_) est_->set_calibration(*h.est_->calibration());
+  restore_status(h.status(), h.est_->state());
+  ambiguous_ = false;
+  last_good_ = h.last_good_;
+  anchor_x_ = est_->state();
+  anchor_P_ = est_->covariance();
+  if (calib_on_) anchor_cal_ = *est_->calibration();
+  anchor_t_ = t;
+  anchor_st_ = status();
+  if (!initialized_) {
+    initialized_ = true;
+    stats_.init_time = t;
+    next_flags_ |= kJustInitialised;
+  } else {
+    ++stats_.reinitialisations;
+    next_flags_ |= kReinitialised;
+  }
+  unapply_events_after(t);
+  // The newest sample carries the adopted state: its pose is written now.
+  if (n_hist_ > 0 && hist_at(n_hist_ - 1).t == t) {
+    Entry& e = hist_at(n_hist_ - 1);
+    e.x = est_->state();
+    e.P = est_->covariance();
+    if (calib_on_) e.cal = *est_->calibration();
+    e.has_state = true;
+    e.st = status();
+  }
+}
+
+}  // namespace oitrack
