@@ -490,8 +490,8 @@ TEST(Identification, MirrorSymmetricTrapezoidAt3mWith3pxAndNearSpuriousBlobs) {
     const UniqueStats st = run_unique(rig, far_noisy(2.6, 3.2, noise), 400, 40, false);
     print_stats(noise < 2 ? "trapezoid 3 m 1.4 px" : "trapezoid 3 m 3 px", st);
     EXPECT_EQ(st.wrong, 0);
-    // The rest are reported ambiguous (issue 13 asks for 99 %; 3 px reaches ≈ 94 %).
-    EXPECT_GE(st.correct, (noise < 2 ? 0.98 : 0.93) * st.trials);
+    // Issue 13 asks for 99 %; the rest are reported ambiguous.
+    EXPECT_GE(st.correct, 0.99 * st.trials);
   }
 }
 
@@ -500,7 +500,7 @@ TEST(Identification, NearSymmetricTrapezoidAt3m) {
   const UniqueStats st = run_unique(rig, far_noisy(2.6, 3.2, 3.0), 400, 41, false);
   print_stats("near-symmetric trapezoid 3 m 3 px", st);
   EXPECT_EQ(st.wrong, 0);
-  EXPECT_GE(st.correct, 0.94 * st.trials);  // the rest ambiguous
+  EXPECT_GE(st.correct, 0.99 * st.trials);  // the rest ambiguous
 }
 
 TEST(Identification, EqualPairDistancesToolIsUniqueAt2_4m) {

@@ -351,6 +351,40 @@ def test_broad_tapping_as_built(broad_dir: Any) -> None:
     assert figures["without it"][2] > 0.020  # the integrated taps, vouched for
 
 
+# Four markers whose distances are equal in pairs: mirror symmetric about
+# x = 0 and not planar, so only a reflection maps them onto themselves and
+# the proper rigid fit gives one pose (test_identification.cpp has its
+# identification statistics).
+EQUAL_PAIRS_TOOL = np.array([[0.05, 0.0, 0.02], [-0.05, 0.0, 0.02], [0.0, 0.04, 0.02], [0.0, -0.06, 0.10]])
+
+
+def test_broad_mirror_symmetric_tool_at_2_4_m(broad_dir: Any) -> None:
+    """Issue 13: a mirror-symmetric 4-marker tool 2.4 m from the cameras gave
+    0 poses. On BROAD's fast translation trial (the real IMU, the tracker's
+    defaults): tracked from the first camera frame, RMSE ≤ ⅕ of optical-only
+    hold, no OK pose more than 20 mm off."""
+    from oitrack.broad import load_trial, to_stream
+
+    trial = load_trial(broad_dir / "15_undisturbed_fast_translation_A.hdf5")
+    sc = to_stream(trial.head(60.0), markers=EQUAL_PAIRS_TOOL, min_distance=2.4)
+    fin = np.isfinite(sc.p).all(axis=1)
+    distance = float(np.median(np.linalg.norm(sc.p[fin], axis=1)))
+    ri = replay(sc.rig, sc.stream, "riekf")
+    op = replay(sc.rig, sc.stream, "optical")
+    i, j = _matched(ri, sc, SETTLE)
+    err = np.linalg.norm(ri.p[i] - sc.p[j], axis=1)
+    ep, op_p = float(np.sqrt(np.mean(err ** 2))), position_rmse(op, sc)
+    ok = ri.status[i] == 0
+    first = float(ri.t[0] - sc.camera_t[0])
+    print(f"\n[BROAD 15, mirror-symmetric tool at {distance:.2f} m] first pose {first * 1e3:.0f} ms after the first "
+          f"camera frame; RMSE {ep * 1e3:.2f} mm (optical only {op_p * 1e3:.2f} mm, ratio {ep / op_p:.3f}); "
+          f"OK {100 * ok.mean():.1f} %, worst OK {err[ok].max() * 1e3:.1f} mm")
+    assert 2.3 < distance < 2.6
+    assert first < 0.1
+    assert ep <= op_p / 5.0
+    assert err[ok].max() <= 0.020 and ok.mean() >= 0.9
+
+
 def test_broad_as_built_needs_the_online_calibration(broad_dir: Any) -> None:
     """Without the online IMU-position calibration (on by default) the fast
     rotations of trial 09 (up to 21 rad/s about an IMU some mm off the

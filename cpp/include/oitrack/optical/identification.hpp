@@ -85,7 +85,12 @@ struct IdentifyOptions {
   double accept_prob = 0.9999;    // chi-square test of a labeling: χ² ≤ χ²_{2n−6}(accept_prob)
   double max_rms_px = 0.0;        // > 0: also bound the final reprojection RMS, px (0: the χ² test decides)
   double gate_px = 4.0;           // least association gate (blob to predicted marker), px; ≥ √χ²₂(accept_prob)·σ_eff
-  double ambiguity_margin = 25.0; // χ² by which the best pose must beat any other acceptable one
+  // χ² (score) by which the best pose must beat any other acceptable one: a
+  // likelihood ratio of e^8. At 3 m, 3 px and four spurious blobs near the
+  // markers, the runner-up is nearly always a labeling that leaves one true
+  // blob unexplained and 16–25 behind; a wider margin called those ambiguous
+  // without making a wrong answer rarer (the few wrong ones win by more).
+  double ambiguity_margin = 16.0;
   double unexplained_penalty = -1.0;  // score per blob left unexplained; < 0: (gate/σ)²
   double missing_penalty = 6.0;   // χ² per marker predicted inside an image but not seen
   int min_triangulated = 3;       // markers seen by two cameras needed for a pose (≥ 3)
