@@ -390,6 +390,11 @@ def test_report_on_an_existing_recording(tmp_path: Path) -> None:
     assert "### Filter health (direct RIEKF)" in md and (out / "health_riekf.png").stat().st_size > 5000
     health = json.loads((out / "report.json").read_text())["health"]["riekf"]
     assert 0.5 < health["mean_nis_per_dof"] < 2.0 and health["frames"] > 100
+    # The other Kalman filters' health beside it (optical-only tracking has no innovations).
+    healths = json.loads((out / "report.json").read_text())["health"]
+    assert set(healths) == {"riekf", "mekf", "indirect"}
+    assert all(0.5 < h["mean_nis_per_dof"] < 2.0 and h["frames"] > 100 for h in healths.values())
+    assert "### Filter health of the other estimators" in md
     ev = io.load_recording(rec)
     assert ev.live is not None and ev.truth is not None and ev.truth.resolver_um is not None
     # One RMSE definition (warm-up left out): the live poses are the offline

@@ -414,6 +414,9 @@ def _nees(run: Run, truth: Truth, t_min: float) -> tuple[float, int]:
 #: The warm-up left out of every accuracy figure (RMSE, delay, NEES): the
 #: first second after the first pose, while the filter converges.
 WARMUP_S = 1.0
+# The estimators whose replays log their filter health (the Kalman filters:
+# optical-only tracking has no innovations).
+HEALTH_FILTERS: tuple[str, ...] = ("riekf", "mekf", "indirect")
 
 
 def evaluate_run(case: str, run: Run, truth: Truth, *, settle: float = WARMUP_S) -> CompareRow:
@@ -476,7 +479,7 @@ def rail_run(
     runs: dict[str, Run] = {}
     for f in dict.fromkeys(("riekf", *filters)):
         progress(f"rail {f}")
-        runs[f] = run_filter(rec, f, record_health=f == "riekf", record_covariance=rec.truth is not None)
+        runs[f] = run_filter(rec, f, record_health=f in HEALTH_FILTERS, record_covariance=rec.truth is not None)
     res = rec.resolver()
     if res is None:
         raise ValueError("the recording has no RESOLVER frames: not a rail run")

@@ -220,7 +220,7 @@ def _rail_section(
           _table(["bias", "estimate", "spread", "truth", "error", "settling time (s)"], rows), ""]
     if rr.rows and truth_table:
         L += ["Against the full ground truth:", "", _compare_table(rr.rows), ""]
-    L += _health_section(riekf, out, data)
+    L += _health_section({n: r.traj for n, r in rr.runs.items()}, out, data)
     return L
 
 
@@ -316,36 +316,64 @@ def _tuning_section(tr: ex.TuneResult, data: dict[str, Any], workers: int = 2) -
 # --------------------------------------------------------------------------- the two modes
 
 
-def _health_section(traj: Any, out: Path, data: dict[str, Any], name: str = "riekf") -> list[str]:
-    """The filter's health on one replay (its ``health`` log): outcomes, NIS test, innovations."""
+def _after_warmup(traj: Any) -> float | None:
+    return float(traj.t[0]) + ex.WARMUP_S if len(traj.t) else None
+
+
+def _health_summary(traj: Any) -> metrics.HealthSummary | None:
     h = getattr(traj, "health", None)
     if h is None or len(h.t) == 0:
-        return []
-    t_min = float(traj.t[0]) + ex.WARMUP_S if len(traj.t) else None
-    s = metrics.health_summary(h, t_min=t_min)
-    fig = f"health_{name}.png"
-    figures.health_plot(h, out / fig, t_min=t_min)
-    data.setdefault("health", {})[name] = {
-        "frames": s.frames, "outcomes": s.outcomes, "mean_nis_per_dof": s.nis.normalised,
-        "nis_inside_95": s.nis.inside, "batch_rejected": s.batch_rejected, "pairs": s.pairs,
-        "whitened_std": s.whitened_std.tolist(), "whitened_mean": s.whitened_mean.tolist()}
-    outcomes = ", ".join(f"{k.lower().replace('_', ' ')} {v}" for k, v in s.outcomes.items() if v)
-    L = [f"### Filter health ({figures.LABELS.get(name, name)})", "",
-         f"Camera frames after the warm-up: {s.frames} ({outcomes}). A consistent filter has each frame's "
-         "batch NIS νᵀS⁻¹ν distributed as χ²(dof) and each whitened innovation L⁻¹ν (S = LLᵀ) as N(0, I); "
-         "the association's gates cut the tails, so an over-confident filter shows as NIS above its dof, "
-         "frames outside the band and rejected batches.", "",
-         _table(["measure", "value", "consistent"],
-                [["mean NIS / dof", s.nis.normalised, "1"],
-                 ["frames with NIS inside the two-sided 95 % χ²(dof) interval", s.nis.inside, "0.95"],
-                 ["frames whose batch failed the tracker's NIS test", s.batch_rejected, "≈ 1 − batch_prob"],
-                 ["whitened innovation σ (x, y)", np.array2string(s.whitened_std, precision=3), "1, 1"],
-                 ["whitened innovation mean (x, y)", np.array2string(s.whitened_mean, precision=3), "0, 0"],
-                 ["kept pairs", s.pairs, ""]]), "",
-         f"![filter health]({fig})", "",
-         "**Filter health** — top: batch NIS per camera frame, its χ²(dof) 95 % band and the tracker's test "
-         "threshold; middle: innovations of the kept pairs with ±2√S; bottom: whitened innovations against "
-         "N(0, 1).", ""]
+        return None
+    return metrics.health_summary(h, t_min=_after_warmup(traj))
+
+
+def _health_rows(s: metrics.HealthSummary) -> list[list[Any]]:
+    return [["mean NIS / dof", s.nis.normalised],
+            ["frames with NIS inside the two-sided 95 % χ²(dof) interval", s.nis.inside],
+            ["frames whose batch failed the tracker's NIS test", s.batch_rejected],
+            ["whitened innovation σ (x, y)", np.array2string(s.whitened_std, precision=3)],
+            ["whitened innovation mean (x, y)", np.array2string(s.whitened_mean, precision=3)],
+            ["kept pairs", s.pairs]]
+
+
+_HEALTH_CONSISTENT = ["1", "0.95", "≈ 1 − batch_prob", "1, 1", "0, 0", ""]
+
+
+def _health_section(trajs: dict[str, Any], out: Path, data: dict[str, Any]) -> list[str]:
+    """The filters' health on their replays (the ``health`` logs): outcomes, NIS test, innovations;
+    the RIEKF's in full with its figure, the other Kalman filters' beside it in one table."""
+    summaries = {n: s for n, s in ((n, _health_summary(t)) for n, t in trajs.items()) if s is not None}
+    for n, s in summaries.items():
+        data.setdefault("health", {})[n] = {
+            "frames": s.frames, "outcomes": s.outcomes, "mean_nis_per_dof": s.nis.normalised,
+            "nis_inside_95": s.nis.inside, "batch_rejected": s.batch_rejected, "pairs": s.pairs,
+            "whitened_std": s.whitened_std.tolist(), "whitened_mean": s.whitened_mean.tolist()}
+    L: list[str] = []
+    rs = summaries.get("riekf")
+    if rs is not None:
+        traj = trajs["riekf"]
+        fig = "health_riekf.png"
+        figures.health_plot(traj.health, out / fig, t_min=_after_warmup(traj))
+        outcomes = ", ".join(f"{k.lower().replace('_', ' ')} {v}" for k, v in rs.outcomes.items() if v)
+        L += [f"### Filter health ({figures.LABELS.get('riekf', 'riekf')})", "",
+              f"Camera frames after the warm-up: {rs.frames} ({outcomes}). A consistent filter has each frame's "
+              "batch NIS νᵀS⁻¹ν distributed as χ²(dof) and each whitened innovation L⁻¹ν (S = LLᵀ) as N(0, I); "
+              "the association's gates cut the tails, so an over-confident filter shows as NIS above its dof, "
+              "frames outside the band and rejected batches.", "",
+              _table(["measure", "value", "consistent"],
+                     [r + [c] for r, c in zip(_health_rows(rs), _HEALTH_CONSISTENT)]), "",
+              f"![filter health]({fig})", "",
+              "**Filter health** — top: batch NIS per camera frame, its χ²(dof) 95 % band and the tracker's test "
+              "threshold; middle: innovations of the kept pairs with ±2√S; bottom: whitened innovations against "
+              "N(0, 1).", ""]
+    others = [n for n in summaries if n != "riekf"]
+    if others:
+        cols = [_health_rows(summaries[n]) for n in others]
+        rows = [[name] + [c[k][1] for c in cols] + [_HEALTH_CONSISTENT[k]]
+                for k, (name, _) in enumerate(cols[0])]
+        L += ["### Filter health of the other estimators", "",
+              "The same measures on the same stream, after the warm-up:", "",
+              _table(["measure", *(figures.LABELS.get(n, n) for n in others), "consistent"], rows), ""]
     return L
 
 
@@ -438,7 +466,8 @@ def _recording_mode(rec: Recording, cfg: ReportConfig, out: Path, progress_enabl
             runs = {}
             for f in cfg.filters:
                 bar(f"replay {f}")
-                runs[f] = ex.run_filter(rec, f, record_health=f == "riekf", record_covariance=rec.truth is not None)
+                runs[f] = ex.run_filter(rec, f, record_health=f in ex.HEALTH_FILTERS,
+                                        record_covariance=rec.truth is not None)
     finally:
         bar.close()
     for f, r in runs.items():
@@ -458,8 +487,8 @@ def _recording_mode(rec: Recording, cfg: ReportConfig, out: Path, progress_enabl
             ts[f] = a.t
         figures.error_plot(ts, errs, out / "errors.png")
         L += ["![errors](errors.png)", ""]
-    if res is None and "riekf" in runs:  # (the rail section has it)
-        L += _health_section(runs["riekf"].traj, out, data)
+    if res is None:  # (the rail section has it)
+        L += _health_section({n: r.traj for n, r in runs.items()}, out, data)
     if rec.live is not None:
         live = rec.live
         L += ["## The live track", ""]
