@@ -108,8 +108,8 @@ def test_the_health_figure_and_report_section(rail: Any, tmp_path: Path) -> None
     png = figures.health_plot(tr.health, tmp_path / "health.png", t_min=float(tr.t[0]) + 1.0)
     assert png.stat().st_size > 20_000
     data: dict[str, Any] = {}
-    lines = _health_section(tr, tmp_path, data)
+    lines = _health_section({"riekf": tr}, tmp_path, data)
     assert "![filter health](health_riekf.png)" in lines
     assert (tmp_path / "health_riekf.png").exists()
     assert 0.7 < data["health"]["riekf"]["mean_nis_per_dof"] < 1.4
-    assert _health_section(replay(rail.rig, rail.stream), tmp_path, {}) == []  # no log, no section
+    assert _health_section({"riekf": replay(rail.rig, rail.stream)}, tmp_path, {}) == []  # no log, no section
