@@ -190,6 +190,7 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(op
   hist_.resize(static_cast<std::size_t>(std::ceil(opt.history_s * imu_rate)) + 4);
   events_.resize(static_cast<std::size_t>(std::ceil(opt.history_s * cam_rate)) + 8);
   order_.resize(events_.size());
+  for (std::size_t k = 0; k < order_.size(); ++k) order_[k] = static_cast<int>(k);
   if (!gravity_known_) {
     rest_.resize(static_cast<std::size_t>(std::ceil(opt.rest_duration_s * imu_rate)) + 4);
     const double rate = rig.imu.rate_hz;
@@ -367,16 +368,7 @@ int Tracker::insert_event(const BlobSet& bs, double offset_used) {
     ++stats_.camera_overflow;
     remove_event_at(0);
   }
-  int slot = -1;
-  for (int s = 0; s < static_cast<int>(events_.size()); ++s) {
-    bool used = false;
-    for (int k = 0; k < n_events_ && !used; ++k) used = order_[static_cast<std::size_t>(k)] == s;
-    if (!used) {
-      slot = s;
-      break;
-    }
-  }
-  if (slot < 0) return -1;
+  const int slot = order_[static_cast<std::size_t>(n_events_)];  // the first free slot
   CamEvent& e = events_[static_cast<std::size_t>(slot)];
   e.b = bs;
   e.offset_used = offset_used;
@@ -495,12 +487,7 @@ void Tracker::enter_hold(std::uint32_t reason, double t) {
   x.v.setZero();
   if (!x.ba.allFinite()) x.ba.setZero();
   if (!x.bw.allFinite()) x.bw.setZero();
-  Mat15 S = prior_std(Eigen::Matrix<double, 6, 6>::Identity() * 0.01);
-  est_->initialize(x, Mat15::Identity(), t);
-  const Mat15 J = error_jacobian(*est_);
-  Mat15 P0 = J * S * J.transpose();
-  if (!P0.allFinite()) P0 = S;
-  est_->initialize(x, P0, t);
+  initialize_standard(x, prior_std(Eigen::Matrix<double, 6, 6>::Identity() * 0.01), t);
   decouple_calibration();
   held_x_ = x;
   hold_reason_ |= reason;
@@ -747,14 +734,29 @@ void Tracker::log_health(const CamEvent& e, CorrectionSource source, FrameOutcom
   }
 }
 
-bool Tracker::predicted_pose_cov(Eigen::Matrix<double, 6, 6>* C) const {
+Mat15 Tracker::initialize_standard(const NavState& x, const Mat15& S, double t) {
+  est_->initialize(x, Mat15::Identity(), t);
+  const Mat15 J = error_jacobian(*est_);
+  Mat15 P0 = J * (0.5 * (S + S.transpose())) * J.transpose();
+  P0 = 0.5 * (P0 + P0.transpose());
+  est_->initialize(x, P0.allFinite() ? P0 : S, t);
+  return J;
+}
+
+bool Tracker::standard_covariance(Mat15* Ps) const {
   const Mat15 J = error_jacobian(*est_);
   Eigen::FullPivLU<Mat15> lu(J);
   if (!lu.isInvertible()) return false;
   const Mat15 Ji = lu.inverse();
-  const Mat15 Ps = Ji * est_->covariance() * Ji.transpose();
+  *Ps = Ji * est_->covariance() * Ji.transpose();
+  return Ps->allFinite();
+}
+
+bool Tracker::predicted_pose_cov(Eigen::Matrix<double, 6, 6>* C) const {
+  Mat15 Ps;
+  if (!standard_covariance(&Ps)) return false;
   *C << Ps.block<3, 3>(kP, kP), Ps.block<3, 3>(kP, kQ), Ps.block<3, 3>(kQ, kP), Ps.block<3, 3>(kQ, kQ);
-  return C->allFinite();
+  return true;
 }
 
 int Tracker::candidate_by_attitude(const Identification& id) const {
@@ -807,11 +809,8 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
   Mat15 S = prior_std(id.cov);
   if (initialized_ && keep) {
     const NavState& x = est_->state();
-    const Mat15 J = error_jacobian(*est_);
-    Eigen::FullPivLU<Mat15> lu(J);
-    if (lu.isInvertible() && x.finite()) {
-      const Mat15 Ji = lu.inverse();
-      const Mat15 Ps = Ji * est_->covariance() * Ji.transpose();
+    Mat15 Ps;
+    if (x.finite() && standard_covariance(&Ps)) {
       x0.ba = x.ba;
       x0.bw = x.bw;
       S.block<3, 3>(kBA, kBA) = Ps.block<3, 3>(kBA, kBA);
@@ -841,12 +840,7 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
       Sxc.block<3, kCalDim>(kP, 0) = -R * cal.Pcc.block<3, kCalDim>(kCalB, 0);
     }
   }
-  S = 0.5 * (S + S.transpose());
-  est_->initialize(x0, Mat15::Identity(), t);
-  const Mat15 J = error_jacobian(*est_);
-  Mat15 P0 = J * S * J.transpose();
-  P0 = 0.5 * (P0 + P0.transpose());
-  est_->initialize(x0, P0, t);
+  const Mat15 J = initialize_standard(x0, S, t);
   if (calib_on_) {
     // J maps the standard perturbation (truth − estimate) to the
     // estimator's error; the calibration's error ĉ − c is minus it.
@@ -854,7 +848,7 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
     est_->set_calibration(cal);
   }
   anchor_x_ = x0;
-  anchor_P_ = P0;
+  anchor_P_ = est_->covariance();
   if (calib_on_) anchor_cal_ = *est_->calibration();
   anchor_t_ = t;
   last_good_ = x0;

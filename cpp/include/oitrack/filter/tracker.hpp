@@ -374,11 +374,14 @@ class Tracker {
 
   int first_index_at_or_after(double t) const;
 
-  // ---- camera ring: events_ slots, order_ holds the used slots sorted by t.
+  // ---- camera ring: events_ slots; order_ is a permutation of them, the
+  // used ones first (sorted by t), then the free ones.
   int insert_event(const BlobSet& bs, double offset_used);
   void remove_event_at(int pos) {
+    const int slot = order_[static_cast<std::size_t>(pos)];
     for (int k = pos; k + 1 < n_events_; ++k) order_[static_cast<std::size_t>(k)] = order_[static_cast<std::size_t>(k + 1)];
     --n_events_;
+    order_[static_cast<std::size_t>(n_events_)] = slot;  // first of the free ones
   }
   CamEvent& event(int pos) { return events_[static_cast<std::size_t>(order_[static_cast<std::size_t>(pos)])]; }
   void prune_events();
@@ -452,6 +455,12 @@ class Tracker {
   /// Does an identified pose agree with the filter's prediction, whose pose
   /// uncertainty is small enough for a linear correction?
   bool consistent_with_prediction(const Identification& id) const;
+  /// Sets the estimator on x at t with S, a covariance in the standard
+  /// perturbation, mapped to its own error: P = J S Jᵀ (J = error_jacobian at
+  /// x; S itself if that is not finite). Returns J.
+  Mat15 initialize_standard(const NavState& x, const Mat15& S, double t);
+  /// The estimator's covariance mapped to the standard perturbation (Ji P Jiᵀ, J = error_jacobian).
+  bool standard_covariance(Mat15* Ps) const;
   /// The prediction's covariance of [δp; θ] in the standard perturbation.
   bool predicted_pose_cov(Eigen::Matrix<double, 6, 6>* C) const;
   /// Of the identification's candidates (a unique one: itself), the only one
