@@ -5,8 +5,6 @@
 // online calibration and the divergence tests work in it as in any track.
 // The bank is allocated when it starts (at most four times a second), never per
 // sample.
-#include <Eigen/LU>
-
 #include "oitrack/filter/tracker.hpp"
 
 namespace oitrack {
