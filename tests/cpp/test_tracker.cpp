@@ -1161,18 +1161,26 @@ TEST(PoseStatus, DamagedStreamStaysTrustworthy) {
   EXPECT_LT(worst, 5e-3);
 }
 
+namespace {
+
+/// The simulator's default rig with three LEDs at 120° on a 5 cm circle.
+Rig equilateral_rig() {
+  Rig rig = sim::default_rig();
+  rig.markers.clear();
+  for (int k = 0; k < 3; ++k) {
+    const double a = 2.0 * 3.14159265358979323846 * k / 3.0;
+    rig.markers.push_back(Vec3(0.05 * std::cos(a), 0.05 * std::sin(a), 0.02));
+  }
+  return rig;
+}
+
+}  // namespace
+
 TEST(PoseStatus, EquilateralTriangleOnTheRailIsResolvedByGravity) {
   // The natural first design: three LEDs at 120°. The optics leave three
   // poses; the accelerometer's gravity direction at rest picks one.
   sim::ScenarioConfig cfg = rail(20.0, 43);
-  Rig rig = sim::default_rig();
-  const double r = 0.05;
-  rig.markers.clear();
-  for (int k = 0; k < 3; ++k) {
-    const double a = 2.0 * 3.14159265358979323846 * k / 3.0;
-    rig.markers.push_back(Vec3(r * std::cos(a), r * std::sin(a), 0.02));
-  }
-  cfg.rig = rig;
+  cfg.rig = equilateral_rig();
   const sim::ScenarioOutput sc = sim::run_scenario(cfg);
   const TrackRun run_ = run(sc);
   double worst = 0.0;
@@ -1203,13 +1211,7 @@ sim::ScenarioConfig equilateral_under_cameras(sim::ScenarioKind kind, double dur
   c.duration = duration;
   c.seed = seed;
   c.gravity = Vec3(0.0, 0.0, 9.81);
-  Rig rig = sim::default_rig();
-  rig.markers.clear();
-  for (int k = 0; k < 3; ++k) {
-    const double a = 2.0 * 3.14159265358979323846 * k / 3.0;
-    rig.markers.push_back(Vec3(0.05 * std::cos(a), 0.05 * std::sin(a), 0.02));
-  }
-  c.rig = rig;
+  c.rig = equilateral_rig();
   c.handheld.angle_amplitude = 8.0 / kRad2Deg;
   return c;
 }

@@ -43,7 +43,7 @@ int Tracker::resolve_ambiguity(const Identification& id, double t, bool count) {
 
 void Tracker::start_bank() {
   bank_requested_ = false;
-  if (initialized_ && !lost_ && !diverged_ && !hold_reason_) return;  // the track was found meanwhile
+  if (tracking()) return;  // the track was found meanwhile
   const int k = bank_id_.n_candidates;
   TrackerOptions o = opt_;
   o.max_hypotheses = 0;
@@ -99,19 +99,15 @@ void Tracker::seed_hypothesis(const Tracker& parent, int candidate, double t) {
   forward_from(first_index_at_or_after(t));
 }
 
-bool Tracker::hypothesis_alive() const {
-  return initialized_ && !hold_reason_ && !diverged_ && !lost_;
-}
-
 void Tracker::update_bank() {
-  if (initialized_ && !lost_ && !diverged_ && !hold_reason_) return end_bank();  // identified on its own
+  if (tracking()) return end_bank();  // identified on its own
   std::array<bool, kMaxPoseCandidates> alive{}, converged{};
   std::array<HypothesisEvidence, kMaxPoseCandidates> ev{};
   int n_alive = 0;
   for (int i = 0; i < n_bank_; ++i) {
     const std::size_t s = static_cast<std::size_t>(i);
     const Tracker& h = *bank_[s];
-    if (!h.hypothesis_alive()) bank_out_[s] = true;  // out for good: lost, held or diverged
+    if (!h.tracking()) bank_out_[s] = true;  // out for good: lost, held or diverged
     alive[s] = !bank_out_[s];
     converged[s] = h.converged_ && h.nis_fail_run_ == 0;
     ev[s] = h.evidence_;

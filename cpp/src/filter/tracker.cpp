@@ -766,7 +766,7 @@ int Tracker::candidate_by_attitude(const Identification& id) const {
   if (!(sq < 5.0 * 0.017453292519943295)) return -1;
   const Quat& q = est_->state().q;
   int pick = -1;
-  for (int i = 0; i < std::max(id.n_candidates, id.ok ? 1 : 0); ++i) {
+  for (int i = 0; i < id.n_candidates; ++i) {  // a unique result is candidates[0]
     const PoseCandidate& c = id.candidates[static_cast<std::size_t>(i)];
     const Vec3 d = quat_to_rotvec(c.q * q.conjugate());
     const Eigen::LDLT<Mat3> ldlt(Mat3(C.bottomRightCorner<3, 3>() + c.cov.bottomRightCorner<3, 3>()));

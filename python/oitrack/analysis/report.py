@@ -328,15 +328,13 @@ def _health_summary(traj: Any) -> metrics.HealthSummary | None:
 
 
 def _health_rows(s: metrics.HealthSummary) -> list[list[Any]]:
-    return [["mean NIS / dof", s.nis.normalised],
-            ["frames with NIS inside the two-sided 95 % χ²(dof) interval", s.nis.inside],
-            ["frames whose batch failed the tracker's NIS test", s.batch_rejected],
-            ["whitened innovation σ (x, y)", np.array2string(s.whitened_std, precision=3)],
-            ["whitened innovation mean (x, y)", np.array2string(s.whitened_mean, precision=3)],
-            ["kept pairs", s.pairs]]
-
-
-_HEALTH_CONSISTENT = ["1", "0.95", "≈ 1 − batch_prob", "1, 1", "0, 0", ""]
+    """[measure, value, what a consistent filter gives] per row."""
+    return [["mean NIS / dof", s.nis.normalised, "1"],
+            ["frames with NIS inside the two-sided 95 % χ²(dof) interval", s.nis.inside, "0.95"],
+            ["frames whose batch failed the tracker's NIS test", s.batch_rejected, "≈ 1 − batch_prob"],
+            ["whitened innovation σ (x, y)", np.array2string(s.whitened_std, precision=3), "1, 1"],
+            ["whitened innovation mean (x, y)", np.array2string(s.whitened_mean, precision=3), "0, 0"],
+            ["kept pairs", s.pairs, ""]]
 
 
 def _health_section(trajs: dict[str, Any], out: Path, data: dict[str, Any]) -> list[str]:
@@ -360,8 +358,7 @@ def _health_section(trajs: dict[str, Any], out: Path, data: dict[str, Any]) -> l
               "batch NIS νᵀS⁻¹ν distributed as χ²(dof) and each whitened innovation L⁻¹ν (S = LLᵀ) as N(0, I); "
               "the association's gates cut the tails, so an over-confident filter shows as NIS above its dof, "
               "frames outside the band and rejected batches.", "",
-              _table(["measure", "value", "consistent"],
-                     [r + [c] for r, c in zip(_health_rows(rs), _HEALTH_CONSISTENT)]), "",
+              _table(["measure", "value", "consistent"], _health_rows(rs)), "",
               f"![filter health]({fig})", "",
               "**Filter health** — top: batch NIS per camera frame, its χ²(dof) 95 % band and the tracker's test "
               "threshold; middle: innovations of the kept pairs with ±2√S; bottom: whitened innovations against "
@@ -369,8 +366,8 @@ def _health_section(trajs: dict[str, Any], out: Path, data: dict[str, Any]) -> l
     others = [n for n in summaries if n != "riekf"]
     if others:
         cols = [_health_rows(summaries[n]) for n in others]
-        rows = [[name] + [c[k][1] for c in cols] + [_HEALTH_CONSISTENT[k]]
-                for k, (name, _) in enumerate(cols[0])]
+        rows = [[name] + [c[k][1] for c in cols] + [consistent]
+                for k, (name, _, consistent) in enumerate(cols[0])]
         L += ["### Filter health of the other estimators", "",
               "The same measures on the same stream, after the warm-up:", "",
               _table(["measure", *(figures.LABELS.get(n, n) for n in others), "consistent"], rows), ""]

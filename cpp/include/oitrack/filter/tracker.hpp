@@ -172,8 +172,8 @@ struct TrackerOptions {
   // better (hypothesis_bank.hpp); no pose is OK before. Off for k beyond
   // max_hypotheses (0: off).
   int max_hypotheses = 4;
-  double hypothesis_margin = 30.0;   // χ² by which the selected hypothesis must beat every other
-  double hypothesis_window_s = 2.0;  // s, forgetting time of their evidence
+  double hypothesis_margin = HypothesisOptions{}.margin;      // χ² by which the selected one must beat every other
+  double hypothesis_window_s = HypothesisOptions{}.window_s;  // s, forgetting time of their evidence
   // Noise overrides for the filter (0: the rig's figures).
   double accel_noise = 0.0, gyro_noise = 0.0, accel_bias_walk = 0.0, gyro_bias_walk = 0.0;
 };
@@ -521,8 +521,9 @@ class Tracker {
   }
   /// This track as candidate `candidate` at t of parent's ambiguous identification.
   void seed_hypothesis(const Tracker& parent, int candidate, double t);
-  /// Still in the running: tracking, not lost, held or diverged.
-  bool hypothesis_alive() const;
+  /// Initialised and tracking: not lost, held or diverged (a hypothesis
+  /// still in the running; a bank no longer needed).
+  bool tracking() const { return initialized_ && !lost_ && !diverged_ && !hold_reason_; }
   /// Takes over hypothesis h's state at its newest time.
   void adopt(const Tracker& h);
 
