@@ -38,7 +38,10 @@
 #include "oitrack/app/options.hpp"
 #include "oitrack/app/pose_output.hpp"
 #include "oitrack/app/rt_stats.hpp"
+#include "oitrack/app/pose_outputs.hpp"
+#include "oitrack/app/pose_sink.hpp"
 #include "oitrack/app/runtime.hpp"
+#include "oitrack/app/threaded_sink.hpp"
 #include "oitrack/app/spsc_queue.hpp"
 #include "oitrack/app/udp.hpp"
 #include "oitrack/io/tum.hpp"
@@ -603,6 +606,177 @@ TEST(AppUdp, OneDatagramPerPoseEqualToTheLine) {
   EXPECT_THROW(bad.open("no.such.host.invalid:5000"), Error);
 }
 
+// ============================================================ pose sinks ====
+
+// Records what it is given, and from which thread.
+struct RecordingSink final : PoseSink {
+  std::vector<double> t;
+  std::vector<std::string> lines;  // the tum_line it was handed (empty if none)
+  std::vector<std::thread::id> threads;
+  int flushes = 0;
+  int err = 0;
+  bool take = true;
+  bool is_ready = true;
+  bool write(const PoseRecord& p) override {
+    t.push_back(p.t);
+    lines.emplace_back(p.tum_line);
+    threads.push_back(std::this_thread::get_id());
+    return take;
+  }
+  bool ready() const override { return is_ready; }
+  void flush() override { ++flushes; }
+  int error() const override { return err; }
+};
+
+PoseRecord pose_at(double t, PoseStatus st = PoseStatus::Ok) {
+  return make_pose_record(t, Vec3(0.1, 0.2, 1.5), Quat(Eigen::AngleAxisd(0.1, Vec3::UnitZ())), st, monotonic_ns());
+}
+
+TEST(AppPoseSink, FanoutCallsEverySinkInOrder) {
+  RecordingSink a, b, c;
+  FanoutSink fan;
+  ASSERT_TRUE(fan.add(a));
+  ASSERT_TRUE(fan.add(b));
+  ASSERT_TRUE(fan.add(c));
+  EXPECT_EQ(fan.size(), 3);
+  for (int k = 0; k < 5; ++k) EXPECT_TRUE(fan.write(pose_at(k)));
+  for (const RecordingSink* s : {&a, &b, &c}) EXPECT_EQ(s->t, (std::vector<double>{0, 1, 2, 3, 4}));
+  // One sink refusing: the others still get the pose; the fan-out says so.
+  b.take = false;
+  EXPECT_FALSE(fan.write(pose_at(5)));
+  EXPECT_EQ(a.t.size(), 6u);
+  EXPECT_EQ(c.t.size(), 6u);
+  fan.flush();
+  EXPECT_EQ(a.flushes + b.flushes + c.flushes, 3);
+  EXPECT_TRUE(fan.ready());
+  c.is_ready = false;
+  EXPECT_FALSE(fan.ready());
+  EXPECT_EQ(fan.error(), 0);
+  b.err = EPIPE;
+  EXPECT_EQ(fan.error(), EPIPE);
+  FanoutSink full;
+  for (int k = 0; k < FanoutSink::kMaxSinks; ++k) EXPECT_TRUE(full.add(a));
+  EXPECT_FALSE(full.add(a));
+}
+
+TEST(AppPoseSink, ThreadedSinkDeliversEveryPoseInOrderFromOneThread) {
+  RecordingSink inner;
+  inner.t.reserve(100000);
+  StopControl stop;
+  ThreadedSink ts(inner, stop);
+  ts.start();
+  const int kPoses = 3 * static_cast<int>(ThreadedSink::kCapacity) + 17;  // several rings' worth: the producer waits
+  for (int k = 0; k < kPoses; ++k) ASSERT_TRUE(ts.write(pose_at(k)));
+  ts.flush();  // the writer wrote everything, flushed the inner sink, ended
+  ASSERT_EQ(inner.t.size(), static_cast<std::size_t>(kPoses));
+  for (int k = 0; k < kPoses; ++k) ASSERT_EQ(inner.t[static_cast<std::size_t>(k)], k);
+  for (const auto& id : inner.threads) ASSERT_EQ(id, inner.threads[0]);
+  EXPECT_NE(inner.threads[0], std::this_thread::get_id());
+  EXPECT_EQ(inner.flushes, 1);
+  for (const auto& l : inner.lines) ASSERT_TRUE(l.empty());  // no line crosses threads
+  EXPECT_EQ(ts.error(), 0);
+  EXPECT_FALSE(stop.requested());
+}
+
+TEST(AppPoseSink, ThreadedSinkPublishesAnInnerFailureAndStops) {
+  RecordingSink inner;
+  StopControl stop;
+  ThreadedSink ts(inner, stop);
+  inner.err = ENOSPC;  // fails at its first pose
+  ts.start();
+  EXPECT_TRUE(ts.write(pose_at(0)));
+  for (int i = 0; i < 2000 && !stop.requested(); ++i) {
+    ts.write(pose_at(1));  // a batch wakes the writer
+    std::this_thread::sleep_for(std::chrono::microseconds(100));
+  }
+  EXPECT_TRUE(stop.requested());
+  EXPECT_EQ(ts.error(), ENOSPC);
+  // Stopped: a full ring no longer blocks the producer.
+  for (std::size_t k = 0; k < 2 * ThreadedSink::kCapacity; ++k) ts.write(pose_at(2));
+  ts.flush();
+  EXPECT_EQ(ts.error(), ENOSPC);
+}
+
+TEST(AppPoseOutputs, PoseStreamLeadsAndEveryStreamGetsItsLine) {
+  TempDir d;
+  PoseWriter out, status;
+  out.open(d.file("o.tum"));
+  status.open(d.file("s.txt"));
+  RecordingSink extra;
+  PoseOutputs outs(out);
+  outs.set_status(status);
+  ASSERT_TRUE(outs.add(extra));
+  EXPECT_TRUE(outs.write(pose_at(1.5, PoseStatus::Coasting)));
+  PoseRecord bad = pose_at(2.0);
+  bad.p[1] = std::nan("");
+  EXPECT_FALSE(outs.write(bad));  // not finite: nowhere
+  EXPECT_TRUE(outs.write(pose_at(2.5, PoseStatus::Invalid)));
+  EXPECT_EQ(outs.written(), 2u);
+  outs.flush();
+  RtCounters c;
+  outs.finish(&c);
+  EXPECT_EQ(c.produced, 2u);
+  EXPECT_EQ(c.non_finite, 1u);
+  EXPECT_EQ(c.poses, 2u);
+  EXPECT_EQ(c.status_lines, 2u);
+  EXPECT_EQ(c.by_status[1], 1u);
+  EXPECT_EQ(c.by_status[2], 1u);
+  EXPECT_EQ(c.not_written, 0u);
+  EXPECT_EQ(outs.latency().count(), 2u);
+  const auto poses = lines_of(read_text(d.file("o.tum")));
+  ASSERT_EQ(poses.size(), 2u);
+  // The other sinks get the pose stream's line itself, formatted once.
+  ASSERT_EQ(extra.lines.size(), 2u);
+  EXPECT_EQ(extra.lines[0], poses[0] + "\n");
+  EXPECT_EQ(extra.lines[1], poses[1] + "\n");
+  EXPECT_EQ(lines_of(read_text(d.file("s.txt"))),
+            (std::vector<std::string>{"1.500000 COASTING", "2.500000 INVALID"}));
+}
+
+TEST(AppPoseOutputs, APoseThePoseStreamRefusedGoesNowhereElse) {
+  PoseWriter out;
+  out.open("/dev/full");  // every write fails (ENOSPC)
+  RecordingSink extra;
+  PoseOutputs outs(out);
+  outs.add(extra);
+  EXPECT_FALSE(outs.write(pose_at(1.0)));
+  EXPECT_EQ(outs.error(), ENOSPC);
+  EXPECT_FALSE(outs.write(pose_at(2.0)));  // after a failure: counted, not written
+  EXPECT_TRUE(extra.t.empty());
+  RtCounters c;
+  outs.finish(&c);
+  EXPECT_EQ(c.produced, 2u);
+  EXPECT_EQ(c.poses, 0u);
+  EXPECT_EQ(c.not_written, 2u);
+  EXPECT_EQ(c.output_errors, 1u);
+}
+
+TEST(AppUdp, SinkSendsTheLineAndTheStatus) {
+  const int rx = socket(AF_INET, SOCK_DGRAM, 0);
+  ASSERT_GE(rx, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(bind(rx, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  socklen_t len = sizeof a;
+  getsockname(rx, reinterpret_cast<sockaddr*>(&a), &len);
+  UdpSender s;
+  s.open("127.0.0.1:" + std::to_string(ntohs(a.sin_port)));
+  PoseSink& sink = s;
+  const PoseRecord r = pose_at(3.25, PoseStatus::Coasting);
+  ASSERT_TRUE(sink.write(r));  // no tum_line: the sink formats it
+  char line[160];
+  const int n = format_tum_line(line, sizeof line, r.t, r.position(), r.attitude());
+  char got[256];
+  pollfd p{rx, POLLIN, 0};
+  ASSERT_EQ(poll(&p, 1, 2000), 1);
+  const ssize_t k = recv(rx, got, sizeof got, 0);
+  ASSERT_GT(k, 0);
+  EXPECT_EQ(std::string(got, static_cast<std::size_t>(k)),
+            std::string(line, static_cast<std::size_t>(n - 1)) + " COASTING\n");
+  close(rx);
+}
+
 // ============================================================== runtime ====
 
 struct RunOut {
@@ -616,7 +790,8 @@ RunOut run_fake(Input& in, FakeTracker& tr, const std::string& out_path, Runtime
   w.allow_buffering(!in.live());
   RunOut r;
   {
-    FakeRuntime rt(in, 2, tr, w, PoseSinks{}, cfg);
+    PoseOutputs outs(w);
+    FakeRuntime rt(in, 2, tr, outs, cfg);
     r.result = rt.run();
   }
   w.flush();
@@ -709,7 +884,8 @@ TEST(AppRuntime, SlowPoseReaderOnAFileLosesNothing) {
   FakeTracker tr;
   RuntimeResult res;
   const bool ok = finishes_within(std::chrono::seconds(60), [&] {
-    FakeRuntime rt(in, 2, tr, *w, PoseSinks{}, RuntimeConfig{});
+    PoseOutputs outs(*w);
+    FakeRuntime rt(in, 2, tr, outs, RuntimeConfig{});
     res = rt.run();
   });
   w.reset();  // closes the FIFO: the drain sees its end
@@ -748,7 +924,8 @@ TEST(AppRuntime, ClosedPoseReaderEndsAFileReplay) {
   FakeTracker tr;
   RuntimeResult res;
   const bool ok = finishes_within(std::chrono::seconds(60), [&] {
-    FakeRuntime rt(in, 2, tr, w, PoseSinks{}, RuntimeConfig{});
+    PoseOutputs outs(w);
+    FakeRuntime rt(in, 2, tr, outs, RuntimeConfig{});
     res = rt.run();
   });
   head.join();
@@ -858,7 +1035,8 @@ TEST(AppRuntime, StalledPoseReaderDoesNotStallALiveInput) {
   w->open(out_fifo);
   RuntimeResult res;
   std::thread run([&] {
-    FakeRuntime rt(in, 2, tr, *w, PoseSinks{}, RuntimeConfig{});
+    PoseOutputs outs(*w);
+    FakeRuntime rt(in, 2, tr, outs, RuntimeConfig{});
     res = rt.run();
   });
   for (int i = 0; i < 2000 && !written.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(5));
@@ -1262,11 +1440,11 @@ TEST(AppRuntime, StatusStreamHasOneLinePerPoseLineWithItsTime) {
     status.open(d.file("status.txt"));
     out.allow_buffering(!in.live());
     status.allow_buffering(!in.live());
-    PoseSinks sinks;
-    sinks.status = &status;
+    PoseOutputs outs(out);
+    outs.set_status(status);
     RuntimeResult res;
     {
-      FakeRuntime rt(in, 2, tr, out, sinks, RuntimeConfig{});
+      FakeRuntime rt(in, 2, tr, outs, RuntimeConfig{});
       res = rt.run();
     }
     if (feeder.joinable()) feeder.join();
@@ -1342,7 +1520,8 @@ TEST(AppRuntime, SignalWithAStalledPoseConsumerStopsAtOnce) {
     RuntimeResult res;
     std::atomic<bool> done{false};
     std::thread run([&] {
-      FakeRuntime rt(in, 2, tr, w, PoseSinks{}, cfg);
+      PoseOutputs outs(w);
+      FakeRuntime rt(in, 2, tr, outs, cfg);
       res = rt.run();
       done.store(true);
     });
@@ -1445,7 +1624,8 @@ TEST(AppNoAlloc, RuntimeSteadyStateDoesNotAllocate) {
     cfg.handoff = h;
     long n = 0;
     {
-      FakeRuntime rt(in, 2, tr, w, PoseSinks{}, cfg);
+      PoseOutputs outs(w);
+      FakeRuntime rt(in, 2, tr, outs, cfg);
       CountAllocs count(true);
       rt.run();
       n = count.count();

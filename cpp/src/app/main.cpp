@@ -4,7 +4,8 @@
 //
 // Poses go to the pose stream (stdout by default), one TUM line per accepted
 // IMU frame after initialisation; everything else goes to stderr. The
-// threads, queue and waiting strategy are described in app/runtime.hpp.
+// stages, threads, rings and waiting strategy are described in
+// app/runtime.hpp and the stage headers it names.
 #include <pthread.h>
 #include <sched.h>
 #include <sys/mman.h>
@@ -20,7 +21,9 @@
 #include "oitrack/app/input.hpp"
 #include "oitrack/app/options.hpp"
 #include "oitrack/app/pose_output.hpp"
+#include "oitrack/app/pose_outputs.hpp"
 #include "oitrack/app/runtime.hpp"
+#include "oitrack/app/signals.hpp"
 #include "oitrack/app/udp.hpp"
 #include "oitrack/error.hpp"
 #include "oitrack/filter/tracker.hpp"
@@ -81,19 +84,6 @@ int stopped_before_start(int sig_fd, const std::string& what) {
   return 0;
 }
 
-#if OITRACK_WITH_IGTL
-void igtl_sink(void* ctx, double t, const Vec3& p, const Quat& q, PoseStatus status) {
-  PoseMsg m;
-  m.t = t;
-  m.status = status;
-  for (int i = 0; i < 3; ++i) m.p[i] = p[i];
-  m.q[0] = q.x();
-  m.q[1] = q.y();
-  m.q[2] = q.z();
-  m.q[3] = q.w();
-  static_cast<IgtlServer*>(ctx)->publish(m);
-}
-#endif
 
 }  // namespace
 
@@ -176,13 +166,12 @@ int main(int argc, char** argv) {
     return 2;
   }
 
-  PoseSinks sinks;
-  if (status_out.is_open()) sinks.status = &status_out;
-  if (udp.is_open()) sinks.udp = &udp;
+  PoseOutputs outputs(out);
+  if (status_out.is_open()) outputs.set_status(status_out);
+  if (udp.is_open()) outputs.add(udp);
 #if OITRACK_WITH_IGTL
   if (!opt.igtl.empty()) {
-    sinks.extra = &igtl_sink;
-    sinks.extra_ctx = &igtl;
+    outputs.add(igtl);
     igtl.start();  // before --realtime: the network thread stays SCHED_OTHER
   }
 #endif
@@ -193,7 +182,7 @@ int main(int argc, char** argv) {
   cfg.stats_period_s = opt.stats_s;
   cfg.signal_fd = sig_fd;
 
-  auto rt = std::make_unique<Runtime<Tracker, Estimate>>(input, rig.n_cameras(), *tracker, out, sinks, cfg);
+  auto rt = std::make_unique<Runtime<Tracker, Estimate>>(input, rig.n_cameras(), *tracker, outputs, cfg);
   RuntimeResult& r = rt->run([&] {
     if (opt.realtime) go_realtime();
   });

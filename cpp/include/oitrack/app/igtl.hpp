@@ -40,8 +40,8 @@
 //    Clients that read header version 1 only (old Slicer builds) skip the
 //    message by its body size, as the protocol requires of them.
 //  * Sockets are ours, non-blocking, served by one thread with poll(2): the
-//    estimator thread only copies the pose into a lock-free ring and rings an
-//    eventfd (when the server thread sleeps). A client that cannot take a
+//    pose's writer (PoseSink::write) only copies it into a lock-free ring and
+//    rings an eventfd (when the server thread sleeps). A client that cannot take a
 //    message at once (its socket buffer is full) skips that pose — counted,
 //    never waited for; a message is never cut, because the unsent rest of a
 //    partial send is finished before the next one.
@@ -69,19 +69,12 @@
 #include <igtlTransformMessage.h>
 #include <igtl_util.h>
 
+#include "oitrack/app/pose_sink.hpp"
 #include "oitrack/app/spsc_queue.hpp"
 #include "oitrack/error.hpp"
 #include "oitrack/filter/pose_status.hpp"
 
 namespace oitrack::app {
-
-/// A pose as the outputs see it: t in s, p in m, q = (x, y, z, w).
-struct PoseMsg {
-  double t = 0.0;
-  double p[3] = {0.0, 0.0, 0.0};
-  double q[4] = {0.0, 0.0, 0.0, 1.0};
-  PoseStatus status = PoseStatus::Invalid;
-};
 
 /// PLUS's TransformStatus for a pose status: a COASTING pose is still usable.
 inline const char* transform_status(PoseStatus s) { return s == PoseStatus::Invalid ? "INVALID" : "OK"; }
@@ -96,7 +89,7 @@ struct IgtlStats {
   std::uint64_t not_valid = 0;      // --igtl-valid-only: INVALID poses not sent
 };
 
-class IgtlServer {
+class IgtlServer final : public PoseSink {
  public:
   static constexpr int kMaxClients = 16;
   static constexpr const char* kDeviceName = "ToolToReference";  // the default device name
@@ -106,7 +99,7 @@ class IgtlServer {
   IgtlServer() = default;
   IgtlServer(const IgtlServer&) = delete;
   IgtlServer& operator=(const IgtlServer&) = delete;
-  ~IgtlServer() {
+  ~IgtlServer() override {
     stop();
     for (auto& c : clients_)
       if (c.fd >= 0) ::close(c.fd);
@@ -187,14 +180,18 @@ class IgtlServer {
     thread_.join();
   }
 
-  /// Estimator thread: never blocks, never allocates.
-  void publish(const PoseMsg& pose) {
-    if (!ring_.try_push(pose)) {
+  /// The sink's write: never blocks, never allocates, never fails the run
+  /// (a pose the server thread has no room for is counted, not sent).
+  bool write(const PoseRecord& pose) override {
+    PoseRecord r = pose;
+    r.tum_line = {};  // not valid on the server thread
+    if (!ring_.try_push(r)) {
       queue_drops_.fetch_add(1, std::memory_order_relaxed);
-      return;
+      return false;
     }
     std::atomic_thread_fence(std::memory_order_seq_cst);
     if (sleeping_.load(std::memory_order_relaxed)) wake();
+    return true;
   }
 
   /// Valid after stop().
@@ -255,7 +252,7 @@ class IgtlServer {
   }
 
   /// Packs a pose the way it goes on the wire (exposed for tests).
-  static void to_matrix(const PoseMsg& pose, igtl::Matrix4x4& m) {
+  static void to_matrix(const PoseRecord& pose, igtl::Matrix4x4& m) {
     const double x = pose.q[0], y = pose.q[1], z = pose.q[2], w = pose.q[3];
     const double n = std::sqrt(x * x + y * y + z * z + w * w);
     const double a = x / n, b = y / n, c = z / n, d = w / n;
@@ -392,11 +389,11 @@ class IgtlServer {
   }
 
   void drain_ring() {
-    PoseMsg pose;
+    PoseRecord pose;
     while (ring_.try_pop(&pose)) send_pose(pose);
   }
 
-  void send_pose(const PoseMsg& pose) {
+  void send_pose(const PoseRecord& pose) {
     ++stats_.poses;
     if (valid_only_ && pose.status == PoseStatus::Invalid) {
       ++stats_.not_valid;
@@ -452,7 +449,7 @@ class IgtlServer {
   std::string address_;
   std::array<Client, kMaxClients> clients_{};
   std::atomic<int> n_connected_{0};
-  SpscQueue<PoseMsg, 4096> ring_;  // ~16 s of poses at 250 Hz: rides out a starved server thread
+  SpscQueue<PoseRecord, 4096> ring_;  // ~16 s of poses at 250 Hz: rides out a starved server thread
   std::atomic<bool> sleeping_{false};
   std::atomic<bool> running_{false};
   std::atomic<std::uint64_t> queue_drops_{0};

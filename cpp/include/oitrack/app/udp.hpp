@@ -1,5 +1,5 @@
 #pragma once
-// `--udp HOST:PORT`: one datagram per pose (runtime.hpp format_udp_payload).
+// `--udp HOST:PORT`: one datagram per pose, a PoseSink (format_udp_payload).
 //
 // Datagram format (v2, with the pose status): ASCII, the pose's TUM line
 // (the 8 fields written to the pose stream, byte for byte), a space, the
@@ -33,6 +33,7 @@
 #include <sys/types.h>
 #include <unistd.h>
 
+#include "oitrack/app/pose_sink.hpp"
 #include "oitrack/error.hpp"
 
 namespace oitrack::app {
@@ -61,12 +62,28 @@ inline void split_host_port(const std::string& s, const std::string& what, std::
   *port = p;
 }
 
-class UdpSender {
+/// The UDP payload for a TUM line (ending in '\n'): the line without its
+/// '\n', a space, the status word, '\n'. Returns the length, 0 if it does
+/// not fit.
+inline std::size_t format_udp_payload(char* out, std::size_t cap, const char* tum_line, std::size_t n,
+                                      PoseStatus st) {
+  if (n < 2 || tum_line[n - 1] != '\n') return 0;
+  const char* w = to_string(st);
+  const std::size_t wn = std::strlen(w);
+  if (n + 1 + wn > cap) return 0;
+  std::memcpy(out, tum_line, n - 1);
+  out[n - 1] = ' ';
+  std::memcpy(out + n, w, wn);
+  out[n + wn] = '\n';
+  return n + wn + 1;
+}
+
+class UdpSender final : public PoseSink {
  public:
   UdpSender() = default;
   UdpSender(const UdpSender&) = delete;
   UdpSender& operator=(const UdpSender&) = delete;
-  ~UdpSender() {
+  ~UdpSender() override {
     if (fd_ >= 0) ::close(fd_);
   }
 
@@ -114,6 +131,15 @@ class UdpSender {
     else
       ++errors_;  // ECONNREFUSED (nobody listens), network down, …
     return false;
+  }
+
+  /// The pose's datagram (the sink's write: never blocks, never fails the run).
+  bool write(const PoseRecord& pose) override {
+    char buf[160];
+    const std::string_view l = tum_line_of(pose, buf, sizeof buf);
+    char dg[176];
+    const std::size_t m = l.empty() ? 0 : format_udp_payload(dg, sizeof dg, l.data(), l.size(), pose.status);
+    return m > 0 && send(dg, m);
   }
 
   std::uint64_t sent() const { return sent_; }
