@@ -572,17 +572,29 @@ TEST(AppPredict, ConstantAccelerationAndBodyRate) {
 
 // ================================================================== UDP ====
 
-TEST(AppUdp, OneDatagramPerPoseEqualToTheLine) {
+// A UDP socket bound to a free loopback port; *target is its "127.0.0.1:PORT". −1 on failure.
+int udp_receiver(std::string* target) {
   const int rx = socket(AF_INET, SOCK_DGRAM, 0);
-  ASSERT_GE(rx, 0);
+  if (rx < 0) return -1;
   sockaddr_in a{};
   a.sin_family = AF_INET;
   a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(bind(rx, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
   socklen_t len = sizeof a;
-  getsockname(rx, reinterpret_cast<sockaddr*>(&a), &len);
+  if (bind(rx, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 ||
+      getsockname(rx, reinterpret_cast<sockaddr*>(&a), &len) != 0) {
+    close(rx);
+    return -1;
+  }
+  *target = "127.0.0.1:" + std::to_string(ntohs(a.sin_port));
+  return rx;
+}
+
+TEST(AppUdp, OneDatagramPerPoseEqualToTheLine) {
+  std::string target;
+  const int rx = udp_receiver(&target);
+  ASSERT_GE(rx, 0);
   UdpSender s;
-  s.open("127.0.0.1:" + std::to_string(ntohs(a.sin_port)));
+  s.open(target);
   char line[160];
   const int n = format_tum_line(line, sizeof line, 2.25, Vec3(0.1, -0.2, 1.3), Quat(0.9, 0.1, 0.2, 0.3));
   ASSERT_TRUE(s.send(line, static_cast<std::size_t>(n)));
@@ -752,16 +764,11 @@ TEST(AppPoseOutputs, APoseThePoseStreamRefusedGoesNowhereElse) {
 }
 
 TEST(AppUdp, SinkSendsTheLineAndTheStatus) {
-  const int rx = socket(AF_INET, SOCK_DGRAM, 0);
+  std::string target;
+  const int rx = udp_receiver(&target);
   ASSERT_GE(rx, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(bind(rx, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
-  socklen_t len = sizeof a;
-  getsockname(rx, reinterpret_cast<sockaddr*>(&a), &len);
   UdpSender s;
-  s.open("127.0.0.1:" + std::to_string(ntohs(a.sin_port)));
+  s.open(target);
   PoseSink& sink = s;
   const PoseRecord r = pose_at(3.25, PoseStatus::Coasting);
   ASSERT_TRUE(sink.write(r));  // no tum_line: the sink formats it
@@ -1564,14 +1571,9 @@ TEST(AppNoAlloc, InputPathAndOutputsDoNotAllocate) {
   w.open(d.file("o.tum"));
   UdpSender udp;
   {
-    const int rx = socket(AF_INET, SOCK_DGRAM, 0);
-    sockaddr_in a{};
-    a.sin_family = AF_INET;
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    bind(rx, reinterpret_cast<sockaddr*>(&a), sizeof a);
-    socklen_t len = sizeof a;
-    getsockname(rx, reinterpret_cast<sockaddr*>(&a), &len);
-    udp.open("127.0.0.1:" + std::to_string(ntohs(a.sin_port)));
+    std::string target;
+    const int rx = udp_receiver(&target);
+    udp.open(target);
     close(rx);  // datagrams now fail (ECONNREFUSED): that path must not allocate either
   }
   Doorbell bell;

@@ -1,8 +1,8 @@
 #pragma once
-// The two line streams of oitrack-rt as PoseSinks, each over a PoseWriter
-// (pose_output.hpp: whole lines, no stdio, no heap):
-//   TumSink     --output: the pose's TUM line (tracker-cli.md)
-//   StatusSink  --status: "t STATUS", t byte for byte as on the pose line
+// The two line streams of oitrack-rt as PoseSinks (LineSink), each over a
+// PoseWriter (pose_output.hpp: whole lines, no stdio, no heap):
+//   --output: the pose's TUM line (tracker-cli.md)
+//   --status: "t STATUS", t byte for byte as on the pose line
 #include <cstddef>
 #include <cstring>
 #include <string_view>
@@ -29,39 +29,30 @@ inline std::size_t format_status_line(char* out, std::size_t cap, const char* tu
   return tn + wn + 2;
 }
 
-/// Shared by both: a PoseWriter's state as a sink's.
-class LineSink : public PoseSink {
+/// A line stream over a PoseWriter: the pose's TUM line (Lines::Tum) or its
+/// --status line (Lines::Status).
+class LineSink final : public PoseSink {
  public:
-  explicit LineSink(PoseWriter& w) : w_(w) {}
+  enum class Lines { Tum, Status };
+  LineSink(PoseWriter& w, Lines lines) : w_(w), lines_(lines) {}
+
+  bool write(const PoseRecord& pose) override {
+    char buf[160];
+    const std::string_view l = tum_line_of(pose, buf, sizeof buf);
+    if (l.empty()) return false;
+    if (lines_ == Lines::Tum) return w_.write_line(l.data(), l.size());
+    char sl[48];
+    return w_.write_line(sl, format_status_line(sl, sizeof sl, l.data(), l.size(), pose.status));
+  }
   bool ready() const override { return w_.ready(); }
   void flush() override { w_.flush(); }
   int error() const override { return w_.failed(); }
   bool abandoned() const override { return w_.abandoned(); }
   PoseWriter& writer() const { return w_; }
 
- protected:
+ private:
   PoseWriter& w_;
-};
-
-class TumSink final : public LineSink {
- public:
-  using LineSink::LineSink;
-  bool write(const PoseRecord& pose) override {
-    char buf[160];
-    const std::string_view l = tum_line_of(pose, buf, sizeof buf);
-    return !l.empty() && w_.write_line(l.data(), l.size());
-  }
-};
-
-class StatusSink final : public LineSink {
- public:
-  using LineSink::LineSink;
-  bool write(const PoseRecord& pose) override {
-    char buf[160];
-    const std::string_view l = tum_line_of(pose, buf, sizeof buf);
-    char sl[48];
-    return !l.empty() && w_.write_line(sl, format_status_line(sl, sizeof sl, l.data(), l.size(), pose.status));
-  }
+  const Lines lines_;
 };
 
 }  // namespace oitrack::app

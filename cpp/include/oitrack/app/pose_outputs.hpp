@@ -27,12 +27,12 @@ namespace oitrack::app {
 
 class PoseOutputs final : public PoseSink {
  public:
-  explicit PoseOutputs(PoseWriter& poses) : tum_(poses) {}
+  explicit PoseOutputs(PoseWriter& poses) : tum_(poses, LineSink::Lines::Tum) {}
   PoseOutputs(const PoseOutputs&) = delete;
   PoseOutputs& operator=(const PoseOutputs&) = delete;
 
   /// --status (at start-up).
-  void set_status(PoseWriter& w) { status_ = std::make_unique<StatusSink>(w); }
+  void set_status(PoseWriter& w) { status_ = std::make_unique<LineSink>(w, LineSink::Lines::Status); }
   /// A further sink (at start-up). False when there is no room.
   bool add(PoseSink& s) { return rest_.add(s); }
 
@@ -108,8 +108,8 @@ class PoseOutputs final : public PoseSink {
     ++by_status_[status_index(s)];
   }
 
-  TumSink tum_;
-  std::unique_ptr<StatusSink> status_;
+  LineSink tum_;
+  std::unique_ptr<LineSink> status_;
   FanoutSink rest_;
   bool writing_ = true;
   std::uint64_t produced_ = 0, non_finite_ = 0, output_errors_ = 0;
