@@ -1,7 +1,8 @@
 """MCAP export and recording (oitrack.mcapio, `oitrack export --mcap`, `oitrack
 record --mcap`, `oitrack replay` of an .mcap): decoded message by message by
 the mcap library's own ROS 2 reader, against the TUM poses and status of
-`oitrack replay`, the raw stream byte for byte, and the rig attachment."""
+`oitrack replay`, the raw stream byte for byte, and the rig attachment; and
+read by rerun's MCAP loader (in process, and through `rerun mcap convert`)."""
 from __future__ import annotations
 
 import subprocess
@@ -13,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 import oitrack
 from oitrack import _core, mcapio
@@ -195,15 +197,125 @@ def test_record_mcap_from_the_emulator(tmp_path: Path) -> None:
     assert mcapio.read_rig(out) == paths["rig"].read_text()
 
 
-def test_rerun_reads_the_mcap(exported: dict[str, Path]) -> None:
-    """A reader other than the mcap library: rerun's MCAP loader decodes every message of every topic."""
+def rerun_cli() -> Path:
+    """The rerun executable that rerun-sdk installs (the viewer and its CLI)."""
+    import rerun_cli as pkg
+
+    return Path(pkg.__file__).parent / "rerun"
+
+
+@pytest.fixture(scope="module", params=["McapReader", "rerun mcap convert"])
+def rerun_chunks(request: pytest.FixtureRequest, exported: dict[str, Path],
+                 tmp_path_factory: pytest.TempPathFactory) -> list[Any]:
+    """Our MCAP as rerun loads it: in process (rerun.chunk.McapReader), or converted to an .rrd by the
+    rerun CLI (`rerun mcap convert`) and read back with rerun.chunk.RrdReader."""
     rr_chunk = pytest.importorskip("rerun.chunk", reason="the view extra (rerun-sdk)")
+    if request.param == "McapReader":
+        return list(rr_chunk.McapReader(exported["mcap"]).stream().to_chunks())
+    rrd = tmp_path_factory.mktemp("rerun") / "run.rrd"
+    r = subprocess.run([str(rerun_cli()), "mcap", "convert", str(exported["mcap"]), "-o", str(rrd)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    reader = rr_chunk.RrdReader(rrd)
+    assert len(reader.recordings()) == 1
+    return list(reader.stream().to_chunks())
+
+
+def rerun_column(chunks: list[Any], entity: str, column: str, per_row: int = 1) -> tuple[NDArray[np.int64], Any]:
+    """One component of an entity over its temporal rows, ``per_row`` instances in each, in log-time
+    order (stable): (the ``message_log_time`` timeline in ns, one pyarrow array of the rows' lists)."""
+    import pyarrow as pa
+
+    times, values = [], []
+    for c in chunks:
+        if c.entity_path != entity or c.is_static:
+            continue
+        rb = c.to_record_batch()
+        if column not in rb.schema.names:
+            continue
+        col = rb.column(column)
+        assert col.null_count == 0 and set(col.value_lengths().to_pylist()) == {per_row}, (entity, column)
+        times.append(rb.column("message_log_time").cast(pa.int64()).to_numpy())
+        values.append(col)
+    assert values, (entity, column)
+    t = np.concatenate(times)
+    order = np.argsort(t, kind="stable")
+    rows = pa.concat_arrays(values).take(pa.array(order))
+    return t[order], rows.flatten() if per_row == 1 else rows
+
+
+def fields(struct: Any, *paths: str) -> NDArray[np.float64]:
+    """Columns of nested struct fields ("pose.pose.position.x", ...) as an (n, len(paths)) array."""
+    out = []
+    for path in paths:
+        a = struct
+        for name in path.split("."):
+            a = a.field(name)
+        out.append(a.to_numpy(zero_copy_only=False))
+    return np.column_stack(out)
+
+
+def test_rerun_reads_the_mcap(rerun_chunks: list[Any], exported: dict[str, Path], rail_scenario: Any) -> None:
+    """A reader other than the mcap library: rerun's MCAP loader (its ros2msg decoder for sensor_msgs/Imu,
+    its ROS 2 schema reflection for the other four types) gets every message of every topic with the
+    values we wrote, against mcap_ros2's decoding of the same file."""
+    msgs = by_topic(exported["mcap"])
     rows: dict[str, int] = {}
-    for c in rr_chunk.McapReader(exported["mcap"]).stream().to_chunks():
-        if not c.is_static:
+    for c in rerun_chunks:
+        if not c.is_static and c.entity_path.startswith("/oitrack/"):
             rows[c.entity_path] = rows.get(c.entity_path, 0) + c.num_rows
-    counts = {t: len(v) for t, v in by_topic(exported["mcap"]).items()}
-    assert {k: v for k, v in rows.items() if k.startswith("/oitrack/")} == counts
+    assert rows == {t: len(v) for t, v in msgs.items()}
+    assert set(rows) == set(mcapio.TOPICS.values())
+
+    # Poses: geometry_msgs/msg/PoseWithCovarianceStamped has no semantic decoder in rerun 0.46
+    # (PoseStamped has): reflected from the schema into a struct column, field for field.
+    t, pose = rerun_column(rerun_chunks, "/oitrack/pose", "geometry_msgs.msg.PoseWithCovarianceStamped:message")
+    ref = msgs["/oitrack/pose"]
+    assert np.array_equal(t, [m.log_time_ns for m in ref])
+    stamp_ns = fields(pose, "header.stamp.sec", "header.stamp.nanosec").astype(np.int64)
+    assert np.array_equal(stamp_ns[:, 0] * 10**9 + stamp_ns[:, 1], t)
+    axes = [f"pose.pose.{v}.{a}" for v, ax in (("position", "xyz"), ("orientation", "xyzw")) for a in ax]
+    got = fields(pose, *axes)
+    want = np.array([[m.ros_msg.pose.pose.position.x, m.ros_msg.pose.pose.position.y, m.ros_msg.pose.pose.position.z,
+                      m.ros_msg.pose.pose.orientation.x, m.ros_msg.pose.pose.orientation.y,
+                      m.ros_msg.pose.pose.orientation.z, m.ros_msg.pose.pose.orientation.w] for m in ref])
+    assert np.array_equal(got, want)  # the same doubles
+    tum = np.loadtxt(exported["tum"])
+    assert np.abs(got - tum[:, 1:]).max() < 0.6e-9 and np.abs(t * 1e-9 - tum[:, 0]).max() < 0.6e-6
+    cov = pose.field("pose").field("covariance")
+    assert cov[len(ref) - 1].as_py() == list(ref[-1].ros_msg.pose.covariance)
+    assert set(pose.field("header").field("frame_id").to_pylist()) == {"camera0"}
+
+    # IMU: sensor_msgs/msg/Imu is decoded semantically into six scalar series (gyroscope, accelerometer),
+    # the frame id into a CoordinateFrame; the covariances are left out.
+    t, scalars = rerun_column(rerun_chunks, "/oitrack/imu", "Scalars:scalars", per_row=6)
+    dec = _core.decode(exported["stream"].read_bytes(), len(rail_scenario.rig["cameras"]))
+    assert np.abs(t * 1e-9 - np.asarray(dec["imu_t"])).max() < 1e-9
+    imu = np.asarray(scalars.flatten()).reshape(-1, 6)
+    assert np.array_equal(imu[:, :3], dec["imu_gyro"] * rail_scenario.rig["imu"]["gyro_scale"])
+    assert np.array_equal(imu[:, 3:], dec["imu_accel"] * rail_scenario.rig["imu"]["accel_scale"])
+    _, frame = rerun_column(rerun_chunks, "/oitrack/imu", "CoordinateFrame:frame")
+    assert set(frame.to_pylist()) == {mcapio.IMU_FRAME}
+    names = {n for c in rerun_chunks if c.entity_path == "/oitrack/imu" and c.is_static
+             and "SeriesLines:names" in c.to_record_batch().schema.names
+             for n in c.to_record_batch().column("SeriesLines:names").flatten().to_pylist()}
+    assert names == {f"{s}/{a}" for s in ("gyroscope", "accelerometer") for a in "xyz"}
+
+    # oitrack_msgs: reflected too. Status words pose by pose, blobs frame by frame, every raw chunk.
+    _, status = rerun_column(rerun_chunks, "/oitrack/pose_status", "oitrack_msgs.msg.PoseStatus:message")
+    assert status.field("name").to_pylist() == [line.split()[1] for line in exported["status"].read_text().splitlines()]
+    _, blobs = rerun_column(rerun_chunks, "/oitrack/blobs", "oitrack_msgs.msg.Blobs:message")
+    assert blobs.field("x").to_pylist() == [list(m.ros_msg.x) for m in msgs["/oitrack/blobs"]]
+    assert blobs.field("camera").to_pylist() == [list(m.ros_msg.camera) for m in msgs["/oitrack/blobs"]]
+    _, raw = rerun_column(rerun_chunks, "/oitrack/raw", "oitrack_msgs.msg.RawChunk:message")
+    chunks = [bytes(b) for b in raw.field("data").to_pylist()]
+    # Raw chunks can share a log time (several per IMU frame): compare them as a multiset.
+    assert sorted(chunks) == sorted(bytes(m.ros_msg.data) for m in msgs["/oitrack/raw"])
+    assert sum(map(len, chunks)) == exported["stream"].stat().st_size
+
+    # The rig attachment.
+    att = [c.to_record_batch() for c in rerun_chunks if c.entity_path == "/__mcap_attachments"]
+    assert len(att) == 1 and bytes(att[0].column("data").flatten()[0].as_py()) == exported["rig"].read_bytes()
 
 
 def test_pose_covariance_per_error_definition(rail_scenario: Any) -> None:
