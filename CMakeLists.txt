@@ -45,7 +45,8 @@ add_library(oitrack_core STATIC
   cpp/src/optical/triangulation.cpp
   cpp/src/calibration/gravity.cpp
   cpp/src/optical/tool_design.cpp
-  cpp/src/optical/absolute_orientation.cpp)
+  cpp/src/optical/absolute_orientation.cpp
+  cpp/src/filter/tracker_stats.cpp)
 add_library(oitrack::core ALIAS oitrack_core)
 target_include_directories(oitrack_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>

@@ -14,7 +14,8 @@
 #include <vector>
 
 #include "oitrack/filter/indirect_ekf.hpp"
-#include "oitrack/filter/kalman.hpp"
+#include "oitrack/filter/marker_filter.hpp"
+#include "oitrack/filter/nominal_propagation.hpp"
 #include "oitrack/filter/mekf.hpp"
 #include "oitrack/filter/riekf.hpp"
 

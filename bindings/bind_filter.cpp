@@ -423,7 +423,7 @@ void wrap_filter(py::module_& m) {
             at[k] = a.t;
             am[k] = a.marker;
             ac[k] = a.camera;
-            as[k] = a.source;
+            as[k] = static_cast<std::int32_t>(a.source);
             apx[2 * k] = a.px.x();
             apx[2 * k + 1] = a.px.y();
           }

@@ -8,11 +8,13 @@
 #include <cstring>
 #include <limits>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
 #include "bindings.hpp"
 #include "oitrack/io/crc16.hpp"
+#include "oitrack/io/frame_scan.hpp"
 #include "oitrack/io/tum.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/io/wire_encoder.hpp"
@@ -273,6 +275,17 @@ void wrap_io(py::module_& m) {
       "One wire-protocol frame (io/wire_encoder.hpp, the firmware's encoder): sync, type, length, seq, t_us, "
       "payload, CRC-16/CCITT-FALSE. Used by the device emulator.");
 
+  m.def(
+      "scan_frames",
+      [](const py::object& data) {
+        const ByteView v = byte_view(data, "scan_frames: data");
+        std::vector<std::tuple<std::size_t, std::size_t, int, int, std::uint32_t>> spans;
+        scan_frames(v.data, v.size, [&](const FrameSpan& f) { spans.emplace_back(f.start, f.end, f.type, f.seq, f.t_us); });
+        return spans;
+      },
+      py::arg("data"),
+      "The CRC-valid frames of a whole byte stream, in order, whatever their type or payload (io/frame_scan.hpp, "
+      "the decoder's framing): a list of (start, end, type, seq, t_us), data[start:end] being the frame.");
   m.def("decode", &decode, py::arg("data"), py::arg("n_cameras"),
         "Decode a wire-protocol byte stream (wire-protocol.md) for a rig with n_cameras cameras.\n\n"
         "Returns a dict of numpy arrays: imu_t (n,) s, imu_seq, imu_gyro and imu_accel (n, 3) int16 counts; "

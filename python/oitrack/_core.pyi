@@ -7,7 +7,7 @@ import enum
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BroadConfig', 'CorrectionSource', 'DecoderStats', 'EstimatorKind', 'FLAG_BATCH_REJECTED', 'FLAG_COASTING', 'FLAG_CORRECTED', 'FLAG_DIVERGED', 'FLAG_JUST_INITIALISED', 'FLAG_LATE_CORRECTION', 'FLAG_LOST', 'FLAG_REINITIALISED', 'FilterHealth', 'FrameCounts', 'FrameOutcome', 'GravityBias', 'HandheldParams', 'Occlusion', 'PoseStatus', 'RailParams', 'ReplayColumns', 'ReplayStats', 'ScenarioConfig', 'SinusoidParams', 'StaticParams', 'StatusReason', 'StreamDecoder', 'TrackerOptions', 'TrackerStats', 'broad_to_stream', 'calibrate_mono_images', 'calibrate_points', 'calibrate_points_stereo', 'calibrate_sensor_unit', 'calibrate_stereo_images', 'calibration_flags', 'camera_project', 'check_tool_design', 'crc16', 'decode', 'encode_frame', 'estimate_gravity', 'estimate_gravity_and_bias', 'estimator_name', 'find_chessboard', 'format_tum', 'pair_images', 'read_target', 'read_tum', 'replay', 'rig_validate', 'sim_default_rig', 'simulate', 'triangulate_dlt', 'typical_working_distance', 'umeyama', 'write_tum']
+__all__: list[str] = ['BroadConfig', 'CorrectionSource', 'DecoderStats', 'EstimatorKind', 'FLAG_BATCH_REJECTED', 'FLAG_COASTING', 'FLAG_CORRECTED', 'FLAG_DIVERGED', 'FLAG_JUST_INITIALISED', 'FLAG_LATE_CORRECTION', 'FLAG_LOST', 'FLAG_REINITIALISED', 'FilterHealth', 'FrameCounts', 'FrameOutcome', 'GravityBias', 'HandheldParams', 'Occlusion', 'PoseStatus', 'RailParams', 'ReplayColumns', 'ReplayStats', 'ScenarioConfig', 'SinusoidParams', 'StaticParams', 'StatusReason', 'StreamDecoder', 'TrackerOptions', 'TrackerStats', 'broad_to_stream', 'calibrate_mono_images', 'calibrate_points', 'calibrate_points_stereo', 'calibrate_sensor_unit', 'calibrate_stereo_images', 'calibration_flags', 'camera_project', 'check_tool_design', 'crc16', 'decode', 'encode_frame', 'estimate_gravity', 'estimate_gravity_and_bias', 'estimator_name', 'find_chessboard', 'format_tum', 'pair_images', 'read_target', 'read_tum', 'replay', 'rig_validate', 'scan_frames', 'sim_default_rig', 'simulate', 'triangulate_dlt', 'typical_working_distance', 'umeyama', 'write_tum']
 class FrameCounts:
     """
     Frames by type (io/wire_decoder.hpp FrameCounts), read-only.
@@ -2445,6 +2445,10 @@ def replay(rig_json: str, data: typing.Any, options: TrackerOptions = ..., recor
 def rig_validate(text: str, where: str = 'rig') -> str:
     """
     Parse and validate a rig file's JSON text (rig-file.md); returns the normalised JSON. Raises ValueError naming the key.
+    """
+def scan_frames(data: typing.Any) -> list[tuple[int, int, int, int, int]]:
+    """
+    The CRC-valid frames of a whole byte stream, in order, whatever their type or payload (io/frame_scan.hpp, the decoder's framing): a list of (start, end, type, seq, t_us), data[start:end] being the frame.
     """
 def sim_default_rig(imu_rate: typing.SupportsFloat | typing.SupportsIndex = 250.0, camera_rate: typing.SupportsFloat | typing.SupportsIndex = 25.0) -> str:
     """

@@ -56,7 +56,6 @@ import random
 import select
 import signal
 import stat
-import struct
 import sys
 import tempfile
 import termios
@@ -105,21 +104,10 @@ class WireFrame:
 
 
 def scan_frames(data: bytes) -> Iterator[WireFrame]:
-    """CRC-valid frames of a complete byte stream, in order (damaged bytes are skipped
-    like the decoder does: resume after the first sync byte of a bad candidate)."""
-    n = len(data)
-    pos = data.find(SYNC)
-    while 0 <= pos and pos + HEADER + 2 <= n:
-        length = data[pos + 3]
-        end = pos + HEADER + length + 2
-        if end <= n:
-            (crc,) = struct.unpack_from("<H", data, end - 2)
-            if crc16(data[pos + 2 : end - 2]) == crc:
-                ftype, _, seq, t_us = struct.unpack_from("<BBHI", data, pos + 2)
-                yield WireFrame(pos, end, ftype, seq, t_us)
-                pos = data.find(SYNC, end)
-                continue
-        pos = data.find(SYNC, pos + 1)
+    """CRC-valid frames of a complete byte stream, in order, by the C++ decoder's framing
+    (damaged bytes are skipped as it does: resume after the first sync byte of a bad candidate)."""
+    for start, end, ftype, seq, t_us in _core.scan_frames(data):
+        yield WireFrame(start, end, ftype, seq, t_us)
 
 
 @dataclass

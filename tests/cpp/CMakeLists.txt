@@ -14,7 +14,7 @@ set(OITRACK_TESTS_CORE
   test_geometry test_camera test_rig test_rig_fuzz
   test_crc test_wire_protocol test_tum
   test_sim
-  test_triangulation test_absolute_orientation test_calibration)
+  test_triangulation test_absolute_orientation test_calibration test_rest_detector)
 # The identification goes with the filters: the tracker includes it, so its
 # front-end cost is paid there once.
 set(OITRACK_TESTS_FILTER

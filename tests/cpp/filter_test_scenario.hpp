@@ -13,7 +13,7 @@
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "oitrack/filter/indirect_ekf.hpp"
-#include "oitrack/filter/kalman.hpp"
+#include "oitrack/filter/marker_filter.hpp"
 #include "oitrack/filter/mekf.hpp"
 #include "oitrack/filter/riekf.hpp"
 

@@ -1,7 +1,8 @@
 // The RIEKF core (filter/riekf.hpp) and the shared Kalman pieces
-// (filter/kalman.hpp): Jacobians against finite differences of the true
-// nonlinear system, exact discretisation, update algebra, covariance
-// health, invariance, NEES consistency and convergence against the MEKF.
+// (filter/marker_filter.hpp and the headers it names): Jacobians against
+// finite differences of the true nonlinear system, exact discretisation,
+// update algebra, covariance health, invariance, NEES consistency and
+// convergence against the MEKF.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -11,7 +12,8 @@
 #include <vector>
 
 #include "filter_test_scenario.hpp"
-#include "oitrack/filter/kalman.hpp"
+#include "oitrack/filter/marker_filter.hpp"
+#include "oitrack/filter/nominal_propagation.hpp"
 #include "oitrack/filter/mekf.hpp"
 #include "oitrack/filter/riekf.hpp"
 

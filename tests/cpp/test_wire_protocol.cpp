@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "oitrack/io/crc16.hpp"
+#include "oitrack/io/frame_scan.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/io/wire_encoder.hpp"
 
@@ -479,6 +480,62 @@ TEST(WireDecoder, ResumesAtByteAfterDiscardedSync) {
   EXPECT_EQ(got[0].seq, 9);
   EXPECT_EQ(st.crc_errors, 1u);
   EXPECT_EQ(st.garbage_bytes, outer.size() - inner.size());
+}
+
+TEST(FrameScan, FindsTheDecodersFramesInGarbageAndFalseSyncs) {
+  // The same streams as RandomGarbageNeverLetsBadFrameThroughAndResyncs: the
+  // spans scan_frames finds are exactly the frames the decoder emits, and
+  // their bytes are the encoder's.
+  Rng r(6);
+  for (int trial = 0; trial < 50; ++trial) {
+    Builder b(2);
+    Bytes bytes;
+    std::vector<std::pair<std::size_t, std::size_t>> where;
+    for (int i = 0; i < 30; ++i) {
+      const std::size_t n = r(3) == 0 ? 0 : r(300);
+      for (std::size_t k = 0; k < n; ++k) bytes.push_back(r(30) == 0 ? 0xA5 : r(30) == 0 ? 0x5A : r.byte());
+      if (n > 0 && r(3) == 0) bytes.insert(bytes.end(), {0xA5, 0x5A, static_cast<std::uint8_t>(1 + r(4)), r.byte()});
+      const std::size_t before = b.bytes().size();
+      if (i % 5 == 4)
+        b.camera(4000 * i, random_camera(r, 2));
+      else
+        b.imu(4000 * i, random_imu(r));
+      where.emplace_back(bytes.size(), bytes.size() + b.bytes().size() - before);
+      bytes.insert(bytes.end(), b.bytes().begin() + static_cast<std::ptrdiff_t>(before), b.bytes().end());
+    }
+    std::vector<FrameSpan> spans;
+    scan_frames(bytes.data(), bytes.size(), [&](const FrameSpan& f) { spans.push_back(f); });
+    ASSERT_EQ(spans.size(), b.expect.size()) << "trial " << trial;
+    for (std::size_t k = 0; k < spans.size(); ++k) {
+      EXPECT_EQ(spans[k].start, where[k].first);
+      EXPECT_EQ(spans[k].end, where[k].second);
+      EXPECT_EQ(spans[k].type, b.expect[k].raw_type);
+      EXPECT_EQ(spans[k].seq, b.expect[k].seq);
+      EXPECT_EQ(spans[k].t_us, b.expect[k].t_us);
+    }
+  }
+}
+
+TEST(FrameScan, ResumesAtTheByteAfterABadCandidateAndKeepsUnknownTypes) {
+  Bytes inner = encoded_frame(0x7E, 3, 42, Bytes(5, 0x22));  // a type v1 does not know: still a frame
+  Bytes outer = encoded_frame(kText, 0, 5000, inner);
+  std::vector<FrameSpan> spans;
+  auto scan = [&](const Bytes& b) {
+    spans.clear();
+    scan_frames(b.data(), b.size(), [&](const FrameSpan& f) { spans.push_back(f); });
+  };
+  scan(outer);
+  ASSERT_EQ(spans.size(), 1u);
+  EXPECT_EQ(spans[0].type, kText);
+  EXPECT_EQ(spans[0].end, outer.size());
+  outer.back() ^= 0x40;  // the outer CRC broken: the inner frame is found
+  scan(outer);
+  ASSERT_EQ(spans.size(), 1u);
+  EXPECT_EQ(spans[0].type, 0x7E);
+  EXPECT_EQ(spans[0].start, kHeaderSize);
+  EXPECT_EQ(spans[0].end - spans[0].start, inner.size());
+  scan(Bytes(outer.begin(), outer.begin() + 5));  // truncated: nothing
+  EXPECT_TRUE(spans.empty());
 }
 
 TEST(WireDecoder, LongGarbageNeverStalls) {

@@ -32,19 +32,17 @@ GravityEstimate estimate_gravity_detailed(const Rig& rig, const std::vector<ImuS
                 "); keep all markers in view of both cameras while at rest.");
 
   // IMU samples over the identified span.
-  std::vector<Vec3> gy, ac;
+  RestWindow w;
+  w.reserve(imu.size());
   const double half = 0.5 / std::max(rig.imu.rate_hz, 1.0);
-  for (const ImuSample& s : imu) {
-    if (s.t < t0 - half || s.t > t1 + half) continue;
-    gy.push_back(s.gyro);
-    ac.push_back(s.accel);
-  }
-  est.imu_used = static_cast<int>(gy.size());
+  for (const ImuSample& s : imu)
+    if (s.t >= t0 - half && s.t <= t1 + half) w.push(s, std::numeric_limits<double>::infinity());
+  est.imu_used = w.size();
   est.duration = t1 - t0;
   if (est.duration < opt.min_duration_s)
     throw Error("estimate_gravity: the identified camera frames span " + fmt_g(est.duration) + " s; record at least " +
                 fmt_g(opt.min_duration_s) + " s with the sensor unit still and the markers in view.");
-  OITRACK_CHECK(gy.size() >= 10, "estimate_gravity: only " + std::to_string(gy.size()) +
+  OITRACK_CHECK(w.size() >= 10, "estimate_gravity: only " + std::to_string(w.size()) +
                                      " IMU samples fall within the identified camera frames; are the IMU and camera "
                                      "timestamps on the same clock?");
 
@@ -54,14 +52,19 @@ GravityEstimate estimate_gravity_detailed(const Rig& rig, const std::vector<ImuS
     rate = static_cast<double>(imu.size() - 1) / (imu.back().t - imu.front().t);
   const double sg = detail::sample_sigma(rig.imu.gyro_noise, rig.imu.gyro_scale, rate);
   const double sa = detail::sample_sigma(rig.imu.accel_noise, rig.imu.accel_scale, rate);
-  est.gyro_limit = opt.noise_factor * sg + 2e-3;  // + 0.1 °/s for bias drift over the period
-  est.accel_limit = opt.noise_factor * sa + 0.02;
-  est.gyro_std = detail::max_axis_std(gy, &est.mean_gyro_B);
-  est.accel_std = detail::max_axis_std(ac, &est.mean_accel_B);
-  if (est.gyro_std > est.gyro_limit)
+  RestLimits lim;
+  lim.gyro_std = est.gyro_limit = opt.noise_factor * sg + 2e-3;  // + 0.1 °/s for bias drift over the period
+  lim.accel_std = est.accel_limit = opt.noise_factor * sa + 0.02;
+  lim.min_norm = opt.min_norm;
+  lim.max_norm = opt.max_norm;
+  est.mean_gyro_B = w.mean_gyro();
+  est.mean_accel_B = w.mean_accel();
+  est.gyro_std = w.std_gyro().maxCoeff();
+  est.accel_std = w.std_accel().maxCoeff();
+  if (!lim.still(w.std_gyro(), Vec3::Zero()))
     throw Error("estimate_gravity: the sensor unit was not at rest: the gyro scatters by " + fmt_g(est.gyro_std) +
                 " rad/s (limit " + fmt_g(est.gyro_limit) + " rad/s from imu.gyro_noise); hold it still (on a table) while recording.");
-  if (est.accel_std > est.accel_limit)
+  if (!lim.still(Vec3::Zero(), w.std_accel()))
     throw Error("estimate_gravity: the sensor unit was not at rest: the accelerometer scatters by " +
                 fmt_g(est.accel_std) + " m/s² (limit " + fmt_g(est.accel_limit) +
                 " m/s² from imu.accel_noise); hold it still (on a table) while recording.");
@@ -88,7 +91,7 @@ GravityEstimate estimate_gravity_detailed(const Rig& rig, const std::vector<ImuS
 
   est.gravity_C = -(est.q * (est.mean_accel_B - opt.accel_bias_B));
   const double n = est.gravity_C.norm();
-  if (!(n >= opt.min_norm && n <= opt.max_norm))
+  if (!lim.gravity_like(est.gravity_C))
     throw Error("estimate_gravity: the mean specific force is " + fmt_g(n) + " m/s², not gravity (" +
                 fmt_g(opt.min_norm) + "–" + fmt_g(opt.max_norm) + "); check imu.accel_scale and the accelerometer bias.");
   return est;

@@ -1,6 +1,8 @@
 // The sensor-unit calibration (calibration/sensor_unit.hpp).
 #include "oitrack/calibration/sensor_unit.hpp"
 
+#include "oitrack/model/projection.hpp"
+
 namespace oitrack {
 
 SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::vector<ImuSample>& imu,
@@ -66,12 +68,13 @@ SensorUnitCalibration calibrate_sensor_unit(const Rig& rig, const std::vector<Im
       for (const FrameData& f : fd) {
         const Mat3 R = f.q.toRotationMatrix();
         for (const MarkerObs& o : f.obs) {
-          const Extrinsic& e = rm.extrinsics[static_cast<std::size_t>(o.camera)];
-          const Vec3 X = e.apply(f.p + R * rm.markers[static_cast<std::size_t>(o.marker)]);
+          const std::size_t c = static_cast<std::size_t>(o.camera);
           Vec2 px;
-          Mat23 Jp;
-          if (!rm.cameras[static_cast<std::size_t>(o.camera)].project(X, &px, &Jp)) continue;
-          const Mat23 J = Jp * e.R * R;
+          Mat23 JX;
+          if (!project_point(rm.cameras[c], rm.extrinsics[c], f.p + R * rm.markers[static_cast<std::size_t>(o.marker)],
+                             &px, &JX))
+            continue;
+          const Mat23 J = JX * R;
           H[static_cast<std::size_t>(o.marker)] += J.transpose() * J;
           g[static_cast<std::size_t>(o.marker)] += J.transpose() * (o.px - px);
         }

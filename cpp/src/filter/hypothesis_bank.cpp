@@ -72,18 +72,18 @@ void Tracker::seed_hypothesis(const Tracker& parent, int candidate, double t) {
   rest_bw_sigma_ = parent.rest_bw_sigma_;
   // The parent's inputs (the states will be this hypothesis' own) and the
   // camera frames after t that it has not processed yet.
-  head_ = 0;
-  n_hist_ = std::min(parent.n_hist_, static_cast<int>(hist_.size()));
-  for (int j = 0; j < n_hist_; ++j) {
-    const Entry& src = parent.hist_at(parent.n_hist_ - n_hist_ + j);
-    Entry& e = hist_at(j);
+  const int n = std::min(parent.hist_.size(), static_cast<int>(hist_.capacity()));
+  hist_.reset_to(n);
+  for (int j = 0; j < n; ++j) {
+    const Entry& src = parent.hist_[parent.hist_.size() - n + j];
+    Entry& e = hist_[j];
     e.t = src.t;
     e.u = src.u;
     e.has_state = false;
     e.flags = 0;
   }
-  for (int k = 0; k < parent.n_events_; ++k) {
-    const CamEvent& ev = parent.events_[static_cast<std::size_t>(parent.order_[static_cast<std::size_t>(k)])];
+  for (int k = 0; k < parent.events_.size(); ++k) {
+    const CamEvent& ev = parent.events_[k];
     if (ev.b.t > t) insert_event(ev.b, ev.offset_used);
   }
   // Start from the parent's biases and calibration when it had a plausible track.
@@ -145,8 +145,8 @@ void Tracker::adopt(const Tracker& h) {
   }
   unapply_events_after(t);
   // The newest sample carries the adopted state: its pose is written now.
-  if (n_hist_ > 0 && hist_at(n_hist_ - 1).t == t) {
-    Entry& e = hist_at(n_hist_ - 1);
+  if (hist_.size() > 0 && hist_.newest().t == t) {
+    Entry& e = hist_.newest();
     e.x = est_->state();
     e.P = est_->covariance();
     if (calib_on_) e.cal = *est_->calibration();

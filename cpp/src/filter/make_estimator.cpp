@@ -1,5 +1,5 @@
 // The one place that knows every concrete estimator: the tracker, the
-// bindings and oitrack-rt choose one by EstimatorKind (filter/tracker.hpp).
+// bindings and oitrack-rt choose one by EstimatorKind (filter/estimator_factory.hpp).
 #include <memory>
 #include <string>
 
@@ -8,7 +8,7 @@
 #include "oitrack/filter/mekf.hpp"
 #include "oitrack/filter/optical_only.hpp"
 #include "oitrack/filter/riekf.hpp"
-#include "oitrack/filter/tracker.hpp"
+#include "oitrack/filter/estimator_factory.hpp"
 
 namespace oitrack {
 

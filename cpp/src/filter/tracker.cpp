@@ -6,98 +6,9 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 
-#include "oitrack/filter/kalman.hpp"
+#include "oitrack/filter/covariance_kernels.hpp"
 
 namespace oitrack {
-
-std::string TrackerStats::summary() const {
-  auto u = [](std::uint64_t v) { return std::to_string(v); };
-  std::string s;
-  s.reserve(512);
-  s += "tracker: imu " + u(imu) + ", camera " + u(camera) + ", resolver " + u(resolver) + ", text " + u(text);
-  s += "; poses " + u(poses) + " (status OK " + u(status_ok) + ", COASTING " + u(status_coasting) + ", INVALID " +
-       u(status_invalid) + ")";
-  s += "; corrections " + u(corrections) + " with " + u(observations_used) + " observations";
-  if (nis_dof > 0) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%.2f", nis_sum / static_cast<double>(nis_dof));
-    s += " (NIS/dof " + std::string(b) + ")";
-  }
-  s += "; blobs rejected " + u(blobs_rejected) + ", ambiguous " + u(ambiguous) + ", NIS-removed " + u(nis_removed) +
-       ", batches rejected " + u(batches_rejected);
-  // A CAMERA frame read out after later IMU frames is normal (wire-protocol.md):
-  // only the frames that could not be used are problems.
-  s += "; camera frames applied at their exposure time " + u(camera_late + camera_pending);
-  if (camera_too_old) s += ", too old for the history (dropped) " + u(camera_too_old);
-  if (camera_overflow) s += ", dropped on a full camera ring " + u(camera_overflow);
-  if (imu_out_of_order) s += "; imu out of order " + u(imu_out_of_order);
-  if (imu_invalid) s += "; imu invalid " + u(imu_invalid);
-  s += "; init attempts " + u(init_attempts) + ", re-initialisations " + u(reinitialisations);
-  if (reinit_unexplained) s += " (" + u(reinit_unexplained) + " on blobs the prediction left unexplained)";
-  s += ", re-acquisitions " + u(reacquisitions) + ", divergences " + u(divergences);
-  if (clock_jumps) s += "; IMU clock jumps " + u(clock_jumps);
-  if (device_resets) s += "; device resets " + u(device_resets);
-  if (imu_saturated) s += "; IMU saturated samples " + u(imu_saturated);
-  if (imu_shocks) s += "; IMU shocks " + u(imu_shocks);
-  if (gravity_estimated) s += "; gravity estimated at rest";
-  if (hypothesis_banks) {
-    s += "; symmetric tool: " + u(hypothesis_banks) + " bank(s) of pose hypotheses, " + u(hypothesis_decisions) +
-         " decided by the motion";
-    if (std::isfinite(hypothesis_decision_s)) {
-      char b[48];
-      std::snprintf(b, sizeof b, " (the last after %.2f s)", hypothesis_decision_s);
-      s += b;
-    }
-  }
-  if (calib_time_offset || calib_imu_position) s += "; " + calibration_summary();
-  if (poses == 0 && camera > 0) s += "; no pose: " + no_pose_cause(0.0);
-  return s;
-}
-
-std::string TrackerStats::calibration_summary() const {
-  char b[256];
-  std::string s = "online calibration:";
-  if (calib_time_offset) {
-    std::snprintf(b, sizeof b, " camera time offset %+.2f ± %.2f ms (stamps − exposure, rig %+.2f ms)",
-                  1e3 * (rig_time_offset + calib[kCalT]), 1e3 * calib_sigma[kCalT], 1e3 * rig_time_offset);
-    s += b;
-  }
-  if (calib_imu_position) {
-    std::snprintf(b, sizeof b, "%s marker offset [%+.2f, %+.2f, %+.2f] ± [%.2f, %.2f, %.2f] mm (IMU frame)",
-                  calib_time_offset ? "," : "", 1e3 * calib[kCalB], 1e3 * calib[kCalB + 1], 1e3 * calib[kCalB + 2],
-                  1e3 * calib_sigma[kCalB], 1e3 * calib_sigma[kCalB + 1], 1e3 * calib_sigma[kCalB + 2]);
-    s += b;
-  }
-  return s;
-}
-
-std::string TrackerStats::no_pose_cause(double pixel_noise) const {
-  const std::uint64_t c[] = {id_fail_cameras, id_fail_markers, id_fail_ambiguous, id_fail_geometry, id_fail_residual};
-  int k = -1;
-  for (int i = 0; i < 5; ++i)
-    if (c[i] > 0 && (k < 0 || c[i] > c[k])) k = i;
-  char px[48] = "";
-  if (pixel_noise > 0.0) std::snprintf(px, sizeof px, " for pixel_noise %.3g px", pixel_noise);
-  std::string why;
-  switch (k) {
-    case 0: why = "the markers were seen in fewer than two cameras"; break;
-    case 1: why = "fewer than three markers were seen by two cameras (occluded, out of view, or too few LEDs lit)"; break;
-    case 2:
-      why = "ambiguous labelings: several poses of the tool fit the blobs equally well (a symmetric marker layout; "
-            "see `oitrack rig check`)";
-      if (hypothesis_banks > 0) why += "; a bank of pose hypotheses waits for a motion that tells them apart (a rotation not about the symmetry axis)";
-      break;
-    case 3: why = "no labeling of the blobs matches the rig's marker geometry (check `markers` and the stereo calibration)"; break;
-    case 4: why = std::string("the best labeling's reprojection residuals are above the gate") + px; break;
-    default:
-      if (identifications > 0 && gravity_estimated == false && !std::isfinite(init_time))
-        why = "waiting for the unit to rest (the rig has no gravity)";
-      else
-        why = "no CAMERA frame could be identified";
-  }
-  if (k >= 0) why += " (" + std::to_string(c[k]) + " of " + std::to_string(init_attempts) + " frames tried)";
-  return why;
-}
 
 Mat15 error_jacobian(const Estimator& est) {
   const NavState x = est.state();
@@ -187,15 +98,14 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(op
   const double imu_rate = opt.max_imu_rate_hz > 0.0 ? opt.max_imu_rate_hz : std::max(1000.0, 2.0 * rig.imu.rate_hz);
   const double cam_rate =
       opt.max_camera_rate_hz > 0.0 ? opt.max_camera_rate_hz : std::max(200.0, 2.0 * rig.camera.rate_hz);
-  hist_.resize(static_cast<std::size_t>(std::ceil(opt.history_s * imu_rate)) + 4);
-  events_.resize(static_cast<std::size_t>(std::ceil(opt.history_s * cam_rate)) + 8);
-  order_.resize(events_.size());
-  for (std::size_t k = 0; k < order_.size(); ++k) order_[k] = static_cast<int>(k);
+  hist_.reserve(static_cast<std::size_t>(std::ceil(opt.history_s * imu_rate)) + 4);
+  events_.reserve(static_cast<std::size_t>(std::ceil(opt.history_s * cam_rate)) + 8);
   if (!gravity_known_) {
-    rest_.resize(static_cast<std::size_t>(std::ceil(opt.rest_duration_s * imu_rate)) + 4);
+    rest_.reserve(static_cast<std::size_t>(std::ceil(opt.rest_duration_s * imu_rate)) + 4);
     const double rate = rig.imu.rate_hz;
-    rest_gyro_std_ = opt.rest_gyro_std > 0.0 ? opt.rest_gyro_std : std::max(3.0 * cfg_.gyro_noise * std::sqrt(rate), 0.005);
-    rest_accel_std_ =
+    rest_limits_.gyro_std =
+        opt.rest_gyro_std > 0.0 ? opt.rest_gyro_std : std::max(3.0 * cfg_.gyro_noise * std::sqrt(rate), 0.005);
+    rest_limits_.accel_std =
         opt.rest_accel_std > 0.0 ? opt.rest_accel_std : std::max(3.0 * cfg_.accel_noise * std::sqrt(rate), 0.05);
   }
 }
@@ -222,7 +132,7 @@ bool Tracker::push_imu(const ImuSample& u, Estimate* out) {
   if (bank_requested_) start_bank();
   if (n_bank_) update_bank();
   if (!taken || !initialized_) return false;
-  const Entry& h = hist_at(n_hist_ - 1);
+  const Entry& h = hist_.newest();
   if (!h.has_state) return false;
   if (out) fill_estimate(h, out);
   return true;
@@ -234,28 +144,22 @@ bool Tracker::ingest_imu(const ImuSample& u) {
     ++stats_.imu_invalid;
     return false;
   }
-  if (n_hist_ > 0 && !(u.t > hist_at(n_hist_ - 1).t)) {
+  if (hist_.size() > 0 && !(u.t > hist_.newest().t)) {
     ++stats_.imu_out_of_order;
     return false;
   }
   if (u.saturated) ++stats_.imu_saturated;
-  if (n_hist_ > 0 && u.t - hist_at(n_hist_ - 1).t > opt_.max_imu_gap_s) {
+  if (hist_.size() > 0 && u.t - hist_.newest().t > opt_.max_imu_gap_s) {
     // A forward jump of the IMU clock: never integrate across it.
     ++stats_.clock_jumps;
-    if (initialized_) enter_hold(status_reason::kClockJump, hist_at(n_hist_ - 1).t);
+    if (initialized_) enter_hold(status_reason::kClockJump, hist_.newest().t);
     clear_rings();
   }
-  // Append to the ring (the oldest entry falls out when it is full).
-  if (n_hist_ == static_cast<int>(hist_.size())) {
-    head_ = (head_ + 1) % static_cast<int>(hist_.size());
-    --n_hist_;
-  }
-  Entry& e = hist_at(n_hist_);
-  ++n_hist_;
+  Entry& e = hist_.push();  // the oldest entry falls out when the ring is full
   e.t = u.t;
   e.u = u;
-  if (n_hist_ > 1 && opt_.shock_jerk > 0.0) {
-    const ImuSample& prev = hist_at(n_hist_ - 2).u;
+  if (hist_.size() > 1 && opt_.shock_jerk > 0.0) {
+    const ImuSample& prev = hist_[hist_.size() - 2].u;
     if ((u.accel - prev.accel).norm() > opt_.shock_jerk * (u.t - prev.t)) {
       e.u.shock = true;
       ++stats_.imu_shocks;
@@ -265,7 +169,7 @@ bool Tracker::ingest_imu(const ImuSample& u) {
   e.flags = 0;
   prune_events();
 
-  int start = n_hist_ - 1;
+  int start = hist_.size() - 1;
   if (!initialized_ && !gravity_known_) {
     double t_init;
     if (rest_update(u, &t_init)) start = first_index_at_or_after(t_init);
@@ -292,21 +196,20 @@ void Tracker::ingest_camera(const BlobSet& stamped) {
   BlobSet bs = stamped;
   bs.t -= rig_.camera.time_offset + used;
   if (!std::isfinite(first_camera_t_)) first_camera_t_ = bs.t;
-  const double newest = n_hist_ > 0 ? hist_at(n_hist_ - 1).t : -std::numeric_limits<double>::infinity();
+  const double newest = hist_.size() > 0 ? hist_.newest().t : -std::numeric_limits<double>::infinity();
   if (bs.t > newest) {
     // Ahead of the IMU: wait until an IMU sample passes it.
-    if (insert_event(bs, used) >= 0) ++stats_.camera_pending;
+    insert_event(bs, used);
+    ++stats_.camera_pending;
     return;
   }
   // Late: rewind, apply, re-propagate.
-  const double oldest_ok = std::max(newest - opt_.history_s, hist_at(0).t);
+  const double oldest_ok = std::max(newest - opt_.history_s, hist_[0].t);
   if (bs.t < oldest_ok || (initialized_ && bs.t < anchor_t_)) {
     ++stats_.camera_too_old;
     return;
   }
-  const int ev = insert_event(bs, used);
-  if (ev < 0) return;
-  events_[static_cast<std::size_t>(ev)].late = true;
+  insert_event(bs, used).late = true;
   ++stats_.camera_late;
   ++stats_.rewinds;
   next_flags_ |= kLateCorrection;
@@ -314,8 +217,8 @@ void Tracker::ingest_camera(const BlobSet& stamped) {
     // The newest history entry at or before t_c that carries a state not
     // older than the last (re)initialisation; else the initialisation anchor.
     int k = -1;
-    for (int j = n_hist_ - 1; j >= 0; --j) {
-      const Entry& h = hist_at(j);
+    for (int j = hist_.size() - 1; j >= 0; --j) {
+      const Entry& h = hist_[j];
       if (h.t <= bs.t) {
         if (h.has_state && h.t >= anchor_t_) k = j;
         break;
@@ -323,7 +226,7 @@ void Tracker::ingest_camera(const BlobSet& stamped) {
     }
     double t0;
     if (k >= 0) {
-      const Entry& h = hist_at(k);
+      const Entry& h = hist_[k];
       est_->restore(h.x, h.P, h.t);
       if (calib_on_) est_->set_calibration(h.cal);
       restore_status(h.st, h.x);
@@ -336,7 +239,7 @@ void Tracker::ingest_camera(const BlobSet& stamped) {
       k = first_index_at_or_after(anchor_t_);
     }
     unapply_events_after(t0);
-    stats_.repropagated_samples += static_cast<std::uint64_t>(n_hist_ - k);
+    stats_.repropagated_samples += static_cast<std::uint64_t>(hist_.size() - k);
     forward_from(k);
   } else {
     forward_from(first_index_at_or_after(bs.t));
@@ -350,60 +253,39 @@ bool Tracker::take_warning(std::string* msg) {
   return true;
 }
 
-std::size_t Tracker::ring_index(int i) const {
-  const int n = static_cast<int>(hist_.size());
-  const int k = head_ + i;
-  return static_cast<std::size_t>(k >= n ? k - n : k);
-}
-
-int Tracker::first_index_at_or_after(double t) const {
-  int j = n_hist_;
-  while (j > 0 && hist_at(j - 1).t >= t) --j;
-  return j;
-}
-
-int Tracker::insert_event(const BlobSet& bs, double offset_used) {
-  if (n_events_ == static_cast<int>(events_.size())) {
-    // Full: drop the oldest (it is the least useful).
-    ++stats_.camera_overflow;
-    remove_event_at(0);
-  }
-  const int slot = order_[static_cast<std::size_t>(n_events_)];  // the first free slot
-  CamEvent& e = events_[static_cast<std::size_t>(slot)];
+Tracker::CamEvent& Tracker::insert_event(const BlobSet& bs, double offset_used) {
+  bool dropped = false;
+  CamEvent& e = events_.insert(bs.t, &dropped);  // full: the oldest (least useful) is dropped
+  if (dropped) ++stats_.camera_overflow;
   e.b = bs;
   e.offset_used = offset_used;
   e.applied = false;
   e.seen = false;
   e.late = false;
-  int pos = n_events_;
-  while (pos > 0 && events_[static_cast<std::size_t>(order_[static_cast<std::size_t>(pos - 1)])].b.t > bs.t) --pos;
-  for (int k = n_events_; k > pos; --k) order_[static_cast<std::size_t>(k)] = order_[static_cast<std::size_t>(k - 1)];
-  order_[static_cast<std::size_t>(pos)] = slot;
-  ++n_events_;
-  return slot;
+  return e;
 }
 
 void Tracker::prune_events() {
-  if (n_hist_ == 0) return;
-  const double newest = hist_at(n_hist_ - 1).t;
-  const double keep_from = std::max(newest - opt_.history_s, hist_at(0).t);
-  while (n_events_ > 0 && event(0).applied && event(0).b.t < keep_from) remove_event_at(0);
+  if (hist_.size() == 0) return;
+  const double newest = hist_.newest().t;
+  const double keep_from = std::max(newest - opt_.history_s, hist_[0].t);
+  while (events_.size() > 0 && events_[0].applied && events_[0].b.t < keep_from) events_.remove_at(0);
 }
 
 void Tracker::forward_from(int j0) {
   if (j0 < 0) j0 = 0;
   int ev = 0;
-  for (int j = j0; j < n_hist_; ++j) {
-    Entry& h = hist_at(j);
+  for (int j = j0; j < hist_.size(); ++j) {
+    Entry& h = hist_[j];
     ImuSample hold = h.u;
     if (j > 0) {
-      const Entry& prev = hist_at(j - 1);
+      const Entry& prev = hist_[j - 1];
       hold.gyro = 0.5 * (prev.u.gyro + h.u.gyro);
       hold.accel = 0.5 * (prev.u.accel + h.u.accel);
     }
     std::uint32_t flags = 0;
-    while (ev < n_events_ && event(ev).b.t <= h.t) {
-      CamEvent& e = event(ev);
+    while (ev < events_.size() && events_[ev].b.t <= h.t) {
+      CamEvent& e = events_[ev];
       if (!e.applied) {
         if (initialized_ && !hold_reason_) {
           const double dt = e.b.t - est_->time();
@@ -497,12 +379,9 @@ void Tracker::enter_hold(std::uint32_t reason, double t) {
 }
 
 void Tracker::clear_rings() {
-  n_hist_ = 0;
-  head_ = 0;
-  n_events_ = 0;
-  n_rest_ = 0;
-  rest_head_ = 0;
-  for (int k = 0; k < 3; ++k) sg_[k] = sg2_[k] = sa_[k] = sa2_[k] = 0.0;
+  hist_.clear();
+  events_.clear();
+  rest_.clear();
 }
 
 void Tracker::on_device_reset() {
@@ -514,8 +393,8 @@ void Tracker::on_device_reset() {
 }
 
 NavState Tracker::last_stored_finite(double t) const {
-  for (int j = n_hist_ - 1; j >= 0; --j) {
-    const Entry& h = hist_at(j);
+  for (int j = hist_.size() - 1; j >= 0; --j) {
+    const Entry& h = hist_[j];
     if (h.has_state && h.t < t && h.x.finite()) return h.x;
   }
   return last_good_.finite() ? last_good_ : anchor_x_;
@@ -541,7 +420,7 @@ int Tracker::cameras_seen(const MarkerObs* obs, int n) {
   return c;
 }
 
-bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, int source, std::uint32_t* flags, bool count,
+bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, CorrectionSource source, std::uint32_t* flags, bool count,
                         double nis_hint, int dof_hint) {
   const NavState before = est_->state();
   const Mat15 P_before = est_->covariance();
@@ -589,7 +468,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
     const Identification id = identify(e.b);
     if (id.ok && id.n_obs > 0) {
       if (count) ++stats_.identifications;
-      if (apply_correction(id.obs.data(), id.n_obs, t, 1, &flags, count, 0.0, 0)) {
+      if (apply_correction(id.obs.data(), id.n_obs, t, CorrectionSource::Identification, &flags, count, 0.0, 0)) {
         log_health(e, kId, FrameOutcome::Applied, id.n_obs, nullptr);
         return flags;
       }
@@ -612,7 +491,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       stats_.nis_removed += static_cast<std::uint64_t>(a.nis_removed);
     }
     if (a.n > 0) {
-      if (apply_correction(a.obs.data(), a.n, t, 0, &flags, count, a.nis, a.dof)) {
+      if (apply_correction(a.obs.data(), a.n, t, CorrectionSource::Tracking, &flags, count, a.nis, a.dof)) {
         log_health(e, CorrectionSource::Tracking, FrameOutcome::Applied, a.n, &a);
         return flags;
       }
@@ -681,7 +560,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   }
   if (count) ++stats_.identifications;
   if (!diverged_ && !hold_reason_ && consistent_with_prediction(id)) {
-    if (apply_correction(id.obs.data(), id.n_obs, t, 1, &flags, count, 0.0, 0)) {
+    if (apply_correction(id.obs.data(), id.n_obs, t, CorrectionSource::Identification, &flags, count, 0.0, 0)) {
       log_health(e, kId, FrameOutcome::Applied, id.n_obs, nullptr);
       if (count) ++stats_.reacquisitions;
       return flags;
@@ -863,7 +742,7 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
   anchor_st_ = status();
   // Frames after t were tried before; run them again on the new state.
   unapply_events_after(t);
-  log_obs(t, id.obs.data(), id.n_obs, 1);
+  log_obs(t, id.obs.data(), id.n_obs, CorrectionSource::Identification);
   *flags |= kCorrected;
 }
 
@@ -896,32 +775,12 @@ void Tracker::try_initialise(const BlobSet& b, std::uint32_t* flags, bool count)
 }
 
 bool Tracker::rest_update(const ImuSample& u, double* t_init) {
-  const int cap = static_cast<int>(rest_.size());
-  if (n_rest_ == cap) pop_rest();
-  rest_[static_cast<std::size_t>((rest_head_ + n_rest_) % cap)] = u;
-  ++n_rest_;
-  for (int k = 0; k < 3; ++k) {
-    sg_[k] += u.gyro[k];
-    sg2_[k] += u.gyro[k] * u.gyro[k];
-    sa_[k] += u.accel[k];
-    sa2_[k] += u.accel[k] * u.accel[k];
-  }
-  // Keep the window just over rest_duration_s.
-  while (n_rest_ > 2 && u.t - rest_[static_cast<std::size_t>((rest_head_ + 1) % cap)].t >= opt_.rest_duration_s)
-    pop_rest();
-  const double t0 = rest_[static_cast<std::size_t>(rest_head_)].t;
-  if (u.t - t0 < opt_.rest_duration_s * 0.999 || n_rest_ < 10) return false;
-  const double n = n_rest_;
-  Vec3 mg, ma;
-  for (int k = 0; k < 3; ++k) {
-    mg[k] = sg_[k] / n;
-    ma[k] = sa_[k] / n;
-    const double vg = std::max(sg2_[k] / n - mg[k] * mg[k], 0.0);
-    const double va = std::max(sa2_[k] / n - ma[k] * ma[k], 0.0);
-    if (std::sqrt(vg) > rest_gyro_std_ || std::sqrt(va) > rest_accel_std_) return false;
-  }
-  const double gn = ma.norm();
-  if (gn < 9.0 || gn > 10.6) return false;
+  rest_.push(u, opt_.rest_duration_s);  // the window just over rest_duration_s
+  const double t0 = rest_.t0();
+  if (u.t - t0 < opt_.rest_duration_s * 0.999 || rest_.size() < 10) return false;
+  if (!rest_limits_.still(rest_.std_gyro(), rest_.std_accel()) || !rest_limits_.gravity_like(rest_.mean_accel()))
+    return false;
+  const Vec3 mg = rest_.mean_gyro(), ma = rest_.mean_accel();
   // The identified poses in the window must agree (the unit did not move).
   if (!have_last_ident_ || last_ident_t() < t0) return false;
   const int ni = std::min(ident_head_, kIdentRing);
@@ -953,7 +812,7 @@ bool Tracker::rest_update(const ImuSample& u, double* t_init) {
   std::uint32_t flags = 0;
   // Initialise at the identified frame when the history still holds the IMU
   // samples after it; otherwise at the newest sample (the unit is at rest).
-  const double t_at = (ti >= hist_at(0).t) ? ti : u.t;
+  const double t_at = (ti >= hist_[0].t) ? ti : u.t;
   initialise_from(last_ident_, t_at, false, &flags);
   initialized_ = true;
   stats_.init_time = t_at;
@@ -962,25 +821,13 @@ bool Tracker::rest_update(const ImuSample& u, double* t_init) {
   return true;
 }
 
-void Tracker::pop_rest() {
-  const ImuSample& o = rest_[static_cast<std::size_t>(rest_head_)];
-  for (int k = 0; k < 3; ++k) {
-    sg_[k] -= o.gyro[k];
-    sg2_[k] -= o.gyro[k] * o.gyro[k];
-    sa_[k] -= o.accel[k];
-    sa2_[k] -= o.accel[k] * o.accel[k];
-  }
-  rest_head_ = (rest_head_ + 1) % static_cast<int>(rest_.size());
-  --n_rest_;
-}
-
 Identification Tracker::identify(const BlobSet& b) const {
   IdentifyOptions io;
-  if (gravity_known_ && n_hist_ > 0) {
+  if (gravity_known_ && hist_.size() > 0) {
     Vec3 a = Vec3::Zero();
     int n = 0;
-    for (int j = n_hist_ - 1; j >= 0 && n < 8; --j) {
-      const Entry& h = hist_at(j);
+    for (int j = hist_.size() - 1; j >= 0 && n < 8; --j) {
+      const Entry& h = hist_[j];
       if (h.t > b.t + 0.02) continue;
       if (h.t < b.t - 0.05) break;
       a += h.u.accel;

@@ -3,6 +3,8 @@
 
 #include <Eigen/SVD>
 
+#include "oitrack/model/projection.hpp"
+
 namespace oitrack {
 
 namespace {
@@ -90,10 +92,10 @@ ToolDesignReport check_tool_design(const Rig& rig, double distance_m) {
   int views = 0;
   for (int c = 0; c < rig.n_cameras(); ++c) {
     Vec2 px;
-    Mat23 J;
-    const Extrinsic& e = rig.extrinsics[static_cast<std::size_t>(c)];
-    if (!rig.cameras[static_cast<std::size_t>(c)].project(e.apply(P), &px, &J)) continue;
-    const Mat23 JR = J * e.R;
+    Mat23 JR;
+    if (!project_point(rig.cameras[static_cast<std::size_t>(c)], rig.extrinsics[static_cast<std::size_t>(c)], P, &px,
+                       &JR))
+      continue;
     H += JR.transpose() * JR;
     ++views;
   }

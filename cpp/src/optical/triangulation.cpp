@@ -2,6 +2,8 @@
 // the full camera model.
 #include "oitrack/optical/triangulation.hpp"
 
+#include "oitrack/model/projection.hpp"
+
 namespace oitrack {
 
 Vec3 triangulate_dlt(const Mat34* P, const Vec2* x, int n) {
@@ -35,14 +37,12 @@ bool triangulation_residuals(const Rig& rig, const MarkerObs* obs, const int* us
   if (J) J->resize(2 * n, 3);
   for (int k = 0; k < n; ++k) {
     const MarkerObs& o = obs[use[k]];
-    const Extrinsic& e = rig.extrinsics[static_cast<std::size_t>(o.camera)];
-    const Camera& cam = rig.cameras[static_cast<std::size_t>(o.camera)];
-    const Vec3 Xc = e.apply(X);
+    const std::size_t c = static_cast<std::size_t>(o.camera);
     Vec2 px;
-    Mat23 Jp;
-    if (!cam.project(Xc, &px, J ? &Jp : nullptr)) return false;
+    Mat23 Jx;
+    if (!project_point(rig.cameras[c], rig.extrinsics[c], X, &px, J ? &Jx : nullptr)) return false;
     r->segment<2>(2 * k) = o.px - px;
-    if (J) J->middleRows<2>(2 * k) = Jp * e.R;
+    if (J) J->middleRows<2>(2 * k) = Jx;
   }
   return true;
 }

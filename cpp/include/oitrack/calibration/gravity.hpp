@@ -22,6 +22,7 @@
 
 #include "oitrack/error.hpp"
 #include "oitrack/model/measurement.hpp"
+#include "oitrack/model/rest_detector.hpp"
 #include "oitrack/model/rig.hpp"
 #include "oitrack/optical/identification.hpp"
 
@@ -63,17 +64,6 @@ inline std::string fmt_g(double x) {
 /// sampled at `rate`, plus the quantisation of one count `scale`.
 inline double sample_sigma(double noise, double scale, double rate) {
   return std::hypot(noise * std::sqrt(rate), scale / std::sqrt(12.0));
-}
-
-inline double max_axis_std(const std::vector<Vec3>& v, Vec3* mean) {
-  Vec3 m = Vec3::Zero();
-  for (const Vec3& x : v) m += x;
-  m /= static_cast<double>(v.size());
-  Vec3 var = Vec3::Zero();
-  for (const Vec3& x : v) var += (x - m).cwiseAbs2();
-  var /= std::max<double>(1.0, static_cast<double>(v.size()) - 1.0);
-  if (mean) *mean = m;
-  return std::sqrt(var.maxCoeff());
 }
 
 /// Chordal mean of attitudes (all in one hemisphere of the first).

@@ -16,8 +16,8 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 
-#include "oitrack/filter/kalman.hpp"
 #include "oitrack/filter/online_calibration.hpp"
+#include "oitrack/filter/scalar_batch.hpp"
 #include "oitrack/filter/state.hpp"
 
 namespace oitrack {

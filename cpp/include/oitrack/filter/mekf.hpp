@@ -28,7 +28,8 @@
 //   â_b ← â_b + c_a, ω̂_b ← ω̂_b + c_ω.
 // As usual for the MEKF, the covariance is not reset after the attitude update
 // (the reset Jacobian is I to first order).
-#include "oitrack/filter/kalman.hpp"
+#include "oitrack/filter/marker_filter.hpp"
+#include "oitrack/filter/nominal_propagation.hpp"
 
 namespace oitrack {
 
@@ -201,7 +202,7 @@ struct Model {
     NavState x;
     x.p = truth.p + de.segment<3>(kP);
     x.v = truth.v + de.segment<3>(kV);
-    x.q = (truth.q * kalman::quat_from_vec(0.5 * de.segment<3>(kQ))).normalized();
+    x.q = (truth.q * quat_from_vec(0.5 * de.segment<3>(kQ))).normalized();
     x.ba = truth.ba + de.segment<3>(kBA);
     x.bw = truth.bw + de.segment<3>(kBW);
     return x;
@@ -211,7 +212,7 @@ struct Model {
     Vec15 e;
     e.segment<3>(kP) = est.p - truth.p;
     e.segment<3>(kV) = est.v - truth.v;
-    e.segment<3>(kQ) = 2.0 * kalman::quat_vec_positive(truth.q.conjugate() * est.q);
+    e.segment<3>(kQ) = 2.0 * quat_vec_positive(truth.q.conjugate() * est.q);
     e.segment<3>(kBA) = est.ba - truth.ba;
     e.segment<3>(kBW) = est.bw - truth.bw;
     return e;

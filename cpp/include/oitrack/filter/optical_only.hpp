@@ -17,6 +17,7 @@
 
 #include "oitrack/error.hpp"
 #include "oitrack/filter/estimator.hpp"
+#include "oitrack/model/projection.hpp"
 #include "oitrack/optical/absolute_orientation.hpp"
 #include "oitrack/optical/triangulation.hpp"
 
@@ -45,15 +46,13 @@ class OpticalOnly final : public Estimator {
 
   bool predict_observation(int marker, int camera, Vec2* y, Mat2x15* H) const override {
     if (marker < 0 || marker >= rig_.n_markers() || camera < 0 || camera >= rig_.n_cameras()) return false;
-    const Extrinsic& e = rig_.extrinsics[static_cast<std::size_t>(camera)];
-    const Camera& cam = rig_.cameras[static_cast<std::size_t>(camera)];
     const Vec3 rm = x_.q * rig_.markers[static_cast<std::size_t>(marker)];
-    const Vec3 Xc = e.apply(x_.p + rm);
-    Mat23 J;
-    if (!cam.project(Xc, y, H ? &J : nullptr)) return false;
+    Mat23 JR;
+    if (!project_point(rig_.cameras[static_cast<std::size_t>(camera)], rig_.extrinsics[static_cast<std::size_t>(camera)],
+                       x_.p + rm, y, H ? &JR : nullptr))
+      return false;
     if (H) {
       H->setZero();
-      const Mat23 JR = J * e.R;
       H->block<2, 3>(0, kP) = JR;
       H->block<2, 3>(0, kQ) = -JR * skew(rm);
     }

@@ -36,7 +36,7 @@
 //   â_b ← â_b + R(q̂⁺)ᵀ c_a,  ω̂_b ← ω̂_b + R(q̂⁺)ᵀ c_ω.
 // The covariance update is the sequential scalar form of kalman::ScalarBatch
 // (algebraically the batch K = P Hᵀ S⁻¹; exactly symmetric, PD).
-#include "oitrack/filter/kalman.hpp"
+#include "oitrack/filter/marker_filter.hpp"
 
 namespace oitrack {
 
@@ -87,7 +87,7 @@ struct Model {
     const double dt = l.dt;
     x->p += x->v * dt + 0.5 * dt * dt * g + l.E.gamma_apply(2, l.a);
     x->v += dt * g + l.E.gamma_apply(1, l.a);
-    x->q = (kalman::rotvec_exp(dt * l.w) * x->q).normalized();
+    x->q = (rotvec_to_quat(dt * l.w) * x->q).normalized();
   }
 
   /// A (34)–(35).
@@ -269,7 +269,7 @@ struct Model {
     NavState x;
     x.p = truth.p + de.segment<3>(kP);
     x.v = truth.v + de.segment<3>(kV);
-    x.q = (kalman::quat_from_vec(de.segment<3>(kQ)) * truth.q).normalized();
+    x.q = (quat_from_vec(de.segment<3>(kQ)) * truth.q).normalized();
     const Mat3 Rt = truth.q.toRotationMatrix().transpose();
     x.ba = truth.ba + Rt * de.segment<3>(kBA);
     x.bw = truth.bw + Rt * de.segment<3>(kBW);
@@ -282,7 +282,7 @@ struct Model {
     const Mat3 R = truth.q.toRotationMatrix();
     e.segment<3>(kP) = est.p - truth.p;
     e.segment<3>(kV) = est.v - truth.v;
-    e.segment<3>(kQ) = kalman::quat_vec_positive(est.q * truth.q.conjugate());
+    e.segment<3>(kQ) = quat_vec_positive(est.q * truth.q.conjugate());
     e.segment<3>(kBA) = R * (est.ba - truth.ba);
     e.segment<3>(kBW) = R * (est.bw - truth.bw);
     return e;

@@ -98,189 +98,30 @@
 
 #include "oitrack/error.hpp"
 #include "oitrack/filter/association.hpp"
+#include "oitrack/filter/estimate.hpp"
 #include "oitrack/filter/estimator.hpp"
+#include "oitrack/filter/estimator_factory.hpp"
 #include "oitrack/filter/filter_health.hpp"
 #include "oitrack/filter/hypothesis_bank.hpp"
 #include "oitrack/filter/pose_status.hpp"
 #include "oitrack/filter/state.hpp"
+#include "oitrack/filter/state_history.hpp"
+#include "oitrack/filter/tracker_options.hpp"
+#include "oitrack/filter/tracker_stats.hpp"
 #include "oitrack/io/frame.hpp"
 #include "oitrack/model/measurement.hpp"
+#include "oitrack/model/rest_detector.hpp"
 #include "oitrack/model/rig.hpp"
 #include "oitrack/optical/identification.hpp"
 
 namespace oitrack {
-
-/// "riekf", "mekf", "indirect" (or "indirect_ekf", "iekf"), "optical" (or
-/// "optical_only"); anything else is an Error that names the choices.
-EstimatorKind parse_estimator_kind(const std::string& s);
-/// A new estimator of that kind (filter/make_estimator.cpp: the one place that
-/// knows every concrete estimator).
-std::unique_ptr<Estimator> make_estimator(EstimatorKind kind, const Rig& rig, const FilterConfig& cfg);
-
-struct TrackerOptions {
-  EstimatorKind kind = EstimatorKind::RIEKF;
-  double history_s = 0.15;        // how late a CAMERA frame may be (≥ the protocol's 0.1 s)
-  double max_imu_rate_hz = 0.0;   // sizes the history ring; 0: max(1000, 2 × rig rate)
-  double max_camera_rate_hz = 0.0;  // sizes the camera ring; 0: max(200, 2 × rig rate)
-  double gate_chi2 = 13.8155;     // per-pair gate, χ²(2) 99.9 %
-  double ambiguity_margin = 8.0;  // Δd² below which two arrangements are ambiguous
-  double batch_prob = 0.999;      // batch NIS test
-  double coast_after_s = 0.1;     // no correction for this long → kCoasting
-  double lost_after_s = 0.5;      // no correction for this long → identify again
-  double max_track_sigma = 0.05;  // m: position σ above which association is not trusted
-  int max_nis_failures = 5;       // consecutive batch-NIS failures → divergence
-  double diverge_sigma_p = 100.0;  // m
-  double diverge_sigma_v = 50.0;   // m/s
-  double rest_duration_s = 1.0;   // rest needed at the start when the rig has no gravity
-  double rest_gyro_std = 0.0;     // rad/s per axis; 0: max(3 ξω √rate, 0.005)
-  double rest_accel_std = 0.0;    // m/s² per axis; 0: max(3 ξa √rate, 0.05)
-  double init_sigma_v = 0.5;      // m/s, prior on v at initialisation
-  double init_sigma_ba = 0.3;     // m/s², prior on the accelerometer bias
-  double init_sigma_bw = 0.0175;  // rad/s (1 °/s), prior on the gyro bias
-  double pixel_noise = 0.0;       // px; 0: the rig's ξy
-  // Pose status (tracker-cli.md "Pose status").
-  double coast_limit_s = 0.5;     // IMU-only beyond this since the last accepted camera frame → INVALID
-  double ok_sigma_p = 0.003;      // m: position σ (largest axis) above which a pose is not verified
-  double ok_sigma_deg = 1.0;      // °: attitude σ above which a pose is not verified
-  double max_imu_gap_s = 0.25;    // s: an IMU clock jump beyond this holds the pose and re-initialises
-  // An IMU shock: the specific force changes between two samples faster than
-  // this (m/s³). A hand-held tool's rigid motion stays below a few thousand
-  // (BROAD's fast trials: 2,000–7,300 at most); an impact on the housing
-  // rings the sensor at tens of thousands. The sample is doubted in the
-  // filter (estimator.hpp) and poses are INVALID ("shock") until the next
-  // accepted camera frame. 0: off.
-  double shock_jerk = 2.0e4;
-  // Online calibration by state augmentation (online_calibration.hpp; the
-  // RIEKF and the MEKF): the camera time offset beyond the rig's
-  // camera.time_offset, and the IMU's position relative to the markers
-  // (observable only while the tool rotates; harmless while it does not,
-  // since the pose is of the markers' frame by default).
-  bool calib_time_offset = true;
-  bool calib_imu_position = true;
-  double calib_sigma_time_offset = 0.01;   // s, prior σ
-  double calib_sigma_imu_position = 0.02;  // m, prior σ per axis
-  // The frame the pose is of: true (default), the body frame B as the rig's
-  // markers define it (where the rig says the IMU is: the tool as designed);
-  // false, the IMU's own frame as the online calibration locates it. They
-  // differ by the online marker offset b̂ only, so they are the same without
-  // calib_imu_position. The IMU's own origin stays as uncertain as b̂ until
-  // the tool turns, while the markers' frame is known from the first frames.
-  bool pose_in_marker_frame = true;
-  // A symmetric tool whose identification leaves k poses that neither gravity
-  // nor the prediction separates (its symmetry axis near vertical): a bank of
-  // k tracks runs on the same frames until one explains the blobs clearly
-  // better (hypothesis_bank.hpp); no pose is OK before. Off for k beyond
-  // max_hypotheses (0: off).
-  int max_hypotheses = 4;
-  double hypothesis_margin = HypothesisOptions{}.margin;      // χ² by which the selected one must beat every other
-  double hypothesis_window_s = HypothesisOptions{}.window_s;  // s, forgetting time of their evidence
-  // Noise overrides for the filter (0: the rig's figures).
-  double accel_noise = 0.0, gyro_noise = 0.0, accel_bias_walk = 0.0, gyro_bias_walk = 0.0;
-};
-
-struct Estimate {
-  // Flag bits.
-  static constexpr std::uint32_t kCoasting = 1u << 0;          // no correction for coast_after_s
-  static constexpr std::uint32_t kJustInitialised = 1u << 1;   // first pose after the initialisation
-  static constexpr std::uint32_t kReinitialised = 1u << 2;     // first pose after a re-initialisation
-  static constexpr std::uint32_t kLost = 1u << 3;              // track lost: identifying again
-  static constexpr std::uint32_t kCorrected = 1u << 4;         // a camera correction since the last pose
-  static constexpr std::uint32_t kLateCorrection = 1u << 5;    // a late frame folded in since the last pose
-  static constexpr std::uint32_t kDiverged = 1u << 6;          // divergence detected, pose held
-  static constexpr std::uint32_t kBatchRejected = 1u << 7;     // a batch failed the NIS test since the last pose
-
-  double t = 0.0;
-  Vec3 p = Vec3::Zero(), v = Vec3::Zero();
-  Quat q = Quat::Identity();
-  Vec3 ba = Vec3::Zero(), bw = Vec3::Zero();
-  Vec3 w_body = Vec3::Zero();  // ω_m − ω̂_b, B, rad/s
-  Vec3 a = Vec3::Zero();       // G + R(q̂)(a_m − â_b): acceleration in C, m/s²
-  Vec15 P_diag = Vec15::Zero();  // in the estimator's error definition (position: of the reported point)
-  // Online calibration (zero when off): [t̂_d (s), b̂ (m, B)] and their σ.
-  VecC calib = VecC::Zero(), calib_sigma = VecC::Zero();
-  std::uint32_t flags = 0;
-  PoseStatus status = PoseStatus::Invalid;
-  std::uint32_t reasons = 0;  // status_reason bits: why it is not OK
-};
-
-constexpr std::uint32_t kCoasting = Estimate::kCoasting;
-constexpr std::uint32_t kJustInitialised = Estimate::kJustInitialised;
-constexpr std::uint32_t kReinitialised = Estimate::kReinitialised;
-constexpr std::uint32_t kLost = Estimate::kLost;
-constexpr std::uint32_t kCorrected = Estimate::kCorrected;
-constexpr std::uint32_t kLateCorrection = Estimate::kLateCorrection;
-constexpr std::uint32_t kDiverged = Estimate::kDiverged;
-constexpr std::uint32_t kBatchRejected = Estimate::kBatchRejected;
-
-struct TrackerStats {
-  std::uint64_t imu = 0, camera = 0, resolver = 0, text = 0, other = 0;
-  std::uint64_t imu_out_of_order = 0;   // IMU frames not newer than the last one: dropped
-  std::uint64_t imu_invalid = 0;        // non-finite IMU values: dropped
-  std::uint64_t poses = 0;              // estimates output
-  std::uint64_t corrections = 0;        // camera corrections applied
-  std::uint64_t observations_used = 0;  // (marker, camera) observations in them
-  std::uint64_t blobs_rejected = 0;     // blobs not associated while tracking (spurious, gated, ambiguous)
-  std::uint64_t ambiguous = 0;          // pairs dropped as ambiguous
-  std::uint64_t nis_removed = 0;        // pairs removed by the batch NIS test
-  std::uint64_t batches_rejected = 0;   // camera frames whose batch failed the NIS test
-  std::uint64_t camera_late = 0;        // arrived after a newer IMU frame: rewound and re-propagated
-  std::uint64_t camera_too_old = 0;     // older than the history (or the last initialisation): dropped
-  std::uint64_t camera_pending = 0;     // ahead of the IMU: waited for it
-  std::uint64_t camera_overflow = 0;    // dropped because the camera ring was full
-  std::uint64_t camera_no_markers = 0;  // frames that gave no correction while initialised
-  std::uint64_t camera_reapplied = 0;   // frames re-applied during a re-propagation
-  std::uint64_t identifications = 0;    // identify_markers calls that succeeded
-  std::uint64_t init_attempts = 0;      // frames tried for the initialisation
-  std::uint64_t reinitialisations = 0;
-  std::uint64_t reinit_unexplained = 0;  // ... of them at once: no blob in a gate, but the tool identified elsewhere
-  std::uint64_t reacquisitions = 0;     // lost track regained by a correction (no re-init)
-  std::uint64_t divergences = 0;
-  std::uint64_t status_ok = 0, status_coasting = 0, status_invalid = 0;  // poses by PoseStatus
-  std::uint64_t clock_jumps = 0;        // forward IMU clock jumps beyond max_imu_gap_s: pose held
-  std::uint64_t device_resets = 0;      // device resets seen (Frame::device_epoch)
-  std::uint64_t imu_saturated = 0;      // IMU samples with a count at the sensor's range
-  std::uint64_t imu_shocks = 0;         // IMU samples flagged as a shock (TrackerOptions::shock_jerk)
-  // Why identification failed before the first pose (for "never a silent zero").
-  std::uint64_t id_fail_cameras = 0;    // markers in fewer than two cameras
-  std::uint64_t id_fail_markers = 0;    // fewer than three markers seen by two cameras
-  std::uint64_t id_fail_ambiguous = 0;  // several labelings fit equally well
-  std::uint64_t id_fail_geometry = 0;   // no labeling matched the rig's markers
-  std::uint64_t id_fail_residual = 0;   // the best labeling's residuals exceeded the gate
-  // Symmetric tools (TrackerOptions::max_hypotheses).
-  std::uint64_t hypothesis_banks = 0;      // banks of pose hypotheses started
-  std::uint64_t hypothesis_decisions = 0;  // ... decided by the innovations
-  double hypothesis_decision_s = std::nan("");  // the last decision's time after its bank started, s
-  std::uint64_t coasting_samples = 0;   // poses output with kCoasting
-  std::uint64_t lost_samples = 0;       // poses output with kLost
-  std::uint64_t rewinds = 0;            // history rewinds
-  std::uint64_t repropagated_samples = 0;
-  double init_time = std::nan("");      // device time of the (first) initialisation
-  bool gravity_estimated = false;
-  Vec3 gravity = Vec3::Zero();          // G in C used by the filter
-  // Online calibration (tracker options calib_*): the newest estimate.
-  bool calib_time_offset = false, calib_imu_position = false;
-  bool pose_in_marker_frame = false;  // poses are of the rig's marker frame (p + R b̂)
-  double rig_time_offset = 0.0;         // the rig's camera.time_offset, s
-  VecC calib = VecC::Zero(), calib_sigma = VecC::Zero();
-  double nis_sum = 0.0;                 // Σ batch NIS of the applied corrections
-  std::uint64_t nis_dof = 0;            // Σ their degrees of freedom
-
-  /// One line: the counts, the NIS, the online calibration, why there is no pose.
-  std::string summary() const;
-
-  /// "online calibration: …" with the estimates and their σ.
-  std::string calibration_summary() const;
-
-  /// The most frequent reason why the markers could not be identified.
-  std::string no_pose_cause(double pixel_noise) const;
-};
 
 /// One association the tracker used (for logs and tests).
 struct AssociationRecord {
   double t = 0.0;
   int marker = 0, camera = 0;
   Vec2 px = Vec2::Zero();
-  int source = 0;  // 0 tracking (gated GNN), 1 identification (init, re-acquisition, optical only)
+  CorrectionSource source = CorrectionSource::Tracking;  // gated GNN, or identification (init, re-acquisition, optical only)
 };
 
 /// Mean-preserving map between the standard perturbation δ_std (see the header
@@ -315,7 +156,7 @@ class Tracker {
   const CalibrationBlock* calibration() const { return calib_on_ ? est_->calibration() : nullptr; }
   const Rig& rig() const { return rig_; }
   /// Capacity of the IMU history ring (entries).
-  std::size_t history_capacity() const { return hist_.size(); }
+  std::size_t history_capacity() const { return hist_.capacity(); }
   /// Optional log of every association used in a correction (heap: for tests
   /// and offline analysis only). nullptr switches it off.
   void set_association_log(std::vector<AssociationRecord>* log) { assoc_log_ = log; }
@@ -366,28 +207,16 @@ class Tracker {
     Quat q = Quat::Identity();
     Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Identity();
   };
-  // Ring index of entry i (0 ≤ i < capacity): a compare, not a division (this
-  // runs a dozen times per IMU sample).
-  std::size_t ring_index(int i) const;
-  Entry& hist_at(int i) { return hist_[ring_index(i)]; }
-  const Entry& hist_at(int i) const { return hist_[ring_index(i)]; }
-
-  int first_index_at_or_after(double t) const;
-
-  // ---- camera ring: events_ slots; order_ is a permutation of them, the
-  // used ones first (sorted by t), then the free ones.
-  int insert_event(const BlobSet& bs, double offset_used);
-  void remove_event_at(int pos) {
-    const int slot = order_[static_cast<std::size_t>(pos)];
-    for (int k = pos; k + 1 < n_events_; ++k) order_[static_cast<std::size_t>(k)] = order_[static_cast<std::size_t>(k + 1)];
-    --n_events_;
-    order_[static_cast<std::size_t>(n_events_)] = slot;  // first of the free ones
+  int first_index_at_or_after(double t) const {
+    return hist_.first_at_or_after(t, [](const Entry& e) { return e.t; });
   }
-  CamEvent& event(int pos) { return events_[static_cast<std::size_t>(order_[static_cast<std::size_t>(pos)])]; }
+  /// A camera frame into the time-sorted ring (the oldest dropped and
+  /// counted when it is full).
+  CamEvent& insert_event(const BlobSet& bs, double offset_used);
   void prune_events();
   void unapply_events_after(double t) {
-    for (int k = 0; k < n_events_; ++k)
-      if (event(k).b.t > t) event(k).applied = false;
+    for (int k = 0; k < events_.size(); ++k)
+      if (events_[k].b.t > t) events_[k].applied = false;
   }
 
   // ---- the forward pass: apply pending camera events in time order and
@@ -435,14 +264,14 @@ class Tracker {
 
   static int cameras_seen(const MarkerObs* obs, int n);
 
-  void log_obs(double t, const MarkerObs* obs, int n, int source) {
+  void log_obs(double t, const MarkerObs* obs, int n, CorrectionSource source) {
     if (!assoc_log_) return;
     for (int k = 0; k < n; ++k) assoc_log_->push_back(AssociationRecord{t, obs[k].marker, obs[k].camera, obs[k].px, source});
   }
 
   /// Applies one correction with the given observations; returns whether it
   /// took. A non-finite result is rolled back.
-  bool apply_correction(const MarkerObs* obs, int n, double t, int source, std::uint32_t* flags, bool count,
+  bool apply_correction(const MarkerObs* obs, int n, double t, CorrectionSource source, std::uint32_t* flags, bool count,
                         double nis_hint, int dof_hint);
 
   /// One camera frame at est_->time() == e.b.t (or before initialisation).
@@ -481,7 +310,6 @@ class Tracker {
   /// when the unit has rested for rest_duration_s with an identified pose.
   bool rest_update(const ImuSample& u, double* t_init);
   double last_ident_t() const { return idents_[static_cast<std::size_t>((ident_head_ - 1) % kIdentRing)].t; }
-  void pop_rest();
 
   /// identify_markers with the accelerometer's gravity direction as a prior
   /// when the unit is near rest (|a_m| ≈ g): it tells apart labelings that a
@@ -563,11 +391,8 @@ class Tracker {
   bool initialized_ = false;
   bool gravity_known_ = true;
 
-  std::vector<Entry> hist_;
-  int head_ = 0, n_hist_ = 0;
-  std::vector<CamEvent> events_;
-  std::vector<int> order_;
-  int n_events_ = 0;
+  HistoryRing<Entry> hist_;     // one per IMU sample (state_history.hpp)
+  EventRing<CamEvent> events_;  // camera frames in exposure-time order
 
   // Track status.
   double last_corr_t_ = -std::numeric_limits<double>::infinity();
@@ -594,10 +419,8 @@ class Tracker {
   TrackStatus anchor_st_;
 
   // Rest detection.
-  std::vector<ImuSample> rest_;
-  int rest_head_ = 0, n_rest_ = 0;
-  double sg_[3] = {0, 0, 0}, sg2_[3] = {0, 0, 0}, sa_[3] = {0, 0, 0}, sa2_[3] = {0, 0, 0};
-  double rest_gyro_std_ = 0.0, rest_accel_std_ = 0.0;
+  RestWindow rest_;  // model/rest_detector.hpp
+  RestLimits rest_limits_;
   std::array<IdentRecord, kIdentRing> idents_{};
   int ident_head_ = 0;
   Identification last_ident_{};

@@ -51,6 +51,7 @@
 #include "oitrack/error.hpp"
 #include "oitrack/io/crc16.hpp"
 #include "oitrack/io/frame.hpp"
+#include "oitrack/io/frame_scan.hpp"
 
 namespace oitrack {
 
@@ -161,13 +162,6 @@ class Decoder {
   }
 
  private:
-  static std::uint16_t get_u16(const std::uint8_t* p) {
-    return static_cast<std::uint16_t>(p[0] | (static_cast<unsigned>(p[1]) << 8));
-  }
-  static std::uint32_t get_u32(const std::uint8_t* p) {
-    return static_cast<std::uint32_t>(p[0]) | (static_cast<std::uint32_t>(p[1]) << 8) |
-           (static_cast<std::uint32_t>(p[2]) << 16) | (static_cast<std::uint32_t>(p[3]) << 24);
-  }
   static std::int64_t floor_div_2_32(std::int64_t v) {
     return v >= 0 ? (v >> 32) : -((-v + 0xFFFFFFFFll) >> 32);
   }
@@ -200,23 +194,16 @@ class Decoder {
         skip_garbage(q ? static_cast<std::size_t>(static_cast<const std::uint8_t*>(q) - p) : avail);
         continue;
       }
-      if (avail >= 2 && p[1] != kSync1) {
-        skip_garbage(1);
-        continue;
-      }
-      const std::size_t total = avail >= 4 ? kHeaderSize + p[3] + kCrcSize : kMaxFrameSize + 1;
-      if (avail < total) {
-        if (!at_end) return;
-        if (avail >= 2) truncated_seen_ = true;
+      std::size_t total = 0;
+      const Candidate c = frame_candidate(p, avail, &total);
+      if (c == Candidate::Incomplete && !at_end) return;
+      if (c != Candidate::Frame) {
+        if (c == Candidate::Incomplete && avail >= 2) truncated_seen_ = true;
+        if (c == Candidate::BadCrc) ++stats_.crc_errors;
         skip_garbage(1);
         continue;
       }
       const std::size_t n = p[3];
-      if (crc16_ccitt(p + 2, kHeaderSize - 2 + n) != get_u16(p + kHeaderSize + n)) {
-        ++stats_.crc_errors;
-        skip_garbage(1);
-        continue;
-      }
       if (!payload_ok(p[2], n)) {
         ++stats_.malformed;
         skip_garbage(1);
@@ -362,8 +349,8 @@ class Decoder {
   template <class F>
   void accept(const std::uint8_t* p, std::size_t n, F& on_frame) {
     const std::uint8_t type = p[2];
-    const std::uint16_t seq = get_u16(p + 4);
-    const std::uint32_t t_us = get_u32(p + 6);
+    const std::uint16_t seq = wire_u16(p + 4);
+    const std::uint32_t t_us = wire_u32(p + 6);
     const std::uint8_t* pl = p + kHeaderSize;
     if (type < 0x01 || type > 0x04) {
       count_seq(type, seq);
@@ -383,8 +370,8 @@ class Decoder {
     f.text.length = 0;
     switch (f.type) {
       case FrameType::Imu:
-        for (int i = 0; i < 3; ++i) f.imu.gyro[i] = static_cast<std::int16_t>(get_u16(pl + 2 * i));
-        for (int i = 0; i < 3; ++i) f.imu.accel[i] = static_cast<std::int16_t>(get_u16(pl + 6 + 2 * i));
+        for (int i = 0; i < 3; ++i) f.imu.gyro[i] = static_cast<std::int16_t>(wire_u16(pl + 2 * i));
+        for (int i = 0; i < 3; ++i) f.imu.accel[i] = static_cast<std::int16_t>(wire_u16(pl + 6 + 2 * i));
         break;
       case FrameType::Camera: {
         const std::size_t count = n / kBlobBytes;
@@ -392,12 +379,12 @@ class Decoder {
         f.camera.slots = static_cast<std::uint8_t>(count / static_cast<std::size_t>(n_cameras_));
         for (std::size_t i = 0; i < count; ++i) {
           const std::uint8_t* b = pl + kBlobBytes * i;
-          f.camera.blobs[i] = RawBlob{get_u16(b), get_u16(b + 2), b[4]};
+          f.camera.blobs[i] = RawBlob{wire_u16(b), wire_u16(b + 2), b[4]};
         }
         for (std::size_t i = count; i < kMaxBlobs; ++i) f.camera.blobs[i] = RawBlob{};
         break;
       }
-      case FrameType::Resolver: f.resolver_um = static_cast<std::int32_t>(get_u32(pl)); break;
+      case FrameType::Resolver: f.resolver_um = static_cast<std::int32_t>(wire_u32(pl)); break;
       case FrameType::Text:
         f.text.length = static_cast<std::uint8_t>(n);
         if (n > 0) std::memcpy(f.text.bytes.data(), pl, n);

@@ -78,8 +78,32 @@ inline Vec3 quat_log(const Quat& q_in) {
 /// that joins a stream late sees the same numbers).
 inline Quat positive_w(const Quat& q) { return q.w() < 0.0 ? Quat(Eigen::Vector4d(-q.coeffs())) : q; }
 
-/// Rotation vector φ (axis·angle) → unit quaternion: exp(φ/2).
-inline Quat rotvec_to_quat(const Vec3& phi) { return quat_exp(0.5 * phi); }
+/// Rotation vector φ (axis·angle) → unit quaternion: exp(φ/2). Below
+/// |φ|/2 = 0.1 by the Taylor series of sin x/x and cos x to x⁸ (truncation
+/// < 3e-17; no libm call: this runs once per IMU sample in the prediction).
+inline Quat rotvec_to_quat(const Vec3& phi) {
+  const double x2 = 0.25 * phi.squaredNorm();  // (|φ|/2)²
+  if (x2 >= 1e-2) return quat_exp(0.5 * phi);
+  const double s = 1.0 + x2 * (-1.0 / 6 + x2 * (1.0 / 120 + x2 * (-1.0 / 5040 + x2 * (1.0 / 362880))));
+  const double c = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24 + x2 * (-1.0 / 720 + x2 * (1.0 / 40320))));
+  const Vec3 v = (0.5 * s) * phi;
+  return Quat(c, v.x(), v.y(), v.z());
+}
+
+/// Unit quaternion with the given vector part and a non-negative scalar part
+/// √(1 − |δ|²) (|δ| ≥ 1 gives the half-turn about δ): the attitude error
+/// e_q ≈ [1, δ] of the estimators, made exact.
+inline Quat quat_from_vec(const Vec3& d) {
+  const double n2 = d.squaredNorm();
+  if (n2 >= 1.0) {
+    const Vec3 u = d / std::sqrt(n2);
+    return Quat(0.0, u.x(), u.y(), u.z());
+  }
+  return Quat(std::sqrt(1.0 - n2), d.x(), d.y(), d.z());
+}
+
+/// Vector part of q with the sign that makes the scalar part non-negative.
+inline Vec3 quat_vec_positive(const Quat& q) { return q.w() < 0.0 ? Vec3(-q.vec()) : Vec3(q.vec()); }
 
 /// Unit quaternion → rotation vector (axis·angle, angle in [0, π]).
 inline Vec3 quat_to_rotvec(const Quat& q) { return 2.0 * quat_log(q); }

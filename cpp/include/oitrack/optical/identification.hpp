@@ -62,6 +62,7 @@
 #include "oitrack/model/camera.hpp"
 #include "oitrack/model/geometry.hpp"
 #include "oitrack/model/measurement.hpp"
+#include "oitrack/model/projection.hpp"
 #include "oitrack/model/rig.hpp"
 
 namespace oitrack {
@@ -165,13 +166,12 @@ namespace detail {
 /// Jacobian with respect to [δp; θ] if J is given.
 inline bool project_marker(const Rig& rig, int m, int c, const Mat3& R, const Vec3& p, Vec2* px,
                            Eigen::Matrix<double, 2, 6>* J = nullptr) {
-  const Extrinsic& e = rig.extrinsics[static_cast<std::size_t>(c)];
   const Vec3 Rm = R * rig.markers[static_cast<std::size_t>(m)];
-  const Vec3 X = e.apply(p + Rm);  // (14), (5)
-  Mat23 Jp;
-  if (!rig.cameras[static_cast<std::size_t>(c)].project(X, px, J ? &Jp : nullptr)) return false;
+  Mat23 JR;
+  if (!project_point(rig.cameras[static_cast<std::size_t>(c)], rig.extrinsics[static_cast<std::size_t>(c)], p + Rm,
+                     px, J ? &JR : nullptr))  // (14), (5)
+    return false;
   if (J) {
-    const Mat23 JR = Jp * e.R;
     J->leftCols<3>() = JR;
     J->rightCols<3>() = -JR * skew(Rm);  // d(R m)/dθ = −[R m]× for R ← exp(θ)R
   }
