@@ -18,7 +18,8 @@ set(OITRACK_TESTS_CORE
 # The identification goes with the filters: the tracker includes it, so its
 # front-end cost is paid there once.
 set(OITRACK_TESTS_FILTER
-  test_identification test_riekf test_covariance_kernels test_tracker test_online_calibration test_baselines)
+  test_identification test_estimator_conformance test_riekf test_covariance_kernels test_tracker test_online_calibration
+  test_baselines)
 # test_app replaces the global operator new (its allocation counter), so it
 # stays a program of its own.
 set(OITRACK_TESTS_APP test_app)

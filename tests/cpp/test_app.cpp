@@ -34,6 +34,7 @@
 #include <thread>
 #include <vector>
 
+#include "fixtures.hpp"
 #include "oitrack/app/input.hpp"
 #include "oitrack/app/options.hpp"
 #include "oitrack/app/pose_output.hpp"
@@ -1643,22 +1644,6 @@ TEST(AppNoAlloc, RuntimeSteadyStateDoesNotAllocate) {
 // The real tracker behind the decoder, fed randomly damaged streams in random
 // chunks, for a bounded time: no crash, no exception, no non-finite pose.
 
-const char* kFuzzRig = R"({
-  "format": "oitrack-rig/1",
-  "cameras": [
-    {"name": "right", "width": 1024, "height": 768,
-     "K": [[1334.0, 0.0, 511.5], [0.0, 1334.0, 383.5], [0.0, 0.0, 1.0]], "dist": [0.0, 0.0, 0.0, 0.0, 0.0]},
-    {"name": "left", "width": 1024, "height": 768,
-     "K": [[1334.0, 0.0, 511.5], [0.0, 1334.0, 383.5], [0.0, 0.0, 1.0]], "dist": [0.0, 0.0, 0.0, 0.0, 0.0]}
-  ],
-  "stereo": {"R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "T": [-0.25, 0.0, 0.0]},
-  "markers": [[0.06, 0.0, 0.02], [-0.03, 0.05, 0.02], [-0.03, -0.05, 0.02]],
-  "imu": {"rate_hz": 250.0, "gyro_scale": 0.0012786, "accel_scale": 0.024732,
-          "gyro_noise": 8.7e-4, "accel_noise": 0.018, "gyro_bias_walk": 1e-4, "accel_bias_walk": 1e-3},
-  "camera": {"rate_hz": 25.0, "pixel_noise": 0.5},
-  "gravity": [0.0, 9.81, 0.0]
-})";
-
 // A static sensor unit 1 m in front of the cameras, body axes = camera axes:
 // consistent IMU (gravity up in -y of C … the accelerometer reads -g) and
 // exact marker images, so the tracker initialises and runs.
@@ -1694,7 +1679,7 @@ Bytes make_tracked_stream(const Rig& rig, int n_imu, std::uint32_t t0) {
 }
 
 TEST(AppFuzz, DamagedStreamsThroughDecoderAndTracker) {
-  const Rig rig = Rig::from_string(kFuzzRig);
+  const Rig rig = Rig::from_string(fixtures::kRigFileExampleStereoTNegated);
   std::mt19937_64 g(20240601);
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(4500);
   int rounds = 0;

@@ -1,15 +1,16 @@
 // The SIMD covariance kernels (covariance_kernels.hpp): both ISA versions
 // against dense Eigen references, the exact mirror and its finiteness check,
-// and the filters' hot-path prediction against Φ P Φᵀ + Q_d of discretize().
+// (the filters' hot-path prediction against Φ P Φᵀ + Q_d of discretize() is
+// PropagateEqualsDiscretize of test_estimator_conformance.cpp).
 #include <gtest/gtest.h>
 
 #include <cstdlib>
 #include <limits>
 #include <random>
 
-#include "filter_test_scenario.hpp"
-#include "oitrack/filter/mekf.hpp"
-#include "oitrack/filter/riekf.hpp"
+#include "fixtures.hpp"
+#include "oitrack/filter/covariance_kernels.hpp"
+#include "oitrack/filter/kalman.hpp"
 
 namespace test_covariance_kernels {  // one namespace per test file: the files also build as one unity translation unit
 
@@ -20,14 +21,7 @@ using namespace oitrack::kalman;
 
 double max_abs_of(const Mat15& M) { return M.cwiseAbs().maxCoeff(); }
 
-Mat15 random_spd(std::mt19937_64& g) {
-  std::normal_distribution<double> n(0.0, 1.0);
-  Mat15 L;
-  for (int j = 0; j < 15; ++j)
-    for (int i = 0; i < 15; ++i) L(i, j) = n(g);
-  Mat15 P = L * L.transpose() + Mat15::Identity();
-  return 0.5 * (P + P.transpose());
-}
+using fixtures::random_spd;
 
 StructuredPhi random_phi(std::mt19937_64& g, int variant) {
   std::normal_distribution<double> n(0.0, 1.0);
@@ -176,32 +170,8 @@ TEST(CovarianceKernels, IsaCanBeForcedToTheBaseline) {
   EXPECT_EQ(simd::detect_isa(), have_avx2() ? simd::Isa::Avx2Fma : simd::Isa::Generic);
 }
 
-/// The filters' propagate() (kernels, Q_d written into the padded upper
-/// triangle) equals Φ P Φᵀ + Q_d from discretize(), which the discretisation
-/// tests check against expm and a Simpson integral. dt = 1.5 s takes the
-/// interval-doubling path of Q_d.
-template <class Filter>
-void check_propagate_equals_discretize(std::uint64_t seed) {
-  std::mt19937_64 g(seed);
-  for (double dt : {4e-3, 0.05, 1.5}) {
-    const NavState x = filter_test::random_state(g);
-    const ImuSample u = filter_test::random_input(g);
-    Filter f(filter_test::make_rig(), filter_test::make_config());
-    const Mat15 P0 = 1e-4 * random_spd(g);
-    f.initialize(x, P0, 0.0);
-    Mat15 Phi, Qd;
-    f.discretize(u, dt, &Phi, &Qd);
-    const Mat15 ref = Phi * P0 * Phi.transpose() + Qd;
-    f.propagate(u, dt);
-    ASSERT_EQ(f.stats().propagations, 1);
-    const Mat15& P = f.covariance();
-    EXPECT_LT(max_abs_of(P - ref), 1e-12 * max_abs_of(ref)) << "dt = " << dt;
-    EXPECT_TRUE(P == P.transpose());
-  }
-}
-
-TEST(CovarianceKernels, RiekfPropagateEqualsDiscretize) { check_propagate_equals_discretize<Riekf>(31); }
-TEST(CovarianceKernels, MekfPropagateEqualsDiscretize) { check_propagate_equals_discretize<Mekf>(32); }
+// The filters' propagate() against discretize(): PropagateEqualsDiscretize of
+// test_estimator_conformance.cpp, for every estimator.
 
 }  // namespace
 }  // namespace test_covariance_kernels

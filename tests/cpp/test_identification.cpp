@@ -16,6 +16,7 @@
 #include <random>
 #include <vector>
 
+#include "fixtures.hpp"
 #include "oitrack/calibration/gravity.hpp"
 #include "oitrack/calibration/sensor_unit.hpp"
 #include "oitrack/io/wire_decoder.hpp"
@@ -28,25 +29,9 @@ namespace test_identification {  // one namespace per test file: the files also 
 namespace {
 
 using namespace oitrack;
-
-// Two Wiimote-like cameras; camera 1 sits 0.25 m to the left of camera 0 and
-// is turned towards it by `toe_in` (the optical axes cross at about 1.4 m for 10°).
-Rig make_rig(double toe_in_deg = 10.0, std::vector<Vec3> markers = {}) {
-  Rig rig;
-  for (const char* name : {"right", "left"}) {
-    Camera cam(1330.0, 1330.0, 511.5, 383.5, 1024, 768);
-    cam.name = name;
-    rig.cameras.push_back(cam);
-  }
-  rig.extrinsics.resize(2);
-  const Mat3 M = Eigen::AngleAxisd(toe_in_deg * M_PI / 180.0, Vec3::UnitY()).toRotationMatrix();
-  rig.extrinsics[1].R = M.transpose();
-  rig.extrinsics[1].T = -M.transpose() * Vec3(-0.25, 0.0, 0.0);
-  rig.markers = markers.empty() ? std::vector<Vec3>{{0.06, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.03, -0.05, 0.02}}
-                                : markers;
-  rig.validate("test rig");
-  return rig;
-}
+using fixtures::toed_in_rig;
+using fixtures::true_sensor_unit;
+using fixtures::with_gravity;
 
 // Sensor unit facing the cameras: 180° about x, then a random tilt.
 Quat random_attitude(std::mt19937& rng, double max_tilt_deg) {
@@ -178,13 +163,8 @@ Stats run(const Rig& rig, const SceneOptions& so, int n, unsigned seed, bool gra
   return st;
 }
 
-Rig with_gravity(Rig rig) {
-  rig.gravity = Vec3(0.0, 9.81, 0.0);
-  return rig;
-}
-
 TEST(Identification, AllMarkersVisible) {
-  const Rig rig = with_gravity(make_rig());
+  const Rig rig = with_gravity(toed_in_rig());
   SceneOptions so;  // 0.6–1.8 m
   const Stats st = run(rig, so, 1500, 21);
   EXPECT_EQ(st.wrong, 0);
@@ -196,7 +176,7 @@ TEST(Identification, WithoutGravityHintCloseRange) {
   // Without the accelerometer only the images separate the example triangle's
   // 120° relabelings (3 mm of side length): reliable at close range, and
   // ambiguous (ok = false, never wrong) further away.
-  const Rig rig = make_rig();
+  const Rig rig = toed_in_rig();
   SceneOptions so;
   so.z_min = 0.45;
   so.z_max = 0.7;
@@ -212,7 +192,7 @@ TEST(Identification, WithoutGravityHintCloseRange) {
 }
 
 TEST(Identification, ParallelCamerasOfTheRigFileExample) {
-  const Rig rig = with_gravity(make_rig(0.0));
+  const Rig rig = with_gravity(toed_in_rig(0.0));
   SceneOptions so;
   so.z_min = 0.8;
   const Stats st = run(rig, so, 1000, 22);
@@ -222,7 +202,7 @@ TEST(Identification, ParallelCamerasOfTheRigFileExample) {
 }
 
 TEST(Identification, SpuriousBlobs) {
-  const Rig rig = with_gravity(make_rig());
+  const Rig rig = with_gravity(toed_in_rig());
   SceneOptions so;
   so.max_spurious = 4;  // fills the slots: up to 4 blobs per camera
   const Stats st = run(rig, so, 1500, 23);
@@ -233,7 +213,7 @@ TEST(Identification, SpuriousBlobs) {
 
 TEST(Identification, OneMarkerHiddenInOneCamera) {
   // Three markers: only two are triangulated, so no pose, but never a wrong label.
-  const Rig rig = with_gravity(make_rig());
+  const Rig rig = with_gravity(toed_in_rig());
   SceneOptions so;
   so.hide_one = true;
   so.max_spurious = 2;
@@ -244,7 +224,7 @@ TEST(Identification, OneMarkerHiddenInOneCamera) {
 
 TEST(Identification, FourMarkersOneHiddenUsesTheSingleCameraBlob) {
   const Rig rig =
-      with_gravity(make_rig(10.0, {{0.06, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.03, -0.05, 0.02}, {0.01, 0.02, 0.06}}));
+      with_gravity(toed_in_rig(10.0, {{0.06, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.03, -0.05, 0.02}, {0.01, 0.02, 0.06}}));
   SceneOptions so;
   so.hide_one = true;
   so.slots = 5;
@@ -268,7 +248,7 @@ TEST(Identification, FourMarkersOneHiddenUsesTheSingleCameraBlob) {
 }
 
 TEST(Identification, CovarianceIsConsistent) {
-  const Rig rig = with_gravity(make_rig());
+  const Rig rig = with_gravity(toed_in_rig());
   SceneOptions so;
   std::mt19937 rng(26);
   double nees = 0.0;
@@ -291,7 +271,7 @@ TEST(Identification, CovarianceIsConsistent) {
 }
 
 TEST(Identification, RejectsWhatCannotBeIdentified) {
-  const Rig rig = make_rig();
+  const Rig rig = toed_in_rig();
   BlobSet empty;
   EXPECT_FALSE(identify_markers(rig, empty, 0.5).ok);
   // Only spurious blobs.
@@ -327,7 +307,7 @@ TEST(Identification, RejectsWhatCannotBeIdentified) {
 TEST(Identification, FacingPriorOffMeansSymmetricRigIsAmbiguous) {
   // The example triangle is isosceles (|m0 m1| = |m0 m2|): a labeling and its
   // mirror (180° about the symmetry axis) place the markers identically.
-  const Rig rig = make_rig();
+  const Rig rig = toed_in_rig();
   IdentifyOptions opt;
   opt.facing = FacingPrior::None;
   std::mt19937 rng(28);
@@ -347,7 +327,7 @@ TEST(Identification, FacingPriorOffMeansSymmetricRigIsAmbiguous) {
 TEST(Identification, AsymmetricRigNeedsNoPrior) {
   // A clearly scalene triangle (sides 0.121, 0.143, 0.112 m: at least 9 mm apart, several times the
   // triangulation's depth noise at 1 m).
-  const Rig rig = make_rig(10.0, {{0.08, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.05, -0.06, 0.02}});
+  const Rig rig = toed_in_rig(10.0, {{0.08, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.05, -0.06, 0.02}});
   IdentifyOptions opt;
   opt.facing = FacingPrior::None;
   std::mt19937 rng(29);
@@ -368,7 +348,7 @@ TEST(Identification, AsymmetricRigNeedsNoPrior) {
 }
 
 TEST(Identification, AssociateWithPose) {
-  const Rig rig = make_rig();
+  const Rig rig = toed_in_rig();
   std::mt19937 rng(30);
   SceneOptions so;
   so.max_spurious = 1;
@@ -387,7 +367,7 @@ TEST(Identification, AssociateWithPose) {
 }
 
 TEST(Identification, FastEnoughForEveryFrame) {
-  const Rig rig = with_gravity(make_rig());
+  const Rig rig = with_gravity(toed_in_rig());
   std::mt19937 rng(31);
   SceneOptions so;
   so.max_spurious = 1;  // 3 markers + 1 spurious blob per camera
@@ -485,7 +465,7 @@ SceneOptions far_noisy(double z_min, double z_max, double noise) {
 }
 
 TEST(Identification, MirrorSymmetricTrapezoidAt3mWith3pxAndNearSpuriousBlobs) {
-  const Rig rig = make_rig(5.0, trapezoid());
+  const Rig rig = toed_in_rig(5.0, trapezoid());
   for (double noise : {1.4, 3.0}) {
     const UniqueStats st = run_unique(rig, far_noisy(2.6, 3.2, noise), 400, 40, false);
     print_stats(noise < 2 ? "trapezoid 3 m 1.4 px" : "trapezoid 3 m 3 px", st);
@@ -496,7 +476,7 @@ TEST(Identification, MirrorSymmetricTrapezoidAt3mWith3pxAndNearSpuriousBlobs) {
 }
 
 TEST(Identification, NearSymmetricTrapezoidAt3m) {
-  const Rig rig = make_rig(5.0, trapezoid(0.005));  // one corner 5 mm off the symmetric place
+  const Rig rig = toed_in_rig(5.0, trapezoid(0.005));  // one corner 5 mm off the symmetric place
   const UniqueStats st = run_unique(rig, far_noisy(2.6, 3.2, 3.0), 400, 41, false);
   print_stats("near-symmetric trapezoid 3 m 3 px", st);
   EXPECT_EQ(st.wrong, 0);
@@ -505,7 +485,7 @@ TEST(Identification, NearSymmetricTrapezoidAt3m) {
 
 TEST(Identification, EqualPairDistancesToolIsUniqueAt2_4m) {
   // The user's case in issue 13: 0 poses at 2.4 m with the distance-based search.
-  const Rig rig = make_rig(5.0, equal_pairs_tool());
+  const Rig rig = toed_in_rig(5.0, equal_pairs_tool());
   SceneOptions so = far_noisy(2.3, 2.5, 0.5);
   so.max_spurious = 0;
   const UniqueStats s05 = run_unique(rig, so, 400, 42, false);
@@ -528,7 +508,7 @@ TEST(Identification, EqualPairDistancesToolIsUniqueAt2_4m) {
 TEST(Identification, WiimoteBlobNoiseOnTheExampleTriangle) {
   // Issue 13: pixel_noise ≥ 1.4 px gave 0 poses. With the gravity hint the
   // example triangle is unique at 1.4 and 2 px.
-  const Rig rig = with_gravity(make_rig());
+  const Rig rig = with_gravity(toed_in_rig());
   for (double noise : {1.4, 2.0}) {
     SceneOptions so;
     so.noise = noise;
@@ -549,7 +529,7 @@ TEST(Identification, EquilateralTriangleIsAmbiguousWithItsThreeRotations) {
   std::vector<Vec3> tri;
   for (int k = 0; k < 3; ++k)
     tri.emplace_back(r * std::cos(2.0 * M_PI * k / 3.0), r * std::sin(2.0 * M_PI * k / 3.0), 0.02);
-  const Rig rig = with_gravity(make_rig(10.0, tri));
+  const Rig rig = with_gravity(toed_in_rig(10.0, tri));
   std::mt19937 rng(45);
   SceneOptions so;
   so.z_max = 2.0;
@@ -599,7 +579,7 @@ TEST(Identification, EquilateralTriangleIsAmbiguousWithItsThreeRotations) {
 
 TEST(Identification, TimePerCallFourMarkersEightBlobsPerCamera) {
   // Measured, not asserted (a shared machine): 4 markers + 4 spurious blobs near them per camera.
-  const Rig rig = with_gravity(make_rig(5.0, trapezoid()));
+  const Rig rig = with_gravity(toed_in_rig(5.0, trapezoid()));
   SceneOptions so = far_noisy(1.0, 2.0, 0.5);
   so.max_spurious = 8;  // always fills the 8 slots
   const UniqueStats st = run_unique(rig, so, 300, 46, true);
@@ -628,17 +608,6 @@ Recording record(const sim::ScenarioConfig& c) {
     if (f.type == FrameType::Camera) r.frames.push_back(to_blob_set(f));
   }
   return r;
-}
-
-// The true sensor unit: the IMU 4–6 mm and ≈ 4° away from where the nominal
-// rig puts it, and each marker off by up to 2 mm besides.
-Rig true_sensor_unit() {
-  Rig rig = sim::default_rig();
-  const Quat R = rotvec_to_quat(Vec3(0.03, -0.04, 0.05));
-  const Vec3 t(0.004, -0.003, 0.005);
-  const Vec3 extra[3] = {Vec3(0.0015, -0.001, 0.0005), Vec3(-0.001, 0.0012, -0.0015), Vec3(0.0005, 0.0015, 0.001)};
-  for (std::size_t i = 0; i < rig.markers.size(); ++i) rig.markers[i] = R * rig.markers[i] + t + extra[i];
-  return rig;
 }
 
 TEST(SensorUnit, RecoversTheMarkersWithinAMillimetre) {
@@ -756,7 +725,7 @@ bool any_contains(const std::vector<std::string>& w, const std::string& s) {
 TEST(ToolDesign, EquilateralTriangleIsThreeFoldSymmetric) {
   std::vector<Vec3> tri;
   for (int k = 0; k < 3; ++k) tri.emplace_back(0.06 * std::cos(2.0 * M_PI * k / 3.0), 0.06 * std::sin(2.0 * M_PI * k / 3.0), 0.02);
-  const ToolDesignReport r = check_tool_design(make_rig(10.0, tri), 1.5);
+  const ToolDesignReport r = check_tool_design(toed_in_rig(10.0, tri), 1.5);
   EXPECT_TRUE(r.ambiguous);
   EXPECT_EQ(r.symmetry_order, 3);
   int flips = 0, turns = 0;
@@ -774,11 +743,11 @@ TEST(ToolDesign, EquilateralTriangleIsThreeFoldSymmetric) {
   EXPECT_EQ(turns, 2);
   EXPECT_EQ(flips, 3);
   EXPECT_TRUE(any_contains(r.warnings, "3-fold symmetric")) << r.warnings.size();
-  EXPECT_EQ(tool_design_warnings(make_rig(10.0, tri), 1.5), r.warnings);
+  EXPECT_EQ(tool_design_warnings(toed_in_rig(10.0, tri), 1.5), r.warnings);
 }
 
 TEST(ToolDesign, RigFileExampleTriangleIsNearSymmetric) {
-  const Rig rig = make_rig();  // the rig-file example's markers
+  const Rig rig = toed_in_rig();  // the rig-file example's markers
   // At 0.8 m the 120° relabelings are near-symmetric; at 1.5 m (σ ≈ 2.8 mm)
   // below the noise: ambiguous, as identify_markers finds without a gravity hint.
   for (double D : {0.8, 1.5}) {
@@ -810,7 +779,7 @@ TEST(ToolDesign, RigFileExampleTriangleIsNearSymmetric) {
 }
 
 TEST(ToolDesign, ScaleneTriangleIsFine) {
-  const Rig rig = make_rig(10.0, {{0.08, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.05, -0.06, 0.02}});
+  const Rig rig = toed_in_rig(10.0, {{0.08, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.05, -0.06, 0.02}});
   const ToolDesignReport r = check_tool_design(rig, 1.0);
   EXPECT_FALSE(r.ambiguous);
   EXPECT_FALSE(r.near_symmetric);
@@ -827,18 +796,18 @@ TEST(ToolDesign, ScaleneTriangleIsFine) {
 }
 
 TEST(ToolDesign, CollinearMarkersWarn) {
-  const ToolDesignReport line = check_tool_design(make_rig(10.0, {{0.0, 0.0, 0.02}, {0.05, 0.0, 0.02}, {0.12, 0.001, 0.02}}), 1.0);
+  const ToolDesignReport line = check_tool_design(toed_in_rig(10.0, {{0.0, 0.0, 0.02}, {0.05, 0.0, 0.02}, {0.12, 0.001, 0.02}}), 1.0);
   EXPECT_TRUE(line.degenerate);
   EXPECT_TRUE(any_contains(line.warnings, "collinear"));
   // Four markers, three of them on a line: a warning, not degenerate.
   const ToolDesignReport three =
-      check_tool_design(make_rig(10.0, {{0.0, 0.0, 0.02}, {0.05, 0.0, 0.02}, {0.12, 0.0, 0.02}, {0.03, 0.09, 0.02}}), 1.0);
+      check_tool_design(toed_in_rig(10.0, {{0.0, 0.0, 0.02}, {0.05, 0.0, 0.02}, {0.12, 0.0, 0.02}, {0.03, 0.09, 0.02}}), 1.0);
   EXPECT_FALSE(three.degenerate);
   EXPECT_TRUE(any_contains(three.warnings, "markers 0, 1, 2 are nearly collinear"));
 }
 
 TEST(ToolDesign, EqualPairsNonPlanarToolHasNoProperSymmetry) {
-  const ToolDesignReport r = check_tool_design(make_rig(5.0, equal_pairs_tool()), 2.4);
+  const ToolDesignReport r = check_tool_design(toed_in_rig(5.0, equal_pairs_tool()), 2.4);
   EXPECT_FALSE(r.ambiguous);
   EXPECT_FALSE(r.near_symmetric);
   EXPECT_LT(r.min_distance_diff_m, 1e-12);  // equal in pairs
@@ -847,10 +816,10 @@ TEST(ToolDesign, EqualPairsNonPlanarToolHasNoProperSymmetry) {
 
 TEST(ToolDesign, TypicalWorkingDistanceIsWhereTheAxesCross) {
   // Camera 1 0.25 m to the left, toed in by 10°: the axes cross at 0.25 / tan 10° ≈ 1.42 m.
-  EXPECT_NEAR(typical_working_distance(make_rig(10.0)), 0.25 / std::tan(10.0 * M_PI / 180.0), 1e-6);
-  EXPECT_DOUBLE_EQ(typical_working_distance(make_rig(0.0)), 1.5);  // parallel
-  EXPECT_NE(check_tool_design(make_rig(0.0), 0.0).distance_m, 0.0);
-  Rig two = make_rig();
+  EXPECT_NEAR(typical_working_distance(toed_in_rig(10.0)), 0.25 / std::tan(10.0 * M_PI / 180.0), 1e-6);
+  EXPECT_DOUBLE_EQ(typical_working_distance(toed_in_rig(0.0)), 1.5);  // parallel
+  EXPECT_NE(check_tool_design(toed_in_rig(0.0), 0.0).distance_m, 0.0);
+  Rig two = toed_in_rig();
   two.markers.resize(2);
   EXPECT_THROW(check_tool_design(two, 1.0), RigError);
 }

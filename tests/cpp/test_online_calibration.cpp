@@ -1,17 +1,22 @@
 // Online calibration by state augmentation (filter/online_calibration.hpp):
-// the Jacobians of the augmented output against finite differences, the
-// augmentation's exact identity with the plain filter where it is off, and
+// the time-offset column and the augmented correction of the RIEKF (the
+// augmented Jacobians against finite differences and the cross-covariance
+// propagation, for every estimator, are in test_estimator_conformance.cpp),
+// the augmentation's exact identity with the plain filter where it is off, and
 // the tracker on imperfect sensor units from the simulator: CAMERA stamps
 // 8 ms after the exposure, and an IMU 17 mm from where the rig file says.
 // Each scenario test prints its figures (the README quotes them).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <random>
 #include <vector>
 
-#include "filter_test_scenario.hpp"
+#include "fixtures.hpp"
+#include "oitrack/filter/online_calibration.hpp"
+#include "oitrack/filter/riekf.hpp"
 #include "oitrack/filter/tracker.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/sim/scenario.hpp"
@@ -21,76 +26,15 @@ namespace test_online_calibration {  // one namespace per test file: the files a
 namespace {
 
 using namespace oitrack;
-using filter_test::make_config;
-using filter_test::make_rig;
+using namespace oitrack::fixtures;
 
 // ---------------------------------------------------------------------------
 // The estimator.
 // ---------------------------------------------------------------------------
 
-NavState moving_state() {
-  NavState x;
-  x.p = Vec3(0.03, -0.02, 0.95);
-  x.v = Vec3(0.4, -0.2, 0.3);
-  x.q = Quat(Eigen::AngleAxisd(0.4, Vec3(0.2, 1.0, -0.3).normalized())).normalized();
-  x.bw = Vec3(0.01, -0.02, 0.005);
-  return x;
-}
-
-OnlineCalibrationOptions both_on() {
-  OnlineCalibrationOptions o;
-  o.time_offset = true;
-  o.imu_position = true;
-  return o;
-}
-
-template <class Filter>
-void check_calibration_jacobian() {
-  Filter f(make_rig(), make_config());
-  ASSERT_TRUE(f.enable_calibration(both_on()));
-  f.initialize(moving_state(), Mat15::Identity() * 1e-4, 0.0);
-  CalibrationBlock cb = *f.calibration();
-  cb.c << 0.004, 0.003, -0.002, 0.005;
-  f.set_calibration(cb);
-  const Vec3 gyro(0.8, -1.2, 0.5);  // a fast turn: the lever term matters
-  f.set_exposure(0.004, gyro);      // placed with the current t̂_d
-  for (int m = 0; m < 3; ++m)
-    for (int c = 0; c < 2; ++c) {
-      Vec2 y;
-      Mat2x19 H;
-      ASSERT_TRUE(f.predict_observation_aug(m, c, &y, &H));
-      // The navigation part equals the plain prediction's rows.
-      Vec2 y15;
-      Mat2x15 H15;
-      ASSERT_TRUE(f.predict_observation(m, c, &y15, &H15));
-      EXPECT_LT((y - y15).norm(), 1e-12);
-      EXPECT_LT((H.leftCols<kErrDim>() - H15).norm(), 1e-12);
-      // ∂ŷ/∂ĉ by central differences (ĉ − c is the error, so H_c = ∂ŷ/∂ĉ).
-      for (int k = 0; k < kCalDim; ++k) {
-        const double h = 1e-6;
-        Vec2 yp, ym;
-        CalibrationBlock p = cb, q = cb;
-        p.c[k] += h;
-        q.c[k] -= h;
-        f.set_calibration(p);
-        ASSERT_TRUE(f.predict_observation(m, c, &yp, nullptr));
-        f.set_calibration(q);
-        ASSERT_TRUE(f.predict_observation(m, c, &ym, nullptr));
-        f.set_calibration(cb);
-        const Vec2 num = (yp - ym) / (2.0 * h);
-        // The lever column ignores the lever's share of (t̂_ins − t̂)ṁ, zero here.
-        EXPECT_LT((H.col(kErrDim + k) - num).norm(), 1e-5 * (1.0 + num.norm()))
-            << "marker " << m << " camera " << c << " calibration state " << k;
-      }
-    }
-}
-
-TEST(OnlineCalibration, AugmentedJacobiansMatchFiniteDifferencesRiekf) { check_calibration_jacobian<Riekf>(); }
-TEST(OnlineCalibration, AugmentedJacobiansMatchFiniteDifferencesMekf) { check_calibration_jacobian<Mekf>(); }
-
 TEST(OnlineCalibration, TimeOffsetColumnIsMinusTheImageVelocity) {
   // H_td = −J R_c ṁ: a marker moving at ṁ shows, t_d later, ṁ t_d further on.
-  Riekf f(make_rig(), make_config());
+  Riekf f(verging_rig(), filter_config());
   OnlineCalibrationOptions o;
   o.imu_position = false;
   ASSERT_TRUE(f.enable_calibration(o));
@@ -101,7 +45,7 @@ TEST(OnlineCalibration, TimeOffsetColumnIsMinusTheImageVelocity) {
   Mat2x19 H;
   ASSERT_TRUE(f.predict_observation_aug(0, 0, &y0, &H));
   // The same marker, the state moved on by dt with constant v and no rotation.
-  Riekf g(make_rig(), make_config());
+  Riekf g(verging_rig(), filter_config());
   NavState x2 = x;
   const double dt = 1e-5;
   x2.p += x.v * dt;
@@ -112,7 +56,7 @@ TEST(OnlineCalibration, TimeOffsetColumnIsMinusTheImageVelocity) {
 }
 
 TEST(OnlineCalibration, SwitchedOffStatesNeverMove) {
-  Riekf f(make_rig(), make_config());
+  Riekf f(verging_rig(), filter_config());
   OnlineCalibrationOptions o;  // time offset only
   ASSERT_TRUE(f.enable_calibration(o));
   f.initialize(moving_state(), Mat15::Identity() * 1e-4, 0.0);
@@ -136,7 +80,7 @@ TEST(OnlineCalibration, SwitchedOffStatesNeverMove) {
 TEST(OnlineCalibration, AugmentedCorrectionEqualsTheDenseBatchUpdate) {
   // The sequential rows of AugmentedBatch are the batch K = P Hᵀ S⁻¹ on the
   // joint covariance.
-  Riekf f(make_rig(), make_config());
+  Riekf f(verging_rig(), filter_config());
   ASSERT_TRUE(f.enable_calibration(both_on()));
   std::mt19937_64 g(5);
   Mat15 P0 = Mat15::Identity() * 1e-4;
@@ -165,7 +109,7 @@ TEST(OnlineCalibration, AugmentedCorrectionEqualsTheDenseBatchUpdate) {
       E.segment<2>(row) = z - y;
       row += 2;
     }
-  const double r = make_config().pixel_noise * make_config().pixel_noise;
+  const double r = filter_config().pixel_noise * filter_config().pixel_noise;
   const Eigen::Matrix<double, 12, 12> S = H * Pj * H.transpose() + r * Eigen::Matrix<double, 12, 12>::Identity();
   const Eigen::Matrix<double, kAugDim, 12> K = Pj * H.transpose() * S.inverse();
   const Vec19 c_ref = K * E;
@@ -177,39 +121,6 @@ TEST(OnlineCalibration, AugmentedCorrectionEqualsTheDenseBatchUpdate) {
   EXPECT_LT((f.calibration()->c - cal_before - c_ref.tail<kCalDim>()).norm(), 1e-9 * (1.0 + c_ref.norm()));
   const Mat19 P_after = f.calibration()->joint(f.covariance());
   EXPECT_LT((P_after - P_ref).cwiseAbs().maxCoeff(), 1e-9 * Pj.cwiseAbs().maxCoeff());
-}
-
-template <class Filter>
-void check_cross_covariance_propagation() {
-  // P_xc ← Φ P_xc by the block pattern equals the dense product.
-  Filter f(make_rig(), make_config());
-  ASSERT_TRUE(f.enable_calibration(both_on()));
-  f.initialize(moving_state(), Mat15::Identity() * 1e-4, 0.0);
-  CalibrationBlock cb = *f.calibration();
-  std::mt19937_64 g(3);
-  std::normal_distribution<double> n(0.0, 1e-4);
-  for (int i = 0; i < kErrDim; ++i)
-    for (int j = 0; j < kCalDim; ++j) cb.Pxc(i, j) = n(g);
-  f.set_calibration(cb);
-  ImuSample u;
-  u.gyro = Vec3(0.9, -0.4, 0.3);
-  u.accel = Vec3(0.5, -9.7, 0.4);
-  Mat15 Phi;
-  f.discretize(u, 0.004, &Phi, nullptr);
-  f.propagate(u, 0.004);
-  const Mat15xC ref = Phi * cb.Pxc;
-  EXPECT_LT((f.calibration()->Pxc - ref).cwiseAbs().maxCoeff(), 1e-12 * (1.0 + ref.cwiseAbs().maxCoeff()));
-  const VecC walk = both_on().walk();
-  EXPECT_LT((f.calibration()->Pcc.diagonal() - cb.Pcc.diagonal() - 0.004 * walk).cwiseAbs().maxCoeff(), 1e-18);
-}
-
-TEST(OnlineCalibration, CrossCovariancePropagationRiekf) { check_cross_covariance_propagation<Riekf>(); }
-TEST(OnlineCalibration, CrossCovariancePropagationMekf) { check_cross_covariance_propagation<Mekf>(); }
-
-TEST(OnlineCalibration, IndirectEkfHasNoAugmentation) {
-  IndirectEkf f(make_rig(), make_config());
-  EXPECT_FALSE(f.enable_calibration(both_on()));
-  EXPECT_EQ(f.calibration(), nullptr);
 }
 
 // ---------------------------------------------------------------------------
@@ -266,16 +177,8 @@ Figures figures(const TrackedRun& r, const sim::ScenarioOutput& sc, double t_fro
   return f;
 }
 
-sim::ScenarioConfig rail(double duration) {
-  sim::ScenarioConfig c;
-  c.kind = sim::ScenarioKind::Rail;
-  c.duration = duration;
-  c.seed = 3;
-  return c;
-}
-
 TEST(OnlineCalibration, EightMillisecondStampOffsetOnTheRail) {
-  sim::ScenarioConfig c = rail(20.0);
+  sim::ScenarioConfig c = rail(20.0, 3);
   c.camera_stamp_offset = 0.008;
   const sim::ScenarioOutput sc = sim::run_scenario(c);
   TrackerOptions off;
@@ -307,7 +210,7 @@ TEST(OnlineCalibration, EightMillisecondStampOffsetOnTheRail) {
 TEST(OnlineCalibration, NoStampOffsetKeepsTheIdealRail) {
   // On by default: where there is nothing to calibrate it stays at zero and
   // costs no accuracy.
-  const sim::ScenarioOutput sc = sim::run_scenario(rail(20.0));
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(20.0, 3));
   TrackerOptions off;
   off.calib_time_offset = false;
   const Figures fb = figures(track(sc, off), sc, 5.0);

@@ -1,16 +1,21 @@
 // The RIEKF core (filter/riekf.hpp) and the shared Kalman pieces
-// (filter/kalman.hpp): Jacobians against finite differences of the true
-// nonlinear system, exact discretisation, update algebra, covariance
-// health, invariance, NEES consistency and convergence against the MEKF.
+// (filter/kalman.hpp): the paper's formulas (Q, C_i), update algebra and
+// input checks, the iterated update, invariance and convergence against the
+// MEKF. What every estimator must satisfy (Jacobians against finite
+// differences, exact discretisation, group actions, covariance health,
+// scenario convergence, NEES) is in test_estimator_conformance.cpp.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <random>
 #include <vector>
 
-#include "filter_test_scenario.hpp"
+#include <unsupported/Eigen/MatrixFunctions>
+
+#include "fixtures.hpp"
 #include "oitrack/filter/kalman.hpp"
 #include "oitrack/filter/mekf.hpp"
 #include "oitrack/filter/riekf.hpp"
@@ -19,7 +24,7 @@ namespace oitrack {
 namespace test_riekf {  // one namespace per test file: the files also build as one unity translation unit
 namespace {
 
-using namespace filter_test;
+using namespace fixtures;
 
 // ---------------------------------------------------------------------------
 // Kalman*: shared pieces.
@@ -164,14 +169,12 @@ TEST(KalmanUpdate, RefusesNonPositiveInnovationVariance) {
 }
 
 // ---------------------------------------------------------------------------
-// Riekf*: Jacobians.
+// Riekf*: the paper's Jacobians.
 // ---------------------------------------------------------------------------
-
-TEST(RiekfJacobian, ErrorDynamicsMatchesNonlinearErrorSystem) { check_error_dynamics<Riekf>(11, 20); }
 
 TEST(RiekfJacobian, NoiseInputAndQMatchModel) {
   // M (39) and Q = M Q̃ Mᵀ (26): diag(0, ξa², ¼ξω², ξab², ξωb²).
-  const FilterConfig cfg = make_config();
+  const FilterConfig cfg = filter_config();
   const Mat15 Q = riekf::Model::process_noise(cfg);
   Vec15 d;
   d << Vec3::Zero(), Vec3::Constant(cfg.accel_noise * cfg.accel_noise),
@@ -180,17 +183,11 @@ TEST(RiekfJacobian, NoiseInputAndQMatchModel) {
   EXPECT_LT((Q - Mat15(d.asDiagonal())).cwiseAbs().maxCoeff(), 1e-20);
 }
 
-TEST(RiekfJacobian, TransitionIsMatrixExponentialAndQdIsIntegral) {
-  check_discretisation<Riekf>(12, [](const FilterConfig& c) { return riekf::Model::process_noise(c); });
-}
-
-TEST(RiekfJacobian, ObservationMatchesProjectionWithDistortion) { check_observation_jacobian<Riekf>(13, 10); }
-
 TEST(RiekfJacobian, ObservationIsMinusPaperC) {
   // Without distortion, camera 0: H = −C_i of (36) in OpenCV axes,
   // C_i = (1/γ²)·diag(fx, fy)·[−γ 0 α; 0 −γ β]·D_i.
-  const Rig rig = make_rig(false);
-  Riekf f(rig, make_config());
+  const Rig rig = verging_rig(false);
+  Riekf f(rig, filter_config());
   std::mt19937_64 g(14);
   NavState x = random_state(g);
   f.initialize(x, Mat15::Identity(), 0.0);
@@ -210,61 +207,13 @@ TEST(RiekfJacobian, ObservationIsMinusPaperC) {
   }
 }
 
-TEST(RiekfJacobian, PointJacobianMatchesFiniteDifference) {
-  std::mt19937_64 g(15);
-  Riekf f(make_rig(), make_config());
-  for (int trial = 0; trial < 10; ++trial) {
-    const NavState truth = random_state(g);
-    f.initialize(truth, Mat15::Identity(), 0.0);
-    for (int i = 0; i < 3; ++i) {
-      Vec3 m0 = Vec3::Zero();
-      Mat3x15 D;
-      ASSERT_TRUE(f.predict_point(i, &m0, &D));
-      Mat3x15 Dfd;
-      for (int j = 0; j < 15; ++j) {
-        Vec3 mp = Vec3::Zero(), mm = Vec3::Zero();
-        f.restore(Riekf::inject(truth, 1e-6 * Vec15::Unit(j)), Mat15::Identity(), 0.0);
-        f.predict_point(i, &mp);
-        f.restore(Riekf::inject(truth, -1e-6 * Vec15::Unit(j)), Mat15::Identity(), 0.0);
-        f.predict_point(i, &mm);
-        Dfd.col(j) = (mp - mm) / 2e-6;
-      }
-      f.restore(truth, Mat15::Identity(), 0.0);
-      EXPECT_LT((D - Dfd).cwiseAbs().maxCoeff(), 1e-8);
-    }
-  }
-}
-
-TEST(RiekfError, InjectAndErrorAreInverseAndRetractSubtractsTheError) {
-  std::mt19937_64 g(16);
-  for (int trial = 0; trial < 50; ++trial) {
-    const NavState truth = random_state(g);
-    Vec15 de = 0.1 * randn15(g);
-    const NavState est = Riekf::inject(truth, de);
-    EXPECT_LT((Riekf::error_between(est, truth) - de).norm(), 1e-12);
-    // Retracting with c = −δe returns to the truth up to second order.
-    const Vec15 small = 1e-4 * randn15(g);
-    const NavState e2 = Riekf::inject(truth, small);
-    const NavState r2 = Riekf::retract(e2, -small);
-    EXPECT_LT(Riekf::error_between(r2, truth).norm(), 1e-7);
-    // local() inverts retract() exactly.
-    const NavState other = random_state(g);
-    const NavState back = Riekf::retract(est, riekf::Model::local(other, est));
-    EXPECT_LT((back.p - other.p).norm() + quat_distance(back.q, other.q) + (back.ba - other.ba).norm() +
-                  (back.bw - other.bw).norm(),
-              1e-12);
-  }
-}
-
 // ---------------------------------------------------------------------------
 // Riekf*: updates and covariance.
 // ---------------------------------------------------------------------------
 
-TEST(RiekfUpdate, MovesTheStateTowardsTheTruth) { check_update_moves_towards_truth<Riekf>(21, 200); }
-
 TEST(RiekfUpdate, RejectsObservationsBehindCameraAndBadInput) {
-  const Rig rig = make_rig();
-  Riekf f(rig, make_config());
+  const Rig rig = verging_rig();
+  Riekf f(rig, filter_config());
   NavState x;
   x.p = Vec3(0.0, 0.0, 1.0);
   const Mat15 P0 = diag_cov(0.01, 0.05, 0.05, 0.1, 0.01, true);
@@ -295,8 +244,8 @@ TEST(RiekfUpdate, RejectsObservationsBehindCameraAndBadInput) {
 }
 
 TEST(RiekfUpdate, NeverLeavesANonFiniteState) {
-  const Rig rig = make_rig();
-  Riekf f(rig, make_config());
+  const Rig rig = verging_rig();
+  Riekf f(rig, filter_config());
   NavState x;
   x.p = Vec3(0.0, 0.0, 1.0);
   const Mat15 P0 = diag_cov(0.01, 0.05, 0.05, 0.1, 0.01, true);
@@ -332,8 +281,8 @@ TEST(RiekfUpdate, IteratedCorrectionReachesTheReprojectionMinimum) {
   // visible residual; the opt-in iterated update (Gauss–Newton on the
   // manifold) fits the image to noise level in one frame. For corrections
   // below the trigger it is exactly the plain update.
-  const Rig rig = make_rig(true);
-  FilterConfig cfg = make_config();
+  const Rig rig = verging_rig(true);
+  FilterConfig cfg = filter_config();
   std::mt19937_64 g(23);
   int better = 0;
   for (int trial = 0; trial < 20; ++trial) {
@@ -396,20 +345,16 @@ TEST(RiekfUpdate, IteratedCorrectionReachesTheReprojectionMinimum) {
   EXPECT_EQ(iter.stats().iterations, 0);
 }
 
-TEST(RiekfCovariance, StaysSymmetricPositiveDefiniteOverThousandsOfCycles) {
-  check_covariance_stays_spd<Riekf>(22, 3000);
-}
-
 TEST(RiekfConstruction, RejectsRigsBeyondTheFixedSizes) {
-  Rig rig = make_rig();
+  Rig rig = verging_rig();
   for (int i = 0; i < kMaxMarkers; ++i) rig.markers.push_back(Vec3(0.01 * i, 0.2, 0.0));
-  EXPECT_THROW(Riekf(rig, make_config()), Error);
-  Rig rig2 = make_rig();
+  EXPECT_THROW(Riekf(rig, filter_config()), Error);
+  Rig rig2 = verging_rig();
   rig2.extrinsics.pop_back();
-  EXPECT_THROW(Riekf(rig2, make_config()), Error);
-  FilterConfig bad = make_config();
+  EXPECT_THROW(Riekf(rig2, filter_config()), Error);
+  FilterConfig bad = filter_config();
   bad.pixel_noise = 0.0;
-  EXPECT_THROW(Riekf(make_rig(), bad), Error);
+  EXPECT_THROW(Riekf(verging_rig(), bad), Error);
 }
 
 // ---------------------------------------------------------------------------
@@ -428,7 +373,7 @@ NavState act(const NavState& x, const Quat& q0) {
 TEST(RiekfInvariance, ErrorDynamicsDependOnlyOnCameraFrameQuantities) {
   // A(x̂, u) = A(φ_{q0}(x̂), q0⁻¹ u q0): A only sees â and ω̂ in C.
   std::mt19937_64 g(31);
-  const FilterConfig cfg = make_config();
+  const FilterConfig cfg = filter_config();
   for (int trial = 0; trial < 10; ++trial) {
     const NavState x = random_state(g);
     const ImuSample u = random_input(g);
@@ -436,7 +381,7 @@ TEST(RiekfInvariance, ErrorDynamicsDependOnlyOnCameraFrameQuantities) {
     ImuSample u0 = u;
     u0.accel = q0.conjugate() * u.accel;
     u0.gyro = q0.conjugate() * u.gyro;
-    Riekf a(make_rig(), cfg), b(make_rig(), cfg);
+    Riekf a(verging_rig(), cfg), b(verging_rig(), cfg);
     a.initialize(x, Mat15::Identity(), 0.0);
     b.initialize(act(x, q0), Mat15::Identity(), 0.0);
     EXPECT_LT((a.error_dynamics(u) - b.error_dynamics(u0)).cwiseAbs().maxCoeff(), 1e-12);
@@ -454,8 +399,8 @@ TEST(RiekfInvariance, GainsAndCovarianceDoNotDependOnTheTrueAttitude) {
   // and biases rotated likewise. The camera images are identical. The RIEKF
   // started from φ_{q0}(x̂₀) with the same P₀ must produce the same P(t), the
   // same error δe(t) and an estimate φ_{q0}(x̂(t)) — independent of q0.
-  const FilterConfig cfg = make_config();
-  const Rig rig = make_rig(true);
+  const FilterConfig cfg = filter_config();
+  const Rig rig = verging_rig(true);
   ScenarioOptions o;
   o.duration = 2.0;
   const ScenarioData d = make_scenario(rig, cfg, o, 32);
@@ -518,48 +463,8 @@ TEST(RiekfInvariance, GainsAndCovarianceDoNotDependOnTheTrueAttitude) {
 }
 
 // ---------------------------------------------------------------------------
-// Riekf*: consistency and convergence.
+// Riekf*: convergence against the MEKF.
 // ---------------------------------------------------------------------------
-
-TEST(RiekfNees, MonteCarloAverageInsideTheChiSquareBand) {
-  // N runs of a self-contained scenario (analytic motion, exact held-input
-  // truth, IMU noise and bias walks at the configured densities, 0.5 px
-  // pixel noise, exact associations); x̂₀ = truth ⊕ δe₀ with δe₀ ~ N(0, P₀).
-  // The run-averaged NEES at each camera frame must lie in the two-sided
-  // 95 % band of χ²(15N)/N at (at least) 90 % of the frames, and its time
-  // average must be close to 15.
-  const FilterConfig cfg = make_config();
-  const Rig rig = make_rig(true);
-  const int N = 40;
-  ScenarioOptions o;
-  o.duration = 4.0;
-  const Mat15 P0 = diag_cov(0.005, 0.02, 1.0 * M_PI / 180.0, 0.05, 0.005, true);
-  std::vector<double> sum;
-  for (int run = 0; run < N; ++run) {
-    const ScenarioData d = make_scenario(rig, cfg, o, 1000 + run);
-    std::mt19937_64 g(5000 + run);
-    Riekf f(rig, cfg);
-    f.initialize(Riekf::inject(d.truth0, sample(P0, g)), P0, 0.0);
-    if (sum.empty()) sum.assign(d.frames.size(), 0.0);
-    run_filter(f, d, [&](std::size_t j, const Riekf& flt) {
-      sum[j] += nees(flt.error(d.frames[j].truth), flt.covariance());
-    });
-  }
-  const double lo = chi2_quantile(15.0 * N, -1.959964) / N, hi = chi2_quantile(15.0 * N, 1.959964) / N;
-  int inside = 0;
-  double mean = 0.0;
-  for (double s : sum) {
-    const double avg = s / N;
-    inside += (avg >= lo && avg <= hi);
-    mean += avg;
-  }
-  mean /= static_cast<double>(sum.size());
-  const double frac = static_cast<double>(inside) / static_cast<double>(sum.size());
-  std::printf("[ nees ] RIEKF: %d runs, mean %.2f (15 expected), %.0f %% of frames in [%.2f, %.2f]\n", N, mean,
-              100.0 * frac, lo, hi);
-  EXPECT_GE(frac, 0.9) << "band [" << lo << ", " << hi << "], mean " << mean;
-  EXPECT_NEAR(mean, 15.0, 1.5);
-}
 
 /// First time after which the attitude error stays < 2° and the position
 /// error < 5 mm until the end; +∞ if never.
@@ -590,8 +495,8 @@ TEST(RiekfConvergence, FromNinetyDegreesAtLeastAsFastAsTheMekf) {
   // (the first linearised update at ~90° makes both overconfident at a wrong
   // attitude; the opt-in iterated update does not change the ranking). The
   // test asserts "at least as fast" in aggregate: total, median, majority.
-  const FilterConfig cfg = make_config();
-  const Rig rig = make_rig(true);
+  const FilterConfig cfg = filter_config();
+  const Rig rig = verging_rig(true);
   ScenarioOptions o;
   o.duration = 15.0;
   const int runs = 30;
@@ -632,27 +537,6 @@ TEST(RiekfConvergence, FromNinetyDegreesAtLeastAsFastAsTheMekf) {
   EXPECT_LE(median(tr_all), median(tm_all));
   EXPECT_GT(r_not_slower, runs / 2);
   EXPECT_GE(r_conv, m_conv);
-}
-
-TEST(RiekfScenario, ConvergesAndTracksWithKnownAssociations) {
-  const FilterConfig cfg = make_config();
-  const Rig rig = make_rig(true);
-  ScenarioOptions o;
-  o.duration = 6.0;
-  const ScenarioData d = make_scenario(rig, cfg, o, 77);
-  Riekf f(rig, cfg);
-  NavState x0 = d.truth0;
-  x0.ba.setZero();
-  x0.bw.setZero();
-  f.initialize(x0, diag_cov(0.01, 0.05, 0.05, 0.2, 0.02, true), 0.0);
-  run_filter(f, d, [](std::size_t, const Riekf&) {});
-  const NavState& T = d.truth.back();
-  EXPECT_LT((f.state().p - T.p).norm(), 1e-3);
-  EXPECT_LT(quat_distance(f.state().q, T.q), 0.2 * M_PI / 180.0);
-  EXPECT_LT((f.state().bw - T.bw).norm(), 2e-3);
-  EXPECT_LT((f.state().ba - T.ba).norm(), 0.05);
-  EXPECT_EQ(f.stats().rejected_updates, 0);
-  EXPECT_NEAR(f.time(), o.duration, 1e-9);
 }
 
 }  // namespace

@@ -11,6 +11,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "fixtures.hpp"
 #include "oitrack/filter/estimator.hpp"  // FilterConfig::from_rig of the sensitivity errors
 #include "oitrack/model/rig.hpp"
 
@@ -20,27 +21,8 @@ using namespace oitrack;
 
 namespace {
 // The example of rig-file.md.
-const char* kSpecRig = R"({
-  "format": "oitrack-rig/1",
-  "cameras": [
-    {"name": "right", "width": 1024, "height": 768,
-     "K": [[1334.0, 0.0, 511.5], [0.0, 1334.0, 383.5], [0.0, 0.0, 1.0]],
-     "dist": [0.0, 0.0, 0.0, 0.0, 0.0]},
-    {"name": "left", "width": 1024, "height": 768,
-     "K": [[1334.0, 0.0, 511.5], [0.0, 1334.0, 383.5], [0.0, 0.0, 1.0]],
-     "dist": [0.0, 0.0, 0.0, 0.0, 0.0]}
-  ],
-  "stereo": {"R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "T": [0.25, 0.0, 0.0]},
-  "markers": [[0.06, 0.0, 0.02], [-0.03, 0.05, 0.02], [-0.03, -0.05, 0.02]],
-  "imu": {"rate_hz": 250.0,
-          "gyro_scale": 0.0012786, "accel_scale": 0.024732,
-          "gyro_noise": 8.7e-4, "accel_noise": 0.018,
-          "gyro_bias_walk": 1e-4, "accel_bias_walk": 1e-3},
-  "camera": {"rate_hz": 25.0, "pixel_noise": 0.5},
-  "gravity": [0.0, 9.81, 0.0]
-})";
-
-json spec() { return json::parse(kSpecRig); }
+using fixtures::kRigFileExample;
+json spec() { return json::parse(kRigFileExample); }
 
 // Expects from_json to throw a RigError whose message contains every fragment.
 void expect_rejected(const json& j, std::initializer_list<const char*> fragments) {
@@ -62,7 +44,7 @@ json with(std::function<void(json&)> edit) {
 }  // namespace
 
 TEST(Rig, LoadsTheSpecExample) {
-  const Rig rig = Rig::from_string(kSpecRig);
+  const Rig rig = Rig::from_string(kRigFileExample);
   ASSERT_EQ(rig.n_cameras(), 2);
   EXPECT_EQ(rig.cameras[0].name, "right");
   EXPECT_EQ(rig.cameras[1].width, 1024);
@@ -192,7 +174,7 @@ void expect_text_rejected(const std::string& text, std::initializer_list<const c
 
 // The spec text with the first `from` replaced by `to`.
 std::string spec_text_with(const std::string& from, const std::string& to) {
-  std::string s = kSpecRig;
+  std::string s = kRigFileExample;
   const std::size_t p = s.find(from);
   EXPECT_NE(p, std::string::npos) << from;
   return p == std::string::npos ? s : s.replace(p, from.size(), to);
@@ -286,7 +268,7 @@ TEST(RigHostile, FilesThatAreNotRigFilesAreNamed) {
   EXPECT_NE(msg.find("/dev/zero: larger than the 16 MiB"), std::string::npos) << msg;
 
   const std::string locked = temp_path("locked.json");
-  write_file(locked, kSpecRig);
+  write_file(locked, kRigFileExample);
   ::chmod(locked.c_str(), 0);
   if (::geteuid() != 0) {  // root reads it anyway
     msg = rejection([&] { (void)Rig::load(locked); });
@@ -296,7 +278,7 @@ TEST(RigHostile, FilesThatAreNotRigFilesAreNamed) {
   std::remove(empty.c_str());
   // And a good file still loads.
   const std::string good = temp_path("good.json");
-  write_file(good, kSpecRig);
+  write_file(good, kRigFileExample);
   EXPECT_EQ(Rig::load(good).cameras[1].name, "left");
   std::remove(good.c_str());
 }

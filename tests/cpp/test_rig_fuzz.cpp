@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "fixtures.hpp"
 #include "oitrack/model/rig.hpp"
 #include "oitrack/sim/scenario.hpp"
 
@@ -23,33 +24,13 @@ using namespace oitrack;
 
 namespace {
 
-const char* kSpecRig = R"({
-  "format": "oitrack-rig/1",
-  "cameras": [
-    {"name": "right", "width": 1024, "height": 768,
-     "K": [[1334.0, 0.0, 511.5], [0.0, 1334.0, 383.5], [0.0, 0.0, 1.0]],
-     "dist": [0.0, 0.0, 0.0, 0.0, 0.0]},
-    {"name": "left", "width": 1024, "height": 768,
-     "K": [[1334.0, 0.0, 511.5], [0.0, 1334.0, 383.5], [0.0, 0.0, 1.0]],
-     "dist": [0.0, 0.0, 0.0, 0.0, 0.0]}
-  ],
-  "stereo": {"R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "T": [0.25, 0.0, 0.0]},
-  "markers": [[0.06, 0.0, 0.02], [-0.03, 0.05, 0.02], [-0.03, -0.05, 0.02]],
-  "imu": {"rate_hz": 250.0,
-          "gyro_scale": 0.0012786, "accel_scale": 0.024732,
-          "gyro_noise": 8.7e-4, "accel_noise": 0.018,
-          "gyro_bias_walk": 1e-4, "accel_bias_walk": 1e-3},
-  "camera": {"rate_hz": 25.0, "pixel_noise": 0.5},
-  "gravity": [0.0, 9.81, 0.0]
-})";
-
 // The seeds: the spec's example, the simulator's default rig, a three-camera
 // rig with 14 distortion coefficients, count ranges and an unknown section.
 std::vector<json> seeds() {
   std::vector<json> s;
-  s.push_back(json::parse(kSpecRig));
+  s.push_back(json::parse(fixtures::kRigFileExample));
   s.push_back(sim::default_rig(250.0, 25.0).to_json());
-  json j = json::parse(kSpecRig);
+  json j = json::parse(fixtures::kRigFileExample);
   j["cameras"].push_back(j["cameras"][1]);
   j["cameras"][2]["dist"] = {-0.3, 0.1, 1e-3, -1e-3, -0.02, 0.01, 0.02, 0.003, 1e-3, -2e-4, 5e-4, 1e-4, 0.02, -0.01};
   j["stereo"] = json::array({j["stereo"], {{"R", {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}}, {"T", {-0.25, 0.0, 0.0}}}});

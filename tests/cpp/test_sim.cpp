@@ -7,6 +7,7 @@
 #include <set>
 #include <vector>
 
+#include "fixtures.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/model/measurement.hpp"
 #include "oitrack/sim/broad.hpp"
@@ -38,13 +39,6 @@ void expect_derivatives(const Trajectory& tr, double t, double h, double tol_rel
   close(s.w_body, quat_to_rotvec(sm.q.conjugate() * sp.q) / (2 * h), "w_body from q");
   close(s.alpha_body, (sp.w_body - sm.w_body) / (2 * h), "alpha = dw/dt");
   EXPECT_NEAR(s.q.norm(), 1.0, 1e-12);
-}
-
-Rig distorted_rig() {
-  Rig rig = default_rig();
-  const double d[5] = {-0.12, 0.05, 1e-3, -8e-4, 0.01};
-  for (Camera& c : rig.cameras) c.set_distortion(d, 5);
-  return rig;
 }
 
 std::vector<Frame> decode(const ScenarioOutput& out, DecoderStats* st = nullptr) {
@@ -287,7 +281,7 @@ TEST(SimImu, QuantisationRoundsAndSaturates) {
 // --- cameras -----------------------------------------------------------------
 
 TEST(SimCamera, NoiselessProjectionEqualsCameraProject) {
-  const Rig rig = distorted_rig();
+  const Rig rig = fixtures::default_rig_distorted();
   CameraSimParams prm;
   prm.pixel_noise = 0.0;
   prm.shuffle = false;

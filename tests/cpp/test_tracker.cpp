@@ -10,10 +10,12 @@
 #include <random>
 #include <vector>
 
+#include "fixtures.hpp"
 #include "oitrack/filter/association.hpp"
 #include "oitrack/filter/batch_nis.hpp"
 #include "oitrack/filter/optical_only.hpp"
 #include "oitrack/filter/replay.hpp"
+#include "oitrack/filter/riekf.hpp"
 #include "oitrack/filter/tracker.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/io/wire_encoder.hpp"
@@ -24,6 +26,8 @@ namespace test_tracker {  // one namespace per test file: the files also build a
 namespace {
 
 using namespace oitrack;
+using fixtures::equilateral_rig;
+using fixtures::rail;
 
 constexpr double kRad2Deg = 180.0 / 3.14159265358979323846;
 
@@ -95,14 +99,6 @@ bool all_finite(const TrackRun& r) {
         !e.ba.allFinite() || !e.bw.allFinite())
       return false;
   return true;
-}
-
-sim::ScenarioConfig rail(double duration, std::uint64_t seed = 1) {
-  sim::ScenarioConfig c;
-  c.kind = sim::ScenarioKind::Rail;
-  c.duration = duration;
-  c.seed = seed;
-  return c;
 }
 
 // A fixed test pose facing the cameras at 0.9 m.
@@ -1160,21 +1156,6 @@ TEST(PoseStatus, DamagedStreamStaysTrustworthy) {
   EXPECT_GE(c.ok * 100, c.n() * 95);
   EXPECT_LT(worst, 5e-3);
 }
-
-namespace {
-
-/// The simulator's default rig with three LEDs at 120° on a 5 cm circle.
-Rig equilateral_rig() {
-  Rig rig = sim::default_rig();
-  rig.markers.clear();
-  for (int k = 0; k < 3; ++k) {
-    const double a = 2.0 * 3.14159265358979323846 * k / 3.0;
-    rig.markers.push_back(Vec3(0.05 * std::cos(a), 0.05 * std::sin(a), 0.02));
-  }
-  return rig;
-}
-
-}  // namespace
 
 TEST(PoseStatus, EquilateralTriangleOnTheRailIsResolvedByGravity) {
   // The natural first design: three LEDs at 120°. The optics leave three

@@ -8,6 +8,7 @@
 #include <random>
 #include <vector>
 
+#include "fixtures.hpp"
 #include "oitrack/optical/triangulation.hpp"
 
 namespace test_triangulation {  // one namespace per test file: the files also build as one unity translation unit
@@ -15,33 +16,6 @@ namespace test_triangulation {  // one namespace per test file: the files also b
 namespace {
 
 using namespace oitrack;
-
-const char* kRigJson = R"({
-  "format": "oitrack-rig/1",
-  "cameras": [
-    {"name": "right", "width": 1024, "height": 768,
-     "K": [[1334.0, 0.0, 511.5], [0.0, 1334.0, 383.5], [0.0, 0.0, 1.0]],
-     "dist": [0.0, 0.0, 0.0, 0.0, 0.0]},
-    {"name": "left", "width": 1024, "height": 768,
-     "K": [[1334.0, 0.0, 511.5], [0.0, 1334.0, 383.5], [0.0, 0.0, 1.0]],
-     "dist": [0.0, 0.0, 0.0, 0.0, 0.0]}
-  ],
-  "stereo": {"R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "T": [0.25, 0.0, 0.0]},
-  "markers": [[0.06, 0.0, 0.02], [-0.03, 0.05, 0.02], [-0.03, -0.05, 0.02]],
-  "imu": {"rate_hz": 250.0, "gyro_scale": 0.0012786, "accel_scale": 0.024732,
-          "gyro_noise": 8.7e-4, "accel_noise": 0.018, "gyro_bias_walk": 1e-4, "accel_bias_walk": 1e-3},
-  "camera": {"rate_hz": 25.0, "pixel_noise": 0.5}
-})";
-
-// The example rig with lens distortion and a slightly rotated second camera.
-Rig distorted_rig() {
-  json j = json::parse(kRigJson);
-  j["cameras"][0]["dist"] = {-0.12, 0.05, 0.001, -0.0015, -0.01};
-  j["cameras"][1]["dist"] = {-0.1, 0.03, -0.001, 0.001, 0.0, 0.01, 0.002, 0.0};
-  const Mat3 R = rotvec_to_quat(Vec3(0.01, -0.08, 0.005)).toRotationMatrix();
-  j["stereo"]["R"] = detail::mat_to_json(R);
-  return Rig::from_json(j);
-}
 
 Mat34 mat34(std::initializer_list<double> v) {
   Mat34 P;
@@ -142,7 +116,7 @@ std::vector<MarkerObs> observe(const Rig& rig, const Vec3& X) {
 }
 
 TEST(Triangulation, FullCameraModelIsExact) {
-  const Rig rig = distorted_rig();
+  const Rig rig = fixtures::rig_file_example_distorted();
   std::mt19937 rng(12);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   for (int trial = 0; trial < 200; ++trial) {
@@ -159,7 +133,7 @@ TEST(Triangulation, FullCameraModelIsExact) {
 }
 
 TEST(Triangulation, ThreeCameras) {
-  json j = json::parse(kRigJson);
+  json j = fixtures::rig_file_example_without_gravity();
   j["cameras"].push_back(j["cameras"][0]);
   json s1 = j["stereo"];
   json s2 = s1;
@@ -182,7 +156,7 @@ TEST(Triangulation, ThreeCameras) {
 }
 
 TEST(Triangulation, CovarianceMatchesMonteCarlo) {
-  const Rig rig = distorted_rig();
+  const Rig rig = fixtures::rig_file_example_distorted();
   std::mt19937 rng(13);
   std::normal_distribution<double> noise(0.0, 0.5);
   const Vec3 X(0.15, -0.1, 1.6);
@@ -220,7 +194,7 @@ TEST(Triangulation, CovarianceMatchesMonteCarlo) {
 }
 
 TEST(Triangulation, DegenerateGeometryIsRejected) {
-  const Rig rig = distorted_rig();
+  const Rig rig = fixtures::rig_file_example_distorted();
   const Vec3 X(0.1, 0.05, 1.5);
   std::vector<MarkerObs> obs = observe(rig, X);
   // One view only.
