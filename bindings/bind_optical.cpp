@@ -12,6 +12,7 @@
 #include "fields.hpp"
 #include "oitrack/calibration/gravity.hpp"
 #include "oitrack/calibration/sensor_unit.hpp"
+#include "oitrack/io/frame_measurements.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/model/measurement.hpp"
 #include "oitrack/optical/absolute_orientation.hpp"

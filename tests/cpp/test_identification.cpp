@@ -19,6 +19,7 @@
 #include "fixtures.hpp"
 #include "oitrack/calibration/gravity.hpp"
 #include "oitrack/calibration/sensor_unit.hpp"
+#include "oitrack/io/frame_measurements.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/optical/identification.hpp"
 #include "oitrack/optical/tool_design.hpp"

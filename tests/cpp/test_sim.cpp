@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "fixtures.hpp"
+#include "oitrack/io/frame_measurements.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/model/measurement.hpp"
 #include "oitrack/sim/broad.hpp"

@@ -17,6 +17,7 @@
 #include "oitrack/filter/replay.hpp"
 #include "oitrack/filter/riekf.hpp"
 #include "oitrack/filter/tracker.hpp"
+#include "oitrack/io/frame_measurements.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/io/wire_encoder.hpp"
 #include "oitrack/sim/scenario.hpp"

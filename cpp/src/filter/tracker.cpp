@@ -7,6 +7,7 @@
 #include <Eigen/LU>
 
 #include "oitrack/filter/covariance_kernels.hpp"
+#include "oitrack/io/frame_measurements.hpp"
 
 namespace oitrack {
 

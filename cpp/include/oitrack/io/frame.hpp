@@ -6,6 +6,8 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "oitrack/model/limits.hpp"
+
 namespace oitrack {
 
 enum class FrameType : std::uint8_t { Imu = 0x01, Camera = 0x02, Resolver = 0x03, Text = 0x04 };
@@ -17,7 +19,7 @@ constexpr std::size_t kCrcSize = 2;
 constexpr std::size_t kMaxPayload = 255;
 constexpr std::size_t kMaxFrameSize = kHeaderSize + kMaxPayload + kCrcSize;
 constexpr std::size_t kBlobBytes = 5;
-constexpr std::size_t kMaxBlobs = kMaxPayload / kBlobBytes;  // all cameras together
+static_assert(kMaxBlobs == kMaxPayload / kBlobBytes, "a BlobSet holds exactly one CAMERA frame's records");
 constexpr std::uint16_t kEmptySlot = 0xFFFF;
 constexpr double kWrapSeconds = 4294.967296;  // 2^32 µs
 constexpr double kLatenessWindow = 0.100;     // s, wire-protocol.md
