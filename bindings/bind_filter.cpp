@@ -16,6 +16,7 @@
 #include "byte_view.hpp"
 #include "fields.hpp"
 #include "numpy_convert.hpp"
+#include "oitrack/filter/estimation_error.hpp"
 #include "oitrack/filter/pose_status.hpp"
 #include "oitrack/filter/replay.hpp"
 #include "oitrack/filter/tracker.hpp"
@@ -337,6 +338,49 @@ void wrap_filter(py::module_& m) {
   m.def(
       "estimator_name", [](EstimatorKind k) { return std::string(to_string(k)); }, py::arg("kind"),
       "The estimator's name as the command lines take it (riekf, mekf, indirect, optical).");
+  m.def(
+      "estimation_errors",
+      [](EstimatorKind kind, const DArray& est_p, const DArray& est_v, const DArray& est_q, const DArray& est_ba,
+         const DArray& est_bw, const DArray& truth_p, const DArray& truth_v, const DArray& truth_q,
+         const DArray& truth_ba, const DArray& truth_bw) {
+        const py::ssize_t n = est_p.ndim() == 2 ? est_p.shape(0) : -1;
+        auto check = [n](const DArray& a, py::ssize_t cols, const char* name) {
+          if (a.ndim() != 2 || a.shape(0) != n || a.shape(1) != cols)
+            throw py::value_error(std::string("estimation_errors: ") + name + " must have shape (n, " +
+                                  std::to_string(cols) + ") like est_p.");
+        };
+        if (n < 0) throw py::value_error("estimation_errors: est_p must have shape (n, 3).");
+        check(est_v, 3, "est_v");
+        check(est_q, 4, "est_q");
+        check(est_ba, 3, "est_ba");
+        check(est_bw, 3, "est_bw");
+        check(truth_p, 3, "truth_p");
+        check(truth_v, 3, "truth_v");
+        check(truth_q, 4, "truth_q");
+        check(truth_ba, 3, "truth_ba");
+        check(truth_bw, 3, "truth_bw");
+        auto state = [](const DArray& p, const DArray& v, const DArray& q, const DArray& ba, const DArray& bw,
+                        py::ssize_t i) {
+          NavState x;
+          x.p = Vec3(p.at(i, 0), p.at(i, 1), p.at(i, 2));
+          x.v = Vec3(v.at(i, 0), v.at(i, 1), v.at(i, 2));
+          x.q = Quat(q.at(i, 3), q.at(i, 0), q.at(i, 1), q.at(i, 2)).normalized();  // x y z w
+          x.ba = Vec3(ba.at(i, 0), ba.at(i, 1), ba.at(i, 2));
+          x.bw = Vec3(bw.at(i, 0), bw.at(i, 1), bw.at(i, 2));
+          return x;
+        };
+        return rows(static_cast<std::size_t>(n), kErrDim, [&](std::size_t k, double* row) {
+          const auto i = static_cast<py::ssize_t>(k);
+          const Vec15 e = estimation_error(kind, state(est_p, est_v, est_q, est_ba, est_bw, i),
+                                           state(truth_p, truth_v, truth_q, truth_ba, truth_bw, i));
+          for (int j = 0; j < kErrDim; ++j) row[j] = e[j];
+        });
+      },
+      py::arg("kind"), py::arg("est_p"), py::arg("est_v"), py::arg("est_q"), py::arg("est_ba"), py::arg("est_bw"),
+      py::arg("truth_p"), py::arg("truth_v"), py::arg("truth_q"), py::arg("truth_ba"), py::arg("truth_bw"),
+      "The estimation errors (n, 15) = [e_p, e_v, e_q, e_a, e_w] of n estimated states against n true ones, in "
+      "the error definition of the estimator `kind` (filter/estimation_error.hpp: the estimators' own). "
+      "Quaternions scalar last.");
   bind_options(m);
   bind_stats(m);
 

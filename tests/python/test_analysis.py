@@ -206,10 +206,18 @@ def test_state_errors_in_each_estimators_convention() -> None:
     assert np.allclose(err[:, 0:3], 0.001)
     assert np.allclose(err[:, 6:9], [0.0, np.sin(0.01), 0.0], atol=1e-6)  # half angle, camera frame
     assert np.allclose(err[:, 9:12], R.apply([0.1, 0.0, 0.0]), atol=1e-9)  # e_a = R(q)(â_b − a_b)
-    # MEKF: q̂ = q ∗ exp(δθ) in the body frame, full angle, biases in B
+    # MEKF: q̂ = q ∗ [√(1 − |δθ/2|²), δθ/2] in the body frame (mekf.hpp's inject and error:
+    # δθ = 2 vec(q⁻¹ ∗ q̂) = 2 sin(θ/2) for a rotation θ), biases in B
     err_m, _ = metrics.state_errors(Est(io.from_scipy_rotation(R * small)), truth, filter="mekf")
-    assert np.allclose(err_m[:, 6:9], [0.0, 0.02, 0.0], atol=1e-9)
+    assert np.allclose(err_m[:, 6:9], [0.0, 2.0 * np.sin(0.01), 0.0], atol=1e-9)
     assert np.allclose(err_m[:, 9:12], [0.1, 0.0, 0.0])
+    # the indirect EKF's error is the RIEKF's; optical only: the full rotation vector in C
+    err_i, _ = metrics.state_errors(Est(io.from_scipy_rotation(small * R)), truth, filter="indirect")
+    assert np.array_equal(err_i, err)
+    err_o, _ = metrics.state_errors(Est(io.from_scipy_rotation(small * R)), truth, filter="optical")
+    assert np.allclose(err_o[:, 6:9], [0.0, 0.02, 0.0], atol=1e-9)
+    with pytest.raises(ValueError, match="unknown estimator 'ukf'"):
+        metrics.state_errors(Est(truth.q), truth, filter="ukf")
     # a truth without velocity or biases leaves those blocks NaN
     poses_only = io.Truth(t, truth.p, truth.q)
     e2, _ = metrics.state_errors(Est(truth.q), poses_only)

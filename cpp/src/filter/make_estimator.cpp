@@ -4,11 +4,12 @@
 #include <string>
 
 #include "oitrack/error.hpp"
+#include "oitrack/filter/estimation_error.hpp"
+#include "oitrack/filter/estimator_factory.hpp"
 #include "oitrack/filter/indirect_ekf.hpp"
 #include "oitrack/filter/mekf.hpp"
 #include "oitrack/filter/optical_only.hpp"
 #include "oitrack/filter/riekf.hpp"
-#include "oitrack/filter/estimator_factory.hpp"
 
 namespace oitrack {
 
@@ -28,6 +29,16 @@ std::unique_ptr<Estimator> make_estimator(EstimatorKind kind, const Rig& rig, co
     case EstimatorKind::OpticalOnly: return std::make_unique<OpticalOnly>(rig, cfg);
   }
   throw Error("make_estimator: unknown estimator kind.");
+}
+
+Vec15 estimation_error(EstimatorKind kind, const NavState& est, const NavState& truth) {
+  switch (kind) {
+    case EstimatorKind::RIEKF:
+    case EstimatorKind::IndirectEKF: return riekf::Model::error(est, truth);  // the indirect EKF's is the RIEKF's
+    case EstimatorKind::MEKF: return mekf::Model::error(est, truth);
+    case EstimatorKind::OpticalOnly: return OpticalOnly::error_between(est, truth);
+  }
+  throw Error("estimation_error: unknown estimator kind.");
 }
 
 }  // namespace oitrack

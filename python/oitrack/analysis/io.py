@@ -194,21 +194,21 @@ def read_tum(path: str | Path, name: str = "") -> Poses:
 
 
 def write_tum(path: str | Path, traj: PoseLike, comment: str | None = None) -> Path:
-    """Write a TUM file that evo reads (``evo_ape tum truth.tum est.tum``).
-
-    Time with microsecond resolution, positions and quaternions with 9
-    decimals, quaternions normalised with qw >= 0; non-finite rows are skipped.
+    """Write a TUM file that evo reads (``evo_ape tum truth.tum est.tum``), by the
+    writer oitrack-rt uses (``io/tum.hpp``): time with microsecond resolution,
+    positions and quaternions with 9 decimals, quaternions normalised with qw >= 0;
+    non-finite rows are skipped.
     """
+    from oitrack import _core
+
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     t = np.asarray(traj.t, dtype=float).reshape(-1)
     p = np.asarray(traj.p, dtype=float).reshape(-1, 3)
     q = np.asarray(traj.q, dtype=float).reshape(-1, 4)
     ok = np.isfinite(t) & np.all(np.isfinite(p), axis=1) & np.all(np.isfinite(q), axis=1)
     ok &= np.linalg.norm(np.where(np.isfinite(q), q, 0.0), axis=1) > 0
-    a = np.column_stack([t[ok], p[ok], normalize_quat(q[ok]) if ok.any() else q[ok]])
-    header = "t tx ty tz qx qy qz qw" if comment is None else f"{comment}\nt tx ty tz qx qy qz qw"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.savetxt(path, a, fmt=["%.6f"] + ["%.9f"] * 7, header=header, comments="# ")
+    _core.write_tum(path, t[ok], p[ok], q[ok], "" if comment is None else comment)
     return path
 
 

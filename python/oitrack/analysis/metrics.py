@@ -48,7 +48,6 @@ __all__ = [
     "health_rows",
     "health_summary",
     "state_errors",
-    "ERROR_CONVENTIONS",
     "bias_summary",
 ]
 
@@ -442,57 +441,52 @@ def health_summary(health: Any, *, t_min: float | None = None) -> HealthSummary:
                          w.std(axis=0) if len(w) > 1 else nan2, w.mean(axis=0) if len(w) else nan2)
 
 
-# Error definitions of the estimators (cpp/include/oitrack/filter/*.hpp, error()):
-# (frame of the attitude error, half angle (vector part of e_q) or full
-# rotation vector, bias errors rotated into C).
-ERROR_CONVENTIONS: dict[str, tuple[str, bool, bool]] = {
-    "riekf": ("camera", True, True),  # e_q = q̂ ∗ q⁻¹ ≈ [1, δ]; e_a = R(q)(â_b − a_b) (§III-B)
-    "indirect": ("camera", True, True),  # the RIEKF's error, 3-D marker measurements
-    "mekf": ("body", False, False),  # δθ = 2 vec(q⁻¹ ∗ q̂), biases in B
-    "optical": ("camera", False, False),  # q̂ = exp(φ/2) ∗ q, biases in B (not estimated)
-}
-
-
 def state_errors(est: Any, truth: PoseLike, *, filter: str = "riekf") -> tuple[Array, NDArray[np.intp]]:
     """15-dim estimation errors δe = [e_p, e_v, e_q, e_a, e_ω] at the estimate's time stamps.
 
     ``est`` has ``t``, ``p``, ``q`` and, for the other blocks, ``v``,
     ``accel_bias``, ``gyro_bias`` (a replay ``Trajectory``). The error is the
-    one the estimator's covariance describes (``filter`` names it, see
-    ``ERROR_CONVENTIONS``): for the RIEKF the paper's right-invariant error
-    (§III-B), δe = [p̂ − p, v̂ − v, δ, R(q)(â_b − a_b), R(q)(ω̂_b − ω_b)] with
-    e_q = q̂ ∗ q⁻¹ ≈ [1, δ] (camera frame, δ the vector part); for the MEKF
-    the body-frame attitude error 2·vec(q⁻¹ ∗ q̂) and body-frame bias errors.
-    The truth is interpolated at the estimate's time stamps; blocks that the
-    estimate or the truth lacks (a motion-capture truth without biases) are
-    NaN. Returns (errors (m, 15), indices into the estimate of the instants
-    inside the truth's span).
+    one the estimator's covariance describes, computed by the estimator's own
+    definition in C++ (``_core.estimation_errors``; ``filter`` names it): for
+    the RIEKF the paper's right-invariant error (§III-B), δe = [p̂ − p, v̂ − v,
+    δ, R(q)(â_b − a_b), R(q)(ω̂_b − ω_b)] with e_q = q̂ ∗ q⁻¹ ≈ [1, δ] (camera
+    frame, δ the vector part); for the MEKF the body-frame attitude error
+    2·vec(q⁻¹ ∗ q̂) and body-frame bias errors. The truth is interpolated at
+    the estimate's time stamps; blocks that the estimate or the truth lacks (a
+    motion-capture truth without biases) are NaN. Returns (errors (m, 15),
+    indices into the estimate of the instants inside the truth's span).
     """
-    if filter not in ERROR_CONVENTIONS:
-        raise ValueError(f"unknown estimator '{filter}' (known: {', '.join(ERROR_CONVENTIONS)})")
-    frame, half, bias_in_c = ERROR_CONVENTIONS[filter]
+    from oitrack import _core
+
+    kinds = {_core.estimator_name(k): k for k in _core.EstimatorKind}
+    if filter not in kinds:
+        raise ValueError(f"unknown estimator '{filter}' (known: {', '.join(kinds)})")
     it = _increasing(truth.t, truth.p, truth.q)
     tt = np.asarray(truth.t, float)[it]
     te = np.asarray(est.t, float)
     idx = np.flatnonzero((te >= tt[0]) & (te <= tt[-1]))
     tq = te[idx]
-    err = np.full((len(idx), 15), np.nan)
-    R = interpolate_rotations(tt, np.asarray(truth.q, float)[it], tq)
-    err[:, 0:3] = np.asarray(est.p, float)[idx] - interpolate_positions(tt, np.asarray(truth.p, float)[it], tq)
-    eq = to_scipy_rotation(np.asarray(est.q, float)[idx])
-    eq = eq * R.inv() if frame == "camera" else R.inv() * eq
-    err[:, 6:9] = eq.as_quat(canonical=True)[:, :3] if half else eq.as_rotvec()
-
-    def block(est_key: str, truth_key: str, cols: slice, rotate: bool) -> None:
+    m = len(idx)
+    truth_q = interpolate_rotations(tt, np.asarray(truth.q, float)[it], tq).as_quat()
+    truth_p = interpolate_positions(tt, np.asarray(truth.p, float)[it], tq)
+    # name → (the estimate's rows, the truth's); zeros where either lacks it, NaN afterwards
+    blocks: dict[str, tuple[Array, Array]] = {}
+    missing: list[slice] = []
+    for cols, est_key, truth_key in ((slice(3, 6), "v", "v"), (slice(9, 12), "accel_bias", "accel_bias"),
+                                     (slice(12, 15), "gyro_bias", "gyro_bias")):
         xe, xt = getattr(est, est_key, None), getattr(truth, truth_key, None)
         if xe is None or xt is None:
-            return
-        d = np.asarray(xe, float)[idx] - interpolate_positions(tt, np.asarray(xt, float)[it], tq)
-        err[:, cols] = R.apply(d) if rotate else d
-
-    block("v", "v", slice(3, 6), False)
-    block("accel_bias", "accel_bias", slice(9, 12), bias_in_c)
-    block("gyro_bias", "gyro_bias", slice(12, 15), bias_in_c)
+            blocks[est_key] = (np.zeros((m, 3)), np.zeros((m, 3)))
+            missing.append(cols)
+        else:
+            blocks[est_key] = (np.asarray(xe, float)[idx],
+                               interpolate_positions(tt, np.asarray(xt, float)[it], tq))
+    err = np.asarray(_core.estimation_errors(
+        kinds[filter], np.asarray(est.p, float)[idx], blocks["v"][0], np.asarray(est.q, float)[idx],
+        blocks["accel_bias"][0], blocks["gyro_bias"][0],
+        truth_p, blocks["v"][1], truth_q, blocks["accel_bias"][1], blocks["gyro_bias"][1]))
+    for cols in missing:
+        err[:, cols] = np.nan
     return err, idx
 
 

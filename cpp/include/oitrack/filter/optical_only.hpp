@@ -155,13 +155,15 @@ class OpticalOnly final : public Estimator {
     t_ = t;
   }
 
-  Vec15 error(const NavState& truth) const override {
+  Vec15 error(const NavState& truth) const override { return error_between(x_, truth); }
+  /// Its error definition: q̂ = exp(φ/2) ∗ q (φ in C, full angle), the rest additive.
+  static Vec15 error_between(const NavState& est, const NavState& truth) {
     Vec15 e;
-    e.segment<3>(kP) = x_.p - truth.p;
-    e.segment<3>(kV) = x_.v - truth.v;
-    e.segment<3>(kQ) = quat_to_rotvec(x_.q * truth.q.conjugate());
-    e.segment<3>(kBA) = x_.ba - truth.ba;
-    e.segment<3>(kBW) = x_.bw - truth.bw;
+    e.segment<3>(kP) = est.p - truth.p;
+    e.segment<3>(kV) = est.v - truth.v;
+    e.segment<3>(kQ) = quat_to_rotvec(est.q * truth.q.conjugate());
+    e.segment<3>(kBA) = est.ba - truth.ba;
+    e.segment<3>(kBW) = est.bw - truth.bw;
     return e;
   }
 
