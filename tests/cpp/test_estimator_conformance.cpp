@@ -106,7 +106,7 @@ struct Traits<Mekf> {
   static constexpr const char* kName = "MEKF";
   using Model = mekf::Model;
   static constexpr EstimatorKind kKind = EstimatorKind::MEKF;
-  /// δθ = the rotation vector of δq = q⁻¹ ∗ q̂ (body frame, full angle).
+  /// δθ = 2 vec(δq), δq = q⁻¹ ∗ q̂ (body frame; ≈ the rotation vector).
   static constexpr bool kHalfAngle = false;
   static Vec3 attitude_error(const Quat& est, const Quat& truth) {
     const Quat dq = truth.conjugate() * est;

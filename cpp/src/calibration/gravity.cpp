@@ -61,10 +61,10 @@ GravityEstimate estimate_gravity_detailed(const Rig& rig, const std::vector<ImuS
   est.mean_accel_B = w.mean_accel();
   est.gyro_std = w.std_gyro().maxCoeff();
   est.accel_std = w.std_accel().maxCoeff();
-  if (!lim.still(w.std_gyro(), Vec3::Zero()))
+  if (!lim.gyro_still(w.std_gyro()))
     throw Error("estimate_gravity: the sensor unit was not at rest: the gyro scatters by " + fmt_g(est.gyro_std) +
                 " rad/s (limit " + fmt_g(est.gyro_limit) + " rad/s from imu.gyro_noise); hold it still (on a table) while recording.");
-  if (!lim.still(Vec3::Zero(), w.std_accel()))
+  if (!lim.accel_still(w.std_accel()))
     throw Error("estimate_gravity: the sensor unit was not at rest: the accelerometer scatters by " +
                 fmt_g(est.accel_std) + " m/s² (limit " + fmt_g(est.accel_limit) +
                 " m/s² from imu.accel_noise); hold it still (on a table) while recording.");

@@ -5,30 +5,6 @@
 
 namespace oitrack {
 
-namespace {
-
-// With the online calibration, a marker observation's rows touch position,
-// attitude and the calibration block only (marker_filter.hpp, marker_rows):
-// S = H P Hᵀ on those ten columns costs a quarter of the dense 2×19·19×19.
-constexpr int kSparseDim = 10;
-using Mat10 = Eigen::Matrix<double, kSparseDim, kSparseDim>;
-int sparse_col(int k) { return k < 3 ? kP + k : k < 6 ? kQ + k - 3 : kErrDim + k - 6; }
-
-void gather_sparse(const Mat19& P, Mat10* Ps) {
-  for (int j = 0; j < kSparseDim; ++j)
-    for (int i = 0; i < kSparseDim; ++i) (*Ps)(i, j) = P(sparse_col(i), sparse_col(j));
-}
-
-Mat2 innovation_covariance_aug(const Mat2x19& H, const Mat19& P, const Mat10& Ps) {
-  if (!(H.middleCols<3>(kV).isZero(0.0) && H.middleCols<kErrDim - kBA>(kBA).isZero(0.0)))
-    return H.lazyProduct(P).lazyProduct(H.transpose());
-  Eigen::Matrix<double, 2, kSparseDim> Hs;
-  for (int k = 0; k < kSparseDim; ++k) Hs.col(k) = H.col(sparse_col(k));
-  return Hs.lazyProduct(Ps).lazyProduct(Hs.transpose());
-}
-
-}  // namespace
-
 double gamma_p(double a, double x) {
   if (!(x > 0.0)) return 0.0;
   const double lg = a * std::log(x) - x - std::lgamma(a);
@@ -118,11 +94,7 @@ AssociationResult Associator::associate(const Estimator& est, const Rig& rig, co
   res.blobs = blobs.n;
   const Mat15& P = est.covariance();
   const CalibrationBlock* cal = est.calibration();
-  Mat10 Ps;
-  if (cal) {
-    Paug_ = cal->joint(P);
-    gather_sparse(Paug_, &Ps);
-  }
+  if (cal) Paug_ = cal->joint(P);
   const double s2 = pixel_noise * pixel_noise;
   const int nm = std::min(rig.n_markers(), kMaxMarkers);
   const int nc = std::min(rig.n_cameras(), kMaxCameras);
@@ -146,7 +118,7 @@ AssociationResult Associator::associate(const Estimator& est, const Rig& rig, co
       const Camera& cam = rig.cameras[static_cast<std::size_t>(c)];
       const double m = opt_.image_margin_px;
       if (pr.y.x() < -m || pr.y.y() < -m || pr.y.x() > cam.width + m || pr.y.y() > cam.height + m) continue;
-      Mat2 S = cal ? innovation_covariance_aug(pr.Ha, Paug_, Ps) : innovation_covariance(pr.H, P);
+      Mat2 S = cal ? innovation_covariance(pr.Ha, Paug_) : innovation_covariance(pr.H, P);
       S(0, 0) += s2;
       S(1, 1) += s2;
       const double det = S.determinant();

@@ -72,6 +72,22 @@ inline Mat2 innovation_covariance(const Mat2x15& H, const Mat15& P) {
   return Hs.lazyProduct(Ps).lazyProduct(Hs.transpose());
 }
 
+/// The same for a 2×19 row pair of the online calibration's augmented state:
+/// for pose-only rows the position, attitude and calibration columns (ten)
+/// suffice, a quarter of the dense 2×19·19×19 products.
+inline Mat2 innovation_covariance(const Mat2x19& H, const Mat19& P) {
+  if (!pose_rows_only(H.leftCols<kErrDim>())) return H.lazyProduct(P).lazyProduct(H.transpose());
+  constexpr int kS = 6 + kCalDim;
+  constexpr int cols[kS] = {kP, kP + 1, kP + 2, kQ, kQ + 1, kQ + 2, kErrDim, kErrDim + 1, kErrDim + 2, kErrDim + 3};
+  Eigen::Matrix<double, 2, kS> Hs;
+  Eigen::Matrix<double, kS, kS> Ps;
+  for (int j = 0; j < kS; ++j) {
+    Hs.col(j) = H.col(cols[j]);
+    for (int i = 0; i < kS; ++i) Ps(i, j) = P(cols[i], cols[j]);
+  }
+  return Hs.lazyProduct(Ps).lazyProduct(Hs.transpose());
+}
+
 /// Batch NIS νᵀ(HPHᵀ + σ²I)⁻¹ν of n predicted observations, row(k, &H, &ν)
 /// giving the k-th (2×15 H, 2-vector ν): the sequential-innovation sum (header
 /// comment); +∞ when an innovation variance is not positive.

@@ -22,9 +22,11 @@ struct RestLimits {
   double accel_std = 0.0;  // m/s²
   double min_norm = 9.0, max_norm = 10.6;  // m/s², |mean specific force| (rig-file.md's plausible gravity)
 
-  /// The IMU scatters no more than the limits on every axis.
+  /// The gyro, the accelerometer, or both scatter no more than their limit on every axis.
+  bool gyro_still(const Vec3& std_axes) const { return std_axes.maxCoeff() <= gyro_std; }
+  bool accel_still(const Vec3& std_axes) const { return std_axes.maxCoeff() <= accel_std; }
   bool still(const Vec3& gyro_std_axes, const Vec3& accel_std_axes) const {
-    return gyro_std_axes.maxCoeff() <= gyro_std && accel_std_axes.maxCoeff() <= accel_std;
+    return gyro_still(gyro_std_axes) && accel_still(accel_std_axes);
   }
   /// The mean specific force (bias removed where known) is gravity's.
   bool gravity_like(const Vec3& mean_accel) const {
