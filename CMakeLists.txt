@@ -29,24 +29,42 @@ find_package(Threads REQUIRED)
 include(cmake/FindOpenCVDebian.cmake)
 
 # (a) The library: model, filter, optical, io, sim. Header-heavy: what is
-# small, or a template, stays inline in cpp/include; the larger functions
-# (the tracker, the estimator factory, the identification, triangulation and
-# the sensor-unit calibrations) are compiled once here (cpp/src), so a
-# program that includes their headers does not instantiate their Eigen
-# decompositions again (docs/benchmarks.md, "Build time").
-# The longest translation units first: ninja starts them in this order.
-add_library(oitrack_core STATIC
+# small, or a template, stays inline in cpp/include; every larger function
+# (the tracker, the estimator factory, the identification, triangulation,
+# the rig file, the scenarios and the calibrations) is compiled once here
+# (cpp/src), so a program that includes its header does not instantiate its
+# Eigen decompositions again (docs/benchmarks.md, "Build time").
+set(OITRACK_CORE_SOURCES_A
   cpp/src/filter/make_estimator.cpp
-  cpp/src/optical/identification.cpp
   cpp/src/calibration/sensor_unit.cpp
+  cpp/src/calibration/gravity.cpp
+  cpp/src/optical/tool_design.cpp
+  cpp/src/filter/tracker_stats.cpp
+  cpp/src/filter/scalar_batch.cpp
+  cpp/src/filter/optical_only.cpp
+  cpp/src/filter/indirect_ekf.cpp
+  cpp/src/model/rig.cpp)
+set(OITRACK_CORE_SOURCES_B
+  cpp/src/optical/identification.cpp
   cpp/src/filter/tracker.cpp
   cpp/src/filter/hypothesis_bank.cpp
   cpp/src/filter/association.cpp
+  cpp/src/filter/batch_nis.cpp
   cpp/src/optical/triangulation.cpp
-  cpp/src/calibration/gravity.cpp
-  cpp/src/optical/tool_design.cpp
   cpp/src/optical/absolute_orientation.cpp
-  cpp/src/filter/tracker_stats.cpp)
+  cpp/src/sim/scenario.cpp
+  cpp/src/sim/broad.cpp)
+add_library(oitrack_core STATIC ${OITRACK_CORE_SOURCES_A} ${OITRACK_CORE_SOURCES_B})
+# Two unity translation units, one per core: every file parses Eigen and
+# instantiates the same decompositions and products in its front end, so
+# compiling them in two groups pays that twice instead of once per file
+# (-DOITRACK_LIB_UNITY=OFF: one object per file, for incremental work).
+option(OITRACK_LIB_UNITY "Build the library as two unity translation units" ON)
+if(OITRACK_LIB_UNITY)
+  set_target_properties(oitrack_core PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
+  set_source_files_properties(${OITRACK_CORE_SOURCES_A} PROPERTIES UNITY_GROUP core_a)
+  set_source_files_properties(${OITRACK_CORE_SOURCES_B} PROPERTIES UNITY_GROUP core_b)
+endif()
 add_library(oitrack::core ALIAS oitrack_core)
 target_include_directories(oitrack_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
@@ -56,12 +74,13 @@ target_compile_features(oitrack_core PUBLIC cxx_std_17)
 target_compile_options(oitrack_core PUBLIC $<BUILD_INTERFACE:$<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>>)
 set_target_properties(oitrack_core PROPERTIES EXPORT_NAME core OUTPUT_NAME oitrack)
 
-# Calibration and the OpenCV cross-checks need OpenCV's calib3d; kept apart so
-# the estimator never pulls it in.
-add_library(oitrack_calibration INTERFACE)
+# Camera and stereo calibration need OpenCV's calib3d; kept apart so the
+# estimator never pulls it in.
+add_library(oitrack_calibration STATIC cpp/src/calibration/camera_calibration.cpp cpp/src/calibration/point_list.cpp)
 add_library(oitrack::calibration ALIAS oitrack_calibration)
-target_link_libraries(oitrack_calibration INTERFACE oitrack::core oitrack::opencv)
-set_target_properties(oitrack_calibration PROPERTIES EXPORT_NAME calibration)
+target_link_libraries(oitrack_calibration PUBLIC oitrack::core oitrack::opencv)
+set_target_properties(oitrack_calibration PROPERTIES EXPORT_NAME calibration OUTPUT_NAME oitrack_calibration
+                      UNITY_BUILD ${OITRACK_LIB_UNITY})
 
 # Installation for other CMake projects: the headers, liboitrack.a and
 # find_package(oitrack) with oitrack::core (Eigen, nlohmann_json, threads) and

@@ -14,11 +14,12 @@ set(OITRACK_TESTS_CORE
   test_geometry test_camera test_rig test_rig_fuzz
   test_crc test_wire_protocol test_tum
   test_sim
-  test_triangulation test_absolute_orientation test_calibration test_rest_detector)
-# The identification goes with the filters: the tracker includes it, so its
-# front-end cost is paid there once.
+  test_triangulation test_absolute_orientation test_calibration test_rest_detector test_identification)
+# The estimators' tests: the longest group (the estimator templates are
+# instantiated here), so the identification's tests go with the core group
+# to balance the two compile jobs.
 set(OITRACK_TESTS_FILTER
-  test_identification test_estimator_conformance test_riekf test_covariance_kernels test_tracker test_online_calibration
+  test_estimator_conformance test_riekf test_covariance_kernels test_tracker test_online_calibration
   test_baselines)
 # test_app replaces the global operator new (its allocation counter), so it
 # stays a program of its own.

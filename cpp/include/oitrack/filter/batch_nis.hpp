@@ -14,7 +14,6 @@
 #include <limits>
 
 #include <Eigen/Cholesky>
-#include <Eigen/Eigenvalues>
 
 #include "oitrack/filter/online_calibration.hpp"
 #include "oitrack/filter/scalar_batch.hpp"
@@ -46,14 +45,7 @@ double batch_nis_information(const Mat15& L, double sigma2, int n, GetRow&& row)
 
 /// A lower-triangular square root of a covariance, robust to tiny negative
 /// eigenvalues from round-off (falls back to an eigen-decomposition, clamped).
-inline Mat15 covariance_sqrt(const Mat15& P) {
-  const Mat15 Ps = 0.5 * (P + P.transpose());
-  Eigen::LLT<Mat15> llt(Ps);
-  if (llt.info() == Eigen::Success) return llt.matrixL();
-  Eigen::SelfAdjointEigenSolver<Mat15> es(Ps);
-  const Vec15 ev = es.eigenvalues().cwiseMax(0.0).cwiseSqrt();
-  return es.eigenvectors() * ev.asDiagonal();  // not triangular, but G = HL only needs LLᵀ = P
-}
+Mat15 covariance_sqrt(const Mat15& P);
 
 /// Whether an observation row pair touches only the position and attitude
 /// blocks (every marker model here; the fast paths below rely on it).

@@ -76,13 +76,7 @@ inline bool plausible_covariance(const Mat15& P) {
 }
 
 /// Full check (initialize): finite, symmetric within 1e-9 relative, PD.
-inline bool valid_covariance(const Mat15& P) {
-  if (!P.allFinite()) return false;
-  const double scale = P.cwiseAbs().maxCoeff();
-  if (!((P - P.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * scale)) return false;
-  const Eigen::LLT<Mat15> llt(0.5 * (P + P.transpose()));
-  return llt.info() == Eigen::Success;
-}
+bool valid_covariance(const Mat15& P);
 
 }  // namespace kalman
 }  // namespace oitrack
