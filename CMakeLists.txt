@@ -64,6 +64,10 @@ if(OITRACK_LIB_UNITY)
   set_target_properties(oitrack_core PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
   set_source_files_properties(${OITRACK_CORE_SOURCES_A} PROPERTIES UNITY_GROUP core_a)
   set_source_files_properties(${OITRACK_CORE_SOURCES_B} PROPERTIES UNITY_GROUP core_b)
+  # GCC 12's -Wmaybe-uninitialized false positive inside Eigen's
+  # fixed-capacity reductions once the files are inlined together (as in the
+  # tests' unity programs).
+  target_compile_options(oitrack_core PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
 endif()
 add_library(oitrack::core ALIAS oitrack_core)
 target_include_directories(oitrack_core PUBLIC

@@ -12,3 +12,5 @@ endforeach()
 
 add_executable(consumer consumer.cpp)
 target_link_libraries(consumer PRIVATE oitrack::core)  # no OpenCV
+add_executable(consumer_calib consumer_calib.cpp)
+target_link_libraries(consumer_calib PRIVATE oitrack::calibration)  # liboitrack_calibration.a and OpenCV
