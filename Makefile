@@ -29,19 +29,13 @@ $(VENV)/.pydeps: pyproject.toml $(BUILD)/.sysdeps
 # Python sources are used in place. Unlike a plain `pip install .`, it
 # configures the tests and benchmarks too; they are built by test-cpp and
 # bench (targets oitrack_tests, oitrack_bench), so `make demo` builds only
-# the module and oitrack-rt. Under `make test` the same ninja run builds the
-# C++ tests as well, so their compile jobs fill the cores while the module
-# links. Progress: ninja's [n/N] line per step (the whole output of the
-# install is in build/build.log).
-SETUP_TARGETS ?= all
-SETUP_WHAT    ?= the Python module and oitrack-rt
-test test-cpp: SETUP_TARGETS = all;oitrack_tests
-test test-cpp: SETUP_WHAT = the Python module, oitrack-rt and the C++ tests
+# the module and oitrack-rt. Progress: ninja's [n/N] line per step (the whole
+# output of the install is in build/build.log).
 $(VENV)/.installed: $(VENV)/.pydeps $(CXX_SOURCES) pyproject.toml
-	@echo "oitrack: building $(SETUP_WHAT) in $(BUILD)/"
+	@echo "oitrack: building the Python module and oitrack-rt in $(BUILD)/"
 	@{ $(BIN)/python -m pip --disable-pip-version-check install -v --no-build-isolation --no-deps -e . -Cbuild-dir=$(BUILD) -Ccmake.build-type=Release \
 	    -Ccmake.define.OITRACK_BUILD_TESTS=ON -Ccmake.define.OITRACK_BUILD_BENCH=ON \
-	    -Ccmake.define.OITRACK_TESTS_IN_ALL=OFF '-Cbuild.targets=$(SETUP_TARGETS)' 2>&1; echo $$? >$(BUILD)/.pip-rc; } \
+	    -Ccmake.define.OITRACK_TESTS_IN_ALL=OFF 2>&1; echo $$? >$(BUILD)/.pip-rc; } \
 	    | tee $(BUILD)/build.log | grep -E --line-buffered '^ *\[[0-9]+/[0-9]+\]' || true
 	@rc=$$(cat $(BUILD)/.pip-rc); if [ "$$rc" != 0 ]; then tail -n 60 $(BUILD)/build.log; \
 	    echo "oitrack: the build failed (exit $$rc); the whole log is $(BUILD)/build.log" >&2; exit 1; fi
