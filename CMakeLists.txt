@@ -86,10 +86,11 @@ target_link_libraries(oitrack_calibration PUBLIC oitrack::core oitrack::opencv)
 set_target_properties(oitrack_calibration PROPERTIES EXPORT_NAME calibration OUTPUT_NAME oitrack_calibration
                       UNITY_BUILD ${OITRACK_LIB_UNITY})
 
-# Installation for other CMake projects: the headers, liboitrack.a and
-# find_package(oitrack) with oitrack::core (Eigen, nlohmann_json, threads) and
-# oitrack::calibration (adds OpenCV). Component oitrack_dev; a wheel build
-# (scikit-build) leaves it out unless asked for by component.
+# Installation for other CMake projects: the headers, the two libraries and
+# find_package(oitrack) with oitrack::core (liboitrack.a: Eigen, nlohmann_json,
+# threads) and oitrack::calibration (liboitrack_calibration.a, adds OpenCV).
+# Component oitrack_dev; a wheel build (scikit-build) leaves it out unless
+# asked for by component.
 set(_oitrack_dev_excl)
 if(SKBUILD)
   set(_oitrack_dev_excl EXCLUDE_FROM_ALL)
