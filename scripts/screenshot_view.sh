@@ -11,22 +11,7 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 out=$(realpath -m "${1:-$here/docs/img/oitrack_view_demo.png}")
 py=${PYTHON:-$here/.venv/bin/python}
-pkgs=(mesa-vulkan-drivers libvulkan1)
-missing=()
-for p in "${pkgs[@]}"; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
-if [ ${#missing[@]} -gt 0 ]; then
-  if [ "$(id -u)" -eq 0 ]; then
-    echo "screenshot_view: installing ${missing[*]}" >&2
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -qq
-    apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-  else
-    echo "screenshot_view: missing system packages; run: sudo apt-get install -y ${missing[*]}" >&2
-    exit 1
-  fi
-fi
+"$here/scripts/sysdeps.sh" mesa-vulkan-drivers libvulkan1
 # rerun.Viewer.spawn looks for the `rerun` CLI on PATH: the one installed beside the interpreter.
 export PATH="$(dirname "$py"):$PATH"
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT

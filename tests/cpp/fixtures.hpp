@@ -19,6 +19,7 @@
 #include <random>
 #include <string>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -147,23 +148,18 @@ inline Rig equilateral_rig() {
   return rig;
 }
 
-/// Two Wiimote-like cameras with equal intrinsics and no distortion; camera 1
-/// sits 0.25 m to the left of camera 0 and is turned towards it by `toe_in`
-/// (the optical axes cross at about 1.4 m for 10°); the rig-file example's
-/// markers unless `markers` are given (test_identification).
+/// sim::default_rig's two cameras with camera 1 turned towards camera 0 by
+/// `toe_in` (the optical axes cross at about 1.4 m for 10°), the rig-file
+/// example's markers unless `markers` are given (test_identification), the
+/// rig file's default IMU figures and no gravity.
 inline Rig toed_in_rig(double toe_in_deg = 10.0, std::vector<Vec3> markers = {}) {
-  Rig rig;
-  for (const char* name : {"right", "left"}) {
-    Camera cam(1330.0, 1330.0, 511.5, 383.5, 1024, 768);
-    cam.name = name;
-    rig.cameras.push_back(cam);
-  }
-  rig.extrinsics.resize(2);
+  Rig rig = sim::default_rig();
   const Mat3 M = Eigen::AngleAxisd(toe_in_deg * M_PI / 180.0, Vec3::UnitY()).toRotationMatrix();
   rig.extrinsics[1].R = M.transpose();
-  rig.extrinsics[1].T = -M.transpose() * Vec3(-0.25, 0.0, 0.0);
-  rig.markers = markers.empty() ? std::vector<Vec3>{{0.06, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.03, -0.05, 0.02}}
-                                : markers;
+  rig.extrinsics[1].T = -M.transpose() * Vec3(-0.25, 0.0, 0.0);  // camera 1's centre in C
+  if (!markers.empty()) rig.markers = std::move(markers);
+  rig.imu = ImuSpec{};
+  rig.gravity.reset();
   rig.validate("test rig");
   return rig;
 }
