@@ -33,9 +33,12 @@ include(cmake/FindOpenCVDebian.cmake)
 # (the tracker, the estimator factory, the identification, triangulation,
 # the rig file, the scenarios and the calibrations) is compiled once here
 # (cpp/src), so a program that includes its header does not instantiate its
-# Eigen decompositions again (docs/benchmarks.md, "Build time").
+# Eigen decompositions again (docs/benchmarks.md, "Build time"). The RIEKF's
+# and the MEKF's filters are explicit instantiations in riekf.cpp / mekf.cpp
+# (extern templates in their headers).
 set(OITRACK_CORE_SOURCES_A
   cpp/src/filter/make_estimator.cpp
+  cpp/src/filter/riekf.cpp
   cpp/src/calibration/sensor_unit.cpp
   cpp/src/calibration/gravity.cpp
   cpp/src/optical/tool_design.cpp
@@ -47,6 +50,7 @@ set(OITRACK_CORE_SOURCES_A
 set(OITRACK_CORE_SOURCES_B
   cpp/src/optical/identification.cpp
   cpp/src/filter/tracker.cpp
+  cpp/src/filter/mekf.cpp
   cpp/src/filter/hypothesis_bank.cpp
   cpp/src/filter/association.cpp
   cpp/src/filter/batch_nis.cpp

@@ -1,6 +1,14 @@
 # (c) The Python module oitrack._core.
 find_package(Python REQUIRED COMPONENTS Interpreter Development.Module)
 find_package(pybind11 CONFIG REQUIRED)
+# No link-time optimisation (pybind11's default): the estimator's hot code is
+# in liboitrack.a, which is not LTO-compiled, and the module's LTO link was a
+# serial step of about a minute at the end of every fresh build
+# (docs/benchmarks.md, "Build time"). -DCMAKE_INTERPROCEDURAL_OPTIMIZATION=ON
+# turns it back on.
+if(NOT DEFINED CMAKE_INTERPROCEDURAL_OPTIMIZATION)
+  set(CMAKE_INTERPROCEDURAL_OPTIMIZATION OFF)
+endif()
 # The heavy pair first: ninja starts jobs in this order, and the long one
 # should not wait behind the short one for a core.
 pybind11_add_module(_core MODULE

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "fixtures.hpp"
+#include "tracker_runs.hpp"
 #include "oitrack/filter/online_calibration.hpp"
 #include "oitrack/filter/riekf.hpp"
 #include "oitrack/filter/tracker.hpp"
@@ -127,26 +128,6 @@ TEST(OnlineCalibration, AugmentedCorrectionEqualsTheDenseBatchUpdate) {
 // The tracker on imperfect sensor units.
 // ---------------------------------------------------------------------------
 
-struct TrackedRun {
-  std::vector<Estimate> est;
-  std::vector<std::size_t> idx;
-  TrackerStats stats;
-};
-
-TrackedRun track(const sim::ScenarioOutput& sc, const TrackerOptions& opt) {
-  TrackedRun r;
-  Tracker tr(sc.rig, opt);
-  Estimate e;
-  for (const Frame& f : decode_all(sc.stream.data(), sc.stream.size(), sc.rig.n_cameras()))
-    if (tr.push(f, &e)) {
-      r.est.push_back(e);
-      auto it = std::lower_bound(sc.t.begin(), sc.t.end(), e.t - 1e-7);
-      r.idx.push_back(static_cast<std::size_t>(it - sc.t.begin()));
-    }
-  r.stats = tr.stats();
-  return r;
-}
-
 struct Figures {
   double rmse = 0.0;     // m, position
   double lag = 0.0;      // s, least-squares lag of the estimate behind the truth
@@ -154,7 +135,7 @@ struct Figures {
   double worst_ok = 0.0; // m
 };
 
-Figures figures(const TrackedRun& r, const sim::ScenarioOutput& sc, double t_from) {
+Figures figures(const TrackRun& r, const sim::ScenarioOutput& sc, double t_from) {
   Figures f;
   double s = 0.0, ev = 0.0, vv = 0.0;
   int n = 0, ok = 0;
@@ -183,8 +164,8 @@ TEST(OnlineCalibration, EightMillisecondStampOffsetOnTheRail) {
   const sim::ScenarioOutput sc = sim::run_scenario(c);
   TrackerOptions off;
   off.calib_time_offset = false;
-  const TrackedRun base = track(sc, off);
-  const TrackedRun on = track(sc, TrackerOptions{});
+  const TrackRun base = run(sc, off);
+  const TrackRun on = run(sc, TrackerOptions{});
   ASSERT_FALSE(on.est.empty());
   // t̂_d after 10 s of rail motion.
   double td10 = std::nan(""), sd10 = std::nan("");
@@ -213,8 +194,8 @@ TEST(OnlineCalibration, NoStampOffsetKeepsTheIdealRail) {
   const sim::ScenarioOutput sc = sim::run_scenario(rail(20.0, 3));
   TrackerOptions off;
   off.calib_time_offset = false;
-  const Figures fb = figures(track(sc, off), sc, 5.0);
-  const TrackedRun on = track(sc, TrackerOptions{});
+  const Figures fb = figures(run(sc, off), sc, 5.0);
+  const TrackRun on = run(sc, TrackerOptions{});
   const Figures fo = figures(on, sc, 5.0);
   std::printf("ideal rail: RMSE %.3f mm with the time-offset calibration (t_d %.3f ± %.3f ms), %.3f mm without\n",
               1e3 * fo.rmse, 1e3 * on.stats.calib[kCalT], 1e3 * on.stats.calib_sigma[kCalT], 1e3 * fb.rmse);
@@ -237,8 +218,8 @@ TEST_P(ImuOffset, SeventeenMillimetresFromWhereTheRigSays) {
   plain.calib_imu_position = false;
   TrackerOptions lever;  // the default: the IMU position estimated; its pose compared with the IMU's truth
   lever.pose_in_marker_frame = false;
-  const TrackedRun base = track(sc, plain);
-  const TrackedRun on = track(sc, lever);
+  const TrackRun base = run(sc, plain);
+  const TrackRun on = run(sc, lever);
   ASSERT_FALSE(on.est.empty());
   // 20 s of motion: the hand-held scenario rests for 1 s and fades in over 1 s.
   const double t20 = c.handheld.rest_start + c.handheld.ramp + 20.0;

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "fixtures.hpp"
+#include "tracker_runs.hpp"
 #include "oitrack/filter/association.hpp"
 #include "oitrack/filter/batch_nis.hpp"
 #include "oitrack/filter/optical_only.hpp"
@@ -29,47 +30,13 @@ namespace {
 using namespace oitrack;
 using fixtures::equilateral_rig;
 using fixtures::rail;
+using fixtures::run;
+using fixtures::run_frames;
+using fixtures::frames_of;
+using fixtures::truth_index;
+using fixtures::TrackRun;
 
 constexpr double kRad2Deg = 180.0 / 3.14159265358979323846;
-
-struct TrackRun {
-  std::vector<Estimate> est;
-  std::vector<std::size_t> idx;  // truth index of each estimate
-  TrackerStats stats;
-  std::vector<AssociationRecord> assoc;
-  NavState final_state;
-  Mat15 final_P = Mat15::Zero();
-};
-
-std::size_t truth_index(const sim::ScenarioOutput& sc, double t) {
-  auto it = std::lower_bound(sc.t.begin(), sc.t.end(), t - 1e-7);
-  return static_cast<std::size_t>(it - sc.t.begin());
-}
-
-TrackRun run_frames(const sim::ScenarioOutput& sc, const std::vector<Frame>& frames, const TrackerOptions& opt,
-               bool log = false) {
-  TrackRun r;
-  Tracker tr(sc.rig, opt);
-  if (log) tr.set_association_log(&r.assoc);
-  Estimate e;
-  for (const Frame& f : frames)
-    if (tr.push(f, &e)) {
-      r.est.push_back(e);
-      r.idx.push_back(truth_index(sc, e.t));
-    }
-  r.stats = tr.stats();
-  r.final_state = tr.estimator().state();
-  r.final_P = tr.estimator().covariance();
-  return r;
-}
-
-std::vector<Frame> frames_of(const sim::ScenarioOutput& sc) {
-  return decode_all(sc.stream.data(), sc.stream.size(), sc.rig.n_cameras());
-}
-
-TrackRun run(const sim::ScenarioOutput& sc, const TrackerOptions& opt = {}, bool log = false) {
-  return run_frames(sc, frames_of(sc), opt, log);
-}
 
 double pos_rmse(const TrackRun& r, const sim::ScenarioOutput& sc, double t_from) {
   double s = 0.0;

@@ -10,6 +10,10 @@
 
 namespace oitrack {
 
+IndirectEkf::IndirectEkf(const Rig& rig, const FilterConfig& cfg) : MarkerFilter(rig, cfg), rig_full_(rig) {
+  OITRACK_CHECK(rig.n_cameras() >= 2, "IndirectEkf: the rig needs at least two cameras to triangulate.");
+}
+
 CorrectionResult IndirectEkf::correct(const MarkerObs* obs, int n) {
   CorrectionResult res;
   if (obs == nullptr || n <= 0) return res;

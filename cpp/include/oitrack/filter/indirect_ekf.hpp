@@ -31,9 +31,8 @@ namespace oitrack {
 class IndirectEkf final : public kalman::MarkerFilter<riekf::Model> {
  public:
   /// Keeps a copy of the rig for the triangulation (allocated here, never per sample).
-  IndirectEkf(const Rig& rig, const FilterConfig& cfg) : MarkerFilter(rig, cfg), rig_full_(rig) {
-    OITRACK_CHECK(rig.n_cameras() >= 2, "IndirectEkf: the rig needs at least two cameras to triangulate.");
-  }
+  /// Throws Error for a rig of fewer than two cameras (see also Riekf).
+  IndirectEkf(const Rig& rig, const FilterConfig& cfg);
 
   EstimatorKind kind() const override { return EstimatorKind::IndirectEKF; }
   /// A baseline of the paper's: its own correction has no augmentation.

@@ -404,11 +404,11 @@ class MarkerFilter : public Estimator {
     const typename Model::Lin lin = Model::linearize(x_, u, dt);
     Model::propagate_state(lin, u, cfg_.gravity, x);
     PaddedMat15 Pn;
-    const StructuredPhi F = Model::transition(lin);
-    Kernels::phi_p_phit(cov().data(), F.blocks(), &Pn);
+    const PhiBlocks F = Model::transition(lin).blocks();
+    Kernels::phi_p_phit(cov().data(), F, &Pn);
     Model::add_noise(lin, noise_config(u, dt), UpperSink{&Pn});
     // Online calibration: P_xc ← Φ P_xc with the same Φ (online_calibration.hpp).
-    if (aug_) pxc_next_ = F.apply(cal_.Pxc);
+    if (aug_) phi_apply<kCalDim>(F, cal_.Pxc.data(), pxc_next_.data());
     return Kernels::store_upper_symmetric(Pn, spare().data()) && x->finite() && (!aug_ || pxc_next_.allFinite());
   }
 #if OITRACK_X86_DISPATCH

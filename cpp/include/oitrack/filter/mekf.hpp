@@ -109,19 +109,7 @@ struct Model {
   }
   template <class Sink>
   static void add_noise(const Lin& l, const FilterConfig& cfg, const Sink& Qd) {
-    const double theta = l.E.theta();
-    if (theta > kalman::SkewExp::kMaxGramTheta) {
-      kalman::doubling_discretize(
-          l.dt, theta,
-          [&](double h, Mat15* F, Mat15* Q) {
-            const Lin lh{l.R, l.B, l.w, h, kalman::SkewExp(l.w, h)};
-            *F = transition(lh).dense();
-            add_noise_direct(lh, cfg, kalman::DenseSink{Q});
-          },
-          Qd);
-      return;
-    }
-    add_noise_direct(l, cfg, Qd);
+    kalman::add_noise_doubling<Model>(l, cfg, Qd);
   }
 
   /// add_noise for |ŵ|Δt ≤ 1: every block is a combination of I, K, K², R,
@@ -221,10 +209,16 @@ struct Model {
 
 }  // namespace mekf
 
+// Compiled once, in cpp/src/filter/mekf.cpp (see riekf.hpp).
+namespace kalman {
+extern template class MarkerFilter<mekf::Model>;
+}  // namespace kalman
+
 /// Multiplicative EKF with body-frame attitude error (header comment).
 class Mekf final : public kalman::MarkerFilter<mekf::Model> {
  public:
-  Mekf(const Rig& rig, const FilterConfig& cfg) : MarkerFilter(rig, cfg) {}
+  Mekf(const Rig& rig, const FilterConfig& cfg);
+  ~Mekf() override;
 };
 
 }  // namespace oitrack

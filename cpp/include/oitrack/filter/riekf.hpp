@@ -155,19 +155,7 @@ struct Model {
   }
   template <class Sink>
   static void add_noise(const Lin& l, const FilterConfig& cfg, const Sink& Qd) {
-    const double theta = l.E.theta();
-    if (theta > kalman::SkewExp::kMaxGramTheta) {
-      kalman::doubling_discretize(
-          l.dt, theta,
-          [&](double h, Mat15* F, Mat15* Q) {
-            const Lin lh{l.a, l.w, h, kalman::SkewExp(l.w, h)};
-            *F = transition(lh).dense();
-            add_noise_direct(lh, cfg, kalman::DenseSink{Q});
-          },
-          Qd);
-      return;
-    }
-    add_noise_direct(l, cfg, Qd);
+    kalman::add_noise_doubling<Model>(l, cfg, Qd);
   }
 
   /// add_noise for |ω̂|Δt ≤ 1. Every block is a combination of nine fixed
@@ -291,13 +279,20 @@ struct Model {
 
 }  // namespace riekf
 
+// Compiled once, in cpp/src/filter/riekf.cpp: a file that includes this
+// header does not instantiate the filter again (docs/benchmarks.md, "Build time").
+namespace kalman {
+extern template class MarkerFilter<riekf::Model>;
+}  // namespace kalman
+
 /// The paper's direct RIEKF. See the header comment for the conventions.
 class Riekf final : public kalman::MarkerFilter<riekf::Model> {
  public:
   /// Copies cameras, extrinsics and markers into fixed-size arrays; throws
   /// Error if the rig exceeds kMaxCameras / kMaxMarkers or the noise figures
   /// are invalid.
-  Riekf(const Rig& rig, const FilterConfig& cfg) : MarkerFilter(rig, cfg) {}
+  Riekf(const Rig& rig, const FilterConfig& cfg);
+  ~Riekf() override;
 };
 
 }  // namespace oitrack

@@ -49,24 +49,12 @@ struct StructuredPhi {
     return b;
   }
 
-  /// Φ X for a 15×C block (P_xc of the online calibration) by the pattern:
-  /// ten 3×3 products instead of a dense 15×15 one.
+  /// Φ X for a 15×C block (P_xc of the online calibration) by the pattern
+  /// (phi_apply: ten 3×3 products per column instead of a dense 15×15 one).
   template <int C>
   Eigen::Matrix<double, kErrDim, C> apply(const Eigen::Matrix<double, kErrDim, C>& X) const {
     Eigen::Matrix<double, kErrDim, C> Y;
-    const auto xp = X.template middleRows<3>(kP), xv = X.template middleRows<3>(kV), xq = X.template middleRows<3>(kQ),
-               xa = X.template middleRows<3>(kBA), xw = X.template middleRows<3>(kBW);
-    Y.template middleRows<3>(kP).noalias() = xp + t * xv + pq * xq + pa * xa + pw * xw;
-    Y.template middleRows<3>(kV).noalias() = xv + vq * xq + va * xa + vw * xw;
-    if (qq_identity) Y.template middleRows<3>(kQ).noalias() = xq + qw * xw;
-    else Y.template middleRows<3>(kQ).noalias() = qq * xq + qw * xw;
-    if (bias_identity) {
-      Y.template middleRows<3>(kBA) = xa;
-      Y.template middleRows<3>(kBW) = xw;
-    } else {
-      Y.template middleRows<3>(kBA).noalias() = aa * xa;
-      Y.template middleRows<3>(kBW).noalias() = ww * xw;
-    }
+    phi_apply<C>(blocks(), X.data(), Y.data());
     return Y;
   }
 
@@ -165,6 +153,28 @@ void doubling_discretize(double dt, double theta, Step&& step, const Sink& out) 
     F = (F * F).eval();
   }
   out.dense(0.5 * (Q + Q.transpose()));
+}
+
+/// A model's Q_d (Model::add_noise_direct, closed form for |ω|Δt ≤ 1 rad),
+/// by doubling_discretize beyond that; Model::Lin has w (the rate of K), dt
+/// and E = SkewExp(w, dt), so a sub-step is the same Lin with h for dt.
+template <class Model, class Config, class Sink>
+void add_noise_doubling(const typename Model::Lin& l, const Config& cfg, const Sink& Qd) {
+  const double theta = l.E.theta();
+  if (!(theta > SkewExp::kMaxGramTheta)) {
+    Model::add_noise_direct(l, cfg, Qd);
+    return;
+  }
+  doubling_discretize(
+      l.dt, theta,
+      [&](double h, Mat15* F, Mat15* Q) {
+        typename Model::Lin lh = l;
+        lh.dt = h;
+        lh.E = SkewExp(l.w, h);
+        *F = Model::transition(lh).dense();
+        Model::add_noise_direct(lh, cfg, DenseSink{Q});
+      },
+      Qd);
 }
 
 }  // namespace kalman
