@@ -39,6 +39,7 @@ include(cmake/FindOpenCVDebian.cmake)
 set(OITRACK_CORE_SOURCES_A
   cpp/src/filter/make_estimator.cpp
   cpp/src/filter/riekf.cpp
+  cpp/src/filter/replay.cpp
   cpp/src/calibration/sensor_unit.cpp
   cpp/src/calibration/gravity.cpp
   cpp/src/optical/tool_design.cpp

@@ -1,20 +1,23 @@
 # (c) The Python module oitrack._core.
 find_package(Python REQUIRED COMPONENTS Interpreter Development.Module)
 find_package(pybind11 CONFIG REQUIRED)
-# No link-time optimisation (pybind11's default): the estimator's hot code is
-# in liboitrack.a, which is not LTO-compiled, and the module's LTO link was a
-# serial step of about a minute at the end of every fresh build
+# The module is glue: the estimator, the replay loop and the simulator run in
+# liboitrack.a (-O3). So no link-time optimisation (pybind11's default; its
+# link was a serial step of about a minute at the end of a fresh build) and
+# -O1 in Release builds, which halves the module's compile time
 # (docs/benchmarks.md, "Build time"). -DCMAKE_INTERPROCEDURAL_OPTIMIZATION=ON
-# turns it back on.
+# and -DOITRACK_MODULE_OPT_FLAGS=-O3 turn them back.
 if(NOT DEFINED CMAKE_INTERPROCEDURAL_OPTIMIZATION)
   set(CMAKE_INTERPROCEDURAL_OPTIMIZATION OFF)
 endif()
+set(OITRACK_MODULE_OPT_FLAGS "-O1" CACHE STRING "Optimisation flags of the module's files in Release builds")
 # The heavy pair first: ninja starts jobs in this order, and the long one
 # should not wait behind the short one for a core.
 pybind11_add_module(_core MODULE
   bind_filter.cpp bind_optical.cpp
   module.cpp bind_model.cpp bind_io.cpp bind_sim.cpp bind_calibration.cpp)
 target_link_libraries(_core PRIVATE oitrack::core oitrack::calibration)
+target_compile_options(_core PRIVATE $<$<CONFIG:Release>:${OITRACK_MODULE_OPT_FLAGS}>)
 # Two unity translation units, compiled in parallel: the files that include
 # the identification and the tracker together (their Eigen decompositions are
 # instantiated once, not once per file), and the rest.
