@@ -39,6 +39,7 @@ include(cmake/FindOpenCVDebian.cmake)
 set(OITRACK_CORE_SOURCES_A
   cpp/src/filter/make_estimator.cpp
   cpp/src/filter/riekf.cpp
+  cpp/src/filter/mekf.cpp
   cpp/src/filter/replay.cpp
   cpp/src/calibration/sensor_unit.cpp
   cpp/src/calibration/gravity.cpp
@@ -51,7 +52,6 @@ set(OITRACK_CORE_SOURCES_A
 set(OITRACK_CORE_SOURCES_B
   cpp/src/optical/identification.cpp
   cpp/src/filter/tracker.cpp
-  cpp/src/filter/mekf.cpp
   cpp/src/filter/hypothesis_bank.cpp
   cpp/src/filter/association.cpp
   cpp/src/filter/batch_nis.cpp
