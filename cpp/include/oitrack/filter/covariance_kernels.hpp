@@ -68,11 +68,14 @@ struct PhiBlocks {
 };
 
 /// Y = Φ X for a 15×C column-major X (P_xc of the online calibration) by the
-/// block pattern: per column, ten 3×3 products of a 3-vector (≈ 100
-/// multiply-adds; Eigen's 3×C block products are not inlined here).
+/// block pattern: per column, at most ten 3×3 blocks times 3-vectors (about
+/// 100 multiply-adds; GCC left Eigen's 3×C block products out of line in the
+/// AVX2 step, a third of its time).
 template <int C>
 OITRACK_KERNEL_INLINE void phi_apply(const PhiBlocks& F, const double* X, double* Y) {
-  auto dot3 = [](const double* m, const double* v) OITRACK_LAMBDA_INLINE { return m[0] * v[0] + m[1] * v[1] + m[2] * v[2]; };
+  auto dot3 = [](const double* m, const double* v) OITRACK_LAMBDA_INLINE {
+    return m[0] * v[0] + m[1] * v[1] + m[2] * v[2];
+  };
   for (int c = 0; c < C; ++c) {
     const double* x = X + kErrDim * c;
     double* y = Y + kErrDim * c;

@@ -31,7 +31,7 @@ namespace oitrack {
 class IndirectEkf final : public kalman::MarkerFilter<riekf::Model> {
  public:
   /// Keeps a copy of the rig for the triangulation (allocated here, never per sample).
-  /// Throws Error for a rig of fewer than two cameras (see also Riekf).
+  /// Throws Error for a rig of fewer than two cameras, and where Riekf's constructor does.
   IndirectEkf(const Rig& rig, const FilterConfig& cfg);
 
   EstimatorKind kind() const override { return EstimatorKind::IndirectEKF; }
