@@ -49,15 +49,6 @@ struct StructuredPhi {
     return b;
   }
 
-  /// Φ X for a 15×C block (P_xc of the online calibration) by the pattern
-  /// (phi_apply: ten 3×3 products per column instead of a dense 15×15 one).
-  template <int C>
-  Eigen::Matrix<double, kErrDim, C> apply(const Eigen::Matrix<double, kErrDim, C>& X) const {
-    Eigen::Matrix<double, kErrDim, C> Y;
-    phi_apply<C>(blocks(), X.data(), Y.data());
-    return Y;
-  }
-
   Mat15 dense() const {
     Mat15 F = Mat15::Identity();
     F.block<3, 3>(kP, kV) = t * Mat3::Identity();
