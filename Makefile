@@ -6,10 +6,16 @@ BIN     := $(VENV)/bin
 BUILD   := build
 PIP     := $(BIN)/python -m pip --disable-pip-version-check -q
 export CMAKE_BUILD_PARALLEL_LEVEL ?= 2
+# The compiler of this development build. clang (Debian's clang 14) compiles
+# this code base about 1.5x faster than GCC 12 (docs/benchmarks.md, "Build
+# time"); `make OITRACK_CXX=g++ OITRACK_CC=gcc test` builds with GCC, which
+# is also what a plain `pip install .` uses.
+OITRACK_CXX ?= clang++
+OITRACK_CC  ?= clang
 
 CXX_SOURCES := $(shell find cpp bindings tests/cpp bench cmake -type f \( -name '*.hpp' -o -name '*.cpp' -o -name '*.c' -o -name 'CMakeLists.txt' -o -name '*.cmake' \) 2>/dev/null) CMakeLists.txt
 
-.PHONY: all setup stubs demo demo-hil firmware test test-cpp test-python bench bench-latency bench-memory clean
+.PHONY: FORCE all setup stubs demo demo-hil firmware test test-cpp test-python bench bench-latency bench-memory clean
 all: setup
 
 $(BUILD)/.sysdeps: scripts/sysdeps.sh
@@ -31,9 +37,15 @@ $(VENV)/.pydeps: pyproject.toml $(BUILD)/.sysdeps
 # bench (targets oitrack_tests, oitrack_bench), so `make demo` builds only
 # the module and oitrack-rt. Progress: ninja's [n/N] line per step (the whole
 # output of the install is in build/build.log).
-$(VENV)/.installed: $(VENV)/.pydeps $(CXX_SOURCES) pyproject.toml
-	@echo "oitrack: building the Python module and oitrack-rt in $(BUILD)/"
+# Rebuilt when the compiler changes (the file records it).
+$(BUILD)/.compiler: FORCE
+	@mkdir -p $(BUILD)
+	@echo '$(OITRACK_CXX) $(OITRACK_CC)' | cmp -s - $@ || echo '$(OITRACK_CXX) $(OITRACK_CC)' >$@
+
+$(VENV)/.installed: $(VENV)/.pydeps $(BUILD)/.compiler $(CXX_SOURCES) pyproject.toml
+	@echo "oitrack: building the Python module and oitrack-rt in $(BUILD)/ with $(OITRACK_CXX)"
 	@{ $(BIN)/python -m pip --disable-pip-version-check install -v --no-build-isolation --no-deps -e . -Cbuild-dir=$(BUILD) -Ccmake.build-type=Release \
+	    -Ccmake.define.CMAKE_CXX_COMPILER=$(OITRACK_CXX) -Ccmake.define.CMAKE_C_COMPILER=$(OITRACK_CC) \
 	    -Ccmake.define.OITRACK_BUILD_TESTS=ON -Ccmake.define.OITRACK_BUILD_BENCH=ON \
 	    -Ccmake.define.OITRACK_TESTS_IN_ALL=OFF 2>&1; echo $$? >$(BUILD)/.pip-rc; } \
 	    | tee $(BUILD)/build.log | grep -E --line-buffered '^ *\[[0-9]+/[0-9]+\]' || true

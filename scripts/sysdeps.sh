@@ -2,7 +2,7 @@
 # Installs the Debian 12 packages the C++ build and the firmware need, or says how to.
 #   scripts/sysdeps.sh [PACKAGE...]   (packages given: those instead; scripts/screenshot_view.sh)
 set -euo pipefail
-pkgs=(libeigen3-dev libopencv-calib3d-dev libopencv-imgcodecs-dev libgtest-dev
+pkgs=(clang libeigen3-dev libopencv-calib3d-dev libopencv-imgcodecs-dev libgtest-dev
       libbenchmark-dev nlohmann-json3-dev libopenigtlink-dev pkg-config
       gcc-avr avr-libc binutils-avr simavr libsimavr-dev)   # the last line: firmware/ and its HIL
 [ $# -gt 0 ] && pkgs=("$@")

@@ -29,6 +29,7 @@
 #include "oitrack/model/geometry.hpp"
 #include "oitrack/model/rig.hpp"
 #include "oitrack/sim/scenario.hpp"
+#include "draws.hpp"
 
 namespace oitrack::fixtures {
 
@@ -200,7 +201,7 @@ inline FilterConfig filter_config() {
 
 inline Vec3 randn3(std::mt19937_64& g) {
   std::normal_distribution<double> n(0.0, 1.0);
-  return Vec3(n(g), n(g), n(g));
+  return draws<3>(n, g);
 }
 inline Vec15 randn15(std::mt19937_64& g) {
   std::normal_distribution<double> n(0.0, 1.0);
@@ -379,12 +380,12 @@ inline ScenarioData make_scenario(const Rig& rig, const FilterConfig& cfg, const
     truth_u.accel = f + x.ba;
     truth_u.gyro = w + x.bw;
     ImuSample meas = truth_u;
-    meas.accel += sa * Vec3(n01(g), n01(g), n01(g));
-    meas.gyro += sw * Vec3(n01(g), n01(g), n01(g));
+    meas.accel += sa * draws<3>(n01, g);
+    meas.gyro += sw * draws<3>(n01, g);
     d.imu.push_back(meas);
     kalman::propagate_nominal(x, truth_u, dt, cfg.gravity);
-    x.ba += sab * Vec3(n01(g), n01(g), n01(g));
-    x.bw += swb * Vec3(n01(g), n01(g), n01(g));
+    x.ba += sab * draws<3>(n01, g);
+    x.bw += swb * draws<3>(n01, g);
     d.truth.push_back(x);
     if ((k + 1) % o.imu_per_frame == 0) {
       FrameData fr;
@@ -396,7 +397,7 @@ inline ScenarioData make_scenario(const Rig& rig, const FilterConfig& cfg, const
           const Vec3 Xc = e.apply(x.p + x.q * rig.markers[static_cast<std::size_t>(i)]);
           Vec2 px;
           if (!rig.cameras[static_cast<std::size_t>(c)].project(Xc, &px)) continue;
-          px += sy * Vec2(n01(g), n01(g));
+          px += sy * draws<2>(n01, g);
           fr.obs.push_back(MarkerObs{i, c, px});
         }
       d.frames.push_back(fr);

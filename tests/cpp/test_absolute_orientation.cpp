@@ -5,6 +5,7 @@
 #include <random>
 #include <vector>
 
+#include "draws.hpp"
 #include "oitrack/optical/absolute_orientation.hpp"
 
 namespace test_absolute_orientation {  // one namespace per test file: the files also build as one unity translation unit
@@ -15,7 +16,7 @@ using namespace oitrack;
 
 Quat random_quat(std::mt19937& rng) {
   std::normal_distribution<double> n(0.0, 1.0);
-  return Quat(n(rng), n(rng), n(rng), n(rng)).normalized();
+  return Quat(fixtures::draws<4>(n, rng)).normalized();
 }
 
 TEST(Umeyama, PaperExample2D) {
@@ -41,11 +42,11 @@ TEST(Umeyama, RandomRigidTransforms) {
   std::uniform_real_distribution<double> u(-0.1, 0.1);
   for (int trial = 0; trial < 200; ++trial) {
     const Quat q = random_quat(rng);
-    const Vec3 p(u(rng) * 10, u(rng) * 10, 1.0 + u(rng) * 10);
+    const Vec3 p = Vec3(0.0, 0.0, 1.0) + 10.0 * fixtures::draws<3>(u, rng);
     const int n = 3 + trial % 6;
     std::vector<Vec3> b, c;
     for (int i = 0; i < n; ++i) {
-      b.emplace_back(u(rng), u(rng), u(rng));
+      b.push_back(fixtures::draws<3>(u, rng));
       c.push_back(q * b.back() + p);
     }
     const PoseFit f = fit_pose(b.data(), c.data(), n);
@@ -62,11 +63,11 @@ TEST(Umeyama, RandomSimilarityTransforms) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   for (int trial = 0; trial < 200; ++trial) {
     const Quat q = random_quat(rng);
-    const Vec3 p(u(rng), u(rng), u(rng));
+    const Vec3 p = fixtures::draws<3>(u, rng);
     const double s = std::exp(u(rng));
     std::vector<Vec3> b, c;
     for (int i = 0; i < 5; ++i) {
-      b.emplace_back(u(rng), u(rng), u(rng));
+      b.push_back(fixtures::draws<3>(u, rng));
       c.push_back(s * (q * b.back()) + p);
     }
     const PoseFit f = fit_pose(b.data(), c.data(), 5, true);
@@ -95,7 +96,7 @@ TEST(Umeyama, NoisyMarkersGiveUmeyamaResidual) {
   const Quat q = random_quat(rng);
   const Vec3 p(0.1, -0.05, 1.2);
   std::vector<Vec3> cam;
-  for (const Vec3& b : body) cam.push_back(q * b + p + Vec3(noise(rng), noise(rng), noise(rng)));
+  for (const Vec3& b : body) cam.push_back(q * b + p + fixtures::draws<3>(noise, rng));
   const PoseFit f = fit_pose(body.data(), cam.data(), 4);
   ASSERT_TRUE(f.ok);
   double ss = 0.0;
@@ -112,7 +113,7 @@ TEST(Umeyama, ManyPointsBeyondTheFixedSize) {
   const Vec3 p(1, 2, 3);
   std::vector<Vec3> b, c;
   for (int i = 0; i < 3 * kMaxMarkers; ++i) {
-    b.emplace_back(u(rng), u(rng), u(rng));
+    b.push_back(fixtures::draws<3>(u, rng));
     c.push_back(q * b.back() + p);
   }
   const PoseFit f = fit_pose(b.data(), c.data(), static_cast<int>(b.size()));

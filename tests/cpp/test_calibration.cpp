@@ -18,6 +18,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "draws.hpp"
 #include "oitrack/calibration/camera_calibration.hpp"
 #include "oitrack/calibration/chessboard.hpp"
 #include "oitrack/calibration/gravity.hpp"
@@ -338,7 +339,8 @@ std::vector<Extrinsic> placements(const Camera& cam, int n, unsigned seed) {
   for (const Vec3& p : kLeds) centroid += p / 4.0;
   while (static_cast<int>(out.size()) < n) {
     Extrinsic e;
-    e.R = rot(0.7 * (u(rng) - 0.5) * 2.0, 0.7 * (u(rng) - 0.5) * 2.0, 3.1 * (u(rng) - 0.5));
+    const Vec3 a = fixtures::draws<3>(u, rng);
+    e.R = rot(0.7 * (a[0] - 0.5) * 2.0, 0.7 * (a[1] - 0.5) * 2.0, 3.1 * (a[2] - 0.5));
     const double px = 150.0 + 724.0 * u(rng), py = 120.0 + 528.0 * u(rng), z = 0.7 + 0.8 * u(rng);
     e.T = z * Vec3((px - cam.cx) / cam.fx, (py - cam.cy) / cam.fy, 1.0) - e.R * centroid;
     bool ok = true;

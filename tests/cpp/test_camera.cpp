@@ -8,6 +8,7 @@
 #include <random>
 #include <vector>
 
+#include "draws.hpp"
 #include "oitrack/model/camera.hpp"
 
 namespace test_camera {  // one namespace per test file: the files also build as one unity translation unit
@@ -27,7 +28,8 @@ std::vector<double> random_dist(std::mt19937& rng, int n) {
 
 Camera random_camera(std::mt19937& rng, int n_dist) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Camera cam(1330.0 + 50.0 * u(rng), 1330.0 + 50.0 * u(rng), 511.5 + 20.0 * u(rng), 383.5 + 20.0 * u(rng), 1024, 768);
+  const Vec4 r = fixtures::draws<4>(u, rng);
+  Camera cam(1330.0 + 50.0 * r[0], 1330.0 + 50.0 * r[1], 511.5 + 20.0 * r[2], 383.5 + 20.0 * r[3], 1024, 768);
   const std::vector<double> d = random_dist(rng, n_dist);
   cam.set_distortion(d.data(), n_dist);
   return cam;
@@ -37,7 +39,8 @@ Camera random_camera(std::mt19937& rng, int n_dist) {
 Vec3 random_point(std::mt19937& rng) {
   std::uniform_real_distribution<double> u(-1.0, 1.0), z(0.4, 3.0);
   const double depth = z(rng);
-  return Vec3(0.38 * u(rng) * depth, 0.29 * u(rng) * depth, depth);
+  const Vec2 r = fixtures::draws<2>(u, rng);
+  return Vec3(0.38 * r[0] * depth, 0.29 * r[1] * depth, depth);
 }
 
 cv::Mat cv_K(const Camera& c) {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <random>
 
+#include "draws.hpp"
 #include "oitrack/model/geometry.hpp"
 
 namespace test_geometry {  // one namespace per test file: the files also build as one unity translation unit
@@ -13,11 +14,11 @@ using namespace oitrack;
 namespace {
 Quat random_quat(std::mt19937& g) {
   std::normal_distribution<double> n;
-  return Quat(n(g), n(g), n(g), n(g)).normalized();
+  return Quat(fixtures::draws<4>(n, g)).normalized();
 }
 Vec3 random_vec(std::mt19937& g, double s = 1.0) {
   std::normal_distribution<double> n(0.0, s);
-  return Vec3(n(g), n(g), n(g));
+  return fixtures::draws<3>(n, g);
 }
 }  // namespace
 

@@ -104,7 +104,7 @@ TEST(OnlineCalibration, AugmentedCorrectionEqualsTheDenseBatchUpdate) {
       Vec2 y;
       Mat2x19 Hm;
       ASSERT_TRUE(f.predict_observation_aug(m, c, &y, &Hm));
-      const Vec2 z = y + Vec2(n(g), n(g));
+      const Vec2 z = y + fixtures::draws<2>(n, g);
       obs.push_back(MarkerObs{m, c, z});
       H.middleRows<2>(row) = Hm;
       E.segment<2>(row) = z - y;

@@ -6,6 +6,7 @@
 #include <random>
 #include <vector>
 
+#include "draws.hpp"
 #include "oitrack/model/rest_detector.hpp"
 
 namespace test_rest_detector {
@@ -28,8 +29,9 @@ TEST(RestWindow, MeanAndAxisStdMatchTheSamplesInTheWindow) {
   w.reserve(1000);
   std::vector<ImuSample> all;
   for (int k = 0; k < 2000; ++k) {
-    const ImuSample u = sample(0.004 * k, Vec3(0.01 * n(g), 0.02 * n(g), 0.001 + 0.03 * n(g)),
-                               Vec3(0.1 * n(g), 9.81 + 0.2 * n(g), 0.05 * n(g)));
+    const Vec3 gn = fixtures::draws<3>(n, g), an = fixtures::draws<3>(n, g);
+    const ImuSample u = sample(0.004 * k, Vec3(0.0, 0.0, 0.001) + Vec3(0.01, 0.02, 0.03).cwiseProduct(gn),
+                               Vec3(0.0, 9.81, 0.0) + Vec3(0.1, 0.2, 0.05).cwiseProduct(an));
     all.push_back(u);
     w.push(u, 1.0);
   }

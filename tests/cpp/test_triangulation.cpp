@@ -61,8 +61,8 @@ TEST(Triangulation, DltMatchesOpenCVOnRandomPoints) {
   K << 1334.0, 0.0, 511.5, 0.0, 1334.0, 383.5, 0.0, 0.0, 1.0;
   for (int trial = 0; trial < 20; ++trial) {
     Mat34 Rt2;
-    Rt2.leftCols<3>() = rotvec_to_quat(Vec3(0.05 * u(rng), 0.2 * u(rng), 0.05 * u(rng))).toRotationMatrix();
-    Rt2.col(3) = Vec3(-0.25 + 0.05 * u(rng), 0.02 * u(rng), 0.02 * u(rng));
+    Rt2.leftCols<3>() = rotvec_to_quat(Vec3(0.05, 0.2, 0.05).cwiseProduct(fixtures::draws<3>(u, rng))).toRotationMatrix();
+    Rt2.col(3) = Vec3(-0.25, 0.0, 0.0) + Vec3(0.05, 0.02, 0.02).cwiseProduct(fixtures::draws<3>(u, rng));
     Mat34 Rt1 = Mat34::Zero();
     Rt1.leftCols<3>().setIdentity();
     const Mat34 P[2] = {K * Rt1, K * Rt2};
@@ -76,10 +76,10 @@ TEST(Triangulation, DltMatchesOpenCVOnRandomPoints) {
     cv::Mat x1(2, n, CV_64F), x2(2, n, CV_64F);
     std::vector<Vec2> e1, e2;
     for (int i = 0; i < n; ++i) {
-      const Vec3 X(0.4 * u(rng), 0.3 * u(rng), 1.5 + u(rng));
+      const Vec3 X = Vec3(0.0, 0.0, 1.5) + Vec3(0.4, 0.3, 1.0).cwiseProduct(fixtures::draws<3>(u, rng));
       for (int v = 0; v < 2; ++v) {
         const Vec3 h = P[v] * X.homogeneous();
-        const Vec2 px = h.hnormalized() + Vec2(noise(rng), noise(rng));
+        const Vec2 px = h.hnormalized() + fixtures::draws<2>(noise, rng);
         (v == 0 ? e1 : e2).push_back(px);
         cv::Mat& m = v == 0 ? x1 : x2;
         m.at<double>(0, i) = px.x();
@@ -120,7 +120,7 @@ TEST(Triangulation, FullCameraModelIsExact) {
   std::mt19937 rng(12);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   for (int trial = 0; trial < 200; ++trial) {
-    const Vec3 X(0.4 * u(rng), 0.25 * u(rng), 1.5 + 0.8 * u(rng));
+    const Vec3 X = Vec3(0.0, 0.0, 1.5) + Vec3(0.4, 0.25, 0.8).cwiseProduct(fixtures::draws<3>(u, rng));
     const std::vector<MarkerObs> obs = observe(rig, X);
     ASSERT_EQ(obs.size(), 2u);
     const Triangulated t = triangulate(rig, obs.data(), 2, 0.5);
@@ -170,7 +170,7 @@ TEST(Triangulation, CovarianceMatchesMonteCarlo) {
   const Mat3 info = ref.cov.inverse();
   for (int i = 0; i < N; ++i) {
     std::vector<MarkerObs> obs = clean;
-    for (MarkerObs& o : obs) o.px += Vec2(noise(rng), noise(rng));
+    for (MarkerObs& o : obs) o.px += fixtures::draws<2>(noise, rng);
     const Triangulated t = triangulate(rig, obs.data(), 2, 0.5);
     ASSERT_TRUE(t.ok);
     const Vec3 e = t.X - X;

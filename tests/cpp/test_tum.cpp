@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "draws.hpp"
 #include "oitrack/io/tum.hpp"
 
 namespace test_tum {  // one namespace per test file: the files also build as one unity translation unit
@@ -102,7 +103,8 @@ TEST(TumFormat, FastDigitsEqualToChars) {
   std::uniform_real_distribution<double> expo(-12.0, 15.5), mant(1.0, 10.0);
   int checked = 0;
   for (int i = 0; i < 300000; ++i) {
-    double v = mant(rng) * std::pow(10.0, std::floor(expo(rng)));
+    const double m = mant(rng);
+    double v = m * std::pow(10.0, std::floor(expo(rng)));
     if (rng() & 1) v = -v;
     const int prec = 1 + static_cast<int>(rng() % 9);
     ASSERT_EQ(fixed_fast(v, prec), fixed_exact(v, prec)) << std::hexfloat << v << " precision " << prec;
@@ -148,8 +150,8 @@ TEST(TumIo, WriteReadRoundTrip) {
   for (int i = 0; i < 500; ++i) {
     TumPose p;
     p.t = 4294.967296 * 2 + 0.004 * i;
-    p.p = Vec3(g(rng), g(rng), g(rng));
-    p.q = Quat(g(rng), g(rng), g(rng), g(rng)).normalized();
+    p.p = fixtures::draws<3>(g, rng);
+    p.q = Quat(fixtures::draws<4>(g, rng)).normalized();
     poses.push_back(p);
   }
   {

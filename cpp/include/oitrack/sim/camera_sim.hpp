@@ -133,7 +133,11 @@ class CameraSimulator {
       const int n_spur = spur_.poisson(prm_.spurious_rate);
       for (int s = 0; s < n_spur; ++s) {
         Cand k;
-        const Vec2 px(spur_.uniform(0.0, cam.width - 1.0), spur_.uniform(0.0, cam.height - 1.0));
+        // Two statements: a constructor's arguments are evaluated in an
+        // unspecified order, and the seed must give the same blobs with every compiler.
+        const double sx = spur_.uniform(0.0, cam.width - 1.0);
+        const double sy = spur_.uniform(0.0, cam.height - 1.0);
+        const Vec2 px(sx, sy);
         encode_px(px.x(), &k.raw.x);
         encode_px(px.y(), &k.raw.y);
         k.raw.size = static_cast<std::uint8_t>(1 + spur_.below(3));

@@ -2,7 +2,9 @@
 // Deterministic random numbers for the simulator: std::mt19937_64 with our
 // own uniform / normal / Poisson / shuffle on top, so that a seed gives the
 // same scenario with every standard library (std::normal_distribution and
-// std::shuffle are implementation-defined). No global state.
+// std::shuffle are implementation-defined) and every compiler (never two
+// draws in the arguments of one call: their order is unspecified). No
+// global state.
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
