@@ -48,7 +48,9 @@ set(OITRACK_CORE_SOURCES_A
   cpp/src/filter/scalar_batch.cpp
   cpp/src/filter/optical_only.cpp
   cpp/src/filter/indirect_ekf.cpp
-  cpp/src/model/rig.cpp)
+  cpp/src/model/rig.cpp
+  cpp/src/sim/trajectory.cpp
+  cpp/src/sim/sampled_trajectory.cpp)
 set(OITRACK_CORE_SOURCES_B
   cpp/src/optical/identification.cpp
   cpp/src/filter/tracker.cpp

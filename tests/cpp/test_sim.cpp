@@ -14,6 +14,7 @@
 #include "oitrack/sim/broad.hpp"
 #include "oitrack/sim/camera_sim.hpp"
 #include "oitrack/sim/imu_sim.hpp"
+#include "oitrack/sim/sampled_trajectory.hpp"
 #include "oitrack/sim/scenario.hpp"
 #include "oitrack/sim/trajectory.hpp"
 

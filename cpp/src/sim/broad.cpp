@@ -1,5 +1,6 @@
 // BROAD recordings as scenario streams (sim/broad.hpp), compiled here once.
 #include "oitrack/sim/broad.hpp"
+#include "oitrack/sim/sampled_trajectory.hpp"
 
 #include <algorithm>
 #include <cmath>
