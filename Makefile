@@ -7,8 +7,8 @@ BUILD   := build
 PIP     := $(BIN)/python -m pip --disable-pip-version-check -q
 export CMAKE_BUILD_PARALLEL_LEVEL ?= 2
 # The compiler of this development build. clang (Debian's clang 14) compiles
-# this code base about 1.5x faster than GCC 12 (docs/benchmarks.md, "Build
-# time"); `make OITRACK_CXX=g++ OITRACK_CC=gcc test` builds with GCC, which
+# this code base about 1.5x faster than GCC 12 (docs/benchmarks.md,
+# "2026-12-22"); `make OITRACK_CXX=g++ OITRACK_CC=gcc test` builds with GCC, which
 # is also what a plain `pip install .` uses.
 OITRACK_CXX ?= clang++
 OITRACK_CC  ?= clang

@@ -494,11 +494,11 @@ TEST(RiekfConvergence, FromNinetyDegreesNotSlowerThanTheMekfInMostRuns) {
   //
   // Measured (these seeds): the RIEKF is not slower in 47/60 runs (91/120
   // with 120), total 506.6 s vs 507.1 s (997.5 vs 988.7), median 7.54 s vs
-  // 7.68 s, converged 39 vs 40 (81 vs 86) within 15 s. So from 90° the two
-  // are alike in aggregate and the RIEKF is the faster one in most runs; about
-  // a third converge for neither (the first linearised update at ~90° makes
-  // both overconfident at a wrong attitude; the opt-in iterated update does
-  // not change the ranking). The assertions are those facts with a margin:
+  // 7.68 s, converged 39 vs 40 (81 vs 86) within 15 s. "Not slower" counts
+  // the ties of the runs where neither converges (about a third: the first
+  // linearised update at ~90° makes both overconfident at a wrong attitude;
+  // the opt-in iterated update does not change the ranking). So from 90° the
+  // two are alike. The assertions are those facts with a margin:
   // a majority of not-slower runs, totals and medians within 5 %, converged
   // counts within 5 % of the runs.
   const FilterConfig cfg = filter_config();
