@@ -35,19 +35,26 @@ $(VENV)/.pydeps: pyproject.toml $(BUILD)/.sysdeps
 # Python sources are used in place. Unlike a plain `pip install .`, it
 # configures the tests and benchmarks too; they are built by test-cpp and
 # bench (targets oitrack_tests, oitrack_bench), so `make demo` builds only
-# the module and oitrack-rt. Progress: ninja's [n/N] line per step (the whole
+# the module and oitrack-rt. Under `make test` the same ninja run builds the
+# C++ tests as well, so that their compile jobs fill both cores while the
+# last module units finish. Progress: ninja's [n/N] line per step (the whole
 # output of the install is in build/build.log).
+SETUP_TARGETS ?= all
+SETUP_WHAT    ?= the Python module and oitrack-rt
+test test-cpp: SETUP_TARGETS = all;oitrack_tests
+test test-cpp: SETUP_WHAT = the Python module, oitrack-rt and the C++ tests
+
 # Rebuilt when the compiler changes (the file records it).
 $(BUILD)/.compiler: FORCE
 	@mkdir -p $(BUILD)
 	@echo '$(OITRACK_CXX) $(OITRACK_CC)' | cmp -s - $@ || echo '$(OITRACK_CXX) $(OITRACK_CC)' >$@
 
 $(VENV)/.installed: $(VENV)/.pydeps $(BUILD)/.compiler $(CXX_SOURCES) pyproject.toml
-	@echo "oitrack: building the Python module and oitrack-rt in $(BUILD)/ with $(OITRACK_CXX)"
+	@echo "oitrack: building $(SETUP_WHAT) in $(BUILD)/ with $(OITRACK_CXX)"
 	@{ $(BIN)/python -m pip --disable-pip-version-check install -v --no-build-isolation --no-deps -e . -Cbuild-dir=$(BUILD) -Ccmake.build-type=Release \
 	    -Ccmake.define.CMAKE_CXX_COMPILER=$(OITRACK_CXX) -Ccmake.define.CMAKE_C_COMPILER=$(OITRACK_CC) \
 	    -Ccmake.define.OITRACK_BUILD_TESTS=ON -Ccmake.define.OITRACK_BUILD_BENCH=ON \
-	    -Ccmake.define.OITRACK_TESTS_IN_ALL=OFF 2>&1; echo $$? >$(BUILD)/.pip-rc; } \
+	    -Ccmake.define.OITRACK_TESTS_IN_ALL=OFF '-Cbuild.targets=$(SETUP_TARGETS)' 2>&1; echo $$? >$(BUILD)/.pip-rc; } \
 	    | tee $(BUILD)/build.log | grep -E --line-buffered '^ *\[[0-9]+/[0-9]+\]' || true
 	@rc=$$(cat $(BUILD)/.pip-rc); if [ "$$rc" != 0 ]; then tail -n 60 $(BUILD)/build.log; \
 	    echo "oitrack: the build failed (exit $$rc); the whole log is $(BUILD)/build.log" >&2; exit 1; fi
