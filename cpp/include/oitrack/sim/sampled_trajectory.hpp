@@ -4,6 +4,7 @@
 // cpp/src/sim/sampled_trajectory.cpp.
 #include <cstddef>
 #include <memory>
+#include <utility>
 #include <vector>
 
 #include "oitrack/model/geometry.hpp"
