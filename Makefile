@@ -45,9 +45,10 @@ test test-cpp: SETUP_TARGETS = all;oitrack_tests
 test test-cpp: SETUP_WHAT = the Python module, oitrack-rt and the C++ tests
 
 # Rebuilt when the compiler changes (the file records it).
+COMPILERS := $(OITRACK_CXX) $(OITRACK_CC)
 $(BUILD)/.compiler: FORCE
 	@mkdir -p $(BUILD)
-	@echo '$(OITRACK_CXX) $(OITRACK_CC)' | cmp -s - $@ || echo '$(OITRACK_CXX) $(OITRACK_CC)' >$@
+	@echo '$(COMPILERS)' | cmp -s - $@ || echo '$(COMPILERS)' >$@
 
 $(VENV)/.installed: $(VENV)/.pydeps $(BUILD)/.compiler $(CXX_SOURCES) pyproject.toml
 	@echo "oitrack: building $(SETUP_WHAT) in $(BUILD)/ with $(OITRACK_CXX)"

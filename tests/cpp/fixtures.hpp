@@ -205,15 +205,11 @@ inline Vec3 randn3(std::mt19937_64& g) {
 }
 inline Vec15 randn15(std::mt19937_64& g) {
   std::normal_distribution<double> n(0.0, 1.0);
-  Vec15 v;
-  for (int i = 0; i < 15; ++i) v[i] = n(g);
-  return v;
+  return draws<15>(n, g);
 }
 inline Quat random_quat(std::mt19937_64& g) {
-  Vec4 c;
   std::normal_distribution<double> n(0.0, 1.0);
-  for (int i = 0; i < 4; ++i) c[i] = n(g);
-  c.normalize();
+  const Vec4 c = draws<4>(n, g).normalized();
   return Quat(c[0], c[1], c[2], c[3]);
 }
 
