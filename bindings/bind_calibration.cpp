@@ -5,6 +5,8 @@
 #include <utility>
 
 #include "bindings.hpp"
+#include "columns.hpp"
+#include "fields.hpp"
 #include "numpy_convert.hpp"
 #include "oitrack/calibration/camera_calibration.hpp"
 #include "oitrack/calibration/chessboard.hpp"
@@ -46,9 +48,23 @@ json base_rig(const std::string& text, const std::string& where) {
   }
 }
 
+/// find_chessboard()'s result.
+struct Chessboard {
+  std::string image;
+  bool found = false;
+  std::string reason;
+  int width = 0, height = 0;
+  py::array_t<double> corners;
+};
+
 }  // namespace
 
 void wrap_calibration(py::module_& m) {
+  Fields<Rejection>(m, "Rejection", "An image or view a calibration left out, and why.", Policy::keys("Rejection"))
+      .readonly("view", &Rejection::view, "the image path or point-list view id")
+      .alias("image", &Rejection::view, "view")
+      .readonly("reason", &Rejection::reason, "a sentence")
+      .finish();
   m.def(
       "calibration_flags",
       [] {
@@ -58,43 +74,38 @@ void wrap_calibration(py::module_& m) {
       },
       "OpenCV's CALIB_* flags by name (without the prefix): {name: bit}.");
 
+  using B = Chessboard;
+  Columns<B>(m, "Chessboard", "find_chessboard()'s result.")
+      .col("image", &B::image, "the path")
+      .col("found", &B::found, "")
+      .col("reason", &B::reason, "why not found (empty when found)")
+      .col("width", &B::width, "image width, px")
+      .col("height", &B::height, "image height, px")
+      .col("corners", &B::corners, "(n, 2) refined corners, px, OpenCV's order (empty when not found)")
+      .finish();
   m.def(
       "find_chessboard",
       [](const std::string& path, const IntPair& board) {
         const BoardDetection d = find_chessboard(path, board_of(board, 1.0));
-        const py::array_t<double> corners = rows(d.corners.size(), 2, [&](std::size_t i, double* r) {
-          r[0] = d.corners[i].x;
-          r[1] = d.corners[i].y;
-        });
-        py::dict out;
-        out["image"] = d.image;
-        out["found"] = d.found;
-        out["reason"] = d.reason;
-        out["width"] = d.size.width;
-        out["height"] = d.size.height;
-        out["corners"] = corners;
-        return out;
+        return Chessboard{d.image, d.found, d.reason, d.size.width, d.size.height,
+                          rows(d.corners.size(), 2, [&](std::size_t i, double* r) {
+                            r[0] = d.corners[i].x;
+                            r[1] = d.corners[i].y;
+                          })};
       },
       py::arg("path"), py::arg("board"),
-      "Find a chessboard of board = (cols, rows) inner corners in an image: {image, found, reason, width, height, "
-      "corners (n,2) px}. Raises OSError for an unreadable image.");
+      "Find a chessboard of board = (cols, rows) inner corners in an image: a Chessboard. Raises OSError for an "
+      "unreadable image.");
 
   m.def(
       "pair_images",
       [](const std::vector<std::string>& cam0, const std::vector<std::string>& cam1) {
         const ImagePairing p = pair_images(cam0, cam1);
-        py::list rejected;
-        for (const Rejection& r : p.rejected) {
-          py::dict d;
-          d["image"] = r.view;
-          d["reason"] = r.reason;
-          rejected.append(d);
-        }
-        return py::make_tuple(p.pairs, rejected, p.by_number);
+        return py::make_tuple(p.pairs, p.rejected, p.by_number);
       },
       py::arg("cam0"), py::arg("cam1"),
       "Pair camera 0's images with camera 1's, by the number in the file names or else by sorted order: "
-      "(pairs, rejected [{image, reason}], by_number).");
+      "(pairs, rejected (a list of Rejection), by_number).");
 
   m.def(
       "calibrate_mono_images",

@@ -14,6 +14,7 @@
 
 #include "bindings.hpp"
 #include "byte_view.hpp"
+#include "columns.hpp"
 #include "fields.hpp"
 #include "numpy_convert.hpp"
 #include "oitrack/filter/estimation_error.hpp"
@@ -254,6 +255,25 @@ FilterHealthColumns health_columns(const FilterHealthLog& log) {
 }
 
 /// The replay's columns as typed attributes (numpy arrays, one row per pose).
+/// The associations a replay used, one row per observation (record_associations).
+struct AssociationColumns {
+  py::array_t<double> t;   // exposure on the IMU's clock, s
+  py::array_t<std::int32_t> marker, camera;
+  py::array_t<double> px;  // (a, 2)
+  py::array_t<std::int32_t> source;  // CorrectionSource values
+};
+
+/// The estimator after the last frame (late frames folded in).
+struct FinalState {
+  double t = 0.0;
+  py::array_t<double> p, q, v, accel_bias, gyro_bias, cov_diag;
+
+  FinalState(double t_, const NavState& x, const Vec15& P_diag)
+      : t(t_), p(vec3_array(x.p)), q(to_array(std::vector<double>{x.q.x(), x.q.y(), x.q.z(), x.q.w()})), v(vec3_array(x.v)),
+        accel_bias(vec3_array(x.ba)), gyro_bias(vec3_array(x.bw)),
+        cov_diag(to_array(std::vector<double>(P_diag.data(), P_diag.data() + kErrDim))) {}
+};
+
 struct ReplayColumns {
   py::array_t<double> t, p, q, v, accel_bias, gyro_bias, w_body, accel, cov_diag;
   py::array_t<double> cov;  // (n, 15, 15) with record_covariance, else (0, 15, 15)
@@ -263,9 +283,9 @@ struct ReplayColumns {
   py::array_t<double> calibration, calibration_sigma;  // (n, 4) or (0, 4) when off
   py::array_t<double> resolver_t;
   py::array_t<std::int32_t> resolver_um;
-  py::object associations = py::none();  // dict of arrays, or None
+  std::optional<AssociationColumns> associations;  // with record_associations
   std::optional<FilterHealthColumns> health;  // with record_health
-  py::object final_state = py::none();   // dict, or None
+  std::optional<FinalState> final_state;  // once initialised
   ReplayStats stats;
 };
 
@@ -384,6 +404,25 @@ void wrap_filter(py::module_& m) {
   bind_options(m);
   bind_stats(m);
 
+  using A = AssociationColumns;
+  Columns<A>(m, "AssociationColumns", "The associations a replay used (record_associations): one row each.")
+      .col("t", &A::t, "(a,) the exposure on the IMU's clock (the stamp less the time offsets), s")
+      .col("marker", &A::marker, "(a,) int32")
+      .col("camera", &A::camera, "(a,) int32")
+      .col("px", &A::px, "(a, 2) the blob, px")
+      .col("source", &A::source, "(a,) int32 CorrectionSource values")
+      .finish();
+  using F = FinalState;
+  Columns<F>(m, "FinalState", "The estimator after the last frame of a replay (late frames folded in).")
+      .col("t", &F::t, "s")
+      .col("p", &F::p, "(3,) m")
+      .col("q", &F::q, "(4,) x, y, z, w")
+      .col("v", &F::v, "(3,) m/s")
+      .col("accel_bias", &F::accel_bias, "(3,) m/s^2")
+      .col("gyro_bias", &F::gyro_bias, "(3,) rad/s")
+      .col("cov_diag", &F::cov_diag, "(15,) the diagonal of the error covariance")
+      .finish();
+
   py::class_<ReplayColumns>(m, "ReplayColumns",
                             "The result of replay(): numpy arrays with one row per pose, the final state and stats.")
       .def_readonly("t", &ReplayColumns::t)
@@ -471,26 +510,14 @@ void wrap_filter(py::module_& m) {
             apx[2 * k] = a.px.x();
             apx[2 * k + 1] = a.px.y();
           }
-          py::dict ad;
-          ad["t"] = adopt(std::move(at), {na});
-          ad["marker"] = adopt(std::move(am), {na});
-          ad["camera"] = adopt(std::move(ac), {na});
-          ad["px"] = adopt(std::move(apx), {na, 2});
-          ad["source"] = adopt(std::move(as), {na});
-          out.associations = ad;
+          AssociationColumns& ad = out.associations.emplace();
+          ad.t = adopt(std::move(at), {na});
+          ad.marker = adopt(std::move(am), {na});
+          ad.camera = adopt(std::move(ac), {na});
+          ad.px = adopt(std::move(apx), {na, 2});
+          ad.source = adopt(std::move(as), {na});
         }
-        if (r.initialised) {
-          const NavState& x = r.final_state;
-          py::dict fin;
-          fin["t"] = r.final_t;
-          fin["p"] = std::vector<double>{x.p.x(), x.p.y(), x.p.z()};
-          fin["q"] = std::vector<double>{x.q.x(), x.q.y(), x.q.z(), x.q.w()};
-          fin["v"] = std::vector<double>{x.v.x(), x.v.y(), x.v.z()};
-          fin["accel_bias"] = std::vector<double>{x.ba.x(), x.ba.y(), x.ba.z()};
-          fin["gyro_bias"] = std::vector<double>{x.bw.x(), x.bw.y(), x.bw.z()};
-          fin["cov_diag"] = std::vector<double>(r.final_P_diag.data(), r.final_P_diag.data() + 15);
-          out.final_state = fin;
-        }
+        if (r.initialised) out.final_state.emplace(r.final_t, r.final_state, r.final_P_diag);
         out.stats = ReplayStats{r.decoder, r.tracker, r.kind, r.gravity};
         return out;
       },

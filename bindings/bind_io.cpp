@@ -19,6 +19,7 @@
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/io/wire_encoder.hpp"
 #include "byte_view.hpp"
+#include "columns.hpp"
 #include "fields.hpp"
 #include "numpy_convert.hpp"
 
@@ -59,7 +60,22 @@ void bind_decoder_stats(py::module_& m) {
       .finish();
 }
 
-py::dict decode(const py::object& data, int n_cameras) {
+/// decode()'s result: the frames of a recording as columns, by type.
+struct DecodedStream {
+  py::array_t<double> imu_t;
+  py::array_t<std::uint16_t> imu_seq;
+  py::array_t<std::int16_t> imu_gyro, imu_accel;  // (n, 3) raw counts
+  py::array_t<double> camera_t;
+  py::array_t<std::uint16_t> camera_seq;
+  py::array_t<double> camera_blobs;  // (f, cameras, slots, 3): x, y px and size; NaN for an empty slot
+  py::array_t<double> resolver_t;
+  py::array_t<std::uint16_t> resolver_seq;
+  py::array_t<std::int32_t> resolver_um;
+  std::vector<std::tuple<double, std::string>> text;  // (t, text) of the TEXT frames
+  DecoderStats stats;
+};
+
+DecodedStream decode(const py::object& data, int n_cameras) {
   if (n_cameras < 1 || static_cast<std::size_t>(n_cameras) > kMaxBlobs)
     throw py::value_error("n_cameras must be between 1 and " + std::to_string(kMaxBlobs) + ", not " +
                           std::to_string(n_cameras) + ".");
@@ -111,13 +127,13 @@ py::dict decode(const py::object& data, int n_cameras) {
   const auto ni = static_cast<py::ssize_t>(imu_t.size());
   const auto nc = static_cast<py::ssize_t>(cam_t.size());
   const auto nr = static_cast<py::ssize_t>(res_t.size());
-  py::dict out;
-  out["imu_t"] = to_array(imu_t, {ni});
-  out["imu_seq"] = to_array(imu_seq, {ni});
-  out["imu_gyro"] = to_array(gyro, {ni, 3});
-  out["imu_accel"] = to_array(accel, {ni, 3});
-  out["camera_t"] = to_array(cam_t, {nc});
-  out["camera_seq"] = to_array(cam_seq, {nc});
+  DecodedStream out;
+  out.imu_t = to_array(imu_t, {ni});
+  out.imu_seq = to_array(imu_seq, {ni});
+  out.imu_gyro = to_array(gyro, {ni, 3});
+  out.imu_accel = to_array(accel, {ni, 3});
+  out.camera_t = to_array(cam_t, {nc});
+  out.camera_seq = to_array(cam_seq, {nc});
 
   // Frames may differ in slot count; pad to the widest with NaN, the same
   // marker an empty slot gets.
@@ -139,20 +155,18 @@ py::dict decode(const py::object& data, int n_cameras) {
           q[2] = b.size;
         }
   }
-  out["camera_blobs"] = cam;
-  out["resolver_t"] = to_array(res_t, {nr});
-  out["resolver_seq"] = to_array(res_seq, {nr});
-  out["resolver_um"] = to_array(res_um, {nr});
+  out.camera_blobs = cam;
+  out.resolver_t = to_array(res_t, {nr});
+  out.resolver_seq = to_array(res_seq, {nr});
+  out.resolver_um = to_array(res_um, {nr});
 
-  py::list text;
   for (const auto& [t, s] : texts) {
     // Firmware text is not guaranteed to be valid UTF-8.
     PyObject* u = PyUnicode_DecodeUTF8(s.data(), static_cast<Py_ssize_t>(s.size()), "replace");
     if (u == nullptr) throw py::error_already_set();
-    text.append(py::make_tuple(t, py::reinterpret_steal<py::str>(u)));
+    out.text.emplace_back(t, py::reinterpret_steal<py::str>(u).cast<std::string>());
   }
-  out["text"] = text;
-  out["stats"] = py::cast(stats);
+  out.stats = stats;
   return out;
 }
 
@@ -286,12 +300,25 @@ void wrap_io(py::module_& m) {
       py::arg("data"),
       "The CRC-valid frames of a whole byte stream, in order, whatever their type or payload (io/frame_scan.hpp, "
       "the decoder's framing): a list of (start, end, type, seq, t_us), data[start:end] being the frame.");
+  using D = DecodedStream;
+  Columns<D>(m, "DecodedStream", "decode()'s result: the frames of a recording as numpy columns, by type.")
+      .col("imu_t", &D::imu_t, "(n,) s")
+      .col("imu_seq", &D::imu_seq, "(n,) uint16")
+      .col("imu_gyro", &D::imu_gyro, "(n, 3) int16 counts")
+      .col("imu_accel", &D::imu_accel, "(n, 3) int16 counts")
+      .col("camera_t", &D::camera_t, "(m,) s")
+      .col("camera_seq", &D::camera_seq, "(m,) uint16")
+      .col("camera_blobs", &D::camera_blobs,
+           "(m, cameras, slots, 3) float64: x_px, y_px, size; NaN for an empty slot (frames padded to the widest)")
+      .col("resolver_t", &D::resolver_t, "(r,) s")
+      .col("resolver_seq", &D::resolver_seq, "(r,) uint16")
+      .col("resolver_um", &D::resolver_um, "(r,) int32 µm")
+      .col("text", &D::text, "the TEXT frames: a list of (t, text)")
+      .col("stats", &D::stats, "the decoder's counters")
+      .finish();
   m.def("decode", &decode, py::arg("data"), py::arg("n_cameras"),
-        "Decode a wire-protocol byte stream (wire-protocol.md) for a rig with n_cameras cameras.\n\n"
-        "Returns a dict of numpy arrays: imu_t (n,) s, imu_seq, imu_gyro and imu_accel (n, 3) int16 counts; "
-        "camera_t (m,), camera_seq, camera_blobs (m, cameras, slots, 3) float64 of x_px, y_px, size with NaN for "
-        "empty slots; resolver_t, resolver_seq, resolver_um; text, a list of (t, str); and stats, a dict of the "
-        "decoder's counters.");
+        "Decode a wire-protocol byte stream (wire-protocol.md) for a rig with n_cameras cameras into a "
+        "DecodedStream.");
   m.def(
       "crc16",
       [](const py::object& data, long crc) {

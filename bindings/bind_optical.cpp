@@ -9,11 +9,11 @@
 
 #include "bindings.hpp"
 #include "byte_view.hpp"
+#include "columns.hpp"
 #include "fields.hpp"
 #include "oitrack/calibration/gravity.hpp"
 #include "oitrack/calibration/sensor_unit.hpp"
-#include "oitrack/io/frame_measurements.hpp"
-#include "oitrack/io/wire_decoder.hpp"
+#include "oitrack/io/recording.hpp"
 #include "oitrack/model/measurement.hpp"
 #include "oitrack/optical/absolute_orientation.hpp"
 #include "oitrack/optical/tool_design.hpp"
@@ -22,92 +22,105 @@
 namespace oitrack::py_bind {
 namespace {
 
-/// The IMU samples and camera frames of a wire stream in time order, within
-/// [t0, t1] (device seconds; NaN: open). Frames the decoder drops stay dropped.
-struct Decoded {
-  std::vector<ImuSample> imu;
-  std::vector<BlobSet> frames;
-};
-
-Decoded decode_stream(const Rig& rig, const ByteView& data, double t0, double t1) {
-  const std::uint8_t* bytes = data.data;
-  const std::size_t n = data.size;
-  Decoded d;
-  d.imu.reserve(n / 24 + 1);
-  Decoder dec(rig.n_cameras());
-  const auto in_window = [&](double t) { return !(t < t0) && !(t > t1); };
-  auto on_frame = [&](const Frame& f) {
-    if (!in_window(f.t)) return;
-    if (f.type == FrameType::Imu) {
-      // Late or repeated IMU frames would break the calibrations' time order.
-      if (d.imu.empty() || f.t > d.imu.back().t) d.imu.push_back(to_imu_sample(f, rig.imu));
-    } else if (f.type == FrameType::Camera) {
-      d.frames.push_back(to_blob_set(f));
-    }
-  };
-  dec.feed(bytes, n, on_frame);
-  dec.finish(on_frame);
-  // CAMERA frames arrive after later IMU frames: sort them by exposure time,
-  // dropping exact repeats.
-  std::stable_sort(d.frames.begin(), d.frames.end(), [](const BlobSet& a, const BlobSet& b) { return a.t < b.t; });
-  d.frames.erase(std::unique(d.frames.begin(), d.frames.end(), [](const BlobSet& a, const BlobSet& b) { return a.t == b.t; }),
-                 d.frames.end());
-  return d;
+RecordedMeasurements decode_stream(const Rig& rig, const ByteView& data, double t0, double t1) {
+  return read_measurements(rig, data.data, data.size, t0, t1);
 }
 
-py::list vec3_list(const std::vector<Vec3>& v) {
-  py::list l;
-  for (const Vec3& x : v) l.append(std::vector<double>{x.x(), x.y(), x.z()});
-  return l;
-}
+void bind_results(py::module_& m) {
+  using L = ToolLabeling;
+  Fields<L>(m, "ToolLabeling", "A relabeling of the markers that a proper rigid motion nearly maps onto the layout.",
+            Policy::keys("ToolLabeling"))
+      .readonly("perm", &L::perm, "marker i goes to perm[i]")
+      .readonly("residual_m", &L::residual_m, "rms of the best proper rigid fit, m")
+      .readonly("residual_sigma", &L::residual_sigma, "residual_m / sigma_marker_m")
+      .readonly("axis", &L::axis, "rotation axis of that fit (body frame)")
+      .readonly("angle_rad", &L::angle_rad, "its angle")
+      .readonly("symmetry", &L::symmetry, "an exact symmetry: residual below min(0.5 mm, sigma_X)")
+      .readonly("ambiguous", &L::ambiguous, "residual below the noise sigma_X: optically indistinguishable")
+      .readonly("faces_away", &L::faces_away, "the rotation turns the LEDs' front away: the facing prior removes it")
+      .finish();
+  using T = ToolDesignReport;
+  Fields<T>(m, "ToolDesignReport", "The tool-design check of a rig's markers (optical/tool_design.hpp).",
+            Policy::keys("ToolDesignReport"))
+      .readonly("distance_m", &T::distance_m, "working distance checked")
+      .readonly("pixel_noise", &T::pixel_noise, "sigma, px")
+      .readonly("n_markers", &T::n_markers, "")
+      .readonly("pairs", &T::pairs, "marker pairs (i, j), i < j")
+      .readonly("distances_m", &T::distances_m, "|m_i - m_j| per pair")
+      .readonly("min_distance_diff_m", &T::min_distance_diff_m, "smallest |d_a - d_b| over two pairs")
+      .readonly("min_diff_pairs", &T::min_diff_pairs, "the two pairs (indices into pairs)")
+      .readonly("sigma_distance_m", &T::sigma_distance_m, "expected sigma of a triangulated distance")
+      .readonly("distance_ratio", &T::distance_ratio, "min_distance_diff_m / sigma_distance_m")
+      .readonly("sigma_marker_m", &T::sigma_marker_m, "sigma_X of a triangulated marker per coordinate")
+      .readonly("min_height_m", &T::min_height_m, "smallest triangle height over marker triples (collinearity)")
+      .readonly("min_area_m2", &T::min_area_m2, "smallest triangle area over marker triples")
+      .readonly("min_height_triple", &T::min_height_triple, "its markers")
+      .readonly("planar", &T::planar, "")
+      .readonly("front_B", &T::front_B, "facing direction used (zero: none)")
+      .readonly<RecordListCodec<L>>("labelings", &T::labelings, "relabelings within 3 sigma_X, best fit first")
+      .readonly("symmetry_order", &T::symmetry_order, "1 + exact symmetries the facing prior keeps (k-fold: k poses)")
+      .readonly("ambiguous", &T::ambiguous, "some relabeling the facing prior keeps fits below the noise sigma_X")
+      .readonly("near_symmetric", &T::near_symmetric, "some relabeling fits within 3 sigma_X (not below sigma_X)")
+      .readonly("degenerate", &T::degenerate, "all markers (nearly) collinear: no pose")
+      .readonly("warnings", &T::warnings, "human-readable, one line each")
+      .finish();
 
-std::vector<double> v3(const Vec3& x) { return {x.x(), x.y(), x.z()}; }
-std::vector<double> q4(const Quat& q) { return {q.x(), q.y(), q.z(), q.w()}; }
+  using S = Similarity;
+  Columns<S>(m, "Similarity", "Umeyama's least-squares similarity dst ~ c R src + t.")
+      .col("c", &S::c, "scale")
+      .col("R", &S::R, "(d, d) rotation")
+      .col("t", &S::t, "(d,) translation")
+      .col("eps2", &S::eps2, "Umeyama's epsilon^2: the mean squared residual")
+      .finish();
+
+  using U = SensorUnitCalibration;
+  Fields<U>(m, "SensorUnitCalibration", "The sensor-unit calibration (calibration/sensor_unit.hpp).",
+            Policy::keys("SensorUnitCalibration"))
+      .readonly("markers_B", &U::markers_B, "the result: the markers in the IMU body frame, m")
+      .readonly("markers_M", &U::markers_M, "the markers in their own frame M (aligned to the nominal ones), m")
+      .readonly("q_MB", &U::q_MB, "rotation B -> M, x y z w")
+      .readonly("imu_origin_M", &U::imu_origin_M, "the IMU origin in M, m")
+      .readonly("imu_origin_sigma_M", &U::imu_origin_sigma_M, "its sigma per axis (optimistic: windows overlap), m")
+      .readonly("gyro_bias", &U::gyro_bias_B, "rad/s")
+      .readonly("accel_bias", &U::accel_bias_B, "m/s^2")
+      .readonly("gravity", &U::gravity_C, "G in camera 0's frame, m/s^2")
+      .readonly("reprojection_rms_px", &U::reprojection_rms_px, "of the marker model over all frames")
+      .readonly("gyro_rms_rad", &U::gyro_rms_rad, "residual of the rotation increments")
+      .readonly("accel_rms", &U::accel_rms, "residual of the divided differences, m/s")
+      .readonly("rotation_spread_rad", &U::rotation_spread_rad, "rms increment about the principal axes")
+      .readonly("frames", &U::frames, "camera frames in the recording")
+      .readonly("frames_used", &U::frames_used, "identified and used")
+      .readonly("rotation_pairs", &U::rotation_pairs, "")
+      .readonly("accel_windows", &U::accel_windows, "")
+      .readonly("message", &U::message, "a summary for the user")
+      .finish();
+
+  using G = GravityEstimate;
+  Fields<G>(m, "GravityEstimate", "Gravity from a rest (calibration/gravity.hpp).", Policy::keys("GravityEstimate"))
+      .readonly("gravity", &G::gravity_C, "G in camera 0's frame, m/s^2")
+      .readonly("q", &G::q, "mean optical attitude, body -> C, x y z w")
+      .readonly("p", &G::p, "mean optical position, m")
+      .readonly("mean_accel", &G::mean_accel_B, "m/s^2")
+      .readonly("mean_gyro", &G::mean_gyro_B, "at rest: the gyro bias, rad/s")
+      .readonly("gyro_std", &G::gyro_std, "largest per-axis sample std")
+      .readonly("accel_std", &G::accel_std, "largest per-axis sample std")
+      .readonly("gyro_limit", &G::gyro_limit, "the threshold used")
+      .readonly("accel_limit", &G::accel_limit, "the threshold used")
+      .readonly("frames_used", &G::frames_used, "")
+      .readonly("imu_used", &G::imu_used, "")
+      .readonly("duration", &G::duration, "s")
+      .finish();
+}
 
 }  // namespace
 
 void wrap_optical(py::module_& m) {
+  bind_results(m);
   m.def(
       "check_tool_design",
       [](const std::string& rig_json, double distance_m) {
         const Rig rig = Rig::from_string(rig_json, "rig");
-        const ToolDesignReport r = check_tool_design(rig, distance_m);
-        py::dict out;
-        out["distance_m"] = r.distance_m;
-        out["pixel_noise"] = r.pixel_noise;
-        out["n_markers"] = r.n_markers;
-        out["pairs"] = r.pairs;
-        out["distances_m"] = r.distances_m;
-        out["min_distance_diff_m"] = r.min_distance_diff_m;
-        out["min_diff_pairs"] = r.min_diff_pairs;
-        out["sigma_distance_m"] = r.sigma_distance_m;
-        out["distance_ratio"] = r.distance_ratio;
-        out["sigma_marker_m"] = r.sigma_marker_m;
-        out["min_height_m"] = r.min_height_m;
-        out["min_area_m2"] = r.min_area_m2;
-        out["min_height_triple"] = r.min_height_triple;
-        out["planar"] = r.planar;
-        out["front_B"] = v3(r.front_B);
-        py::list labs;
-        for (const ToolLabeling& l : r.labelings) {
-          py::dict d;
-          d["perm"] = l.perm;
-          d["residual_m"] = l.residual_m;
-          d["residual_sigma"] = l.residual_sigma;
-          d["axis"] = v3(l.axis);
-          d["angle_rad"] = l.angle_rad;
-          d["symmetry"] = l.symmetry;
-          d["ambiguous"] = l.ambiguous;
-          d["faces_away"] = l.faces_away;
-          labs.append(d);
-        }
-        out["labelings"] = labs;
-        out["symmetry_order"] = r.symmetry_order;
-        out["ambiguous"] = r.ambiguous;
-        out["near_symmetric"] = r.near_symmetric;
-        out["degenerate"] = r.degenerate;
-        out["warnings"] = r.warnings;
-        return out;
+        return check_tool_design(rig, distance_m);
       },
       py::arg("rig_json"), py::arg("distance_m") = 0.0,
       "Tool-design check of the rig's markers at distance_m (<= 0: where the camera axes cross, else 1.5 m): "
@@ -135,16 +148,11 @@ void wrap_optical(py::module_& m) {
         const Similarity s = umeyama_fit(src, dst, with_scale);
         if (!s.ok)
           throw Error("umeyama: src and dst must both be d x n (d <= 8, n >= 2), finite, and src not collinear.");
-        py::dict out;
-        out["c"] = s.c;
-        out["R"] = s.R;
-        out["t"] = s.t;
-        out["eps2"] = s.eps2;
-        return out;
+        return s;
       },
       py::arg("src"), py::arg("dst"), py::arg("with_scale") = true,
       "Umeyama's least-squares similarity dst ~ c R src + t of the columns of src and dst (d x n, via Eigen::umeyama): "
-      "{c, R, t, eps2}.");
+      "a Similarity.");
 
   m.def(
       "calibrate_sensor_unit",
@@ -158,28 +166,10 @@ void wrap_optical(py::module_& m) {
         SensorUnitCalibration c;
         {
           py::gil_scoped_release release;
-          const Decoded d = decode_stream(rig, stream, t0, t1);
+          const RecordedMeasurements d = decode_stream(rig, stream, t0, t1);
           c = calibrate_sensor_unit(rig, d.imu, d.frames, opt);
         }
-        py::dict out;
-        out["markers_B"] = vec3_list(c.markers_B);
-        out["markers_M"] = vec3_list(c.markers_M);
-        out["q_MB"] = q4(c.q_MB);
-        out["imu_origin_M"] = v3(c.imu_origin_M);
-        out["imu_origin_sigma_M"] = v3(c.imu_origin_sigma_M);
-        out["gyro_bias"] = v3(c.gyro_bias_B);
-        out["accel_bias"] = v3(c.accel_bias_B);
-        out["gravity"] = v3(c.gravity_C);
-        out["reprojection_rms_px"] = c.reprojection_rms_px;
-        out["gyro_rms_rad"] = c.gyro_rms_rad;
-        out["accel_rms"] = c.accel_rms;
-        out["rotation_spread_rad"] = v3(c.rotation_spread_rad);
-        out["frames"] = c.frames;
-        out["frames_used"] = c.frames_used;
-        out["rotation_pairs"] = c.rotation_pairs;
-        out["accel_windows"] = c.accel_windows;
-        out["message"] = c.message;
-        return out;
+        return c;
       },
       py::arg("rig_json"), py::arg("data"), py::arg("t0") = std::nan(""), py::arg("t1") = std::nan(""),
       py::arg("min_rotation_rad") = 0.0, py::arg("min_frames") = 0,
@@ -197,28 +187,15 @@ void wrap_optical(py::module_& m) {
         GravityEstimate g;
         {
           py::gil_scoped_release release;
-          const Decoded d = decode_stream(rig, stream, t0, t1);
+          const RecordedMeasurements d = decode_stream(rig, stream, t0, t1);
           g = estimate_gravity_detailed(rig, d.imu, d.frames, opt);
         }
-        py::dict out;
-        out["gravity"] = v3(g.gravity_C);
-        out["q"] = q4(g.q);
-        out["p"] = v3(g.p);
-        out["mean_accel"] = v3(g.mean_accel_B);
-        out["mean_gyro"] = v3(g.mean_gyro_B);
-        out["gyro_std"] = g.gyro_std;
-        out["accel_std"] = g.accel_std;
-        out["gyro_limit"] = g.gyro_limit;
-        out["accel_limit"] = g.accel_limit;
-        out["frames_used"] = g.frames_used;
-        out["imu_used"] = g.imu_used;
-        out["duration"] = g.duration;
-        return out;
+        return g;
       },
       py::arg("rig_json"), py::arg("data"), py::arg("t0") = std::nan(""), py::arg("t1") = std::nan(""),
       py::arg("accel_bias") = Vec3::Zero(),
       "Gravity in camera 0's frame from a recording of the sensor unit at rest (t0/t1 select the rest period, "
-      "device s): {gravity, q, p, mean_accel, mean_gyro, ...}. Raises ValueError when the unit was not at rest.");
+      "device s): a GravityEstimate. Raises ValueError when the unit was not at rest.");
 
   using GB = GravityBiasEstimate;
   Fields<GB>(m, "GravityBias", "Gravity and the accelerometer bias from rests in several poses.",
@@ -245,7 +222,7 @@ void wrap_optical(py::module_& m) {
         const GravityBiasOptions opt;
         std::vector<GravityEstimate> windows;
         for (const ByteView& s : streams) {
-          const Decoded d = decode_stream(rig, s, t0, t1);
+          const RecordedMeasurements d = decode_stream(rig, s, t0, t1);
           const std::vector<GravityEstimate> w = rest_windows(rig, d.imu, d.frames, opt);
           windows.insert(windows.end(), w.begin(), w.end());
         }

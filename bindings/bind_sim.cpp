@@ -8,6 +8,7 @@
 
 #include "bindings.hpp"
 #include "byte_view.hpp"
+#include "columns.hpp"
 #include "fields.hpp"
 #include "numpy_convert.hpp"
 #include "oitrack/sim/broad.hpp"
@@ -256,18 +257,43 @@ BroadConfig broad_config_from(const py::handle& obj) {
 
 // --- C++ → numpy ----------------------------------------------------------------
 
-py::dict output_to_dict(const ScenarioOutput& o) {
-  py::dict d;
-  d["stream"] = py::bytes(reinterpret_cast<const char*>(o.stream.data()), o.stream.size());
-  d["rig"] = o.rig.to_json().dump(2);
-  d["banner"] = o.banner;
-  d["t_start"] = o.t_start;
-  d["t"] = to_array(o.t);
-  d["p"] = vec3_rows(o.p);
-  d["v"] = vec3_rows(o.v);
-  d["q"] = quat_rows(o.q);
-  d["accel_bias"] = vec3_rows(o.accel_bias);
-  d["gyro_bias"] = vec3_rows(o.gyro_bias);
+/// simulate()'s and broad_to_stream()'s result: the stream, its rig, and the
+/// truth beside it (sim/scenario.hpp ScenarioOutput) as numpy columns.
+struct ScenarioData {
+  py::bytes stream;
+  std::string rig, banner;
+  double t_start = 0.0;
+  py::array_t<double> t, p, v, q, accel_bias, gyro_bias;
+  py::array_t<double> imu_clean_t, imu_clean_gyro, imu_clean_accel;
+  py::array_t<double> camera_t, camera_p, camera_q;
+  py::array_t<std::int32_t> obs_frame, obs_marker, obs_camera, obs_slot;
+  py::array_t<double> obs_px_true, obs_px;
+  py::array_t<double> resolver_t;
+  py::array_t<std::int32_t> resolver_um;
+  py::array_t<double> rail_origin, rail_direction, gravity, R_C_W, t_C_W;
+  long saturated_samples = 0;
+  py::array_t<double> t_device;
+  py::array_t<std::uint8_t> device_epoch;
+  py::array_t<bool> imu_sent, imu_saturated;
+  py::array_t<double> camera_t_device;
+  py::array_t<std::uint8_t> camera_epoch;
+  py::array_t<bool> camera_sent;
+  long reset_index = -1, camera_reset_index = -1, clock_jump_index = -1;
+  double t_reset = 0.0, t_boot = 0.0;
+};
+
+ScenarioData scenario_data(const ScenarioOutput& o) {
+  ScenarioData d;
+  d.stream = py::bytes(reinterpret_cast<const char*>(o.stream.data()), o.stream.size());
+  d.rig = o.rig.to_json().dump(2);
+  d.banner = o.banner;
+  d.t_start = o.t_start;
+  d.t = to_array(o.t);
+  d.p = vec3_rows(o.p);
+  d.v = vec3_rows(o.v);
+  d.q = quat_rows(o.q);
+  d.accel_bias = vec3_rows(o.accel_bias);
+  d.gyro_bias = vec3_rows(o.gyro_bias);
   std::vector<double> ct(o.imu_clean.size());
   std::vector<Vec3> cg(o.imu_clean.size()), ca(o.imu_clean.size());
   for (std::size_t i = 0; i < o.imu_clean.size(); ++i) {
@@ -275,54 +301,104 @@ py::dict output_to_dict(const ScenarioOutput& o) {
     cg[i] = o.imu_clean[i].gyro;
     ca[i] = o.imu_clean[i].accel;
   }
-  d["imu_clean_t"] = to_array(ct);
-  d["imu_clean_gyro"] = vec3_rows(cg);
-  d["imu_clean_accel"] = vec3_rows(ca);
-  d["camera_t"] = to_array(o.camera_t);
-  d["camera_p"] = vec3_rows(o.camera_p);
-  d["camera_q"] = quat_rows(o.camera_q);
+  d.imu_clean_t = to_array(ct);
+  d.imu_clean_gyro = vec3_rows(cg);
+  d.imu_clean_accel = vec3_rows(ca);
+  d.camera_t = to_array(o.camera_t);
+  d.camera_p = vec3_rows(o.camera_p);
+  d.camera_q = quat_rows(o.camera_q);
   const auto& ob = o.observations;
-  d["obs_frame"] = array_of<std::int32_t>(ob.size(), [&](std::size_t i) { return ob[i].frame; });
-  d["obs_marker"] = array_of<std::int32_t>(ob.size(), [&](std::size_t i) { return ob[i].marker; });
-  d["obs_camera"] = array_of<std::int32_t>(ob.size(), [&](std::size_t i) { return ob[i].camera; });
-  d["obs_slot"] = array_of<std::int32_t>(ob.size(), [&](std::size_t i) { return ob[i].slot; });
-  d["obs_px_true"] = rows(ob.size(), 2, [&](std::size_t i, double* r) {
+  d.obs_frame = array_of<std::int32_t>(ob.size(), [&](std::size_t i) { return ob[i].frame; });
+  d.obs_marker = array_of<std::int32_t>(ob.size(), [&](std::size_t i) { return ob[i].marker; });
+  d.obs_camera = array_of<std::int32_t>(ob.size(), [&](std::size_t i) { return ob[i].camera; });
+  d.obs_slot = array_of<std::int32_t>(ob.size(), [&](std::size_t i) { return ob[i].slot; });
+  d.obs_px_true = rows(ob.size(), 2, [&](std::size_t i, double* r) {
     r[0] = ob[i].px_true.x();
     r[1] = ob[i].px_true.y();
   });
-  d["obs_px"] = rows(ob.size(), 2, [&](std::size_t i, double* r) {
+  d.obs_px = rows(ob.size(), 2, [&](std::size_t i, double* r) {
     r[0] = ob[i].px_meas.x();
     r[1] = ob[i].px_meas.y();
   });
-  d["resolver_t"] = to_array(o.resolver_t);
-  d["resolver_um"] = array_of<std::int32_t>(o.resolver_um.size(), [&](std::size_t i) { return o.resolver_um[i]; });
-  d["rail_origin"] = vec3_array(o.rail_origin);
-  d["rail_direction"] = vec3_array(o.rail_direction);
-  d["gravity"] = vec3_array(o.gravity);
-  d["R_C_W"] = rows(3, 3, [&](std::size_t i, double* r) {
+  d.resolver_t = to_array(o.resolver_t);
+  d.resolver_um = array_of<std::int32_t>(o.resolver_um.size(), [&](std::size_t i) { return o.resolver_um[i]; });
+  d.rail_origin = vec3_array(o.rail_origin);
+  d.rail_direction = vec3_array(o.rail_direction);
+  d.gravity = vec3_array(o.gravity);
+  d.R_C_W = rows(3, 3, [&](std::size_t i, double* r) {
     for (int k = 0; k < 3; ++k) r[k] = o.R_C_W(static_cast<Eigen::Index>(i), k);
   });
-  d["t_C_W"] = vec3_array(o.t_C_W);
-  d["saturated_samples"] = o.saturated_samples;
-  d["t_device"] = to_array(o.t_device);
-  d["device_epoch"] = array_of<std::uint8_t>(o.device_epoch.size(), [&](std::size_t i) { return o.device_epoch[i]; });
-  d["imu_sent"] = array_of<bool>(o.imu_sent.size(), [&](std::size_t i) { return o.imu_sent[i] != 0; });
-  d["imu_saturated"] = array_of<bool>(o.imu_saturated.size(), [&](std::size_t i) { return o.imu_saturated[i] != 0; });
-  d["camera_t_device"] = to_array(o.camera_t_device);
-  d["camera_epoch"] = array_of<std::uint8_t>(o.camera_epoch.size(), [&](std::size_t i) { return o.camera_epoch[i]; });
-  d["camera_sent"] = array_of<bool>(o.camera_sent.size(), [&](std::size_t i) { return o.camera_sent[i] != 0; });
-  d["reset_index"] = o.reset_index;
-  d["camera_reset_index"] = o.camera_reset_index;
-  d["clock_jump_index"] = o.clock_jump_index;
-  d["t_reset"] = o.t_reset;
-  d["t_boot"] = o.t_boot;
+  d.t_C_W = vec3_array(o.t_C_W);
+  d.saturated_samples = o.saturated_samples;
+  d.t_device = to_array(o.t_device);
+  d.device_epoch = array_of<std::uint8_t>(o.device_epoch.size(), [&](std::size_t i) { return o.device_epoch[i]; });
+  d.imu_sent = array_of<bool>(o.imu_sent.size(), [&](std::size_t i) { return o.imu_sent[i] != 0; });
+  d.imu_saturated = array_of<bool>(o.imu_saturated.size(), [&](std::size_t i) { return o.imu_saturated[i] != 0; });
+  d.camera_t_device = to_array(o.camera_t_device);
+  d.camera_epoch = array_of<std::uint8_t>(o.camera_epoch.size(), [&](std::size_t i) { return o.camera_epoch[i]; });
+  d.camera_sent = array_of<bool>(o.camera_sent.size(), [&](std::size_t i) { return o.camera_sent[i] != 0; });
+  d.reset_index = o.reset_index;
+  d.camera_reset_index = o.camera_reset_index;
+  d.clock_jump_index = o.clock_jump_index;
+  d.t_reset = o.t_reset;
+  d.t_boot = o.t_boot;
   return d;
+}
+
+void bind_scenario_data(py::module_& m) {
+  using D = ScenarioData;
+  Columns<D>(m, "ScenarioData",
+             "A simulated recording (simulate(), broad_to_stream()): the stream, its rig, and the truth beside it.")
+      .col("stream", &D::stream, "the wire-protocol v1 byte stream")
+      .col("rig", &D::rig, "the rig file's JSON text")
+      .col("banner", &D::banner, "the boot banner's text")
+      .col("t_start", &D::t_start, "s")
+      .col("t", &D::t, "(n,) s, truth at every IMU sample")
+      .col("p", &D::p, "(n, 3) m in camera 0's frame C")
+      .col("v", &D::v, "(n, 3) m/s in C")
+      .col("q", &D::q, "(n, 4) body -> C, scalar last")
+      .col("accel_bias", &D::accel_bias, "(n, 3) m/s^2 in B")
+      .col("gyro_bias", &D::gyro_bias, "(n, 3) rad/s in B")
+      .col("imu_clean_t", &D::imu_clean_t, "(n,) the noiseless IMU, s")
+      .col("imu_clean_gyro", &D::imu_clean_gyro, "(n, 3) rad/s")
+      .col("imu_clean_accel", &D::imu_clean_accel, "(n, 3) m/s^2")
+      .col("camera_t", &D::camera_t, "(m,) s")
+      .col("camera_p", &D::camera_p, "(m, 3) the true pose per camera frame")
+      .col("camera_q", &D::camera_q, "(m, 4)")
+      .col("obs_frame", &D::obs_frame, "(k,) labelled blobs: camera frame")
+      .col("obs_marker", &D::obs_marker, "(k,) marker, -1: spurious")
+      .col("obs_camera", &D::obs_camera, "(k,) camera")
+      .col("obs_slot", &D::obs_slot, "(k,) slot, -1: dropped by the slot limit")
+      .col("obs_px_true", &D::obs_px_true, "(k, 2) noiseless, px")
+      .col("obs_px", &D::obs_px, "(k, 2) as sent, px")
+      .col("resolver_t", &D::resolver_t, "(r,) s (rail)")
+      .col("resolver_um", &D::resolver_um, "(r,) int32 µm")
+      .col("rail_origin", &D::rail_origin, "(3,) m")
+      .col("rail_direction", &D::rail_direction, "(3,)")
+      .col("gravity", &D::gravity, "(3,) m/s^2 in C")
+      .col("R_C_W", &D::R_C_W, "(3, 3)")
+      .col("t_C_W", &D::t_C_W, "(3,) m")
+      .col("saturated_samples", &D::saturated_samples, "IMU samples at the count limit")
+      .col("t_device", &D::t_device, "(n,) the device clock, s; NaN: not sent (rebooting)")
+      .col("device_epoch", &D::device_epoch, "(n,) uint8, resets before the sample")
+      .col("imu_sent", &D::imu_sent, "(n,) bool")
+      .col("imu_saturated", &D::imu_saturated, "(n,) bool")
+      .col("camera_t_device", &D::camera_t_device, "(m,) s")
+      .col("camera_epoch", &D::camera_epoch, "(m,) uint8")
+      .col("camera_sent", &D::camera_sent, "(m,) bool")
+      .col("reset_index", &D::reset_index, "first IMU sample sent after the reset, -1: none")
+      .col("camera_reset_index", &D::camera_reset_index, "first camera frame sent after the reset, -1: none")
+      .col("clock_jump_index", &D::clock_jump_index, "first IMU sample on the jumped clock, -1: none")
+      .col("t_reset", &D::t_reset, "s, NaN: none")
+      .col("t_boot", &D::t_boot, "s, NaN: none")
+      .finish();
 }
 
 }  // namespace
 
 void wrap_sim(py::module_& m) {
   bind_configs(m);
+  bind_scenario_data(m);
   m.def(
       "simulate",
       [](const Typed<RecordOrDict<ScenarioConfig>>& config) {
@@ -332,10 +408,10 @@ void wrap_sim(py::module_& m) {
           py::gil_scoped_release release;
           out = run_scenario(c);
         }
-        return output_to_dict(out);
+        return scenario_data(out);
       },
       py::arg("config") = ScenarioConfig{},
-      R"doc(Simulate a scenario (sim/scenario.hpp) and return a dict:
+      R"doc(Simulate a scenario (sim/scenario.hpp) and return a ScenarioData:
 
 stream (bytes, wire protocol v1), rig (rig-file JSON text), banner, t_start;
 truth at every IMU sample: t (n,), p, v (n,3) in camera 0's frame, q (n,4) body→C
@@ -403,11 +479,11 @@ sinusoid {...}, handheld {...}. Unknown keys or bad values raise ValueError.)doc
           py::gil_scoped_release release;
           out = broad_to_stream(in, cfg);
         }
-        return output_to_dict(out);
+        return scenario_data(out);
       },
       py::arg("gyro"), py::arg("acc"), py::arg("opt_pos"), py::arg("opt_quat"), py::arg("rate"),
       py::arg("config") = BroadConfig{}, py::arg("t") = py::none(), py::arg("movement") = py::none(),
-      R"doc(Turn a BROAD trial into a stream (sim/broad.hpp); returns the same dict as simulate().
+      R"doc(Turn a BROAD trial into a stream (sim/broad.hpp); returns a ScenarioData as simulate() does.
 
 gyro (n,3) rad/s and acc (n,3) m/s² in the IMU body frame, opt_pos (n,3) ENU metres (NaN
 rows: lost), opt_quat (n,4) body→ENU **scalar last (x, y, z, w)**, rate in Hz; optional t

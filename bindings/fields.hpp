@@ -18,6 +18,7 @@
 //     keys()), so code that read the former dicts keeps working.
 // Every value is converted by its Codec with one sentence naming the field
 // ("config.slots must be an integer, got float."), raised as ValueError.
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <functional>
@@ -173,6 +174,26 @@ struct Codec<Quat> {
   static py::object plain(const Quat& q) { return py::list(to(q)); }
 };
 
+/// Fixed-length tuples (index pairs and triples): a sequence of N in, a tuple out.
+template <class M, std::size_t N>
+struct Codec<std::array<M, N>> {
+  static constexpr auto name = py::detail::const_name("tuple[") + Codec<M>::name + py::detail::const_name(", ...]");
+  static std::array<M, N> from(const py::handle& v, const Slot& s) {
+    if (!py::isinstance<py::sequence>(v) || py::isinstance<py::str>(v) || py::len(v) != N)
+      throw Error(s.label + " must be a sequence of " + std::to_string(N) + ".");
+    std::array<M, N> out{};
+    const auto seq = py::reinterpret_borrow<py::sequence>(v);
+    for (std::size_t i = 0; i < N; ++i) out[i] = Codec<M>::from(seq[i], Slot{s.label + "[" + std::to_string(i) + "]", s.policy});
+    return out;
+  }
+  static py::object to(const std::array<M, N>& x) {
+    py::tuple t(N);
+    for (std::size_t i = 0; i < N; ++i) t[i] = Codec<M>::to(x[i]);
+    return std::move(t);
+  }
+  static py::object plain(const std::array<M, N>& x) { return py::list(to(x)); }
+};
+
 /// Absent (None: the engine's default) or a value.
 template <class M>
 struct Codec<std::optional<M>> {
@@ -204,6 +225,30 @@ template <class M>
 py::object Codec<std::optional<M>>::plain(const std::optional<M>& x) {
   return x ? plain_of<Codec<M>>(*x) : py::none();
 }
+
+/// Lists of values (numbers, strings, vectors, index tuples): a sequence in, a list out.
+template <class M>
+struct Codec<std::vector<M>> {
+  static constexpr auto name = py::detail::const_name("list[") + Codec<M>::name + py::detail::const_name("]");
+  static std::vector<M> from(const py::handle& v, const Slot& s) {
+    if (!py::isinstance<py::sequence>(v) || py::isinstance<py::str>(v)) throw Error(s.label + " must be a list.");
+    std::vector<M> out;
+    std::size_t i = 0;
+    for (auto item : py::reinterpret_borrow<py::sequence>(v))
+      out.push_back(Codec<M>::from(item, Slot{s.label + "[" + std::to_string(i++) + "]", s.policy}));
+    return out;
+  }
+  static py::object to(const std::vector<M>& x) {
+    py::list l;
+    for (const M& e : x) l.append(Codec<M>::to(e));
+    return std::move(l);
+  }
+  static py::object plain(const std::vector<M>& x) {
+    py::list l;
+    for (const M& e : x) l.append(plain_of<Codec<M>>(e));
+    return std::move(l);
+  }
+};
 
 // --- Records --------------------------------------------------------------------
 

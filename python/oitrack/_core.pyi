@@ -7,7 +7,7 @@ import enum
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BroadConfig', 'CorrectionSource', 'DecoderStats', 'EstimatorKind', 'FLAG_BATCH_REJECTED', 'FLAG_COASTING', 'FLAG_CORRECTED', 'FLAG_DIVERGED', 'FLAG_JUST_INITIALISED', 'FLAG_LATE_CORRECTION', 'FLAG_LOST', 'FLAG_REINITIALISED', 'FilterHealth', 'FrameCounts', 'FrameOutcome', 'GravityBias', 'HandheldParams', 'Occlusion', 'PoseStatus', 'RailParams', 'ReplayColumns', 'ReplayStats', 'ScenarioConfig', 'SinusoidParams', 'StaticParams', 'StatusReason', 'StreamDecoder', 'TrackerOptions', 'TrackerStats', 'broad_to_stream', 'calibrate_mono_images', 'calibrate_points', 'calibrate_points_stereo', 'calibrate_sensor_unit', 'calibrate_stereo_images', 'calibration_flags', 'camera_project', 'check_tool_design', 'crc16', 'decode', 'encode_frame', 'estimate_gravity', 'estimate_gravity_and_bias', 'estimation_errors', 'estimator_name', 'find_chessboard', 'format_tum', 'pair_images', 'read_target', 'read_tum', 'replay', 'rig_validate', 'scan_frames', 'sim_default_rig', 'simulate', 'triangulate_dlt', 'typical_working_distance', 'umeyama', 'write_tum']
+__all__: list[str] = ['AssociationColumns', 'BroadConfig', 'Chessboard', 'CorrectionSource', 'DecodedStream', 'DecoderStats', 'EstimatorKind', 'FLAG_BATCH_REJECTED', 'FLAG_COASTING', 'FLAG_CORRECTED', 'FLAG_DIVERGED', 'FLAG_JUST_INITIALISED', 'FLAG_LATE_CORRECTION', 'FLAG_LOST', 'FLAG_REINITIALISED', 'FilterHealth', 'FinalState', 'FrameCounts', 'FrameOutcome', 'GravityBias', 'GravityEstimate', 'HandheldParams', 'Occlusion', 'PoseStatus', 'RailParams', 'Rejection', 'ReplayColumns', 'ReplayStats', 'ScenarioConfig', 'ScenarioData', 'SensorUnitCalibration', 'Similarity', 'SinusoidParams', 'StaticParams', 'StatusReason', 'StreamDecoder', 'ToolDesignReport', 'ToolLabeling', 'TrackerOptions', 'TrackerStats', 'broad_to_stream', 'calibrate_mono_images', 'calibrate_points', 'calibrate_points_stereo', 'calibrate_sensor_unit', 'calibrate_stereo_images', 'calibration_flags', 'camera_project', 'check_tool_design', 'crc16', 'decode', 'encode_frame', 'estimate_gravity', 'estimate_gravity_and_bias', 'estimation_errors', 'estimator_name', 'find_chessboard', 'format_tum', 'pair_images', 'read_target', 'read_tum', 'replay', 'rig_validate', 'scan_frames', 'sim_default_rig', 'simulate', 'triangulate_dlt', 'typical_working_distance', 'umeyama', 'write_tum']
 class FrameCounts:
     """
     Frames by type (io/wire_decoder.hpp FrameCounts), read-only.
@@ -200,6 +200,87 @@ class StreamDecoder:
     def stats(self) -> DecoderStats:
         """
         a copy of the counters
+        """
+class DecodedStream:
+    """
+    decode()'s result: the frames of a recording as numpy columns, by type.
+    """
+    fields: typing.ClassVar[tuple] = ('imu_t', 'imu_seq', 'imu_gyro', 'imu_accel', 'camera_t', 'camera_seq', 'camera_blobs', 'resolver_t', 'resolver_seq', 'resolver_um', 'text', 'stats')
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __iter__(self) -> collections.abc.Iterator:
+        """
+        The column names.
+        """
+    def __len__(self) -> int:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def keys(self) -> list[str]:
+        """
+        The column names (read access by name: res[name]).
+        """
+    @property
+    def camera_blobs(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (m, cameras, slots, 3) float64: x_px, y_px, size; NaN for an empty slot (frames padded to the widest)
+        """
+    @property
+    def camera_seq(self) -> numpy.typing.NDArray[numpy.uint16]:
+        """
+        (m,) uint16
+        """
+    @property
+    def camera_t(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (m,) s
+        """
+    @property
+    def imu_accel(self) -> numpy.typing.NDArray[numpy.int16]:
+        """
+        (n, 3) int16 counts
+        """
+    @property
+    def imu_gyro(self) -> numpy.typing.NDArray[numpy.int16]:
+        """
+        (n, 3) int16 counts
+        """
+    @property
+    def imu_seq(self) -> numpy.typing.NDArray[numpy.uint16]:
+        """
+        (n,) uint16
+        """
+    @property
+    def imu_t(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n,) s
+        """
+    @property
+    def resolver_seq(self) -> numpy.typing.NDArray[numpy.uint16]:
+        """
+        (r,) uint16
+        """
+    @property
+    def resolver_t(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (r,) s
+        """
+    @property
+    def resolver_um(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (r,) int32 µm
+        """
+    @property
+    def stats(self) -> DecoderStats:
+        """
+        the decoder's counters
+        """
+    @property
+    def text(self) -> list[tuple[float, str]]:
+        """
+        the TEXT frames: a list of (t, text)
         """
 class Occlusion:
     """
@@ -1257,6 +1338,728 @@ class BroadConfig:
     @readout_delay.setter
     def readout_delay(self, arg1: float) -> None:
         ...
+class ScenarioData:
+    """
+    A simulated recording (simulate(), broad_to_stream()): the stream, its rig, and the truth beside it.
+    """
+    fields: typing.ClassVar[tuple] = ('stream', 'rig', 'banner', 't_start', 't', 'p', 'v', 'q', 'accel_bias', 'gyro_bias', 'imu_clean_t', 'imu_clean_gyro', 'imu_clean_accel', 'camera_t', 'camera_p', 'camera_q', 'obs_frame', 'obs_marker', 'obs_camera', 'obs_slot', 'obs_px_true', 'obs_px', 'resolver_t', 'resolver_um', 'rail_origin', 'rail_direction', 'gravity', 'R_C_W', 't_C_W', 'saturated_samples', 't_device', 'device_epoch', 'imu_sent', 'imu_saturated', 'camera_t_device', 'camera_epoch', 'camera_sent', 'reset_index', 'camera_reset_index', 'clock_jump_index', 't_reset', 't_boot')
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __iter__(self) -> collections.abc.Iterator:
+        """
+        The column names.
+        """
+    def __len__(self) -> int:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def keys(self) -> list[str]:
+        """
+        The column names (read access by name: res[name]).
+        """
+    @property
+    def R_C_W(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (3, 3)
+        """
+    @property
+    def accel_bias(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n, 3) m/s^2 in B
+        """
+    @property
+    def banner(self) -> str:
+        """
+        the boot banner's text
+        """
+    @property
+    def camera_epoch(self) -> numpy.typing.NDArray[numpy.uint8]:
+        """
+        (m,) uint8
+        """
+    @property
+    def camera_p(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (m, 3) the true pose per camera frame
+        """
+    @property
+    def camera_q(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (m, 4)
+        """
+    @property
+    def camera_reset_index(self) -> int:
+        """
+        first camera frame sent after the reset, -1: none
+        """
+    @property
+    def camera_sent(self) -> numpy.typing.NDArray[numpy.bool]:
+        """
+        (m,) bool
+        """
+    @property
+    def camera_t(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (m,) s
+        """
+    @property
+    def camera_t_device(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (m,) s
+        """
+    @property
+    def clock_jump_index(self) -> int:
+        """
+        first IMU sample on the jumped clock, -1: none
+        """
+    @property
+    def device_epoch(self) -> numpy.typing.NDArray[numpy.uint8]:
+        """
+        (n,) uint8, resets before the sample
+        """
+    @property
+    def gravity(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (3,) m/s^2 in C
+        """
+    @property
+    def gyro_bias(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n, 3) rad/s in B
+        """
+    @property
+    def imu_clean_accel(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n, 3) m/s^2
+        """
+    @property
+    def imu_clean_gyro(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n, 3) rad/s
+        """
+    @property
+    def imu_clean_t(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n,) the noiseless IMU, s
+        """
+    @property
+    def imu_saturated(self) -> numpy.typing.NDArray[numpy.bool]:
+        """
+        (n,) bool
+        """
+    @property
+    def imu_sent(self) -> numpy.typing.NDArray[numpy.bool]:
+        """
+        (n,) bool
+        """
+    @property
+    def obs_camera(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (k,) camera
+        """
+    @property
+    def obs_frame(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (k,) labelled blobs: camera frame
+        """
+    @property
+    def obs_marker(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (k,) marker, -1: spurious
+        """
+    @property
+    def obs_px(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (k, 2) as sent, px
+        """
+    @property
+    def obs_px_true(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (k, 2) noiseless, px
+        """
+    @property
+    def obs_slot(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (k,) slot, -1: dropped by the slot limit
+        """
+    @property
+    def p(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n, 3) m in camera 0's frame C
+        """
+    @property
+    def q(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n, 4) body -> C, scalar last
+        """
+    @property
+    def rail_direction(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (3,)
+        """
+    @property
+    def rail_origin(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (3,) m
+        """
+    @property
+    def reset_index(self) -> int:
+        """
+        first IMU sample sent after the reset, -1: none
+        """
+    @property
+    def resolver_t(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (r,) s (rail)
+        """
+    @property
+    def resolver_um(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (r,) int32 µm
+        """
+    @property
+    def rig(self) -> str:
+        """
+        the rig file's JSON text
+        """
+    @property
+    def saturated_samples(self) -> int:
+        """
+        IMU samples at the count limit
+        """
+    @property
+    def stream(self) -> bytes:
+        """
+        the wire-protocol v1 byte stream
+        """
+    @property
+    def t(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n,) s, truth at every IMU sample
+        """
+    @property
+    def t_C_W(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (3,) m
+        """
+    @property
+    def t_boot(self) -> float:
+        """
+        s, NaN: none
+        """
+    @property
+    def t_device(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n,) the device clock, s; NaN: not sent (rebooting)
+        """
+    @property
+    def t_reset(self) -> float:
+        """
+        s, NaN: none
+        """
+    @property
+    def t_start(self) -> float:
+        """
+        s
+        """
+    @property
+    def v(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n, 3) m/s in C
+        """
+class ToolLabeling:
+    """
+    A relabeling of the markers that a proper rigid motion nearly maps onto the layout.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('perm', 'residual_m', 'residual_sigma', 'axis', 'angle_rad', 'symmetry', 'ambiguous', 'faces_away')
+    @staticmethod
+    def from_dict(d: dict) -> ToolLabeling:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> ToolLabeling:
+        ...
+    def __deepcopy__(self, memo: dict) -> ToolLabeling:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A ToolLabeling with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> ToolLabeling:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> ToolLabeling:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def ambiguous(self) -> bool:
+        """
+        residual below the noise sigma_X: optically indistinguishable
+        """
+    @property
+    def angle_rad(self) -> float:
+        """
+        its angle
+        """
+    @property
+    def axis(self) -> tuple[float, ...]:
+        """
+        rotation axis of that fit (body frame)
+        """
+    @property
+    def faces_away(self) -> bool:
+        """
+        the rotation turns the LEDs' front away: the facing prior removes it
+        """
+    @property
+    def perm(self) -> list[int]:
+        """
+        marker i goes to perm[i]
+        """
+    @property
+    def residual_m(self) -> float:
+        """
+        rms of the best proper rigid fit, m
+        """
+    @property
+    def residual_sigma(self) -> float:
+        """
+        residual_m / sigma_marker_m
+        """
+    @property
+    def symmetry(self) -> bool:
+        """
+        an exact symmetry: residual below min(0.5 mm, sigma_X)
+        """
+class ToolDesignReport:
+    """
+    The tool-design check of a rig's markers (optical/tool_design.hpp).
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('distance_m', 'pixel_noise', 'n_markers', 'pairs', 'distances_m', 'min_distance_diff_m', 'min_diff_pairs', 'sigma_distance_m', 'distance_ratio', 'sigma_marker_m', 'min_height_m', 'min_area_m2', 'min_height_triple', 'planar', 'front_B', 'labelings', 'symmetry_order', 'ambiguous', 'near_symmetric', 'degenerate', 'warnings')
+    @staticmethod
+    def from_dict(d: dict) -> ToolDesignReport:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> ToolDesignReport:
+        ...
+    def __deepcopy__(self, memo: dict) -> ToolDesignReport:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A ToolDesignReport with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> ToolDesignReport:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> ToolDesignReport:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def ambiguous(self) -> bool:
+        """
+        some relabeling the facing prior keeps fits below the noise sigma_X
+        """
+    @property
+    def degenerate(self) -> bool:
+        """
+        all markers (nearly) collinear: no pose
+        """
+    @property
+    def distance_m(self) -> float:
+        """
+        working distance checked
+        """
+    @property
+    def distance_ratio(self) -> float:
+        """
+        min_distance_diff_m / sigma_distance_m
+        """
+    @property
+    def distances_m(self) -> list[float]:
+        """
+        |m_i - m_j| per pair
+        """
+    @property
+    def front_B(self) -> tuple[float, ...]:
+        """
+        facing direction used (zero: none)
+        """
+    @property
+    def labelings(self) -> list[ToolLabeling]:
+        """
+        relabelings within 3 sigma_X, best fit first
+        """
+    @property
+    def min_area_m2(self) -> float:
+        """
+        smallest triangle area over marker triples
+        """
+    @property
+    def min_diff_pairs(self) -> tuple[int, ...]:
+        """
+        the two pairs (indices into pairs)
+        """
+    @property
+    def min_distance_diff_m(self) -> float:
+        """
+        smallest |d_a - d_b| over two pairs
+        """
+    @property
+    def min_height_m(self) -> float:
+        """
+        smallest triangle height over marker triples (collinearity)
+        """
+    @property
+    def min_height_triple(self) -> tuple[int, ...]:
+        """
+        its markers
+        """
+    @property
+    def n_markers(self) -> int:
+        ...
+    @property
+    def near_symmetric(self) -> bool:
+        """
+        some relabeling fits within 3 sigma_X (not below sigma_X)
+        """
+    @property
+    def pairs(self) -> list[tuple[int, ...]]:
+        """
+        marker pairs (i, j), i < j
+        """
+    @property
+    def pixel_noise(self) -> float:
+        """
+        sigma, px
+        """
+    @property
+    def planar(self) -> bool:
+        ...
+    @property
+    def sigma_distance_m(self) -> float:
+        """
+        expected sigma of a triangulated distance
+        """
+    @property
+    def sigma_marker_m(self) -> float:
+        """
+        sigma_X of a triangulated marker per coordinate
+        """
+    @property
+    def symmetry_order(self) -> int:
+        """
+        1 + exact symmetries the facing prior keeps (k-fold: k poses)
+        """
+    @property
+    def warnings(self) -> list[str]:
+        """
+        human-readable, one line each
+        """
+class Similarity:
+    """
+    Umeyama's least-squares similarity dst ~ c R src + t.
+    """
+    fields: typing.ClassVar[tuple] = ('c', 'R', 't', 'eps2')
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __iter__(self) -> collections.abc.Iterator:
+        """
+        The column names.
+        """
+    def __len__(self) -> int:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def keys(self) -> list[str]:
+        """
+        The column names (read access by name: res[name]).
+        """
+    @property
+    def R(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        (d, d) rotation
+        """
+    @property
+    def c(self) -> float:
+        """
+        scale
+        """
+    @property
+    def eps2(self) -> float:
+        """
+        Umeyama's epsilon^2: the mean squared residual
+        """
+    @property
+    def t(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        """
+        (d,) translation
+        """
+class SensorUnitCalibration:
+    """
+    The sensor-unit calibration (calibration/sensor_unit.hpp).
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('markers_B', 'markers_M', 'q_MB', 'imu_origin_M', 'imu_origin_sigma_M', 'gyro_bias', 'accel_bias', 'gravity', 'reprojection_rms_px', 'gyro_rms_rad', 'accel_rms', 'rotation_spread_rad', 'frames', 'frames_used', 'rotation_pairs', 'accel_windows', 'message')
+    @staticmethod
+    def from_dict(d: dict) -> SensorUnitCalibration:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> SensorUnitCalibration:
+        ...
+    def __deepcopy__(self, memo: dict) -> SensorUnitCalibration:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A SensorUnitCalibration with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> SensorUnitCalibration:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> SensorUnitCalibration:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def accel_bias(self) -> tuple[float, ...]:
+        """
+        m/s^2
+        """
+    @property
+    def accel_rms(self) -> float:
+        """
+        residual of the divided differences, m/s
+        """
+    @property
+    def accel_windows(self) -> int:
+        ...
+    @property
+    def frames(self) -> int:
+        """
+        camera frames in the recording
+        """
+    @property
+    def frames_used(self) -> int:
+        """
+        identified and used
+        """
+    @property
+    def gravity(self) -> tuple[float, ...]:
+        """
+        G in camera 0's frame, m/s^2
+        """
+    @property
+    def gyro_bias(self) -> tuple[float, ...]:
+        """
+        rad/s
+        """
+    @property
+    def gyro_rms_rad(self) -> float:
+        """
+        residual of the rotation increments
+        """
+    @property
+    def imu_origin_M(self) -> tuple[float, ...]:
+        """
+        the IMU origin in M, m
+        """
+    @property
+    def imu_origin_sigma_M(self) -> tuple[float, ...]:
+        """
+        its sigma per axis (optimistic: windows overlap), m
+        """
+    @property
+    def markers_B(self) -> list[tuple[float, ...]]:
+        """
+        the result: the markers in the IMU body frame, m
+        """
+    @property
+    def markers_M(self) -> list[tuple[float, ...]]:
+        """
+        the markers in their own frame M (aligned to the nominal ones), m
+        """
+    @property
+    def message(self) -> str:
+        """
+        a summary for the user
+        """
+    @property
+    def q_MB(self) -> tuple[float, float, float, float]:
+        """
+        rotation B -> M, x y z w
+        """
+    @property
+    def reprojection_rms_px(self) -> float:
+        """
+        of the marker model over all frames
+        """
+    @property
+    def rotation_pairs(self) -> int:
+        ...
+    @property
+    def rotation_spread_rad(self) -> tuple[float, ...]:
+        """
+        rms increment about the principal axes
+        """
+class GravityEstimate:
+    """
+    Gravity from a rest (calibration/gravity.hpp).
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('gravity', 'q', 'p', 'mean_accel', 'mean_gyro', 'gyro_std', 'accel_std', 'gyro_limit', 'accel_limit', 'frames_used', 'imu_used', 'duration')
+    @staticmethod
+    def from_dict(d: dict) -> GravityEstimate:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> GravityEstimate:
+        ...
+    def __deepcopy__(self, memo: dict) -> GravityEstimate:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A GravityEstimate with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> GravityEstimate:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> GravityEstimate:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def accel_limit(self) -> float:
+        """
+        the threshold used
+        """
+    @property
+    def accel_std(self) -> float:
+        """
+        largest per-axis sample std
+        """
+    @property
+    def duration(self) -> float:
+        """
+        s
+        """
+    @property
+    def frames_used(self) -> int:
+        ...
+    @property
+    def gravity(self) -> tuple[float, ...]:
+        """
+        G in camera 0's frame, m/s^2
+        """
+    @property
+    def gyro_limit(self) -> float:
+        """
+        the threshold used
+        """
+    @property
+    def gyro_std(self) -> float:
+        """
+        largest per-axis sample std
+        """
+    @property
+    def imu_used(self) -> int:
+        ...
+    @property
+    def mean_accel(self) -> tuple[float, ...]:
+        """
+        m/s^2
+        """
+    @property
+    def mean_gyro(self) -> tuple[float, ...]:
+        """
+        at rest: the gyro bias, rad/s
+        """
+    @property
+    def p(self) -> tuple[float, ...]:
+        """
+        mean optical position, m
+        """
+    @property
+    def q(self) -> tuple[float, float, float, float]:
+        """
+        mean optical attitude, body -> C, x y z w
+        """
 class GravityBias:
     """
     Gravity and the accelerometer bias from rests in several poses.
@@ -2256,6 +3059,108 @@ class ReplayStats:
         """
         the tracker's counters
         """
+class AssociationColumns:
+    """
+    The associations a replay used (record_associations): one row each.
+    """
+    fields: typing.ClassVar[tuple] = ('t', 'marker', 'camera', 'px', 'source')
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __iter__(self) -> collections.abc.Iterator:
+        """
+        The column names.
+        """
+    def __len__(self) -> int:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def keys(self) -> list[str]:
+        """
+        The column names (read access by name: res[name]).
+        """
+    @property
+    def camera(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (a,) int32
+        """
+    @property
+    def marker(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (a,) int32
+        """
+    @property
+    def px(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (a, 2) the blob, px
+        """
+    @property
+    def source(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (a,) int32 CorrectionSource values
+        """
+    @property
+    def t(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (a,) the exposure on the IMU's clock (the stamp less the time offsets), s
+        """
+class FinalState:
+    """
+    The estimator after the last frame of a replay (late frames folded in).
+    """
+    fields: typing.ClassVar[tuple] = ('t', 'p', 'q', 'v', 'accel_bias', 'gyro_bias', 'cov_diag')
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __iter__(self) -> collections.abc.Iterator:
+        """
+        The column names.
+        """
+    def __len__(self) -> int:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def keys(self) -> list[str]:
+        """
+        The column names (read access by name: res[name]).
+        """
+    @property
+    def accel_bias(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (3,) m/s^2
+        """
+    @property
+    def cov_diag(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (15,) the diagonal of the error covariance
+        """
+    @property
+    def gyro_bias(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (3,) rad/s
+        """
+    @property
+    def p(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (3,) m
+        """
+    @property
+    def q(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (4,) x, y, z, w
+        """
+    @property
+    def t(self) -> float:
+        """
+        s
+        """
+    @property
+    def v(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (3,) m/s
+        """
 class ReplayColumns:
     """
     The result of replay(): numpy arrays with one row per pose, the final state and stats.
@@ -2267,7 +3172,7 @@ class ReplayColumns:
     def accel_bias(self) -> numpy.typing.NDArray[numpy.float64]:
         ...
     @property
-    def associations(self) -> typing.Any:
+    def associations(self) -> AssociationColumns | None:
         ...
     @property
     def calibration(self) -> numpy.typing.NDArray[numpy.float64]:
@@ -2288,7 +3193,7 @@ class ReplayColumns:
     def cov_diag(self) -> numpy.typing.NDArray[numpy.float64]:
         ...
     @property
-    def final(self) -> typing.Any:
+    def final(self) -> FinalState | None:
         ...
     @property
     def flags(self) -> numpy.typing.NDArray[numpy.uint32]:
@@ -2337,9 +3242,116 @@ class ReplayColumns:
     @property
     def w_body(self) -> numpy.typing.NDArray[numpy.float64]:
         ...
-def broad_to_stream(gyro: typing.Any, acc: typing.Any, opt_pos: typing.Any, opt_quat: typing.Any, rate: typing.SupportsFloat | typing.SupportsIndex, config: BroadConfig | dict[str, typing.Any] = ..., t: typing.Any = None, movement: typing.Any = None) -> dict:
+class Rejection:
     """
-    Turn a BROAD trial into a stream (sim/broad.hpp); returns the same dict as simulate().
+    An image or view a calibration left out, and why.
+    """
+    __hash__: typing.ClassVar[None]  # type: ignore[assignment]
+    fields: typing.ClassVar[tuple] = ('view', 'reason')
+    @staticmethod
+    def from_dict(d: dict) -> Rejection:
+        """
+        The record from a dict of its fields (nested records as dicts); unknown keys raise ValueError.
+        """
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __copy__(self) -> Rejection:
+        ...
+    def __deepcopy__(self, memo: dict) -> Rejection:
+        ...
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __init__(self, *args, **kwargs) -> None:
+        """
+        A Rejection with the defaults, the given fields (positional in the order of `fields`, or by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def __repr__(self) -> str:
+        ...
+    def copy(self) -> Rejection:
+        """
+        A copy.
+        """
+    def keys(self) -> list[str]:
+        """
+        The field names (read access by name: rec[name]).
+        """
+    def replace(self, **kwargs) -> Rejection:
+        """
+        A copy with the given fields (by name) replaced; an unknown name or a bad value raises ValueError.
+        """
+    def to_dict(self) -> dict:
+        """
+        The fields as a dict of plain Python values (lists, numbers, strings).
+        """
+    @property
+    def image(self) -> str:
+        """
+        Same as view.
+        """
+    @property
+    def reason(self) -> str:
+        """
+        a sentence
+        """
+    @property
+    def view(self) -> str:
+        """
+        the image path or point-list view id
+        """
+class Chessboard:
+    """
+    find_chessboard()'s result.
+    """
+    fields: typing.ClassVar[tuple] = ('image', 'found', 'reason', 'width', 'height', 'corners')
+    def __contains__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getitem__(self, arg0: str) -> typing.Any:
+        ...
+    def __iter__(self) -> collections.abc.Iterator:
+        """
+        The column names.
+        """
+    def __len__(self) -> int:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def keys(self) -> list[str]:
+        """
+        The column names (read access by name: res[name]).
+        """
+    @property
+    def corners(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (n, 2) refined corners, px, OpenCV's order (empty when not found)
+        """
+    @property
+    def found(self) -> bool:
+        ...
+    @property
+    def height(self) -> int:
+        """
+        image height, px
+        """
+    @property
+    def image(self) -> str:
+        """
+        the path
+        """
+    @property
+    def reason(self) -> str:
+        """
+        why not found (empty when found)
+        """
+    @property
+    def width(self) -> int:
+        """
+        image width, px
+        """
+def broad_to_stream(gyro: typing.Any, acc: typing.Any, opt_pos: typing.Any, opt_quat: typing.Any, rate: typing.SupportsFloat | typing.SupportsIndex, config: BroadConfig | dict[str, typing.Any] = ..., t: typing.Any = None, movement: typing.Any = None) -> ScenarioData:
+    """
+    Turn a BROAD trial into a stream (sim/broad.hpp); returns a ScenarioData as simulate() does.
     
     gyro (n,3) rad/s and acc (n,3) m/s² in the IMU body frame, opt_pos (n,3) ENU metres (NaN
     rows: lost), opt_quat (n,4) body→ENU **scalar last (x, y, z, w)**, rate in Hz; optional t
@@ -2361,7 +3373,7 @@ def calibrate_points_stereo(csv: str, target: str, cam0: str = '0', cam1: str = 
     """
     Stereo calibration from a point list: cameras cam0 (the reference) and cam1 of the list. Returns the rig file's JSON text as calibrate_stereo_images does.
     """
-def calibrate_sensor_unit(rig_json: str, data: typing.Any, t0: typing.SupportsFloat | typing.SupportsIndex = ..., t1: typing.SupportsFloat | typing.SupportsIndex = ..., min_rotation_rad: typing.SupportsFloat | typing.SupportsIndex = 0.0, min_frames: typing.SupportsInt | typing.SupportsIndex = 0) -> dict:
+def calibrate_sensor_unit(rig_json: str, data: typing.Any, t0: typing.SupportsFloat | typing.SupportsIndex = ..., t1: typing.SupportsFloat | typing.SupportsIndex = ..., min_rotation_rad: typing.SupportsFloat | typing.SupportsIndex = 0.0, min_frames: typing.SupportsInt | typing.SupportsIndex = 0) -> SensorUnitCalibration:
     """
     Sensor-unit calibration from a wire-stream recording with varied rotations: the markers in the IMU body frame (markers_B), the biases and gravity, and the residuals. t0/t1 limit the recording (device s). Raises ValueError with what to record instead when the motion does not determine them.
     """
@@ -2377,7 +3389,7 @@ def camera_project(rig_json: str, camera: typing.SupportsInt | typing.SupportsIn
     """
     Project (n,3) points given in camera 0's frame into camera `camera` (pixels, NaN behind it).
     """
-def check_tool_design(rig_json: str, distance_m: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> dict:
+def check_tool_design(rig_json: str, distance_m: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> ToolDesignReport:
     """
     Tool-design check of the rig's markers at distance_m (<= 0: where the camera axes cross, else 1.5 m): distances, collinearity, symmetries and near-symmetric relabelings against the triangulation noise, and warnings (optical/tool_design.hpp).
     """
@@ -2385,19 +3397,17 @@ def crc16(data: typing.Any, crc: typing.SupportsInt | typing.SupportsIndex = 655
     """
     CRC-16/CCITT-FALSE of data; pass a previous result as crc to continue. crc16(b'123456789') == 0x29B1.
     """
-def decode(data: typing.Any, n_cameras: typing.SupportsInt | typing.SupportsIndex) -> dict:
+def decode(data: typing.Any, n_cameras: typing.SupportsInt | typing.SupportsIndex) -> DecodedStream:
     """
-    Decode a wire-protocol byte stream (wire-protocol.md) for a rig with n_cameras cameras.
-    
-    Returns a dict of numpy arrays: imu_t (n,) s, imu_seq, imu_gyro and imu_accel (n, 3) int16 counts; camera_t (m,), camera_seq, camera_blobs (m, cameras, slots, 3) float64 of x_px, y_px, size with NaN for empty slots; resolver_t, resolver_seq, resolver_um; text, a list of (t, str); and stats, a dict of the decoder's counters.
+    Decode a wire-protocol byte stream (wire-protocol.md) for a rig with n_cameras cameras into a DecodedStream.
     """
 def encode_frame(type: typing.SupportsInt | typing.SupportsIndex, seq: typing.SupportsInt | typing.SupportsIndex, t_us: typing.SupportsInt | typing.SupportsIndex, payload: typing.Any) -> bytes:
     """
     One wire-protocol frame (io/wire_encoder.hpp, the firmware's encoder): sync, type, length, seq, t_us, payload, CRC-16/CCITT-FALSE. Used by the device emulator.
     """
-def estimate_gravity(rig_json: str, data: typing.Any, t0: typing.SupportsFloat | typing.SupportsIndex = ..., t1: typing.SupportsFloat | typing.SupportsIndex = ..., accel_bias: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ...) -> dict:
+def estimate_gravity(rig_json: str, data: typing.Any, t0: typing.SupportsFloat | typing.SupportsIndex = ..., t1: typing.SupportsFloat | typing.SupportsIndex = ..., accel_bias: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[3, 1]"] = ...) -> GravityEstimate:
     """
-    Gravity in camera 0's frame from a recording of the sensor unit at rest (t0/t1 select the rest period, device s): {gravity, q, p, mean_accel, mean_gyro, ...}. Raises ValueError when the unit was not at rest.
+    Gravity in camera 0's frame from a recording of the sensor unit at rest (t0/t1 select the rest period, device s): a GravityEstimate. Raises ValueError when the unit was not at rest.
     """
 def estimate_gravity_and_bias(rig_json: str, recordings: collections.abc.Sequence[typing.Any], t0: typing.SupportsFloat | typing.SupportsIndex = ..., t1: typing.SupportsFloat | typing.SupportsIndex = ...) -> GravityBias:
     """
@@ -2411,17 +3421,17 @@ def estimator_name(kind: EstimatorKind) -> str:
     """
     The estimator's name as the command lines take it (riekf, mekf, indirect, optical).
     """
-def find_chessboard(path: str, board: tuple[typing.SupportsInt | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]) -> dict:
+def find_chessboard(path: str, board: tuple[typing.SupportsInt | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]) -> Chessboard:
     """
-    Find a chessboard of board = (cols, rows) inner corners in an image: {image, found, reason, width, height, corners (n,2) px}. Raises OSError for an unreadable image.
+    Find a chessboard of board = (cols, rows) inner corners in an image: a Chessboard. Raises OSError for an unreadable image.
     """
 def format_tum(t: typing.Any, p: typing.Any, q: typing.Any) -> str:
     """
     The TUM lines (no header) write_tum and oitrack-rt write for these poses, as one string.
     """
-def pair_images(cam0: collections.abc.Sequence[str], cam1: collections.abc.Sequence[str]) -> tuple[list[tuple[str, str]], list, bool]:
+def pair_images(cam0: collections.abc.Sequence[str], cam1: collections.abc.Sequence[str]) -> tuple[list[tuple[str, str]], list[Rejection], bool]:
     """
-    Pair camera 0's images with camera 1's, by the number in the file names or else by sorted order: (pairs, rejected [{image, reason}], by_number).
+    Pair camera 0's images with camera 1's, by the number in the file names or else by sorted order: (pairs, rejected (a list of Rejection), by_number).
     """
 def read_target(target: str) -> numpy.typing.NDArray[numpy.float64]:
     """
@@ -2458,9 +3468,9 @@ def sim_default_rig(imu_rate: typing.SupportsFloat | typing.SupportsIndex = 250.
     """
     The simulator's default rig (two Wiimote-like cameras, ADIS16355) as rig-file JSON text.
     """
-def simulate(config: ScenarioConfig | dict[str, typing.Any] = ...) -> dict:
+def simulate(config: ScenarioConfig | dict[str, typing.Any] = ...) -> ScenarioData:
     """
-    Simulate a scenario (sim/scenario.hpp) and return a dict:
+    Simulate a scenario (sim/scenario.hpp) and return a ScenarioData:
     
     stream (bytes, wire protocol v1), rig (rig-file JSON text), banner, t_start;
     truth at every IMU sample: t (n,), p, v (n,3) in camera 0's frame, q (n,4) body→C
@@ -2497,9 +3507,9 @@ def typical_working_distance(rig_json: str) -> float:
     """
     Where the optical axes of cameras 0 and 1 pass closest (0.3-10 m), else 1.5 m.
     """
-def umeyama(src: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], dst: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], with_scale: bool = True) -> dict:
+def umeyama(src: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], dst: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], with_scale: bool = True) -> Similarity:
     """
-    Umeyama's least-squares similarity dst ~ c R src + t of the columns of src and dst (d x n, via Eigen::umeyama): {c, R, t, eps2}.
+    Umeyama's least-squares similarity dst ~ c R src + t of the columns of src and dst (d x n, via Eigen::umeyama): a Similarity.
     """
 def write_tum(path: typing.Any, t: typing.Any, p: typing.Any, q: typing.Any, comment: str = '') -> None:
     """

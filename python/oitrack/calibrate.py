@@ -478,7 +478,7 @@ def run_sensor_unit(args: argparse.Namespace) -> int:
     r = _core.calibrate_sensor_unit(text, data, _time(args.start), _time(args.end),
                                     args.min_rotation or 0.0, args.min_frames or 0)
     old = rig["markers"]
-    rig["markers"] = _round(r["markers_B"], 7)
+    rig["markers"] = _round(r.markers_B, 7)
     fit_old, fit_new = _tracker_fit(text, data), _tracker_fit(json.dumps(rig), data)
     if not fit_new < _BETTER * fit_old:
         raise ValueError(f"not written: the calibrated markers fit {args.recording} no better than the rig's "
@@ -486,17 +486,17 @@ def run_sensor_unit(args: argparse.Namespace) -> int:
                          "the result): either the rig is already as good as this recording can tell, or the "
                          "recording is too short or too little varied to improve it")
     if args.write_gravity:
-        rig["gravity"] = _round(r["gravity"], 5)
+        rig["gravity"] = _round(r.gravity, 5)
     figures = {k: _round(r[k]) for k in ("accel_bias", "gyro_bias", "gravity", "q_MB", "imu_origin_M",
                                           "reprojection_rms_px", "gyro_rms_rad", "accel_rms",
                                           "rotation_spread_rad", "frames", "frames_used")}
     figures.update({"method": "sensor-unit", "recording": args.recording, "nominal_markers": old})
     out = args.out or args.rig
     _update_rig(rig, out, "sensor_unit", figures)
-    print(r["message"])
+    print(r.message)
     print(f"  tracker's NIS per degree of freedom on the recording: {fit_old:.3g} with the rig, {fit_new:.3g} with "
           "the result")
-    for i, (a, b) in enumerate(zip(old, r["markers_B"])):
+    for i, (a, b) in enumerate(zip(old, r.markers_B)):
         moved = sum((x - y) ** 2 for x, y in zip(a, b)) ** 0.5
         print(f"  marker {i}: [{', '.join(f'{x:.5f}' for x in b)}] m (moved {moved * 1e3:.2f} mm)")
     print(f"wrote {out}")
@@ -552,16 +552,16 @@ def run_gravity(args: argparse.Namespace) -> int:
         raise ValueError(f"--recording: the {len(recordings)} recordings rest in one pose; several recordings are "
                          "for rests in several poses (tilted about two axes)")
     g = _core.estimate_gravity(text, datas[0], _time(args.start), _time(args.end), bias)
-    rig["gravity"] = _round(g["gravity"], 5)
+    rig["gravity"] = _round(g.gravity, 5)
     figures = {k: _round(g[k]) for k in ("mean_accel", "mean_gyro", "gyro_std", "accel_std", "frames_used",
                                          "imu_used", "duration")}
-    n = sum(x * x for x in g["gravity"]) ** 0.5
+    n = sum(x * x for x in g.gravity) ** 0.5
     absorbed = args.accel_bias is None
     figures.update({"method": "rest", "recording": recordings[0], "accel_bias": bias, "norm": _round(n),
                     "accel_bias_absorbed": absorbed})
     _update_rig(rig, out, "gravity", figures)
-    print(f"gravity: [{', '.join(f'{x:.4f}' for x in g['gravity'])}] m/s^2 (|G| {n:.4f}) from "
-          f"{g['frames_used']} camera frames and {g['imu_used']} IMU samples over {g['duration']:.2f} s at rest")
+    print(f"gravity: [{', '.join(f'{x:.4f}' for x in g.gravity)}] m/s^2 (|G| {n:.4f}) from "
+          f"{g.frames_used} camera frames and {g.imu_used} IMU samples over {g.duration:.2f} s at rest")
     _print_norm(n)
     if absorbed:
         _print_absorbed_note()

@@ -59,7 +59,7 @@ def track_live(stream: bytes, rig_path: Path, extra_args: list[str] | None = Non
     from oitrack.emulate import PtyPort, _sleep_until, schedule
 
     chunks = schedule(stream)
-    t_first = float(_core.decode(stream, 2)["imu_t"][0])
+    t_first = float(_core.decode(stream, 2).imu_t[0])
     port = PtyPort()
     proc = subprocess.Popen(
         [find_rt(), "--rig", str(rig_path), "--input", port.path, "--output", "-", *(extra_args or [])],

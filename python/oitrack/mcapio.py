@@ -33,6 +33,7 @@ from typing import IO, Any, Iterator
 
 import numpy as np
 
+from oitrack import _core
 from oitrack._extras import require
 
 __all__ = ["MAGIC", "TOPICS", "MSGDEFS", "RawChunk", "split_raw", "write_mcap", "read_raw", "read_rig",
@@ -132,7 +133,6 @@ def write_mcap(out: str | os.PathLike[str] | IO[bytes], stream: bytes, rig_text:
     rig: dict[str, Any] | None = json.loads(rig_text) if rig_text is not None else None
     traj = decoded = None
     if rig_text is not None:
-        from oitrack import _core
         from oitrack.offline import replay, tracker_options
 
         _core.rig_validate(rig_text, "rig")
@@ -166,7 +166,7 @@ def write_mcap(out: str | os.PathLike[str] | IO[bytes], stream: bytes, rig_text:
     return counts
 
 
-def _write_decoded(w: Any, schemas: dict[str, Any], rig: dict[str, Any], d: dict[str, Any],
+def _write_decoded(w: Any, schemas: dict[str, Any], rig: dict[str, Any], d: _core.DecodedStream,
                    counts: dict[str, int]) -> None:
     imu = rig["imu"]
     gs, as_ = float(imu["gyro_scale"]), float(imu["accel_scale"])
@@ -175,9 +175,9 @@ def _write_decoded(w: Any, schemas: dict[str, Any], rig: dict[str, Any], d: dict
     gcov = [gvar, 0.0, 0.0, 0.0, gvar, 0.0, 0.0, 0.0, gvar]
     acov = [avar, 0.0, 0.0, 0.0, avar, 0.0, 0.0, 0.0, avar]
     no_orientation = [-1.0] + [0.0] * 8
-    gyro = np.asarray(d["imu_gyro"], dtype=np.float64) * gs
-    acc = np.asarray(d["imu_accel"], dtype=np.float64) * as_
-    for i, t in enumerate(np.asarray(d["imu_t"]).tolist()):
+    gyro = np.asarray(d.imu_gyro, dtype=np.float64) * gs
+    acc = np.asarray(d.imu_accel, dtype=np.float64) * as_
+    for i, t in enumerate(np.asarray(d.imu_t).tolist()):
         ns = _ns(t)
         g, a = gyro[i].tolist(), acc[i].tolist()
         w.write_message(TOPICS["imu"], schemas["imu"], {
@@ -187,8 +187,8 @@ def _write_decoded(w: Any, schemas: dict[str, Any], rig: dict[str, Any], d: dict
             "linear_acceleration": {"x": a[0], "y": a[1], "z": a[2]}, "linear_acceleration_covariance": acov,
         }, log_time=ns, publish_time=ns, sequence=i)
         counts["imu"] += 1
-    blobs = np.asarray(d["camera_blobs"], dtype=np.float64)
-    for i, t in enumerate(np.asarray(d["camera_t"]).tolist()):
+    blobs = np.asarray(d.camera_blobs, dtype=np.float64)
+    for i, t in enumerate(np.asarray(d.camera_t).tolist()):
         ns = _ns(t)
         cam, slot = np.nonzero(np.isfinite(blobs[i, :, :, 0]))
         b = blobs[i, cam, slot]

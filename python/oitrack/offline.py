@@ -135,8 +135,8 @@ class Trajectory:
     resolver_um: NDArray[np.int32] = field(default_factory=lambda: np.zeros(0, np.int32))
     # With record_associations=True: t (the exposure on the IMU's clock: the stamp less
     # camera.time_offset and the online time-offset estimate), marker, camera, px, source.
-    associations: dict[str, NDArray[Any]] | None = None
-    final: dict[str, Any] | None = None  # the estimator after the last frame (late frames folded in)
+    associations: _core.AssociationColumns | None = None
+    final: _core.FinalState | None = None  # the estimator after the last frame (late frames folded in)
     # Online calibration per pose ((0, 4) when off): [camera time offset beyond the
     # rig's (s), marker offset x y z in B (m)] and their σ.
     calibration: Array = field(default_factory=lambda: np.zeros((0, 4)))
@@ -339,13 +339,12 @@ def replay(
         accel=r.accel,
         resolver_t=r.resolver_t,
         resolver_um=r.resolver_um,
-        associations=None if r.associations is None else dict(r.associations),
+        associations=r.associations,
         calibration=r.calibration,
         calibration_sigma=r.calibration_sigma,
         health=r.health,
         cov=r.cov,
-        final=None if r.final is None else {k: (np.asarray(v) if isinstance(v, list) else v)
-                                              for k, v in dict(r.final).items()},
+        final=r.final,
     )
 
 

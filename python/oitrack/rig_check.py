@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 from oitrack import _core
@@ -23,8 +24,8 @@ from oitrack import _core
 __all__ = ["check", "format_report", "add_arguments", "run"]
 
 
-def check(rig: str | Path | dict, distance: float | None = None) -> dict[str, Any]:
-    """The tool-design report of a rig (a path, a JSON string or a dict) as a dict."""
+def check(rig: str | Path | dict[str, Any], distance: float | None = None) -> _core.ToolDesignReport:
+    """The tool-design report of a rig (a path, a JSON string or a dict)."""
     import json
 
     if isinstance(rig, dict):
@@ -33,37 +34,37 @@ def check(rig: str | Path | dict, distance: float | None = None) -> dict[str, An
         text = Path(rig).read_text()
     else:
         text = rig
-    return dict(_core.check_tool_design(text, float(distance) if distance else 0.0))
+    return _core.check_tool_design(text, float(distance) if distance else 0.0)
 
 
-def _perm_text(perm: list[int]) -> str:
+def _perm_text(perm: Sequence[int]) -> str:
     moved = [f"{i}→{p}" for i, p in enumerate(perm) if p != i]
     return ", ".join(moved)
 
 
-def format_report(r: dict[str, Any]) -> str:
+def format_report(r: _core.ToolDesignReport) -> str:
     mm = lambda m: f"{m * 1e3:.1f} mm"  # noqa: E731
-    lines = [f"markers: {r['n_markers']}, "
-             f"checked at {r['distance_m']:.2f} m with pixel noise {r['pixel_noise']:.2f} px"]
-    lines.append("distances: " + ", ".join(f"|m{a}m{b}| = {mm(d)}" for (a, b), d in zip(r["pairs"], r["distances_m"])))
-    if len(r["pairs"]) > 1:
-        a, b = r["min_diff_pairs"]
-        pa, pb = r["pairs"][a], r["pairs"][b]
-        lines.append(f"smallest difference: |m{pa[0]}m{pa[1]}| vs |m{pb[0]}m{pb[1]}|: {mm(r['min_distance_diff_m'])} "
-                     f"= {r['distance_ratio']:.1f} x sigma_d ({mm(r['sigma_distance_m'])} at {r['distance_m']:.2f} m)")
-    t = r["min_height_triple"]
-    lines.append(f"collinearity: smallest triangle m{t[0]} m{t[1]} m{t[2]}: height {mm(r['min_height_m'])}, "
-                 f"area {r['min_area_m2'] * 1e4:.1f} cm^2")
-    lines.append(f"marker noise at {r['distance_m']:.2f} m: sigma = {mm(r['sigma_marker_m'])} per coordinate"
-                 + (", planar layout" if r["planar"] else ", not planar"))
-    lines.append(f"symmetry: {r['symmetry_order']}-fold (poses indistinguishable optically)")
-    for lab in r["labelings"]:
-        kind = "symmetry" if lab["symmetry"] else ("ambiguous (below the noise)" if lab["ambiguous"] else "near-symmetric")
-        note = ", turns the LEDs away (facing prior removes it)" if lab["faces_away"] else ""
-        lines.append(f"  relabeling {_perm_text(lab['perm'])}: {kind}, proper-fit residual {mm(lab['residual_m'])} "
-                     f"= {lab['residual_sigma']:.1f} sigma, rotation {math.degrees(lab['angle_rad']):.0f} deg{note}")
-    if r["warnings"]:
-        lines += ["warning: " + w for w in r["warnings"]]
+    lines = [f"markers: {r.n_markers}, "
+             f"checked at {r.distance_m:.2f} m with pixel noise {r.pixel_noise:.2f} px"]
+    lines.append("distances: " + ", ".join(f"|m{a}m{b}| = {mm(d)}" for (a, b), d in zip(r.pairs, r.distances_m)))
+    if len(r.pairs) > 1:
+        a, b = r.min_diff_pairs
+        pa, pb = r.pairs[a], r.pairs[b]
+        lines.append(f"smallest difference: |m{pa[0]}m{pa[1]}| vs |m{pb[0]}m{pb[1]}|: {mm(r.min_distance_diff_m)} "
+                     f"= {r.distance_ratio:.1f} x sigma_d ({mm(r.sigma_distance_m)} at {r.distance_m:.2f} m)")
+    t = r.min_height_triple
+    lines.append(f"collinearity: smallest triangle m{t[0]} m{t[1]} m{t[2]}: height {mm(r.min_height_m)}, "
+                 f"area {r.min_area_m2 * 1e4:.1f} cm^2")
+    lines.append(f"marker noise at {r.distance_m:.2f} m: sigma = {mm(r.sigma_marker_m)} per coordinate"
+                 + (", planar layout" if r.planar else ", not planar"))
+    lines.append(f"symmetry: {r.symmetry_order}-fold (poses indistinguishable optically)")
+    for lab in r.labelings:
+        kind = "symmetry" if lab.symmetry else ("ambiguous (below the noise)" if lab.ambiguous else "near-symmetric")
+        note = ", turns the LEDs away (facing prior removes it)" if lab.faces_away else ""
+        lines.append(f"  relabeling {_perm_text(lab.perm)}: {kind}, proper-fit residual {mm(lab.residual_m)} "
+                     f"= {lab.residual_sigma:.1f} sigma, rotation {math.degrees(lab.angle_rad):.0f} deg{note}")
+    if r.warnings:
+        lines += ["warning: " + w for w in r.warnings]
     else:
         lines.append("no warnings: the layout identifies uniquely at this distance")
     return "\n".join(lines)
@@ -89,4 +90,4 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--distance must be a positive number of metres, got {args.distance}")
     r = check(Path(args.rig), args.distance)
     print(format_report(r))
-    return 1 if (r["ambiguous"] or r["degenerate"]) else 0
+    return 1 if (r.ambiguous or r.degenerate) else 0

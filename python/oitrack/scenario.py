@@ -71,11 +71,11 @@ class Scenario:
     config: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_core(cls, d: dict[str, Any], config: dict[str, Any] | None = None) -> "Scenario":
+    def from_core(cls, d: _core.ScenarioData, config: dict[str, Any] | None = None) -> "Scenario":
         names = {f.name for f in fields(cls)} - {"rig", "config"}
-        kw = {k: d[k] for k in names if k in d}
-        kw["stream"] = bytes(d["stream"])
-        return cls(rig=json.loads(d["rig"]), config=dict(config or {}), **kw)
+        kw = {k: getattr(d, k) for k in names if k in d.fields}
+        kw["stream"] = bytes(d.stream)
+        return cls(rig=json.loads(d.rig), config=dict(config or {}), **kw)
 
     @property
     def rig_json(self) -> str:

@@ -118,7 +118,7 @@ def views_from_recording(data: bytes, target: np.ndarray, n_cameras: int = DEFAU
     op, perms = labeller(target)
     n = perms.shape[1]
     d = _core.decode(data, n_cameras)
-    blobs_all = d["camera_blobs"]  # (frames, cameras, slots, 3)
+    blobs_all = d.camera_blobs  # (frames, cameras, slots, 3)
     cams = list(range(n_cameras)) if cameras is None else cameras
     for c in cams:
         if not 0 <= c < n_cameras:

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from oitrack import _core
 from oitrack._extras import require
 
 __all__ = ["ENTITIES", "open_recording", "log_rig", "log_replay", "parse_datagram", "LivePose", "add_arguments",
@@ -175,7 +176,6 @@ def log_health(rec: Any, health: Any) -> None:
 
 def log_replay(rec: Any, rig: dict[str, Any], rig_text: str, stream: bytes, traj: Any) -> dict[str, int]:
     """Everything of a post-hoc view; returns counts of what was logged."""
-    from oitrack import _core
 
     rr = _rr()
     log_rig(rec, rig)
@@ -188,8 +188,8 @@ def log_replay(rec: Any, rig: dict[str, Any], rig_text: str, stream: bytes, traj
         _series(rec, f"plots/gyro_bias/{a}", traj.t, traj.gyro_bias[:, k])
     log_health(rec, traj.health)
     d = _core.decode(stream, len(rig["cameras"]))
-    cam_t = np.asarray(d["camera_t"], dtype=np.float64)
-    blobs = np.asarray(d["camera_blobs"], dtype=np.float64)
+    cam_t = np.asarray(d.camera_t, dtype=np.float64)
+    blobs = np.asarray(d.camera_blobs, dtype=np.float64)
     labels = _associate(cam_t, blobs, traj.associations, 0.5 * float(rig["camera"]["rate_hz"]) ** -1)
     markers = np.array(rig["markers"], dtype=np.float64)
     n_frames = n_pred = 0
@@ -218,19 +218,19 @@ def log_replay(rec: Any, rig: dict[str, Any], rig_text: str, stream: bytes, traj
     return {"poses": len(traj), "camera_frames": n_frames, "predictions": n_pred}
 
 
-def _associate(cam_t: NDArray[np.float64], blobs: NDArray[np.float64], assoc: dict[str, NDArray[Any]] | None,
+def _associate(cam_t: NDArray[np.float64], blobs: NDArray[np.float64], assoc: _core.AssociationColumns | None,
                tol: float) -> NDArray[np.int32]:
     """(frames, cameras, slots) marker index of each blob the tracker associated, -1 otherwise."""
     labels = np.full(blobs.shape[:3], -1, dtype=np.int32)
-    if not assoc or len(cam_t) == 0 or len(assoc["t"]) == 0:
+    if assoc is None or len(cam_t) == 0 or len(assoc.t) == 0:
         return labels
-    at = np.asarray(assoc["t"], dtype=np.float64)
+    at = np.asarray(assoc.t, dtype=np.float64)
     # The association's t is the exposure on the IMU clock (the stamp less the time offsets): nearest frame.
     idx = np.clip(np.searchsorted(cam_t, at), 1, len(cam_t) - 1) if len(cam_t) > 1 else np.zeros(len(at), int)
     if len(cam_t) > 1:
         idx = np.where(np.abs(cam_t[idx - 1] - at) <= np.abs(cam_t[idx] - at), idx - 1, idx)
-    for f, c, m, px, ta in zip(idx.tolist(), np.asarray(assoc["camera"]).tolist(), np.asarray(assoc["marker"]).tolist(),
-                               np.asarray(assoc["px"], dtype=np.float64), at.tolist()):
+    for f, c, m, px, ta in zip(idx.tolist(), np.asarray(assoc.camera).tolist(), np.asarray(assoc.marker).tolist(),
+                               np.asarray(assoc.px, dtype=np.float64), at.tolist()):
         if abs(cam_t[f] - ta) > tol or not 0 <= c < blobs.shape[1]:
             continue
         hit = np.nonzero(np.all(blobs[f, c, :, :2] == px, axis=1))[0]
@@ -418,7 +418,6 @@ def run(args: argparse.Namespace) -> int:
         _address(args.udp)
         rig = None
         if args.rig is not None:
-            from oitrack import _core
             from oitrack.offline import rig_json
 
             text = rig_json(args.rig)

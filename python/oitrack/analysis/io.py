@@ -23,6 +23,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
+from oitrack import _core
+
 __all__ = [
     "PoseLike",
     "Poses",
@@ -150,21 +152,16 @@ class Recording:
     def rig_json(self) -> str:
         return json.dumps(self.rig)
 
-    def decode(self) -> dict[str, Any]:
+    def decode(self) -> _core.DecodedStream:
         """The stream decoded by the C++ reader (``oitrack._core.decode``)."""
-        from oitrack import _core
-
         return _core.decode(self.stream, self.n_cameras)
 
     def resolver(self) -> tuple[Array, Array] | None:
         """(t, µm) of the RESOLVER frames of the stream, else of the truth; None without any."""
-        try:
-            d = self.decode()
-        except (AttributeError, ImportError):
-            d = {}
-        rt = np.asarray(d.get("resolver_t", ()), dtype=float)
+        d = self.decode()
+        rt = np.asarray(d.resolver_t, dtype=float)
         if rt.size:
-            return rt, np.asarray(d["resolver_um"], dtype=float)
+            return rt, np.asarray(d.resolver_um, dtype=float)
         if self.truth is not None and self.truth.resolver_t is not None and len(self.truth.resolver_t):
             return np.asarray(self.truth.resolver_t, float), np.asarray(self.truth.resolver_um, float)
         return None
@@ -199,8 +196,6 @@ def write_tum(path: str | Path, traj: PoseLike, comment: str | None = None) -> P
     positions and quaternions with 9 decimals, quaternions normalised with qw >= 0;
     non-finite rows are skipped.
     """
-    from oitrack import _core
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     t = np.asarray(traj.t, dtype=float).reshape(-1)
