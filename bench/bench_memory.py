@@ -18,31 +18,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
-import sysconfig
 import statistics
 import tempfile
 import threading
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-
-
-def find_rt() -> str:
-    env = os.environ.get("OITRACK_RT")
-    if env:
-        return env
-    for c in (Path(sysconfig.get_path("scripts")) / "oitrack-rt", REPO / ".venv" / "bin" / "oitrack-rt",
-              REPO / "build" / "cpp" / "oitrack-rt"):
-        if c.is_file():
-            return str(c)
-    w = shutil.which("oitrack-rt")
-    if w:
-        return w
-    sys.exit("bench_memory: oitrack-rt not found (set OITRACK_RT)")
+from oitrack.demo import find_rt  # $OITRACK_RT, else this environment's oitrack-rt
 
 
 def rss_kib(pid: int) -> int | None:

@@ -59,30 +59,6 @@ struct MaskCodec {
   }
 };
 
-/// Points: a list of [x, y, z] in, a list of tuples out.
-struct Vec3ListCodec {
-  static constexpr auto name =
-      py::detail::io_name("collections.abc.Sequence[collections.abc.Sequence[float]]", "list[tuple[float, float, float]]");
-  static std::vector<Vec3> from(const py::handle& v, const Slot& s) {
-    if (!py::isinstance<py::sequence>(v) || py::isinstance<py::str>(v)) throw Error(s.label + " must be a list of [x, y, z].");
-    std::vector<Vec3> out;
-    std::size_t i = 0;
-    for (auto row : py::reinterpret_borrow<py::sequence>(v))
-      out.push_back(Codec<Vec3>::from(row, Slot{s.label + "[" + std::to_string(i++) + "]", s.policy}));
-    return out;
-  }
-  static py::object to(const std::vector<Vec3>& x) {
-    py::list l;
-    for (const Vec3& p : x) l.append(Codec<Vec3>::to(p));
-    return std::move(l);
-  }
-  static py::object plain(const std::vector<Vec3>& x) {
-    py::list l;
-    for (const Vec3& p : x) l.append(Codec<Vec3>::plain(p));
-    return std::move(l);
-  }
-};
-
 /// The scenario kind by name: static, rail, sinusoid or handheld.
 struct ScenarioKindCodec {
   static constexpr auto name = py::detail::const_name("str");
@@ -239,7 +215,7 @@ void bind_configs(py::module_& m) {
       .field_at<void, double>("accel_noise", imu(&ImuSpec::accel_noise), "")
       .field_at<void, double>("gyro_bias_walk", imu(&ImuSpec::gyro_bias_walk), "")
       .field_at<void, double>("accel_bias_walk", imu(&ImuSpec::accel_bias_walk), "")
-      .field<Vec3ListCodec>("markers", &B::markers, "B, m; empty: the default rig's three markers")
+      .field("markers", &B::markers, "B, m; empty: the default rig's three markers")
       .field("baseline_ratio", &B::baseline_ratio, "stereo baseline / distance to the motion's centre")
       .field("margin", &B::margin, "image fraction kept free at each border")
       .field("min_distance", &B::min_distance, "m")

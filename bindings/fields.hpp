@@ -229,7 +229,8 @@ py::object Codec<std::optional<M>>::plain(const std::optional<M>& x) {
 /// Lists of values (numbers, strings, vectors, index tuples): a sequence in, a list out.
 template <class M>
 struct Codec<std::vector<M>> {
-  static constexpr auto name = py::detail::const_name("list[") + Codec<M>::name + py::detail::const_name("]");
+  static constexpr auto name =
+      py::detail::io_name("collections.abc.Sequence[", "list[") + Codec<M>::name + py::detail::const_name("]");
   static std::vector<M> from(const py::handle& v, const Slot& s) {
     if (!py::isinstance<py::sequence>(v) || py::isinstance<py::str>(v)) throw Error(s.label + " must be a list.");
     std::vector<M> out;

@@ -33,10 +33,8 @@ import argparse
 import json
 import os
 import select
-import shutil
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import termios
 import time
@@ -45,22 +43,9 @@ from pathlib import Path
 
 import numpy as np
 
+from oitrack.demo import find_rt  # $OITRACK_RT, else this environment's oitrack-rt
+
 HERE = Path(__file__).resolve().parent
-REPO = HERE.parents[1]
-
-
-def find_rt() -> str:
-    env = os.environ.get("OITRACK_RT")
-    if env:
-        return env
-    for c in (Path(sysconfig.get_path("scripts")) / "oitrack-rt", REPO / ".venv" / "bin" / "oitrack-rt",
-              REPO / "build" / "cpp" / "oitrack-rt"):
-        if c.is_file():
-            return str(c)
-    w = shutil.which("oitrack-rt")
-    if w:
-        return w
-    sys.exit("bench_latency: oitrack-rt not found (set OITRACK_RT)")
 
 
 def build_minimal(out_dir: Path) -> str:

@@ -1299,7 +1299,7 @@ class BroadConfig:
     def margin(self, arg1: float) -> None:
         ...
     @property
-    def markers(self) -> list[tuple[float, float, float]]:
+    def markers(self) -> list[tuple[float, ...]]:
         """
         B, m; empty: the default rig's three markers
         """

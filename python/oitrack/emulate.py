@@ -331,6 +331,32 @@ class Faults:
 # --- the pseudo-terminal -----------------------------------------------------
 
 
+
+def _write_nonblocking(fd: int, data: bytes, stop: Callable[[], bool], patience: float,
+                       reader_present: Callable[[], bool]) -> tuple[bool, bool]:
+    """Writes all of ``data`` to a non-blocking fd: (all written, reader gone). It gives up
+    when nobody took bytes for ``patience`` seconds (a device does not wait for its host:
+    the rest is lost), when ``stop()``, or when the port failed; the reader is gone when
+    ``reader_present()`` says so or the write hit EPIPE/EIO (BrokenPipeError: it closed its end)."""
+    view = memoryview(data)
+    waited = 0.0
+    while view:
+        try:
+            n = os.write(fd, view)
+        except BlockingIOError:
+            if not reader_present():
+                return False, True
+            if stop() or waited >= patience:
+                return False, False
+            select.select([], [fd], [], 0.05)
+            waited += 0.05
+            continue
+        except OSError as exc:
+            return False, exc.errno in (errno.EIO, errno.EPIPE)
+        view = view[n:]
+        waited = 0.0
+    return True, False
+
 class PtyPort:
     """A raw pseudo-terminal pair; the slave is the "device" a reader opens.
 
@@ -399,27 +425,9 @@ class PtyPort:
         """Writes all of ``data``; False when some could not go out: nobody took bytes
         for ``patience`` seconds (a device does not wait for its host: the rest is lost),
         the reader went away (``self.hung_up``), or the port failed."""
-        view = memoryview(data)
-        waited = 0.0
-        while view:
-            try:
-                n = os.write(self.master, view)
-            except BlockingIOError:
-                if not self.reader_present():
-                    self.hung_up = True
-                    return False
-                if stop() or waited >= patience:
-                    return False
-                select.select([], [self.master], [], 0.05)
-                waited += 0.05
-                continue
-            except OSError as exc:
-                if exc.errno in (errno.EIO, errno.EPIPE):
-                    self.hung_up = True
-                return False
-            view = view[n:]
-            waited = 0.0
-        return True
+        ok, gone = _write_nonblocking(self.master, data, stop, patience, self.reader_present)
+        self.hung_up = self.hung_up or gone
+        return ok
 
     def close(self) -> None:
         for name in ("master", "_probe"):
@@ -502,24 +510,9 @@ class FdPort:
         if self._blocking_before is None:
             self._blocking_before = os.get_blocking(self.fd)
             os.set_blocking(self.fd, False)
-        view = memoryview(data)
-        waited = 0.0
-        while view:
-            try:
-                n = os.write(self.fd, view)
-            except BlockingIOError:
-                if stop() or waited >= patience:
-                    return False
-                select.select([], [self.fd], [], 0.05)
-                waited += 0.05
-                continue
-            except OSError as exc:  # BrokenPipeError: the reader closed its end
-                if exc.errno in (errno.EPIPE, errno.EIO):
-                    self.hung_up = True
-                return False
-            view = view[n:]
-            waited = 0.0
-        return True
+        ok, gone = _write_nonblocking(self.fd, data, stop, patience, lambda: True)
+        self.hung_up = self.hung_up or gone
+        return ok
 
     def close(self) -> None:
         if self.fd >= 0:

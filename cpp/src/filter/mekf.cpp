@@ -1,4 +1,5 @@
 // The MEKF (filter/mekf.hpp) compiled once, as riekf.cpp does the RIEKF.
+#include "oitrack/filter/marker_filter_impl.hpp"
 #include "oitrack/filter/mekf.hpp"
 
 namespace oitrack {

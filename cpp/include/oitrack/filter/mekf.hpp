@@ -43,7 +43,7 @@ struct Lin {
   kalman::SkewExp E;  // of W = −[ŵ]×
 };
 
-struct Model {
+struct Model : kalman::NoiseByDoubling<Model> {
   static constexpr EstimatorKind kKind = EstimatorKind::MEKF;
   static constexpr const char* kName = "Mekf";
   using Lin = mekf::Lin;
@@ -104,14 +104,8 @@ struct Model {
   /// Q_d += ∫ Φ(s) Q Φ(s)ᵀ ds with the noise columns of Φ(s):
   /// L_v = [sI; I], L_θ = [BΓ₂; BΓ₁; Γ₀], L_a = [−½s²R; −sR; 0; I],
   /// L_ω = [−BΓ₃; −BΓ₂; −Γ₁; 0; I].
-  static void add_noise(const Lin& l, const FilterConfig& cfg, Mat15* Qd) {
-    add_noise(l, cfg, kalman::DenseSink{Qd});
-  }
-  template <class Sink>
-  static void add_noise(const Lin& l, const FilterConfig& cfg, const Sink& Qd) {
-    kalman::add_noise_doubling<Model>(l, cfg, Qd);
-  }
-
+  /// (add_noise: NoiseByDoubling, structured_phi.hpp, over add_noise_direct below.)
+  ///
   /// add_noise for |ŵ|Δt ≤ 1: every block is a combination of I, K, K², R,
   /// B, BK, BK², BBᵀ, BKBᵀ, BK²Bᵀ (K = −[ŵ]×Δt) with scalar weights from the
   /// Gram and Γ coefficients (as in riekf.hpp).

@@ -1,6 +1,22 @@
 #pragma once
 // Pose status (../shared/spec/tracker-cli.md, "Pose status"): whether a
-// consumer may trust a pose, decided causally when the pose is produced.
+// consumer may trust a pose, decided causally when the pose is produced. The
+// tracker (tracker.hpp) decides it for every pose from the track's own state:
+//   * INVALID: the pose is held (divergence, a forward jump of the IMU clock
+//     beyond max_imu_gap_s, a device reset, a saturated IMU sample: a bound,
+//     not a reading) until the next identified frame re-initialises; the
+//     track is lost (identifying again); the IMU was saturated since the last
+//     accepted camera frame; the last frame's innovations failed the NIS
+//     test; the filter has not converged since its (re-)initialisation (fewer
+//     than five corrections, or position σ > ok_sigma_p or attitude σ >
+//     ok_sigma_deg); or the IMU alone has carried it for longer than
+//     coast_limit_s.
+//   * COASTING: otherwise, when no camera frame was accepted within two
+//     camera periods (the rig's camera.rate_hz).
+//   * OK: otherwise.
+// A held pose is the last corrected state (never a blown-up one), v = 0,
+// and is not propagated: a consumer that ignores the status still never
+// sees a pose run away.
 #include <cstdint>
 #include <string>
 

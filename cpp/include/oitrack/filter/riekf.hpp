@@ -68,7 +68,7 @@ struct SkewProducts {
   Mat3 a_gamma(const Vec3& c) const { return weighted_sum(0.0, {c[0], c[1], c[2]}, {&a, &aK, &aK2}); }
 };
 
-struct Model {
+struct Model : kalman::NoiseByDoubling<Model> {
   static constexpr EstimatorKind kKind = EstimatorKind::RIEKF;
   static constexpr const char* kName = "Riekf";
   using Lin = riekf::Lin;
@@ -150,14 +150,8 @@ struct Model {
   /// the noise columns j of q_j ∫ L_j(s) L_j(s)ᵀ ds with L_j the column block j
   /// of Φ(s):  L_v = [sI; I], L_q = [−s²[â]×; −2s[â]×; I],
   /// L_a = [−Γ₂; −Γ₁; 0; Γ₀], L_ω = [[â]×Γ₃; [â]×Γ₂; −½Γ₁; 0; Γ₀].
-  static void add_noise(const Lin& l, const FilterConfig& cfg, Mat15* Qd) {
-    add_noise(l, cfg, kalman::DenseSink{Qd});
-  }
-  template <class Sink>
-  static void add_noise(const Lin& l, const FilterConfig& cfg, const Sink& Qd) {
-    kalman::add_noise_doubling<Model>(l, cfg, Qd);
-  }
-
+  /// (add_noise: NoiseByDoubling, structured_phi.hpp, over add_noise_direct below.)
+  ///
   /// add_noise for |ω̂|Δt ≤ 1. Every block is a combination of nine fixed
   /// 3×3 matrices (I, K, K², a, aK, aK², a aᵀ, aKaᵀ, aK²aᵀ with a = [â]×,
   /// K = [ω̂]×Δt) with scalar weights from the Gram coefficients

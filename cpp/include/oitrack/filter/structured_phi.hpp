@@ -168,5 +168,20 @@ void add_noise_doubling(const typename Model::Lin& l, const Config& cfg, const S
       Qd);
 }
 
+/// A model's add_noise (Q_d += ∫ Φ(s) Q Φ(s)ᵀ ds) by add_noise_doubling over
+/// its add_noise_direct, into a dense Q_d or any sink: derive `struct Model :
+/// NoiseByDoubling<Model>` and give add_noise_direct.
+template <class Model>
+struct NoiseByDoubling {
+  template <class Lin, class Config>
+  static void add_noise(const Lin& l, const Config& cfg, Mat15* Qd) {
+    add_noise_doubling<Model>(l, cfg, DenseSink{Qd});
+  }
+  template <class Lin, class Config, class Sink>
+  static void add_noise(const Lin& l, const Config& cfg, const Sink& Qd) {
+    add_noise_doubling<Model>(l, cfg, Qd);
+  }
+};
+
 }  // namespace kalman
 }  // namespace oitrack

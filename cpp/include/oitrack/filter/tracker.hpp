@@ -62,23 +62,8 @@
 //     v = 0 and a reset covariance, flagged kDiverged, and the next identified
 //     frame re-initialises. A non-finite pose is never output.
 //
-// Pose status (tracker-cli.md, filter/pose_status.hpp), decided causally for
-// every pose from the track's own state:
-//   * INVALID: the pose is held (divergence, a forward jump of the IMU clock
-//     beyond max_imu_gap_s, a device reset, a saturated IMU sample: a bound,
-//     not a reading) until the next identified frame
-//     re-initialises; the track is lost (identifying again); the IMU was
-//     saturated since the last accepted camera frame; the last frame's
-//     innovations failed the NIS test; the filter has not converged since
-//     its (re-)initialisation (fewer than five corrections, or position σ >
-//     ok_sigma_p or attitude σ > ok_sigma_deg); or the IMU alone has carried it for longer than
-//     coast_limit_s.
-//   * COASTING: otherwise, when no camera frame was accepted within two
-//     camera periods (the rig's camera.rate_hz).
-//   * OK: otherwise.
-// A held pose is the last corrected state (never a blown-up one), v = 0,
-// and is not propagated: a consumer that ignores the status still never
-// sees a pose run away.
+// Pose status: decided causally for every pose from the track's own state,
+// by the rules in filter/pose_status.hpp.
 //
 // Device reset (Frame::device_epoch changes, wire-protocol.md): the pose is
 // held, history and camera rings are cleared (nothing from the old clock is

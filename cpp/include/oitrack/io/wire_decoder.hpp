@@ -50,55 +50,12 @@
 
 #include "oitrack/error.hpp"
 #include "oitrack/io/crc16.hpp"
+#include "oitrack/io/decoder_stats.hpp"
 #include "oitrack/io/frame.hpp"
+#include "oitrack/io/frame_payload.hpp"
 #include "oitrack/io/frame_scan.hpp"
 
 namespace oitrack {
-
-/// Per-category counters. "unknown" lumps all types a v1 reader does not know.
-struct FrameCounts {
-  std::uint64_t imu = 0;
-  std::uint64_t camera = 0;
-  std::uint64_t resolver = 0;
-  std::uint64_t text = 0;
-  std::uint64_t unknown = 0;
-  std::uint64_t total() const { return imu + camera + resolver + text + unknown; }
-};
-
-struct DecoderStats {
-  std::uint64_t bytes = 0;      // fed
-  FrameCounts frames_by_type;   // emitted (unknown: skipped by length)
-  std::uint64_t crc_errors = 0;
-  std::uint64_t malformed = 0;  // CRC fine, length wrong for the type
-  // Sequence gaps: frames that never arrived intact, including the ones lost
-  // to CRC errors or malformed payloads. Late-dropped frames did arrive and
-  // are not in here.
-  std::uint64_t lost = 0;
-  FrameCounts lost_by_type;
-  std::uint64_t late_dropped = 0;
-  std::uint64_t wraps = 0;          // device clock wrap-arounds seen
-  std::uint64_t garbage_bytes = 0;  // skipped while searching for sync
-  std::uint64_t truncated = 0;      // partial frame at end of input
-  // Device resets recognised (boot banner or a persistent backwards jump;
-  // see wire_decoder.hpp's header comment).
-  std::uint64_t device_resets = 0;
-
-  /// One line for a log or the tracker's stderr summary.
-  std::string summary() const {
-    auto u = [](std::uint64_t v) { return std::to_string(v); };
-    std::string s;
-    s.reserve(320);
-    s += "frames: imu " + u(frames_by_type.imu) + ", camera " + u(frames_by_type.camera) + ", resolver " +
-         u(frames_by_type.resolver) + ", text " + u(frames_by_type.text) + ", unknown " + u(frames_by_type.unknown);
-    s += "; lost " + u(lost) + " (imu " + u(lost_by_type.imu) + ", camera " + u(lost_by_type.camera) + ", resolver " +
-         u(lost_by_type.resolver) + ", text " + u(lost_by_type.text) + ", unknown " + u(lost_by_type.unknown) + ")";
-    s += "; crc errors " + u(crc_errors) + "; malformed " + u(malformed) + "; late dropped " + u(late_dropped) +
-         "; truncated " + u(truncated) + "; garbage " + u(garbage_bytes) + " B of " + u(bytes) + " B";
-    s += "; clock wraps " + u(wraps);
-    if (device_resets > 0) s += "; device resets " + u(device_resets);
-    return s;
-  }
-};
 
 class Decoder {
  public:
@@ -204,25 +161,13 @@ class Decoder {
         continue;
       }
       const std::size_t n = p[3];
-      if (!payload_ok(p[2], n)) {
+      if (!payload_fits(p[2], n, n_cameras_)) {
         ++stats_.malformed;
         skip_garbage(1);
         continue;
       }
       head_ += total;  // before the callback, which may throw
       accept(p, n, on_frame);
-    }
-  }
-
-  bool payload_ok(std::uint8_t type, std::size_t n) const {
-    switch (type) {
-      case static_cast<std::uint8_t>(FrameType::Imu): return n == 12;
-      case static_cast<std::uint8_t>(FrameType::Resolver): return n == 4;
-      case static_cast<std::uint8_t>(FrameType::Camera): {
-        const std::size_t rec = kBlobBytes * static_cast<std::size_t>(n_cameras_);
-        return n > 0 && n % rec == 0 && n / kBlobBytes <= kMaxBlobs;
-      }
-      default: return true;  // TEXT: any length; unknown: skipped by length
     }
   }
 
@@ -358,38 +303,7 @@ class Decoder {
       return;
     }
     Frame& f = frame_;
-    f.type = static_cast<FrameType>(type);
-    f.raw_type = type;
-    f.seq = seq;
-    f.t_us = t_us;
-    // Clear the other types' fields so a reused Frame never shows stale data.
-    f.imu = ImuPayload{};
-    f.camera.cameras = 0;
-    f.camera.slots = 0;
-    f.resolver_um = 0;
-    f.text.length = 0;
-    switch (f.type) {
-      case FrameType::Imu:
-        for (int i = 0; i < 3; ++i) f.imu.gyro[i] = static_cast<std::int16_t>(wire_u16(pl + 2 * i));
-        for (int i = 0; i < 3; ++i) f.imu.accel[i] = static_cast<std::int16_t>(wire_u16(pl + 6 + 2 * i));
-        break;
-      case FrameType::Camera: {
-        const std::size_t count = n / kBlobBytes;
-        f.camera.cameras = static_cast<std::uint8_t>(n_cameras_);
-        f.camera.slots = static_cast<std::uint8_t>(count / static_cast<std::size_t>(n_cameras_));
-        for (std::size_t i = 0; i < count; ++i) {
-          const std::uint8_t* b = pl + kBlobBytes * i;
-          f.camera.blobs[i] = RawBlob{wire_u16(b), wire_u16(b + 2), b[4]};
-        }
-        for (std::size_t i = count; i < kMaxBlobs; ++i) f.camera.blobs[i] = RawBlob{};
-        break;
-      }
-      case FrameType::Resolver: f.resolver_um = static_cast<std::int32_t>(wire_u32(pl)); break;
-      case FrameType::Text:
-        f.text.length = static_cast<std::uint8_t>(n);
-        if (n > 0) std::memcpy(f.text.bytes.data(), pl, n);
-        break;
-    }
+    parse_frame(type, seq, t_us, pl, n, n_cameras_, &f);
     if (f.type != FrameType::Text) {
       timed(f, true, on_frame);
       return;
