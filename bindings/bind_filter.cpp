@@ -95,6 +95,9 @@ void bind_options(py::module_& m) {
       .field("calib_imu_position", &O::calib_imu_position, "estimate the IMU's position to the markers online")
       .field("pose_in_marker_frame", &O::pose_in_marker_frame, "poses of the rig's marker frame, not the IMU's own")
       .field("shock_jerk", &O::shock_jerk, "m/s3, a change of the specific force faster than this is a shock; 0: off")
+      .field("shock_hindsight_jerk", &O::shock_hindsight_jerk,
+             "m/s3, an unexplained frame takes the fastest change above this since the last accepted frame for a "
+             "shock; 0: off")
       .field("calib_sigma_time_offset", &O::calib_sigma_time_offset, "s, prior sigma")
       .field("calib_sigma_imu_position", &O::calib_sigma_imu_position, "m, prior sigma per axis")
       .field("max_hypotheses", &O::max_hypotheses, "a symmetric tool's k poses run as a bank of k tracks up to this k; 0: off")
@@ -141,6 +144,8 @@ void bind_stats(py::module_& m) {
       .readonly("device_resets", &S::device_resets, "device resets seen")
       .readonly("imu_saturated", &S::imu_saturated, "IMU samples with a count at the sensor's range")
       .readonly("imu_shocks", &S::imu_shocks, "IMU samples flagged as a shock (shock_jerk)")
+      .readonly("shocks_in_hindsight", &S::shocks_in_hindsight,
+                "of them, flagged when a frame was unexplained (shock_hindsight_jerk)")
       .readonly("id_fail_cameras", &S::id_fail_cameras, "identification failed: markers in fewer than two cameras")
       .readonly("id_fail_markers", &S::id_fail_markers, "... fewer than three markers seen by two cameras")
       .readonly("id_fail_ambiguous", &S::id_fail_ambiguous, "... several labelings fit equally well")

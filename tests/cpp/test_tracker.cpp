@@ -1307,4 +1307,55 @@ TEST(PoseStatus, PredictionFailureReinitialisesAtOnce) {
   EXPECT_GE(c.ok * 100, c.n() * 99);
 }
 
+TEST(PoseStatus, TapBelowTheShockThresholdIsAShockInHindsight) {
+  // A tap on the housing rings the accelerometer for three samples (+40, +25,
+  // +10 m/s²); its fastest change, 10,000 m/s³, is below shock_jerk, which
+  // fast motion nearly reaches. Integrated, it moves the prediction off the
+  // blobs before the next camera frame. In hindsight the tracker takes that
+  // sample for a shock: it rewinds to before it, doubts it, and applies the
+  // frame again, whose blobs then fall in the gates. No re-initialisation, no
+  // divergence, no OK pose off. With shock_hindsight_jerk = 0 the frame is
+  // unexplained and the track is re-initialised on the identified blobs.
+  const sim::ScenarioConfig cfg = rail(10.0, 31);
+  const sim::ScenarioOutput sc = sim::run_scenario(cfg);
+  std::vector<Frame> frames = frames_of(sc);
+  const double scale = sc.rig.imu.accel_scale;
+  const double tap[3] = {40.0, 25.0, 10.0};
+  int k = 0;
+  for (Frame& f : frames) {
+    if (f.type != FrameType::Imu || f.t - sc.t_start < 6.01 || k >= 3) continue;
+    f.imu.accel[0] = static_cast<std::int16_t>(std::clamp(f.imu.accel[0] + tap[k++] / scale, -32000.0, 32000.0));
+  }
+  TrackerOptions off;
+  off.shock_hindsight_jerk = 0.0;
+  const TrackRun on_run = run_frames(sc, frames, TrackerOptions{});
+  const TrackRun off_run = run_frames(sc, frames, off);
+  // The poses between the tap and the arrival of the next frame (its exposure
+  // plus the read-out delay) are the IMU's alone: causal output cannot know
+  // yet (as in PredictionFailureReinitialisesAtOnce).
+  double t_next = 1e9;
+  for (const double tc : sc.camera_t)
+    if (tc - sc.t_start > 6.01) t_next = std::min(t_next, tc - sc.t_start + cfg.readout_delay);
+  double worst = 0.0, worst_before = 0.0;
+  for (std::size_t i = 0; i < on_run.est.size(); ++i) {
+    if (on_run.est[i].status != PoseStatus::Ok) continue;
+    const double e = (on_run.est[i].p - sc.p[on_run.idx[i]]).norm();
+    double& w = on_run.est[i].t - sc.t_start < t_next + 1e-3 ? worst_before : worst;  // ≤: the frame follows that sample
+    w = std::max(w, e);
+  }
+  const StatusCount c = count_status(on_run, sc, 6.3, 10.0);
+  std::printf("[tap in hindsight] on: %s\n  OK %zu of %zu after 6.3 s, worst OK from the next frame's arrival (%.3f s) on %.2f "
+              "mm (before it %.2f mm)\n  off: %s\n",
+              on_run.stats.summary().c_str(), c.ok, c.n(), t_next, worst * 1e3, worst_before * 1e3,
+              off_run.stats.summary().c_str());
+  ASSERT_TRUE(all_finite(on_run));
+  EXPECT_GE(on_run.stats.shocks_in_hindsight, 1u);
+  EXPECT_EQ(on_run.stats.reinitialisations, 0u);
+  EXPECT_EQ(on_run.stats.divergences, 0u);
+  EXPECT_LT(worst, 5e-3);
+  EXPECT_GE(c.ok * 100, c.n() * 99);
+  EXPECT_EQ(off_run.stats.shocks_in_hindsight, 0u);
+  EXPECT_GE(off_run.stats.reinit_unexplained + off_run.stats.divergences, 1u);
+}
+
 }  // namespace test_tracker

@@ -323,8 +323,10 @@ def test_broad_as_built(broad_dir: Any, name: str) -> None:
 def test_broad_tapping_as_built(broad_dir: Any) -> None:
     """Trial 24: rotations while the IMU is tapped (accelerometer spikes to
     158 m/s²). The taps are shocks, not motion: flagged, doubted by the
-    filter and never vouched for, so no OK pose is more than 20 mm off; with
-    the shock detection off, the integrated spikes give OK poses 28 mm off."""
+    filter and never vouched for, so no OK pose is more than 20 mm off. One
+    tap stays below shock_jerk (8,000 m/s³) and moves the prediction off the
+    blobs: taken for a shock in hindsight, no divergence. With the shock
+    detection off, the integrated spikes give OK poses 28 mm off."""
     from oitrack import StatusReason
     from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
 
@@ -332,7 +334,7 @@ def test_broad_tapping_as_built(broad_dir: Any) -> None:
     sc = to_stream(trial, markers=TRACKING_MARKERS)
     op_p = position_rmse(replay(sc.rig, sc.stream, "optical"), sc)
     figures = {}
-    for label, extra in (("shock detection", {}), ("without it", {"shock_jerk": 0.0})):
+    for label, extra in (("shock detection", {}), ("without it", {"shock_jerk": 0.0, "shock_hindsight_jerk": 0.0})):
         ri = replay(sc.rig, sc.stream, "riekf", **AS_BUILT, **extra)
         i, j = _matched(ri, sc, SETTLE)
         err = np.linalg.norm(ri.p[i] - sc.p[j], axis=1)
@@ -347,7 +349,7 @@ def test_broad_tapping_as_built(broad_dir: Any) -> None:
     assert shocks > 0 and shock_poses > 0 and figures["without it"][4] == 0
     assert worst_ok <= 0.020 and ok_share >= 0.90
     assert rmse <= op_p / 4.0
-    assert divergences < figures["without it"][3]
+    assert divergences == 0 < figures["without it"][3]  # the tap below shock_jerk: a shock in hindsight
     assert figures["without it"][2] > 0.020  # the integrated taps, vouched for
 
 

@@ -69,6 +69,8 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(op
   OITRACK_CHECK(std::isfinite(opt.max_imu_gap_s) && opt.max_imu_gap_s > 0.0,
                 "Tracker: max_imu_gap_s must be positive.");
   OITRACK_CHECK(std::isfinite(opt.shock_jerk) && opt.shock_jerk >= 0.0, "Tracker: shock_jerk must be ≥ 0 (0: off).");
+  OITRACK_CHECK(std::isfinite(opt.shock_hindsight_jerk) && opt.shock_hindsight_jerk >= 0.0,
+                "Tracker: shock_hindsight_jerk must be ≥ 0 (0: off).");
   OITRACK_CHECK(opt.max_hypotheses >= 0 && opt.max_hypotheses <= kMaxPoseCandidates,
                 "Tracker: max_hypotheses must be in 0.." + std::to_string(kMaxPoseCandidates) + ".");
   OITRACK_CHECK(std::isfinite(opt.hypothesis_margin) && opt.hypothesis_margin > 0.0,
@@ -263,6 +265,7 @@ Tracker::CamEvent& Tracker::insert_event(const BlobSet& bs, double offset_used) 
   e.applied = false;
   e.seen = false;
   e.late = false;
+  e.hindsight = false;
   return e;
 }
 
@@ -274,7 +277,55 @@ void Tracker::prune_events() {
 }
 
 void Tracker::forward_from(int j0) {
-  if (j0 < 0) j0 = 0;
+  for (int j = std::max(j0, 0); j >= 0;) j = forward_pass(j);
+}
+
+bool Tracker::request_hindsight_shock(double t) {
+  if (!(opt_.shock_hindsight_jerk > 0.0)) return false;
+  // As far back as the divergence test looks (its frames may have been
+  // corrected, partly, with the tap in the state).
+  const double from = std::max(anchor_t_, t - 0.5 * cam_period2_ * opt_.max_nis_failures);
+  double best = opt_.shock_hindsight_jerk;
+  int pick = -1;
+  for (int j = hist_.size() - 1; j >= 1; --j) {
+    const Entry& h = hist_[j];
+    const Entry& p = hist_[j - 1];
+    if (h.t <= from) break;
+    // Samples whose interval starts before the exposure; the state before the sample must be stored.
+    if (!(p.t < t) || h.u.shock || !p.has_state || p.t < anchor_t_) continue;
+    const double jerk = (h.u.accel - p.u.accel).norm() / (h.t - p.t);
+    if (jerk > best) {
+      best = jerk;
+      pick = j;
+    }
+  }
+  hindsight_j_ = pick;
+  hindsight_t_ = t;
+  return pick >= 0;
+}
+
+int Tracker::rewind_for_shock() {
+  const int j = hindsight_j_;
+  hindsight_j_ = -1;
+  // The tap rings on for a few samples after its fastest change: those of the
+  // next kShockRing s (up to the frame) are doubted too.
+  for (int i = j; i < hist_.size() && hist_[i - 1].t < hindsight_t_ && hist_[i].t <= hist_[j].t + kShockRing; ++i) {
+    if (hist_[i].u.shock) continue;
+    hist_[i].u.shock = true;
+    ++stats_.imu_shocks;
+    ++stats_.shocks_in_hindsight;
+  }
+  const int k = j - 1;
+  const Entry& h = hist_[k];
+  est_->restore(h.x, h.P, h.t);
+  if (calib_on_) est_->set_calibration(h.cal);
+  restore_status(h.st, h.x);
+  unapply_events_after(h.t);
+  stats_.repropagated_samples += static_cast<std::uint64_t>(hist_.size() - k);
+  return k;
+}
+
+int Tracker::forward_pass(int j0) {
   int ev = 0;
   for (int j = j0; j < hist_.size(); ++j) {
     Entry& h = hist_[j];
@@ -294,6 +345,7 @@ void Tracker::forward_from(int j0) {
           else if (dt > 0.0) propagate_checked(hold, dt, &flags);
         }
         flags |= process_camera(e, hold.gyro);
+        if (hindsight_j_ >= 0) return rewind_for_shock();  // e is applied again from there
         e.applied = true;
         e.seen = true;
       }
@@ -327,6 +379,7 @@ void Tracker::forward_from(int j0) {
     h.flags = flags;
     next_flags_ |= flags;
   }
+  return -1;
 }
 
 void Tracker::restore_status(const TrackStatus& s, const NavState& held) {
@@ -484,6 +537,15 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   if (stale || position_sigma() > opt_.max_track_sigma) lost_ = true;
   if (!lost_ && !diverged_) {
     const AssociationResult a = assoc_.associate(*est_, rig_, e.b, sigma_px_);
+    // Evidence against the state: a batch that failed the NIS test, or
+    // blobs enough for the markers while none fell in a gate.
+    // (Predicted outside every image while the tool's blobs are seen counts:
+    // a prediction that ran away must not stop the count.)
+    const bool unexplained = a.assigned == 0 && e.b.n >= std::min(3, rig_.n_markers());
+    if ((a.batch_rejected || unexplained) && !e.hindsight && request_hindsight_shock(t)) {
+      e.hindsight = true;
+      return flags;  // nothing counted: forward_pass rewinds and applies this frame again
+    }
     if (hypothesis_ && count)
       evidence_.add(t, a.n > 0 ? a.nis : 0.0, a.n > 0 ? a.dof : 0, e.b.n - a.n, opt_.gate_chi2, hyp_opt_.window_s);
     if (count) {
@@ -498,11 +560,6 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       }
       log_health(e, CorrectionSource::Tracking, FrameOutcome::Refused, a.n, &a);
     }
-    // Evidence against the state: a batch that failed the NIS test, or
-    // blobs enough for the markers while none fell in a gate.
-    // (Predicted outside every image while the tool's blobs are seen counts:
-    // a prediction that ran away must not stop the count.)
-    const bool unexplained = a.assigned == 0 && e.b.n >= std::min(3, rig_.n_markers());
     if (unexplained) {
       // The blobs may still identify the tool. When they do, uniquely (or,
       // for a symmetric layout, one candidate has the predicted attitude,

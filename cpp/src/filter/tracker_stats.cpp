@@ -34,6 +34,7 @@ std::string TrackerStats::summary() const {
   if (device_resets) s += "; device resets " + u(device_resets);
   if (imu_saturated) s += "; IMU saturated samples " + u(imu_saturated);
   if (imu_shocks) s += "; IMU shocks " + u(imu_shocks);
+  if (shocks_in_hindsight) s += " (" + u(shocks_in_hindsight) + " in hindsight)";
   if (gravity_estimated) s += "; gravity estimated at rest";
   if (hypothesis_banks) {
     s += "; symmetric tool: " + u(hypothesis_banks) + " bank(s) of pose hypotheses, " + u(hypothesis_decisions) +

@@ -185,6 +185,7 @@ class Tracker {
     bool applied = false;
     bool seen = false;  // processed at least once (stats are counted once)
     bool late = false;
+    bool hindsight = false;  // a shock in hindsight was tried for it
   };
   struct IdentRecord {
     double t = 0.0;
@@ -207,6 +208,14 @@ class Tracker {
   // ---- the forward pass: apply pending camera events in time order and
   // propagate through history entries j0 … newest, storing their states.
   void forward_from(int j0);
+  /// One pass from j0: −1 when done, else the entry to pass again from (a
+  /// shock in hindsight rewound the state there).
+  int forward_pass(int j0);
+  /// An unexplained frame at t: the sample to take for a shock in hindsight
+  /// (set in hindsight_j_), if there is one.
+  bool request_hindsight_shock(double t);
+  /// Flags that sample and rewinds to the entry before it; returns its index.
+  int rewind_for_shock();
 
   TrackStatus status() const {
     return TrackStatus{last_corr_t_, last_saturated_t_, last_shock_t_, nis_fail_run_, verified_, hold_reason_,
@@ -362,6 +371,7 @@ class Tracker {
   static constexpr int kIdentRing = 64;
   static constexpr double kNoPoseWarnAfter = 5.0;  // s
   static constexpr int kMinVerified = 5;           // corrections after a (re-)initialisation before OK
+  static constexpr double kShockRing = 0.02;       // s an impact rings the accelerometer (shock in hindsight)
 
   Rig rig_;
   TrackerOptions opt_;
@@ -401,6 +411,8 @@ class Tracker {
   Mat15 anchor_P_ = Mat15::Identity();
   double anchor_t_ = -std::numeric_limits<double>::infinity();
   std::uint32_t next_flags_ = 0;
+  int hindsight_j_ = -1;      // the sample a shock in hindsight starts at (−1: none)
+  double hindsight_t_ = 0.0;  // the frame that asked for it
   TrackStatus anchor_st_;
 
   // Rest detection.

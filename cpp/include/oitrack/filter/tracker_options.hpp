@@ -39,6 +39,14 @@ struct TrackerOptions {
   // filter (estimator.hpp) and poses are INVALID ("shock") until the next
   // accepted camera frame. 0: off.
   double shock_jerk = 2.0e4;
+  // A shock in hindsight: when a camera frame's blobs fall outside every gate
+  // (or fail the batch NIS test), the sample of the last max_nis_failures
+  // camera periods whose specific force changed fastest, above this (m/s³),
+  // is taken for the start of a shock after all (a tap below shock_jerk,
+  // which fast motion reaches too): the state is rewound to before it,
+  // re-propagated with it and the next 20 ms doubted, and the frames since
+  // applied again. Once per frame. 0: off.
+  double shock_hindsight_jerk = 5.0e3;
   // Online calibration by state augmentation (online_calibration.hpp; the
   // RIEKF and the MEKF): the camera time offset beyond the rig's
   // camera.time_offset, and the IMU's position relative to the markers

@@ -39,6 +39,7 @@ struct TrackerStats {
   std::uint64_t device_resets = 0;      // device resets seen (Frame::device_epoch)
   std::uint64_t imu_saturated = 0;      // IMU samples with a count at the sensor's range
   std::uint64_t imu_shocks = 0;         // IMU samples flagged as a shock (TrackerOptions::shock_jerk)
+  std::uint64_t shocks_in_hindsight = 0;  // of them, flagged when a frame was unexplained (shock_hindsight_jerk)
   // Why identification failed before the first pose (for "never a silent zero").
   std::uint64_t id_fail_cameras = 0;    // markers in fewer than two cameras
   std::uint64_t id_fail_markers = 0;    // fewer than three markers seen by two cameras
