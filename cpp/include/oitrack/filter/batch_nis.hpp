@@ -15,6 +15,7 @@
 
 #include <Eigen/Cholesky>
 
+#include "oitrack/filter/augmented_batch.hpp"
 #include "oitrack/filter/online_calibration.hpp"
 #include "oitrack/filter/scalar_batch.hpp"
 #include "oitrack/filter/state.hpp"

@@ -4,6 +4,7 @@
 // a Model supplies (see below; riekf.hpp, mekf.hpp). Its pieces, one header
 // each: skew_exp.hpp (closed-form Φ and Q_d), nominal_propagation.hpp (the
 // state ODE), structured_phi.hpp (P ← Φ P Φᵀ), scalar_batch.hpp (the update),
+// augmented_batch.hpp (the update with the online calibration on),
 // rig_arrays.hpp (the rig without heap). The per-sample members are defined
 // in marker_filter_impl.hpp and compiled once, in riekf.cpp and mekf.cpp.
 //

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <string>
 
+#include "oitrack/filter/augmented_batch.hpp"
 #include "oitrack/filter/marker_filter.hpp"
 
 namespace oitrack {

@@ -97,41 +97,4 @@ struct CalibrationBlock {
   }
 };
 
-/// Sequential scalar Kalman rows on the dense augmented covariance, the
-/// same algebra as kalman::ScalarBatch (c ← c + kν, P ← P − φφᵀ/s; Σν²/s is
-/// the batch NIS) for rows h = [h_p, 0, h_q, 0, 0, h_c]: φ = P hᵀ uses only
-/// the ten columns h touches.
-class AugmentedBatch {
- public:
-  explicit AugmentedBatch(const Mat19& P) : P_(P), c_(Vec19::Zero()) {}
-
-  bool update(const Row19& h, double e, double r, double* nis) {
-    static constexpr int kCols[10] = {kP, kP + 1, kP + 2, kQ, kQ + 1, kQ + 2, kErrDim, kErrDim + 1, kErrDim + 2,
-                                      kErrDim + 3};
-    Vec19 phi = Vec19::Zero();
-    double hc = 0.0;
-    for (int j : kCols) {
-      if (h[j] == 0.0) continue;
-      phi.noalias() += P_.col(j) * h[j];
-      hc += h[j] * c_[j];
-    }
-    double s = r;
-    for (int j : kCols) s += h[j] * phi[j];
-    if (!(s > 0.0) || !std::isfinite(s)) return false;
-    const double nu = e - hc;
-    const double inv = 1.0 / s;
-    c_.noalias() += phi * (nu * inv);
-    P_.noalias() -= (phi * inv) * phi.transpose();
-    if (nis) *nis += nu * nu * inv;
-    return true;
-  }
-  const Vec19& correction() const { return c_; }
-  /// P after the rows, made exactly symmetric.
-  Mat19 covariance() const { return 0.5 * (P_ + P_.transpose()); }
-
- private:
-  Mat19 P_;
-  Vec19 c_;
-};
-
 }  // namespace oitrack
