@@ -86,40 +86,33 @@ inline std::size_t encode_text(std::uint16_t seq, std::uint32_t t_us, std::strin
 
 // --- std::vector appenders (offline: recordings, tests) ---------------------
 
-inline std::size_t append_frame(std::vector<std::uint8_t>& v, std::uint8_t type, std::uint16_t seq,
-                                std::uint32_t t_us, const std::uint8_t* payload, std::size_t n) {
+/// Appends the frame encode(buf) writes into a frame-sized buffer; returns its size.
+template <class Encode>
+std::size_t append_encoded(std::vector<std::uint8_t>& v, Encode&& encode) {
   std::array<std::uint8_t, kMaxFrameSize> buf;
-  const std::size_t k = encode_frame(type, seq, t_us, payload, n, buf.data());
+  const std::size_t k = encode(buf.data());
   v.insert(v.end(), buf.begin(), buf.begin() + static_cast<std::ptrdiff_t>(k));
   return k;
+}
+inline std::size_t append_frame(std::vector<std::uint8_t>& v, std::uint8_t type, std::uint16_t seq,
+                                std::uint32_t t_us, const std::uint8_t* payload, std::size_t n) {
+  return append_encoded(v, [&](std::uint8_t* b) { return encode_frame(type, seq, t_us, payload, n, b); });
 }
 inline std::size_t append_imu(std::vector<std::uint8_t>& v, std::uint16_t seq, std::uint32_t t_us,
                               const ImuPayload& imu) {
-  std::array<std::uint8_t, kMaxFrameSize> buf;
-  const std::size_t k = encode_imu(seq, t_us, imu, buf.data());
-  v.insert(v.end(), buf.begin(), buf.begin() + static_cast<std::ptrdiff_t>(k));
-  return k;
+  return append_encoded(v, [&](std::uint8_t* b) { return encode_imu(seq, t_us, imu, b); });
 }
 inline std::size_t append_camera(std::vector<std::uint8_t>& v, std::uint16_t seq, std::uint32_t t_us,
                                  const CameraPayload& cam) {
-  std::array<std::uint8_t, kMaxFrameSize> buf;
-  const std::size_t k = encode_camera(seq, t_us, cam, buf.data());
-  v.insert(v.end(), buf.begin(), buf.begin() + static_cast<std::ptrdiff_t>(k));
-  return k;
+  return append_encoded(v, [&](std::uint8_t* b) { return encode_camera(seq, t_us, cam, b); });
 }
 inline std::size_t append_resolver(std::vector<std::uint8_t>& v, std::uint16_t seq, std::uint32_t t_us,
                                    std::int32_t position_um) {
-  std::array<std::uint8_t, kMaxFrameSize> buf;
-  const std::size_t k = encode_resolver(seq, t_us, position_um, buf.data());
-  v.insert(v.end(), buf.begin(), buf.begin() + static_cast<std::ptrdiff_t>(k));
-  return k;
+  return append_encoded(v, [&](std::uint8_t* b) { return encode_resolver(seq, t_us, position_um, b); });
 }
 inline std::size_t append_text(std::vector<std::uint8_t>& v, std::uint16_t seq, std::uint32_t t_us,
                                std::string_view text) {
-  std::array<std::uint8_t, kMaxFrameSize> buf;
-  const std::size_t k = encode_text(seq, t_us, text, buf.data());
-  v.insert(v.end(), buf.begin(), buf.begin() + static_cast<std::ptrdiff_t>(k));
-  return k;
+  return append_encoded(v, [&](std::uint8_t* b) { return encode_text(seq, t_us, text, b); });
 }
 
 /// A growing byte stream with the firmware's per-type sequence counters:
