@@ -11,8 +11,8 @@
 //
 // The same list gives `fields` (the names), keys(), res["imu_t"], "imu_t" in
 // res and iteration over the names, so code that read the former dicts keeps
-// working, and repr. For records
-// of scalars, vectors and lists that are also built from Python, see fields.hpp.
+// working, and a short repr. For records of scalars, vectors and lists that
+// are also built from Python, see fields.hpp.
 #include <memory>
 #include <string>
 #include <vector>
@@ -59,8 +59,16 @@ class Columns {
       std::string s = cname + "(";
       for (std::size_t i = 0; i < names->size(); ++i) {
         const py::object v = self.attr(py::str((*names)[i]));
-        const std::string shown = py::hasattr(v, "shape") ? "array" + std::string(py::str(v.attr("shape")))
-                                                          : std::string(py::repr(v));
+        std::string shown;
+        if (py::hasattr(v, "shape")) {
+          shown = "array" + std::string(py::str(v.attr("shape")));
+        } else if (py::isinstance<py::bytes>(v) || py::isinstance<py::list>(v)) {
+          shown = std::string(py::str(py::type::handle_of(v).attr("__name__"))) + "(" + std::to_string(py::len(v)) +
+                  ")";
+        } else {
+          shown = py::repr(v);
+          if (shown.size() > 40) shown = shown.substr(0, 37) + "...";
+        }
         s += (i ? ", " : "") + (*names)[i] + "=" + shown;
       }
       return s + ")";
