@@ -56,11 +56,16 @@
 //     gates but identify the tool, uniquely and away from the prediction:
 //     re-initialised on it at once (an impact or a motion beyond the IMU's
 //     model moved the prediction; the blobs did not move).
+//   * IMU shock (shock_jerk): a sample whose specific force jumps faster than
+//     rigid motion can is doubted in the filter. A frame left unexplained
+//     takes the fastest jump of the last max_nis_failures camera periods
+//     above shock_hindsight_jerk for one in hindsight: rewound, re-applied.
 //   * Divergence: max_nis_failures consecutive camera frames whose batch NIS
-//     fails or whose blobs (≥ 3) all fall outside the gates, a non-finite state or covariance, or σ_p > diverge_sigma_p /
-//     σ_v > diverge_sigma_v: the pose is held at the last finite value with
-//     v = 0 and a reset covariance, flagged kDiverged, and the next identified
-//     frame re-initialises. A non-finite pose is never output.
+//     fails or whose blobs (≥ 3) all fall outside the gates, a non-finite
+//     state or covariance, or σ_p > diverge_sigma_p / σ_v > diverge_sigma_v:
+//     the pose is held at the last finite value with v = 0 and a reset
+//     covariance, flagged kDiverged, and the next identified frame
+//     re-initialises. A non-finite pose is never output.
 //
 // Pose status: decided causally for every pose from the track's own state,
 // by the rules in filter/pose_status.hpp.
@@ -91,6 +96,7 @@
 #include "oitrack/filter/pose_status.hpp"
 #include "oitrack/filter/state.hpp"
 #include "oitrack/filter/state_history.hpp"
+#include "oitrack/filter/track_records.hpp"
 #include "oitrack/filter/tracker_options.hpp"
 #include "oitrack/filter/tracker_stats.hpp"
 #include "oitrack/io/frame.hpp"
@@ -155,44 +161,11 @@ class Tracker {
   Mat15 pose_covariance() const;
 
  private:
-  // Status of the track that the re-propagation must roll back with the state.
-  struct TrackStatus {
-    double last_corr_t = 0.0;
-    double last_saturated_t = -std::numeric_limits<double>::infinity();
-    double last_shock_t = -std::numeric_limits<double>::infinity();
-    int nis_fail_run = 0;
-    int verified = 0;  // corrections since the last (re-)initialisation
-    std::uint32_t hold_reason = 0;  // status_reason bits; non-zero: the pose is held
-    bool lost = false;
-    bool diverged = false;
-    bool converged = false;
-    bool ambiguous = false;
-  };
+  using TrackStatus = track::Status;
+  using Entry = track::Entry;
+  using CamEvent = track::CamEvent;
+  using IdentRecord = track::IdentRecord;
 
-  struct Entry {
-    double t = 0.0;
-    ImuSample u;
-    NavState x;
-    Mat15 P = Mat15::Zero();
-    CalibrationBlock cal;  // with the online calibration
-    bool has_state = false;
-    std::uint32_t flags = 0;
-    TrackStatus st;
-  };
-  struct CamEvent {
-    BlobSet b;
-    double offset_used = 0.0;  // t̂_d with which b.t was placed
-    bool applied = false;
-    bool seen = false;  // processed at least once (stats are counted once)
-    bool late = false;
-    bool hindsight = false;  // a shock in hindsight was tried for it
-  };
-  struct IdentRecord {
-    double t = 0.0;
-    Vec3 p = Vec3::Zero();
-    Quat q = Quat::Identity();
-    Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Identity();
-  };
   int first_index_at_or_after(double t) const {
     return hist_.first_at_or_after(t, [](const Entry& e) { return e.t; });
   }
