@@ -331,7 +331,6 @@ class Faults:
 # --- the pseudo-terminal -----------------------------------------------------
 
 
-
 def _write_nonblocking(fd: int, data: bytes, stop: Callable[[], bool], patience: float,
                        reader_present: Callable[[], bool]) -> tuple[bool, bool]:
     """Writes all of ``data`` to a non-blocking fd: (all written, reader gone). It gives up
@@ -356,6 +355,7 @@ def _write_nonblocking(fd: int, data: bytes, stop: Callable[[], bool], patience:
         view = view[n:]
         waited = 0.0
     return True, False
+
 
 class PtyPort:
     """A raw pseudo-terminal pair; the slave is the "device" a reader opens.
