@@ -588,14 +588,16 @@ TEST(Identification, TimePerCallFourMarkersEightBlobsPerCamera) {
   print_stats("4 markers, 8 blobs per camera, 1-2 m", st);
   RecordProperty("identify_4m8b_us", std::to_string(st.us));
   EXPECT_EQ(st.wrong, 0);
-  // At 3 m with 3 px of blob noise a spurious blob near a marker sometimes
-  // fits as well as the marker: 19 wrong of 2985 unique answers in 3000
-  // trials (0.64 %; seeds 47–49 with 200 trials: 1, 2, 2): a rate, not zero.
+  // At 3 m with 3 px of blob noise the tilt of the flat trapezoid is barely
+  // seen; a spurious blob near a marker then sometimes fits as well as the
+  // marker: 5 wrong of 2999 unique answers in 3000 trials (0.17 %; seeds
+  // 47–49 with 200 trials: 1, 1, 0): a rate, not zero. (Before the gravity
+  // restart of a mirrored tilt, identification.cpp: 19 wrong of 2985.)
   const UniqueStats st3 = run_unique(rig, far_noisy(2.6, 3.2, 3.0), 200, 47, true);
   print_stats("4 markers, ≤ 8 blobs per camera, 3 m 3 px", st3);
   RecordProperty("identify_4m8b_3m_us", std::to_string(st3.us));
   EXPECT_GE(st3.unique, 0.95 * 200);
-  EXPECT_LE(st3.wrong, 0.02 * st3.unique);
+  EXPECT_LE(st3.wrong, 0.01 * st3.unique);
 }
 
 // --- sensor-unit calibration and gravity on simulated recordings -------------

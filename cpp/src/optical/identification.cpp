@@ -341,6 +341,8 @@ struct IdSearch {
             }
   }
 
+  static constexpr double kUncertainTilt = 0.05;  // rad (3°) of attitude σ: the mirrored tilt is possible
+
   // 4. The proper rigid fit of a seed, extended to every blob it explains.
   void evaluate(const int* m, const int* k) {
     const Rig& r = *rig;
@@ -411,11 +413,30 @@ struct IdSearch {
     for (int i = 0; i < nhyp; ++i)
       if (hyp[static_cast<std::size_t>(i)].lab.blob == h.lab.blob) return;
     if (!chi2_of(R, ref.p, obs, no, &c_px, &c_eff)) return;
-    const PoseRefinement fin = refine_pose(r, obs, no, sigma, ref.q, ref.p, 2, true);  // the covariance
+    PoseRefinement fin = refine_pose(r, obs, no, sigma, ref.q, ref.p, 2, true);  // the covariance
     if (!fin.ok) return;
     // The priors, loosened by 3σ of the attitude (far away it is uncertain by degrees).
-    const double att_sigma = std::sqrt(std::max(fin.cov.bottomRightCorner<3, 3>().trace(), 0.0));
-    if (!plausible(R, ref.p, std::min(3.0 * att_sigma, 0.5))) return;
+    double att_sigma = std::sqrt(std::max(fin.cov.bottomRightCorner<3, 3>().trace(), 0.0));
+    if (!plausible(R, ref.p, std::min(3.0 * att_sigma, 0.5))) {
+      // Far away and noisy, the tilt of a flat layout is barely seen: the
+      // refinement may have settled in the mirrored tilt. With gravity known,
+      // start again from the attitude turned onto it; the blobs decide. (Only
+      // for a pose that fits them with an attitude they leave uncertain by
+      // degrees: otherwise the layout, not the tilt, is wrong.)
+      if (!use_gravity || !(c_eff <= accept_threshold(no)) || !(att_sigma > kUncertainTilt)) return;
+      const Quat turn = Quat::FromTwoVectors(R * accel_B, -gravity_C);
+      const Quat q0 = (turn * ref.q).normalized();
+      const Vec3 p0 = ref.p + R * centroid_B - q0 * centroid_B;
+      const PoseRefinement again = refine_pose(r, obs, no, sigma, q0, p0, opt->max_iterations, false);
+      if (!again.ok) return;
+      ref = again;
+      R = ref.q.toRotationMatrix();
+      if (!chi2_of(R, ref.p, obs, no, &c_px, &c_eff)) return;
+      fin = refine_pose(r, obs, no, sigma, ref.q, ref.p, 2, true);
+      if (!fin.ok) return;
+      att_sigma = std::sqrt(std::max(fin.cov.bottomRightCorner<3, 3>().trace(), 0.0));
+      if (!plausible(R, ref.p, std::min(3.0 * att_sigma, 0.5))) return;
+    }
     h.q = ref.q;
     h.p = ref.p;
     h.cov = fin.cov;

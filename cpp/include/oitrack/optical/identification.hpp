@@ -24,6 +24,10 @@
 //      the cameras (`front_B`; the paper's sensor unit has the IMU "fixed to
 //      the back"), and, when an accelerometer reading is given, R(q)·a_m must
 //      point against the gravity G of the rig (a_m = R(q)ᵀ(v̇ − G) ≈ −R(q)ᵀG).
+//      Far away and noisy, the tilt of a flat layout is barely seen and the
+//      refinement can settle in the mirrored tilt: a labeling that fits the
+//      blobs, with an attitude uncertain by degrees, and fails only the
+//      gravity test is refined once more from its attitude turned onto gravity.
 //   6. Labelings that give the same pose are one pose: no blob taken for two
 //      different markers, and the poses within their covariances or three
 //      markers triangulated on the same blobs (a marker hidden, a spurious
