@@ -14,228 +14,230 @@ namespace kalman {
 
 template <class Model>
 void MarkerFilter<Model>::initialize(const NavState& x0, const Mat15& P0, double t) {
-    const std::string who(Model::kName);
-    OITRACK_CHECK(x0.finite(), who + ": initial state is not finite.");
-    OITRACK_CHECK(x0.q.norm() > 1e-6, who + ": initial attitude quaternion has zero norm.");
-    OITRACK_CHECK(std::isfinite(t), who + ": initial time is not finite.");
-    OITRACK_CHECK(valid_covariance(P0),
-                  who + ": initial covariance must be finite, symmetric and positive definite.");
-    x_ = x0;
-    x_.q.normalize();
-    cov() = 0.5 * (P0 + P0.transpose());
-    t_ = t;
-    // The calibration is a property of the unit: its estimate and variance
-    // survive a (re-)initialisation, the correlation with the old pose not.
-    cal_.Pxc.setZero();
-  }
+  const std::string who(Model::kName);
+  OITRACK_CHECK(x0.finite(), who + ": initial state is not finite.");
+  OITRACK_CHECK(x0.q.norm() > 1e-6, who + ": initial attitude quaternion has zero norm.");
+  OITRACK_CHECK(std::isfinite(t), who + ": initial time is not finite.");
+  OITRACK_CHECK(valid_covariance(P0),
+                who + ": initial covariance must be finite, symmetric and positive definite.");
+  x_ = x0;
+  x_.q.normalize();
+  cov() = 0.5 * (P0 + P0.transpose());
+  t_ = t;
+  // The calibration is a property of the unit: its estimate and variance
+  // survive a (re-)initialisation, the correlation with the old pose not.
+  cal_.Pxc.setZero();
+}
 
 template <class Model>
 void MarkerFilter<Model>::propagate(const ImuSample& u, double dt) {
-    if (!(dt >= 0.0) || !std::isfinite(dt) || !u.accel.allFinite() || !u.gyro.allFinite()) {
-      ++stats_.rejected_propagations;
-      return;
-    }
-    if (dt == 0.0) return;
-    NavState x = x_;
-#if OITRACK_X86_DISPATCH
-    const bool ok = simd::isa() == simd::Isa::Avx2Fma ? propagate_avx2(u, dt, &x)
-                                                       : propagate_step<simd::GenericKernels>(u, dt, &x);
-#else
-    const bool ok = propagate_step<simd::GenericKernels>(u, dt, &x);
-#endif
-    if (!ok) {
-      ++stats_.rejected_propagations;
-      return;
-    }
-    if (aug_) {
-      cal_.Pxc = pxc_next_;
-      cal_.Pcc.diagonal() += cal_walk_ * dt;
-    }
-    x_ = x;
-    flip();
-    t_ += dt;
-    ++stats_.propagations;
+  if (!(dt >= 0.0) || !std::isfinite(dt) || !u.accel.allFinite() || !u.gyro.allFinite()) {
+    ++stats_.rejected_propagations;
+    return;
   }
+  if (dt == 0.0) return;
+  NavState x = x_;
+#if OITRACK_X86_DISPATCH
+  const bool ok = simd::isa() == simd::Isa::Avx2Fma ? propagate_avx2(u, dt, &x)
+                                                     : propagate_step<simd::GenericKernels>(u, dt, &x);
+#else
+  const bool ok = propagate_step<simd::GenericKernels>(u, dt, &x);
+#endif
+  if (!ok) {
+    ++stats_.rejected_propagations;
+    return;
+  }
+  if (aug_) {
+    cal_.Pxc = pxc_next_;
+    cal_.Pcc.diagonal() += cal_walk_ * dt;
+  }
+  x_ = x;
+  flip();
+  t_ += dt;
+  ++stats_.propagations;
+}
 
 template <class Model>
 bool MarkerFilter<Model>::predict_observation(int marker, int camera, Vec2* y, Mat2x15* H) const {
-    if (marker < 0 || marker >= rig_.n_markers || camera < 0 || camera >= rig_.n_cameras) return false;
-    Vec2 yy;
-    Mat23 Hp, Hq;
-    if (!marker_rows(x_, x_.q.toRotationMatrix(), marker, camera, &yy, H ? &Hp : nullptr, H ? &Hq : nullptr))
-      return false;
-    if (y) *y = yy;
-    if (H) {
-      H->setZero();
-      H->template block<2, 3>(0, kP) = Hp;
-      H->template block<2, 3>(0, kQ) = Hq;
-    }
-    return true;
+  if (marker < 0 || marker >= rig_.n_markers || camera < 0 || camera >= rig_.n_cameras) return false;
+  Vec2 yy;
+  Mat23 Hp, Hq;
+  if (!marker_rows(x_, x_.q.toRotationMatrix(), marker, camera, &yy, H ? &Hp : nullptr, H ? &Hq : nullptr))
+    return false;
+  if (y) *y = yy;
+  if (H) {
+    H->setZero();
+    H->template block<2, 3>(0, kP) = Hp;
+    H->template block<2, 3>(0, kQ) = Hq;
   }
+  return true;
+}
 
 template <class Model>
 CorrectionResult MarkerFilter<Model>::correct(const MarkerObs* obs, int n) {
-    CorrectionResult res;
-    if (obs == nullptr || n <= 0) return res;
-    if (aug_) return correct_augmented(obs, n);
-    Mat15& P = spare();  // the result; committed by flip()
-    NavState x_lin = x_, x_new = x_;
-    Vec15 b = Vec15::Zero();  // x_lin ⊖ x̂
-    double nis = 0.0;
-    bool ok = true;
-    for (int it = 0;; ++it) {
-      CorrectionResult pass;
-      ScalarBatch batch(cov());
-      double nis_i = 0.0;
-      bool ok_i = true;
-      const Mat3 R = x_lin.q.toRotationMatrix();
-      for (int k = 0; k < n; ++k) {
-        const MarkerObs& o = obs[k];
-        Vec2 y;
-        Mat23 Hp, Hq;
-        if (o.marker < 0 || o.marker >= rig_.n_markers || o.camera < 0 || o.camera >= rig_.n_cameras ||
-            !o.px.allFinite() || !marker_rows(x_lin, R, o.marker, o.camera, &y, &Hp, &Hq)) {
-          ++pass.rejected;
-          continue;
-        }
-        // E = y_m − ŷ(x_i) + H_i b_i  (b_0 = 0 on the first pass: E = y_m − ŷ).
-        Vec2 E = o.px - y;
-        if (it > 0) E += Hp * b.segment<3>(kP) + Hq * b.segment<3>(kQ);
-        ok_i = batch.update(Hp.row(0), Hq.row(0), E[0], r_pixel_, &nis_i) &&
-               batch.update(Hp.row(1), Hq.row(1), E[1], r_pixel_, &nis_i);
-        ++pass.used;  // on failure it is refused with the rest of the batch in commit()
-        if (!ok_i) break;
+  CorrectionResult res;
+  if (obs == nullptr || n <= 0) return res;
+  if (aug_) return correct_augmented(obs, n);
+  Mat15& P = spare();  // the result; committed by flip()
+  NavState x_lin = x_, x_new = x_;
+  Vec15 b = Vec15::Zero();  // x_lin ⊖ x̂
+  double nis = 0.0;
+  bool ok = true;
+  for (int it = 0;; ++it) {
+    CorrectionResult pass;
+    ScalarBatch batch(cov());
+    double nis_i = 0.0;
+    bool ok_i = true;
+    const Mat3 R = x_lin.q.toRotationMatrix();
+    for (int k = 0; k < n; ++k) {
+      const MarkerObs& o = obs[k];
+      Vec2 y;
+      Mat23 Hp, Hq;
+      if (o.marker < 0 || o.marker >= rig_.n_markers || o.camera < 0 || o.camera >= rig_.n_cameras ||
+          !o.px.allFinite() || !marker_rows(x_lin, R, o.marker, o.camera, &y, &Hp, &Hq)) {
+        ++pass.rejected;
+        continue;
       }
-      const Vec15 ci = batch.correction();
-      if (it == 0) {
-        batch.finish(&P);
-        res = pass;
-        nis = nis_i;
-      } else if (!ok_i || pass.used != res.used || !ci.allFinite()) {
-        break;  // the re-linearisation lost observations or failed: keep the previous iterate
-      }
-      ok = ok_i;
-      if (!ok || res.used == 0) break;
-      const Vec15 d = ci - b;
-      const NavState x_next = Model::retract(x_lin, d);
-      if (!x_next.finite()) break;
-      if (it > 0) batch.finish(&P);
-      x_new = x_next;
-      if (it + 1 >= iter_.max_iterations) break;
-      const double scale = it == 0 ? 1.0 : 0.01;  // trigger, then convergence at 1 % of it
-      if (!(Model::attitude_angle(d) > scale * iter_.trigger_angle ||
-            d.template segment<3>(kP).norm() > scale * iter_.trigger_position))
-        break;
-      x_lin = x_new;
-      b = Model::local(x_lin, x_);
-      ++stats_.iterations;
+      // E = y_m − ŷ(x_i) + H_i b_i  (b_0 = 0 on the first pass: E = y_m − ŷ).
+      Vec2 E = o.px - y;
+      if (it > 0) E += Hp * b.segment<3>(kP) + Hq * b.segment<3>(kQ);
+      ok_i = batch.update(Hp.row(0), Hq.row(0), E[0], r_pixel_, &nis_i) &&
+             batch.update(Hp.row(1), Hq.row(1), E[1], r_pixel_, &nis_i);
+      ++pass.used;  // on failure it is refused with the rest of the batch in commit()
+      if (!ok_i) break;
     }
-    stats_.rejected_observations += res.rejected;
-    return commit(res, ok, x_new, nis, 2 * res.used);
+    const Vec15 ci = batch.correction();
+    if (it == 0) {
+      batch.finish(&P);
+      res = pass;
+      nis = nis_i;
+    } else if (!ok_i || pass.used != res.used || !ci.allFinite()) {
+      break;  // the re-linearisation lost observations or failed: keep the previous iterate
+    }
+    ok = ok_i;
+    if (!ok || res.used == 0) break;
+    const Vec15 d = ci - b;
+    const NavState x_next = Model::retract(x_lin, d);
+    if (!x_next.finite()) break;
+    if (it > 0) batch.finish(&P);
+    x_new = x_next;
+    if (it + 1 >= iter_.max_iterations) break;
+    const double scale = it == 0 ? 1.0 : 0.01;  // trigger, then convergence at 1 % of it
+    if (!(Model::attitude_angle(d) > scale * iter_.trigger_angle ||
+          d.template segment<3>(kP).norm() > scale * iter_.trigger_position))
+      break;
+    x_lin = x_new;
+    b = Model::local(x_lin, x_);
+    ++stats_.iterations;
   }
+  stats_.rejected_observations += res.rejected;
+  return commit(res, ok, x_new, nis, 2 * res.used);
+}
 
 template <class Model>
 bool MarkerFilter<Model>::predict_observation_aug(int marker, int camera, Vec2* y, Mat2x19* H) const {
-    if (!aug_ || marker < 0 || marker >= rig_.n_markers || camera < 0 || camera >= rig_.n_cameras) return false;
-    Vec2 yy;
-    Mat23 Hp, Hq;
-    Mat2xC Hc;
-    if (!marker_rows(x_, x_.q.toRotationMatrix(), marker, camera, &yy, &Hp, &Hq, &Hc)) return false;
-    if (y) *y = yy;
-    if (H) {
-      H->setZero();
-      H->template block<2, 3>(0, kP) = Hp;
-      H->template block<2, 3>(0, kQ) = Hq;
-      H->template rightCols<kCalDim>() = Hc;
-    }
-    return true;
+  if (!aug_ || marker < 0 || marker >= rig_.n_markers || camera < 0 || camera >= rig_.n_cameras) return false;
+  Vec2 yy;
+  Mat23 Hp, Hq;
+  Mat2xC Hc;
+  if (!marker_rows(x_, x_.q.toRotationMatrix(), marker, camera, &yy, &Hp, &Hq, &Hc)) return false;
+  if (y) *y = yy;
+  if (H) {
+    H->setZero();
+    H->template block<2, 3>(0, kP) = Hp;
+    H->template block<2, 3>(0, kQ) = Hq;
+    H->template rightCols<kCalDim>() = Hc;
   }
+  return true;
+}
 
 template <class Model>
 bool MarkerFilter<Model>::marker_rows(const NavState& x, const Mat3& R, int marker, int camera, Vec2* y, Mat23* Hp,
                                       Mat23* Hq, Mat2xC* Hc) const {
-    Vec3 Bm = rig_.marker(marker);
-    const Extrinsic& ex = rig_.extrinsic(camera);
-    Vec3 m = x.p;
-    Vec3 mdot = Vec3::Zero();
-    if (aug_) {
-      Bm += cal_.marker_offset();
-      const Vec3 r = R * Bm;
-      mdot = x.v + (R * (gyro_ctx_ - x.bw)).cross(r);
-      m += r + (t_ins_ - cal_.time_offset()) * mdot;
-    } else {
-      m += R * Bm;
-    }
-    if (!project_point(rig_.camera(camera), ex, m, y, Hp)) return false;
-    if (Hp) {
-      *Hq = *Hp * Model::point_q_jacobian(R, Bm);
-      if (Hc) {
-        Hc->col(kCalT) = -(*Hp * mdot);
-        Hc->template rightCols<3>() = *Hp * R;
-      }
-    }
-    return true;
+  Vec3 Bm = rig_.marker(marker);
+  const Extrinsic& ex = rig_.extrinsic(camera);
+  Vec3 m = x.p;
+  Vec3 mdot = Vec3::Zero();
+  if (aug_) {
+    Bm += cal_.marker_offset();
+    const Vec3 r = R * Bm;
+    mdot = x.v + (R * (gyro_ctx_ - x.bw)).cross(r);
+    m += r + (t_ins_ - cal_.time_offset()) * mdot;
+  } else {
+    m += R * Bm;
   }
+  if (!project_point(rig_.camera(camera), ex, m, y, Hp)) return false;
+  if (Hp) {
+    *Hq = *Hp * Model::point_q_jacobian(R, Bm);
+    if (Hc) {
+      Hc->col(kCalT) = -(*Hp * mdot);
+      Hc->template rightCols<3>() = *Hp * R;
+    }
+  }
+  return true;
+}
 
 template <class Model>
 CorrectionResult MarkerFilter<Model>::correct_augmented(const MarkerObs* obs, int n) {
-    CorrectionResult res;
-    AugmentedBatch batch(cal_.joint(cov()));
-    const Mat3 R = x_.q.toRotationMatrix();
-    double nis = 0.0;
-    bool ok = true;
-    for (int k = 0; k < n && ok; ++k) {
-      const MarkerObs& o = obs[k];
-      Vec2 y;
-      Mat23 Hp, Hq;
-      Mat2xC Hc;
-      if (o.marker < 0 || o.marker >= rig_.n_markers || o.camera < 0 || o.camera >= rig_.n_cameras ||
-          !o.px.allFinite() || !marker_rows(x_, R, o.marker, o.camera, &y, &Hp, &Hq, &Hc)) {
-        ++res.rejected;
-        continue;
-      }
-      const Vec2 E = o.px - y;
-      for (int r = 0; r < 2 && ok; ++r) {
-        Row19 h = Row19::Zero();
-        h.template segment<3>(kP) = Hp.row(r);
-        h.template segment<3>(kQ) = Hq.row(r);
-        h.template tail<kCalDim>() = Hc.row(r);
-        ok = batch.update(h, E[r], r_pixel_, &nis);
-      }
-      ++res.used;
+  CorrectionResult res;
+  AugmentedBatch batch(cal_.joint(cov()));
+  const Mat3 R = x_.q.toRotationMatrix();
+  double nis = 0.0;
+  bool ok = true;
+  for (int k = 0; k < n && ok; ++k) {
+    const MarkerObs& o = obs[k];
+    Vec2 y;
+    Mat23 Hp, Hq;
+    Mat2xC Hc;
+    if (o.marker < 0 || o.marker >= rig_.n_markers || o.camera < 0 || o.camera >= rig_.n_cameras ||
+        !o.px.allFinite() || !marker_rows(x_, R, o.marker, o.camera, &y, &Hp, &Hq, &Hc)) {
+      ++res.rejected;
+      continue;
     }
-    stats_.rejected_observations += res.rejected;
-    CalibrationBlock cal = cal_;
-    NavState x_new = x_;
-    if (ok && res.used > 0) {
-      const Vec19& d = batch.correction();
-      x_new = Model::retract(x_, d.template head<kErrDim>());
-      cal.split(batch.covariance(), &spare());
-      cal.c += d.template tail<kCalDim>();
-      ok = cal.finite();
+    const Vec2 E = o.px - y;
+    for (int r = 0; r < 2 && ok; ++r) {
+      Row19 h = Row19::Zero();
+      h.template segment<3>(kP) = Hp.row(r);
+      h.template segment<3>(kQ) = Hq.row(r);
+      h.template tail<kCalDim>() = Hc.row(r);
+      ok = batch.update(h, E[r], r_pixel_, &nis);
     }
-    res = commit(res, ok, x_new, nis, 2 * res.used);
-    if (res.applied) cal_ = cal;
-    return res;
+    ++res.used;
   }
+  stats_.rejected_observations += res.rejected;
+  CalibrationBlock cal = cal_;
+  NavState x_new = x_;
+  if (ok && res.used > 0) {
+    const Vec19& d = batch.correction();
+    x_new = Model::retract(x_, d.template head<kErrDim>());
+    cal.split(batch.covariance(), &spare());
+    cal.c += d.template tail<kCalDim>();
+    ok = cal.finite();
+  }
+  res = commit(res, ok, x_new, nis, 2 * res.used);
+  if (res.applied) cal_ = cal;
+  return res;
+}
 
 template <class Model>
-CorrectionResult MarkerFilter<Model>::commit(CorrectionResult res, bool ok, const NavState& x_new, double nis, int dof) {
-    if (ok && res.used == 0) return res;
-    if (!ok || !x_new.finite() || !plausible_covariance(spare())) {
-      ++stats_.rejected_updates;
-      stats_.rejected_observations += res.used;
-      res.rejected += res.used;
-      res.used = 0;
-      return res;
-    }
-    x_ = x_new;
-    flip();
-    res.applied = true;
-    res.nis = nis;
-    res.dof = dof;
-    ++stats_.corrections;
+CorrectionResult MarkerFilter<Model>::commit(CorrectionResult res, bool ok, const NavState& x_new, double nis,
+                                             int dof) {
+  if (ok && res.used == 0) return res;
+  if (!ok || !x_new.finite() || !plausible_covariance(spare())) {
+    ++stats_.rejected_updates;
+    stats_.rejected_observations += res.used;
+    res.rejected += res.used;
+    res.used = 0;
     return res;
   }
+  x_ = x_new;
+  flip();
+  res.applied = true;
+  res.nis = nis;
+  res.dof = dof;
+  ++stats_.corrections;
+  return res;
+}
+
 }  // namespace kalman
 }  // namespace oitrack
