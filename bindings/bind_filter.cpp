@@ -96,8 +96,8 @@ void bind_options(py::module_& m) {
       .field("pose_in_marker_frame", &O::pose_in_marker_frame, "poses of the rig's marker frame, not the IMU's own")
       .field("shock_jerk", &O::shock_jerk, "m/s3, a change of the specific force faster than this is a shock; 0: off")
       .field("shock_hindsight_jerk", &O::shock_hindsight_jerk,
-             "m/s3, an unexplained frame takes the fastest change above this since the last accepted frame for a "
-             "shock; 0: off")
+             "m/s3, an unexplained frame takes the fastest change of the last max_nis_failures camera periods above "
+             "this for a shock; 0: off")
       .field("calib_sigma_time_offset", &O::calib_sigma_time_offset, "s, prior sigma")
       .field("calib_sigma_imu_position", &O::calib_sigma_imu_position, "m, prior sigma per axis")
       .field("max_hypotheses", &O::max_hypotheses, "a symmetric tool's k poses run as a bank of k tracks up to this k; 0: off")
@@ -259,7 +259,6 @@ FilterHealthColumns health_columns(const FilterHealthLog& log) {
   return h;
 }
 
-/// The replay's columns as typed attributes (numpy arrays, one row per pose).
 /// The associations a replay used, one row per observation (record_associations).
 struct AssociationColumns {
   py::array_t<double> t;   // exposure on the IMU's clock, s
@@ -279,6 +278,7 @@ struct FinalState {
         cov_diag(to_array(std::vector<double>(P_diag.data(), P_diag.data() + kErrDim))) {}
 };
 
+/// The replay's columns as typed attributes (numpy arrays, one row per pose).
 struct ReplayColumns {
   py::array_t<double> t, p, q, v, accel_bias, gyro_bias, w_body, accel, cov_diag;
   py::array_t<double> cov;  // (n, 15, 15) with record_covariance, else (0, 15, 15)

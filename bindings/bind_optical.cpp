@@ -22,10 +22,6 @@
 namespace oitrack::py_bind {
 namespace {
 
-RecordedMeasurements decode_stream(const Rig& rig, const ByteView& data, double t0, double t1) {
-  return read_measurements(rig, data.data, data.size, t0, t1);
-}
-
 void bind_results(py::module_& m) {
   using L = ToolLabeling;
   Fields<L>(m, "ToolLabeling", "A relabeling of the markers that a proper rigid motion nearly maps onto the layout.",
@@ -166,7 +162,7 @@ void wrap_optical(py::module_& m) {
         SensorUnitCalibration c;
         {
           py::gil_scoped_release release;
-          const RecordedMeasurements d = decode_stream(rig, stream, t0, t1);
+          const RecordedMeasurements d = read_measurements(rig, stream.data, stream.size, t0, t1);
           c = calibrate_sensor_unit(rig, d.imu, d.frames, opt);
         }
         return c;
@@ -187,7 +183,7 @@ void wrap_optical(py::module_& m) {
         GravityEstimate g;
         {
           py::gil_scoped_release release;
-          const RecordedMeasurements d = decode_stream(rig, stream, t0, t1);
+          const RecordedMeasurements d = read_measurements(rig, stream.data, stream.size, t0, t1);
           g = estimate_gravity_detailed(rig, d.imu, d.frames, opt);
         }
         return g;
@@ -222,7 +218,7 @@ void wrap_optical(py::module_& m) {
         const GravityBiasOptions opt;
         std::vector<GravityEstimate> windows;
         for (const ByteView& s : streams) {
-          const RecordedMeasurements d = decode_stream(rig, s, t0, t1);
+          const RecordedMeasurements d = read_measurements(rig, s.data, s.size, t0, t1);
           const std::vector<GravityEstimate> w = rest_windows(rig, d.imu, d.frames, opt);
           windows.insert(windows.end(), w.begin(), w.end());
         }

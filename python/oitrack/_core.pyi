@@ -2664,7 +2664,7 @@ class TrackerOptions:
     @property
     def shock_hindsight_jerk(self) -> float:
         """
-        m/s3, an unexplained frame takes the fastest change above this since the last accepted frame for a shock; 0: off
+        m/s3, an unexplained frame takes the fastest change of the last max_nis_failures camera periods above this for a shock; 0: off
         """
     @shock_hindsight_jerk.setter
     def shock_hindsight_jerk(self, arg1: float) -> None:

@@ -227,22 +227,16 @@ void Tracker::ingest_camera(const BlobSet& stamped) {
         break;
       }
     }
-    double t0;
     if (k >= 0) {
-      const Entry& h = hist_[k];
-      est_->restore(h.x, h.P, h.t);
-      if (calib_on_) est_->set_calibration(h.cal);
-      restore_status(h.st, h.x);
-      t0 = h.t;
+      rewind_to(k);
     } else {
       est_->restore(anchor_x_, anchor_P_, anchor_t_);
       if (calib_on_) est_->set_calibration(anchor_cal_);
       restore_status(anchor_st_, anchor_x_);
-      t0 = anchor_t_;
       k = first_index_at_or_after(anchor_t_);
+      unapply_events_after(anchor_t_);
+      stats_.repropagated_samples += static_cast<std::uint64_t>(hist_.size() - k);
     }
-    unapply_events_after(t0);
-    stats_.repropagated_samples += static_cast<std::uint64_t>(hist_.size() - k);
     forward_from(k);
   } else {
     forward_from(first_index_at_or_after(bs.t));
@@ -315,14 +309,17 @@ int Tracker::rewind_for_shock() {
     ++stats_.imu_shocks;
     ++stats_.shocks_in_hindsight;
   }
-  const int k = j - 1;
+  rewind_to(j - 1);
+  return j - 1;
+}
+
+void Tracker::rewind_to(int k) {
   const Entry& h = hist_[k];
   est_->restore(h.x, h.P, h.t);
   if (calib_on_) est_->set_calibration(h.cal);
   restore_status(h.st, h.x);
   unapply_events_after(h.t);
   stats_.repropagated_samples += static_cast<std::uint64_t>(hist_.size() - k);
-  return k;
 }
 
 int Tracker::forward_pass(int j0) {

@@ -412,12 +412,21 @@ struct IdSearch {
     // Same labeling as one seen before: the same pose.
     for (int i = 0; i < nhyp; ++i)
       if (hyp[static_cast<std::size_t>(i)].lab.blob == h.lab.blob) return;
-    if (!chi2_of(R, ref.p, obs, no, &c_px, &c_eff)) return;
-    PoseRefinement fin = refine_pose(r, obs, no, sigma, ref.q, ref.p, 2, true);  // the covariance
-    if (!fin.ok) return;
-    // The priors, loosened by 3σ of the attitude (far away it is uncertain by degrees).
-    double att_sigma = std::sqrt(std::max(fin.cov.bottomRightCorner<3, 3>().trace(), 0.0));
-    if (!plausible(R, ref.p, std::min(3.0 * att_sigma, 0.5))) {
+    // The χ² of the pose ref, its covariance and attitude σ; the priors are
+    // loosened by 3σ of the attitude (far away it is uncertain by degrees).
+    PoseRefinement fin;
+    double att_sigma = 0.0;
+    auto assess = [&] {
+      R = ref.q.toRotationMatrix();
+      if (!chi2_of(R, ref.p, obs, no, &c_px, &c_eff)) return false;
+      fin = refine_pose(r, obs, no, sigma, ref.q, ref.p, 2, true);  // the covariance
+      if (!fin.ok) return false;
+      att_sigma = std::sqrt(std::max(fin.cov.bottomRightCorner<3, 3>().trace(), 0.0));
+      return true;
+    };
+    auto priors_hold = [&] { return plausible(R, ref.p, std::min(3.0 * att_sigma, 0.5)); };
+    if (!assess()) return;
+    if (!priors_hold()) {
       // Far away and noisy, the tilt of a flat layout is barely seen: the
       // refinement may have settled in the mirrored tilt. With gravity known,
       // start again from the attitude turned onto it; the blobs decide. (Only
@@ -430,12 +439,7 @@ struct IdSearch {
       const PoseRefinement again = refine_pose(r, obs, no, sigma, q0, p0, opt->max_iterations, false);
       if (!again.ok) return;
       ref = again;
-      R = ref.q.toRotationMatrix();
-      if (!chi2_of(R, ref.p, obs, no, &c_px, &c_eff)) return;
-      fin = refine_pose(r, obs, no, sigma, ref.q, ref.p, 2, true);
-      if (!fin.ok) return;
-      att_sigma = std::sqrt(std::max(fin.cov.bottomRightCorner<3, 3>().trace(), 0.0));
-      if (!plausible(R, ref.p, std::min(3.0 * att_sigma, 0.5))) return;
+      if (!assess() || !priors_hold()) return;
     }
     h.q = ref.q;
     h.p = ref.p;

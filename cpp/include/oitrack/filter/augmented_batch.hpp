@@ -50,13 +50,7 @@ OITRACK_KERNEL_INLINE bool joint_rank1_update(PaddedMat19& P, double* c, const d
   if (!(s > 0.0) || !std::isfinite(s)) return false;
   const double is = 1.0 / s;
   const double g = (e - hc) * is;
-  V* cv = pk<V>(c);
-  for (int i = 0; i < N; ++i) cv[i] += f[i] * g;
-  for (int j = 0; j < kAugDim; ++j) {
-    const double k = phi[j] * is;
-    V* col = pk<V>(P.c[j]);
-    for (int i = 0; i < N; ++i) col[i] -= f[i] * k;
-  }
+  rank1_apply<L, PaddedMat19::kRows, kAugDim>(P.c, c, phi, is, g);
   if (nis) *nis += (e - hc) * g;
   return true;
 }

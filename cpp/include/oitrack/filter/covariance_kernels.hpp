@@ -178,6 +178,24 @@ OITRACK_KERNEL_INLINE void phi_p_phit(const double* P15, const PhiBlocks& F, Pad
   for (int r = 0; r < 16; ++r) out->c[15][r] = 0.0;
 }
 
+/// The end of a scalar Kalman row on padded columns (Rows each, Cols of
+/// them): c += φ g (g = ν/s) and P(:, j) −= φ φ_j/s, with φ in aligned phi
+/// (is = 1/s). Shared by rank1_update and augmented_batch.hpp's joint row.
+template <int L, int Rows, int Cols>
+OITRACK_KERNEL_INLINE void rank1_apply(double (*P)[Rows], double* c, const double* phi, double is, double g) {
+  typedef typename Pk<L>::A V;
+  constexpr int N = Rows / L;
+  V f[N];
+  for (int i = 0; i < N; ++i) f[i] = pk<V>(phi)[i];
+  V* cv = pk<V>(c);
+  for (int i = 0; i < N; ++i) cv[i] += f[i] * g;
+  for (int j = 0; j < Cols; ++j) {
+    const double k = phi[j] * is;
+    V* col = pk<V>(P[j]);
+    for (int i = 0; i < N; ++i) col[i] -= f[i] * k;
+  }
+}
+
 /// One scalar row h = [h_p, 0, h_q, 0, 0] (see kalman::ScalarBatch):
 /// φ = P hᵀ, s = hφ + r, ν = e − h c, c += φ ν/s, P −= φ φᵀ/s.
 template <int L>
@@ -200,15 +218,7 @@ OITRACK_KERNEL_INLINE bool rank1_update(PaddedMat15& P, double* c, const double*
                          hq[1] * c[kQ + 1] + hq[2] * c[kQ + 2]);
   const double is = 1.0 / s;
   const double g = nu * is;
-  V f[N];
-  for (int i = 0; i < N; ++i) f[i] = pk<V>(phi)[i];
-  V* cv = pk<V>(c);
-  for (int i = 0; i < N; ++i) cv[i] += f[i] * g;
-  for (int j = 0; j < kErrDim; ++j) {
-    const double k = phi[j] * is;
-    V* col = pk<V>(P.c[j]);
-    for (int i = 0; i < N; ++i) col[i] -= f[i] * k;
-  }
+  rank1_apply<L, 16, kErrDim>(P.c, c, phi, is, g);
   if (nis) *nis += nu * g;
   return true;
 }

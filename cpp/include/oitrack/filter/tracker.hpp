@@ -189,6 +189,9 @@ class Tracker {
   bool request_hindsight_shock(double t);
   /// Flags that sample and rewinds to the entry before it; returns its index.
   int rewind_for_shock();
+  /// The track as it was at history entry k (state, calibration, status);
+  /// the camera frames after it are to be applied again.
+  void rewind_to(int k);
 
   TrackStatus status() const {
     return TrackStatus{last_corr_t_, last_saturated_t_, last_shock_t_, nis_fail_run_, verified_, hold_reason_,
