@@ -591,8 +591,7 @@ TEST(Identification, TimePerCallFourMarkersEightBlobsPerCamera) {
   // At 3 m with 3 px of blob noise the tilt of the flat trapezoid is barely
   // seen; a spurious blob near a marker then sometimes fits as well as the
   // marker: 5 wrong of 2999 unique answers in 3000 trials (0.17 %; seeds
-  // 47–49 with 200 trials: 1, 1, 0): a rate, not zero. (Before the gravity
-  // restart of a mirrored tilt, identification.cpp: 19 wrong of 2985.)
+  // 47–49 with 200 trials: 1, 1, 0): a rate, not zero.
   const UniqueStats st3 = run_unique(rig, far_noisy(2.6, 3.2, 3.0), 200, 47, true);
   print_stats("4 markers, ≤ 8 blobs per camera, 3 m 3 px", st3);
   RecordProperty("identify_4m8b_3m_us", std::to_string(st3.us));

@@ -344,7 +344,7 @@ def test_broad_tapping_as_built(broad_dir: Any) -> None:
                           int(np.sum((ri.reasons & int(StatusReason.SHOCK)) != 0)))
         print(f"\n[BROAD 24 as built, {label}] RMSE {figures[label][0] * 1e3:.2f} mm (optical only {op_p * 1e3:.2f} mm, "
               f"ratio {figures[label][0] / op_p:.3f}); OK {100 * ok.mean():.1f} %, worst OK {err[ok].max() * 1e3:.1f} mm; "
-              f"divergences {st['divergences']}; IMU shocks {st['imu_shocks']}")
+              f"divergences {st['divergences']}; IMU shocks {st['imu_shocks']} ({st['shocks_in_hindsight']} in hindsight)")
     rmse, ok_share, worst_ok, divergences, shocks, shock_poses = figures["shock detection"]
     assert shocks > 0 and shock_poses > 0 and figures["without it"][4] == 0
     assert worst_ok <= 0.020 and ok_share >= 0.90
