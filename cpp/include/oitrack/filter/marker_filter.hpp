@@ -225,12 +225,15 @@ class MarkerFilter : public Estimator {
     Kernels::phi_p_phit(cov().data(), F, &Pn);
     Model::add_noise(lin, noise_config(u, dt), UpperSink{&Pn});
     // Online calibration: P_xc ← Φ P_xc with the same Φ (online_calibration.hpp).
-    if (aug_) phi_apply<kCalDim>(F, cal_.Pxc.data(), pxc_next_.data());
-    return Kernels::store_upper_symmetric(Pn, spare().data()) && x->finite() && (!aug_ || pxc_next_.allFinite());
+    const bool pxc_ok = !aug_ || phi_apply<kCalDim>(F, cal_.Pxc.data(), pxc_next_.data());
+    return Kernels::store_upper_symmetric(Pn, spare().data()) && x->finite() && pxc_ok;
   }
 #if OITRACK_X86_DISPATCH
   /// The whole step compiled for AVX2 + FMA (the 3×3 and state arithmetic
-  /// around the kernels gains ≈ 10 % from FMA contraction).
+  /// around the kernels gains ≈ 10 % from FMA contraction). clang 14's
+  /// flatten inlines only the direct calls, so the models' per-step functions
+  /// (linearize, transition, add_noise, SkewExp) are always_inline: out of
+  /// line they ran as baseline-ISA code without FMA.
   OITRACK_TARGET_AVX2 __attribute__((flatten, noinline)) bool propagate_avx2(const ImuSample& u, double dt,
                                                                              NavState* x) {
     return propagate_step<simd::Avx2Kernels>(u, dt, x);

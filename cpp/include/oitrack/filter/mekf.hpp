@@ -48,14 +48,14 @@ struct Model : kalman::NoiseByDoubling<Model> {
   static constexpr const char* kName = "Mekf";
   using Lin = mekf::Lin;
 
-  static Lin linearize(const NavState& x, const ImuSample& u, double dt) {
+  OITRACK_KERNEL_INLINE static Lin linearize(const NavState& x, const ImuSample& u, double dt) {
     const Mat3 R = x.q.toRotationMatrix();
     const Vec3 f = u.accel - x.ba;
     const Vec3 w = u.gyro - x.bw;
     return Lin{R, -R * skew(f), -w, dt, kalman::SkewExp(-w, dt)};
   }
 
-  static void propagate_state(const Lin& l, const ImuSample& u, const Vec3& g, NavState* x) {
+  OITRACK_KERNEL_INLINE static void propagate_state(const Lin& l, const ImuSample& u, const Vec3& g, NavState* x) {
     kalman::propagate_nominal(*x, u, l.dt, g);
   }
 
@@ -82,7 +82,7 @@ struct Model : kalman::NoiseByDoubling<Model> {
     return Q;
   }
 
-  static kalman::StructuredPhi transition(const Lin& l) {
+  OITRACK_KERNEL_INLINE static kalman::StructuredPhi transition(const Lin& l) {
     const double t = l.dt;
     const Mat3 G0 = l.E.gamma(0), G1 = l.E.gamma(1), G2 = l.E.gamma(2), G3 = l.E.gamma(3);
     kalman::StructuredPhi F;
@@ -110,7 +110,7 @@ struct Model : kalman::NoiseByDoubling<Model> {
   /// B, BK, BK², BBᵀ, BKBᵀ, BK²Bᵀ (K = −[ŵ]×Δt) with scalar weights from the
   /// Gram and Γ coefficients (as in riekf.hpp).
   template <class Sink>
-  static void add_noise_direct(const Lin& l, const FilterConfig& cfg, const Sink& Q) {
+  OITRACK_KERNEL_INLINE static void add_noise_direct(const Lin& l, const FilterConfig& cfg, const Sink& Q) {
     const double t = l.dt, t2 = t * t, t3 = t2 * t;
     const double qa = cfg.accel_noise * cfg.accel_noise;
     const double qw = cfg.gyro_noise * cfg.gyro_noise;

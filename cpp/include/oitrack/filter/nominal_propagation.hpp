@@ -14,7 +14,7 @@ namespace kalman {
 ///   v ← v + G dt + R(q₀) Γ₁(dt) f,   p ← p + v dt + ½ G dt² + R(q₀) Γ₂(dt) f,
 ///   q ← q ∗ exp(½ w dt)   (rotvec_to_quat: a rotation by |w| dt about w).
 /// dt may be negative (used by the tests for central differences).
-inline void propagate_nominal(NavState& x, const ImuSample& u, double dt, const Vec3& g) {
+OITRACK_KERNEL_INLINE void propagate_nominal(NavState& x, const ImuSample& u, double dt, const Vec3& g) {
   const Vec3 f = u.accel - x.ba;
   const Vec3 w = u.gyro - x.bw;
   const SkewExp E(w, dt);

@@ -35,7 +35,8 @@ constexpr int kCalT = 0, kCalB = 1;    // offsets inside c
 constexpr int kAugDim = kErrDim + kCalDim;
 using VecC = Eigen::Matrix<double, kCalDim, 1>;
 using MatC = Eigen::Matrix<double, kCalDim, kCalDim>;
-using Mat15xC = Eigen::Matrix<double, kErrDim, kCalDim>;
+// Row-major: phi_apply (phi_blocks.hpp) propagates its rows kCalDim wide.
+using Mat15xC = Eigen::Matrix<double, kErrDim, kCalDim, Eigen::RowMajor>;
 using Mat2xC = Eigen::Matrix<double, 2, kCalDim>;
 using Vec19 = Eigen::Matrix<double, kAugDim, 1>;
 using Mat19 = Eigen::Matrix<double, kAugDim, kAugDim>;

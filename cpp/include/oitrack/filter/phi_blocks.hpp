@@ -16,28 +16,63 @@ struct PhiBlocks {
   bool qq_identity, bias_identity;
 };
 
-/// Y = Φ X for a 15×C column-major X (P_xc of the online calibration) by the
-/// block pattern: per column, at most ten 3×3 blocks times 3-vectors (about
-/// 100 multiply-adds; GCC left Eigen's 3×C block products out of line in the
-/// AVX2 step, a third of its time).
+/// Y = Φ X for a 15×C row-major X (P_xc of the online calibration) by the
+/// block pattern: each row of Y is its row of X plus at most ten 3×3 blocks
+/// times three rows of X. Row-major, the C columns are one vector (C = 4:
+/// one AVX2 register), so the ≈ 100 multiply-adds per column run C wide.
+/// False if Y is not finite (folded into the stores: Eigen's allFinite on
+/// the result stayed out of line, 4 % of the step).
 template <int C>
-OITRACK_KERNEL_INLINE void phi_apply(const PhiBlocks& F, const double* X, double* Y) {
-  auto dot3 = [](const double* m, const double* v) OITRACK_LAMBDA_INLINE {
-    return m[0] * v[0] + m[1] * v[1] + m[2] * v[2];
+OITRACK_KERNEL_INLINE bool phi_apply(const PhiBlocks& F, const double* X, double* Y) {
+  double bad[C] = {};  // Σ (y − y): 0 for finite y, NaN otherwise
+  // acc += m (3 coefficients) times rows b, b+1, b+2 of X.
+  auto add3 = [X](double* acc, const double* m, int b) OITRACK_LAMBDA_INLINE {
+    const double *x0 = X + C * b, *x1 = x0 + C, *x2 = x1 + C;
+    for (int c = 0; c < C; ++c) acc[c] += m[0] * x0[c] + m[1] * x1[c] + m[2] * x2[c];
   };
-  for (int c = 0; c < C; ++c) {
-    const double* x = X + kErrDim * c;
-    double* y = Y + kErrDim * c;
-    const double *xq = x + kQ, *xa = x + kBA, *xw = x + kBW;
-    for (int r = 0; r < 3; ++r) {
-      const int o = 3 * r;
-      y[kP + r] = x[kP + r] + F.t * x[kV + r] + dot3(F.pq + o, xq) + dot3(F.pa + o, xa) + dot3(F.pw + o, xw);
-      y[kV + r] = x[kV + r] + dot3(F.vq + o, xq) + dot3(F.va + o, xa) + dot3(F.vw + o, xw);
-      y[kQ + r] = (F.qq_identity ? xq[r] : dot3(F.qq + o, xq)) + dot3(F.qw + o, xw);
-      y[kBA + r] = F.bias_identity ? xa[r] : dot3(F.aa + o, xa);
-      y[kBW + r] = F.bias_identity ? xw[r] : dot3(F.ww + o, xw);
+  auto put = [Y, &bad](int row, const double* acc) OITRACK_LAMBDA_INLINE {
+    for (int c = 0; c < C; ++c) {
+      Y[C * row + c] = acc[c];
+      bad[c] += acc[c] - acc[c];
+    }
+  };
+  for (int r = 0; r < 3; ++r) {
+    const int o = 3 * r;
+    double acc[C];
+    const double *xp = X + C * (kP + r), *xv = X + C * (kV + r);
+    for (int c = 0; c < C; ++c) acc[c] = xp[c] + F.t * xv[c];
+    add3(acc, F.pq + o, kQ);
+    add3(acc, F.pa + o, kBA);
+    add3(acc, F.pw + o, kBW);
+    put(kP + r, acc);
+    for (int c = 0; c < C; ++c) acc[c] = xv[c];
+    add3(acc, F.vq + o, kQ);
+    add3(acc, F.va + o, kBA);
+    add3(acc, F.vw + o, kBW);
+    put(kV + r, acc);
+    if (F.qq_identity) {
+      for (int c = 0; c < C; ++c) acc[c] = X[C * (kQ + r) + c];
+    } else {
+      for (int c = 0; c < C; ++c) acc[c] = 0.0;
+      add3(acc, F.qq + o, kQ);
+    }
+    add3(acc, F.qw + o, kBW);
+    put(kQ + r, acc);
+    if (F.bias_identity) {
+      put(kBA + r, X + C * (kBA + r));
+      put(kBW + r, X + C * (kBW + r));
+    } else {
+      for (int c = 0; c < C; ++c) acc[c] = 0.0;
+      add3(acc, F.aa + o, kBA);
+      put(kBA + r, acc);
+      for (int c = 0; c < C; ++c) acc[c] = 0.0;
+      add3(acc, F.ww + o, kBW);
+      put(kBW + r, acc);
     }
   }
+  double all = 0.0;
+  for (int c = 0; c < C; ++c) all += bad[c];
+  return all == 0.0;
 }
 
 }  // namespace kalman

@@ -73,7 +73,7 @@ struct Model : kalman::NoiseByDoubling<Model> {
   static constexpr const char* kName = "Riekf";
   using Lin = riekf::Lin;
 
-  static Lin linearize(const NavState& x, const ImuSample& u, double dt) {
+  OITRACK_KERNEL_INLINE static Lin linearize(const NavState& x, const ImuSample& u, double dt) {
     const Mat3 R = x.q.toRotationMatrix();
     const Vec3 a = R * (u.accel - x.ba);
     const Vec3 w = R * (u.gyro - x.bw);
@@ -124,7 +124,7 @@ struct Model : kalman::NoiseByDoubling<Model> {
   }
 
   /// Φ = exp(A Δt), closed form (header comment).
-  static kalman::StructuredPhi transition(const Lin& l) {
+  OITRACK_KERNEL_INLINE static kalman::StructuredPhi transition(const Lin& l) {
     const double t = l.dt;
     const SkewProducts sp(l.a, l.E);
     const Mat3& a = sp.a;
@@ -157,7 +157,7 @@ struct Model : kalman::NoiseByDoubling<Model> {
   /// K = [ω̂]×Δt) with scalar weights from the Gram coefficients
   /// ∫Γ_iΓ_jᵀ = g₀ I + g₁ K + g₂ K², which keeps the 3×3 work small.
   template <class Sink>
-  static void add_noise_direct(const Lin& l, const FilterConfig& cfg, const Sink& Q) {
+  OITRACK_KERNEL_INLINE static void add_noise_direct(const Lin& l, const FilterConfig& cfg, const Sink& Q) {
     const double t = l.dt, t2 = t * t, t3 = t2 * t;
     const double qa = cfg.accel_noise * cfg.accel_noise;
     const double qw = 0.25 * cfg.gyro_noise * cfg.gyro_noise;

@@ -57,7 +57,7 @@ class SkewExp {
   /// subdivide the interval beyond it.
   static constexpr double kMaxGramTheta = 1.0;
 
-  SkewExp(const Vec3& w, double t) : t_(t), k_(w * t) {
+  OITRACK_KERNEL_INLINE SkewExp(const Vec3& w, double t) : t_(t), k_(w * t) {
     const Vec3& wt = k_;
     K_ = skew(wt);
     th2_ = wt.squaredNorm();

@@ -150,7 +150,7 @@ void doubling_discretize(double dt, double theta, Step&& step, const Sink& out) 
 /// by doubling_discretize beyond that; Model::Lin has w (the rate of K), dt
 /// and E = SkewExp(w, dt), so a sub-step is the same Lin with h for dt.
 template <class Model, class Config, class Sink>
-void add_noise_doubling(const typename Model::Lin& l, const Config& cfg, const Sink& Qd) {
+OITRACK_KERNEL_INLINE void add_noise_doubling(const typename Model::Lin& l, const Config& cfg, const Sink& Qd) {
   const double theta = l.E.theta();
   if (!(theta > SkewExp::kMaxGramTheta)) {
     Model::add_noise_direct(l, cfg, Qd);
@@ -178,7 +178,7 @@ struct NoiseByDoubling {
     add_noise_doubling<Model>(l, cfg, DenseSink{Qd});
   }
   template <class Lin, class Config, class Sink>
-  static void add_noise(const Lin& l, const Config& cfg, const Sink& Qd) {
+  OITRACK_KERNEL_INLINE static void add_noise(const Lin& l, const Config& cfg, const Sink& Qd) {
     add_noise_doubling<Model>(l, cfg, Qd);
   }
 };
