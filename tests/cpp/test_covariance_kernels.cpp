@@ -4,11 +4,14 @@
 // PropagateEqualsDiscretize of test_estimator_conformance.cpp).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <limits>
 #include <random>
 
 #include "fixtures.hpp"
+#include "oitrack/filter/augmented_batch.hpp"
 #include "oitrack/filter/covariance_kernels.hpp"
 #include "oitrack/filter/scalar_batch.hpp"
 #include "oitrack/filter/structured_phi.hpp"
@@ -160,6 +163,70 @@ TEST(CovarianceKernels, Rank1UpdateMatchesTheFormulaOnBothIsas) {
       EXPECT_LT(max_abs_of(Q - P_ref), 1e-12 * max_abs_of(P)) << "avx " << avx;
       EXPECT_LT((Eigen::Map<const Vec15>(c) - c_ref).norm(), 1e-12 * (1.0 + c_ref.norm()));
       EXPECT_NEAR(nis, nu * nu / s, 1e-12 * nu * nu / s);
+    });
+  }
+}
+
+TEST(CovarianceKernels, JointRank2UpdateIsTheTwoSequentialRowsOnBothIsas) {
+  // One marker observation's two rows in one pass (augmented_batch.hpp)
+  // against the same rows one after the other.
+  std::mt19937_64 g(29);
+  std::normal_distribution<double> n(0.0, 1.0);
+  auto load = [](const Mat19& M, PaddedMat19* Pp) {
+    for (int j = 0; j < kAugDim; ++j) {
+      for (int i = 0; i < kAugDim; ++i) Pp->c[j][i] = M(i, j);
+      Pp->c[j][kAugDim] = 0.0;
+    }
+  };
+  auto dense = [](const PaddedMat19& Pp) {
+    Mat19 M;
+    for (int j = 0; j < kAugDim; ++j)
+      for (int i = 0; i < kAugDim; ++i) M(i, j) = Pp.c[j][i];
+    return M;
+  };
+  for (int trial = 0; trial < 20; ++trial) {
+    Mat19 A;
+    for (int j = 0; j < kAugDim; ++j)
+      for (int i = 0; i < kAugDim; ++i) A(i, j) = 0.01 * n(g);
+    const Mat19 P = A * A.transpose() + 1e-6 * Mat19::Identity();
+    alignas(64) double h1[20] = {}, h2[20] = {}, c0[20] = {};
+    for (int j : kJointCols) {
+      h1[j] = 300.0 * n(g);
+      h2[j] = 300.0 * n(g);
+    }
+    for (int k = 0; k < kAugDim; ++k) c0[k] = 0.01 * n(g);
+    const double e1 = n(g), e2 = n(g), r = 0.25;
+    PaddedMat19 Pref;
+    load(P, &Pref);
+    alignas(64) double cref[20];
+    std::copy(c0, c0 + 20, cref);
+    double nis_ref = 0.0;
+    ASSERT_TRUE(simd::joint_rank1_update_generic(Pref, cref, h1, e1, r, &nis_ref));
+    ASSERT_TRUE(simd::joint_rank1_update_generic(Pref, cref, h2, e2, r, &nis_ref));
+    const Mat19 P_ref = dense(Pref);
+    for_each_isa([&](bool avx) {
+      PaddedMat19 Pp;
+      load(P, &Pp);
+      alignas(64) double c[20];
+      std::copy(c0, c0 + 20, c);
+      double nis = 0.0;
+#if OITRACK_X86_DISPATCH
+      const bool ok = avx ? simd::joint_rank2_update_avx2(Pp, c, h1, h2, e1, e2, r, &nis)
+                          : simd::joint_rank2_update_generic(Pp, c, h1, h2, e1, e2, r, &nis);
+#else
+      const bool ok = simd::joint_rank2_update_generic(Pp, c, h1, h2, e1, e2, r, &nis);
+#endif
+      ASSERT_TRUE(ok);
+      EXPECT_LT((dense(Pp) - P_ref).cwiseAbs().maxCoeff(), 1e-10 * P.cwiseAbs().maxCoeff()) << "avx " << avx;
+      double dc = 0.0;
+      for (int k = 0; k < kAugDim; ++k) dc = std::max(dc, std::abs(c[k] - cref[k]));
+      EXPECT_LT(dc, 1e-10) << "avx " << avx;
+      EXPECT_NEAR(nis, nis_ref, 1e-10 * nis_ref) << "avx " << avx;
+      // A row that is not finite refuses the update.
+      alignas(64) double hbad[20];
+      std::copy(h2, h2 + 20, hbad);
+      hbad[kQ] = std::numeric_limits<double>::quiet_NaN();
+      EXPECT_FALSE(kalman::joint_rank2_update(Pp, c, h1, hbad, e1, e2, r, &nis));
     });
   }
 }

@@ -3,6 +3,7 @@
 // the sequential scalar rows of ScalarBatch (scalar_batch.hpp) on the joint
 // covariance of the state and the calibration, 19 × 19 and dense. Each row
 //   ν = e − h·c,  φ = P hᵀ,  s = h φ + r,  c ← c + φ ν/s,  P ← P − φ φᵀ/s
+// (the two rows of a marker observation in one pass, joint_rank2_update)
 // runs on a padded copy of P (20-row columns, so a column is five AVX2 or ten
 // SSE2 packets with no scalar tail), by one body compiled for the baseline ISA
 // and for AVX2 + FMA and chosen at run time, as covariance_kernels.hpp does.
@@ -55,7 +56,63 @@ OITRACK_KERNEL_INLINE bool joint_rank1_update(PaddedMat19& P, double* c, const d
   return true;
 }
 
+/// Both rows of one marker observation at once (rows h1, h2, pixel
+/// variance r on each): Φ = P [h1 h2]ᵀ, S = H Φ + r I (2×2, ≥ r I),
+/// c += Φ S⁻¹ ν, P −= Φ S⁻¹ Φᵀ. The sequential pair, exactly, with one pass
+/// over P instead of two (the pass is bound by its loads and stores).
+template <int L>
+OITRACK_KERNEL_INLINE bool joint_rank2_update(PaddedMat19& P, double* c, const double* h1, const double* h2,
+                                              double e1, double e2, double r, double* nis) {
+  typedef typename Pk<L>::A V;
+  constexpr int N = PaddedMat19::kRows / L;
+  V f1[N] = {}, f2[N] = {};
+  for (int j : kJointCols) {
+    const V* col = pk<V>(P.c[j]);
+    for (int i = 0; i < N; ++i) {
+      f1[i] += col[i] * h1[j];
+      f2[i] += col[i] * h2[j];
+    }
+  }
+  alignas(64) double phi1[PaddedMat19::kRows], phi2[PaddedMat19::kRows];
+  for (int i = 0; i < N; ++i) {
+    pk<V>(phi1)[i] = f1[i];
+    pk<V>(phi2)[i] = f2[i];
+  }
+  double s11 = r, s12 = 0.0, s22 = r, nu1 = e1, nu2 = e2;
+  for (int j : kJointCols) {
+    s11 += h1[j] * phi1[j];
+    s12 += h1[j] * phi2[j];
+    s22 += h2[j] * phi2[j];
+    nu1 -= h1[j] * c[j];
+    nu2 -= h2[j] * c[j];
+  }
+  const double det = s11 * s22 - s12 * s12;
+  if (!(s11 > 0.0) || !(det > 0.0) || !std::isfinite(det)) return false;
+  const double i11 = s22 / det, i12 = -s12 / det, i22 = s11 / det;
+  const double g1 = i11 * nu1 + i12 * nu2, g2 = i12 * nu1 + i22 * nu2;
+  V* cv = pk<V>(c);
+  for (int i = 0; i < N; ++i) cv[i] += f1[i] * g1 + f2[i] * g2;
+  for (int j = 0; j < kAugDim; ++j) {
+    const double a = i11 * phi1[j] + i12 * phi2[j], b = i12 * phi1[j] + i22 * phi2[j];
+    V* col = pk<V>(P.c[j]);
+    for (int i = 0; i < N; ++i) col[i] -= f1[i] * a + f2[i] * b;
+  }
+  if (nis) *nis += nu1 * g1 + nu2 * g2;
+  return true;
+}
+
 }  // namespace body
+
+inline bool joint_rank2_update_generic(PaddedMat19& P, double* c, const double* h1, const double* h2, double e1,
+                                       double e2, double r, double* nis) {
+  return body::joint_rank2_update<2>(P, c, h1, h2, e1, e2, r, nis);
+}
+#if OITRACK_X86_DISPATCH
+OITRACK_TARGET_AVX2 inline bool joint_rank2_update_avx2(PaddedMat19& P, double* c, const double* h1, const double* h2,
+                                                        double e1, double e2, double r, double* nis) {
+  return body::joint_rank2_update<4>(P, c, h1, h2, e1, e2, r, nis);
+}
+#endif
 
 inline bool joint_rank1_update_generic(PaddedMat19& P, double* c, const double* h, double e, double r, double* nis) {
   return body::joint_rank1_update<2>(P, c, h, e, r, nis);
@@ -78,6 +135,16 @@ inline bool joint_rank1_update(PaddedMat19& P, double* c, const double* h, doubl
   return simd::joint_rank1_update_generic(P, c, h, e, r, nis);
 }
 
+/// One observation's two rows (body::joint_rank2_update); false when S is
+/// not finite and positive definite.
+inline bool joint_rank2_update(PaddedMat19& P, double* c, const double* h1, const double* h2, double e1, double e2,
+                               double r, double* nis) {
+#if OITRACK_X86_DISPATCH
+  if (simd::isa() == simd::Isa::Avx2Fma) return simd::joint_rank2_update_avx2(P, c, h1, h2, e1, e2, r, nis);
+#endif
+  return simd::joint_rank2_update_generic(P, c, h1, h2, e1, e2, r, nis);
+}
+
 }  // namespace kalman
 
 /// Sequential rows on the joint covariance (see the header comment), the
@@ -95,6 +162,11 @@ class AugmentedBatch {
 
   bool update(const Row19& h, double e, double r, double* nis) {
     return kalman::joint_rank1_update(P_, c_, h.data(), e, r, nis);
+  }
+  /// Both rows of one observation (H: 2 × 19, ν), each with variance r.
+  bool update(const Mat2x19& H, const Vec2& e, double r, double* nis) {
+    const Row19 h1 = H.row(0), h2 = H.row(1);
+    return kalman::joint_rank2_update(P_, c_, h1.data(), h2.data(), e[0], e[1], r, nis);
   }
   Vec19 correction() const { return Eigen::Map<const Vec19>(c_); }
   /// P after the rows, made exactly symmetric.

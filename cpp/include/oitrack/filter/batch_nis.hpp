@@ -110,8 +110,7 @@ double batch_nis_augmented(const Mat19& P, double sigma2, int n, GetRow&& row) {
     Mat2x19 H;
     Vec2 nu;
     row(k, &H, &nu);
-    for (int r = 0; r < 2; ++r)
-      if (!seq.update(H.row(r), nu[r], sigma2, &nis)) return std::numeric_limits<double>::infinity();
+    if (!seq.update(H, nu, sigma2, &nis)) return std::numeric_limits<double>::infinity();
   }
   return nis;
 }

@@ -194,14 +194,11 @@ CorrectionResult MarkerFilter<Model>::correct_augmented(const MarkerObs* obs, in
       ++res.rejected;
       continue;
     }
-    const Vec2 E = o.px - y;
-    for (int r = 0; r < 2 && ok; ++r) {
-      Row19 h = Row19::Zero();
-      h.template segment<3>(kP) = Hp.row(r);
-      h.template segment<3>(kQ) = Hq.row(r);
-      h.template tail<kCalDim>() = Hc.row(r);
-      ok = batch.update(h, E[r], r_pixel_, &nis);
-    }
+    Mat2x19 H = Mat2x19::Zero();
+    H.template middleCols<3>(kP) = Hp;
+    H.template middleCols<3>(kQ) = Hq;
+    H.template rightCols<kCalDim>() = Hc;
+    ok = batch.update(H, o.px - y, r_pixel_, &nis);
     ++res.used;
   }
   stats_.rejected_observations += res.rejected;
