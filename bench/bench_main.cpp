@@ -8,6 +8,8 @@
 // (time offset and IMU position: the 19-state augmentation of
 // online_calibration.hpp); targets ≤ 1.5 µs and ≤ 4 µs.
 //
+// BM_Replay_Rail_*: the whole tracker over 20 s of the rail scenario.
+//
 //   oitrack_bench --benchmark_repetitions=5 [--benchmark_filter=RIEKF]
 #include <benchmark/benchmark.h>
 
@@ -17,7 +19,9 @@
 #include "oitrack/filter/marker_filter.hpp"
 #include "oitrack/filter/nominal_propagation.hpp"
 #include "oitrack/filter/mekf.hpp"
+#include "oitrack/filter/replay.hpp"
 #include "oitrack/filter/riekf.hpp"
+#include "oitrack/sim/scenario.hpp"
 
 namespace {
 
@@ -191,6 +195,30 @@ void BM_CovarianceStructuredGeneric(benchmark::State& st) {
   });
 }
 
+/// The whole tracker in C++ (decoder, association, late frames re-applied at
+/// their exposure, the default online calibration), as oitrack.replay runs
+/// it less the numpy arrays: 20 s of the rail scenario per iteration;
+/// items are IMU samples (items_per_second: IMU samples/s).
+void replay_rail(benchmark::State& st, EstimatorKind kind) {
+  sim::ScenarioConfig c;
+  c.kind = sim::ScenarioKind::Rail;
+  c.duration = 20.0;
+  c.seed = 1;
+  const sim::ScenarioOutput out = sim::run_scenario(c);
+  TrackerOptions opt;
+  opt.kind = kind;
+  std::size_t poses = 0;
+  for (auto _ : st) {
+    const ReplayResult r = replay(out.rig, out.stream.data(), out.stream.size(), opt, ReplayOptions{});
+    poses = r.n;
+    benchmark::DoNotOptimize(r.p.data());
+  }
+  if (poses + 10 < out.t.size()) st.SkipWithError("replay: poses missing");
+  st.SetItemsProcessed(static_cast<std::int64_t>(st.iterations()) * static_cast<std::int64_t>(out.t.size()));
+}
+void BM_Replay_Rail_RIEKF(benchmark::State& st) { replay_rail(st, EstimatorKind::RIEKF); }
+void BM_Replay_Rail_MEKF(benchmark::State& st) { replay_rail(st, EstimatorKind::MEKF); }
+
 }  // namespace
 
 BENCHMARK(BM_RIEKF_Predict);
@@ -205,3 +233,5 @@ BENCHMARK(BM_Restore);
 BENCHMARK(BM_CovarianceDense);
 BENCHMARK(BM_CovarianceStructured);
 BENCHMARK(BM_CovarianceStructuredGeneric);
+BENCHMARK(BM_Replay_Rail_RIEKF)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Replay_Rail_MEKF)->Unit(benchmark::kMillisecond);
