@@ -51,6 +51,7 @@ void bind_decoder_stats(py::module_& m) {
       .readonly("lost", &S::lost, "sequence gaps: frames that never arrived intact")
       .readonly<RecordCodec<FrameCounts>>("lost_by_type", &S::lost_by_type, "")
       .readonly("late_dropped", &S::late_dropped, "frames more than 100 ms late: dropped")
+      .readonly("time_outliers", &S::time_outliers, "frames stamped far ahead that their type did not follow: dropped")
       .readonly("wraps", &S::wraps, "device clock wrap-arounds seen")
       .readonly("garbage_bytes", &S::garbage_bytes, "skipped while searching for sync")
       .readonly("truncated", &S::truncated, "partial frame at the end of the input")

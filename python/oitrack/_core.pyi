@@ -78,7 +78,7 @@ class DecoderStats:
     The wire decoder's counters (io/wire_decoder.hpp DecoderStats), read-only.
     """
     __hash__: typing.ClassVar[None]  # type: ignore[assignment]
-    fields: typing.ClassVar[tuple] = ('bytes', 'frames_by_type', 'crc_errors', 'malformed', 'lost', 'lost_by_type', 'late_dropped', 'wraps', 'garbage_bytes', 'truncated', 'device_resets', 'summary')
+    fields: typing.ClassVar[tuple] = ('bytes', 'frames_by_type', 'crc_errors', 'malformed', 'lost', 'lost_by_type', 'late_dropped', 'time_outliers', 'wraps', 'garbage_bytes', 'truncated', 'device_resets', 'summary')
     @staticmethod
     def from_dict(d: dict) -> DecoderStats:
         """
@@ -166,6 +166,11 @@ class DecoderStats:
     def summary(self) -> str:
         """
         one line for a log
+        """
+    @property
+    def time_outliers(self) -> int:
+        """
+        frames stamped far ahead that their type did not follow: dropped
         """
     @property
     def truncated(self) -> int:

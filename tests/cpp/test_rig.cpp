@@ -69,6 +69,29 @@ TEST(Rig, GravityIsOptional) {
   EXPECT_FALSE(rig.to_json().contains("gravity"));
 }
 
+TEST(Rig, RoundedRotationAndIntegralFloatSizesAreAccepted) {
+  // A rotation printed with 4 decimals is rounding: taken, made orthonormal.
+  const Mat3 R0 = Eigen::AngleAxisd(0.3, Vec3(0.2, 0.9, 0.1).normalized()).toRotationMatrix();
+  json Rj = json::array();
+  for (int i = 0; i < 3; ++i) {
+    json row = json::array();
+    for (int k = 0; k < 3; ++k) row.push_back(std::round(R0(i, k) * 1e4) / 1e4);
+    Rj.push_back(row);
+  }
+  const Rig rig = Rig::from_json(with([&](json& j) {
+    j["stereo"]["R"] = Rj;
+    j["cameras"][0]["width"] = 1024.0;
+  }));
+  const Mat3& R = rig.extrinsics[1].R;
+  EXPECT_LT((R.transpose() * R - Mat3::Identity()).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_GT(R.determinant(), 0.0);
+  EXPECT_LT((R - R0).cwiseAbs().maxCoeff(), 1e-4);
+  EXPECT_EQ(rig.cameras[0].width, 1024);
+  // Beyond rounding it is no rotation, and 1024.5 px is no size.
+  expect_rejected(with([&](json& j) { j["stereo"]["R"][0][1] = R0(0, 1) + 0.01; }), {"'stereo.R'", "not a rotation"});
+  expect_rejected(with([](json& j) { j["cameras"][0]["width"] = 1024.5; }), {"'cameras[0].width'", "positive integer"});
+}
+
 TEST(Rig, RejectsEachKindOfBadFile) {
   expect_rejected(json::array(), {"(top level)", "object"});
   expect_rejected(with([](json& j) { j["format"] = "oitrack-rig/2"; }), {"'format'", "oitrack-rig/1"});

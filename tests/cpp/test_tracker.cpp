@@ -830,6 +830,29 @@ TEST(PoseStatus, RailIsOkOnceConvergedAndInvalidBefore) {
   EXPECT_EQ(r.stats.status_ok + r.stats.status_coasting + r.stats.status_invalid, r.stats.poses);
 }
 
+TEST(PoseStatus, ReadOutDelayUpToTheProtocolsWindowIsNoCoasting) {
+  // A sensor read out up to 95 ms after the exposure (the protocol allows
+  // 100): each frame is accepted within two camera periods of the last, so a
+  // steady stream stays OK, counted from when the frames arrive; an
+  // occlusion still coasts. The pose is then a longer prediction: the worst
+  // OK pose grows with the delay, within the σ bound of an OK pose.
+  for (double delay : {0.012, 0.045, 0.07, 0.095}) {
+    sim::ScenarioConfig cfg = rail(12.0, 17);
+    cfg.readout_delay = delay;
+    cfg.occlusions.push_back(sim::Occlusion{8.0, 9.0});
+    const sim::ScenarioOutput sc = sim::run_scenario(cfg);
+    const TrackRun r = run(sc);
+    double worst = 0.0;
+    const StatusCount steady = count_status(r, sc, 3.0, 8.0, &worst);
+    const StatusCount hidden = count_status(r, sc, 8.0 + delay + 0.09, 8.4);  // then beyond the coast limit
+    std::printf("[status read-out %.0f ms] OK %zu/%zu in 3-8 s; hidden: COASTING %zu/%zu; worst OK %.2f mm\n",
+                delay * 1e3, steady.ok, steady.n(), hidden.coasting, hidden.n(), worst * 1e3);
+    EXPECT_EQ(steady.ok, steady.n()) << delay;
+    EXPECT_EQ(hidden.coasting, hidden.n()) << delay;
+    EXPECT_LT(worst, 7e-3) << delay;
+  }
+}
+
 TEST(PoseStatus, OcclusionCoastsThenIsInvalidBeyondTheCoastLimit) {
   sim::ScenarioConfig cfg = rail(16.0, 13);
   cfg.occlusions.push_back(sim::Occlusion{8.0, 11.0});  // all markers, all cameras

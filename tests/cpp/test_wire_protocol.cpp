@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "oitrack/io/crc16.hpp"
+#include "oitrack/io/frame_measurements.hpp"
 #include "oitrack/io/frame_scan.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/io/wire_encoder.hpp"
@@ -700,12 +701,13 @@ struct ResetStream {
   double last_before = 0.0;
 };
 
-ResetStream stream_with_reset(bool banner, int n_after) {
+// The old clock runs from base_us for n_before IMU periods.
+ResetStream stream_with_reset(bool banner, int n_after, std::uint64_t base_us = 30000000, int n_before = 500) {
   ResetStream r;
-  r.b.text(1000, "oitrack-fw 1.0 boot");
-  for (int i = 1; i <= 500; ++i) {
-    r.b.imu(30000000ull + 4000ull * i, imu_payload(0));
-    if (i % 10 == 0) r.b.camera(30000000ull + 4000ull * i - 12000, camera_payload(2, 4, 1));
+  r.b.text(base_us > 1000 ? 1000 : 0, "oitrack-fw 1.0 boot");
+  for (int i = 1; i <= n_before; ++i) {
+    r.b.imu(base_us + 4000ull * i, imu_payload(0));
+    if (i % 10 == 0) r.b.camera(base_us + 4000ull * i - 12000, camera_payload(2, 4, 1));
   }
   r.n_before = r.b.expect.size();
   r.last_before = r.b.expect.back().t;
@@ -766,6 +768,95 @@ TEST(WireDecoder, DeviceResetByPersistentBackwardsJump) {
   DecoderStats st;
   const auto got = decode(r.b.bytes(), 2, &st);
   expect_reset_handled(r, got, st);
+}
+
+TEST(WireDecoder, DeviceResetAfterLongUptime) {
+  // After more than 2^31 µs of uptime (here 40 min) the restarted clock is a
+  // forward jump on the wire, not a backwards one: the banner, or without it
+  // the fresh clock with every seq restarted, makes it a reset, not a wrap.
+  for (bool banner : {true, false}) {
+    const ResetStream r = stream_with_reset(banner, 300, 2400000000ull);
+    DecoderStats st;
+    const auto got = decode(r.b.bytes(), 2, &st);
+    SCOPED_TRACE(banner ? "banner" : "no banner");
+    expect_reset_handled(r, got, st);
+    EXPECT_EQ(st.wraps, 0u);
+    EXPECT_EQ(st.time_outliers, 0u);
+  }
+}
+
+TEST(WireDecoder, BootLoopResetInsideTheLatenessWindowByBanner) {
+  // A watchdog reset 56 ms after boot: the banner is only 56 ms behind.
+  const ResetStream r = stream_with_reset(true, 100, 0, 14);
+  DecoderStats st;
+  const auto got = decode(r.b.bytes(), 2, &st);
+  expect_reset_handled(r, got, st);
+}
+
+TEST(WireDecoder, FrameStampedFarAheadIsATimeOutlier) {
+  // One frame whose stamp jumps ahead while its type goes on without it: a
+  // bad stamp, dropped; no reset, no loss, the clock untouched.
+  struct Case {
+    std::uint8_t type;
+    std::uint64_t ahead_us;
+  };
+  for (const Case c : {Case{kImu, 10000000}, Case{kImu, 1000000}, Case{kImu, 300000}, Case{kCam, 10000000}}) {
+    Builder b(2);
+    for (int i = 1; i <= 200; ++i) {
+      const std::uint64_t t = 1000000ull + 4000ull * i;
+      if (i == 100) {
+        if (c.type == kImu) b.w.imu(static_cast<std::uint32_t>(t + c.ahead_us), imu_payload(0));
+        else b.w.camera(static_cast<std::uint32_t>(t + c.ahead_us), camera_payload(2, 4, 1));
+      }
+      if (c.type == kImu && i == 100) continue;  // the outlier took this sample's seq
+      b.imu(t, imu_payload(0));
+      if (i % 10 == 0 && !(c.type == kCam && i == 100)) b.camera(t - 12000, camera_payload(2, 4, 1));
+    }
+    DecoderStats st;
+    const auto got = decode(b.bytes(), 2, &st);
+    SCOPED_TRACE(std::to_string(c.type) + " +" + std::to_string(c.ahead_us) + " us");
+    EXPECT_TRUE(same_frames(got, b.expect));
+    EXPECT_EQ(st.time_outliers, 1u);
+    EXPECT_EQ(st.device_resets, 0u);
+    EXPECT_EQ(st.lost, 0u);
+    EXPECT_EQ(st.late_dropped, 0u);
+  }
+}
+
+TEST(WireDecoder, ForwardJumpAfterAGapWaitsOneFrame) {
+  // 150 ms of data lost: the first frame after the gap waits for the next
+  // IMU frame, then both come out on the same clock; a CAMERA frame of
+  // before the gap that arrives in between passes first.
+  Builder b(2);
+  for (int i = 1; i <= 50; ++i) b.imu(4000ull * i, imu_payload(0));
+  b.w.seq[kImu] = static_cast<std::uint16_t>(b.w.seq[kImu] + 37);
+  b.imu(200000 + 150000, imu_payload(0));
+  b.camera(196000, camera_payload(2, 4, 1));
+  b.imu(354000, imu_payload(0));
+  std::vector<Frame> want(b.expect.begin(), b.expect.begin() + 50);
+  want.push_back(b.expect[51]);  // the camera frame passes the held one
+  want.push_back(b.expect[50]);
+  want.push_back(b.expect[52]);
+  Decoder dec(2);
+  std::vector<Frame> got;
+  std::size_t seen_after_jump = 0;
+  const Bytes& bytes = b.bytes();
+  // Fed frame by frame: the jumped frame comes out with the next IMU frame.
+  std::size_t off = 0;
+  const std::size_t imu_len = 24, cam_len = 52;
+  auto push = [&](const Frame& f) { got.push_back(f); };
+  dec.feed(bytes.data(), 50 * imu_len, push);
+  off = 50 * imu_len;
+  dec.feed(bytes.data() + off, imu_len, push);
+  off += imu_len;
+  seen_after_jump = got.size();
+  dec.feed(bytes.data() + off, cam_len + imu_len, push);
+  dec.finish(push);
+  EXPECT_EQ(seen_after_jump, 50u);  // held
+  EXPECT_TRUE(same_frames(got, want));
+  EXPECT_EQ(dec.stats().lost, 37u);
+  EXPECT_EQ(dec.stats().time_outliers, 0u);
+  EXPECT_EQ(dec.stats().device_resets, 0u);
 }
 
 TEST(WireDecoder, ShortBackwardsBurstIsNoReset) {
@@ -912,7 +1003,7 @@ TEST(WireDecoder, MalformedPayloadsCounted) {
   b.camera(1000, camera_payload(2, 4, 1));
   b.w.camera(2000, camera_payload(1, 3, 1));  // N = 15: not a multiple of 10
   b.camera(3000, camera_payload(2, 1, 1));
-  b.w.camera(3000, CameraPayload{});  // N = 0
+  b.camera(3000, camera_payload(2, 0, 1));  // N = 0: a multiple of 10, an exposure with no slots
   b.camera(4000, camera_payload(2, 4, 1));
   b.imu(4000, imu_payload(0));
   b.w.raw(kImu, 5000, Bytes(11, 0).data(), 11);
@@ -923,23 +1014,30 @@ TEST(WireDecoder, MalformedPayloadsCounted) {
   DecoderStats st;
   const auto got = decode(b.bytes(), 2, &st);
   EXPECT_TRUE(same_frames(got, b.expect));
-  EXPECT_EQ(st.malformed, 4u);
+  EXPECT_EQ(st.malformed, 3u);
   EXPECT_EQ(st.crc_errors, 0u);
-  EXPECT_EQ(st.lost, 4u);  // a discarded frame is a gap in its type's seq
-  EXPECT_EQ(st.lost_by_type.camera, 2u);
+  EXPECT_EQ(st.lost, 3u);  // a discarded frame is a gap in its type's seq
+  EXPECT_EQ(st.lost_by_type.camera, 1u);
+  int empty = 0;
+  for (const auto& f : got)
+    if (f.type == FrameType::Camera && f.camera.slots == 0) {
+      EXPECT_EQ(to_blob_set(f).n, 0);
+      ++empty;
+    }
+  EXPECT_EQ(empty, 1);
 
-  // For a three-camera rig only the N = 15 CAMERA frame is well formed.
+  // For a three-camera rig the N = 15 and N = 0 CAMERA frames are well formed.
   const auto got3 = decode(b.bytes(), 3, &st);
-  ASSERT_EQ(st.frames_by_type.camera, 1u);
-  EXPECT_EQ(st.malformed, 4u + 2u);
+  ASSERT_EQ(st.frames_by_type.camera, 2u);
+  EXPECT_EQ(st.malformed, 3u + 2u);  // N = 40, 10, 40; the IMU and RESOLVER ones
   std::size_t cams = 0;
   for (const auto& f : got3)
     if (f.type == FrameType::Camera) {
       EXPECT_EQ(f.camera.cameras, 3);
-      EXPECT_EQ(f.camera.slots, 1);
+      EXPECT_EQ(f.camera.slots, f.t_us == 2000 ? 1 : 0);
       ++cams;
     }
-  EXPECT_EQ(cams, 1u);
+  EXPECT_EQ(cams, 2u);
 }
 
 TEST(WireDecoder, LargestCameraFrame) {

@@ -231,6 +231,19 @@ def test_input_that_cannot_be_opened_is_exit_2(tmp_path, rail):
     assert r.rc == 2 and "dir.tum" in r.stderr
 
 
+def test_closed_standard_input_is_exit_2_not_a_hang(rail):
+    # Started with fd 0 closed, the next descriptor opened takes its number:
+    # `--input -` must not read that one (it was the signalfd: a hang).
+    p = subprocess.run([RT, "--rig", str(rail.rig), "--input", "-"], capture_output=True, text=True, timeout=20,
+                       stdin=None, preexec_fn=lambda: os.close(0))
+    assert p.returncode == 2 and p.stdout == ""
+    assert "standard input is closed" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    # A file input does not need standard input.
+    p = subprocess.run([RT, "--rig", str(rail.rig), "--input", str(rail.stream), "--output", os.devnull],
+                       capture_output=True, text=True, timeout=120, preexec_fn=lambda: os.close(0))
+    assert p.returncode == 0, p.stderr
+
+
 # --- replay ----------------------------------------------------------------------
 
 

@@ -6,7 +6,9 @@
 // IMU frame after initialisation; everything else goes to stderr. The
 // stages, threads, rings and waiting strategy are described in
 // app/runtime.hpp and the stage headers it names.
+#include <fcntl.h>
 #include <pthread.h>
+#include <unistd.h>
 #include <sched.h>
 #include <sys/mman.h>
 #include <sys/signalfd.h>
@@ -85,9 +87,31 @@ int stopped_before_start(int sig_fd, const std::string& what) {
 }
 
 
+// Started with fd 0, 1 or 2 closed, the next open() (the signalfd, the input)
+// would take its number and be read or written as that stream. Each closed
+// one gets /dev/null; true for each that was closed.
+struct ClosedStdio {
+  bool in = false, out = false;
+};
+ClosedStdio reopen_closed_stdio() {
+  ClosedStdio c;
+  for (int fd = 0; fd <= 2; ++fd) {
+    if (::fcntl(fd, F_GETFD) != -1 || errno != EBADF) continue;
+    const int n = ::open("/dev/null", fd == 0 ? O_RDONLY : O_WRONLY);
+    if (n >= 0 && n != fd) {
+      ::dup2(n, fd);
+      ::close(n);
+    }
+    if (fd == 0) c.in = true;
+    if (fd == 1) c.out = true;
+  }
+  return c;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  const ClosedStdio closed = reopen_closed_stdio();
   Options opt;
   try {
     opt = parse_options(argc, argv);
@@ -109,6 +133,15 @@ int main(int argc, char** argv) {
     return 2;
   }
 #endif
+
+  if (closed.in && opt.input == "-") {
+    say("--input -: standard input is closed");
+    return 2;
+  }
+  if (closed.out && (opt.output == "-" || opt.status == "-")) {
+    say(std::string(opt.output == "-" ? "--output" : "--status") + " -: standard output is closed");
+    return 2;
+  }
 
   // Signals first: from here on SIGINT/SIGTERM are taken by the reader thread.
   const int sig_fd = block_stop_signals();

@@ -202,7 +202,7 @@ void Tracker::ingest_camera(const BlobSet& stamped) {
   const double newest = hist_.size() > 0 ? hist_.newest().t : -std::numeric_limits<double>::infinity();
   if (bs.t > newest) {
     // Ahead of the IMU: wait until an IMU sample passes it.
-    insert_event(bs, used);
+    insert_event(bs, used).arrival_t = bs.t;
     ++stats_.camera_pending;
     return;
   }
@@ -212,7 +212,9 @@ void Tracker::ingest_camera(const BlobSet& stamped) {
     ++stats_.camera_too_old;
     return;
   }
-  insert_event(bs, used).late = true;
+  CamEvent& late = insert_event(bs, used);
+  late.late = true;
+  late.arrival_t = newest;
   ++stats_.camera_late;
   ++stats_.rewinds;
   next_flags_ |= kLateCorrection;
@@ -381,6 +383,7 @@ int Tracker::forward_pass(int j0) {
 
 void Tracker::restore_status(const TrackStatus& s, const NavState& held) {
   last_corr_t_ = s.last_corr_t;
+  last_accept_t_ = s.last_accept_t;
   last_saturated_t_ = s.last_saturated_t;
   last_shock_t_ = s.last_shock_t;
   nis_fail_run_ = s.nis_fail_run;
@@ -484,6 +487,7 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   if (!r.applied) return false;
   last_good_ = est_->state();
   last_corr_t_ = std::max(last_corr_t_, t);
+  last_accept_t_ = std::max(last_accept_t_, std::max(t, arrival_t_));
   nis_fail_run_ = 0;
   lost_ = false;
   // Converged: a few consistent corrections since the (re-)initialisation
@@ -505,6 +509,7 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
 
 std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   const bool count = !e.seen;
+  arrival_t_ = e.arrival_t;
   if (calib_on_) est_->set_exposure(e.offset_used, gyro);
   if (!count) ++stats_.camera_reapplied;
   std::uint32_t flags = 0;
@@ -787,6 +792,7 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
   anchor_t_ = t;
   last_good_ = x0;
   last_corr_t_ = t;
+  last_accept_t_ = std::max(t, arrival_t_);
   nis_fail_run_ = 0;
   lost_ = false;
   diverged_ = false;
@@ -996,7 +1002,8 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
   }
   std::uint32_t f = next_flags_;
   next_flags_ = 0;
-  if (h.t - last_corr_t_ > opt_.coast_after_s) f |= kCoasting;
+  const double since_accept = h.t - last_accept_t_;
+  if (since_accept > opt_.coast_after_s) f |= kCoasting;
   if (lost_ || diverged_) f |= kLost;
   out->flags = f;
   // Pose status (see the header comment).
@@ -1006,14 +1013,14 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
   // Lost for staleness alone is coasting, bounded by the coast limit; lost
   // for any other cause (σ too large, a hold) is INVALID.
   if (lost_ && since <= opt_.lost_after_s) r |= sr::kLost;
-  if (since > cam_period2_) r |= sr::kCoasting;
+  if (since_accept > cam_period2_) r |= sr::kCoasting;
   if (since > opt_.coast_limit_s) r |= sr::kCoastLimit;
   if (last_saturated_t_ >= last_corr_t_) r |= sr::kSaturated;
   if (last_shock_t_ >= last_corr_t_) r |= sr::kShock;
   // Not converged since a (re-)initialisation, or (while camera frames come)
   // a pose block too uncertain to vouch for, e.g. between the first frames
   // after a re-initialisation, while the velocity is still unknown.
-  if (!converged_ || (since <= cam_period2_ && !pose_sigma_ok(h.P, calib_on_ ? &h.cal : nullptr, x.q)))
+  if (!converged_ || (since_accept <= cam_period2_ && !pose_sigma_ok(h.P, calib_on_ ? &h.cal : nullptr, x.q)))
     r |= sr::kInitialising;
   if (nis_fail_run_ > 0) r |= sr::kInconsistent;
   if (ambiguous_) r |= sr::kAmbiguous;

@@ -2,6 +2,8 @@
 // its plausible ranges are documented there).
 #include "oitrack/model/rig.hpp"
 
+#include <Eigen/SVD>
+
 #include <sys/stat.h>
 #include <fcntl.h>
 #include <unistd.h>
@@ -150,12 +152,16 @@ Extrinsic rig_extrinsic(const json& s, const std::string& where, const std::stri
   Extrinsic e;
   e.R = rig_matrix<3, 3>(rig_need(s, "R", where, key), where, key + ".R");
   e.T = rig_matrix<3, 1>(rig_need(s, "T", where, key), where, key + ".T");
+  // Up to 1e-3 (a rotation printed with 4 or 5 decimals, ≈ 0.06°) is
+  // rounding, re-orthonormalised below; beyond, not a rotation.
   const double orth = (e.R.transpose() * e.R - Mat3::Identity()).cwiseAbs().maxCoeff();
-  if (orth > 1e-5 || e.R.determinant() < 0.0)
-    rig_fail(where, key + ".R", "not a rotation (|RᵀR − I| = " + rig_num(orth) +
-                                   ", det = " + rig_num(e.R.determinant()) + ")");
-  // Re-orthonormalise what printing to JSON rounded.
-  e.R = Quat(e.R).normalized().toRotationMatrix();
+  if (!(orth <= RigLimits::rotation_tol) || e.R.determinant() < 0.0)
+    rig_fail(where, key + ".R", "not a rotation (|RᵀR − I| = " + rig_num(orth) + ", det = " +
+                                   rig_num(e.R.determinant()) + "; at most " + rig_num(RigLimits::rotation_tol) +
+                                   " is taken as rounding)");
+  // The nearest rotation (polar decomposition): R = U Vᵀ.
+  const Eigen::JacobiSVD<Mat3> svd(e.R, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  e.R = svd.matrixU() * svd.matrixV().transpose();
   const double b = e.T.norm();
   if (b < RigLimits::min_baseline) rig_fail(where, key + ".T", "zero baseline: the cameras must be apart to triangulate");
   if (b > RigLimits::max_baseline)
@@ -303,7 +309,10 @@ Rig Rig::from_json(const json& j, const std::string& where) {
     for (const char* dim : {"width", "height"}) {
       const json& v = rig_need(c, dim, where, key);
       const std::string k = key + "." + dim;
-      if (!v.is_number_integer()) rig_fail(where, k, "must be a positive integer, got " + rig_show(v));
+      // 1024.0 is an integer too (tools that write every number as a float).
+      const bool integral = v.is_number_integer() || (v.is_number_float() && std::isfinite(v.get<double>()) &&
+                                                       v.get<double>() == std::floor(v.get<double>()));
+      if (!integral) rig_fail(where, k, "must be a positive integer, got " + rig_show(v));
       const double x = v.get<double>();
       if (x < 1.0) rig_fail(where, k, "must be a positive integer, got " + rig_show(v));
       rig_check_range(x, where, k, 1.0, L::max_image_size, "px");

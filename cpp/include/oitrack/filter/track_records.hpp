@@ -19,7 +19,8 @@ namespace track {
 
 /// Status of the track that the re-propagation must roll back with the state.
 struct Status {
-  double last_corr_t = 0.0;
+  double last_corr_t = 0.0;    // exposure of the last accepted camera frame
+  double last_accept_t = 0.0;  // when it arrived, on the IMU clock (≥ its exposure)
   double last_saturated_t = -std::numeric_limits<double>::infinity();
   double last_shock_t = -std::numeric_limits<double>::infinity();
   int nis_fail_run = 0;
@@ -50,6 +51,7 @@ struct CamEvent {
   bool seen = false;  // processed at least once (stats are counted once)
   bool late = false;
   bool hindsight = false;  // a shock in hindsight was tried for it
+  double arrival_t = 0.0;  // the newest IMU time when it arrived (its exposure if ahead of the IMU)
 };
 /// An identified pose (the rest detector compares them).
 struct IdentRecord {

@@ -194,8 +194,8 @@ class Tracker {
   void rewind_to(int k);
 
   TrackStatus status() const {
-    return TrackStatus{last_corr_t_, last_saturated_t_, last_shock_t_, nis_fail_run_, verified_, hold_reason_,
-                       lost_,        diverged_,         converged_,    ambiguous_};
+    return TrackStatus{last_corr_t_, last_accept_t_, last_saturated_t_, last_shock_t_, nis_fail_run_, verified_,
+                       hold_reason_, lost_,          diverged_,         converged_,    ambiguous_};
   }
   // held: the state stored with s (the held pose when s is a hold).
   void restore_status(const TrackStatus& s, const NavState& held);
@@ -367,6 +367,10 @@ class Tracker {
 
   // Track status.
   double last_corr_t_ = -std::numeric_limits<double>::infinity();
+  // When the last accepted frame arrived (its exposure or later): the OK /
+  // COASTING test counts from here, so a read-out delay is no coasting.
+  double last_accept_t_ = -std::numeric_limits<double>::infinity();
+  double arrival_t_ = 0.0;  // of the camera frame being processed
   int nis_fail_run_ = 0;
   bool lost_ = false, diverged_ = false;
   NavState last_good_;

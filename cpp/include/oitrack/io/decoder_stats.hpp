@@ -27,6 +27,9 @@ struct DecoderStats {
   std::uint64_t lost = 0;
   FrameCounts lost_by_type;
   std::uint64_t late_dropped = 0;
+  // Dropped for a timestamp far ahead of its type's timeline that the type's
+  // next frame did not follow (a bad stamp; wire_decoder.hpp).
+  std::uint64_t time_outliers = 0;
   std::uint64_t wraps = 0;          // device clock wrap-arounds seen
   std::uint64_t garbage_bytes = 0;  // skipped while searching for sync
   std::uint64_t truncated = 0;      // partial frame at end of input
@@ -46,6 +49,7 @@ struct DecoderStats {
     s += "; crc errors " + u(crc_errors) + "; malformed " + u(malformed) + "; late dropped " + u(late_dropped) +
          "; truncated " + u(truncated) + "; garbage " + u(garbage_bytes) + " B of " + u(bytes) + " B";
     s += "; clock wraps " + u(wraps);
+    if (time_outliers > 0) s += "; time outliers " + u(time_outliers);
     if (device_resets > 0) s += "; device resets " + u(device_resets);
     return s;
   }

@@ -19,7 +19,8 @@ inline bool payload_fits(std::uint8_t type, std::size_t n, int n_cameras) {
     case static_cast<std::uint8_t>(FrameType::Resolver): return n == 4;
     case static_cast<std::uint8_t>(FrameType::Camera): {
       const std::size_t rec = kBlobBytes * static_cast<std::size_t>(n_cameras);
-      return n > 0 && n % rec == 0 && n / kBlobBytes <= kMaxBlobs;
+      // N = 0 is a multiple too: an exposure with no slots (no blobs).
+      return n % rec == 0 && n / kBlobBytes <= kMaxBlobs;
     }
     default: return true;
   }

@@ -17,6 +17,12 @@
 //   * -100 ms <= d <= 0: accepted where it falls, e.g. a CAMERA frame read out
 //     after later IMU frames, even when it lies before a wrap they are after;
 //   * d < -100 ms: late_dropped.
+// A forward jump beyond the lateness window (d > 100 ms) waits for the next
+// frame of its type: if that one follows it, the jump is taken (a gap in the
+// data, or the clock jumped); if it continues the old timeline, the jumped
+// frame was a bad stamp and is dropped (time_outliers). Frames of other types
+// that fit the old timeline meanwhile pass as usual. A jump is held at most
+// kJumpHold frames, and only when it happens.
 // The frame's time is t = t_us/1e6 + 4294.967296·epoch, epoch = floor(its
 // unwrapped µs / 2^32). The first timed frame anchors epoch 0, so a late
 // frame from before that first frame's wrap gets epoch -1: t is then
@@ -25,9 +31,14 @@
 // move or anchor the clock.
 //
 // Device reset (wire-protocol.md): the device clock and every seq restart
-// near 0. Two signs are taken for it:
+// near 0. Three signs are taken for it:
 //   * the boot banner: a TEXT frame with seq 0 more than 100 ms behind the
-//     newest time;
+//     newest time, or stamped in the first kBootUs of a clock and more than
+//     10 ms behind or 100 ms ahead of the newest time (a reset after more
+//     than 2^31 µs of uptime looks like a forward jump on the wire; a boot
+//     loop resets within the lateness window);
+//   * a held forward jump whose frames are stamped in the first kBootUs of a
+//     clock with every type's seq restarted below kRestartSeq;
 //   * a persistent joint backwards jump: kResetRun consecutive timed frames,
 //     each more than 100 ms behind the newest time, consistent among
 //     themselves, at least half of them IMU. They are held (not dropped)
@@ -62,6 +73,10 @@ class Decoder {
   static constexpr std::size_t kBufferSize = 2 * kMaxFrameSize;
   static constexpr std::int64_t kLatenessUs = 100000;  // kLatenessWindow in µs
   static constexpr std::size_t kResetRun = 16;  // late frames in a row that make a reset
+  static constexpr std::size_t kJumpHold = 8;   // frames held at most while a forward jump waits
+  static constexpr std::uint32_t kBootUs = 10000000;  // a fresh clock: the first 10 s after boot
+  static constexpr std::int64_t kBannerSlackUs = 10000;  // a TEXT frame may be stamped this far behind
+  static constexpr std::uint16_t kRestartSeq = 64;       // a seq "near 0" after a restart
 
   /// n_cameras from the rig: it fixes how a CAMERA payload splits into slots.
   explicit Decoder(int n_cameras) : n_cameras_(n_cameras) {
@@ -93,6 +108,7 @@ class Decoder {
   void finish(F&& on_frame) {
     truncated_seen_ = false;
     process(true, on_frame);
+    if (n_jump_ > 0) confirm_jump(on_frame);  // nothing came to contradict it
     if (truncated_seen_) ++stats_.truncated;
     head_ = tail_ = 0;
   }
@@ -111,6 +127,7 @@ class Decoder {
     have_clock_ = false;
     n_run_ = 0;
     run_imu_ = 0;
+    n_jump_ = 0;
     reanchor_pending_ = false;
     device_epoch_ = 0;
     offset_us_ = 0;
@@ -249,8 +266,63 @@ class Decoder {
     run_imu_ = 0;
   }
 
+  /// The held forward jump was bad stamps: they are dropped (TEXT frames
+  /// held behind them are delivered).
+  template <class F>
+  void drop_jump(F& on_frame) {
+    const std::size_t n = n_jump_;
+    n_jump_ = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (jump_[i].type == FrameType::Text) {
+        text(jump_[i], on_frame);
+        continue;
+      }
+      count_seq(jump_[i].raw_type, jump_[i].seq);
+      ++stats_.time_outliers;
+    }
+  }
+
+  /// The held forward jump is real: a device reset when its frames carry a
+  /// fresh clock and restarted seqs, else newer time. Replays the frames.
+  template <class F>
+  void confirm_jump(F& on_frame) {
+    const std::size_t n = n_jump_;
+    n_jump_ = 0;
+    bool fresh = jump_[0].t_us < kBootUs;
+    for (std::size_t i = 0; i < n && fresh; ++i) fresh = jump_[i].type == FrameType::Text || jump_[i].seq < kRestartSeq;
+    if (fresh) {
+      announce_reset();
+      start_epoch(jump_[0].t_us);
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      if (jump_[i].type == FrameType::Text) text(jump_[i], on_frame);
+      else timed(jump_[i], false, on_frame);
+    }
+  }
+
+  /// f while a forward jump is held; true when f was taken into the jump.
+  template <class F>
+  bool jump_step(Frame& f, F& on_frame) {
+    const std::int64_t dj = signed_diff(f.t_us, jump_newest_raw_);
+    const bool same_type = f.raw_type == jump_[0].raw_type;
+    if (dj >= -kLatenessUs) {  // it follows the jump
+      if (dj > 0) jump_newest_raw_ = f.t_us;
+      jump_[n_jump_++] = f;
+      if (same_type || n_jump_ == kJumpHold) confirm_jump(on_frame);
+      return true;
+    }
+    const std::int64_t d = signed_diff(f.t_us, newest_raw_);
+    if (d >= -kLatenessUs && d <= kLatenessUs) {  // on the old timeline
+      if (same_type) drop_jump(on_frame);          // its type went on without the jump
+      return false;
+    }
+    drop_jump(on_frame);  // neither: f is judged on its own
+    return false;
+  }
+
   // A timed (IMU, CAMERA, RESOLVER) frame in f, t not yet set. hold: a late
-  // frame may start or extend a run that could be a reset.
+  // frame may start or extend a run that could be a reset, a frame far ahead
+  // waits for its type's next frame (the header comment).
   template <class F>
   void timed(Frame& f, bool hold, F& on_frame) {
     if (reanchor_pending_) start_epoch(f.t_us);
@@ -258,7 +330,15 @@ class Decoder {
       have_clock_ = true;
       anchor(f.t_us, f.t_us);
     }
+    if (hold && n_jump_ > 0 && jump_step(f, on_frame)) return;
     const std::int64_t d = signed_diff(f.t_us, newest_raw_);
+    if (hold && d > kLatenessUs) {
+      if (n_run_ > 0) drop_run();
+      jump_[0] = f;
+      n_jump_ = 1;
+      jump_newest_raw_ = f.t_us;
+      return;
+    }
     if (d < -kLatenessUs) {
       if (!hold) {
         count_seq(f.raw_type, f.seq);
@@ -308,11 +388,31 @@ class Decoder {
       timed(f, true, on_frame);
       return;
     }
-    // TEXT: never checked, never anchoring. A boot banner (seq 0 behind the
-    // clock) announces a reset; it carries the newest host time so far.
-    if (seq == 0 && have_clock_ && !reanchor_pending_ && signed_diff(t_us, newest_raw_) < -kLatenessUs) {
-      if (n_run_ > 0) drop_run();
-      announce_reset();
+    if (n_jump_ > 0) {
+      // Behind a held jump, in stream order; a banner settles the jump first.
+      if (seq != 0 && n_jump_ < kJumpHold) {
+        jump_[n_jump_++] = f;
+        return;
+      }
+      confirm_jump(on_frame);
+    }
+    text(f, on_frame);
+  }
+
+  // TEXT: never checked, never anchoring. A boot banner (seq 0, behind the
+  // clock or on a fresh one out of step with it) announces a reset; it
+  // carries the newest host time so far.
+  template <class F>
+  void text(Frame& f, F& on_frame) {
+    const std::uint16_t seq = f.seq;
+    const std::uint32_t t_us = f.t_us;
+    const std::uint8_t type = f.raw_type;
+    if (seq == 0 && have_clock_ && !reanchor_pending_) {
+      const std::int64_t d = signed_diff(t_us, newest_raw_);
+      if (d < -kLatenessUs || (t_us < kBootUs && (d < -kBannerSlackUs || d > kLatenessUs))) {
+        if (n_run_ > 0) drop_run();
+        announce_reset();
+      }
     }
     count_seq(type, seq);
     if (reanchor_pending_ || !have_clock_) {
@@ -344,6 +444,9 @@ class Decoder {
   std::size_t n_run_ = 0;
   int run_imu_ = 0;
   std::uint32_t run_newest_raw_ = 0;
+  std::array<Frame, kJumpHold> jump_{};  // a forward jump waiting for its type's next frame
+  std::size_t n_jump_ = 0;
+  std::uint32_t jump_newest_raw_ = 0;
   bool truncated_seen_ = false;
   Frame frame_{};
 };

@@ -109,6 +109,7 @@ struct RigLimits {
   static constexpr double max_dist_ps = 100.0;  // tangential p1 p2, thin prism s1…s4
   static constexpr double max_dist_tau = 1.0;   // tilt τx τy, rad
   static constexpr double min_baseline = 1e-9, max_baseline = 100.0;  // m
+  static constexpr double rotation_tol = 1e-3;  // max |RᵀR − I| of stereo.R taken as rounding
   static constexpr double max_marker_radius = 10.0;                  // m
   static constexpr double min_marker_separation = 1e-4;              // m
   static constexpr double min_imu_rate = 1.0, max_imu_rate = 1e4;    // Hz
