@@ -70,6 +70,8 @@ void bind_options(py::module_& m) {
       .field("gate_chi2", &O::gate_chi2, "per-pair gate, chi2(2) 99.9 %")
       .field("ambiguity_margin", &O::ambiguity_margin, "d2 difference below which two arrangements are ambiguous")
       .field("batch_prob", &O::batch_prob, "batch NIS test probability")
+      .field("window_nis_prob", &O::window_nis_prob,
+             "NIS test over the last 10 tracking corrections together (failed: INVALID, inconsistent); 0: off")
       .field("coast_after_s", &O::coast_after_s, "s without a correction before FLAG_COASTING")
       .field("lost_after_s", &O::lost_after_s, "s without a correction before identifying again")
       .field("coast_limit_s", &O::coast_limit_s, "s IMU-only since the last accepted camera frame before INVALID")

@@ -2340,7 +2340,7 @@ class TrackerOptions:
     The tracker's options (filter/tracker.hpp TrackerOptions); 0 means 'from the rig' where noted.
     """
     __hash__: typing.ClassVar[None]  # type: ignore[assignment]
-    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'coast_after_s', 'lost_after_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'init_sigma_ba', 'init_sigma_bw', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'shock_jerk', 'shock_hindsight_jerk', 'calib_sigma_time_offset', 'calib_sigma_imu_position', 'max_hypotheses', 'hypothesis_margin', 'hypothesis_window_s')
+    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'window_nis_prob', 'coast_after_s', 'lost_after_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'init_sigma_ba', 'init_sigma_bw', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'shock_jerk', 'shock_hindsight_jerk', 'calib_sigma_time_offset', 'calib_sigma_imu_position', 'max_hypotheses', 'hypothesis_margin', 'hypothesis_window_s')
     @staticmethod
     def from_dict(d: dict) -> TrackerOptions:
         """
@@ -2681,6 +2681,14 @@ class TrackerOptions:
         """
     @shock_jerk.setter
     def shock_jerk(self, arg1: float) -> None:
+        ...
+    @property
+    def window_nis_prob(self) -> float:
+        """
+        NIS test over the last 10 tracking corrections together (failed: INVALID, inconsistent); 0: off
+        """
+    @window_nis_prob.setter
+    def window_nis_prob(self, arg1: float) -> None:
         ...
 class TrackerStats:
     """

@@ -1299,7 +1299,9 @@ TEST(PoseStatus, PredictionFailureReinitialisesAtOnce) {
   // gravity hint), so the tracker re-initialises on the first such frame
   // rather than coasting away for lost_after_s. The poses between the
   // onset and the next camera frame cannot know: they are the IMU's alone,
-  // within two camera periods of an accepted frame.
+  // within two camera periods of an accepted frame. OK again once the new
+  // track has converged and its innovations have passed the NIS test over
+  // five frames (track::NisWindow).
   const sim::ScenarioOutput sc = sim::run_scenario(rail(14.0, 31));
   std::vector<Frame> frames = frames_of(sc);
   const double scale = sc.rig.imu.accel_scale;
@@ -1317,8 +1319,8 @@ TEST(PoseStatus, PredictionFailureReinitialisesAtOnce) {
     worst = std::max(worst, (r.est[k].p - sc.p[r.idx[k]]).norm());
     if (std::isnan(first_ok) && t > 6.1) first_ok = t;
   }
-  const StatusCount c = count_status(r, sc, 6.6, 14.0);
-  std::printf("[prediction failure] first OK pose again at %.2f s; OK %zu of %zu after 6.6 s; worst OK after the first "
+  const StatusCount c = count_status(r, sc, 6.8, 14.0);
+  std::printf("[prediction failure] first OK pose again at %.2f s; OK %zu of %zu after 6.8 s; worst OK after the first "
               "frame %.2f mm; %s\n",
               first_ok, c.ok, c.n(), worst * 1e3, r.stats.summary().c_str());
   ASSERT_TRUE(all_finite(r));
@@ -1326,8 +1328,38 @@ TEST(PoseStatus, PredictionFailureReinitialisesAtOnce) {
   EXPECT_GE(r.stats.reinit_unexplained, 1u);
   EXPECT_EQ(r.stats.divergences, 0u);
   EXPECT_LT(worst, 5e-3);
-  EXPECT_LT(first_ok, 6.6);
+  EXPECT_LT(first_ok, 6.8);
   EXPECT_GE(c.ok * 100, c.n() * 99);
+}
+
+TEST(PoseStatus, BlobsNoisierThanTheRigSaysAreNeverOk) {
+  // The rig says pixel_noise 0.5 px; the blobs have 1 or 2 px. Each frame,
+  // once the gates and the NIS removal have dropped its worst pairs, passes
+  // its own test, and the pose drifts mm off while it looks verified; the
+  // NIS test over the last frames (the removed pairs included) sees the
+  // steady excess: INVALID (inconsistent), never OK. At 0.5 px, OK as usual.
+  for (double noise : {0.5, 1.0, 2.0}) {
+    sim::ScenarioConfig cfg = rail(20.0, 5);
+    cfg.pixel_noise = noise;
+    sim::ScenarioOutput sc = sim::run_scenario(cfg);
+    Rig rig = sc.rig;
+    rig.camera.pixel_noise = 0.5;
+    sc.rig = rig;
+    const TrackRun r = run(sc);
+    double worst_ok = 0.0;
+    const StatusCount c = count_status(r, sc, 2.0, 1e9, &worst_ok);
+    std::size_t inconsistent = 0;
+    for (const Estimate& e : r.est) inconsistent += (e.reasons & status_reason::kInconsistent) ? 1 : 0;
+    std::printf("[status noise %.1f px, rig 0.5] OK %zu/%zu after 2 s, worst OK %.2f mm, inconsistent %zu; NIS/dof %.2f\n",
+                noise, c.ok, c.n(), worst_ok * 1e3, inconsistent, r.stats.nis_dof > 0 ? r.stats.nis_sum / static_cast<double>(r.stats.nis_dof) : 0.0);
+    if (noise <= 0.5) {
+      EXPECT_GE(c.ok * 100, c.n() * 98);
+      EXPECT_LT(worst_ok, 5e-3);
+    } else {
+      EXPECT_EQ(c.ok, 0u) << noise;
+      EXPECT_GT(inconsistent, c.n() / 2) << noise;
+    }
+  }
 }
 
 TEST(PoseStatus, TapBelowTheShockThresholdIsAShockInHindsight) {

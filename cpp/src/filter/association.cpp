@@ -244,6 +244,7 @@ AssociationResult Associator::associate(const Estimator& est, const Rig& rig, co
       for (int k = 1; k < res.n; ++k)
         if (res.d2[static_cast<std::size_t>(k)] > res.d2[static_cast<std::size_t>(worst)]) worst = k;
       unuse(blobs, res.obs[static_cast<std::size_t>(worst)], used_blob);
+      res.removed_d2 += res.d2[static_cast<std::size_t>(worst)];
       for (int k = worst; k + 1 < res.n; ++k) {
         res.obs[static_cast<std::size_t>(k)] = res.obs[static_cast<std::size_t>(k + 1)];
         res.d2[static_cast<std::size_t>(k)] = res.d2[static_cast<std::size_t>(k + 1)];

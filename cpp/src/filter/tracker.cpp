@@ -387,6 +387,7 @@ void Tracker::restore_status(const TrackStatus& s, const NavState& held) {
   last_saturated_t_ = s.last_saturated_t;
   last_shock_t_ = s.last_shock_t;
   nis_fail_run_ = s.nis_fail_run;
+  nis_window_ = s.nis_window;
   verified_ = s.verified;
   hold_reason_ = s.hold_reason;
   lost_ = s.lost;
@@ -493,7 +494,14 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   // Converged: a few consistent corrections since the (re-)initialisation
   // (its velocity prior is wide) and a well determined pose.
   if (verified_ < kMinVerified) ++verified_;
+  const bool was_converged = converged_;
   converged_ = verified_ >= kMinVerified && pose_sigma_ok();
+  // The NIS window counts from convergence on: before it the covariance is
+  // wide and the innovations look small whatever the blobs' noise.
+  if (converged_ && !was_converged) nis_window_.clear();
+  // The pairs the batch test removed count too: with blobs noisier than the
+  // rig says, the kept ones alone look consistent.
+  nis_window_.push(nis_hint + removed_d2_, dof_hint + removed_dof_, opt_.window_nis_prob, chi2_quantile);
   *flags |= kCorrected;
   if (count) {
     ++stats_.corrections;
@@ -510,6 +518,8 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
 std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   const bool count = !e.seen;
   arrival_t_ = e.arrival_t;
+  removed_d2_ = 0.0;
+  removed_dof_ = 0;
   if (calib_on_) est_->set_exposure(e.offset_used, gyro);
   if (!count) ++stats_.camera_reapplied;
   std::uint32_t flags = 0;
@@ -519,6 +529,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
     return flags;
   }
   const double t = e.b.t;
+  maybe_warn(t);
   constexpr CorrectionSource kId = CorrectionSource::Identification;
   if (opt_.kind == EstimatorKind::OpticalOnly) {
     const Identification id = identify(e.b);
@@ -556,6 +567,8 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       stats_.nis_removed += static_cast<std::uint64_t>(a.nis_removed);
     }
     if (a.n > 0) {
+      removed_d2_ = a.removed_d2;
+      removed_dof_ = 2 * a.nis_removed;
       if (apply_correction(a.obs.data(), a.n, t, CorrectionSource::Tracking, &flags, count, a.nis, a.dof)) {
         log_health(e, CorrectionSource::Tracking, FrameOutcome::Applied, a.n, &a);
         return flags;
@@ -794,6 +807,7 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
   last_corr_t_ = t;
   last_accept_t_ = std::max(t, arrival_t_);
   nis_fail_run_ = 0;
+  nis_window_.clear();
   lost_ = false;
   diverged_ = false;
   hold_reason_ = 0;
@@ -966,6 +980,18 @@ void Tracker::count_id_failure(const BlobSet& b, const Identification& id) {
 }
 
 void Tracker::maybe_warn(double t) {
+  // Innovations steadily beyond the noise figures: say once what it means.
+  if (!nis_window_.excess) inconsistent_since_ = t;
+  if (!warned_inconsistent_ && t - inconsistent_since_ >= kNoPoseWarnAfter && warning_.empty()) {
+    warned_inconsistent_ = true;
+    char msg[320];
+    std::snprintf(msg, sizeof msg,
+                  "innovations inconsistent for %.0f s: NIS per degree of freedom %.2f over the last frames "
+                  "(about 1 when the noise figures hold); the poses are INVALID (inconsistent). Are the blobs "
+                  "noisier than camera.pixel_noise = %.2f px, or has a camera moved since its calibration?",
+                  t - inconsistent_since_, nis_window_.nis_per_dof(), sigma_px_);
+    warning_ = msg;
+  }
   if (warned_ || stats_.poses > 0 || !std::isfinite(first_camera_t_) || t - first_camera_t_ < kNoPoseWarnAfter) return;
   warned_ = true;
   char head[96];
@@ -1020,9 +1046,13 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
   // Not converged since a (re-)initialisation, or (while camera frames come)
   // a pose block too uncertain to vouch for, e.g. between the first frames
   // after a re-initialisation, while the velocity is still unknown.
-  if (!converged_ || (since_accept <= cam_period2_ && !pose_sigma_ok(h.P, calib_on_ ? &h.cal : nullptr, x.q)))
+  // Nor before the NIS test over several frames has had frames enough.
+  const bool window_short = opt_.window_nis_prob > 0.0 && opt_.kind != EstimatorKind::OpticalOnly &&
+                            nis_window_.n < track::NisWindow::kMinFrames;
+  if (!converged_ || window_short ||
+      (since_accept <= cam_period2_ && !pose_sigma_ok(h.P, calib_on_ ? &h.cal : nullptr, x.q)))
     r |= sr::kInitialising;
-  if (nis_fail_run_ > 0) r |= sr::kInconsistent;
+  if (nis_fail_run_ > 0 || nis_window_.excess) r |= sr::kInconsistent;
   if (ambiguous_) r |= sr::kAmbiguous;
   out->reasons = r;
   if (r & ~sr::kCoasting) {

@@ -63,6 +63,7 @@ struct AssociationResult {
   int assigned = 0;         // pairs the assignment made (before ambiguity / NIS pruning)
   int ambiguous = 0;        // pairs dropped as ambiguous
   int nis_removed = 0;      // pairs removed by the batch NIS test
+  double removed_d2 = 0.0;  // Σ of their individual distances (the tracker's NIS window counts them)
   int blobs_rejected = 0;   // blobs not used (spurious, out of gate, ambiguous, NIS-removed)
   double nis = 0.0;         // batch NIS of the kept set
   int dof = 0;              // 2·n

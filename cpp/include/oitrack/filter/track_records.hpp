@@ -4,6 +4,7 @@
 // status; per camera frame the blobs and how they were placed in time; the
 // poses identified while the unit may be at rest. The rings that hold them
 // are in state_history.hpp.
+#include <array>
 #include <cstdint>
 #include <limits>
 
@@ -16,6 +17,49 @@
 
 namespace oitrack {
 namespace track {
+
+/// The innovations of the last kFrames tracking corrections, for the NIS test
+/// over them together: a steady excess that each frame's own test misses once
+/// the gates and the NIS removal have dropped its worst pairs (blobs noisier
+/// than the rig's pixel_noise says, a camera knocked out of its calibration).
+struct NisWindow {
+  static constexpr int kFrames = 10;
+  static constexpr int kMinFrames = 5;  // tested from this many on
+  std::array<float, kFrames> nis{};
+  std::array<std::uint16_t, kFrames> dof{};
+  int n = 0, head = 0;
+  bool excess = false;  // the last test failed
+  void clear() {
+    n = head = 0;
+    excess = false;
+  }
+  /// Adds a frame and tests the window against χ²(Σdof) at p (quantile(k, p)).
+  template <class Quantile>
+  void push(double frame_nis, int frame_dof, double p, Quantile&& quantile) {
+    if (frame_dof <= 0 || !(frame_nis >= 0.0)) return;
+    nis[static_cast<std::size_t>(head)] = static_cast<float>(frame_nis);
+    dof[static_cast<std::size_t>(head)] = static_cast<std::uint16_t>(frame_dof);
+    head = head + 1 == kFrames ? 0 : head + 1;
+    if (n < kFrames) ++n;
+    double s = 0.0;
+    int k = 0;
+    for (int i = 0; i < n; ++i) {
+      s += nis[static_cast<std::size_t>(i)];
+      k += dof[static_cast<std::size_t>(i)];
+    }
+    excess = p > 0.0 && n >= kMinFrames && s > quantile(k, p);
+  }
+  /// Σ NIS / Σ dof over the window (≈ 1 when the noise figures are right).
+  double nis_per_dof() const {
+    double s = 0.0;
+    int k = 0;
+    for (int i = 0; i < n; ++i) {
+      s += nis[static_cast<std::size_t>(i)];
+      k += dof[static_cast<std::size_t>(i)];
+    }
+    return k > 0 ? s / k : 0.0;
+  }
+};
 
 /// Status of the track that the re-propagation must roll back with the state.
 struct Status {
@@ -30,6 +74,7 @@ struct Status {
   bool diverged = false;
   bool converged = false;
   bool ambiguous = false;
+  NisWindow nis_window;
 };
 
 /// One IMU sample: its input and the track after it.

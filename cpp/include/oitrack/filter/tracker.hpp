@@ -195,7 +195,7 @@ class Tracker {
 
   TrackStatus status() const {
     return TrackStatus{last_corr_t_, last_accept_t_, last_saturated_t_, last_shock_t_, nis_fail_run_, verified_,
-                       hold_reason_, lost_,          diverged_,         converged_,    ambiguous_};
+                       hold_reason_, lost_,          diverged_,         converged_,    ambiguous_,    nis_window_};
   }
   // held: the state stored with s (the held pose when s is a hold).
   void restore_status(const TrackStatus& s, const NavState& held);
@@ -372,6 +372,11 @@ class Tracker {
   double last_accept_t_ = -std::numeric_limits<double>::infinity();
   double arrival_t_ = 0.0;  // of the camera frame being processed
   int nis_fail_run_ = 0;
+  track::NisWindow nis_window_;  // the NIS test over the last frames
+  double removed_d2_ = 0.0;      // the frame's NIS-removed pairs, for the window
+  double inconsistent_since_ = 0.0;  // the window failing since (maybe_warn)
+  bool warned_inconsistent_ = false;
+  int removed_dof_ = 0;
   bool lost_ = false, diverged_ = false;
   NavState last_good_;
   double last_saturated_t_ = -std::numeric_limits<double>::infinity();

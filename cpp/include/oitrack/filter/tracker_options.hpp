@@ -14,6 +14,9 @@ struct TrackerOptions {
   double gate_chi2 = 13.8155;     // per-pair gate, χ²(2) 99.9 %
   double ambiguity_margin = 8.0;  // Δd² below which two arrangements are ambiguous
   double batch_prob = 0.999;      // batch NIS test
+  // NIS test over the last 10 tracking corrections together (a steady excess:
+  // blobs noisier than the rig says); failed: INVALID (inconsistent). 0: off.
+  double window_nis_prob = 0.9999;
   double coast_after_s = 0.1;     // no correction for this long → kCoasting
   double lost_after_s = 0.5;      // no correction for this long → identify again
   double max_track_sigma = 0.05;  // m: position σ above which association is not trusted
