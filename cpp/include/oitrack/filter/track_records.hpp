@@ -41,24 +41,21 @@ struct NisWindow {
     dof[static_cast<std::size_t>(head)] = static_cast<std::uint16_t>(frame_dof);
     head = head + 1 == kFrames ? 0 : head + 1;
     if (n < kFrames) ++n;
+    const int k = sum_dof();
+    excess = p > 0.0 && n >= kMinFrames && sum_nis() > quantile(k, p);
+  }
+  double sum_nis() const {
     double s = 0.0;
+    for (int i = 0; i < n; ++i) s += nis[static_cast<std::size_t>(i)];
+    return s;
+  }
+  int sum_dof() const {
     int k = 0;
-    for (int i = 0; i < n; ++i) {
-      s += nis[static_cast<std::size_t>(i)];
-      k += dof[static_cast<std::size_t>(i)];
-    }
-    excess = p > 0.0 && n >= kMinFrames && s > quantile(k, p);
+    for (int i = 0; i < n; ++i) k += dof[static_cast<std::size_t>(i)];
+    return k;
   }
   /// Σ NIS / Σ dof over the window (≈ 1 when the noise figures are right).
-  double nis_per_dof() const {
-    double s = 0.0;
-    int k = 0;
-    for (int i = 0; i < n; ++i) {
-      s += nis[static_cast<std::size_t>(i)];
-      k += dof[static_cast<std::size_t>(i)];
-    }
-    return k > 0 ? s / k : 0.0;
-  }
+  double nis_per_dof() const { return sum_dof() > 0 ? sum_nis() / sum_dof() : 0.0; }
 };
 
 /// Status of the track that the re-propagation must roll back with the state.

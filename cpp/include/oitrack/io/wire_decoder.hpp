@@ -85,8 +85,10 @@ class Decoder {
                   std::to_string(n_cameras) + ".");
   }
 
-  /// Calls on_frame(const Frame&) for each good frame, in stream order. The
-  /// Frame reference is only valid during the call.
+  /// Calls on_frame(const Frame&) for each good frame, in stream order (but
+  /// for a forward jump held for its type's next frame, which frames on the
+  /// old timeline pass meanwhile). The Frame reference is only valid during
+  /// the call.
   template <class F>
   void feed(const std::uint8_t* data, std::size_t n, F&& on_frame) {
     while (n > 0) {
