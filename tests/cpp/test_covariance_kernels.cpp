@@ -167,9 +167,9 @@ TEST(CovarianceKernels, Rank1UpdateMatchesTheFormulaOnBothIsas) {
   }
 }
 
-TEST(CovarianceKernels, JointRank2UpdateIsTheTwoSequentialRowsOnBothIsas) {
+TEST(CovarianceKernels, JointRank2UpdateIsTheBatchUpdateOnBothIsas) {
   // One marker observation's two rows in one pass (augmented_batch.hpp)
-  // against the same rows one after the other.
+  // against the dense K = P Hᵀ S⁻¹ of the same two rows.
   std::mt19937_64 g(29);
   std::normal_distribution<double> n(0.0, 1.0);
   auto load = [](const Mat19& M, PaddedMat19* Pp) {
@@ -196,14 +196,18 @@ TEST(CovarianceKernels, JointRank2UpdateIsTheTwoSequentialRowsOnBothIsas) {
     }
     for (int k = 0; k < kAugDim; ++k) c0[k] = 0.01 * n(g);
     const double e1 = n(g), e2 = n(g), r = 0.25;
-    PaddedMat19 Pref;
-    load(P, &Pref);
-    alignas(64) double cref[20];
-    std::copy(c0, c0 + 20, cref);
-    double nis_ref = 0.0;
-    ASSERT_TRUE(simd::joint_rank1_update_generic(Pref, cref, h1, e1, r, &nis_ref));
-    ASSERT_TRUE(simd::joint_rank1_update_generic(Pref, cref, h2, e2, r, &nis_ref));
-    const Mat19 P_ref = dense(Pref);
+    Mat2x19 H;
+    for (int j = 0; j < kAugDim; ++j) {
+      H(0, j) = h1[j];
+      H(1, j) = h2[j];
+    }
+    const Vec19 c0v = Eigen::Map<const Vec19>(c0);
+    const Vec2 nu = Vec2(e1, e2) - H * c0v;
+    const Mat2 S = H * P * H.transpose() + r * Mat2::Identity();
+    const Eigen::Matrix<double, kAugDim, 2> K = P * H.transpose() * S.inverse();
+    const Mat19 P_ref = P - K * H * P;
+    const Vec19 c_ref = c0v + K * nu;
+    const double nis_ref = nu.dot(S.inverse() * nu);
     for_each_isa([&](bool avx) {
       PaddedMat19 Pp;
       load(P, &Pp);
@@ -219,7 +223,7 @@ TEST(CovarianceKernels, JointRank2UpdateIsTheTwoSequentialRowsOnBothIsas) {
       ASSERT_TRUE(ok);
       EXPECT_LT((dense(Pp) - P_ref).cwiseAbs().maxCoeff(), 1e-10 * P.cwiseAbs().maxCoeff()) << "avx " << avx;
       double dc = 0.0;
-      for (int k = 0; k < kAugDim; ++k) dc = std::max(dc, std::abs(c[k] - cref[k]));
+      for (int k = 0; k < kAugDim; ++k) dc = std::max(dc, std::abs(c[k] - c_ref[k]));
       EXPECT_LT(dc, 1e-10) << "avx " << avx;
       EXPECT_NEAR(nis, nis_ref, 1e-10 * nis_ref) << "avx " << avx;
       // A row that is not finite refuses the update.

@@ -1,10 +1,11 @@
 #pragma once
 // The Kalman update with the online calibration on (online_calibration.hpp):
-// the sequential scalar rows of ScalarBatch (scalar_batch.hpp) on the joint
-// covariance of the state and the calibration, 19 × 19 and dense. Each row
-//   ν = e − h·c,  φ = P hᵀ,  s = h φ + r,  c ← c + φ ν/s,  P ← P − φ φᵀ/s
-// (the two rows of a marker observation in one pass, joint_rank2_update)
-// runs on a padded copy of P (20-row columns, so a column is five AVX2 or ten
+// the batch update of a frame taken one marker observation at a time, as
+// ScalarBatch (scalar_batch.hpp) takes it one row at a time, on the joint
+// covariance of the state and the calibration, 19 × 19 and dense. Each
+// observation, rows H = [h1; h2] with pixel variance r on each,
+//   ν = e − H c,  Φ = P Hᵀ,  S = H Φ + r I,  c ← c + Φ S⁻¹ ν,  P ← P − Φ S⁻¹ Φᵀ
+// runs in one pass over a padded copy of P (20-row columns, so a column is five AVX2 or ten
 // SSE2 packets with no scalar tail), by one body compiled for the baseline ISA
 // and for AVX2 + FMA and chosen at run time, as covariance_kernels.hpp does.
 // h has its support on the position, attitude and calibration columns.
@@ -31,35 +32,9 @@ constexpr int kJointCols[10] = {kP, kP + 1, kP + 2, kQ, kQ + 1, kQ + 2, kErrDim,
 namespace simd {
 namespace body {
 
-template <int L>
-OITRACK_KERNEL_INLINE bool joint_rank1_update(PaddedMat19& P, double* c, const double* h, double e, double r,
-                                              double* nis) {
-  typedef typename Pk<L>::A V;
-  constexpr int N = PaddedMat19::kRows / L;
-  V f[N] = {};
-  for (int j : kJointCols) {
-    const V* col = pk<V>(P.c[j]);
-    for (int i = 0; i < N; ++i) f[i] += col[i] * h[j];
-  }
-  alignas(64) double phi[PaddedMat19::kRows];
-  for (int i = 0; i < N; ++i) pk<V>(phi)[i] = f[i];
-  double s = r, hc = 0.0;
-  for (int j : kJointCols) {
-    s += h[j] * phi[j];
-    hc += h[j] * c[j];
-  }
-  if (!(s > 0.0) || !std::isfinite(s)) return false;
-  const double is = 1.0 / s;
-  const double g = (e - hc) * is;
-  rank1_apply<L, PaddedMat19::kRows, kAugDim>(P.c, c, phi, is, g);
-  if (nis) *nis += (e - hc) * g;
-  return true;
-}
-
-/// Both rows of one marker observation at once (rows h1, h2, pixel
-/// variance r on each): Φ = P [h1 h2]ᵀ, S = H Φ + r I (2×2, ≥ r I),
-/// c += Φ S⁻¹ ν, P −= Φ S⁻¹ Φᵀ. The sequential pair, exactly, with one pass
-/// over P instead of two (the pass is bound by its loads and stores).
+/// One marker observation (rows h1, h2; see the header comment; S ≥ r I).
+/// Algebraically the two rows one after the other, with one pass over P
+/// instead of two (the pass is bound by its loads and stores).
 template <int L>
 OITRACK_KERNEL_INLINE bool joint_rank2_update(PaddedMat19& P, double* c, const double* h1, const double* h2,
                                               double e1, double e2, double r, double* nis) {
@@ -114,26 +89,7 @@ OITRACK_TARGET_AVX2 inline bool joint_rank2_update_avx2(PaddedMat19& P, double* 
 }
 #endif
 
-inline bool joint_rank1_update_generic(PaddedMat19& P, double* c, const double* h, double e, double r, double* nis) {
-  return body::joint_rank1_update<2>(P, c, h, e, r, nis);
-}
-#if OITRACK_X86_DISPATCH
-OITRACK_TARGET_AVX2 inline bool joint_rank1_update_avx2(PaddedMat19& P, double* c, const double* h, double e, double r,
-                                                        double* nis) {
-  return body::joint_rank1_update<4>(P, c, h, e, r, nis);
-}
-#endif
-
 }  // namespace simd
-
-/// One row: P, c (20 doubles) updated in place; false when s is not a finite
-/// positive number.
-inline bool joint_rank1_update(PaddedMat19& P, double* c, const double* h, double e, double r, double* nis) {
-#if OITRACK_X86_DISPATCH
-  if (simd::isa() == simd::Isa::Avx2Fma) return simd::joint_rank1_update_avx2(P, c, h, e, r, nis);
-#endif
-  return simd::joint_rank1_update_generic(P, c, h, e, r, nis);
-}
 
 /// One observation's two rows (body::joint_rank2_update); false when S is
 /// not finite and positive definite.
@@ -147,9 +103,9 @@ inline bool joint_rank2_update(PaddedMat19& P, double* c, const double* h1, cons
 
 }  // namespace kalman
 
-/// Sequential rows on the joint covariance (see the header comment), the
-/// augmented ScalarBatch. update() returns false (leaving the batch in an
-/// unspecified state) when s is not a finite positive number.
+/// Sequential observations on the joint covariance (see the header comment),
+/// the augmented ScalarBatch. update() returns false (leaving the batch in an
+/// unspecified state) when S is not finite and positive definite.
 class AugmentedBatch {
  public:
   explicit AugmentedBatch(const Mat19& P) {
@@ -160,9 +116,6 @@ class AugmentedBatch {
     for (double& v : c_) v = 0.0;
   }
 
-  bool update(const Row19& h, double e, double r, double* nis) {
-    return kalman::joint_rank1_update(P_, c_, h.data(), e, r, nis);
-  }
   /// Both rows of one observation (H: 2 × 19, ν), each with variance r.
   bool update(const Mat2x19& H, const Vec2& e, double r, double* nis) {
     const Row19 h1 = H.row(0), h2 = H.row(1);

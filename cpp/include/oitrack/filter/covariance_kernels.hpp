@@ -180,7 +180,7 @@ OITRACK_KERNEL_INLINE void phi_p_phit(const double* P15, const PhiBlocks& F, Pad
 
 /// The end of a scalar Kalman row on padded columns (Rows each, Cols of
 /// them): c += φ g (g = ν/s) and P(:, j) −= φ φ_j/s, with φ in aligned phi
-/// (is = 1/s). Shared by rank1_update and augmented_batch.hpp's joint row.
+/// (is = 1/s).
 template <int L, int Rows, int Cols>
 OITRACK_KERNEL_INLINE void rank1_apply(double (*P)[Rows], double* c, const double* phi, double is, double g) {
   typedef typename Pk<L>::A V;
