@@ -476,7 +476,7 @@ int Tracker::cameras_seen(const MarkerObs* obs, int n) {
 }
 
 bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, CorrectionSource source, std::uint32_t* flags, bool count,
-                        double nis_hint, int dof_hint) {
+                        const AssociationResult* assoc) {
   const NavState before = est_->state();
   const Mat15 P_before = est_->covariance();
   const double t_before = est_->time();
@@ -501,14 +501,16 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   if (converged_ && !was_converged) nis_window_.clear();
   // The pairs the batch test removed count too: with blobs noisier than the
   // rig says, the kept ones alone look consistent.
-  nis_window_.push(nis_hint + removed_d2_, dof_hint + removed_dof_, opt_.window_nis_prob, chi2_quantile);
+  if (assoc)
+    nis_window_.push(assoc->nis + assoc->removed_d2, assoc->dof + 2 * assoc->nis_removed, opt_.window_nis_prob,
+                     chi2_quantile);
   *flags |= kCorrected;
   if (count) {
     ++stats_.corrections;
     stats_.observations_used += static_cast<std::uint64_t>(r.used > 0 ? r.used : n);
-    if (dof_hint > 0 && std::isfinite(nis_hint)) {
-      stats_.nis_sum += nis_hint;
-      stats_.nis_dof += static_cast<std::uint64_t>(dof_hint);
+    if (assoc && assoc->dof > 0 && std::isfinite(assoc->nis)) {
+      stats_.nis_sum += assoc->nis;
+      stats_.nis_dof += static_cast<std::uint64_t>(assoc->dof);
     }
   }
   log_obs(t, obs, n, source);
@@ -518,8 +520,6 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
 std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   const bool count = !e.seen;
   arrival_t_ = e.arrival_t;
-  removed_d2_ = 0.0;
-  removed_dof_ = 0;
   if (calib_on_) est_->set_exposure(e.offset_used, gyro);
   if (!count) ++stats_.camera_reapplied;
   std::uint32_t flags = 0;
@@ -535,7 +535,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
     const Identification id = identify(e.b);
     if (id.ok && id.n_obs > 0) {
       if (count) ++stats_.identifications;
-      if (apply_correction(id.obs.data(), id.n_obs, t, CorrectionSource::Identification, &flags, count, 0.0, 0)) {
+      if (apply_correction(id.obs.data(), id.n_obs, t, CorrectionSource::Identification, &flags, count)) {
         log_health(e, kId, FrameOutcome::Applied, id.n_obs, nullptr);
         return flags;
       }
@@ -567,9 +567,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       stats_.nis_removed += static_cast<std::uint64_t>(a.nis_removed);
     }
     if (a.n > 0) {
-      removed_d2_ = a.removed_d2;
-      removed_dof_ = 2 * a.nis_removed;
-      if (apply_correction(a.obs.data(), a.n, t, CorrectionSource::Tracking, &flags, count, a.nis, a.dof)) {
+      if (apply_correction(a.obs.data(), a.n, t, CorrectionSource::Tracking, &flags, count, &a)) {
         log_health(e, CorrectionSource::Tracking, FrameOutcome::Applied, a.n, &a);
         return flags;
       }
@@ -633,7 +631,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   }
   if (count) ++stats_.identifications;
   if (!diverged_ && !hold_reason_ && consistent_with_prediction(id)) {
-    if (apply_correction(id.obs.data(), id.n_obs, t, CorrectionSource::Identification, &flags, count, 0.0, 0)) {
+    if (apply_correction(id.obs.data(), id.n_obs, t, CorrectionSource::Identification, &flags, count)) {
       log_health(e, kId, FrameOutcome::Applied, id.n_obs, nullptr);
       if (count) ++stats_.reacquisitions;
       return flags;

@@ -240,9 +240,11 @@ class Tracker {
   }
 
   /// Applies one correction with the given observations; returns whether it
-  /// took. A non-finite result is rolled back.
+  /// took. A non-finite result is rolled back. assoc: the association that
+  /// chose them while tracking (its NIS feeds the statistics and the NIS
+  /// window), nullptr for an identification.
   bool apply_correction(const MarkerObs* obs, int n, double t, CorrectionSource source, std::uint32_t* flags, bool count,
-                        double nis_hint, int dof_hint);
+                        const AssociationResult* assoc = nullptr);
 
   /// One camera frame at est_->time() == e.b.t (or before initialisation).
   std::uint32_t process_camera(CamEvent& e, const Vec3& gyro);
@@ -373,10 +375,8 @@ class Tracker {
   double arrival_t_ = 0.0;  // of the camera frame being processed
   int nis_fail_run_ = 0;
   track::NisWindow nis_window_;  // the NIS test over the last frames
-  double removed_d2_ = 0.0;      // the frame's NIS-removed pairs, for the window
   double inconsistent_since_ = 0.0;  // the window failing since (maybe_warn)
   bool warned_inconsistent_ = false;
-  int removed_dof_ = 0;
   bool lost_ = false, diverged_ = false;
   NavState last_good_;
   double last_saturated_t_ = -std::numeric_limits<double>::infinity();
