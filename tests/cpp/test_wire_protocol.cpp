@@ -839,18 +839,15 @@ TEST(WireDecoder, ForwardJumpAfterAGapWaitsOneFrame) {
   want.push_back(b.expect[52]);
   Decoder dec(2);
   std::vector<Frame> got;
-  std::size_t seen_after_jump = 0;
   const Bytes& bytes = b.bytes();
-  // Fed frame by frame: the jumped frame comes out with the next IMU frame.
-  std::size_t off = 0;
+  // Fed in three pieces: the frames before the gap, the jumped one (held),
+  // then the CAMERA and the next IMU frame, which releases it.
   const std::size_t imu_len = 24, cam_len = 52;
   auto push = [&](const Frame& f) { got.push_back(f); };
   dec.feed(bytes.data(), 50 * imu_len, push);
-  off = 50 * imu_len;
-  dec.feed(bytes.data() + off, imu_len, push);
-  off += imu_len;
-  seen_after_jump = got.size();
-  dec.feed(bytes.data() + off, cam_len + imu_len, push);
+  dec.feed(bytes.data() + 50 * imu_len, imu_len, push);
+  const std::size_t seen_after_jump = got.size();
+  dec.feed(bytes.data() + 51 * imu_len, cam_len + imu_len, push);
   dec.finish(push);
   EXPECT_EQ(seen_after_jump, 50u);  // held
   EXPECT_TRUE(same_frames(got, want));

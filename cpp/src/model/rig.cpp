@@ -310,11 +310,9 @@ Rig Rig::from_json(const json& j, const std::string& where) {
       const json& v = rig_need(c, dim, where, key);
       const std::string k = key + "." + dim;
       // 1024.0 is an integer too (tools that write every number as a float).
-      const bool integral = v.is_number_integer() || (v.is_number_float() && std::isfinite(v.get<double>()) &&
-                                                       v.get<double>() == std::floor(v.get<double>()));
-      if (!integral) rig_fail(where, k, "must be a positive integer, got " + rig_show(v));
-      const double x = v.get<double>();
-      if (x < 1.0) rig_fail(where, k, "must be a positive integer, got " + rig_show(v));
+      const double x = v.is_number() ? v.get<double>() : 0.0;
+      const bool integral = v.is_number_integer() || (v.is_number_float() && std::isfinite(x) && x == std::floor(x));
+      if (!integral || x < 1.0) rig_fail(where, k, "must be a positive integer, got " + rig_show(v));
       rig_check_range(x, where, k, 1.0, L::max_image_size, "px");
       (std::string(dim) == "width" ? cam.width : cam.height) = static_cast<int>(x);
     }
