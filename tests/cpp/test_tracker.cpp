@@ -152,6 +152,37 @@ TEST(Association, DropsAmbiguousPairs) {
   for (int k = 0; k < r.n; ++k) EXPECT_FALSE(r.obs[k].marker == 0 && r.obs[k].camera == 0);
 }
 
+TEST(Association, NearMissesAreTheBlobsJustOutsideTheGates) {
+  // Marker 0's blob in camera 0 moved 4 px (σ of S ≈ 0.5 px: d² ≈ 60, outside
+  // the gate, inside near_chi2), marker 1's in camera 1 moved 40 px (beyond
+  // it), marker 2's in camera 0 hidden with a reflection 300 px away.
+  const Rig rig = sim::default_rig();
+  OpticalOnly est(rig, FilterConfig::from_rig(rig));
+  est.initialize(test_pose(), small_P(1e-5, 1e-5), 0.0);
+  const BlobSet truth = predicted_blobs(est, rig, 0.0);
+  BlobSet b;
+  b.t = 0.0;
+  int k0 = -1;
+  for (int k = 0; k < truth.n; ++k) {
+    const int c = truth.blobs[k].camera;
+    Vec2 y;
+    int marker = -1;
+    for (int i = 0; i < rig.n_markers() && marker < 0; ++i)
+      if (est.predict_observation(i, c, &y, nullptr) && (y - truth.blobs[k].px).norm() < 1e-9) marker = i;
+    Vec2 px = truth.blobs[k].px;
+    if (marker == 0 && c == 0) px += Vec2(4.0, 0.0), k0 = k;
+    if (marker == 1 && c == 1) px += Vec2(0.0, 40.0);
+    if (marker == 2 && c == 0) px = Vec2(px.x() < 500 ? px.x() + 300 : px.x() - 300, px.y());
+    b.push(c, px);
+  }
+  ASSERT_GE(k0, 0);
+  Associator a;
+  const AssociationResult r = a.associate(est, rig, b, 0.5);
+  EXPECT_EQ(r.n, 3);
+  EXPECT_EQ(r.near_missed, 1);
+  EXPECT_DOUBLE_EQ(r.near_d2, 2.0 * a.options().gate_chi2);  // d² ≈ 60, counted at 2·gate
+}
+
 TEST(Association, BatchNisRejectsAConsistentOffset) {
   // Every blob 1.6 px off in the same direction: each passes the χ²(2) gate
   // (d² ≈ 10), together they do not.
@@ -916,11 +947,12 @@ TEST(PoseStatus, RigRangeMarksFourteenBitSaturation) {
   EXPECT_TRUE(to_imu_sample(f, rig.imu).saturated);
 }
 
-TEST(PoseStatus, DivergenceHoldsTheLastGoodPose) {
+TEST(PoseStatus, BlobsNoRigidPoseExplainsAreRejectedNotADivergence) {
   // 1.5 s of blobs that no rigid pose explains (camera 0's shifted 40 px
-  // down, camera 1's 40 px up: off the epipolar lines): frame after frame
-  // nothing falls in a gate, the tracker declares a divergence and must hold
-  // the last good pose.
+  // down, camera 1's 40 px up: off the epipolar lines). They are not the
+  // tool: rejected, so the IMU carries the pose, COASTING up to the coast
+  // limit and INVALID beyond it (tracker-cli.md), never OK, and no
+  // divergence is declared on them.
   const sim::ScenarioOutput sc = sim::run_scenario(rail(16.0, 5));
   std::vector<Frame> frames = frames_of(sc);
   for (Frame& f : frames) {
@@ -930,6 +962,47 @@ TEST(PoseStatus, DivergenceHoldsTheLastGoodPose) {
       RawBlob& b = f.camera.blobs[static_cast<std::size_t>(s)];
       if (b.empty()) continue;
       b.y = static_cast<std::uint16_t>(s < f.camera.slots ? std::min(b.y + 40 * 16, 760 * 16) : std::max(b.y - 40 * 16, 16));
+    }
+  }
+  const TrackRun r = run_frames(sc, frames, TrackerOptions{});
+  ASSERT_TRUE(all_finite(r));
+  double worst_ok = 0.0;
+  (void)count_status(r, sc, 0.0, 1e9, &worst_ok);
+  const StatusCount coasting = count_status(r, sc, 6.1, 6.45);  // within the 0.5 s coast limit
+  const StatusCount beyond = count_status(r, sc, 6.55, 7.5);
+  const StatusCount after = count_status(r, sc, 10.0, 16.0);
+  std::printf("[status rejected blobs] coasting %zu/%zu, beyond the limit invalid %zu/%zu; divergences %llu; "
+              "worst OK pose %.2f mm; after %zu/%zu OK\n",
+              coasting.coasting, coasting.n(), beyond.invalid, beyond.n(),
+              static_cast<unsigned long long>(r.stats.divergences), worst_ok * 1e3, after.ok, after.n());
+  EXPECT_EQ(coasting.coasting, coasting.n());
+  EXPECT_EQ(beyond.invalid, beyond.n());
+  EXPECT_EQ(count_status(r, sc, 6.1, 7.5).ok, 0u);  // OK up to two camera periods after the last accepted frame
+  EXPECT_EQ(r.stats.divergences, 0u);
+  EXPECT_LT(worst_ok, 5e-3);
+  EXPECT_GE(after.ok, after.n() * 98 / 100);
+}
+
+TEST(PoseStatus, DivergenceHoldsTheLastGoodPose) {
+  // 1.5 s of the tool's blobs 12 px noisy per coordinate (the rig says 0.5):
+  // most fall just outside the gates (near misses, which fail the NIS window
+  // with the few pairs inside), frame after frame nothing explains the blobs,
+  // the tracker declares a divergence and must hold the last good pose; no
+  // pose the pairs inside the gates pulled away is OK.
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(16.0, 5));
+  std::vector<Frame> frames = frames_of(sc);
+  std::mt19937_64 g(5);
+  std::normal_distribution<double> n(0.0, 12.0 * 16.0);
+  for (Frame& f : frames) {
+    const double t = f.t - sc.t_start;
+    if (f.type != FrameType::Camera || t < 6.0 || t > 7.5) continue;
+    for (int s = 0; s < 2 * f.camera.slots; ++s) {
+      RawBlob& b = f.camera.blobs[static_cast<std::size_t>(s)];
+      if (b.empty()) continue;
+      const double dx = n(g);
+      const double dy = n(g);
+      b.x = static_cast<std::uint16_t>(std::clamp(b.x + dx, 16.0, 1000.0 * 16));
+      b.y = static_cast<std::uint16_t>(std::clamp(b.y + dy, 16.0, 760.0 * 16));
     }
   }
   const TrackRun r = run_frames(sc, frames, TrackerOptions{});
@@ -954,6 +1027,37 @@ TEST(PoseStatus, DivergenceHoldsTheLastGoodPose) {
   EXPECT_LT(worst, 0.3);  // held where it was last verified: the rail moves ≤ 0.3 m
   EXPECT_LT(worst_ok, 5e-3);
   EXPECT_GE(after.ok, after.n() * 98 / 100);
+}
+
+TEST(PoseStatus, MarkersHiddenAmongReflectionsIsCoasting) {
+  // All markers hidden for 0.4 s while reflections (three spurious blobs per
+  // camera and frame on average) stay in view: the blobs do not form the
+  // tool, so they are rejected and the pose coasts on the IMU (tracker-cli.md:
+  // "markers hidden, out of view or rejected"), with no divergence, and is
+  // OK again once the markers are back.
+  sim::ScenarioConfig c = rail(12.0, 3);
+  c.spurious_rate = 3.0;
+  c.occlusions.push_back(sim::Occlusion{6.0, 6.4});
+  const sim::ScenarioOutput sc = sim::run_scenario(c);
+  const TrackRun r = run(sc);
+  ASSERT_TRUE(all_finite(r));
+  double worst_ok = 0.0, worst_hidden = 0.0;
+  (void)count_status(r, sc, 0.0, 1e9, &worst_ok);
+  for (std::size_t k = 0; k < r.est.size(); ++k) {
+    const double t = r.est[k].t - sc.t_start;
+    if (t > 6.0 && t < 6.4) worst_hidden = std::max(worst_hidden, (r.est[k].p - sc.p[r.idx[k]]).norm());
+  }
+  const StatusCount hidden = count_status(r, sc, 6.1, 6.4);
+  const StatusCount after = count_status(r, sc, 7.0, 12.0);
+  std::printf("[status hidden among reflections] coasting %zu/%zu, worst %.1f mm; divergences %llu; after %zu/%zu OK, "
+              "worst OK pose %.2f mm\n",
+              hidden.coasting, hidden.n(), worst_hidden * 1e3, static_cast<unsigned long long>(r.stats.divergences),
+              after.ok, after.n(), worst_ok * 1e3);
+  EXPECT_EQ(hidden.coasting, hidden.n());
+  EXPECT_EQ(r.stats.divergences, 0u);
+  EXPECT_LT(worst_hidden, 0.02);
+  EXPECT_GE(after.ok, after.n() * 98 / 100);
+  EXPECT_LT(worst_ok, 5e-3);
 }
 
 TEST(PoseStatus, ForwardClockJumpHoldsAndReinitialises) {

@@ -194,6 +194,15 @@ AssociationResult Associator::associate(const Estimator& est, const Rig& rig, co
         if (d2_[r2][k] - d2_[r][k] < mg) drop[a] = true;
       }
     }
+    for (int r = 0; r < rows; ++r) {
+      if (row_assigned(r) >= 0) continue;
+      double nearest = opt_.near_chi2;
+      for (int k = 0; k < cols; ++k)
+        if (col_owner[k] < 0) nearest = std::min(nearest, d2_[r][k]);
+      if (nearest >= opt_.near_chi2) continue;
+      ++res.near_missed;
+      res.near_d2 += std::min(nearest, 2.0 * g);
+    }
     for (int a = 0; a < na; ++a) {
       if (drop[a]) {
         ++res.ambiguous;

@@ -499,11 +499,7 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   // The NIS window counts from convergence on: before it the covariance is
   // wide and the innovations look small whatever the blobs' noise.
   if (converged_ && !was_converged) nis_window_.clear();
-  // The pairs the batch test removed count too: with blobs noisier than the
-  // rig says, the kept ones alone look consistent.
-  if (assoc)
-    nis_window_.push(assoc->nis + assoc->removed_d2, assoc->dof + 2 * assoc->nis_removed, opt_.window_nis_prob,
-                     chi2_quantile);
+  if (assoc) push_window(*assoc);
   *flags |= kCorrected;
   if (count) {
     ++stats_.corrections;
@@ -515,6 +511,15 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   }
   log_obs(t, obs, n, source);
   return true;
+}
+
+void Tracker::push_window(const AssociationResult& a) {
+  // The pairs the batch test removed count too, and the near misses: with
+  // blobs noisier than the rig says, the kept ones alone look consistent.
+  // (Only frames with kept pairs: without them the prediction may have grown
+  // wide enough for a reflection to be a near miss of a hidden marker.)
+  nis_window_.push(a.nis + a.removed_d2 + a.near_d2, a.dof + 2 * (a.nis_removed + a.near_missed),
+                   opt_.window_nis_prob, chi2_quantile);
 }
 
 std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
@@ -573,6 +578,12 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       }
       log_health(e, CorrectionSource::Tracking, FrameOutcome::Refused, a.n, &a);
     }
+    // Unexplained blobs that do not form the tool either (reflections while
+    // the markers are hidden) are rejected blobs, not evidence against a
+    // track that was consistent so far: it coasts (tracker-cli.md, COASTING),
+    // and a prediction that did run away is caught by lost_after_s. After a
+    // failed test they count, as before.
+    bool tool_seen = false;
     if (unexplained) {
       // The blobs may still identify the tool. When they do, uniquely (or,
       // for a symmetric layout, one candidate has the predicted attitude,
@@ -585,7 +596,8 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
         const int c = candidate_by_attitude(id);
         if (c >= 0) id = candidate_identification(id, c);
       }
-      if (id.ok && id.n_obs > 0 && cameras_seen(id.obs.data(), id.n_obs) >= 2 && !consistent_with_prediction(id)) {
+      const bool unique = id.ok && id.n_obs > 0 && cameras_seen(id.obs.data(), id.n_obs) >= 2;
+      if (unique && !consistent_with_prediction(id)) {
         initialise_from(id, t, t - anchor_t_ > 2.0 && biases_plausible(), &flags);
         log_health(e, kId, FrameOutcome::Reinitialised, id.n_obs, nullptr);
         if (count) {
@@ -596,11 +608,15 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
         flags |= kReinitialised;
         return flags;
       }
+      // The tool without the priors (the LEDs facing the cameras, gravity
+      // from the accelerometer), which a runaway prediction or a shock
+      // may be what breaks.
+      tool_seen = unique || id.ambiguous || tool_in(e.b);
     }
     if (a.n == 0)
       log_health(e, CorrectionSource::Tracking,
                  a.batch_rejected ? FrameOutcome::BatchRejected : FrameOutcome::NoAssociation, 0, &a);
-    if (a.batch_rejected || unexplained) {
+    if (a.batch_rejected || (unexplained && (tool_seen || nis_fail_run_ > 0 || nis_window_.excess))) {
       if (a.batch_rejected) flags |= kBatchRejected;
       if (count && a.batch_rejected) ++stats_.batches_rejected;
       if (++nis_fail_run_ >= opt_.max_nis_failures) {
@@ -894,9 +910,15 @@ bool Tracker::rest_update(const ImuSample& u, double* t_init) {
   return true;
 }
 
-Identification Tracker::identify(const BlobSet& b) const {
+bool Tracker::tool_in(const BlobSet& b) const {
+  const Identification id = identify(b, false);
+  return (id.ok && id.n_obs > 0 && cameras_seen(id.obs.data(), id.n_obs) >= 2) || id.ambiguous;
+}
+
+Identification Tracker::identify(const BlobSet& b, bool priors) const {
   IdentifyOptions io;
-  if (gravity_known_ && hist_.size() > 0) {
+  if (!priors) io.facing = FacingPrior::None;
+  if (priors && gravity_known_ && hist_.size() > 0) {
     Vec3 a = Vec3::Zero();
     int n = 0;
     for (int j = hist_.size() - 1; j >= 0 && n < 8; --j) {

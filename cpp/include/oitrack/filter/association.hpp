@@ -50,6 +50,11 @@ struct AssociationOptions {
   double ambiguity_margin = 8.0;  // drop pairs an alternative arrangement explains within this Δd²
   double batch_prob = 0.999;      // batch NIS test probability
   double image_margin_px = 20.0;  // predictions further outside the image are not looked for
+  // A near miss: a marker left without a blob while a free blob lies within
+  // this d² of it (20σ): the tool's blob just outside the gate (blobs noisier
+  // than the rig says), seldom a reflection (it must fall that close to a
+  // hidden marker). The tracker's NIS window counts each at min(d², 2·gate).
+  double near_chi2 = 400.0;
 };
 
 constexpr int kMaxAssociated = static_cast<int>(kMaxBlobs);
@@ -65,6 +70,8 @@ struct AssociationResult {
   int nis_removed = 0;      // pairs removed by the batch NIS test
   double removed_d2 = 0.0;  // Σ of their individual distances (the tracker's NIS window counts them)
   int blobs_rejected = 0;   // blobs not used (spurious, out of gate, ambiguous, NIS-removed)
+  int near_missed = 0;      // near misses (AssociationOptions::near_chi2)
+  double near_d2 = 0.0;     // Σ of their d², each at most 2·gate_chi2
   double nis = 0.0;         // batch NIS of the kept set
   int dof = 0;              // 2·n
   bool batch_rejected = false;  // there were pairs but no consistent subset

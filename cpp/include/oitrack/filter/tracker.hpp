@@ -61,9 +61,12 @@
 //     takes the fastest jump of the last max_nis_failures camera periods
 //     above shock_hindsight_jerk for one in hindsight: rewound, re-applied.
 //   * Divergence: max_nis_failures consecutive camera frames whose batch NIS
-//     fails or whose blobs (≥ 3) all fall outside the gates, a non-finite
-//     state or covariance, or σ_p > diverge_sigma_p / σ_v > diverge_sigma_v:
-//     the pose is held at the last finite value with v = 0 and a reset
+//     fails or whose blobs (≥ 3) all fall outside the gates while forming
+//     the tool (tool_in) or after a failed NIS test (blobs that are not the
+//     tool, reflections while the markers are hidden, are rejected: the
+//     track coasts), a non-finite state or covariance, or σ_p >
+//     diverge_sigma_p / σ_v > diverge_sigma_v: the pose is held at the last
+//     finite value with v = 0 and a reset
 //     covariance, flagged kDiverged, and the next identified frame
 //     re-initialises. A non-finite pose is never output.
 //
@@ -287,7 +290,14 @@ class Tracker {
   /// when the unit is near rest (|a_m| ≈ g): it tells apart labelings that a
   /// symmetric marker layout leaves to the optics alone (e.g. the 120°
   /// rotations of an equilateral triangle whose plane is not horizontal).
-  Identification identify(const BlobSet& b) const;
+  /// priors false: without the facing and gravity priors (tool_in).
+  Identification identify(const BlobSet& b, bool priors = true) const;
+  /// Whether the blobs form the tool anywhere, in two cameras (uniquely or
+  /// not), without the priors: blobs that do not are no evidence against
+  /// the state (reflections while the markers are hidden).
+  bool tool_in(const BlobSet& b) const;
+  /// A tracking frame into the NIS window (nis_window_).
+  void push_window(const AssociationResult& a);
 
   /// The pose block of P within the bounds of a verified pose.
   bool pose_sigma_ok() const {
