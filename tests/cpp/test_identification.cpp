@@ -224,6 +224,40 @@ TEST(Identification, OneMarkerHiddenInOneCamera) {
   EXPECT_EQ(st.ok, 0);
 }
 
+TEST(Identification, TwoMarkersOfTheToolAreAMarkerPairReflectionsAreNot) {
+  // One marker hidden in one camera: no pose, but the two markers seen by
+  // both cameras triangulate as far apart as two markers (marker_pair), which
+  // tells the tracker that the tool is in view. Blobs anywhere in the images
+  // (reflections) almost never do.
+  const Rig rig = with_gravity(toed_in_rig());
+  std::mt19937 rng(41);
+  SceneOptions so;
+  so.hide_one = true;
+  so.max_spurious = 2;
+  int pair = 0, n = 0;
+  for (int t = 0; t < 400; ++t) {
+    Scene s;
+    if (!make_scene(rig, rng, so, &s)) continue;
+    ++n;
+    const Identification id = identify_markers(rig, s.blobs, so.noise);
+    EXPECT_FALSE(id.ok);
+    pair += id.marker_pair;
+  }
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  int spurious_pair = 0;
+  const int trials = 1000;
+  for (int t = 0; t < trials; ++t) {
+    BlobSet b;
+    for (int c = 0; c < 2; ++c)
+      for (int k = 0; k < 4; ++k) b.push(c, fixtures::draws<2>(u, rng).cwiseProduct(Vec2(1023.0, 767.0)));
+    spurious_pair += identify_markers(rig, b, 0.5).marker_pair;
+  }
+  std::printf("[marker pair] two markers of the tool: %d of %d; four random blobs per camera: %d of %d\n", pair, n,
+              spurious_pair, trials);
+  EXPECT_GE(pair * 100, n * 95);
+  EXPECT_LE(spurious_pair * 100, trials * 2);
+}
+
 TEST(Identification, FourMarkersOneHiddenUsesTheSingleCameraBlob) {
   const Rig rig =
       with_gravity(toed_in_rig(10.0, {{0.06, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.03, -0.05, 0.02}, {0.01, 0.02, 0.06}}));

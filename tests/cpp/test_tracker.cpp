@@ -1436,6 +1436,47 @@ TEST(PoseStatus, PredictionFailureReinitialisesAtOnce) {
   EXPECT_GE(c.ok * 100, c.n() * 99);
 }
 
+TEST(PoseStatus, PredictionFailureWithOneMarkerHiddenIsNotCoasting) {
+  // The accelerometer error of PredictionFailureReinitialisesAtOnce while
+  // marker 2 is hidden (5.9–7 s): two markers are too few to identify the
+  // tool, but their blobs triangulate as far apart as two of its markers
+  // (Identification::marker_pair), so the unexplained frames count against
+  // the prediction: INVALID from the first one and a divergence (pose held),
+  // never COASTING away on the IMU's error. OK again once the third marker
+  // is back and the new track has converged.
+  sim::ScenarioConfig cfg = rail(14.0, 31);
+  cfg.occlusions.push_back(sim::Occlusion{5.9, 7.0, 1u << 2});
+  const sim::ScenarioOutput sc = sim::run_scenario(cfg);
+  std::vector<Frame> frames = frames_of(sc);
+  const double scale = sc.rig.imu.accel_scale;
+  for (Frame& f : frames) {
+    const double t = f.t - sc.t_start;
+    if (f.type != FrameType::Imu || t < 6.0 || t > 6.16) continue;
+    const double ramp = std::min({1.0, (t - 6.0) / 0.02, (6.16 - t) / 0.02});
+    f.imu.accel[0] = static_cast<std::int16_t>(std::clamp(f.imu.accel[0] + ramp * 30.0 / scale, -32000.0, 32000.0));
+  }
+  const TrackRun r = run_frames(sc, frames, TrackerOptions{});
+  ASSERT_TRUE(all_finite(r));
+  double worst_trusted = 0.0, worst_held = 0.0;
+  for (std::size_t k = 0; k < r.est.size(); ++k) {
+    const double t = r.est[k].t - sc.t_start;
+    const double err = (r.est[k].p - sc.p[r.idx[k]]).norm();
+    if (t >= 6.08 && r.est[k].status != PoseStatus::Invalid) worst_trusted = std::max(worst_trusted, err);
+    if (r.est[k].reasons & status_reason::kDiverged) worst_held = std::max(worst_held, err);
+  }
+  const StatusCount during = count_status(r, sc, 6.08, 7.0);
+  const StatusCount after = count_status(r, sc, 8.0, 14.0);
+  std::printf("[prediction failure, marker hidden] 6.08–7 s: INVALID %zu/%zu; worst OK or COASTING pose from 6.08 s "
+              "%.2f mm; held pose %.1f mm off at most; divergences %llu; after 8 s OK %zu/%zu\n",
+              during.invalid, during.n(), worst_trusted * 1e3, worst_held * 1e3,
+              static_cast<unsigned long long>(r.stats.divergences), after.ok, after.n());
+  EXPECT_EQ(during.invalid, during.n());
+  EXPECT_LT(worst_trusted, 5e-3);
+  EXPECT_GE(r.stats.divergences, 1u);
+  EXPECT_LT(worst_held, 0.1);
+  EXPECT_GE(after.ok * 100, after.n() * 99);
+}
+
 TEST(PoseStatus, BlobsNoisierThanTheRigSaysAreNeverOk) {
   // The rig says pixel_noise 0.5 px; the blobs have 1 or 2 px. Each frame,
   // once the gates and the NIS removal have dropped its worst pairs, passes

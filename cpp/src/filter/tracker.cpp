@@ -912,7 +912,7 @@ bool Tracker::rest_update(const ImuSample& u, double* t_init) {
 
 bool Tracker::tool_in(const BlobSet& b) const {
   const Identification id = identify(b, false);
-  return (id.ok && id.n_obs > 0 && cameras_seen(id.obs.data(), id.n_obs) >= 2) || id.ambiguous;
+  return (id.ok && id.n_obs > 0 && cameras_seen(id.obs.data(), id.n_obs) >= 2) || id.ambiguous || id.marker_pair;
 }
 
 Identification Tracker::identify(const BlobSet& b, bool priors) const {

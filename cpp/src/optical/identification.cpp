@@ -594,7 +594,7 @@ Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pix
       }
     }
   out.overflow = S.overflow;
-  if (S.ncand < opt.min_triangulated) return out;
+  if (S.ncand < 2) return out;
 
   // Which rig distances each candidate pair can have: D is compatible when
   // the nearest (X_i', X_j') with ‖X_i' − X_j'‖ = D is within geometry_sigma
@@ -616,6 +616,23 @@ Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pix
     for (int j = 0; j < nm; ++j)
       S.D[static_cast<std::size_t>(i * kMaxMarkers + j)] =
           (rig.markers[static_cast<std::size_t>(i)] - rig.markers[static_cast<std::size_t>(j)]).norm();
+  // Two blob-disjoint candidates as far apart as two markers: the tool, at
+  // least partly, whatever the labeling (too few markers for a pose maybe).
+  for (int a = 0; a < S.ncand && !out.marker_pair; ++a)
+    for (int b = 0; b < a && !out.marker_pair; ++b) {
+      const detail::IdCandidate &ca = S.cand[static_cast<std::size_t>(a)], &cb = S.cand[static_cast<std::size_t>(b)];
+      if (ca.blob_a == cb.blob_a || ca.blob_a == cb.blob_b || ca.blob_b == cb.blob_a || ca.blob_b == cb.blob_b) continue;
+      const std::size_t ab = static_cast<std::size_t>(a * detail::kMaxIdCandidates + b);
+      for (int i = 0; i < nm && !out.marker_pair; ++i)
+        for (int j = 0; j < i; ++j) {
+          const double d = S.D[static_cast<std::size_t>(i * kMaxMarkers + j)];
+          if (d >= S.dlo[ab] && d <= S.dhi[ab]) {
+            out.marker_pair = true;
+            break;
+          }
+        }
+    }
+  if (S.ncand < opt.min_triangulated) return out;
 
   // Priors.
   S.centroid_B = Vec3::Zero();

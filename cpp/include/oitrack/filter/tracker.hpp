@@ -293,8 +293,9 @@ class Tracker {
   /// priors false: without the facing and gravity priors (tool_in).
   Identification identify(const BlobSet& b, bool priors = true) const;
   /// Whether the blobs form the tool anywhere, in two cameras (uniquely or
-  /// not), without the priors: blobs that do not are no evidence against
-  /// the state (reflections while the markers are hidden).
+  /// not, or two of its markers: Identification::marker_pair), without the
+  /// priors: blobs that do not are no evidence against the state
+  /// (reflections while the markers are hidden).
   bool tool_in(const BlobSet& b) const;
   /// A tracking frame into the NIS window (nis_window_).
   void push_window(const AssociationResult& a);

@@ -147,6 +147,10 @@ struct Identification {
   double score_margin = 0.0;  // score gap from the best to the next distinct acceptable pose (inf: none)
   double chi2 = 0.0;          // Σ r²/σ_eff² of the result
   bool overflow = false;      // the search was cut short (max_seeds or a table full): ok = false
+  // Two blob-disjoint epipolar pairs triangulate as far apart as two of the
+  // markers (within the pruning's tolerance): the tool is likely in view,
+  // if only partly, whether or not a pose was found.
+  bool marker_pair = false;
   // ok: n_candidates = 1 and candidates[0] is the pose above. ambiguous: the
   // distinct acceptable poses within ambiguity_margin of the best, best first
   // (at most kMaxPoseCandidates). Otherwise 0.
