@@ -34,6 +34,7 @@ Mat15 error_jacobian(const Estimator& est) {
 }
 
 Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(opt) {
+  window_quantile_.fill(-1.0);
   OITRACK_CHECK(rig.n_cameras() >= 2, "Tracker: the rig needs at least two cameras.");
   OITRACK_CHECK(rig.n_markers() >= 3, "Tracker: the rig needs at least three markers.");
   OITRACK_CHECK(std::isfinite(opt.history_s) && opt.history_s >= 0.0 && opt.history_s <= 10.0,
@@ -519,7 +520,12 @@ void Tracker::push_window(const AssociationResult& a) {
   // (Only frames with kept pairs: without them the prediction may have grown
   // wide enough for a reflection to be a near miss of a hidden marker.)
   nis_window_.push(a.nis + a.removed_d2 + a.near_d2, a.dof + 2 * (a.nis_removed + a.near_missed),
-                   opt_.window_nis_prob, chi2_quantile);
+                   opt_.window_nis_prob, [this](int k, double p) {
+                     if (k < 0 || k >= static_cast<int>(window_quantile_.size())) return chi2_quantile(k, p);
+                     double& q = window_quantile_[static_cast<std::size_t>(k)];
+                     if (q < 0.0) q = chi2_quantile(k, p);
+                     return q;
+                   });
 }
 
 std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {

@@ -386,6 +386,9 @@ class Tracker {
   double arrival_t_ = 0.0;  // of the camera frame being processed
   int nis_fail_run_ = 0;
   track::NisWindow nis_window_;  // the NIS test over the last frames
+  // χ²(k) at window_nis_prob by k, filled as needed (< 0: not yet): the
+  // window tests every camera frame, and the quantile is a Newton search.
+  std::array<double, 2048> window_quantile_{};
   double inconsistent_since_ = 0.0;  // the window failing since (maybe_warn)
   bool warned_inconsistent_ = false;
   bool lost_ = false, diverged_ = false;
