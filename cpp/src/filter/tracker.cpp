@@ -584,11 +584,11 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       }
       log_health(e, CorrectionSource::Tracking, FrameOutcome::Refused, a.n, &a);
     }
-    // Unexplained blobs that do not form the tool either (reflections while
-    // the markers are hidden) are rejected blobs, not evidence against a
-    // track that was consistent so far: it coasts (tracker-cli.md, COASTING),
-    // and a prediction that did run away is caught by lost_after_s. After a
-    // failed test they count, as before.
+    // Unexplained blobs that do not form the tool, not even two of its
+    // markers (reflections while the markers are hidden), are rejected
+    // blobs, not evidence against a track that was consistent so far: it
+    // coasts (tracker-cli.md, COASTING) until lost_after_s. After a failed
+    // test they count.
     bool tool_seen = false;
     if (unexplained) {
       // The blobs may still identify the tool. When they do, uniquely (or,
@@ -614,9 +614,8 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
         flags |= kReinitialised;
         return flags;
       }
-      // The tool without the priors (the LEDs facing the cameras, gravity
-      // from the accelerometer), which a runaway prediction or a shock
-      // may be what breaks.
+      // Without the priors (the LEDs facing the cameras, gravity from the
+      // accelerometer: what a runaway prediction or a shock may break).
       tool_seen = unique || id.ambiguous || tool_in(e.b);
     }
     if (a.n == 0)

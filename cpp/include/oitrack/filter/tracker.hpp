@@ -66,9 +66,9 @@
 //     tool, reflections while the markers are hidden, are rejected: the
 //     track coasts), a non-finite state or covariance, or σ_p >
 //     diverge_sigma_p / σ_v > diverge_sigma_v: the pose is held at the last
-//     finite value with v = 0 and a reset
-//     covariance, flagged kDiverged, and the next identified frame
-//     re-initialises. A non-finite pose is never output.
+//     finite value with v = 0 and a reset covariance, flagged kDiverged, and
+//     the next identified frame re-initialises. A non-finite pose is never
+//     output.
 //
 // Pose status: decided causally for every pose from the track's own state,
 // by the rules in filter/pose_status.hpp.
