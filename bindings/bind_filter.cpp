@@ -206,7 +206,7 @@ struct FilterHealthColumns {
   // One row per camera frame processed while initialised.
   py::array_t<double> t, nis, nis_threshold;
   py::array_t<std::uint8_t> source, outcome;
-  py::array_t<std::int32_t> blobs, predicted, assigned, kept, ambiguous, nis_removed, blobs_rejected, dof;
+  py::array_t<std::int32_t> blobs, predicted, assigned, kept, ambiguous, nis_removed, blobs_rejected, near_missed, dof;
   // One row per kept pair of a tracking correction.
   py::array_t<std::int32_t> innovation_frame, innovation_marker, innovation_camera;
   py::array_t<double> innovation, innovation_cov, innovation_d2;
@@ -217,7 +217,7 @@ FilterHealthColumns health_columns(const FilterHealthLog& log) {
   const std::size_t nf = log.frames.size(), ni = log.innovations.size();
   std::vector<double> t(nf), nis(nf), thr(nf);
   std::vector<std::uint8_t> src(nf), out(nf);
-  std::vector<std::int32_t> cnt[8];
+  std::vector<std::int32_t> cnt[9];
   for (auto& c : cnt) c.resize(nf);
   for (std::size_t k = 0; k < nf; ++k) {
     const CorrectionRecord& r = log.frames[k];
@@ -226,8 +226,9 @@ FilterHealthColumns health_columns(const FilterHealthLog& log) {
     thr[k] = r.nis_threshold;
     src[k] = static_cast<std::uint8_t>(r.source);
     out[k] = static_cast<std::uint8_t>(r.outcome);
-    const int v[8] = {r.blobs, r.predicted, r.assigned, r.kept, r.ambiguous, r.nis_removed, r.blobs_rejected, r.dof};
-    for (int j = 0; j < 8; ++j) cnt[j][k] = v[j];
+    const int v[9] = {r.blobs,     r.predicted,   r.assigned,       r.kept,        r.ambiguous,
+                      r.nis_removed, r.blobs_rejected, r.near_missed, r.dof};
+    for (int j = 0; j < 9; ++j) cnt[j][k] = v[j];
   }
   const auto F = static_cast<py::ssize_t>(nf);
   h.t = adopt(std::move(t), {F});
@@ -235,9 +236,9 @@ FilterHealthColumns health_columns(const FilterHealthLog& log) {
   h.nis_threshold = adopt(std::move(thr), {F});
   h.source = adopt(std::move(src), {F});
   h.outcome = adopt(std::move(out), {F});
-  py::array_t<std::int32_t>* dst[8] = {&h.blobs,     &h.predicted,   &h.assigned,       &h.kept,
-                                       &h.ambiguous, &h.nis_removed, &h.blobs_rejected, &h.dof};
-  for (int j = 0; j < 8; ++j) *dst[j] = adopt(std::move(cnt[j]), {F});
+  py::array_t<std::int32_t>* dst[9] = {&h.blobs,       &h.predicted,      &h.assigned,    &h.kept, &h.ambiguous,
+                                       &h.nis_removed, &h.blobs_rejected, &h.near_missed, &h.dof};
+  for (int j = 0; j < 9; ++j) *dst[j] = adopt(std::move(cnt[j]), {F});
   std::vector<std::int32_t> fr(ni), mk(ni), cam(ni);
   std::vector<double> nu(2 * ni), S(4 * ni), d2(ni);
   for (std::size_t k = 0; k < ni; ++k) {
@@ -353,6 +354,9 @@ void wrap_filter(py::module_& m) {
       .def_readonly("ambiguous", &FilterHealthColumns::ambiguous, "(f,) tracking: pairs dropped as ambiguous")
       .def_readonly("nis_removed", &FilterHealthColumns::nis_removed, "(f,) tracking: pairs the batch NIS test removed")
       .def_readonly("blobs_rejected", &FilterHealthColumns::blobs_rejected, "(f,) tracking: blobs not used")
+      .def_readonly("near_missed", &FilterHealthColumns::near_missed,
+                    "(f,) tracking: markers left without a blob while a free blob lies just outside the gate "
+                    "(d² < 400; the NIS window counts them)")
       .def_readonly("nis", &FilterHealthColumns::nis, "(f,) batch NIS of the kept pairs (NaN without)")
       .def_readonly("dof", &FilterHealthColumns::dof, "(f,) its degrees of freedom, 2 per kept pair")
       .def_readonly("nis_threshold", &FilterHealthColumns::nis_threshold, "(f,) the test's chi2(dof) at batch_prob")

@@ -2301,6 +2301,11 @@ class FilterHealth:
         (f,) observations in the correction
         """
     @property
+    def near_missed(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        (f,) tracking: markers left without a blob while a free blob lies just outside the gate (d² < 400; the NIS window counts them)
+        """
+    @property
     def nis(self) -> numpy.typing.NDArray[numpy.float64]:
         """
         (f,) batch NIS of the kept pairs (NaN without)

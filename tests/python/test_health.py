@@ -72,6 +72,8 @@ def test_a_consistent_filter_looks_consistent_and_an_overconfident_one_does_not(
     assert np.all(b.whitened_std > 1.1) and b.whitened_std.max() > s.whitened_std.max() + 0.15, b.whitened_std
     assert b.nis.inside < 0.8 < s.nis.inside
     assert b.batch_rejected > 0.05 > s.batch_rejected
+    # The blobs just outside the gates: near misses, which the NIS window counts.
+    assert b.near_missed > 0.5 and s.near_missed < 0.01, (b.near_missed, s.near_missed)
     assert int(np.sum(bad.health.outcome == FrameOutcome.BATCH_REJECTED)) == bad.stats.tracker.batches_rejected
 
 

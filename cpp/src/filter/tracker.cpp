@@ -685,6 +685,7 @@ void Tracker::log_health(const CamEvent& e, CorrectionSource source, FrameOutcom
     r.ambiguous = a->ambiguous;
     r.nis_removed = a->nis_removed;
     r.blobs_rejected = a->blobs_rejected;
+    r.near_missed = a->near_missed;
     if (a->n > 0) {
       r.nis = a->nis;
       r.dof = a->dof;

@@ -408,6 +408,7 @@ class HealthSummary:
     pairs: int                  # kept pairs with an innovation
     whitened_std: Array         # (2,) standard deviation of L⁻¹ν per image axis (1: consistent)
     whitened_mean: Array        # (2,)
+    near_missed: float = 0.0    # near misses per frame (a marker's blob just outside its gate)
 
 
 def health_rows(health: Any, t_min: float | None = None) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
@@ -437,8 +438,9 @@ def health_summary(health: Any, *, t_min: float | None = None) -> HealthSummary:
     w = whitened_innovations(np.asarray(health.innovation, float)[pk], np.asarray(health.innovation_cov, float)[pk])
     w = w[np.all(np.isfinite(w), axis=1)]
     nan2 = np.full(2, np.nan)
+    near = float(np.asarray(health.near_missed)[keep].mean()) if len(outcome) else float("nan")
     return HealthSummary(int(keep.sum()), outcomes, cons, rej, len(w),
-                         w.std(axis=0) if len(w) > 1 else nan2, w.mean(axis=0) if len(w) else nan2)
+                         w.std(axis=0) if len(w) > 1 else nan2, w.mean(axis=0) if len(w) else nan2, near)
 
 
 def state_errors(est: Any, truth: PoseLike, *, filter: str = "riekf") -> tuple[Array, NDArray[np.intp]]:

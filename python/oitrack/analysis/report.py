@@ -334,7 +334,8 @@ def _health_rows(s: metrics.HealthSummary) -> list[list[Any]]:
             ["frames whose batch failed the tracker's NIS test", s.batch_rejected, "≈ 1 − batch_prob"],
             ["whitened innovation σ (x, y)", np.array2string(s.whitened_std, precision=3), "1, 1"],
             ["whitened innovation mean (x, y)", np.array2string(s.whitened_mean, precision=3), "0, 0"],
-            ["kept pairs", s.pairs, ""]]
+            ["kept pairs", s.pairs, ""],
+            ["near misses per frame (a blob just outside its gate)", f"{s.near_missed:.4f}", "≈ 0.001 per marker predicted in an image"]]
 
 
 def _health_section(trajs: dict[str, Any], out: Path, data: dict[str, Any]) -> list[str]:
@@ -345,7 +346,8 @@ def _health_section(trajs: dict[str, Any], out: Path, data: dict[str, Any]) -> l
         data.setdefault("health", {})[n] = {
             "frames": s.frames, "outcomes": s.outcomes, "mean_nis_per_dof": s.nis.normalised,
             "nis_inside_95": s.nis.inside, "batch_rejected": s.batch_rejected, "pairs": s.pairs,
-            "whitened_std": s.whitened_std.tolist(), "whitened_mean": s.whitened_mean.tolist()}
+            "whitened_std": s.whitened_std.tolist(), "whitened_mean": s.whitened_mean.tolist(),
+            "near_missed_per_frame": s.near_missed}
     L: list[str] = []
     rs = summaries.get("riekf")
     if rs is not None:

@@ -47,6 +47,7 @@ struct CorrectionRecord {
   int ambiguous = 0;       // tracking: pairs dropped as ambiguous
   int nis_removed = 0;     // tracking: pairs removed by the batch NIS test
   int blobs_rejected = 0;  // tracking: blobs not used
+  int near_missed = 0;     // tracking: markers without a blob while one lies just outside the gate
   double nis = std::numeric_limits<double>::quiet_NaN();  // batch NIS of the kept pairs (tracking)
   int dof = 0;                                             // its degrees of freedom, 2 · kept
   double nis_threshold = std::numeric_limits<double>::quiet_NaN();  // χ²(dof) at batch_prob
