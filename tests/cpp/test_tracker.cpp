@@ -1394,6 +1394,20 @@ TEST(HypothesisBank, AtRestNothingIsDecided) {
   EXPECT_NE(msg.find("bank of pose hypotheses"), std::string::npos) << msg;
 }
 
+/// The scenario's frames with 0.16 s of a 30 m/s² accelerometer error on x
+/// from 6 s, ramping in and out over 20 ms (below shock_jerk).
+std::vector<Frame> with_accel_error(const sim::ScenarioOutput& sc) {
+  std::vector<Frame> frames = frames_of(sc);
+  const double scale = sc.rig.imu.accel_scale;
+  for (Frame& f : frames) {
+    const double t = f.t - sc.t_start;
+    if (f.type != FrameType::Imu || t < 6.0 || t > 6.16) continue;
+    const double ramp = std::min({1.0, (t - 6.0) / 0.02, (6.16 - t) / 0.02});
+    f.imu.accel[0] = static_cast<std::int16_t>(std::clamp(f.imu.accel[0] + ramp * 30.0 / scale, -32000.0, 32000.0));
+  }
+  return frames;
+}
+
 TEST(PoseStatus, PredictionFailureReinitialisesAtOnce) {
   // 0.16 s of a 30 m/s² accelerometer error that ramps in and out below the
   // shock threshold (a motion beyond the IMU's model): the prediction runs
@@ -1407,14 +1421,7 @@ TEST(PoseStatus, PredictionFailureReinitialisesAtOnce) {
   // track has converged and its innovations have passed the NIS test over
   // five frames (track::NisWindow).
   const sim::ScenarioOutput sc = sim::run_scenario(rail(14.0, 31));
-  std::vector<Frame> frames = frames_of(sc);
-  const double scale = sc.rig.imu.accel_scale;
-  for (Frame& f : frames) {
-    const double t = f.t - sc.t_start;
-    if (f.type != FrameType::Imu || t < 6.0 || t > 6.16) continue;
-    const double ramp = std::min({1.0, (t - 6.0) / 0.02, (6.16 - t) / 0.02});
-    f.imu.accel[0] = static_cast<std::int16_t>(std::clamp(f.imu.accel[0] + ramp * 30.0 / scale, -32000.0, 32000.0));
-  }
+  const std::vector<Frame> frames = with_accel_error(sc);
   const TrackRun r = run_frames(sc, frames, TrackerOptions{});
   double worst = 0.0, first_ok = std::nan("");
   for (std::size_t k = 0; k < r.est.size(); ++k) {
@@ -1447,14 +1454,7 @@ TEST(PoseStatus, PredictionFailureWithOneMarkerHiddenIsNotCoasting) {
   sim::ScenarioConfig cfg = rail(14.0, 31);
   cfg.occlusions.push_back(sim::Occlusion{5.9, 7.0, 1u << 2});
   const sim::ScenarioOutput sc = sim::run_scenario(cfg);
-  std::vector<Frame> frames = frames_of(sc);
-  const double scale = sc.rig.imu.accel_scale;
-  for (Frame& f : frames) {
-    const double t = f.t - sc.t_start;
-    if (f.type != FrameType::Imu || t < 6.0 || t > 6.16) continue;
-    const double ramp = std::min({1.0, (t - 6.0) / 0.02, (6.16 - t) / 0.02});
-    f.imu.accel[0] = static_cast<std::int16_t>(std::clamp(f.imu.accel[0] + ramp * 30.0 / scale, -32000.0, 32000.0));
-  }
+  const std::vector<Frame> frames = with_accel_error(sc);
   const TrackRun r = run_frames(sc, frames, TrackerOptions{});
   ASSERT_TRUE(all_finite(r));
   double worst_trusted = 0.0, worst_held = 0.0;
