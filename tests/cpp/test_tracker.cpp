@@ -947,6 +947,20 @@ TEST(PoseStatus, RigRangeMarksFourteenBitSaturation) {
   EXPECT_TRUE(to_imu_sample(f, rig.imu).saturated);
 }
 
+/// Applies edit(blob, camera 0?) to every blob of the CAMERA frames with
+/// t − t_start in [t0, t1] (two cameras).
+template <class Edit>
+void edit_blobs(std::vector<Frame>* frames, const sim::ScenarioOutput& sc, double t0, double t1, Edit&& edit) {
+  for (Frame& f : *frames) {
+    const double t = f.t - sc.t_start;
+    if (f.type != FrameType::Camera || t < t0 || t > t1) continue;
+    for (int s = 0; s < 2 * f.camera.slots; ++s) {
+      RawBlob& b = f.camera.blobs[static_cast<std::size_t>(s)];
+      if (!b.empty()) edit(b, s < f.camera.slots);
+    }
+  }
+}
+
 TEST(PoseStatus, BlobsNoRigidPoseExplainsAreRejectedNotADivergence) {
   // 1.5 s of blobs that no rigid pose explains (camera 0's shifted 40 px
   // down, camera 1's 40 px up: off the epipolar lines). They are not the
@@ -955,15 +969,9 @@ TEST(PoseStatus, BlobsNoRigidPoseExplainsAreRejectedNotADivergence) {
   // divergence is declared on them.
   const sim::ScenarioOutput sc = sim::run_scenario(rail(16.0, 5));
   std::vector<Frame> frames = frames_of(sc);
-  for (Frame& f : frames) {
-    const double t = f.t - sc.t_start;
-    if (f.type != FrameType::Camera || t < 6.0 || t > 7.5) continue;
-    for (int s = 0; s < 2 * f.camera.slots; ++s) {
-      RawBlob& b = f.camera.blobs[static_cast<std::size_t>(s)];
-      if (b.empty()) continue;
-      b.y = static_cast<std::uint16_t>(s < f.camera.slots ? std::min(b.y + 40 * 16, 760 * 16) : std::max(b.y - 40 * 16, 16));
-    }
-  }
+  edit_blobs(&frames, sc, 6.0, 7.5, [](RawBlob& b, bool camera0) {
+    b.y = static_cast<std::uint16_t>(camera0 ? std::min(b.y + 40 * 16, 760 * 16) : std::max(b.y - 40 * 16, 16));
+  });
   const TrackRun r = run_frames(sc, frames, TrackerOptions{});
   ASSERT_TRUE(all_finite(r));
   double worst_ok = 0.0;
@@ -993,18 +1001,12 @@ TEST(PoseStatus, DivergenceHoldsTheLastGoodPose) {
   std::vector<Frame> frames = frames_of(sc);
   std::mt19937_64 g(5);
   std::normal_distribution<double> n(0.0, 12.0 * 16.0);
-  for (Frame& f : frames) {
-    const double t = f.t - sc.t_start;
-    if (f.type != FrameType::Camera || t < 6.0 || t > 7.5) continue;
-    for (int s = 0; s < 2 * f.camera.slots; ++s) {
-      RawBlob& b = f.camera.blobs[static_cast<std::size_t>(s)];
-      if (b.empty()) continue;
-      const double dx = n(g);
-      const double dy = n(g);
-      b.x = static_cast<std::uint16_t>(std::clamp(b.x + dx, 16.0, 1000.0 * 16));
-      b.y = static_cast<std::uint16_t>(std::clamp(b.y + dy, 16.0, 760.0 * 16));
-    }
-  }
+  edit_blobs(&frames, sc, 6.0, 7.5, [&](RawBlob& b, bool) {
+    const double dx = n(g);
+    const double dy = n(g);
+    b.x = static_cast<std::uint16_t>(std::clamp(b.x + dx, 16.0, 1000.0 * 16));
+    b.y = static_cast<std::uint16_t>(std::clamp(b.y + dy, 16.0, 760.0 * 16));
+  });
   const TrackRun r = run_frames(sc, frames, TrackerOptions{});
   ASSERT_TRUE(all_finite(r));
   double worst_ok = 0.0, worst = 0.0;
