@@ -331,7 +331,7 @@ void wrap_filter(py::module_& m) {
                                 "What a camera frame did to the track (filter/filter_health.hpp).")
       .value("APPLIED", FrameOutcome::Applied, "the correction was applied")
       .value("BATCH_REJECTED", FrameOutcome::BatchRejected, "tracking: the kept pairs failed the batch NIS test")
-      .value("NO_ASSOCIATION", FrameOutcome::NoAssociation, "tracking: no pair fell in a gate, or none was kept")
+      .value("NO_ASSOCIATION", FrameOutcome::NoAssociation, "tracking: no pair fell in a gate, or none was kept, or a lone pair after coasting (not applied)")
       .value("NOT_IDENTIFIED", FrameOutcome::NotIdentified, "lost or held: the identification found no pose")
       .value("REINITIALISED", FrameOutcome::Reinitialised, "lost or held: re-initialised on the identified pose")
       .value("REFUSED", FrameOutcome::Refused, "the estimator refused the update")

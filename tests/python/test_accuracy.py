@@ -353,6 +353,32 @@ def test_broad_tapping_as_built(broad_dir: Any) -> None:
     assert figures["without it"][2] > 0.020  # the integrated taps, vouched for
 
 
+def test_broad_markers_hidden_among_reflections_coast(broad_dir: Any) -> None:
+    """Trial 09 as built, all markers hidden for 0.4 s every 10 s while three
+    reflections per camera and frame stay in view (tracker-cli.md: COASTING
+    for markers hidden or rejected). The reflections do not form the tool, so
+    they are no evidence against the prediction; and a lone reflection that
+    falls in a gate grown wide while coasting is not applied. Every pose from
+    0.1 s into an occlusion to its end is COASTING, no divergence."""
+    from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
+
+    trial = load_trial(broad_dir / "09_undisturbed_fast_rotation_with_breaks_B.hdf5")
+    occ = [Occlusion(t0=float(t), t1=float(t) + 0.4) for t in np.arange(10.0, 200.0, 10.0)]
+    sc = to_stream(trial, markers=TRACKING_MARKERS, spurious_rate=3.0, occlusions=occ)
+    ri = replay(sc.rig, sc.stream, "riekf", **AS_BUILT)
+    t = ri.t - sc.t[0]
+    hidden = np.zeros(len(t), bool)
+    for o in occ:
+        hidden |= (t > o.t0 + 0.1) & (t < o.t1)
+    counts = np.bincount(ri.status[hidden], minlength=3)
+    st = ri.stats["tracker"]
+    print(f"\n[BROAD 09, hidden among reflections] OK / COASTING / INVALID while hidden {counts.tolist()}; "
+          f"divergences {st['divergences']}")
+    assert hidden.sum() > 1000
+    assert counts[1] == hidden.sum()
+    assert st["divergences"] == 0
+
+
 # Four markers whose distances are equal in pairs: mirror symmetric about
 # x = 0 and not planar, so only a reflection maps them onto themselves and
 # the proper rigid fit gives one pose (test_identification.cpp has its

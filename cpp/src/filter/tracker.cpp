@@ -561,11 +561,16 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   if (stale || position_sigma() > opt_.max_track_sigma) lost_ = true;
   if (!lost_ && !diverged_) {
     const AssociationResult a = assoc_.associate(*est_, rig_, e.b, sigma_px_);
+    // A lone pair after the track has coasted is not applied: the gates have
+    // grown wide enough for a reflection to fall in one, and one pair cannot
+    // vouch for itself. Its innovation goes into the NIS window all the same.
+    const bool lone = a.n == 1 && t - last_corr_t_ > cam_period2_;
+    if (lone) push_window(a);
     // Evidence against the state: a batch that failed the NIS test, or
-    // blobs enough for the markers while none fell in a gate.
+    // blobs enough for the markers while none (or a lone pair) fell in a gate.
     // (Predicted outside every image while the tool's blobs are seen counts:
     // a prediction that ran away must not stop the count.)
-    const bool unexplained = a.assigned == 0 && e.b.n >= std::min(3, rig_.n_markers());
+    const bool unexplained = (a.assigned == 0 || lone) && e.b.n >= std::min(3, rig_.n_markers());
     if ((a.batch_rejected || unexplained) && !e.hindsight && request_hindsight_shock(t)) {
       e.hindsight = true;
       return flags;  // nothing counted: forward_pass rewinds and applies this frame again
@@ -577,7 +582,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       stats_.ambiguous += static_cast<std::uint64_t>(a.ambiguous);
       stats_.nis_removed += static_cast<std::uint64_t>(a.nis_removed);
     }
-    if (a.n > 0) {
+    if (a.n > 0 && !lone) {
       if (apply_correction(a.obs.data(), a.n, t, CorrectionSource::Tracking, &flags, count, &a)) {
         log_health(e, CorrectionSource::Tracking, FrameOutcome::Applied, a.n, &a);
         return flags;
@@ -618,7 +623,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       // accelerometer: what a runaway prediction or a shock may break).
       tool_seen = unique || id.ambiguous || tool_in(e.b);
     }
-    if (a.n == 0)
+    if (a.n == 0 || lone)
       log_health(e, CorrectionSource::Tracking,
                  a.batch_rejected ? FrameOutcome::BatchRejected : FrameOutcome::NoAssociation, 0, &a);
     if (a.batch_rejected || (unexplained && (tool_seen || nis_fail_run_ > 0 || nis_window_.excess))) {

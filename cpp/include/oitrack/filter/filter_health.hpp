@@ -24,7 +24,7 @@ namespace oitrack {
 enum class FrameOutcome : std::uint8_t {
   Applied = 0,        // the correction was applied
   BatchRejected = 1,  // tracking: the kept pairs failed the batch NIS test
-  NoAssociation = 2,  // tracking: no pair fell in a gate (or none was kept)
+  NoAssociation = 2,  // tracking: no pair fell in a gate (or none was kept, or a lone pair after coasting)
   NotIdentified = 3,  // lost or held: the identification found no pose in two cameras
   Reinitialised = 4,  // lost or held: re-initialised on the identified pose
   Refused = 5,        // the estimator refused the update (non-finite or not positive definite)

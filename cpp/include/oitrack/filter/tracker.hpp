@@ -43,6 +43,8 @@
 // Association and robustness
 //   * Tracking: the Associator (association.hpp): χ²(2) gate on S = HPHᵀ + R,
 //     global-nearest-neighbour assignment, ambiguity rejection, batch NIS.
+//     A lone pair after two camera periods without a correction is not
+//     applied (a reflection in a gate grown wide while coasting).
 //   * At start, after lost_after_s without a correction, when the position σ
 //     exceeds max_track_sigma, or after a divergence: identify_markers. After
 //     a loss, an identified pose that agrees with the (coasted) prediction is
