@@ -571,7 +571,15 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
     // (Predicted outside every image while the tool's blobs are seen counts:
     // a prediction that ran away must not stop the count.)
     const bool unexplained = (a.assigned == 0 || lone) && e.b.n >= std::min(3, rig_.n_markers());
-    if ((a.batch_rejected || unexplained) && !e.hindsight && request_hindsight_shock(t)) {
+    // Unexplained blobs that do not form the tool, not even two of its
+    // markers (reflections while the markers are hidden), are rejected
+    // blobs, not evidence against a track that was consistent so far: it
+    // coasts (tracker-cli.md, COASTING) until lost_after_s. After a failed
+    // test they count. (tool_in is the identification without the priors,
+    // the LEDs facing the cameras and gravity from the accelerometer: what a
+    // runaway prediction or a shock may break.)
+    const bool against = unexplained && (nis_fail_run_ > 0 || nis_window_.excess || tool_in(e.b));
+    if ((a.batch_rejected || against) && !e.hindsight && request_hindsight_shock(t)) {
       e.hindsight = true;
       return flags;  // nothing counted: forward_pass rewinds and applies this frame again
     }
@@ -589,13 +597,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       }
       log_health(e, CorrectionSource::Tracking, FrameOutcome::Refused, a.n, &a);
     }
-    // Unexplained blobs that do not form the tool, not even two of its
-    // markers (reflections while the markers are hidden), are rejected
-    // blobs, not evidence against a track that was consistent so far: it
-    // coasts (tracker-cli.md, COASTING) until lost_after_s. After a failed
-    // test they count.
-    bool tool_seen = false;
-    if (unexplained) {
+    if (against) {
       // The blobs may still identify the tool. When they do, uniquely (or,
       // for a symmetric layout, one candidate has the predicted attitude,
       // which the gyro keeps when the accelerometer misleads), and away from
@@ -619,14 +621,11 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
         flags |= kReinitialised;
         return flags;
       }
-      // Without the priors (the LEDs facing the cameras, gravity from the
-      // accelerometer: what a runaway prediction or a shock may break).
-      tool_seen = unique || id.ambiguous || tool_in(e.b);
     }
     if (a.n == 0 || lone)
       log_health(e, CorrectionSource::Tracking,
                  a.batch_rejected ? FrameOutcome::BatchRejected : FrameOutcome::NoAssociation, 0, &a);
-    if (a.batch_rejected || (unexplained && (tool_seen || nis_fail_run_ > 0 || nis_window_.excess))) {
+    if (a.batch_rejected || against) {
       if (a.batch_rejected) flags |= kBatchRejected;
       if (count && a.batch_rejected) ++stats_.batches_rejected;
       if (++nis_fail_run_ >= opt_.max_nis_failures) {
