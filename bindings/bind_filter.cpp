@@ -226,7 +226,7 @@ FilterHealthColumns health_columns(const FilterHealthLog& log) {
     thr[k] = r.nis_threshold;
     src[k] = static_cast<std::uint8_t>(r.source);
     out[k] = static_cast<std::uint8_t>(r.outcome);
-    const int v[9] = {r.blobs,     r.predicted,   r.assigned,       r.kept,        r.ambiguous,
+    const int v[9] = {r.blobs,       r.predicted,      r.assigned,    r.kept, r.ambiguous,
                       r.nis_removed, r.blobs_rejected, r.near_missed, r.dof};
     for (int j = 0; j < 9; ++j) cnt[j][k] = v[j];
   }
@@ -331,7 +331,8 @@ void wrap_filter(py::module_& m) {
                                 "What a camera frame did to the track (filter/filter_health.hpp).")
       .value("APPLIED", FrameOutcome::Applied, "the correction was applied")
       .value("BATCH_REJECTED", FrameOutcome::BatchRejected, "tracking: the kept pairs failed the batch NIS test")
-      .value("NO_ASSOCIATION", FrameOutcome::NoAssociation, "tracking: no pair fell in a gate, or none was kept, or a lone pair after coasting (not applied)")
+      .value("NO_ASSOCIATION", FrameOutcome::NoAssociation,
+             "tracking: no pair fell in a gate, or none was kept, or a lone pair after coasting (not applied)")
       .value("NOT_IDENTIFIED", FrameOutcome::NotIdentified, "lost or held: the identification found no pose")
       .value("REINITIALISED", FrameOutcome::Reinitialised, "lost or held: re-initialised on the identified pose")
       .value("REFUSED", FrameOutcome::Refused, "the estimator refused the update")
