@@ -159,23 +159,17 @@ TEST(Association, NearMissesAreTheBlobsJustOutsideTheGates) {
   const Rig rig = sim::default_rig();
   OpticalOnly est(rig, FilterConfig::from_rig(rig));
   est.initialize(test_pose(), small_P(1e-5, 1e-5), 0.0);
-  const BlobSet truth = predicted_blobs(est, rig, 0.0);
   BlobSet b;
   b.t = 0.0;
-  int k0 = -1;
-  for (int k = 0; k < truth.n; ++k) {
-    const int c = truth.blobs[k].camera;
-    Vec2 y;
-    int marker = -1;
-    for (int i = 0; i < rig.n_markers() && marker < 0; ++i)
-      if (est.predict_observation(i, c, &y, nullptr) && (y - truth.blobs[k].px).norm() < 1e-9) marker = i;
-    Vec2 px = truth.blobs[k].px;
-    if (marker == 0 && c == 0) px += Vec2(4.0, 0.0), k0 = k;
-    if (marker == 1 && c == 1) px += Vec2(0.0, 40.0);
-    if (marker == 2 && c == 0) px = Vec2(px.x() < 500 ? px.x() + 300 : px.x() - 300, px.y());
-    b.push(c, px);
-  }
-  ASSERT_GE(k0, 0);
+  for (int c = 0; c < rig.n_cameras(); ++c)
+    for (int i = 0; i < rig.n_markers(); ++i) {
+      Vec2 px;
+      ASSERT_TRUE(est.predict_observation(i, c, &px, nullptr));
+      if (i == 0 && c == 0) px += Vec2(4.0, 0.0);
+      if (i == 1 && c == 1) px += Vec2(0.0, 40.0);
+      if (i == 2 && c == 0) px.x() += px.x() < 500 ? 300.0 : -300.0;
+      b.push(c, px);
+    }
   Associator a;
   const AssociationResult r = a.associate(est, rig, b, 0.5);
   EXPECT_EQ(r.n, 3);

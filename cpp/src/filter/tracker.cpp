@@ -609,8 +609,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
         const int c = candidate_by_attitude(id);
         if (c >= 0) id = candidate_identification(id, c);
       }
-      const bool unique = id.ok && id.n_obs > 0 && cameras_seen(id.obs.data(), id.n_obs) >= 2;
-      if (unique && !consistent_with_prediction(id)) {
+      if (unique_pose(id) && !consistent_with_prediction(id)) {
         initialise_from(id, t, t - anchor_t_ > 2.0 && biases_plausible(), &flags);
         log_health(e, kId, FrameOutcome::Reinitialised, id.n_obs, nullptr);
         if (count) {
@@ -649,7 +648,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       ambiguous_ = false;
     }
   }
-  if (!id.ok || id.n_obs <= 0 || cameras_seen(id.obs.data(), id.n_obs) < 2) {
+  if (!unique_pose(id)) {
     log_health(e, kId, FrameOutcome::NotIdentified, 0, nullptr);
     if (count) ++stats_.camera_no_markers;
     return flags;
@@ -848,7 +847,7 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
 void Tracker::try_initialise(const BlobSet& b, std::uint32_t* flags, bool count) {
   const Identification id = identify(b);
   if (id.ambiguous && gravity_known_) resolve_ambiguity(id, b.t, count);
-  if (!id.ok || id.n_obs <= 0 || cameras_seen(id.obs.data(), id.n_obs) < 2) {
+  if (!unique_pose(id)) {
     count_id_failure(b, id);
     maybe_warn(b.t);
     return;
@@ -922,7 +921,7 @@ bool Tracker::rest_update(const ImuSample& u, double* t_init) {
 
 bool Tracker::tool_in(const BlobSet& b) const {
   const Identification id = identify(b, false);
-  return (id.ok && id.n_obs > 0 && cameras_seen(id.obs.data(), id.n_obs) >= 2) || id.ambiguous || id.marker_pair;
+  return unique_pose(id) || id.ambiguous || id.marker_pair;
 }
 
 Identification Tracker::identify(const BlobSet& b, bool priors) const {

@@ -619,19 +619,9 @@ Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pix
   // Two blob-disjoint candidates as far apart as two markers: the tool, at
   // least partly, whatever the labeling (too few markers for a pose maybe).
   for (int a = 0; a < S.ncand && !out.marker_pair; ++a)
-    for (int b = 0; b < a && !out.marker_pair; ++b) {
-      const detail::IdCandidate &ca = S.cand[static_cast<std::size_t>(a)], &cb = S.cand[static_cast<std::size_t>(b)];
-      if (ca.blob_a == cb.blob_a || ca.blob_a == cb.blob_b || ca.blob_b == cb.blob_a || ca.blob_b == cb.blob_b) continue;
-      const std::size_t ab = static_cast<std::size_t>(a * detail::kMaxIdCandidates + b);
+    for (int b = 0; b < a && !out.marker_pair; ++b)
       for (int i = 0; i < nm && !out.marker_pair; ++i)
-        for (int j = 0; j < i; ++j) {
-          const double d = S.D[static_cast<std::size_t>(i * kMaxMarkers + j)];
-          if (d >= S.dlo[ab] && d <= S.dhi[ab]) {
-            out.marker_pair = true;
-            break;
-          }
-        }
-    }
+        for (int j = 0; j < i && !out.marker_pair; ++j) out.marker_pair = S.pair_ok(i, a, j, b);
   if (S.ncand < opt.min_triangulated) return out;
 
   // Priors.

@@ -238,6 +238,10 @@ class Tracker {
   }
 
   static int cameras_seen(const MarkerObs* obs, int n);
+  /// A unique identified pose whose observations span two cameras.
+  static bool unique_pose(const Identification& id) {
+    return id.ok && id.n_obs > 0 && cameras_seen(id.obs.data(), id.n_obs) >= 2;
+  }
 
   void log_obs(double t, const MarkerObs* obs, int n, CorrectionSource source) {
     if (!assoc_log_) return;
