@@ -126,6 +126,8 @@ void bind_stats(py::module_& m) {
       .readonly("blobs_rejected", &S::blobs_rejected, "blobs not associated while tracking")
       .readonly("ambiguous", &S::ambiguous, "pairs dropped as ambiguous")
       .readonly("nis_removed", &S::nis_removed, "pairs removed by the batch NIS test")
+      .readonly("ambiguities_identified", &S::ambiguities_identified,
+                "frames whose pairs were all ambiguous, labelled by the identification")
       .readonly("batches_rejected", &S::batches_rejected, "camera frames whose batch failed the NIS test")
       .readonly("camera_late", &S::camera_late, "arrived after a newer IMU frame: rewound, re-propagated")
       .readonly("camera_too_old", &S::camera_too_old, "older than the history: dropped")

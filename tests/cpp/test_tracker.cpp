@@ -1310,6 +1310,32 @@ TEST(HypothesisBank, SelectsOnlyAClearConsistentWinner) {
   close.cost += 0.5 * o.margin;
   std::array<HypothesisEvidence, 3> ev2{ev[0], ev[1], close};
   EXPECT_EQ(select_hypothesis(ev2.data(), alive.data(), conv.data(), 3, o), -1);
+  // Nor against a rival that explains the blobs as well on its own (its NIS
+  // per dof inside its band), however much more it costs: small differences
+  // of two tracks the blobs cannot tell apart add up to that.
+  std::array<HypothesisEvidence, 2> twins{};
+  for (int f = 0; f < 50; ++f) {
+    twins[0].add(0.04 * f, 16.0, 16, 0, 13.8, o.window_s);
+    twins[1].add(0.04 * f, 17.5, 16, 0, 13.8, o.window_s);
+  }
+  ASSERT_GT(twins[1].cost - twins[0].cost, o.margin);
+  EXPECT_EQ(select_hypothesis(twins.data(), alive.data(), conv.data(), 2, o), -1);
+  // The same with four reflections a frame, unexplained for both alike; but a
+  // rival that leaves three of the markers' blobs unexplained too loses.
+  std::array<HypothesisEvidence, 2> refl{}, off{};
+  for (int f = 0; f < 50; ++f) {
+    refl[0].add(0.04 * f, 16.0, 16, 4, 13.8, o.window_s);
+    refl[1].add(0.04 * f, 17.5, 16, 4, 13.8, o.window_s);
+  }
+  EXPECT_EQ(select_hypothesis(refl.data(), alive.data(), conv.data(), 2, o), -1);
+  for (int f = 0; f < 10; ++f) {
+    off[0].add(0.04 * f, 12.0, 12, 4, 13.8, o.window_s);
+    off[1].add(0.04 * f, 6.0, 6, 7, 13.8, o.window_s);
+  }
+  EXPECT_EQ(select_hypothesis(off.data(), alive.data(), conv.data(), 2, o), 0);
+  // Costs of different frames do not compare (one has taken the next frame already).
+  off[1].add(0.4, 6.0, 6, 7, 13.8, o.window_s);
+  EXPECT_EQ(select_hypothesis(off.data(), alive.data(), conv.data(), 2, o), -1);
   // A rival that is out does not count; a winner whose own NIS is too large never wins.
   alive[2] = false;
   EXPECT_EQ(select_hypothesis(ev2.data(), alive.data(), conv.data(), 3, o), 1);
@@ -1388,6 +1414,69 @@ TEST(HypothesisBank, AtRestNothingIsDecided) {
   EXPECT_EQ(tr.stats().hypothesis_decisions, 0u);
   EXPECT_NE(msg.find("ambiguous"), std::string::npos) << msg;
   EXPECT_NE(msg.find("bank of pose hypotheses"), std::string::npos) << msg;
+}
+
+TEST(HypothesisBank, TwoPosesNoMotionTellsApartAreNeverDecided) {
+  // A planar mirror-symmetric trapezoid with the IMU in the markers' plane
+  // (so no facing prior: the LEDs may face either way) on the rail, which
+  // runs along gravity: the two poses, 180° apart about that axis, agree
+  // with every blob, the gravity and the rail's motion. Chance differences
+  // between the two tracks must not pick one: no pose is OK, and the
+  // warning says why.
+  sim::ScenarioConfig cfg = rail(20.0, 35);
+  Rig rig = sim::default_rig();
+  rig.markers = {Vec3(-0.0345, 0.0, 0.0), Vec3(0.0345, 0.0, 0.0), Vec3(0.0182, 0.0223, 0.0), Vec3(-0.0182, 0.0223, 0.0)};
+  cfg.rig = rig;
+  cfg.pixel_noise = 1.0;
+  cfg.readout_delay = 0.017;
+  cfg.rig_marker_offset = Vec3(0.003, -0.003, 0.0025);
+  cfg.occlusions.push_back(sim::Occlusion{5.4, 5.72});
+  cfg.occlusions.push_back(sim::Occlusion{5.1, 7.8, 1u});
+  const sim::ScenarioOutput sc = sim::run_scenario(cfg);
+  Tracker tr(sc.rig);
+  Estimate e;
+  std::size_t ok = 0, wrong = 0;
+  std::string msg, w;
+  for (const Frame& f : frames_of(sc)) {
+    if (tr.push(f, &e) && e.status == PoseStatus::Ok) {
+      ++ok;
+      const std::size_t k = truth_index(sc, e.t);
+      if (k < sc.q.size() && quat_distance(e.q, sc.q[k]) * kRad2Deg > 5.0) ++wrong;
+    }
+    while (tr.take_warning(&w)) msg = w;
+  }
+  std::printf("[trapezoid, two poses] OK %zu, of them %zu more than 5 deg off\n[trapezoid, two poses] %s\n"
+              "[trapezoid, two poses] %s\n", ok, wrong, msg.c_str(), tr.stats().summary().c_str());
+  EXPECT_EQ(wrong, 0u);
+  EXPECT_EQ(tr.stats().hypothesis_decisions, 0u);
+  EXPECT_GE(tr.stats().hypothesis_banks, 1u);
+  EXPECT_NE(msg.find("ambiguous"), std::string::npos) << msg;
+}
+
+TEST(PoseStatus, MarkersCrowdedInTheImageAfterTheInitialisationAreLabelledByTheRigidFit) {
+  // Five markers, three pairs of them 22–27 mm apart, on the sinusoid (fast
+  // from the start), the camera reporting 4 blobs: right after the
+  // initialisation (v̂ = 0, σ 0.5 m/s) every gate holds two blobs, so every
+  // pair is ambiguous. The identification's rigid fit labels them: the track
+  // converges instead of re-initialising for ever with no pose OK.
+  sim::ScenarioConfig cfg;
+  cfg.kind = sim::ScenarioKind::Sinusoid;
+  cfg.duration = 20.0;
+  cfg.seed = 3;
+  Rig rig = sim::default_rig();
+  rig.markers = {Vec3(-0.0285, -0.0378, 0.0045), Vec3(0.0129, 0.0124, 0.0112), Vec3(-0.0066, -0.0462, -0.0032),
+                 Vec3(0.0295, -0.0081, 0.0070), Vec3(0.0180, 0.0262, -0.0051)};
+  cfg.rig = rig;
+  const sim::ScenarioOutput sc = sim::run_scenario(cfg);
+  const TrackRun r = run(sc);
+  double worst = 0.0;
+  const StatusCount c = count_status(r, sc, 2.0, 20.0, &worst);
+  std::printf("[five crowded markers] OK %zu/%zu after 2 s, worst OK %.2f mm; %s\n", c.ok, c.n(), worst * 1e3,
+              r.stats.summary().c_str());
+  EXPECT_GE(r.stats.ambiguities_identified, 1u);
+  EXPECT_GE(c.ok * 100, c.n() * 95);
+  EXPECT_LT(worst, 5e-3);
+  EXPECT_LE(r.stats.reinitialisations, 2u);
 }
 
 /// The scenario's frames with 0.16 s of a 30 m/s² accelerometer error on x

@@ -206,6 +206,7 @@ AssociationResult Associator::associate(const Estimator& est, const Rig& rig, co
     for (int a = 0; a < na; ++a) {
       if (drop[a]) {
         ++res.ambiguous;
+        res.ambiguous_d2 += d2_[a_row[a]][a_col[a]];
         continue;
       }
       if (res.n >= kMaxAssociated) break;

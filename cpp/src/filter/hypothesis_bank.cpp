@@ -103,11 +103,26 @@ void Tracker::update_bank() {
   if (tracking()) return end_bank();  // identified on its own
   std::array<bool, kMaxPoseCandidates> alive{}, converged{};
   std::array<HypothesisEvidence, kMaxPoseCandidates> ev{};
+  // The cheapest hypothesis still tracking: what one that drops out is judged against.
+  int best = -1;
+  for (int i = 0; i < n_bank_; ++i) {
+    const Tracker& h = *bank_[static_cast<std::size_t>(i)];
+    if (!bank_out_[static_cast<std::size_t>(i)] && h.tracking() &&
+        (best < 0 || h.evidence_.cost < bank_[static_cast<std::size_t>(best)]->evidence_.cost))
+      best = i;
+  }
   int n_alive = 0;
   for (int i = 0; i < n_bank_; ++i) {
     const std::size_t s = static_cast<std::size_t>(i);
     const Tracker& h = *bank_[s];
-    if (!h.tracking()) bank_out_[s] = true;  // out for good: lost, held or diverged
+    if (!h.tracking() && !bank_out_[s]) {
+      // Out for good. Lost or held while it explained the blobs as well as
+      // the best: no evidence against it, so no rival can win by it.
+      if (!h.diverged_ && best >= 0 &&
+          !h.evidence_.worse_than(bank_[static_cast<std::size_t>(best)]->evidence_, hyp_opt_.loser_sigmas))
+        return end_bank();
+      bank_out_[s] = true;
+    }
     alive[s] = !bank_out_[s];
     converged[s] = h.converged_ && h.nis_fail_run_ == 0;
     ev[s] = h.evidence_;

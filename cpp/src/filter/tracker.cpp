@@ -558,7 +558,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
     return flags;
   }
   const bool stale = t - last_corr_t_ > opt_.lost_after_s;
-  if (stale || position_sigma() > opt_.max_track_sigma) lost_ = true;
+  if (stale || track_sigma() > opt_.max_track_sigma) lost_ = true;
   if (!lost_ && !diverged_) {
     const AssociationResult a = assoc_.associate(*est_, rig_, e.b, sigma_px_);
     // A lone pair after the track has coasted is not applied: the gates have
@@ -583,12 +583,41 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       e.hindsight = true;
       return flags;  // nothing counted: forward_pass rewinds and applies this frame again
     }
-    if (hypothesis_ && count)
-      evidence_.add(t, a.n > 0 ? a.nis : 0.0, a.n > 0 ? a.dof : 0, e.b.n - a.n, opt_.gate_chi2, hyp_opt_.window_s);
+    if (hypothesis_ && count) {
+      // A blob in a gate is explained, uniquely or not: the pairs dropped as
+      // ambiguous or by the batch test count by their distances, and only the
+      // blobs no marker took are charged as unexplained. (Charging the
+      // dropped ones would let chance differences of the gates decide between
+      // hypotheses that the blobs cannot tell apart.)
+      const int pairs = a.n + a.ambiguous + a.nis_removed;
+      evidence_.add(t, (a.n > 0 ? a.nis : 0.0) + a.ambiguous_d2 + a.removed_d2, 2 * pairs, e.b.n - pairs,
+                    opt_.gate_chi2, hyp_opt_.window_s);
+    }
     if (count) {
       stats_.blobs_rejected += static_cast<std::uint64_t>(a.blobs_rejected);
       stats_.ambiguous += static_cast<std::uint64_t>(a.ambiguous);
       stats_.nis_removed += static_cast<std::uint64_t>(a.nis_removed);
+    }
+    if ((a.n == 0 || lone) && a.ambiguous > 0) {
+      // Every pair dropped as ambiguous (markers close together in the image
+      // while the gates are wide, as after an initialisation, or more markers
+      // than a camera reports blobs): the rigid fit labels the blobs where
+      // the nearest neighbours cannot. A correction when it agrees with the
+      // prediction; otherwise nothing is applied.
+      Identification id = identify(e.b);
+      if (id.ambiguous) {
+        const int c = candidate_by_attitude(id);
+        if (c >= 0) id = candidate_identification(id, c);
+      }
+      if (unique_pose(id) && consistent_with_prediction(id) &&
+          apply_correction(id.obs.data(), id.n_obs, t, kId, &flags, count)) {
+        log_health(e, kId, FrameOutcome::Applied, id.n_obs, nullptr);
+        if (count) {
+          ++stats_.identifications;
+          ++stats_.ambiguities_identified;
+        }
+        return flags;
+      }
     }
     if (a.n > 0 && !lone) {
       if (apply_correction(a.obs.data(), a.n, t, CorrectionSource::Tracking, &flags, count, &a)) {

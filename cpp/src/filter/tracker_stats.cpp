@@ -20,6 +20,7 @@ std::string TrackerStats::summary() const {
   }
   s += "; blobs rejected " + u(blobs_rejected) + ", ambiguous " + u(ambiguous) + ", NIS-removed " + u(nis_removed) +
        ", batches rejected " + u(batches_rejected);
+  if (ambiguities_identified) s += " (frames all ambiguous, labelled by the identification " + u(ambiguities_identified) + ")";
   // A CAMERA frame read out after later IMU frames is normal (wire-protocol.md):
   // only the frames that could not be used are problems.
   s += "; camera frames applied at their exposure time " + u(camera_late + camera_pending);

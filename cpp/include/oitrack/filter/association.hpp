@@ -67,6 +67,7 @@ struct AssociationResult {
   int blobs = 0;            // blobs in the frame
   int assigned = 0;         // pairs the assignment made (before ambiguity / NIS pruning)
   int ambiguous = 0;        // pairs dropped as ambiguous
+  double ambiguous_d2 = 0.0;  // Σ of their individual distances (explained, if not uniquely: a bank's evidence)
   int nis_removed = 0;      // pairs removed by the batch NIS test
   double removed_d2 = 0.0;  // Σ of their individual distances (the tracker's NIS window counts them)
   int blobs_rejected = 0;   // blobs not used (spurious, out of gate, ambiguous, NIS-removed)

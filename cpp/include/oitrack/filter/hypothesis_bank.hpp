@@ -15,18 +15,26 @@
 // The tracker runs one full track per hypothesis on the same frames and, per
 // camera frame, charges each with the cost of explaining the blobs:
 //
-//   cost = NIS of its kept pairs + gate χ² per blob it leaves unexplained,
+//   cost = NIS of its kept pairs + Σ d² of the pairs it dropped (ambiguous,
+//          or by the batch test) + gate χ² per blob no marker took,
 //
 // the negative log-likelihood up to terms common to all hypotheses (the same
 // blobs, the same occlusions). The costs are summed with exponential
 // forgetting over `window_s`, so that evidence from a stretch of motion is
 // not drowned by a long rest and a random walk of noise-only differences
-// cannot add up to a decision. A hypothesis is selected when it is alive,
+// cannot add up to a decision. The costs compare only when every hypothesis
+// has taken the same frames. A hypothesis is selected when it is alive,
 // has converged, its own innovations are consistent (windowed NIS per dof
 // within its χ² band) and every other alive hypothesis costs at least
-// `margin` more (a likelihood ratio of e^{margin/2}); a hypothesis that
-// loses its track or diverges is out. Without motion the costs stay equal
-// and no decision is made: the tracker keeps saying why (ambiguous).
+// `margin` more (a likelihood ratio of e^{margin/2}) and explains the blobs
+// worse on its own terms (its NIS per dof beyond its χ² band, or clearly more
+// blobs left unexplained, by `loser_sigmas`): a rival that explains the blobs
+// as well as the best one is not told apart, whatever small differences
+// between the two tracks add up to. A hypothesis that diverges is out; one
+// that loses its track or holds while explaining the blobs as well as the
+// best is no evidence, and the bank ends undecided. Without motion
+// the costs stay equal and no decision is made: the tracker keeps saying why
+// (ambiguous).
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -38,6 +46,7 @@ struct HypothesisOptions {
   double window_s = 2.0;   // forgetting time of the evidence, s
   int min_frames = 5;      // camera frames of evidence before a decision
   double nis_sigmas = 4.0; // consistency: windowed NIS/dof ≤ 1 + nis_sigmas·√(2/dof)
+  double loser_sigmas = 3.0;  // a rival loses only when it explains the blobs worse on its own (HypothesisEvidence::worse_than)
 };
 
 /// One hypothesis' windowed evidence.
@@ -45,22 +54,33 @@ struct HypothesisEvidence {
   double cost = 0.0;  // Σ λ-weighted frame costs
   double nis = 0.0;   // Σ λ-weighted NIS of the kept pairs
   double dof = 0.0;   // Σ λ-weighted degrees of freedom
+  double unexplained = 0.0;  // Σ λ-weighted blobs left unexplained
   int frames = 0;
   double t = -std::numeric_limits<double>::infinity();  // last frame's time
 
   /// One camera frame at t_frame: its NIS over dof kept degrees of freedom and
   /// `unexplained` blobs charged `penalty` each.
-  void add(double t_frame, double frame_nis, int frame_dof, int unexplained, double penalty, double window_s) {
+  void add(double t_frame, double frame_nis, int frame_dof, int unexplained_blobs, double penalty, double window_s) {
     const double lam = std::isfinite(t) && t_frame > t ? std::exp(-(t_frame - t) / window_s) : 1.0;
-    cost = lam * cost + frame_nis + penalty * unexplained;
+    cost = lam * cost + frame_nis + penalty * unexplained_blobs;
     nis = lam * nis + frame_nis;
     dof = lam * dof + frame_dof;
+    unexplained = lam * unexplained + unexplained_blobs;
     ++frames;
     t = std::max(t, t_frame);
   }
 
   bool consistent(double nis_sigmas) const {
     return dof > 0.0 && nis / dof <= 1.0 + nis_sigmas * std::sqrt(2.0 / dof);
+  }
+
+  /// This hypothesis explains the blobs worse than `best` on its own terms:
+  /// its NIS per dof beyond its χ² band by `sigmas`, or more blobs left
+  /// unexplained than best's by `sigmas` of their count's Poisson spread
+  /// (reflections are unexplained for every hypothesis alike).
+  bool worse_than(const HypothesisEvidence& best, double sigmas) const {
+    return !consistent(sigmas) ||
+           unexplained - best.unexplained > sigmas * std::sqrt(std::max(best.unexplained, 1.0));
   }
 };
 
@@ -73,8 +93,14 @@ inline int select_hypothesis(const HypothesisEvidence* ev, const bool* alive, co
     if (alive[i] && (best < 0 || ev[i].cost < ev[best].cost)) best = i;
   if (best < 0 || !converged[best] || ev[best].frames < opt.min_frames || !ev[best].consistent(opt.nis_sigmas))
     return -1;
+  // Only costs of the same frames compare: a hypothesis whose time-offset
+  // estimate puts a frame before the newest IMU sample has it already, the
+  // others once the next sample arrives.
   for (int i = 0; i < k; ++i)
-    if (i != best && alive[i] && !(ev[i].cost - ev[best].cost >= opt.margin)) return -1;
+    if (alive[i] && ev[i].frames != ev[best].frames) return -1;
+  for (int i = 0; i < k; ++i)
+    if (i != best && alive[i] && !(ev[i].cost - ev[best].cost >= opt.margin && ev[i].worse_than(ev[best], opt.loser_sigmas)))
+      return -1;
   return best;
 }
 

@@ -232,9 +232,15 @@ class Tracker {
   /// The standard-perturbation covariance: pose block given, priors elsewhere.
   Mat15 prior_std(const Eigen::Matrix<double, 6, 6>& pose_cov) const;
 
-  double position_sigma() const {
+  /// The largest position σ (axis) of the point the cameras see: the marker
+  /// origin while the IMU position is calibrated online (the uncertain lever
+  /// b̂ is no reason to distrust the association), else the IMU's.
+  double track_sigma() const {
     const Mat15& P = est_->covariance();
-    return std::sqrt(std::max({P(kP, kP), P(kP + 1, kP + 1), P(kP + 2, kP + 2), 0.0}));
+    const Vec3 d = calib_on_ && calib_opt_.imu_position
+                       ? Vec3(marker_origin_cov(P, *est_->calibration(), est_->state().q).diagonal())
+                       : Vec3(P.diagonal().segment<3>(kP));
+    return std::sqrt(std::max(d.maxCoeff(), 0.0));
   }
 
   static int cameras_seen(const MarkerObs* obs, int n);

@@ -19,7 +19,7 @@ struct TrackerOptions {
   double window_nis_prob = 0.9999;
   double coast_after_s = 0.1;     // no correction for this long → kCoasting
   double lost_after_s = 0.5;      // no correction for this long → identify again
-  double max_track_sigma = 0.05;  // m: position σ above which association is not trusted
+  double max_track_sigma = 0.05;  // m: position σ (of the markers' origin) above which association is not trusted
   int max_nis_failures = 5;       // consecutive batch-NIS failures → divergence
   double diverge_sigma_p = 100.0;  // m
   double diverge_sigma_v = 50.0;   // m/s

@@ -21,6 +21,7 @@ struct TrackerStats {
   std::uint64_t blobs_rejected = 0;     // blobs not associated while tracking (spurious, gated, ambiguous)
   std::uint64_t ambiguous = 0;          // pairs dropped as ambiguous
   std::uint64_t nis_removed = 0;        // pairs removed by the batch NIS test
+  std::uint64_t ambiguities_identified = 0;  // frames whose pairs were all ambiguous, labelled by the identification
   std::uint64_t batches_rejected = 0;   // camera frames whose batch failed the NIS test
   std::uint64_t camera_late = 0;        // arrived after a newer IMU frame: rewound and re-propagated
   std::uint64_t camera_too_old = 0;     // older than the history (or the last initialisation): dropped
