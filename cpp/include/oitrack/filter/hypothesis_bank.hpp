@@ -46,7 +46,7 @@ struct HypothesisOptions {
   double window_s = 2.0;   // forgetting time of the evidence, s
   int min_frames = 5;      // camera frames of evidence before a decision
   double nis_sigmas = 4.0; // consistency: windowed NIS/dof ≤ 1 + nis_sigmas·√(2/dof)
-  double loser_sigmas = 3.0;  // a rival loses only when it explains the blobs worse on its own (HypothesisEvidence::worse_than)
+  double loser_sigmas = 3.0;  // a rival loses only if it explains the blobs worse on its own (worse_than)
 };
 
 /// One hypothesis' windowed evidence.
@@ -58,8 +58,8 @@ struct HypothesisEvidence {
   int frames = 0;
   double t = -std::numeric_limits<double>::infinity();  // last frame's time
 
-  /// One camera frame at t_frame: its NIS over dof kept degrees of freedom and
-  /// `unexplained` blobs charged `penalty` each.
+  /// One camera frame at t_frame: its NIS over frame_dof degrees of freedom
+  /// and `unexplained_blobs` blobs charged `penalty` each.
   void add(double t_frame, double frame_nis, int frame_dof, int unexplained_blobs, double penalty, double window_s) {
     const double lam = std::isfinite(t) && t_frame > t ? std::exp(-(t_frame - t) / window_s) : 1.0;
     cost = lam * cost + frame_nis + penalty * unexplained_blobs;
@@ -99,7 +99,8 @@ inline int select_hypothesis(const HypothesisEvidence* ev, const bool* alive, co
   for (int i = 0; i < k; ++i)
     if (alive[i] && ev[i].frames != ev[best].frames) return -1;
   for (int i = 0; i < k; ++i)
-    if (i != best && alive[i] && !(ev[i].cost - ev[best].cost >= opt.margin && ev[i].worse_than(ev[best], opt.loser_sigmas)))
+    if (i != best && alive[i] &&
+        !(ev[i].cost - ev[best].cost >= opt.margin && ev[i].worse_than(ev[best], opt.loser_sigmas)))
       return -1;
   return best;
 }

@@ -44,7 +44,9 @@
 //   * Tracking: the Associator (association.hpp): χ²(2) gate on S = HPHᵀ + R,
 //     global-nearest-neighbour assignment, ambiguity rejection, batch NIS.
 //     A lone pair after two camera periods without a correction is not
-//     applied (a reflection in a gate grown wide while coasting).
+//     applied (a reflection in a gate grown wide while coasting). A frame
+//     whose every pair is ambiguous is labelled by identify_markers' rigid
+//     fit when that pose agrees with the prediction.
 //   * At start, after lost_after_s without a correction, when the position σ
 //     exceeds max_track_sigma, or after a divergence: identify_markers. After
 //     a loss, an identified pose that agrees with the (coasted) prediction is
