@@ -335,8 +335,10 @@ TEST(Identification, RejectsWhatCannotBeIdentified) {
   EXPECT_FALSE(identify_markers(rg, one, 0.5, opt).ok);
   EXPECT_TRUE(identify_markers(rg, s.blobs, 0.5, opt).ok);
   EXPECT_FALSE(identify_markers(rg, s.blobs, 0.0, opt).ok);  // pixel noise must be positive
-  // A gravity hint that contradicts every labeling: nothing is plausible.
+  // A gravity hint that contradicts every labeling facing the cameras: nothing
+  // is plausible (the facing declared: a guessed one gives way, see below).
   opt.accel_B = -opt.accel_B;
+  for (const Vec3& m : rig.markers) opt.front_B += m;
   EXPECT_FALSE(identify_markers(rg, s.blobs, 0.5, opt).ok);
 }
 
@@ -381,6 +383,36 @@ TEST(Identification, AsymmetricRigNeedsNoPrior) {
   }
   EXPECT_EQ(wrong, 0);
   EXPECT_GT(ok, 0.9 * trials) << ok << " of " << trials;
+}
+
+TEST(Identification, AGuessedFacingThatIsWrongForTheUnitGivesWay) {
+  // The scalene triangle below built with the IMU 2 cm in front of the
+  // markers' plane instead of behind it: the facing guessed from the layout
+  // (from the IMU towards the markers) points away from the cameras and no
+  // labeling passes it, so the blobs decide alone. Declared, it stands.
+  const std::vector<Vec3> m = {{0.08, 0.0, 0.02}, {-0.03, 0.05, 0.02}, {-0.05, -0.06, 0.02}};
+  std::vector<Vec3> in_front = m;
+  for (Vec3& x : in_front) x.z() = -x.z();
+  const Rig rig = toed_in_rig(10.0, m), built = toed_in_rig(10.0, in_front);
+  IdentifyOptions declared;
+  declared.front_B = Vec3(0.0, 0.0, -1.0);  // the guess, declared
+  std::mt19937 rng(31);
+  SceneOptions so;
+  so.z_max = 1.0;
+  int trials = 0, ok = 0, wrong = 0, ok_declared = 0;
+  while (trials < 200) {
+    Scene s;
+    if (!make_scene(rig, rng, so, &s)) continue;
+    ++trials;
+    const Identification id = identify_markers(built, s.blobs, 0.5);
+    ok_declared += identify_markers(built, s.blobs, 0.5, declared).ok;
+    if (!id.ok) continue;
+    ++ok;
+    wrong += wrong_labels(s, id) > 0;
+  }
+  EXPECT_EQ(wrong, 0);
+  EXPECT_GT(ok, 0.9 * trials) << ok << " of " << trials;
+  EXPECT_EQ(ok_declared, 0);
 }
 
 TEST(Identification, AssociateWithPose) {

@@ -679,7 +679,18 @@ Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pix
       dup = detail::same_pose(S.hyp[static_cast<std::size_t>(distinct[static_cast<std::size_t>(j)])], h, nm, nc, same_gate);
     if (!dup) distinct[static_cast<std::size_t>(nd++)] = order[static_cast<std::size_t>(i)];
   }
-  if (nd == 0) return out;
+  if (nd == 0) {
+    // A facing guessed from the layout (the LEDs face away from the IMU) may
+    // be wrong for a unit built the other way round, which would then never
+    // be identified: when it leaves no acceptable labeling, the blobs decide
+    // alone. A declared front_B stands.
+    if (S.use_facing && !(opt.front_B.norm() > 0.0)) {
+      IdentifyOptions o = opt;
+      o.facing = FacingPrior::None;
+      return identify_markers(rig, blobs, pixel_noise, o);
+    }
+    return out;
+  }
   const detail::IdHypothesis& best = S.hyp[static_cast<std::size_t>(distinct[0])];
   out.score_margin = nd > 1 ? S.hyp[static_cast<std::size_t>(distinct[1])].score - best.score
                             : std::numeric_limits<double>::infinity();

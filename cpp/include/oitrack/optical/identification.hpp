@@ -24,6 +24,9 @@
 //      the cameras (`front_B`; the paper's sensor unit has the IMU "fixed to
 //      the back"), and, when an accelerometer reading is given, R(q)·a_m must
 //      point against the gravity G of the rig (a_m = R(q)ᵀ(v̇ − G) ≈ −R(q)ᵀG).
+//      A facing guessed from the layout (no `front_B`) may be wrong for a
+//      unit: when it leaves no acceptable labeling, the search runs again
+//      without it (a declared `front_B` stands).
 //      Far away and noisy, the tilt of a flat layout is barely seen and the
 //      refinement can settle in the mirrored tilt: a labeling that fits the
 //      blobs, with an attitude uncertain by degrees, and fails only the
