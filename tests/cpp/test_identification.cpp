@@ -345,21 +345,32 @@ TEST(Identification, RejectsWhatCannotBeIdentified) {
 TEST(Identification, FacingPriorOffMeansSymmetricRigIsAmbiguous) {
   // The example triangle is isosceles (|m0 m1| = |m0 m2|): a labeling and its
   // mirror (180° about the symmetry axis) place the markers identically.
+  // The same when the rig says the markers are seen from every side
+  // (marker_front "any"); with the facing guessed from the layout, mostly unique.
   const Rig rig = toed_in_rig();
+  Rig any = rig;
+  any.markers_any_side = true;
   IdentifyOptions opt;
   opt.facing = FacingPrior::None;
   std::mt19937 rng(28);
   SceneOptions so;
-  int ok = 0, ambiguous = 0;
+  int ok = 0, ambiguous = 0, ok_any = 0, ambiguous_any = 0, ok_guess = 0;
   for (int t = 0; t < 100; ++t) {
     Scene s;
     if (!make_scene(rig, rng, so, &s)) continue;
     const Identification id = identify_markers(rig, s.blobs, 0.5, opt);
     ok += id.ok;
     ambiguous += id.ambiguous;
+    const Identification ia = identify_markers(any, s.blobs, 0.5);
+    ok_any += ia.ok;
+    ambiguous_any += ia.ambiguous;
+    ok_guess += identify_markers(rig, s.blobs, 0.5).ok;
   }
   EXPECT_EQ(ok, 0);
   EXPECT_GT(ambiguous, 90);
+  EXPECT_EQ(ok_any, 0);
+  EXPECT_GT(ambiguous_any, 90);
+  EXPECT_GT(ok_guess, 50);  // the rest: its near-symmetric 120° relabelings, which gravity decides
 }
 
 TEST(Identification, AsymmetricRigNeedsNoPrior) {
@@ -842,6 +853,12 @@ TEST(ToolDesign, RigFileExampleTriangleIsNearSymmetric) {
       }
     EXPECT_EQ(cyclic, 2);
     EXPECT_TRUE(any_contains(far.warnings, "0→1, 1→2, 2→0")) << far.warnings.front();
+    // Seen from every side (marker_front "any"), the flip is not removed.
+    Rig any = rig;
+    any.markers_any_side = true;
+    const ToolDesignReport omni = check_tool_design(any, D);
+    EXPECT_EQ(omni.front_B.norm(), 0.0);
+    EXPECT_EQ(omni.symmetry_order, 2);
     EXPECT_TRUE(any_contains(far.warnings, D > 1.0 ? "ambiguous: the relabeling" : "near-symmetric: the relabeling"));
     EXPECT_TRUE(any_contains(far.warnings, "distances |m0 m1| and |m0 m2| differ by 0.0 mm"));
   }

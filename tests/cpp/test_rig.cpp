@@ -13,6 +13,7 @@
 
 #include "fixtures.hpp"
 #include "oitrack/filter/estimator.hpp"  // FilterConfig::from_rig of the sensitivity errors
+#include "oitrack/model/marker_facing.hpp"
 #include "oitrack/model/rig.hpp"
 
 namespace test_rig {  // one namespace per test file: the files also build as one unity translation unit
@@ -67,6 +68,33 @@ TEST(Rig, GravityIsOptional) {
   const Rig rig = Rig::from_json(with([](json& j) { j.erase("gravity"); }));
   EXPECT_FALSE(rig.gravity.has_value());
   EXPECT_FALSE(rig.to_json().contains("gravity"));
+}
+
+TEST(Rig, MarkerFrontIsOptionalADirectionOrAny) {
+  // Absent: read from the layout (the example's markers lie 2 cm in front of
+  // the IMU: +z). A direction is normalised and declared; "any" declares that
+  // no facing is known (markers seen from every side).
+  const Rig plain = Rig::from_json(with([](json&) {}));
+  EXPECT_FALSE(plain.marker_front.has_value());
+  EXPECT_FALSE(plain.markers_any_side);
+  EXPECT_FALSE(plain.to_json().contains("marker_front"));
+  const MarkerFacing guessed = marker_facing(plain);
+  EXPECT_FALSE(guessed.declared);
+  EXPECT_NEAR(guessed.front_B.z(), 1.0, 1e-9);
+  const Rig back = Rig::from_json(with([](json& j) { j["marker_front"] = {0.0, 0.0, -2.0}; }));
+  ASSERT_TRUE(back.marker_front.has_value());
+  EXPECT_NEAR(back.marker_front->z(), -1.0, 1e-12);
+  EXPECT_TRUE(marker_facing(back).declared);
+  EXPECT_NEAR(marker_facing(back).front_B.z(), -1.0, 1e-12);
+  EXPECT_EQ(Rig::from_json(back.to_json()).marker_front->z(), back.marker_front->z());
+  const Rig any = Rig::from_json(with([](json& j) { j["marker_front"] = "any"; }));
+  EXPECT_TRUE(any.markers_any_side);
+  EXPECT_EQ(any.to_json()["marker_front"], "any");
+  EXPECT_TRUE(marker_facing(any).declared);
+  EXPECT_EQ(marker_facing(any).front_B.norm(), 0.0);
+  expect_rejected(with([](json& j) { j["marker_front"] = "front"; }), {"'marker_front'", "\"any\""});
+  expect_rejected(with([](json& j) { j["marker_front"] = {0.0, 0.0, 0.0}; }), {"'marker_front'", "zero vector"});
+  expect_rejected(with([](json& j) { j["marker_front"] = {0.0, 1.0}; }), {"'marker_front'", "shape"});
 }
 
 TEST(Rig, RoundedRotationAndIntegralFloatSizesAreAccepted) {

@@ -1451,6 +1451,24 @@ TEST(HypothesisBank, TwoPosesNoMotionTellsApartAreNeverDecided) {
   EXPECT_EQ(tr.stats().hypothesis_decisions, 0u);
   EXPECT_GE(tr.stats().hypothesis_banks, 1u);
   EXPECT_NE(msg.find("ambiguous"), std::string::npos) << msg;
+  // The rig saying which way the LEDs face (marker_front, +z in B: towards
+  // the cameras here) removes the flipped pose: tracked from the start.
+  Rig declared = sc.rig;
+  declared.marker_front = Vec3(0.0, 0.0, 1.0);
+  Tracker td(declared);
+  std::size_t ok2 = 0, n2 = 0, wrong2 = 0;
+  for (const Frame& f : frames_of(sc)) {
+    if (!td.push(f, &e)) continue;
+    ++n2;
+    if (e.status != PoseStatus::Ok) continue;
+    ++ok2;
+    const std::size_t k = truth_index(sc, e.t);
+    if (k < sc.q.size() && quat_distance(e.q, sc.q[k]) * kRad2Deg > 5.0) ++wrong2;
+  }
+  std::printf("[trapezoid, marker_front declared] %zu poses, OK %zu, of them %zu more than 5 deg off\n", n2, ok2,
+              wrong2);
+  EXPECT_EQ(wrong2, 0u);
+  EXPECT_GE(ok2 * 100, (sc.t.size() - 500) * 90);  // the first two seconds aside
 }
 
 TEST(PoseStatus, MarkersCrowdedInTheImageAfterTheInitialisationAreLabelledByTheRigidFit) {

@@ -315,7 +315,7 @@ def test_broad_as_built(broad_dir: Any, name: str) -> None:
           f"worst OK {err[ok].max() * 1e3:.1f} mm; divergences {st['divergences']}; {st['summary'].split('; ')[-1]}")
     # Issue 13 asks for ≤ 1/5 of optical-only hold. Met on the translation
     # trials; on the rotation trials the markers' origin moves little, so
-    # optical only holds it well (6.35 / 3.52 mm) and the ratios are 0.28 / 0.41:
+    # optical only holds it well (6.17 / 3.52 mm) and the ratios are 0.28 / 0.41:
     # not met (README).
     assert ep <= op_p / (5.0 if "translation" in name else 2.0)
     assert eq <= 1.0

@@ -441,6 +441,17 @@ Rig Rig::from_json(const json& j, const std::string& where) {
       rig_fail(where, "gravity", "magnitude " + rig_num(n) + " m/s² is not that of gravity (9.0–10.6)");
     rig.gravity = g;
   }
+  if (auto it = j.find("marker_front"); it != j.end() && !it->is_null()) {
+    if (it->is_string()) {
+      if (it->get<std::string>() != "any")
+        rig_fail(where, "marker_front", "must be a direction [x, y, z] in B, or \"any\" (seen from every side)");
+      rig.markers_any_side = true;
+    } else {
+      const Vec3 f = rig_matrix<3, 1>(*it, where, "marker_front");
+      if (!(f.norm() > 1e-9)) rig_fail(where, "marker_front", "is a zero vector: it gives no direction");
+      rig.marker_front = f.normalized();
+    }
+  }
   rig.document = j;
   return rig;
 }
@@ -581,6 +592,12 @@ json Rig::to_json() const {
     j["gravity"] = vec_to_json(*gravity);
   else
     j.erase("gravity");
+  if (markers_any_side)
+    j["marker_front"] = "any";
+  else if (marker_front)
+    j["marker_front"] = vec_to_json(*marker_front);
+  else
+    j.erase("marker_front");
   return j;
 }
 

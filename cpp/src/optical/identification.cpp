@@ -5,6 +5,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 
+#include "oitrack/model/marker_facing.hpp"
 #include "oitrack/optical/absolute_orientation.hpp"
 #include "oitrack/optical/triangulation.hpp"
 
@@ -629,22 +630,12 @@ Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pix
   for (const Vec3& m : rig.markers) S.centroid_B += m;
   S.centroid_B /= nm;
   S.use_facing = false;
+  bool facing_declared = false;
   if (opt.facing == FacingPrior::Front) {
-    if (opt.front_B.norm() > 0.0) {
-      S.front_B = opt.front_B;
-      S.use_facing = true;
-    } else {
-      // The markers' plane normal: the least-variance principal axis.
-      Mat3 C = Mat3::Zero();
-      for (const Vec3& m : rig.markers) C += (m - S.centroid_B) * (m - S.centroid_B).transpose();
-      const Eigen::SelfAdjointEigenSolver<Mat3> es(C);
-      const Vec3 normal = es.eigenvectors().col(0);
-      const double planar = es.eigenvalues()[0] / es.eigenvalues()[2];
-      const double size = std::sqrt(es.eigenvalues()[2] / nm);
-      const double off = S.centroid_B.norm();
-      S.front_B = S.centroid_B;
-      S.use_facing = planar < 0.1 && off > 0.05 * size && std::abs(normal.dot(S.centroid_B)) > std::cos(0.5236) * off;
-    }
+    const MarkerFacing mf = marker_facing(rig);
+    facing_declared = opt.front_B.norm() > 0.0 || mf.declared;
+    S.front_B = opt.front_B.norm() > 0.0 ? opt.front_B : mf.front_B;
+    S.use_facing = S.front_B.norm() > 0.0;
   }
   S.cam_centre = Vec3::Zero();
   for (const Extrinsic& e : rig.extrinsics) S.cam_centre += e.centre();
@@ -683,8 +674,8 @@ Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pix
     // A facing guessed from the layout (the LEDs face away from the IMU) may
     // be wrong for a unit built the other way round, which would then never
     // be identified: when it leaves no acceptable labeling, the blobs decide
-    // alone. A declared front_B stands.
-    if (S.use_facing && !(opt.front_B.norm() > 0.0)) {
+    // alone. A declared facing (front_B, the rig's marker_front) stands.
+    if (S.use_facing && !facing_declared) {
       IdentifyOptions o = opt;
       o.facing = FacingPrior::None;
       return identify_markers(rig, blobs, pixel_noise, o);

@@ -3,6 +3,7 @@
 
 #include <Eigen/SVD>
 
+#include "oitrack/model/marker_facing.hpp"
 #include "oitrack/model/projection.hpp"
 
 namespace oitrack {
@@ -132,19 +133,10 @@ ToolDesignReport check_tool_design(const Rig& rig, double distance_m) {
   const double collinear_tol = std::max(0.005, 3.0 * r.sigma_marker_m);
   r.degenerate = max_height < collinear_tol;
 
-  // Facing direction as identify_markers derives it: the plane normal towards the centroid.
-  Vec3 centroid = Vec3::Zero();
-  for (const Vec3& m : M) centroid += m;
-  centroid /= n;
-  {
-    Mat3 C = Mat3::Zero();
-    for (const Vec3& m : M) C += (m - centroid) * (m - centroid).transpose();
-    const Eigen::SelfAdjointEigenSolver<Mat3> es(C);
-    const Vec3 normal = es.eigenvectors().col(0);
-    r.planar = es.eigenvalues()[0] < 0.1 * es.eigenvalues()[2];
-    const double size = std::sqrt(es.eigenvalues()[2] / n), off = centroid.norm();
-    if (r.planar && off > 0.05 * size && std::abs(normal.dot(centroid)) > std::cos(0.5236) * off) r.front_B = centroid.normalized();
-  }
+  // Facing direction as identify_markers takes it (model/marker_facing.hpp).
+  const MarkerFacing facing = marker_facing(rig);
+  r.planar = facing.planar;
+  r.front_B = facing.front_B;
 
   // Relabelings within 3σ_X: backtracking over permutations, pruned by the
   // distances (a fit of rms r moves no marker by more than r·√n, so a

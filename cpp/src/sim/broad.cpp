@@ -79,6 +79,9 @@ ScenarioOutput broad_to_stream(const BroadInput& in, const BroadConfig& cfg) {
   // grown by the marker radius) stays inside both images with the margin.
   Rig rig = default_rig(in.rate, cfg.camera_rate);
   if (!cfg.markers.empty()) rig.markers = cfg.markers;
+  // The virtual cameras see the markers from every side (no LED's emission
+  // cone), and the rig says so: no facing prior.
+  rig.markers_any_side = true;
   double r_mk = 0.0;
   for (const Vec3& m : rig.markers) r_mk = std::max(r_mk, m.norm());
   const Vec3 half = 0.5 * (R_CE * extent).cwiseAbs() + Vec3::Constant(r_mk);

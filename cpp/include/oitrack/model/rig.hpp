@@ -142,6 +142,10 @@ class Rig {
   ImuSpec imu;
   CameraSpec camera;
   std::optional<Vec3> gravity;  // in C; absent: estimated at rest
+  // `marker_front` (model/marker_facing.hpp): the direction the markers face
+  // in B (unit), or markers_any_side for "any"; neither: read from the layout.
+  std::optional<Vec3> marker_front;
+  bool markers_any_side = false;
   json document = json::object();  // the file as read, to keep unknown keys
 
   int n_cameras() const { return static_cast<int>(cameras.size()); }
