@@ -55,6 +55,12 @@ void Tracker::start_bank() {
   }
   n_bank_ = k;
   bank_started_ = bank_t_;
+  // The candidates of a k-fold symmetry (or a flat tool's flip) differ by
+  // rotations about one axis of the body.
+  const Vec3 d = quat_to_rotvec(bank_id_.candidates[0].q.conjugate() * bank_id_.candidates[1].q);
+  bank_axis_B_ = d.norm() > 1e-9 ? Vec3(d.normalized()) : Vec3::Zero();
+  bank_ref_set_.fill(false);
+  bank_excitation_ = 0.0;
   ++stats_.hypothesis_banks;
 }
 
@@ -116,9 +122,10 @@ void Tracker::update_bank() {
     const std::size_t s = static_cast<std::size_t>(i);
     const Tracker& h = *bank_[s];
     if (!h.tracking() && !bank_out_[s]) {
-      // Out for good. Lost or held while it explained the blobs as well as
-      // the best: no evidence against it, so no rival can win by it.
-      if (!h.diverged_ && best >= 0 &&
+      // Out for good. Lost, held or even diverged while it explained the
+      // blobs as well as the best: no evidence against it (two tracks the
+      // blobs cannot tell apart do not diverge together), so no rival can win by it.
+      if (best >= 0 &&
           !h.evidence_.worse_than(bank_[static_cast<std::size_t>(best)]->evidence_, hyp_opt_.loser_sigmas))
         return end_bank();
       bank_out_[s] = true;
@@ -129,6 +136,27 @@ void Tracker::update_bank() {
     n_alive += alive[s] ? 1 : 0;
   }
   if (n_alive == 0) return end_bank();
+  // How far the tool has turned its symmetry axis or moved across it since
+  // each track converged (every track sees the same motion).
+  for (int i = 0; i < n_bank_ && bank_axis_B_.norm() > 0.0; ++i) {
+    const std::size_t s = static_cast<std::size_t>(i);
+    const Tracker& h = *bank_[s];
+    if (!alive[s] || !converged[s]) continue;
+    const Quat& q = h.est_->state().q;
+    const Vec3 c = h.markers_centroid(h.est_->state().p, q);
+    if (!bank_ref_set_[s]) {
+      bank_ref_q_[s] = q;
+      bank_ref_c_[s] = c;
+      bank_ref_set_[s] = true;
+      continue;
+    }
+    const Vec3 u0 = bank_ref_q_[s] * bank_axis_B_, u = q * bank_axis_B_;
+    const double tilt = std::acos(std::clamp(u.dot(u0), -1.0, 1.0));
+    const Vec3 shift = c - bank_ref_c_[s];
+    const double across = (shift - u0 * u0.dot(shift)).norm();
+    bank_excitation_ = std::max({bank_excitation_, tilt / hyp_opt_.min_tilt_rad, across / hyp_opt_.min_shift_m});
+  }
+  if (!(bank_excitation_ >= 1.0)) return;
   const int w = select_hypothesis(ev.data(), alive.data(), converged.data(), n_bank_, hyp_opt_);
   if (w < 0) return;
   const Tracker& h = *bank_[static_cast<std::size_t>(w)];
@@ -136,6 +164,14 @@ void Tracker::update_bank() {
   stats_.hypothesis_decision_s = h.est_->time() - bank_t_;
   adopt(h);
   end_bank();
+}
+
+Vec3 Tracker::markers_centroid(const Vec3& p, const Quat& q) const {
+  Vec3 c = Vec3::Zero();
+  for (const Vec3& m : rig_.markers) c += m;
+  c /= std::max(rig_.n_markers(), 1);
+  if (calib_on_ && calib_opt_.imu_position) c += est_->calibration()->marker_offset();
+  return p + q * c;
 }
 
 void Tracker::adopt(const Tracker& h) {

@@ -488,6 +488,13 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   }
   if (!r.applied) return false;
   last_good_ = est_->state();
+  // After the IMU alone carried the track beyond the coast limit, this
+  // correction is a large linearised jump: verified again, as after a
+  // re-initialisation, before a pose is OK.
+  if (t - last_corr_t_ > opt_.coast_limit_s) {
+    verified_ = 0;
+    converged_ = false;
+  }
   last_corr_t_ = std::max(last_corr_t_, t);
   last_accept_t_ = std::max(last_accept_t_, std::max(t, arrival_t_));
   nis_fail_run_ = 0;

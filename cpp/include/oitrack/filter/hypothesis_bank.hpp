@@ -30,9 +30,13 @@
 // worse on its own terms (its NIS per dof beyond its χ² band, or clearly more
 // blobs left unexplained, by `loser_sigmas`): a rival that explains the blobs
 // as well as the best one is not told apart, whatever small differences
-// between the two tracks add up to. A hypothesis that diverges is out; one
-// that loses its track or holds while explaining the blobs as well as the
-// best is no evidence, and the bank ends undecided. Without motion
+// between the two tracks add up to. A hypothesis that diverges, loses its
+// track or holds is out: evidence against it when it explains the blobs
+// worse than the best by the same test, otherwise none, and the bank ends
+// undecided. Nor is anything decided before the tool has turned its symmetry
+// axis or moved across it (min_tilt_rad, min_shift_m): what the poses'
+// innovations differ by before that is the tracks' own small differences,
+// not the motion. Without motion
 // the costs stay equal and no decision is made: the tracker keeps saying why
 // (ambiguous).
 #include <algorithm>
@@ -47,6 +51,12 @@ struct HypothesisOptions {
   int min_frames = 5;      // camera frames of evidence before a decision
   double nis_sigmas = 4.0; // consistency: windowed NIS/dof ≤ 1 + nis_sigmas·√(2/dof)
   double loser_sigmas = 3.0;  // a rival loses only if it explains the blobs worse on its own (worse_than)
+  // The motion that can tell the poses apart: they differ by a rotation about
+  // the symmetry axis u, so only a turn of u (min_tilt_rad) or a shift across
+  // it (min_shift_m) since the bank started separates them. Before either, no
+  // decision, whatever the costs.
+  double min_tilt_rad = 3.0 * 0.017453292519943295;
+  double min_shift_m = 0.015;
 };
 
 /// One hypothesis' windowed evidence.

@@ -351,6 +351,8 @@ class Tracker {
   bool tracking() const { return initialized_ && !lost_ && !diverged_ && !hold_reason_; }
   /// Takes over hypothesis h's state at its newest time.
   void adopt(const Tracker& h);
+  /// The markers' centroid in C for the pose (p, q), with the online marker offset.
+  Vec3 markers_centroid(const Vec3& p, const Quat& q) const;
 
   /// Never a silent zero: once, kNoPoseWarnAfter s after the first CAMERA
   /// frame with no pose yet, say why.
@@ -445,6 +447,13 @@ class Tracker {
   std::array<bool, kMaxPoseCandidates> bank_out_{};  // lost, held or diverged: out for good
   Identification bank_id_{};       // the ambiguous identification it started from
   double bank_t_ = 0.0;            // its time
+  Vec3 bank_axis_B_ = Vec3::Zero();  // the symmetry axis its candidates differ by, in B
+  // Each hypothesis' attitude and markers' centroid when it first converged:
+  // the motion since then is what can tell them apart.
+  std::array<Quat, kMaxPoseCandidates> bank_ref_q_{};
+  std::array<Vec3, kMaxPoseCandidates> bank_ref_c_{};
+  std::array<bool, kMaxPoseCandidates> bank_ref_set_{};
+  double bank_excitation_ = 0.0;   // the largest turn of / shift across that axis since, in units of the minimum
   bool bank_requested_ = false;
   double bank_started_ = -std::numeric_limits<double>::infinity();  // device time of the last start
   HypothesisOptions hyp_opt_;

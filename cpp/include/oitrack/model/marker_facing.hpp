@@ -3,8 +3,11 @@
 // `marker_front` (a direction, or "any": markers seen from every side, as
 // retro-reflective spheres). Without it, the layout is read as the paper's
 // unit is built, the IMU fixed to the back: the LEDs face from the IMU's
-// origin towards the markers' centroid, when the markers lie in a plane and
-// that direction is within 30° of its normal. Otherwise no facing is known.
+// origin towards the markers' centroid, when the markers lie in a plane, that
+// direction is within 30° of its normal and the plane is at least
+// kMinOffPlane from the IMU (less is within what a rig's IMU position may be
+// off: the online calibration's prior allows 20 mm). Otherwise no facing is
+// known.
 // Identification and the tool-design check both use this.
 #include <cmath>
 
@@ -13,6 +16,8 @@
 #include "oitrack/model/rig.hpp"
 
 namespace oitrack {
+
+constexpr double kMinOffPlane = 0.01;  // m
 
 struct MarkerFacing {
   Vec3 front_B = Vec3::Zero();  // unit; zero: no facing known
@@ -42,7 +47,8 @@ inline MarkerFacing marker_facing(const Rig& rig) {
   }
   const Vec3 normal = es.eigenvectors().col(0);
   const double size = std::sqrt(es.eigenvalues()[2] / n), off = centroid.norm();
-  if (f.planar && off > 0.05 * size && std::abs(normal.dot(centroid)) > std::cos(0.5236) * off)
+  const double off_plane = std::abs(normal.dot(centroid));
+  if (f.planar && off > 0.05 * size && off_plane >= kMinOffPlane && off_plane > std::cos(0.5236) * off)
     f.front_B = centroid / off;
   return f;
 }
