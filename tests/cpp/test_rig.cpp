@@ -92,6 +92,13 @@ TEST(Rig, MarkerFrontIsOptionalADirectionOrAny) {
   EXPECT_EQ(any.to_json()["marker_front"], "any");
   EXPECT_TRUE(marker_facing(any).declared);
   EXPECT_EQ(marker_facing(any).front_B.norm(), 0.0);
+  // No guess when the markers' plane is within the rig's own IMU error of the
+  // IMU (5 mm): the guess would be as likely wrong as right.
+  Rig flat = plain;
+  for (Vec3& m : flat.markers) m.z() = 0.005;
+  EXPECT_EQ(marker_facing(flat).front_B.norm(), 0.0);
+  for (Vec3& m : flat.markers) m.z() = 0.012;
+  EXPECT_NEAR(marker_facing(flat).front_B.z(), 1.0, 0.2);
   expect_rejected(with([](json& j) { j["marker_front"] = "front"; }), {"'marker_front'", "\"any\""});
   expect_rejected(with([](json& j) { j["marker_front"] = {0.0, 0.0, 0.0}; }), {"'marker_front'", "zero vector"});
   expect_rejected(with([](json& j) { j["marker_front"] = {0.0, 1.0}; }), {"'marker_front'", "shape"});

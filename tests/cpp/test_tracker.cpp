@@ -1025,6 +1025,35 @@ TEST(PoseStatus, DivergenceHoldsTheLastGoodPose) {
   EXPECT_GE(after.ok, after.n() * 98 / 100);
 }
 
+TEST(PoseStatus, AfterCoastingBeyondTheLimitTheFirstCorrectionIsVerifiedAgain) {
+  // The sinusoid (fast) with every marker hidden for 0.7 s, beyond the coast
+  // limit (0.5 s): the IMU alone carries the track centimetres off, and the
+  // first frame back pulls it onto the blobs in one linearised jump. That
+  // pose is not vouched for: OK again only after five fresh corrections.
+  sim::ScenarioConfig c;
+  c.kind = sim::ScenarioKind::Sinusoid;
+  c.duration = 12.0;
+  c.seed = 5;
+  c.occlusions.push_back(sim::Occlusion{6.0, 6.7});
+  const sim::ScenarioOutput sc = sim::run_scenario(c);
+  const TrackRun r = run(sc);
+  double worst_ok = 0.0, first_ok = 1e9, coasted = 0.0;
+  (void)count_status(r, sc, 0.0, 1e9, &worst_ok);
+  for (std::size_t k = 0; k < r.est.size(); ++k) {
+    const double t = r.est[k].t - sc.t_start;
+    if (t > 6.0 && t < 6.7) coasted = std::max(coasted, (r.est[k].p - sc.p[r.idx[k]]).norm());
+    if (t >= 6.7 && r.est[k].status == PoseStatus::Ok) first_ok = std::min(first_ok, t);
+  }
+  const StatusCount after = count_status(r, sc, 7.5, 12.0);
+  std::printf("[status after the coast limit] coasted up to %.1f mm; first OK pose %.3f s after the markers are back; "
+              "worst OK pose %.2f mm; OK %zu/%zu from 7.5 s\n",
+              coasted * 1e3, first_ok - 6.7, worst_ok * 1e3, after.ok, after.n());
+  EXPECT_GT(coasted, 0.01);
+  EXPECT_GE(first_ok - 6.7, 4 * 0.04);  // five corrections: the first frame back and four more
+  EXPECT_LT(worst_ok, 5e-3);
+  EXPECT_GE(after.ok, after.n() * 98 / 100);
+}
+
 TEST(PoseStatus, MarkersHiddenAmongReflectionsIsCoasting) {
   // All markers hidden for 0.4 s while reflections (three spurious blobs per
   // camera and frame on average) stay in view: the blobs do not form the
