@@ -123,8 +123,8 @@ void Tracker::update_bank() {
     const Tracker& h = *bank_[s];
     if (!h.tracking() && !bank_out_[s]) {
       // Out for good. Lost, held or even diverged while it explained the
-      // blobs as well as the best: no evidence against it (two tracks the
-      // blobs cannot tell apart do not diverge together), so no rival can win by it.
+      // blobs as well as the best: no evidence against it (of two tracks the
+      // blobs cannot tell apart, one may diverge alone), so no rival wins by it.
       if (best >= 0 &&
           !h.evidence_.worse_than(bank_[static_cast<std::size_t>(best)]->evidence_, hyp_opt_.loser_sigmas))
         return end_bank();

@@ -53,8 +53,8 @@ struct HypothesisOptions {
   double loser_sigmas = 3.0;  // a rival loses only if it explains the blobs worse on its own (worse_than)
   // The motion that can tell the poses apart: they differ by a rotation about
   // the symmetry axis u, so only a turn of u (min_tilt_rad) or a shift across
-  // it (min_shift_m) since the bank started separates them. Before either, no
-  // decision, whatever the costs.
+  // it (min_shift_m) since the tracks converged separates them. Before either,
+  // no decision, whatever the costs.
   double min_tilt_rad = 3.0 * 0.017453292519943295;
   double min_shift_m = 0.015;
 };

@@ -7,7 +7,8 @@
 //     not a reading) until the next identified frame re-initialises; the
 //     track is lost (identifying again); the IMU was saturated since the last
 //     accepted camera frame; the last frame's innovations failed the NIS
-//     test; the filter has not converged since its (re-)initialisation (fewer
+//     test; the filter has not converged since its (re-)initialisation or
+//     since the IMU alone carried it beyond coast_limit_s (fewer
 //     than five corrections, or position σ > ok_sigma_p or attitude σ >
 //     ok_sigma_deg); or the IMU alone has carried it for longer than
 //     coast_limit_s.
