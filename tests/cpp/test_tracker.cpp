@@ -1462,42 +1462,48 @@ TEST(HypothesisBank, TwoPosesNoMotionTellsApartAreNeverDecided) {
   cfg.occlusions.push_back(sim::Occlusion{5.4, 5.72});
   cfg.occlusions.push_back(sim::Occlusion{5.1, 7.8, 1u});
   const sim::ScenarioOutput sc = sim::run_scenario(cfg);
-  Tracker tr(sc.rig);
-  Estimate e;
-  std::size_t ok = 0, wrong = 0;
-  std::string msg, w;
-  for (const Frame& f : frames_of(sc)) {
-    if (tr.push(f, &e) && e.status == PoseStatus::Ok) {
-      ++ok;
-      const std::size_t k = truth_index(sc, e.t);
-      if (k < sc.q.size() && quat_distance(e.q, sc.q[k]) * kRad2Deg > 5.0) ++wrong;
+  // Poses, OK poses, OK poses more than 5° off, and the last warning of a
+  // tracker on the scenario's frames.
+  struct Counts {
+    std::size_t poses = 0, ok = 0, wrong = 0;
+    std::string warning;
+  };
+  auto track = [&sc](Tracker& tr) {
+    Counts n;
+    Estimate e;
+    std::string w;
+    for (const Frame& f : frames_of(sc)) {
+      if (tr.push(f, &e)) {
+        ++n.poses;
+        const std::size_t k = truth_index(sc, e.t);
+        if (e.status == PoseStatus::Ok) {
+          ++n.ok;
+          if (k < sc.q.size() && quat_distance(e.q, sc.q[k]) * kRad2Deg > 5.0) ++n.wrong;
+        }
+      }
+      while (tr.take_warning(&w)) n.warning = w;
     }
-    while (tr.take_warning(&w)) msg = w;
-  }
+    return n;
+  };
+  Tracker tr(sc.rig);
+  const Counts two = track(tr);
   std::printf("[trapezoid, two poses] OK %zu, of them %zu more than 5 deg off\n[trapezoid, two poses] %s\n"
-              "[trapezoid, two poses] %s\n", ok, wrong, msg.c_str(), tr.stats().summary().c_str());
-  EXPECT_EQ(wrong, 0u);
+              "[trapezoid, two poses] %s\n", two.ok, two.wrong, two.warning.c_str(), tr.stats().summary().c_str());
+  EXPECT_EQ(two.ok, 0u);
+  EXPECT_EQ(two.wrong, 0u);
   EXPECT_EQ(tr.stats().hypothesis_decisions, 0u);
   EXPECT_GE(tr.stats().hypothesis_banks, 1u);
-  EXPECT_NE(msg.find("ambiguous"), std::string::npos) << msg;
+  EXPECT_NE(two.warning.find("ambiguous"), std::string::npos) << two.warning;
   // The rig saying which way the LEDs face (marker_front, +z in B: towards
   // the cameras here) removes the flipped pose: tracked from the start.
   Rig declared = sc.rig;
   declared.marker_front = Vec3(0.0, 0.0, 1.0);
   Tracker td(declared);
-  std::size_t ok2 = 0, n2 = 0, wrong2 = 0;
-  for (const Frame& f : frames_of(sc)) {
-    if (!td.push(f, &e)) continue;
-    ++n2;
-    if (e.status != PoseStatus::Ok) continue;
-    ++ok2;
-    const std::size_t k = truth_index(sc, e.t);
-    if (k < sc.q.size() && quat_distance(e.q, sc.q[k]) * kRad2Deg > 5.0) ++wrong2;
-  }
-  std::printf("[trapezoid, marker_front declared] %zu poses, OK %zu, of them %zu more than 5 deg off\n", n2, ok2,
-              wrong2);
-  EXPECT_EQ(wrong2, 0u);
-  EXPECT_GE(ok2 * 100, (sc.t.size() - 500) * 90);  // the first two seconds aside
+  const Counts one = track(td);
+  std::printf("[trapezoid, marker_front declared] %zu poses, OK %zu, of them %zu more than 5 deg off\n", one.poses,
+              one.ok, one.wrong);
+  EXPECT_EQ(one.wrong, 0u);
+  EXPECT_GE(one.ok * 100, (sc.t.size() - 500) * 90);  // the first two seconds aside
 }
 
 TEST(PoseStatus, MarkersCrowdedInTheImageAfterTheInitialisationAreLabelledByTheRigidFit) {

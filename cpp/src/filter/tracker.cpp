@@ -3,6 +3,8 @@
 // instantiated here, not in every program that includes the header.
 #include "oitrack/filter/tracker.hpp"
 
+#include <optional>
+
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 
@@ -568,6 +570,20 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   if (stale || track_sigma() > opt_.max_track_sigma) lost_ = true;
   if (!lost_ && !diverged_) {
     const AssociationResult a = assoc_.associate(*est_, rig_, e.b, sigma_px_);
+    // The frame's identification, a symmetric layout's candidate picked by
+    // the predicted attitude (the gyro keeps it when the accelerometer
+    // misleads the gravity hint): searched once, when a rule below needs it.
+    std::optional<Identification> by_attitude;
+    auto identified = [&]() -> const Identification& {
+      if (!by_attitude) {
+        by_attitude = identify(e.b);
+        if (by_attitude->ambiguous) {
+          const int c = candidate_by_attitude(*by_attitude);
+          if (c >= 0) by_attitude = candidate_identification(*by_attitude, c);
+        }
+      }
+      return *by_attitude;
+    };
     // A lone pair after the track has coasted is not applied: the gates have
     // grown wide enough for a reflection to fall in one, and one pair cannot
     // vouch for itself. Its innovation goes into the NIS window all the same.
@@ -611,11 +627,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       // than a camera reports blobs): the rigid fit labels the blobs where
       // the nearest neighbours cannot. A correction when it agrees with the
       // prediction; otherwise nothing is applied.
-      Identification id = identify(e.b);
-      if (id.ambiguous) {
-        const int c = candidate_by_attitude(id);
-        if (c >= 0) id = candidate_identification(id, c);
-      }
+      const Identification& id = identified();
       if (unique_pose(id) && consistent_with_prediction(id) &&
           apply_correction(id.obs.data(), id.n_obs, t, kId, &flags, count)) {
         log_health(e, kId, FrameOutcome::Applied, id.n_obs, nullptr);
@@ -640,11 +652,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       // the prediction, it is the prediction that is wrong (an impact, a
       // motion beyond the IMU's model): re-initialise on them now rather than
       // hold after max_nis_failures frames of running away.
-      Identification id = identify(e.b);
-      if (id.ambiguous) {
-        const int c = candidate_by_attitude(id);
-        if (c >= 0) id = candidate_identification(id, c);
-      }
+      const Identification& id = identified();
       if (unique_pose(id) && !consistent_with_prediction(id)) {
         initialise_from(id, t, t - anchor_t_ > 2.0 && biases_plausible(), &flags);
         log_health(e, kId, FrameOutcome::Reinitialised, id.n_obs, nullptr);

@@ -644,44 +644,45 @@ Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pix
   S.gravity_C = opt.gravity_C ? *opt.gravity_C : (rig.gravity ? *rig.gravity : Vec3::Zero());
   S.use_gravity = S.accel_B.norm() > 1.0 && S.gravity_C.norm() > 1.0;
 
-  // 3.–5. Seeds and their labelings.
-  S.search();
-  out.hypotheses = S.seeds;
-  out.overflow = S.overflow;
-
-#ifdef OITRACK_ID_DEBUG
-  OITRACK_ID_DEBUG(S);
-#endif
-  // 6. Distinct acceptable poses, best first.
-  std::array<int, detail::kMaxIdHypotheses> order;
-  int na = 0;
-  for (int i = 0; i < S.nhyp; ++i)
-    if (S.hyp[static_cast<std::size_t>(i)].acceptable) order[static_cast<std::size_t>(na++)] = i;
-  std::sort(order.begin(), order.begin() + na, [&](int a, int b) {
-    return S.hyp[static_cast<std::size_t>(a)].score < S.hyp[static_cast<std::size_t>(b)].score;
-  });
+  // 3.–6. Seeds, their labelings, and the distinct acceptable poses, best
+  // first. A facing guessed from the layout (the LEDs face away from the IMU)
+  // may be wrong for a unit built the other way round, which would then
+  // never be identified: when it leaves no acceptable labeling, the search
+  // runs again without it and the blobs decide alone. A declared facing
+  // (front_B, the rig's marker_front) stands.
+  const bool candidates_overflow = S.overflow;
   const double same_gate = detail::chi2_gate(6, opt.accept_prob);
-  std::array<int, detail::kMaxIdHypotheses> distinct;
+  std::array<int, detail::kMaxIdHypotheses> order, distinct;
   int nd = 0;
-  for (int i = 0; i < na; ++i) {
-    const detail::IdHypothesis& h = S.hyp[static_cast<std::size_t>(order[static_cast<std::size_t>(i)])];
-    bool dup = false;
-    for (int j = 0; j < nd && !dup; ++j)
-      dup = detail::same_pose(S.hyp[static_cast<std::size_t>(distinct[static_cast<std::size_t>(j)])], h, nm, nc, same_gate);
-    if (!dup) distinct[static_cast<std::size_t>(nd++)] = order[static_cast<std::size_t>(i)];
-  }
-  if (nd == 0) {
-    // A facing guessed from the layout (the LEDs face away from the IMU) may
-    // be wrong for a unit built the other way round, which would then never
-    // be identified: when it leaves no acceptable labeling, the blobs decide
-    // alone. A declared facing (front_B, the rig's marker_front) stands.
-    if (S.use_facing && !facing_declared) {
-      IdentifyOptions o = opt;
-      o.facing = FacingPrior::None;
-      return identify_markers(rig, blobs, pixel_noise, o);
+  for (;;) {
+    S.search();
+    out.hypotheses = S.seeds;
+    out.overflow = S.overflow;
+#ifdef OITRACK_ID_DEBUG
+    OITRACK_ID_DEBUG(S);
+#endif
+    int na = 0;
+    for (int i = 0; i < S.nhyp; ++i)
+      if (S.hyp[static_cast<std::size_t>(i)].acceptable) order[static_cast<std::size_t>(na++)] = i;
+    std::sort(order.begin(), order.begin() + na, [&](int a, int b) {
+      return S.hyp[static_cast<std::size_t>(a)].score < S.hyp[static_cast<std::size_t>(b)].score;
+    });
+    nd = 0;
+    for (int i = 0; i < na; ++i) {
+      const detail::IdHypothesis& h = S.hyp[static_cast<std::size_t>(order[static_cast<std::size_t>(i)])];
+      bool dup = false;
+      for (int j = 0; j < nd && !dup; ++j)
+        dup = detail::same_pose(S.hyp[static_cast<std::size_t>(distinct[static_cast<std::size_t>(j)])], h, nm, nc,
+                                same_gate);
+      if (!dup) distinct[static_cast<std::size_t>(nd++)] = order[static_cast<std::size_t>(i)];
     }
-    return out;
+    if (nd > 0 || !S.use_facing || facing_declared) break;
+    S.use_facing = false;
+    S.nhyp = 0;
+    S.seeds = 0;
+    S.overflow = candidates_overflow;
   }
+  if (nd == 0) return out;
   const detail::IdHypothesis& best = S.hyp[static_cast<std::size_t>(distinct[0])];
   out.score_margin = nd > 1 ? S.hyp[static_cast<std::size_t>(distinct[1])].score - best.score
                             : std::numeric_limits<double>::infinity();
