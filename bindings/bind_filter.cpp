@@ -74,6 +74,8 @@ void bind_options(py::module_& m) {
              "NIS test over the last 10 tracking corrections together (failed: INVALID, inconsistent); 0: off")
       .field("coast_after_s", &O::coast_after_s, "s without a correction before FLAG_COASTING")
       .field("lost_after_s", &O::lost_after_s, "s without a correction before identifying again")
+      .field("attitude_veto_s", &O::attitude_veto_s,
+             "s for which identified poses contradicting the gyro-kept attitude are refused after a loss; 0: off")
       .field("coast_limit_s", &O::coast_limit_s, "s IMU-only since the last accepted camera frame before INVALID")
       .field("ok_sigma_p", &O::ok_sigma_p, "m, position sigma (largest axis) above which a pose is not verified")
       .field("ok_sigma_deg", &O::ok_sigma_deg, "deg, attitude sigma above which a pose is not verified")
@@ -128,6 +130,8 @@ void bind_stats(py::module_& m) {
       .readonly("nis_removed", &S::nis_removed, "pairs removed by the batch NIS test")
       .readonly("ambiguities_identified", &S::ambiguities_identified,
                 "frames whose pairs were all ambiguous, labelled by the identification")
+      .readonly("attitude_vetoes", &S::attitude_vetoes,
+                "identified poses refused after a loss: their attitude contradicted the gyro's")
       .readonly("batches_rejected", &S::batches_rejected, "camera frames whose batch failed the NIS test")
       .readonly("camera_late", &S::camera_late, "arrived after a newer IMU frame: rewound, re-propagated")
       .readonly("camera_too_old", &S::camera_too_old, "older than the history: dropped")

@@ -2345,7 +2345,7 @@ class TrackerOptions:
     The tracker's options (filter/tracker.hpp TrackerOptions); 0 means 'from the rig' where noted.
     """
     __hash__: typing.ClassVar[None]  # type: ignore[assignment]
-    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'window_nis_prob', 'coast_after_s', 'lost_after_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'init_sigma_ba', 'init_sigma_bw', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'shock_jerk', 'shock_hindsight_jerk', 'calib_sigma_time_offset', 'calib_sigma_imu_position', 'max_hypotheses', 'hypothesis_margin', 'hypothesis_window_s')
+    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'window_nis_prob', 'coast_after_s', 'lost_after_s', 'attitude_veto_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'init_sigma_ba', 'init_sigma_bw', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'shock_jerk', 'shock_hindsight_jerk', 'calib_sigma_time_offset', 'calib_sigma_imu_position', 'max_hypotheses', 'hypothesis_margin', 'hypothesis_window_s')
     @staticmethod
     def from_dict(d: dict) -> TrackerOptions:
         """
@@ -2406,6 +2406,14 @@ class TrackerOptions:
         """
     @ambiguity_margin.setter
     def ambiguity_margin(self, arg1: float) -> None:
+        ...
+    @property
+    def attitude_veto_s(self) -> float:
+        """
+        s for which identified poses contradicting the gyro-kept attitude are refused after a loss; 0: off
+        """
+    @attitude_veto_s.setter
+    def attitude_veto_s(self, arg1: float) -> None:
         ...
     @property
     def batch_prob(self) -> float:
@@ -2700,7 +2708,7 @@ class TrackerStats:
     The tracker's counters (filter/tracker.hpp TrackerStats), read-only.
     """
     __hash__: typing.ClassVar[None]  # type: ignore[assignment]
-    fields: typing.ClassVar[tuple] = ('imu', 'camera', 'resolver', 'text', 'other', 'imu_out_of_order', 'imu_invalid', 'poses', 'corrections', 'observations_used', 'blobs_rejected', 'ambiguous', 'nis_removed', 'ambiguities_identified', 'batches_rejected', 'camera_late', 'camera_too_old', 'camera_pending', 'camera_overflow', 'camera_no_markers', 'camera_reapplied', 'identifications', 'init_attempts', 'reinitialisations', 'reinit_unexplained', 'reacquisitions', 'divergences', 'status_ok', 'status_coasting', 'status_invalid', 'clock_jumps', 'device_resets', 'imu_saturated', 'imu_shocks', 'shocks_in_hindsight', 'id_fail_cameras', 'id_fail_markers', 'id_fail_ambiguous', 'id_fail_geometry', 'id_fail_residual', 'hypothesis_banks', 'hypothesis_decisions', 'hypothesis_decision_s', 'coasting_samples', 'lost_samples', 'rewinds', 'repropagated_samples', 'init_time', 'gravity_estimated', 'gravity', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'rig_time_offset', 'calibration', 'calibration_sigma', 'nis_sum', 'nis_dof', 'mean_nis_per_dof', 'summary')
+    fields: typing.ClassVar[tuple] = ('imu', 'camera', 'resolver', 'text', 'other', 'imu_out_of_order', 'imu_invalid', 'poses', 'corrections', 'observations_used', 'blobs_rejected', 'ambiguous', 'nis_removed', 'ambiguities_identified', 'attitude_vetoes', 'batches_rejected', 'camera_late', 'camera_too_old', 'camera_pending', 'camera_overflow', 'camera_no_markers', 'camera_reapplied', 'identifications', 'init_attempts', 'reinitialisations', 'reinit_unexplained', 'reacquisitions', 'divergences', 'status_ok', 'status_coasting', 'status_invalid', 'clock_jumps', 'device_resets', 'imu_saturated', 'imu_shocks', 'shocks_in_hindsight', 'id_fail_cameras', 'id_fail_markers', 'id_fail_ambiguous', 'id_fail_geometry', 'id_fail_residual', 'hypothesis_banks', 'hypothesis_decisions', 'hypothesis_decision_s', 'coasting_samples', 'lost_samples', 'rewinds', 'repropagated_samples', 'init_time', 'gravity_estimated', 'gravity', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'rig_time_offset', 'calibration', 'calibration_sigma', 'nis_sum', 'nis_dof', 'mean_nis_per_dof', 'summary')
     @staticmethod
     def from_dict(d: dict) -> TrackerStats:
         """
@@ -2747,6 +2755,11 @@ class TrackerStats:
     def ambiguous(self) -> int:
         """
         pairs dropped as ambiguous
+        """
+    @property
+    def attitude_vetoes(self) -> int:
+        """
+        identified poses refused after a loss: their attitude contradicted the gyro's
         """
     @property
     def batches_rejected(self) -> int:

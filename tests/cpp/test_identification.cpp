@@ -554,6 +554,64 @@ TEST(Identification, MirrorSymmetricTrapezoidAt3mWith3pxAndNearSpuriousBlobs) {
   }
 }
 
+TEST(Identification, AMirrorSymmetricToolIsNeverUniqueNotEvenInANoisyFrame) {
+  // Seen from every side, the trapezoid's two poses (a 180° turn about its
+  // axis) fit any blobs alike. A noisy frame, one blob displaced by 4–9σ,
+  // may leave the full labelings of both just beyond the χ² gate; the search
+  // must not then find one of them within it, on a subset of the blobs, and
+  // call that pose unique.
+  Rig rig = toed_in_rig(5.0, trapezoid());
+  rig.markers_any_side = true;
+  std::mt19937 rng(47);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  SceneOptions so = far_noisy(1.0, 2.5, 1.5);
+  so.max_spurious = 0;
+  int trials = 0, unique = 0, ambiguous = 0, contested = 0;
+  while (trials < 400) {
+    Scene s;
+    if (!make_scene(rig, rng, so, &s)) continue;
+    ++trials;
+    const int k = static_cast<int>(u01(rng) * s.blobs.n) % s.blobs.n;
+    const double angle = 2.0 * M_PI * u01(rng), r = (4.0 + 5.0 * u01(rng)) * so.noise;
+    s.blobs.blobs[static_cast<std::size_t>(k)].px += r * Vec2(std::cos(angle), std::sin(angle));
+    const Identification id = identify_markers(rig, s.blobs, so.noise);
+    unique += id.ok;
+    ambiguous += id.ambiguous;
+    contested += id.contested;
+  }
+  std::printf("mirror-symmetric trapezoid, one blob 4-9 sigma off: %d trials, %d unique, %d ambiguous, %d contested\n",
+              trials, unique, ambiguous, contested);
+  EXPECT_EQ(unique, 0);
+  EXPECT_GT(ambiguous, trials / 2);
+}
+
+TEST(Identification, TheUnitsFacingHoldsForARigCopyTheCalibrationMoved) {
+  // The trapezoid's plane is 20 mm in front of the IMU: the LEDs' facing is
+  // guessed from the rig file and picks one of the two poses. The online
+  // calibration moves the markers of the copy identification uses; 15 mm
+  // towards the IMU would drop the guess, 15 mm away would make one where the
+  // rig file has none. unit_facing keeps the rig file's answer.
+  const Rig rig = toed_in_rig(5.0, trapezoid());
+  Rig moved = rig;
+  for (Vec3& m : moved.markers) m.z() -= 0.015;
+  ASSERT_GT(marker_facing(rig).front_B.norm(), 0.0);
+  ASSERT_EQ(marker_facing(moved).front_B.norm(), 0.0);
+  IdentifyOptions keep;
+  keep.unit_facing = marker_facing(rig);
+  std::mt19937 rng(48);
+  SceneOptions so;
+  int trials = 0, unique_kept = 0, ambiguous_moved = 0;
+  while (trials < 100) {
+    Scene s;
+    if (!make_scene(moved, rng, so, &s)) continue;
+    ++trials;
+    unique_kept += identify_markers(moved, s.blobs, so.noise, keep).ok;
+    ambiguous_moved += identify_markers(moved, s.blobs, so.noise).ambiguous;
+  }
+  EXPECT_GT(unique_kept, 90);
+  EXPECT_GT(ambiguous_moved, 90);
+}
+
 TEST(Identification, NearSymmetricTrapezoidAt3m) {
   const Rig rig = toed_in_rig(5.0, trapezoid(0.005));  // one corner 5 mm off the symmetric place
   const UniqueStats st = run_unique(rig, far_noisy(2.6, 3.2, 3.0), 400, 41, false);

@@ -64,6 +64,7 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(op
   calib_opt_.sigma_time_offset = opt.calib_sigma_time_offset;
   calib_opt_.sigma_imu_position = opt.calib_sigma_imu_position;
   rig_id_ = rig_;
+  unit_facing_ = marker_facing(rig_);
   est_ = new_estimator();
   stats_.rig_time_offset = rig.camera.time_offset;
   stats_.gravity = cfg_.gravity;
@@ -501,6 +502,7 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   last_accept_t_ = std::max(last_accept_t_, std::max(t, arrival_t_));
   nis_fail_run_ = 0;
   lost_ = false;
+  veto_since_ = std::numeric_limits<double>::quiet_NaN();
   // Converged: a few consistent corrections since the (re-)initialisation
   // (its velocity prior is wide) and a well determined pose.
   if (verified_ < kMinVerified) ++verified_;
@@ -705,6 +707,20 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       return flags;
     }
   }
+  // Its attitude contradicts the one the gyro kept through a plain loss:
+  // refused for attitude_veto_s (tracker_options.hpp).
+  if (!diverged_ && !hold_reason_ && opt_.attitude_veto_s > 0.0 &&
+      attitude_d2(id.q, id.cov.bottomRightCorner<3, 3>()) > chi2_quantile(3, 0.9999)) {
+    if (std::isnan(veto_since_)) veto_since_ = t;
+    if (t - veto_since_ < opt_.attitude_veto_s) {
+      log_health(e, kId, FrameOutcome::Refused, id.n_obs, nullptr);
+      if (count) {
+        ++stats_.attitude_vetoes;
+        ++stats_.camera_no_markers;
+      }
+      return flags;
+    }
+  }
   // The prediction disagrees with the identified pose: re-initialise on it.
   // The biases survive a plain loss when they are plausible and the last
   // (re)initialisation is not recent; never a divergence.
@@ -778,20 +794,25 @@ bool Tracker::predicted_pose_cov(Eigen::Matrix<double, 6, 6>* C) const {
   return true;
 }
 
-int Tracker::candidate_by_attitude(const Identification& id) const {
+double Tracker::attitude_d2(const Quat& q, const Mat3& cov) const {
+  constexpr double nan = std::numeric_limits<double>::quiet_NaN();
   Eigen::Matrix<double, 6, 6> C;
-  if (!predicted_pose_cov(&C)) return -1;
+  if (!predicted_pose_cov(&C)) return nan;
   const double sq = std::sqrt(std::max(C.bottomRightCorner<3, 3>().diagonal().maxCoeff(), 0.0));
-  if (!(sq < 5.0 * 0.017453292519943295)) return -1;
-  const Quat& q = est_->state().q;
+  if (!(sq < 5.0 * 0.017453292519943295)) return nan;
+  const Vec3 d = quat_to_rotvec(q * est_->state().q.conjugate());
+  const Eigen::LDLT<Mat3> ldlt(Mat3(C.bottomRightCorner<3, 3>() + cov));
+  if (ldlt.info() != Eigen::Success) return nan;
+  return d.dot(ldlt.solve(d));
+}
+
+int Tracker::candidate_by_attitude(const Identification& id) const {
   int pick = -1;
   for (int i = 0; i < id.n_candidates; ++i) {  // a unique result is candidates[0]
     const PoseCandidate& c = id.candidates[static_cast<std::size_t>(i)];
-    const Vec3 d = quat_to_rotvec(c.q * q.conjugate());
-    const Eigen::LDLT<Mat3> ldlt(Mat3(C.bottomRightCorner<3, 3>() + c.cov.bottomRightCorner<3, 3>()));
-    if (ldlt.info() != Eigen::Success) return -1;
-    const double d2 = d.dot(ldlt.solve(d));
-    if (!(std::isfinite(d2) && d2 < chi2_quantile(3, 0.999))) continue;
+    const double d2 = attitude_d2(c.q, c.cov.bottomRightCorner<3, 3>());
+    if (std::isnan(d2)) return -1;
+    if (!(d2 < chi2_quantile(3, 0.999))) continue;
     if (pick >= 0) return -1;  // two agree: the attitude does not decide
     pick = i;
   }
@@ -877,6 +898,7 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
   nis_window_.clear();
   lost_ = false;
   diverged_ = false;
+  veto_since_ = std::numeric_limits<double>::quiet_NaN();
   hold_reason_ = 0;
   ambiguous_ = false;
   converged_ = false;  // until corrections leave the pose well determined
@@ -994,6 +1016,7 @@ Identification Tracker::identify(const BlobSet& b, bool priors) const {
     const Vec3 off = est_->calibration()->marker_offset();
     for (std::size_t i = 0; i < rig_.markers.size(); ++i) rig_id_.markers[i] = rig_.markers[i] + off;
   }
+  io.unit_facing = unit_facing_;
   return identify_markers(rig_id_, b, sigma_px_, io);
 }
 
@@ -1036,7 +1059,7 @@ void Tracker::count_id_failure(const BlobSet& b, const Identification& id) {
   int cams = 0;
   for (; mask; mask &= mask - 1) ++cams;
   if (cams < 2) ++stats_.id_fail_cameras;
-  else if (id.ambiguous) ++stats_.id_fail_ambiguous;
+  else if (id.ambiguous || id.contested) ++stats_.id_fail_ambiguous;
   else if (id.hypotheses == 0 && id.markers_triangulated < 3) {
     // Fewer candidate points than markers, or none consistent with the rig.
     int per_cam[kMaxCameras] = {};

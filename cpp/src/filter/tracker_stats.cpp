@@ -31,6 +31,7 @@ std::string TrackerStats::summary() const {
   s += "; init attempts " + u(init_attempts) + ", re-initialisations " + u(reinitialisations);
   if (reinit_unexplained) s += " (" + u(reinit_unexplained) + " on blobs the prediction left unexplained)";
   s += ", re-acquisitions " + u(reacquisitions) + ", divergences " + u(divergences);
+  if (attitude_vetoes) s += "; identified poses refused for contradicting the gyro's attitude " + u(attitude_vetoes);
   if (clock_jumps) s += "; IMU clock jumps " + u(clock_jumps);
   if (device_resets) s += "; device resets " + u(device_resets);
   if (imu_saturated) s += "; IMU saturated samples " + u(imu_saturated);

@@ -5,7 +5,6 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 
-#include "oitrack/model/marker_facing.hpp"
 #include "oitrack/optical/absolute_orientation.hpp"
 #include "oitrack/optical/triangulation.hpp"
 
@@ -632,7 +631,7 @@ Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pix
   S.use_facing = false;
   bool facing_declared = false;
   if (opt.facing == FacingPrior::Front) {
-    const MarkerFacing mf = marker_facing(rig);
+    const MarkerFacing mf = opt.unit_facing ? *opt.unit_facing : marker_facing(rig);
     facing_declared = opt.front_B.norm() > 0.0 || mf.declared;
     S.front_B = opt.front_B.norm() > 0.0 ? opt.front_B : mf.front_B;
     S.use_facing = S.front_B.norm() > 0.0;
@@ -697,6 +696,18 @@ Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pix
     return out;
   }
   if (out.overflow) return out;  // a pose the search did not reach might fit as well
+  // A distinct labeling that the χ² test rejects but whose score (the
+  // likelihood) is about as good, or better: a noisy frame in which the search
+  // found one twin of a symmetric tool within the gate and not the other (it
+  // explored different blob subsets for them). Not unique.
+  for (int i = 0; i < S.nhyp; ++i) {
+    const detail::IdHypothesis& h = S.hyp[static_cast<std::size_t>(i)];
+    if (h.acceptable || h.score > best.score + opt.ambiguity_margin) continue;
+    if (!detail::same_pose(best, h, nm, nc, same_gate)) {
+      out.contested = true;
+      return out;
+    }
+  }
   // Final pose and covariance on exactly the blobs reported.
   PoseCandidate& c0 = out.candidates[0];
   const PoseRefinement fin = refine_pose(rig, c0.obs.data(), c0.n_obs, pixel_noise, c0.q, c0.p, opt.max_iterations, true);

@@ -285,6 +285,9 @@ class Tracker {
   /// whose attitude agrees with the prediction's (χ²₃ at 0.999), else −1;
   /// −1 too when the predicted attitude is uncertain (σ ≥ 5°).
   int candidate_by_attitude(const Identification& id) const;
+  /// χ²₃ of an attitude (with the covariance of its θ) against the
+  /// prediction's; NaN when the predicted attitude is uncertain (σ ≥ 5°).
+  double attitude_d2(const Quat& q, const Mat3& cov) const;
 
   /// Bias estimates within 4σ of their priors (per axis).
   bool biases_plausible() const;
@@ -385,7 +388,9 @@ class Tracker {
   std::unique_ptr<Estimator> est_;
   OnlineCalibrationOptions calib_opt_;
   bool calib_on_ = false;
+  double veto_since_ = std::numeric_limits<double>::quiet_NaN();  // first attitude veto since the loss
   mutable Rig rig_id_;  // the rig identification uses (markers moved by the calibration)
+  MarkerFacing unit_facing_;  // of rig_ (the rig file), whatever the calibration moves
   CalibrationBlock anchor_cal_;
   Associator assoc_;
   bool initialized_ = false;

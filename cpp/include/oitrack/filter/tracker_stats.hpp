@@ -34,6 +34,7 @@ struct TrackerStats {
   std::uint64_t reinitialisations = 0;
   std::uint64_t reinit_unexplained = 0;  // ... of them at once: no blob in a gate, but the tool identified elsewhere
   std::uint64_t reacquisitions = 0;     // lost track regained by a correction (no re-init)
+  std::uint64_t attitude_vetoes = 0;    // identified poses refused after a loss: attitude contradicts the gyro's
   std::uint64_t divergences = 0;
   std::uint64_t status_ok = 0, status_coasting = 0, status_invalid = 0;  // poses by PoseStatus
   std::uint64_t clock_jumps = 0;        // forward IMU clock jumps beyond max_imu_gap_s: pose held

@@ -68,6 +68,7 @@
 
 #include "oitrack/model/camera.hpp"
 #include "oitrack/model/geometry.hpp"
+#include "oitrack/model/marker_facing.hpp"
 #include "oitrack/model/measurement.hpp"
 #include "oitrack/model/projection.hpp"
 #include "oitrack/model/rig.hpp"
@@ -109,6 +110,11 @@ struct IdentifyOptions {
   // to the markers' centroid, when that is close to the markers' plane normal
   // (within 30°; otherwise no facing prior is applied).
   Vec3 front_B = Vec3::Zero();
+  // The unit's facing, when `rig` is a copy whose markers the online
+  // calibration moved: a facing guessed from the rig file must not appear
+  // (or flip) as the calibration moves the IMU nearer or farther from the
+  // markers' plane. Unset: marker_facing(rig).
+  std::optional<MarkerFacing> unit_facing;
   double facing_min = -0.1;       // least cos(front, line of sight to the cameras) a labeling may have
   // Accelerometer reading (specific force, m/s², in B) at this frame, or zero
   // for none. With the rig's gravity it removes labelings whose attitude puts
@@ -150,6 +156,9 @@ struct Identification {
   double score_margin = 0.0;  // score gap from the best to the next distinct acceptable pose (inf: none)
   double chi2 = 0.0;          // Σ r²/σ_eff² of the result
   bool overflow = false;      // the search was cut short (max_seeds or a table full): ok = false
+  // ok = false: a distinct labeling the χ² test rejects scores within
+  // ambiguity_margin of the one it accepts (or better). n_candidates is 1.
+  bool contested = false;
   // Two blob-disjoint epipolar pairs triangulate as far apart as two of the
   // markers (within the pruning's tolerance): the tool is likely in view,
   // if only partly, whether or not a pose was found.
