@@ -686,6 +686,48 @@ TEST(Tracker, RecoversFromAnImuFault) {
   EXPECT_LT(max_err_after, 5e-3);
 }
 
+TEST(Tracker, AnAttitudeTheGyroLostOnlyDelaysTheReinitialisation) {
+  // While every marker is hidden (6–7 s) the gyro x axis reads 1 rad/s too
+  // much for 0.2 s: the kept attitude is 11.5° off, far beyond its σ.
+  // The identified poses after the occlusion contradict it; they are refused
+  // for attitude_veto_s (what a wrong labeling would need), then the blobs
+  // win. No pose on the wrong attitude is OK meanwhile.
+  sim::ScenarioConfig c = rail(12.0, 37);
+  c.occlusions.push_back(sim::Occlusion{6.0, 7.0});
+  const sim::ScenarioOutput sc = sim::run_scenario(c);
+  std::vector<Frame> frames = frames_of(sc);
+  const int counts = static_cast<int>(std::lround(1.0 / sc.rig.imu.gyro_scale));
+  for (Frame& f : frames) {
+    const double t = f.t - sc.t_start;
+    if (f.type == FrameType::Imu && t > 6.2 && t < 6.4) f.imu.gyro[0] = static_cast<std::int16_t>(f.imu.gyro[0] + counts);
+  }
+  for (double veto : {0.0, 1.0}) {
+    TrackerOptions opt;
+    opt.attitude_veto_s = veto;
+    const TrackRun r = run_frames(sc, frames, opt);
+    ASSERT_TRUE(all_finite(r));
+    double worst_ok_deg = 0.0, first_ok_after = -1.0, max_err_late = 0.0;
+    for (std::size_t k = 0; k < r.est.size(); ++k) {
+      const double t = r.est[k].t - sc.t_start;
+      const double deg = 2.0 * std::acos(std::min(1.0, std::abs(r.est[k].q.dot(sc.q[r.idx[k]])))) * kRad2Deg;
+      if (r.est[k].status == PoseStatus::Ok) {
+        worst_ok_deg = std::max(worst_ok_deg, deg);
+        if (t > 7.0 && first_ok_after < 0.0) first_ok_after = t - 7.0;
+      }
+      if (t > 10.0) max_err_late = std::max(max_err_late, (r.est[k].p - sc.p[r.idx[k]]).norm());
+    }
+    std::printf("[gyro wrong while hidden, veto %.1f s] first OK %.2f s after the markers return, worst OK %.2f deg, "
+                "max error after 10 s %.2f mm; %s\n",
+                veto, first_ok_after, worst_ok_deg, max_err_late * 1e3, r.stats.summary().c_str());
+    EXPECT_LT(worst_ok_deg, 1.0);
+    EXPECT_GT(first_ok_after, veto);
+    EXPECT_LT(first_ok_after, veto + 1.5);
+    EXPECT_LT(max_err_late, 3e-3);
+    if (veto > 0.0) EXPECT_GE(r.stats.attitude_vetoes, 10u);
+    else EXPECT_EQ(r.stats.attitude_vetoes, 0u);
+  }
+}
+
 TEST(Tracker, RejectsBadImuSamples) {
   const Rig rig = sim::default_rig();
   Tracker tr(rig);

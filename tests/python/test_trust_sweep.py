@@ -1,0 +1,44 @@
+"""The trust sweep (bench/bench_trust_sweep.py) on a slice of its random
+imperfect sensor units, and on the units where it once found an OK pose on
+a wrong attitude: no OK pose may be more than 5° off.
+"""
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[2] / "bench" / "bench_trust_sweep.py"
+
+
+@pytest.fixture(scope="module")
+def sweep() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("bench_trust_sweep", BENCH)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # its dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+# 839: a flat mirror-symmetric trapezoid at 1.5 px; a noisy frame found one of
+# its two poses within the χ² gate on seven of its eight blobs and called it
+# unique (1081 OK poses 180° off). 677: five small markers at 2 px; after an
+# occlusion a wrong labeling 15° off the gyro-kept attitude re-initialised the
+# track (140 OK poses up to 7.3° off).
+@pytest.mark.parametrize("index", [839, 677])
+def test_a_unit_that_once_got_a_wrong_ok_pose(sweep: ModuleType, index: int) -> None:
+    r = sweep.run_one(index)
+    assert r.wrong_ok == 0, r
+
+
+def test_a_slice_of_random_units_has_no_wrong_ok_pose(sweep: ModuleType) -> None:
+    runs = [sweep.run_one(i) for i in range(200)]
+    wrong = [(r.index, r.layout, r.pixel_noise, r.wrong_ok) for r in runs if r.wrong_ok > 0]
+    assert not wrong
+    # Most are tracked; the runs without a pose say why.
+    assert sum(r.poses > 0 for r in runs) >= 170
+    assert all(r.warnings for r in runs if r.poses == 0)
