@@ -28,8 +28,10 @@ def sweep() -> ModuleType:
 # its two poses within the χ² gate on seven of its eight blobs and called it
 # unique (1081 OK poses 180° off). 677: five small markers at 2 px; after an
 # occlusion a wrong labeling 15° off the gyro-kept attitude re-initialised the
-# track (140 OK poses up to 7.3° off).
-@pytest.mark.parametrize("index", [839, 677])
+# track (140 OK poses up to 7.3° off). 431, 725, 876: small layouts at 1.5–2
+# px whose first pose was 14–16° off; the IMU-position calibration soaked up
+# the tilt and the track grew sure of both (8–141 OK poses 5.2–7.6° off).
+@pytest.mark.parametrize("index", [839, 677, 431, 725, 876])
 def test_a_unit_that_once_got_a_wrong_ok_pose(sweep: ModuleType, index: int) -> None:
     r = sweep.run_one(index)
     assert r.wrong_ok == 0, r

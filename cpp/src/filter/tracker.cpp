@@ -392,6 +392,8 @@ void Tracker::restore_status(const TrackStatus& s, const NavState& held) {
   last_shock_t_ = s.last_shock_t;
   nis_fail_run_ = s.nis_fail_run;
   nis_window_ = s.nis_window;
+  lever_held_ = s.lever_held;
+  lever_P_ = s.lever_P;
   verified_ = s.verified;
   hold_reason_ = s.hold_reason;
   lost_ = s.lost;
@@ -511,6 +513,7 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   // The NIS window counts from convergence on: before it the covariance is
   // wide and the innovations look small whatever the blobs' noise.
   if (converged_ && !was_converged) nis_window_.clear();
+  if (converged_ && lever_held_) release_lever();
   if (assoc) push_window(*assoc);
   *flags |= kCorrected;
   if (count) {
@@ -707,9 +710,9 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
       return flags;
     }
   }
-  // Its attitude contradicts the one the gyro kept through a plain loss:
-  // refused for attitude_veto_s (tracker_options.hpp).
-  if (!diverged_ && !hold_reason_ && opt_.attitude_veto_s > 0.0 &&
+  // Its attitude contradicts the one the gyro kept through a plain loss of a
+  // track that had converged: refused for attitude_veto_s (tracker_options.hpp).
+  if (!diverged_ && !hold_reason_ && converged_ && opt_.attitude_veto_s > 0.0 &&
       attitude_d2(id.q, id.cov.bottomRightCorner<3, 3>()) > chi2_quantile(3, 0.9999)) {
     if (std::isnan(veto_since_)) veto_since_ = t;
     if (t - veto_since_ < opt_.attitude_veto_s) {
@@ -870,6 +873,7 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
   if (calib_on_) {
     decouple_calibration();
     cal = *est_->calibration();
+    if (calib_opt_.imu_position) hold_lever(&cal);
     if (calib_opt_.imu_position) {
       const Mat3 R = x0.q.toRotationMatrix();
       const Mat3 Pbb = cal.Pcc.block<3, 3>(kCalB, kCalB);
@@ -1110,6 +1114,8 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
   if (calib_on_) {
     out->calib = h.cal.c;
     out->calib_sigma = h.cal.sigma();
+    // Held (hold_lever): b̂ is as uncertain as when it was held.
+    if (h.st.lever_held) out->calib_sigma.segment<3>(kCalB) = h.st.lever_P.diagonal().cwiseMax(0.0).cwiseSqrt();
     stats_.calib = out->calib;
     stats_.calib_sigma = out->calib_sigma;
   }
@@ -1173,6 +1179,41 @@ std::unique_ptr<Estimator> Tracker::new_estimator() {
   stats_.calib_imu_position = calib_on_ && calib_opt_.imu_position;
   stats_.pose_in_marker_frame = marker_frame_on();
   return e;
+}
+
+void Tracker::hold_lever(CalibrationBlock* cal) {
+  constexpr double kHeld = 1e-12;  // m²: P_bb while held (positive definite, b does not move)
+  if (!lever_held_) lever_P_ = cal->Pcc.block<3, 3>(kCalB, kCalB);  // a re-initialisation while held keeps the first
+  lever_held_ = true;
+  cal->Pcc.block<3, kCalDim>(kCalB, 0).setZero();
+  cal->Pcc.block<kCalDim, 3>(0, kCalB).setZero();
+  cal->Pcc.block<3, 3>(kCalB, kCalB) = kHeld * Mat3::Identity();
+  cal->Pxc.block<kErrDim, 3>(0, kCalB).setZero();
+}
+
+void Tracker::release_lever() {
+  lever_held_ = false;
+  CalibrationBlock cal = *est_->calibration();
+  const Mat3 Pbb = 0.5 * (lever_P_ + lever_P_.transpose());
+  const Mat15 J = error_jacobian(*est_);
+  const Eigen::FullPivLU<Mat15> lu(J);
+  if (!lu.isInvertible()) return;  // b stays pinned: the markers' frame is what the poses are of
+  const Mat15 Ji = lu.inverse();
+  // In the standard perturbation: the IMU origin p̂ = markers − R b̂ is off by
+  // R(b − b̂) as much as b is: S_pp += R P_bb Rᵀ, S_pb = −R P_bb (as at an
+  // initialisation, tracker.cpp initialise_from).
+  Mat15 S = Ji * est_->covariance() * Ji.transpose();
+  Mat15xC Sxc = -(Ji * cal.Pxc);
+  const Mat3 R = est_->state().q.toRotationMatrix();
+  S.block<3, 3>(kP, kP) += R * Pbb * R.transpose();
+  Sxc.block<3, 3>(kP, kCalB) = -R * Pbb;
+  cal.Pcc.block<3, 3>(kCalB, kCalB) = Pbb;
+  Mat15 P = J * S * J.transpose();
+  P = 0.5 * (P + P.transpose());
+  cal.Pxc = -(J * Sxc);
+  if (!P.allFinite() || !cal.finite()) return;
+  est_->restore(est_->state(), P, est_->time());
+  est_->set_calibration(cal);
 }
 
 void Tracker::decouple_calibration() {

@@ -19,11 +19,11 @@ struct TrackerOptions {
   double window_nis_prob = 0.9999;
   double coast_after_s = 0.1;     // no correction for this long → kCoasting
   double lost_after_s = 0.5;      // no correction for this long → identify again
-  // After a plain loss the gyro keeps the attitude: an identified pose whose
-  // attitude contradicts it (χ²₃ beyond 0.9999) is refused for this long, a
-  // wrong labeling of a near-symmetric tool in a noisy frame being likelier
-  // than a gyro gone wrong; past it the blobs win (a camera knocked, a gyro
-  // saturated). 0: off.
+  // After a plain loss of a converged track the gyro keeps the attitude: an
+  // identified pose whose attitude contradicts it (χ²₃ beyond 0.9999) is
+  // refused for this long, a wrong labeling of a near-symmetric tool in a
+  // noisy frame being likelier than a gyro gone wrong; past it the blobs win
+  // (a camera knocked, a gyro saturated). 0: off.
   double attitude_veto_s = 1.0;
   double max_track_sigma = 0.05;  // m: position σ (of the markers' origin) above which association is not trusted
   int max_nis_failures = 5;       // consecutive batch-NIS failures → divergence
