@@ -55,18 +55,22 @@ def test_trajectory_carries_the_calibration(imperfect_unit: dict) -> None:
     assert replay(sc.rig, sc.stream).stats["tracker"]["calib_imu_position"]
 
 
-def test_the_imu_position_waits_for_a_converged_track(imperfect_unit: dict) -> None:
+def test_the_calibration_waits_for_a_converged_track(imperfect_unit: dict) -> None:
     """Until the initialised track has converged (five corrections at least,
-    before its first OK pose), the IMU position is held at the rig's, with
-    its prior σ; then it is estimated."""
+    before its first OK pose), the time offset and the IMU position are held
+    at the rig's, with their prior σ; then they are estimated."""
     sc = imperfect_unit["sc"]
     traj = replay(sc.rig, sc.stream)
     first_ok = int(np.argmax(traj.status == 0))
-    released = int(np.argmax(np.any(np.abs(traj.calibration[:, 1:]) > 1e-5, axis=1)))  # held: µm at most
+    c = traj.calibration
+    # Held: they move by µs and µm at most.
+    released = int(np.argmax((np.abs(c[:, 0]) > 1e-5) | np.any(np.abs(c[:, 1:]) > 1e-5, axis=1)))
     assert 0 < released <= first_ok
     assert traj.t[released] - traj.t[0] >= 4 / 25.0  # not before five camera frames
-    np.testing.assert_allclose(traj.calibration_sigma[:released, 1:], 0.02, rtol=1e-3)  # the default prior
-    assert np.abs(traj.calibration[released:released + 250, 1:]).max() > 1e-3  # 29 mm off: it moves at once
+    np.testing.assert_allclose(traj.calibration_sigma[:released], np.tile([0.01, 0.02, 0.02, 0.02], (released, 1)), rtol=1e-3)  # the priors
+    # 6 ms and 29 mm off: both move at once.
+    assert np.abs(c[released:released + 250, 0]).max() > 1e-3
+    assert np.abs(c[released:released + 250, 1:]).max() > 1e-3
 
 
 def test_calibrate_online_writes_the_rig_back(imperfect_unit: dict, capsys: pytest.CaptureFixture[str]) -> None:

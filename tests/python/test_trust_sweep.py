@@ -30,8 +30,9 @@ def sweep() -> ModuleType:
 # occlusion a wrong labeling 15° off the gyro-kept attitude re-initialised the
 # track (140 OK poses up to 7.3° off). 431, 725, 876: small layouts at 1.5–2
 # px whose first pose was 14–16° off; the IMU-position calibration soaked up
-# the tilt and the track grew sure of both (8–141 OK poses 5.2–7.6° off).
-@pytest.mark.parametrize("index", [839, 677, 431, 725, 876])
+# the tilt and the track grew sure of both (8–141 OK poses 5.2–7.6° off);
+# 774 the same with the time offset and a heading (3 poses 5.5° off).
+@pytest.mark.parametrize("index", [839, 677, 431, 725, 876, 774])
 def test_a_unit_that_once_got_a_wrong_ok_pose(sweep: ModuleType, index: int) -> None:
     r = sweep.run_one(index)
     assert r.wrong_ok == 0, r

@@ -96,7 +96,11 @@ void Tracker::seed_hypothesis(const Tracker& parent, int candidate, double t) {
   const bool keep = parent.initialized_ && !parent.diverged_ &&
                     !(parent.hold_reason_ & status_reason::kDeviceReset) && parent.biases_plausible();
   if (keep) est_->restore(parent.est_->state(), parent.est_->covariance(), parent.est_->time());
-  if (calib_on_ && parent.calib_on_) est_->set_calibration(*parent.est_->calibration());
+  if (calib_on_ && parent.calib_on_) {
+    est_->set_calibration(*parent.est_->calibration());
+    calib_held_ = parent.calib_held_;  // a held calibration's own covariance comes along
+    calib_P_ = parent.calib_P_;
+  }
   initialized_ = keep;
   std::uint32_t flags = 0;
   initialise_from(candidate_identification(parent.bank_id_, candidate), t, keep, &flags);

@@ -392,8 +392,8 @@ void Tracker::restore_status(const TrackStatus& s, const NavState& held) {
   last_shock_t_ = s.last_shock_t;
   nis_fail_run_ = s.nis_fail_run;
   nis_window_ = s.nis_window;
-  lever_held_ = s.lever_held;
-  lever_P_ = s.lever_P;
+  calib_held_ = s.calib_held;
+  calib_P_ = s.calib_P;
   verified_ = s.verified;
   hold_reason_ = s.hold_reason;
   lost_ = s.lost;
@@ -513,7 +513,7 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   // The NIS window counts from convergence on: before it the covariance is
   // wide and the innovations look small whatever the blobs' noise.
   if (converged_ && !was_converged) nis_window_.clear();
-  if (converged_ && lever_held_) release_lever();
+  if (converged_ && calib_held_) release_calibration();
   if (assoc) push_window(*assoc);
   *flags |= kCorrected;
   if (count) {
@@ -873,7 +873,7 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
   if (calib_on_) {
     decouple_calibration();
     cal = *est_->calibration();
-    if (calib_opt_.imu_position) hold_lever(&cal);
+    hold_calibration(&cal);
     if (calib_opt_.imu_position) {
       const Mat3 R = x0.q.toRotationMatrix();
       const Mat3 Pbb = cal.Pcc.block<3, 3>(kCalB, kCalB);
@@ -1114,8 +1114,8 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
   if (calib_on_) {
     out->calib = h.cal.c;
     out->calib_sigma = h.cal.sigma();
-    // Held (hold_lever): b̂ is as uncertain as when it was held.
-    if (h.st.lever_held) out->calib_sigma.segment<3>(kCalB) = h.st.lever_P.diagonal().cwiseMax(0.0).cwiseSqrt();
+    // Held (hold_calibration): ĉ is as uncertain as when it was held.
+    if (h.st.calib_held) out->calib_sigma = h.st.calib_P.diagonal().cwiseMax(0.0).cwiseSqrt();
     stats_.calib = out->calib;
     stats_.calib_sigma = out->calib_sigma;
   }
@@ -1181,33 +1181,39 @@ std::unique_ptr<Estimator> Tracker::new_estimator() {
   return e;
 }
 
-void Tracker::hold_lever(CalibrationBlock* cal) {
-  constexpr double kHeld = 1e-12;  // m²: P_bb while held (positive definite, b does not move)
-  if (!lever_held_) lever_P_ = cal->Pcc.block<3, 3>(kCalB, kCalB);  // a re-initialisation while held keeps the first
-  lever_held_ = true;
-  cal->Pcc.block<3, kCalDim>(kCalB, 0).setZero();
-  cal->Pcc.block<kCalDim, 3>(0, kCalB).setZero();
-  cal->Pcc.block<3, 3>(kCalB, kCalB) = kHeld * Mat3::Identity();
-  cal->Pxc.block<kErrDim, 3>(0, kCalB).setZero();
+void Tracker::hold_calibration(CalibrationBlock* cal) {
+  // While held: a tiny P_cc on the states that are on (positive definite, c
+  // does not move), none on those that are off.
+  constexpr double kHeldT = 1e-14, kHeldB = 1e-12;  // s², m²
+  if (!calib_held_) calib_P_ = cal->Pcc;  // a re-initialisation while held keeps the first
+  calib_held_ = true;
+  const MatC prior = calib_opt_.prior();
+  cal->Pcc.setZero();
+  if (prior(kCalT, kCalT) > 0.0) cal->Pcc(kCalT, kCalT) = kHeldT;
+  for (int k = 0; k < 3; ++k)
+    if (prior(kCalB + k, kCalB + k) > 0.0) cal->Pcc(kCalB + k, kCalB + k) = kHeldB;
+  cal->Pxc.setZero();
 }
 
-void Tracker::release_lever() {
-  lever_held_ = false;
+void Tracker::release_calibration() {
+  calib_held_ = false;
   CalibrationBlock cal = *est_->calibration();
-  const Mat3 Pbb = 0.5 * (lever_P_ + lever_P_.transpose());
+  const MatC Pcc = 0.5 * (calib_P_ + calib_P_.transpose());
   const Mat15 J = error_jacobian(*est_);
   const Eigen::FullPivLU<Mat15> lu(J);
-  if (!lu.isInvertible()) return;  // b stays pinned: the markers' frame is what the poses are of
+  if (!lu.isInvertible()) return;  // c stays pinned: the poses are of the markers' frame as the rig has it
   const Mat15 Ji = lu.inverse();
   // In the standard perturbation: the IMU origin p̂ = markers − R b̂ is off by
-  // R(b − b̂) as much as b is: S_pp += R P_bb Rᵀ, S_pb = −R P_bb (as at an
-  // initialisation, tracker.cpp initialise_from).
+  // R(b − b̂) as much as b is: S_pp += R P_bb Rᵀ, S_pc = −R P_bc (as at an
+  // initialisation, initialise_from).
   Mat15 S = Ji * est_->covariance() * Ji.transpose();
   Mat15xC Sxc = -(Ji * cal.Pxc);
-  const Mat3 R = est_->state().q.toRotationMatrix();
-  S.block<3, 3>(kP, kP) += R * Pbb * R.transpose();
-  Sxc.block<3, 3>(kP, kCalB) = -R * Pbb;
-  cal.Pcc.block<3, 3>(kCalB, kCalB) = Pbb;
+  if (calib_opt_.imu_position) {
+    const Mat3 R = est_->state().q.toRotationMatrix();
+    S.block<3, 3>(kP, kP) += R * Pcc.block<3, 3>(kCalB, kCalB) * R.transpose();
+    Sxc.block<3, kCalDim>(kP, 0) = -R * Pcc.block<3, kCalDim>(kCalB, 0);
+  }
+  cal.Pcc = Pcc;
   Mat15 P = J * S * J.transpose();
   P = 0.5 * (P + P.transpose());
   cal.Pxc = -(J * Sxc);

@@ -72,10 +72,10 @@ struct Status {
   bool converged = false;
   bool ambiguous = false;
   NisWindow nis_window;
-  // The IMU-position calibration held since the (re-)initialisation, until
-  // the track converged (its covariance then, lever_P, put back).
-  bool lever_held = false;
-  Mat3 lever_P = Mat3::Zero();
+  // The online calibration held since the (re-)initialisation, until the
+  // track converged (its covariance then, calib_P, put back).
+  bool calib_held = false;
+  MatC calib_P = MatC::Zero();
 };
 
 /// One IMU sample: its input and the track after it.

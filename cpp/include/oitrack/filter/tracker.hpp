@@ -203,7 +203,7 @@ class Tracker {
   TrackStatus status() const {
     return TrackStatus{last_corr_t_, last_accept_t_, last_saturated_t_, last_shock_t_, nis_fail_run_, verified_,
                        hold_reason_, lost_,          diverged_,         converged_,    ambiguous_,    nis_window_,
-                       lever_held_,  lever_P_};
+                       calib_held_,  calib_P_};
   }
   // held: the state stored with s (the held pose when s is a hold).
   void restore_status(const TrackStatus& s, const NavState& held);
@@ -370,21 +370,23 @@ class Tracker {
   /// Back to the prior: after a divergence the calibration may be its cause.
   void reset_calibration() {
     if (calib_on_) est_->enable_calibration(calib_opt_);
+    calib_held_ = false;  // the next hold keeps the prior
   }
   /// The calibration carries on across a hold, but not its cross-covariance
   /// with the state the hold replaced by a prior: the joint covariance must
   /// stay positive definite. A P_cc that is not (rounding in directions the
   /// motion never excited) goes back to the prior.
   void decouple_calibration();
-  /// The IMU's position b is estimated only once a (re-)initialised track
-  /// has converged: with the attitude still degrees off, as after a noisy
-  /// first frame of a small layout, b soaks up a tilt (a lever arm and a
-  /// tilt both bend the accelerations the markers show), and the filter
-  /// grows sure of both while wrong. hold_lever pins b (P_bb → 0, saved);
-  /// release_lever puts P_bb back with the IMU origin's share of it
-  /// (p = markers − R b), leaving the markers' frame as it was.
-  void hold_lever(CalibrationBlock* cal);
-  void release_lever();
+  /// The calibration c = [t_d, b] is estimated only once a (re-)initialised
+  /// track has converged: with the attitude still degrees off, as after a
+  /// noisy first frame of a small layout, b and t_d soak up a tilt or a
+  /// heading (a lever arm, a stamp offset and an attitude error all bend what
+  /// the markers show of the motion), and the filter grows sure of both while
+  /// wrong. hold_calibration pins c (P_cc → 0, saved); release_calibration
+  /// puts P_cc back, with the IMU origin's share of P_bb (p = markers − R b),
+  /// leaving the markers' frame as it was.
+  void hold_calibration(CalibrationBlock* cal);
+  void release_calibration();
 
   static constexpr int kIdentRing = 64;
   static constexpr double kNoPoseWarnAfter = 5.0;  // s
@@ -417,8 +419,8 @@ class Tracker {
   double arrival_t_ = 0.0;  // of the camera frame being processed
   int nis_fail_run_ = 0;
   track::NisWindow nis_window_;  // the NIS test over the last frames
-  bool lever_held_ = false;      // hold_lever
-  Mat3 lever_P_ = Mat3::Zero();  // P_bb when it was held
+  bool calib_held_ = false;      // hold_calibration
+  MatC calib_P_ = MatC::Zero();  // P_cc when it was held
   // χ²(k) at window_nis_prob by k, filled as needed (< 0: not yet): the
   // window tests every camera frame, and the quantile is a Newton search.
   std::array<double, 2048> window_quantile_{};
