@@ -68,9 +68,24 @@ def test_the_calibration_waits_for_a_converged_track(imperfect_unit: dict) -> No
     assert 0 < released <= first_ok
     assert traj.t[released] - traj.t[0] >= 4 / 25.0  # not before five camera frames
     np.testing.assert_allclose(traj.calibration_sigma[:released], np.tile([0.01, 0.02, 0.02, 0.02], (released, 1)), rtol=1e-3)  # the priors
-    # 6 ms and 29 mm off: both move at once.
-    assert np.abs(c[released:released + 250, 0]).max() > 1e-3
+    # 29 mm off: it moves at once (the time offset once the tool moves fast enough to show it).
     assert np.abs(c[released:released + 250, 1:]).max() > 1e-3
+
+
+def test_the_time_offset_learns_nothing_at_rest() -> None:
+    """The rail rests for its first 2 s: the time offset stays at its prior
+    (σ 10 ms) there, however long the track has converged, and is found once
+    the carriage moves (stamps 5 ms late)."""
+    sc = simulate(ScenarioConfig(kind="rail", duration=8.0, seed=321, camera_stamp_offset=0.005))
+    traj = replay(sc.rig, sc.stream)
+    idx = np.minimum(np.searchsorted(sc.t, traj.t - 1e-7), len(sc.t) - 1)
+    speed = np.linalg.norm(np.asarray(sc.v)[idx], axis=1)
+    rest = np.flatnonzero(np.cumsum(speed > 1e-3) == 0)  # before the first motion
+    assert len(rest) > 250 and np.all(traj.status[rest[-100:]] == 0)
+    np.testing.assert_allclose(traj.calibration[rest, 0], 0.0, atol=1e-6)
+    np.testing.assert_allclose(traj.calibration_sigma[rest, 0], 0.01, rtol=1e-3)
+    assert traj.calibration[-1, 0] == pytest.approx(0.005, abs=1.5e-3)
+    assert traj.calibration_sigma[-1, 0] < 2e-3
 
 
 def test_calibrate_online_writes_the_rig_back(imperfect_unit: dict, capsys: pytest.CaptureFixture[str]) -> None:

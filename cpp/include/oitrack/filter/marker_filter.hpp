@@ -121,6 +121,7 @@ class MarkerFilter : public Estimator {
     cal_ = CalibrationBlock{};
     cal_.Pcc = o.prior();
     cal_walk_ = o.walk();
+    td_prior_var_ = o.time_offset ? o.sigma_time_offset * o.sigma_time_offset : 0.0;
     return aug_;
   }
   const CalibrationBlock* calibration() const override { return aug_ ? &cal_ : nullptr; }
@@ -263,6 +264,7 @@ class MarkerFilter : public Estimator {
   CalibrationBlock cal_;
   VecC cal_walk_ = VecC::Zero();
   Mat15xC pxc_next_ = Mat15xC::Zero();  // Φ P_xc of the step in progress
+  double td_prior_var_ = 0.0;      // σ² of t_d's prior (0: not estimated)
   double t_ins_ = 0.0;             // t̂_d with which the frame being corrected was placed
   Vec3 gyro_ctx_ = Vec3::Zero();   // gyro held over the interval ending at it
 };

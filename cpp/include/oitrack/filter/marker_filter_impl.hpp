@@ -170,7 +170,16 @@ bool MarkerFilter<Model>::marker_rows(const NavState& x, const Mat3& R, int mark
   if (Hp) {
     *Hq = *Hp * Model::point_q_jacobian(R, Bm);
     if (Hc) {
-      Hc->col(kCalT) = -(*Hp * mdot);
+      // t_d is seen through the motion only where it is known to be real: a
+      // velocity within 3σ of zero (at rest) is the estimate's own noise; an
+      // image that moves, by the rest, less than kTdMinShift σ_px over t_d's
+      // prior σ tells nothing of t_d (online_calibration.hpp).
+      Vec3 real = mdot;
+      if (x.v.squaredNorm() < 9.0 * cov().template block<3, 3>(kV, kV).trace()) real -= x.v;
+      if ((*Hp * real).squaredNorm() * td_prior_var_ < kTdMinShift * kTdMinShift * r_pixel_)
+        Hc->col(kCalT).setZero();
+      else
+        Hc->col(kCalT) = -(*Hp * mdot);
       Hc->template rightCols<3>() = *Hp * R;
     }
   }

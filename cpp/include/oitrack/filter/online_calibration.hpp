@@ -21,7 +21,10 @@
 // so, with E = y_m − ŷ ≈ −H δe as in riekf.hpp,
 //   H_td = −J_π,c R_c ṁ,   H_b = J_π,c R_c R(q̂).
 // The lever b is observable only when the tool rotates (without rotation it
-// is a shift of p), t_d only when it moves.
+// is a shift of p), t_d only when it moves. ṁ is the estimate's: at rest its
+// noise would teach the filter a t_d never seen, so H_td = 0 for a pair whose
+// image moves, by what of ṁ is known to be real (v̂ only beyond 3σ of zero),
+// less than kTdMinShift σ_px over t_d's prior σ.
 #include <cmath>
 
 #include <Eigen/Core>
@@ -31,6 +34,7 @@
 namespace oitrack {
 
 constexpr int kCalDim = 4;             // [t_d, b_x, b_y, b_z]
+constexpr double kTdMinShift = 0.5;    // see above
 constexpr int kCalT = 0, kCalB = 1;    // offsets inside c
 constexpr int kAugDim = kErrDim + kCalDim;
 using VecC = Eigen::Matrix<double, kCalDim, 1>;
