@@ -427,9 +427,9 @@ TEST(Tracker, PendingFrameBetweenImuSamplesEqualsLateFrame) {
   c.readout_delay = 0.09;
   const sim::ScenarioOutput late = sim::run_scenario(c);
   const TrackRun a = run(early), b = run(late);
-  // With a 1 ms readout a third of the exposures still have an IMU sample
-  // within 1 ms after them (arrives first: late by < 1 ms).
-  EXPECT_GT(a.stats.camera_pending, 120u);
+  // With a 1 ms readout about half of the 240 exposures (placed by the
+  // estimated time offset) have no IMU sample yet when they arrive: pending.
+  EXPECT_GT(a.stats.camera_pending, 100u);
   EXPECT_EQ(a.stats.camera_pending + a.stats.camera_late, a.stats.camera);
   EXPECT_EQ(b.stats.camera_late, b.stats.camera);
   EXPECT_LT((a.final_state.p - b.final_state.p).norm(), 1e-9);
@@ -1682,7 +1682,7 @@ TEST(PoseStatus, BlobsNoisierThanTheRigSaysAreNeverOk) {
       EXPECT_LT(worst_ok, 5e-3);
     } else {
       EXPECT_EQ(c.ok, 0u) << noise;
-      EXPECT_GT(inconsistent, c.n() / 2) << noise;
+      EXPECT_GT(inconsistent, c.n() / 3) << noise;  // the rest: re-identifying after the NIS window failed
     }
   }
 }

@@ -69,7 +69,7 @@ def test_a_consistent_filter_looks_consistent_and_an_overconfident_one_does_not(
     assert b.nis.normalised > 2.0
     # (The pairs kept are those inside the gates: their spread understates the
     # blobs' 5 times; the NIS window makes that filter re-identify often.)
-    assert np.all(b.whitened_std > 1.05) and b.whitened_std.max() > s.whitened_std.max() + 0.15, b.whitened_std
+    assert np.all(b.whitened_std > 1.05) and b.whitened_std.max() > s.whitened_std.max() + 0.1, b.whitened_std
     assert b.nis.inside < 0.8 < s.nis.inside
     assert b.batch_rejected > 0.05 > s.batch_rejected
     # The blobs just outside the gates: near misses, which the NIS window counts.

@@ -175,7 +175,7 @@ bool MarkerFilter<Model>::marker_rows(const NavState& x, const Mat3& R, int mark
       // image that moves, by the rest, less than kTdMinShift σ_px over t_d's
       // prior σ tells nothing of t_d (online_calibration.hpp).
       Vec3 real = mdot;
-      if (x.v.squaredNorm() < 9.0 * cov().template block<3, 3>(kV, kV).trace()) real -= x.v;
+      if (x.v.squaredNorm() < 3.0 * cov().template block<3, 3>(kV, kV).trace()) real -= x.v;  // 3σ of its rms axis
       if ((*Hp * real).squaredNorm() * td_prior_var_ < kTdMinShift * kTdMinShift * r_pixel_)
         Hc->col(kCalT).setZero();
       else
