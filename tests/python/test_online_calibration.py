@@ -67,7 +67,8 @@ def test_the_calibration_waits_for_a_converged_track(imperfect_unit: dict) -> No
     released = int(np.argmax((np.abs(c[:, 0]) > 1e-5) | np.any(np.abs(c[:, 1:]) > 1e-5, axis=1)))
     assert 0 < released <= first_ok
     assert traj.t[released] - traj.t[0] >= 4 / 25.0  # not before five camera frames
-    np.testing.assert_allclose(traj.calibration_sigma[:released], np.tile([0.01, 0.02, 0.02, 0.02], (released, 1)), rtol=1e-3)  # the priors
+    priors = np.tile([0.01, 0.02, 0.02, 0.02], (released, 1))
+    np.testing.assert_allclose(traj.calibration_sigma[:released], priors, rtol=1e-3)
     # 29 mm off: it moves at once (the time offset once the tool moves fast enough to show it).
     assert np.abs(c[released:released + 250, 1:]).max() > 1e-3
 
