@@ -171,9 +171,7 @@ void Tracker::update_bank() {
 }
 
 Vec3 Tracker::markers_centroid(const Vec3& p, const Quat& q) const {
-  Vec3 c = Vec3::Zero();
-  for (const Vec3& m : rig_.markers) c += m;
-  c /= std::max(rig_.n_markers(), 1);
+  Vec3 c = rig_.marker_centroid();
   if (calib_on_ && calib_opt_.imu_position) c += est_->calibration()->marker_offset();
   return p + q * c;
 }

@@ -865,24 +865,16 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
     x0.bw = rest_bw_;
     S.block<3, 3>(kBW, kBW) = Mat3::Identity() * (rest_bw_sigma_ * rest_bw_sigma_);
   }
-  // The identified pose put the markers at Bm + b̂; with b̂ uncertain, so is
-  // the IMU origin: p_id − p = R(b − b̂), i.e. S_pp += R P_bb Rᵀ and
-  // S_pc = −R P_bc (the calibration's own c and P_cc carry on).
+  // The calibration is held until the track converges (hold_calibration);
+  // the IMU origin's share of the held P_bb, negligible, stands in for the
+  // one release_calibration adds.
   CalibrationBlock cal;
   Mat15xC Sxc = Mat15xC::Zero();
   if (calib_on_) {
     decouple_calibration();
     cal = *est_->calibration();
     hold_calibration(&cal);
-    if (calib_opt_.imu_position) {
-      const Mat3 R = x0.q.toRotationMatrix();
-      const Mat3 Pbb = cal.Pcc.block<3, 3>(kCalB, kCalB);
-      S.block<3, 3>(kP, kP) += R * Pbb * R.transpose();
-      // cov(p, c) = −R cov(b, c): the whole rows of b, its correlation with
-      // t_d included (with −R P_bb alone the joint is not positive
-      // semi-definite once t_d and b are correlated, as after a re-initialisation).
-      Sxc.block<3, kCalDim>(kP, 0) = -R * cal.Pcc.block<3, kCalDim>(kCalB, 0);
-    }
+    add_imu_origin_share(x0.q, cal.Pcc, &S, &Sxc);
   }
   const Mat15 J = initialize_standard(x0, S, t);
   if (calib_on_) {
@@ -1181,6 +1173,17 @@ std::unique_ptr<Estimator> Tracker::new_estimator() {
   return e;
 }
 
+void Tracker::add_imu_origin_share(const Quat& q, const MatC& Pcc, Mat15* S, Mat15xC* Sxc) const {
+  if (!calib_opt_.imu_position) return;
+  // The markers fix p + R(Bm + b); with b uncertain, so is the IMU origin:
+  // p − p̂ = −R(b − b̂), i.e. S_pp += R P_bb Rᵀ and cov(p, c) = −R cov(b, c),
+  // the whole rows of b (with −R P_bb alone the joint is not positive
+  // semi-definite once t_d and b are correlated).
+  const Mat3 R = q.toRotationMatrix();
+  S->block<3, 3>(kP, kP) += R * Pcc.block<3, 3>(kCalB, kCalB) * R.transpose();
+  Sxc->block<3, kCalDim>(kP, 0) = -R * Pcc.block<3, kCalDim>(kCalB, 0);
+}
+
 void Tracker::hold_calibration(CalibrationBlock* cal) {
   // While held: a tiny P_cc on the states that are on (positive definite, c
   // does not move), none on those that are off.
@@ -1203,16 +1206,10 @@ void Tracker::release_calibration() {
   const Eigen::FullPivLU<Mat15> lu(J);
   if (!lu.isInvertible()) return;  // c stays pinned: the poses are of the markers' frame as the rig has it
   const Mat15 Ji = lu.inverse();
-  // In the standard perturbation: the IMU origin p̂ = markers − R b̂ is off by
-  // R(b − b̂) as much as b is: S_pp += R P_bb Rᵀ, S_pc = −R P_bc (as at an
-  // initialisation, initialise_from).
+  // In the standard perturbation (add_imu_origin_share).
   Mat15 S = Ji * est_->covariance() * Ji.transpose();
   Mat15xC Sxc = -(Ji * cal.Pxc);
-  if (calib_opt_.imu_position) {
-    const Mat3 R = est_->state().q.toRotationMatrix();
-    S.block<3, 3>(kP, kP) += R * Pcc.block<3, 3>(kCalB, kCalB) * R.transpose();
-    Sxc.block<3, kCalDim>(kP, 0) = -R * Pcc.block<3, kCalDim>(kCalB, 0);
-  }
+  add_imu_origin_share(est_->state().q, Pcc, &S, &Sxc);
   cal.Pcc = Pcc;
   Mat15 P = J * S * J.transpose();
   P = 0.5 * (P + P.transpose());

@@ -390,9 +390,7 @@ Rig Rig::from_json(const json& j, const std::string& where) {
     // middle eigenvalue of their 3×3 scatter matrix (closed form: a JacobiSVD
     // of a dynamic matrix here cost every file that includes the rig seconds
     // of compile time).
-    Vec3 c = Vec3::Zero();
-    for (const Vec3& m : rig.markers) c += m;
-    c /= static_cast<double>(rig.markers.size());
+    const Vec3 c = rig.marker_centroid();
     Mat3 S = Mat3::Zero();
     for (const Vec3& m : rig.markers) S += (m - c) * (m - c).transpose();
     Eigen::SelfAdjointEigenSolver<Mat3> es;

@@ -625,9 +625,7 @@ Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pix
   if (S.ncand < opt.min_triangulated) return out;
 
   // Priors.
-  S.centroid_B = Vec3::Zero();
-  for (const Vec3& m : rig.markers) S.centroid_B += m;
-  S.centroid_B /= nm;
+  S.centroid_B = rig.marker_centroid();
   S.use_facing = false;
   bool facing_declared = false;
   if (opt.facing == FacingPrior::Front) {

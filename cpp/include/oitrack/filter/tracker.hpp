@@ -387,6 +387,9 @@ class Tracker {
   /// leaving the markers' frame as it was.
   void hold_calibration(CalibrationBlock* cal);
   void release_calibration();
+  /// Adds to a covariance S in the standard perturbation, and to its
+  /// cross-covariance Sxc with c, the IMU origin's share of P_cc's b.
+  void add_imu_origin_share(const Quat& q, const MatC& Pcc, Mat15* S, Mat15xC* Sxc) const;
 
   static constexpr int kIdentRing = 64;
   static constexpr double kNoPoseWarnAfter = 5.0;  // s

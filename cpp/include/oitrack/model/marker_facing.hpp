@@ -29,9 +29,7 @@ inline MarkerFacing marker_facing(const Rig& rig) {
   MarkerFacing f;
   const int n = rig.n_markers();
   if (n == 0) return f;
-  Vec3 centroid = Vec3::Zero();
-  for (const Vec3& m : rig.markers) centroid += m;
-  centroid /= n;
+  const Vec3 centroid = rig.marker_centroid();
   Mat3 C = Mat3::Zero();
   for (const Vec3& m : rig.markers) C += (m - centroid) * (m - centroid).transpose();
   const Eigen::SelfAdjointEigenSolver<Mat3> es(C);

@@ -150,6 +150,12 @@ class Rig {
 
   int n_cameras() const { return static_cast<int>(cameras.size()); }
   int n_markers() const { return static_cast<int>(markers.size()); }
+  /// The markers' centroid in B (zero without markers).
+  Vec3 marker_centroid() const {
+    Vec3 c = Vec3::Zero();
+    for (const Vec3& m : markers) c += m;
+    return markers.empty() ? c : Vec3(c / static_cast<double>(markers.size()));
+  }
 
   /// Each throws RigError (and only RigError) for a file that breaks the
   /// schema or the plausible ranges; `where` (the path) starts the message.
