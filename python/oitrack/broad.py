@@ -96,6 +96,61 @@ class BroadTrial:
         return {"gyro_noise": dens(self.gyr), "accel_noise": dens(self.acc)}
 
 
+    def with_model_imu(
+        self,
+        *,
+        seed: int = 1,
+        knot_s: float = 0.05,
+        gyro_noise: float = MYON_GYRO_NOISE,
+        accel_noise: float = MYON_ACCEL_NOISE,
+    ) -> "BroadTrial":
+        """The same motion with an IMU that is exactly the filter's model: the
+        floor a real IMU is measured against.
+
+        The optical pose becomes a smooth one (least-squares quintic splines
+        with knots ``knot_s`` apart through position and quaternion; gaps
+        bridged linearly for the fit and left NaN in the pose), and the IMU
+        reads that pose's exact body rate and specific force (ENU gravity
+        9.81 m/s² down) at the optical body's origin on the optical clock,
+        plus white noise of the given densities: no bias, scale error,
+        misalignment, lever arm or clock offset.
+        """
+        from scipy.interpolate import make_lsq_spline
+        from scipy.spatial.transform import Rotation
+
+        ok = np.isfinite(self.opt_pos).all(axis=1) & np.isfinite(self.opt_quat).all(axis=1)
+        t = self.t
+        k = 5
+        inner = np.arange(t[0] + knot_s, t[-1] - knot_s / 2, knot_s)
+        if ok.sum() < 2 or len(inner) < 1 or knot_s * self.rate < k + 1:
+            raise ValueError(f"{self.name}: too few optical samples for splines with knots {knot_s} s apart")
+        knots = np.concatenate([[t[0]] * (k + 1), inner, [t[-1]] * (k + 1)])
+        p = np.stack([np.interp(t, t[ok], self.opt_pos[ok, i]) for i in range(3)], axis=1)
+        q = np.stack([np.interp(t, t[ok], self.opt_quat[ok, i]) for i in range(4)], axis=1)
+        flips = np.concatenate([[False], np.einsum("ij,ij->i", q[1:], q[:-1]) < 0.0])
+        q *= np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)[:, None]  # one hemisphere, so a spline is valid
+        sp, sq = make_lsq_spline(t, p, knots, k=k, axis=0), make_lsq_spline(t, q, knots, k=k, axis=0)
+        p, accel = sp(t), sp(t, 2)
+        qs, dq = sq(t), sq(t, 1)
+        norm = np.linalg.norm(qs, axis=1, keepdims=True)
+        qn = qs / norm
+        dqn = (dq - qn * np.einsum("ij,ij->i", qn, dq)[:, None]) / norm  # derivative of the unit quaternion
+        # ω_B = 2 vec(q̄ ⊗ q̇), scalar last.
+        u, w0 = qn[:, :3], qn[:, 3:]
+        du, dw0 = dqn[:, :3], dqn[:, 3:]
+        omega = 2.0 * (w0 * du - dw0 * u - np.cross(u, du))
+        f = Rotation.from_quat(qn).inv().apply(accel - np.array([0.0, 0.0, -9.81]))
+        rng = np.random.default_rng(seed)
+        return dataclasses.replace(
+            self,
+            name=f"{self.name} (model IMU)",
+            gyr=omega + rng.normal(0.0, gyro_noise * np.sqrt(self.rate), omega.shape),
+            acc=f + rng.normal(0.0, accel_noise * np.sqrt(self.rate), f.shape),
+            opt_pos=np.where(ok[:, None], p, np.nan),
+            opt_quat=np.where(ok[:, None], qn, np.nan),
+        )
+
+
 def load_trial(path: str | Path) -> BroadTrial:
     """Read a BROAD HDF5 file (needs h5py)."""
     from oitrack._extras import require

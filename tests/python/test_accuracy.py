@@ -324,6 +324,35 @@ def test_broad_as_built(broad_dir: Any, name: str) -> None:
     assert err[ok].max() <= 0.020
 
 
+@pytest.mark.parametrize("name", ["09_undisturbed_fast_rotation_with_breaks_B", "02_undisturbed_slow_rotation_B"])
+def test_broad_rotation_trials_against_a_model_exact_imu(broad_dir: Any, name: str) -> None:
+    """The rotation trials' floor: the same motion and virtual cameras with an
+    IMU that is exactly the filter's model (BroadTrial.with_model_imu: read
+    off the smoothed optical pose, white noise of the rig's densities). The
+    real IMU as built comes within 1.6× of that floor. Both are far below
+    optical-only hold; the floor's own ratio to it is printed, as the README
+    reports it (it is above ⅕ on these trials)."""
+    from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
+
+    trial = load_trial(broad_dir / f"{name}.hdf5")
+    rmse: dict[str, float] = {}
+    optical: dict[str, float] = {}
+    for label, t in (("real", trial), ("model", trial.with_model_imu(seed=2))):
+        sc = to_stream(t, markers=TRACKING_MARKERS)
+        ri = replay(sc.rig, sc.stream, "riekf")
+        assert np.isfinite(ri.p).all() and ri.stats["tracker"]["divergences"] == 0
+        rmse[label] = position_rmse(ri, sc)
+        optical[label] = position_rmse(replay(sc.rig, sc.stream, "optical"), sc)
+    print(f"\n[BROAD {name[:2]}] RIEKF with the real IMU {rmse['real'] * 1e3:.2f} mm, with a model-exact IMU "
+          f"{rmse['model'] * 1e3:.2f} mm (× {rmse['real'] / rmse['model']:.2f}); optical-only hold "
+          f"{optical['real'] * 1e3:.2f} / {optical['model'] * 1e3:.2f} mm: ratios {rmse['real'] / optical['real']:.3f} "
+          f"/ {rmse['model'] / optical['model']:.3f}")
+    assert rmse["real"] <= 1.6 * rmse["model"]
+    assert rmse["model"] <= optical["model"] / 2.5
+    # The model-exact IMU's stream has the real one's cameras and motion.
+    assert abs(optical["model"] - optical["real"]) <= 0.1 * optical["real"]
+
+
 def test_broad_tapping_as_built(broad_dir: Any) -> None:
     """Trial 24: rotations while the IMU is tapped (accelerometer spikes to
     158 m/s²). The taps are shocks, not motion: flagged, doubted by the

@@ -128,3 +128,54 @@ def test_broad_cli(tmp_path: Path, broad_dir: Path, capsys: pytest.CaptureFixtur
     assert rc == 0
     assert "BROAD trial 15_undisturbed_fast_translation_A" in capsys.readouterr().out
     assert (tmp_path / "truth.tum").is_file()
+
+
+
+@pytest.mark.parametrize("file", [FAST, "09_undisturbed_fast_rotation_with_breaks_B.hdf5"])
+def test_a_model_imu_reads_the_smoothed_pose(broad_dir: Path, file: str) -> None:
+    """BroadTrial.with_model_imu: integrating its noiseless gyro and
+    accelerometer over 5 s of fast strokes reproduces its own pose (the
+    model holds exactly), gaps stay gaps, and the noise it adds has the
+    asked densities."""
+    pytest.importorskip("h5py", reason="h5py is needed to read BROAD trials")
+    from scipy.spatial.transform import Rotation
+
+    from oitrack import broad
+
+    if not (broad_dir / file).is_file():
+        pytest.skip(f"BROAD trial {broad_dir / file} is absent")
+    src = broad.load_trial(broad_dir / file).head(60.0)
+    m = src.with_model_imu(gyro_noise=0.0, accel_noise=0.0)
+    assert m.gyr.shape == src.gyr.shape and np.isfinite(m.gyr).all() and np.isfinite(m.acc).all()
+    seen = np.isfinite(src.opt_pos).all(axis=1) & np.isfinite(src.opt_quat).all(axis=1)
+    assert (np.isfinite(m.opt_pos).all(axis=1) == seen).all() and (np.isfinite(m.opt_quat).all(axis=1) == seen).all()
+    assert np.sqrt(np.mean((m.opt_pos[seen] - src.opt_pos[seen]) ** 2)) < 3e-4  # the same motion, smoothed
+    fast = (np.linalg.norm(src.gyr, axis=1) > 2.0) | (np.abs(np.linalg.norm(src.acc, axis=1) - 9.81) > 5.0)
+    start = int(np.argmax(fast)) - int(0.5 * m.rate)  # the first fast stroke
+    seg = slice(start, start + int(5.0 * m.rate))
+    assert np.isfinite(m.opt_pos[seg]).all()
+    # Fast enough to matter: 09 turns, 15 accelerates.
+    assert max(np.abs(src.gyr[seg]).max() / 2.0, np.abs(src.acc[seg] - src.acc[seg].mean(axis=0)).max() / 5.0) > 1.0
+    dt = 1.0 / m.rate
+    r = Rotation.from_quat(m.opt_quat[seg])
+    # Attitude: the trapezoidal rate between samples.
+    att = [r[0]]
+    for wk in 0.5 * (m.gyr[seg][:-1] + m.gyr[seg][1:]):
+        att.append(att[-1] * Rotation.from_rotvec(wk * dt))
+    drift = np.degrees((Rotation.concatenate(att) * r.inv()).magnitude())
+    assert drift.max() < 0.1, f"attitude drift {drift.max():.3f} deg"
+    # Position: a = R f + g, integrated twice (trapezoidal) over 0.5 s pieces.
+    p, a = m.opt_pos[seg], r.apply(m.acc[seg]) + np.array([0.0, 0.0, -9.81])
+    n = int(0.5 * m.rate)
+    worst = 0.0
+    for k0 in range(1, len(p) - n, n):
+        v, x = (p[k0 + 1] - p[k0 - 1]) / (2 * dt), p[k0].copy()
+        for k in range(k0, k0 + n):
+            x = x + v * dt + (2.0 * a[k] + a[k + 1]) / 6.0 * dt * dt
+            v = v + 0.5 * (a[k] + a[k + 1]) * dt
+        worst = max(worst, float(np.linalg.norm(x - p[k0 + n])))
+    assert worst < 5e-4, f"position after 0.5 s off by {worst * 1e3:.2f} mm"
+    # The noise: the rest phase's densities are what was asked.
+    noisy = src.with_model_imu(seed=3, gyro_noise=2e-4, accel_noise=4e-3).rest_noise()
+    assert noisy["gyro_noise"] == pytest.approx(2e-4, rel=0.1)
+    assert noisy["accel_noise"] == pytest.approx(4e-3, rel=0.1)
