@@ -13,6 +13,13 @@
 
 namespace oitrack {
 
+namespace {
+// The fixed chi-square gates of the pose checks, computed once.
+const double kChi2Attitude999 = chi2_quantile(3, 0.999);    // candidate_by_attitude
+const double kChi2Attitude9999 = chi2_quantile(3, 0.9999);  // the attitude veto
+const double kChi2Pose999 = chi2_quantile(6, 0.999);        // consistent_with_prediction
+}  // namespace
+
 Mat15 error_jacobian(const Estimator& est) {
   const NavState x = est.state();
   Mat15 J;
@@ -713,7 +720,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   // Its attitude contradicts the one the gyro kept through a plain loss of a
   // track that had converged: refused for attitude_veto_s (tracker_options.hpp).
   if (!diverged_ && !hold_reason_ && converged_ && opt_.attitude_veto_s > 0.0 &&
-      attitude_d2(id.q, id.cov.bottomRightCorner<3, 3>()) > chi2_quantile(3, 0.9999)) {
+      attitude_d2(id.q, id.cov.bottomRightCorner<3, 3>()) > kChi2Attitude9999) {
     if (std::isnan(veto_since_)) veto_since_ = t;
     if (t - veto_since_ < opt_.attitude_veto_s) {
       log_health(e, kId, FrameOutcome::Refused, id.n_obs, nullptr);
@@ -781,12 +788,14 @@ Mat15 Tracker::initialize_standard(const NavState& x, const Mat15& S, double t) 
   return J;
 }
 
-bool Tracker::standard_covariance(Mat15* Ps) const {
-  const Mat15 J = error_jacobian(*est_);
-  Eigen::FullPivLU<Mat15> lu(J);
+bool Tracker::standard_covariance(Mat15* Ps, Mat15* J, Mat15* Ji) const {
+  Mat15 Jl = error_jacobian(*est_);
+  const Eigen::FullPivLU<Mat15> lu(Jl);
   if (!lu.isInvertible()) return false;
-  const Mat15 Ji = lu.inverse();
-  *Ps = Ji * est_->covariance() * Ji.transpose();
+  const Mat15 Jil = lu.inverse();
+  *Ps = Jil * est_->covariance() * Jil.transpose();
+  if (J) *J = Jl;
+  if (Ji) *Ji = Jil;
   return Ps->allFinite();
 }
 
@@ -815,7 +824,7 @@ int Tracker::candidate_by_attitude(const Identification& id) const {
     const PoseCandidate& c = id.candidates[static_cast<std::size_t>(i)];
     const double d2 = attitude_d2(c.q, c.cov.bottomRightCorner<3, 3>());
     if (std::isnan(d2)) return -1;
-    if (!(d2 < chi2_quantile(3, 0.999))) continue;
+    if (!(d2 < kChi2Attitude999)) continue;
     if (pick >= 0) return -1;  // two agree: the attitude does not decide
     pick = i;
   }
@@ -836,7 +845,7 @@ bool Tracker::consistent_with_prediction(const Identification& id) const {
   Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(S);
   if (ldlt.info() != Eigen::Success) return false;
   const double d2 = d.dot(ldlt.solve(d));
-  return std::isfinite(d2) && d2 < chi2_quantile(6, 0.999);
+  return std::isfinite(d2) && d2 < kChi2Pose999;
 }
 
 bool Tracker::biases_plausible() const {
@@ -1202,12 +1211,10 @@ void Tracker::release_calibration() {
   calib_held_ = false;
   CalibrationBlock cal = *est_->calibration();
   const MatC Pcc = 0.5 * (calib_P_ + calib_P_.transpose());
-  const Mat15 J = error_jacobian(*est_);
-  const Eigen::FullPivLU<Mat15> lu(J);
-  if (!lu.isInvertible()) return;  // c stays pinned: the poses are of the markers' frame as the rig has it
-  const Mat15 Ji = lu.inverse();
-  // In the standard perturbation (add_imu_origin_share).
-  Mat15 S = Ji * est_->covariance() * Ji.transpose();
+  // In the standard perturbation (add_imu_origin_share). Not there: c stays
+  // pinned, and the poses are of the markers' frame as the rig has it.
+  Mat15 S, J, Ji;
+  if (!standard_covariance(&S, &J, &Ji)) return;
   Mat15xC Sxc = -(Ji * cal.Pxc);
   add_imu_origin_share(est_->state().q, Pcc, &S, &Sxc);
   cal.Pcc = Pcc;

@@ -278,8 +278,9 @@ class Tracker {
   /// perturbation, mapped to its own error: P = J S Jᵀ (J = error_jacobian at
   /// x; S itself if that is not finite). Returns J.
   Mat15 initialize_standard(const NavState& x, const Mat15& S, double t);
-  /// The estimator's covariance mapped to the standard perturbation (Ji P Jiᵀ, J = error_jacobian).
-  bool standard_covariance(Mat15* Ps) const;
+  /// The estimator's covariance mapped to the standard perturbation (Ji P Jiᵀ,
+  /// J = error_jacobian), and J and Ji where asked; false when J is singular.
+  bool standard_covariance(Mat15* Ps, Mat15* J = nullptr, Mat15* Ji = nullptr) const;
   /// The prediction's covariance of [δp; θ] in the standard perturbation.
   bool predicted_pose_cov(Eigen::Matrix<double, 6, 6>* C) const;
   /// Of the identification's candidates (a unique one: itself), the only one
