@@ -107,7 +107,7 @@ void correct_3x2(benchmark::State& st, bool calib = false) {
   const NavState x0 = bench_state();
   const Mat15 P0 = bench_cov();
   f.initialize(x0, P0, 0.0);
-  f.set_exposure(0.0, bench_imu().gyro);
+  f.set_exposure(0.0, bench_imu().gyro, bench_imu().gyro);
   const CalibrationBlock* cb = f.calibration();
   const CalibrationBlock cal0 = cb ? *cb : CalibrationBlock{};
   std::vector<MarkerObs> obs;

@@ -572,7 +572,7 @@ TYPED_TEST(EstimatorConformance, AugmentedJacobiansMatchFiniteDifferences) {
     cb.c << 0.004, 0.003, -0.002, 0.005;
     f.set_calibration(cb);
     const Vec3 gyro(0.8, -1.2, 0.5);  // a fast turn: the lever term matters
-    f.set_exposure(0.004, gyro);      // placed with the current t̂_d
+    f.set_exposure(0.004, gyro, gyro);  // placed with the current t̂_d
     for (int m = 0; m < 3; ++m)
       for (int c = 0; c < 2; ++c) {
         Vec2 y;

@@ -41,7 +41,7 @@ TEST(OnlineCalibration, TimeOffsetColumnIsMinusTheImageVelocity) {
   ASSERT_TRUE(f.enable_calibration(o));
   const NavState x = moving_state();
   f.initialize(x, Mat15::Identity() * 1e-4, 0.0);
-  f.set_exposure(0.0, x.bw);  // ω_m − ω̂_b = 0: no rotation
+  f.set_exposure(0.0, x.bw, x.bw);  // ω_m − ω̂_b = 0: no rotation
   Vec2 y0;
   Mat2x19 H;
   ASSERT_TRUE(f.predict_observation_aug(0, 0, &y0, &H));
@@ -56,12 +56,34 @@ TEST(OnlineCalibration, TimeOffsetColumnIsMinusTheImageVelocity) {
   EXPECT_LT((H.col(kErrDim + kCalT) + (y1 - y0) / dt).norm(), 1e-3 * (y1 - y0).norm() / dt);
 }
 
+TEST(OnlineCalibration, AtRestAGyroReadingWhoseMeanIsNilTellsNothing) {
+  // At rest, a gyro reading whose mean over the camera period is nil (a
+  // vibration the images need not show) leaves H_td = 0; the same reading as
+  // its own mean (a real turn) gives it.
+  Riekf f(verging_rig(), filter_config());
+  OnlineCalibrationOptions o;
+  o.imu_position = false;
+  ASSERT_TRUE(f.enable_calibration(o));
+  NavState x = moving_state();
+  x.v.setZero();
+  f.initialize(x, Mat15::Identity() * 1e-4, 0.0);
+  const Vec3 w = x.bw + Vec3(3.0, -2.0, 2.5);
+  Vec2 y;
+  Mat2x19 H;
+  f.set_exposure(0.0, w, x.bw);
+  ASSERT_TRUE(f.predict_observation_aug(0, 0, &y, &H));
+  EXPECT_EQ(H.col(kErrDim + kCalT).norm(), 0.0);
+  f.set_exposure(0.0, w, w);
+  ASSERT_TRUE(f.predict_observation_aug(0, 0, &y, &H));
+  EXPECT_GT(H.col(kErrDim + kCalT).norm(), 100.0);  // px/s (213)
+}
+
 TEST(OnlineCalibration, SwitchedOffStatesNeverMove) {
   Riekf f(verging_rig(), filter_config());
   OnlineCalibrationOptions o;  // time offset only
   ASSERT_TRUE(f.enable_calibration(o));
   f.initialize(moving_state(), Mat15::Identity() * 1e-4, 0.0);
-  f.set_exposure(0.0, Vec3(0.5, 0.1, -0.2));
+  f.set_exposure(0.0, Vec3(0.5, 0.1, -0.2), Vec3(0.5, 0.1, -0.2));
   std::vector<MarkerObs> obs;
   for (int m = 0; m < 3; ++m)
     for (int c = 0; c < 2; ++c) {
@@ -87,7 +109,7 @@ TEST(OnlineCalibration, AugmentedCorrectionEqualsTheDenseBatchUpdate) {
   Mat15 P0 = Mat15::Identity() * 1e-4;
   P0.block<3, 3>(kP, kP) *= 4.0;
   f.initialize(moving_state(), P0, 0.0);
-  f.set_exposure(0.0, Vec3(0.3, -0.4, 0.2));
+  f.set_exposure(0.0, Vec3(0.3, -0.4, 0.2), Vec3(0.3, -0.4, 0.2));
   // Some correlation between pose and calibration first (a propagation).
   ImuSample u;
   u.gyro = Vec3(0.3, -0.4, 0.2);

@@ -353,6 +353,43 @@ def test_broad_rotation_trials_against_a_model_exact_imu(broad_dir: Any, name: s
     assert abs(optical["model"] - optical["real"]) <= 0.1 * optical["real"]
 
 
+def test_broad_as_built_with_a_vibration_the_cameras_do_not_see(broad_dir: Any) -> None:
+    """A motor's vibration on the IMU (3 m/s² and 0.3 rad/s at 30 Hz, a
+    sub-millimetre shake the optical truth does not show), trial 09 as
+    built, the rig's noise figures unchanged: the time offset's rule counts
+    a rotation by its mean over the camera period (Tracker::period_gyro), so
+    the vibration neither passes for motion at rest nor drives t̂_d, and the
+    track holds as without it: no re-initialisation, no divergence, t̂_d and
+    the RMSE as on the clean IMU."""
+    import dataclasses
+
+    from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
+
+    trial = load_trial(broad_dir / "09_undisturbed_fast_rotation_with_breaks_B.hdf5")
+    t = trial.t[:, None]
+    f = 30.0 * np.array([1.0, 1.01, 1.02])  # Hz, per axis
+    shaken = dataclasses.replace(trial, acc=trial.acc + 3.0 * np.sin(2 * np.pi * f * t + [0.0, 2.0, 4.0]),
+                                 gyr=trial.gyr + 0.3 * np.sin(2 * np.pi * f * t + [0.0, 1.0, 2.0]))
+    runs = {}
+    for label, tr in (("clean", trial), ("shaken", shaken)):
+        sc = to_stream(tr, markers=TRACKING_MARKERS)
+        runs[label] = (replay(sc.rig, sc.stream, "riekf"), sc)
+    (ri, sc), (r0, sc0) = runs["shaken"], runs["clean"]
+    st = ri.stats["tracker"]
+    i, j = _matched(ri, sc, SETTLE)
+    err = np.linalg.norm(ri.p[i] - sc.p[j], axis=1)
+    ok = ri.status[i] == 0
+    ep, e0 = position_rmse(ri, sc), position_rmse(r0, sc0)
+    td, td0 = ri.calibration[-1, 0], r0.calibration[-1, 0]
+    print(f"\n[BROAD 09 shaken at 30 Hz] {ep * 1e3:.2f} mm (clean {e0 * 1e3:.2f}); t_d {td * 1e3:+.2f} ms (clean "
+          f"{td0 * 1e3:+.2f}); OK {100 * ok.mean():.1f} %, worst OK {err[ok].max() * 1e3:.1f} mm; "
+          f"re-initialisations {st['reinitialisations']}, divergences {st['divergences']}")
+    assert st["reinitialisations"] == 0 and st["divergences"] == 0
+    assert abs(td - td0) < 0.5e-3
+    assert ep <= 1.1 * e0
+    assert ok.mean() >= 0.95 and err[ok].max() <= 0.020
+
+
 def test_broad_tapping_as_built(broad_dir: Any) -> None:
     """Trial 24: rotations while the IMU is tapped (accelerometer spikes to
     158 m/s²). The taps are shocks, not motion: flagged, doubted by the

@@ -549,10 +549,23 @@ void Tracker::push_window(const AssociationResult& a) {
                    });
 }
 
+Vec3 Tracker::period_gyro(double t, const Vec3& at) const {
+  // Up to the first sample at or after t: what an on-time frame has too.
+  Vec3 s = Vec3::Zero();
+  int n = 0;
+  for (int j = hist_.first_at_or_after(t - 0.5 * cam_period2_, [](const Entry& h) { return h.t; });
+       j < hist_.size(); ++j) {
+    s += hist_[j].u.gyro;
+    ++n;
+    if (hist_[j].t >= t) break;
+  }
+  return n >= 3 ? Vec3(s / n) : at;
+}
+
 std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   const bool count = !e.seen;
   arrival_t_ = e.arrival_t;
-  if (calib_on_) est_->set_exposure(e.offset_used, gyro);
+  if (calib_on_) est_->set_exposure(e.offset_used, gyro, period_gyro(e.b.t, gyro));
   if (!count) ++stats_.camera_reapplied;
   std::uint32_t flags = 0;
   if (!initialized_) {

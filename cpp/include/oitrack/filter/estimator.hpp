@@ -126,9 +126,10 @@ class Estimator {
   /// Overwrites the calibration block (history re-propagation).
   virtual void set_calibration(const CalibrationBlock& /*c*/) {}
   /// The context of the next correction: the time offset estimate with which
-  /// the frame was placed on the IMU's clock (t̂_ins) and the gyro reading
-  /// held over that interval (for the markers' velocity ṁ).
-  virtual void set_exposure(double /*time_offset_used*/, const Vec3& /*gyro*/) {}
+  /// the frame was placed on the IMU's clock (t̂_ins), the gyro reading held
+  /// over that interval (for the markers' velocity ṁ) and its mean over the
+  /// camera period before it (the rotation known to be real).
+  virtual void set_exposure(double /*time_offset_used*/, const Vec3& /*gyro*/, const Vec3& /*gyro_mean*/) {}
   /// predict_observation with the augmented rows H = ∂ŷ/∂[δe, e_c] (2×19).
   /// False when the augmentation is off or the marker is behind the camera.
   virtual bool predict_observation_aug(int /*marker*/, int /*camera*/, Vec2* /*y*/, Mat2x19* /*H*/) const {

@@ -128,9 +128,10 @@ class MarkerFilter : public Estimator {
   void set_calibration(const CalibrationBlock& c) override {
     if (aug_) cal_ = c;
   }
-  void set_exposure(double time_offset_used, const Vec3& gyro) override {
+  void set_exposure(double time_offset_used, const Vec3& gyro, const Vec3& gyro_mean) override {
     t_ins_ = time_offset_used;
     gyro_ctx_ = gyro;
+    gyro_mean_ctx_ = gyro_mean;
   }
   bool predict_observation_aug(int marker, int camera, Vec2* y, Mat2x19* H) const override;
 
@@ -267,6 +268,7 @@ class MarkerFilter : public Estimator {
   double td_prior_var_ = 0.0;      // σ² of t_d's prior (0: not estimated)
   double t_ins_ = 0.0;             // t̂_d with which the frame being corrected was placed
   Vec3 gyro_ctx_ = Vec3::Zero();   // gyro held over the interval ending at it
+  Vec3 gyro_mean_ctx_ = Vec3::Zero();  // its mean over the camera period before it
 };
 
 }  // namespace kalman

@@ -171,11 +171,14 @@ bool MarkerFilter<Model>::marker_rows(const NavState& x, const Mat3& R, int mark
     *Hq = *Hp * Model::point_q_jacobian(R, Bm);
     if (Hc) {
       // t_d is seen through the motion only where it is known to be real: a
-      // velocity within 3σ of zero (at rest) is the estimate's own noise; an
-      // image that moves, by the rest, less than kTdMinShift σ_px over t_d's
-      // prior σ tells nothing of t_d (online_calibration.hpp).
-      Vec3 real = mdot;
-      if (x.v.squaredNorm() < 3.0 * cov().template block<3, 3>(kV, kV).trace()) real -= x.v;  // 3σ of its rms axis
+      // velocity within 3σ of zero (at rest) is the estimate's own noise, and
+      // a rotation counts by its mean over the camera period (a vibration the
+      // IMU reads may not move the images); an image that moves, by the
+      // rest, less than kTdMinShift σ_px over t_d's prior σ tells nothing of
+      // t_d (online_calibration.hpp).
+      const Vec3 r = R * Bm;
+      Vec3 real = (R * (gyro_mean_ctx_ - x.bw)).cross(r);
+      if (!(x.v.squaredNorm() < 3.0 * cov().template block<3, 3>(kV, kV).trace())) real += x.v;  // 3σ of its rms axis
       if ((*Hp * real).squaredNorm() * td_prior_var_ < kTdMinShift * kTdMinShift * r_pixel_)
         Hc->col(kCalT).setZero();
       else

@@ -23,8 +23,10 @@
 // The lever b is observable only when the tool rotates (without rotation it
 // is a shift of p), t_d only when it moves. ṁ is the estimate's: at rest its
 // noise would teach the filter a t_d never seen, so H_td = 0 for a pair whose
-// image moves, by what of ṁ is known to be real (v̂ only beyond 3σ of zero),
-// less than kTdMinShift σ_px over t_d's prior σ.
+// image moves, by what of ṁ is known to be real (v̂ only beyond 3σ of zero,
+// the rotation by the gyro's mean over the camera period: a vibration the
+// IMU reads need not move the images), less than kTdMinShift σ_px over t_d's
+// prior σ.
 #include <cmath>
 
 #include <Eigen/Core>

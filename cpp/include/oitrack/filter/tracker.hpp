@@ -281,6 +281,12 @@ class Tracker {
   /// The estimator's covariance mapped to the standard perturbation (Ji P Jiᵀ,
   /// J = error_jacobian), and J and Ji where asked; false when J is singular.
   bool standard_covariance(Mat15* Ps, Mat15* J = nullptr, Mat15* Ji = nullptr) const;
+  /// The gyro's mean over the camera period before an exposure at t (up to
+  /// the first sample at or after t, so that a frame read out late is
+  /// applied as it would have been on time), or `at` when that spans fewer
+  /// than 3 samples: the rotation the time offset's rule takes for real
+  /// (MarkerFilter::set_exposure).
+  Vec3 period_gyro(double t, const Vec3& at) const;
   /// The prediction's covariance of [δp; θ] in the standard perturbation.
   bool predicted_pose_cov(Eigen::Matrix<double, 6, 6>* C) const;
   /// Of the identification's candidates (a unique one: itself), the only one
