@@ -205,6 +205,7 @@ enum class StatusReason : std::uint32_t {
   Lost = status_reason::kLost,
   Inconsistent = status_reason::kInconsistent,
   Shock = status_reason::kShock,
+  Uncertain = status_reason::kUncertain,
 };
 
 /// The filter-health log (filter/filter_health.hpp) as numpy columns.
@@ -325,6 +326,7 @@ void wrap_filter(py::module_& m) {
       .value("LOST", StatusReason::Lost)
       .value("INCONSISTENT", StatusReason::Inconsistent)
       .value("SHOCK", StatusReason::Shock)
+      .value("UNCERTAIN", StatusReason::Uncertain)
       .finalize();
 
   py::native_enum<EstimatorKind>(m, "EstimatorKind", "enum.Enum", "The estimators (filter/estimator.hpp).")

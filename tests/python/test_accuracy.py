@@ -390,6 +390,34 @@ def test_broad_as_built_with_a_vibration_the_cameras_do_not_see(broad_dir: Any) 
     assert ok.mean() >= 0.95 and err[ok].max() <= 0.020
 
 
+def test_broad_noisy_blobs_the_rig_states_are_uncertain_not_initialising(broad_dir: Any) -> None:
+    """Blobs of 1.5 px, as the rig says, on trial 09: the pose σ hovers about
+    the 3 mm OK bound. A converged track stays converged; the poses above the
+    bound are INVALID as UNCERTAIN (not as re-initialising, and the NIS
+    window is not restarted by each dip), none of the OK ones is more than
+    20 mm off, and wider bounds make them OK."""
+    from oitrack import StatusReason
+    from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
+
+    trial = load_trial(broad_dir / "09_undisturbed_fast_rotation_with_breaks_B.hdf5")
+    sc = to_stream(trial, markers=TRACKING_MARKERS, pixel_noise=1.5)
+    runs = {b: replay(sc.rig, sc.stream, "riekf", ok_sigma_p=b) for b in (0.003, 0.006)}
+    ri = runs[0.003]
+    i, j = _matched(ri, sc, SETTLE)
+    err = np.linalg.norm(ri.p[i] - sc.p[j], axis=1)
+    ok = ri.status[i] == 0
+    bad = ri.reasons[i][~ok]
+    uncertain = np.mean((bad & StatusReason.UNCERTAIN) != 0)
+    initialising = np.mean((bad & StatusReason.INITIALISING) != 0)
+    wide = np.mean(runs[0.006].status[i] == 0)
+    print(f"\n[BROAD 09, 1.5 px blobs] OK {100 * ok.mean():.1f} % (bound 6 mm: {100 * wide:.1f} %), worst OK "
+          f"{err[ok].max() * 1e3:.1f} mm; of the others {100 * uncertain:.1f} % uncertain, "
+          f"{100 * initialising:.1f} % initialising")
+    assert ok.mean() > 0.3 and err[ok].max() <= 0.020
+    assert uncertain > 0.9 and initialising < 0.1
+    assert wide > 0.95
+
+
 def test_broad_tapping_as_built(broad_dir: Any) -> None:
     """Trial 24: rotations while the IMU is tapped (accelerometer spikes to
     158 m/s²). The taps are shocks, not motion: flagged, doubted by the

@@ -164,7 +164,7 @@ def split_frames(data: bytes) -> list[tuple[int, int, bytes]]:
 def test_help_and_version():
     r = run_rt("--help")
     assert r.rc == 0 and "--input" in r.stdout and "--igtl" in r.stdout
-    for opt in ("--status", "--coast-limit", "--igtl-device", "--igtl-valid-only"):
+    for opt in ("--status", "--coast-limit", "--ok-sigma", "--igtl-device", "--igtl-valid-only"):
         assert opt in r.stdout, opt
     # Every exit status is documented.
     exits = r.stdout[r.stdout.index("Exit status"):]
@@ -190,6 +190,12 @@ def test_help_and_version():
         (["--rig", "r", "--input", "x", "--coast-limit=half"], "--coast-limit"),
         (["--rig", "r", "--input", "x", "--stats", "1e300"], "--stats"),
         (["--rig", "r", "--input", "x", "--status", "-"], "--status"),
+        (["--rig", "r", "--input", "x", "--ok-sigma", "3"], "--ok-sigma"),
+        (["--rig", "r", "--input", "x", "--ok-sigma", "0,1"], "--ok-sigma"),
+        (["--rig", "r", "--input", "x", "--ok-sigma", "3,-1"], "--ok-sigma"),
+        (["--rig", "r", "--input", "x", "--ok-sigma", "3,1,2"], "--ok-sigma"),
+        (["--rig", "r", "--input", "x", "--ok-sigma", "nan,1"], "--ok-sigma"),
+        (["--rig", "r", "--input", "x", "--ok-sigma", "2000,1"], "--ok-sigma"),
         (["--rig", "r", "--input", "x", "--igtl-valid-only"], "--igtl-valid-only"),
         (["--rig", "r", "--input", "x", "--igtl", "0", "--igtl-device", "a-name-longer-than-20"], "--igtl-device"),
     ],
@@ -810,6 +816,25 @@ def test_status_to_a_fifo_is_flushed_per_line(tmp_path, rail):
     status = (first_status + rest_status).decode().splitlines(keepends=True)
     assert len(status) == len(poses) > 1000
     assert all(s.split()[0] == ln.split()[0] for s, ln in zip(status, poses))
+
+
+def test_ok_sigma_bounds_what_is_ok_and_says_so(tmp_path, rail):
+    # The rail's poses are well within the default bounds (3 mm, 1°). Bounds
+    # below the filter's σ leave no pose OK, for their uncertainty alone, and
+    # a warning says so once, with the σ and the bounds; wide bounds change
+    # nothing on the rail.
+    st = {}
+    for arg in ("3,1", "0.05,1", "50,10"):
+        path = tmp_path / f"status-{arg}.txt"
+        r = run_rt("--rig", str(rail.rig), "--input", str(rail.stream), "--status", str(path), "--ok-sigma", arg)
+        assert r.rc == 0, r.stderr
+        st[arg] = ([s for _, s in read_status(path)], r.stderr)
+    ok = {k: sum(s == "OK" for s in v[0]) / len(v[0]) for k, v in st.items()}
+    assert ok["3,1"] > 0.9 and ok["50,10"] == pytest.approx(ok["3,1"], abs=0.01)
+    assert ok["0.05,1"] == 0.0
+    warn = [ln for ln in st["0.05,1"][1].splitlines() if "uncertainty alone" in ln]
+    assert len(warn) == 1 and "OK bounds of 0.05 mm and 1°" in warn[0] and "--ok-sigma" in warn[0], st["0.05,1"][1]
+    assert "uncertainty alone" not in st["3,1"][1]
 
 
 def test_status_through_an_occlusion_and_the_coast_limit(tmp_path):

@@ -166,6 +166,8 @@ int main(int argc, char** argv) {
     TrackerOptions topt;
     topt.kind = opt.filter;
     topt.coast_limit_s = opt.coast_limit_s;
+    topt.ok_sigma_p = 1e-3 * opt.ok_sigma_mm;
+    topt.ok_sigma_deg = opt.ok_sigma_deg;
     topt.calib_time_offset = opt.calib_time_offset;
     topt.calib_imu_position = opt.calib_imu_position;
     topt.pose_in_marker_frame = opt.pose_in_marker_frame;

@@ -516,7 +516,10 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   // (its velocity prior is wide) and a well determined pose.
   if (verified_ < kMinVerified) ++verified_;
   const bool was_converged = converged_;
-  converged_ = verified_ >= kMinVerified && pose_sigma_ok();
+  // Once converged it stays so until the next (re-)initialisation: a pose σ
+  // that later rises above the bounds makes the pose uncertain (fill_estimate),
+  // not the track new (the NIS window, the held calibration).
+  converged_ = converged_ || (verified_ >= kMinVerified && pose_sigma_ok());
   // The NIS window counts from convergence on: before it the covariance is
   // wide and the innovations look small whatever the blobs' noise.
   if (converged_ && !was_converged) nis_window_.clear();
@@ -1106,6 +1109,21 @@ void Tracker::maybe_warn(double t) {
                   t - inconsistent_since_, nis_window_.nis_per_dof(), sigma_px_);
     warning_ = msg;
   }
+  if (!warned_uncertain_ && t - uncertain_since_ >= kNoPoseWarnAfter && warning_.empty()) {
+    warned_uncertain_ = true;
+    const Mat15 P = pose_covariance();  // of the pose last written
+    const double sp = std::sqrt(std::max(P.diagonal().segment<3>(kP).maxCoeff(), 0.0));
+    const double sq = std::sqrt(std::max(P.diagonal().segment<3>(kQ).maxCoeff(), 0.0)) / att_scale_;
+    char msg[400];
+    std::snprintf(msg, sizeof msg,
+                  "poses INVALID for %.0f s for their uncertainty alone: position σ %.1f mm, attitude σ %.2f° "
+                  "against the OK bounds of %.3g mm and %.3g°; the blobs (camera.pixel_noise = %.2f px) at "
+                  "this distance do not determine the pose better. Cameras closer or further apart, a "
+                  "larger marker layout, or wider bounds (--ok-sigma MM,DEG) make them OK.",
+                  t - uncertain_since_, sp * 1e3, sq * 57.29577951308232, opt_.ok_sigma_p * 1e3, opt_.ok_sigma_deg,
+                  sigma_px_);
+    warning_ = msg;
+  }
   if (warned_ || stats_.poses > 0 || !std::isfinite(first_camera_t_) || t - first_camera_t_ < kNoPoseWarnAfter) return;
   warned_ = true;
   char head[96];
@@ -1159,15 +1177,21 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
   if (since > opt_.coast_limit_s) r |= sr::kCoastLimit;
   if (last_saturated_t_ >= last_corr_t_) r |= sr::kSaturated;
   if (last_shock_t_ >= last_corr_t_) r |= sr::kShock;
-  // Not converged since a (re-)initialisation, or (while camera frames come)
-  // a pose block too uncertain to vouch for, e.g. between the first frames
-  // after a re-initialisation, while the velocity is still unknown.
-  // Nor before the NIS test over several frames has had frames enough.
+  // Not converged since a (re-)initialisation, nor before the NIS test over
+  // several frames has had frames enough. Since then, while camera frames
+  // come, a pose block too uncertain to vouch for (coasting has its own
+  // bound, the coast limit).
   const bool window_short = opt_.window_nis_prob > 0.0 && opt_.kind != EstimatorKind::OpticalOnly &&
                             nis_window_.n < track::NisWindow::kMinFrames;
-  if (!converged_ || window_short ||
-      (since_accept <= cam_period2_ && !pose_sigma_ok(h.P, calib_on_ ? &h.cal : nullptr, x.q)))
-    r |= sr::kInitialising;
+  const bool fresh = since_accept <= cam_period2_;
+  const bool sigma_ok = !fresh || pose_sigma_ok(h.P, calib_on_ ? &h.cal : nullptr, x.q);
+  if (!converged_ || window_short) r |= sr::kInitialising;
+  else if (!sigma_ok) r |= sr::kUncertain;
+  // Not OK for the pose σ alone, converging or converged: maybe_warn says so
+  // when it lasts.
+  const bool sigma_only = fresh && !sigma_ok && verified_ >= kMinVerified && !(r & ~(sr::kInitialising | sr::kUncertain));
+  if (!sigma_only) uncertain_since_ = std::numeric_limits<double>::quiet_NaN();
+  else if (!(uncertain_since_ <= h.t)) uncertain_since_ = h.t;
   if (nis_fail_run_ > 0 || nis_window_.excess) r |= sr::kInconsistent;
   if (ambiguous_) r |= sr::kAmbiguous;
   out->reasons = r;

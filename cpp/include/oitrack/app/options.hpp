@@ -32,6 +32,7 @@ struct Options {
   std::string udp;        // "" = off; "HOST:PORT"
   double stats_s = 0.0;   // 0 = no periodic line
   double coast_limit_s = 0.5;  // --coast-limit → TrackerOptions::coast_limit_s
+  double ok_sigma_mm = 3.0, ok_sigma_deg = 1.0;  // --ok-sigma MM,DEG → TrackerOptions::ok_sigma_p / ok_sigma_deg
   bool calib_time_offset = true;    // --no-calib-time-offset → TrackerOptions::calib_time_offset
   bool calib_imu_position = true;    // --no-calib-imu-position → TrackerOptions::calib_imu_position
   bool pose_in_marker_frame = true;  // --pose-frame imu|markers → TrackerOptions::pose_in_marker_frame
@@ -63,6 +64,8 @@ inline const char* usage_text() {
          "  --filter NAME         riekf (default), mekf, indirect or optical\n"
          "  --coast-limit S       seconds of IMU-only tracking after the last accepted camera\n"
          "                        frame before poses become INVALID (default 0.5; 0 < S <= 3600)\n"
+         "  --ok-sigma MM,DEG     the pose's largest position σ (mm) and attitude σ (degrees) for\n"
+         "                        it to be OK (default 3,1; each > 0 and at most 1000)\n"
          "  --no-calib-time-offset  do not estimate the camera time offset online (it is on:\n"
          "                        the summary gives its value; `oitrack calibrate online` writes it)\n"
          "  --no-calib-imu-position  do not estimate the IMU's position relative to the markers\n"
@@ -179,6 +182,15 @@ inline Options parse_options(int argc, const char* const* argv) {
       if (o.status.empty()) throw UsageError("--status: empty path");
     } else if (a == "--coast-limit") {
       o.coast_limit_s = parse_seconds("--coast-limit", need("seconds"), 3600.0);
+    } else if (a == "--ok-sigma") {
+      const std::string v = need("MM,DEG");
+      const std::size_t comma = v.find(',');
+      double mm = 0.0, deg = 0.0;
+      if (comma == std::string::npos || !parse_number(v.substr(0, comma), &mm) ||
+          !parse_number(v.substr(comma + 1), &deg) || !(mm > 0.0) || !(deg > 0.0) || mm > 1000.0 || deg > 1000.0)
+        throw UsageError("--ok-sigma: '" + v + "' is not MM,DEG with two numbers greater than 0 and at most 1000");
+      o.ok_sigma_mm = mm;
+      o.ok_sigma_deg = deg;
     } else if (a == "--igtl-device") {
       o.igtl_device = need("a device name");
       check_igtl_device(o.igtl_device);

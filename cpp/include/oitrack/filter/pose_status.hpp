@@ -10,8 +10,10 @@
 //     test; the filter has not converged since its (re-)initialisation or
 //     since the IMU alone carried it beyond coast_limit_s (fewer
 //     than five corrections, or position σ > ok_sigma_p or attitude σ >
-//     ok_sigma_deg); or the IMU alone has carried it for longer than
-//     coast_limit_s.
+//     ok_sigma_deg); since then, while camera frames come, its pose σ is
+//     above those bounds (uncertain: the blobs' noise at that distance does
+//     not determine the pose so well); or the IMU alone has carried it for
+//     longer than coast_limit_s.
 //   * COASTING: otherwise, when no camera frame was accepted within two
 //     camera periods (the rig's camera.rate_hz).
 //   * OK: otherwise.
@@ -42,6 +44,7 @@ constexpr std::uint32_t kInitialising = 1u << 7;   // (re-)initialised, the filt
 constexpr std::uint32_t kLost = 1u << 8;           // track lost: identifying again
 constexpr std::uint32_t kInconsistent = 1u << 9;   // the last camera frame's innovations failed the NIS test
 constexpr std::uint32_t kShock = 1u << 10;         // an IMU shock (impact) since the last accepted camera frame
+constexpr std::uint32_t kUncertain = 1u << 11;     // converged, but the pose σ is above the OK bounds (ok_sigma_p / ok_sigma_deg)
 }  // namespace status_reason
 
 inline const char* to_string(PoseStatus s) {
@@ -57,7 +60,7 @@ inline const char* to_string(PoseStatus s) {
 inline std::string reasons_to_string(std::uint32_t r) {
   static const char* const names[] = {"coasting",      "coast-limit", "saturated", "diverged",
                                       "clock-jump",    "device-reset", "ambiguous", "initialising",
-                                      "lost",          "inconsistent", "shock"};
+                                      "lost",          "inconsistent", "shock",        "uncertain"};
   std::string s;
   for (unsigned k = 0; k < sizeof names / sizeof names[0]; ++k)
     if (r & (1u << k)) {

@@ -366,7 +366,8 @@ class Tracker {
   Vec3 markers_centroid(const Vec3& p, const Quat& q) const;
 
   /// Never a silent zero: once, kNoPoseWarnAfter s after the first CAMERA
-  /// frame with no pose yet, say why.
+  /// frame with no pose yet, say why; and once each when the innovations, or
+  /// the pose σ against the OK bounds, have kept the poses INVALID that long.
   void maybe_warn(double t);
 
   void fill_estimate(const Entry& h, Estimate* out);
@@ -436,6 +437,8 @@ class Tracker {
   std::array<double, 2048> window_quantile_{};
   double inconsistent_since_ = 0.0;  // the window failing since (maybe_warn)
   bool warned_inconsistent_ = false;
+  double uncertain_since_ = std::numeric_limits<double>::quiet_NaN();  // poses uncertain since (maybe_warn)
+  bool warned_uncertain_ = false;
   bool lost_ = false, diverged_ = false;
   NavState last_good_;
   double last_saturated_t_ = -std::numeric_limits<double>::infinity();
