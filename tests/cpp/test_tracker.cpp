@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <numeric>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "fixtures.hpp"
@@ -1680,9 +1681,21 @@ TEST(PoseStatus, BlobsNoisierThanTheRigSaysAreNeverOk) {
     if (noise <= 0.5) {
       EXPECT_GE(c.ok * 100, c.n() * 98);
       EXPECT_LT(worst_ok, 5e-3);
+      EXPECT_TRUE(r.warnings.empty()) << r.warnings[0];
     } else {
       EXPECT_EQ(c.ok, 0u) << noise;
       EXPECT_GT(inconsistent, c.n() / 3) << noise;  // the rest: re-identifying after the NIS window failed
+      // Said once, with a figure beyond the rig's (the gates keep the
+      // accepted innovations below the blobs' own noise when it is far off).
+      ASSERT_EQ(r.warnings.size(), 1u);
+      const std::string& said = r.warnings[0];
+      std::printf("[status noise %.1f px, rig 0.5] %s\n", noise, said.c_str());
+      EXPECT_NE(said.find("inconsistent"), std::string::npos) << said;
+      const std::size_t at = said.find("the accepted innovations suggest ");
+      ASSERT_NE(at, std::string::npos) << said;
+      const double px = std::atof(said.c_str() + at + 33);
+      EXPECT_GT(px, 0.75) << said;
+      EXPECT_LT(px, 1.5 * noise) << said;
     }
   }
 }

@@ -4,6 +4,7 @@
 // the truth sample at its time, and the tracker's statistics.
 #include <algorithm>
 #include <cstddef>
+#include <string>
 #include <vector>
 
 #include "oitrack/filter/tracker.hpp"
@@ -20,6 +21,7 @@ struct TrackRun {
   std::vector<AssociationRecord> assoc;  // with log = true
   NavState final_state;
   Mat15 final_P = Mat15::Zero();
+  std::vector<std::string> warnings;  // Tracker::take_warning, in order
 };
 
 /// The first truth sample at or after t (1e-7 s slack for the stamps' rounding).
@@ -38,11 +40,14 @@ inline TrackRun run_frames(const sim::ScenarioOutput& sc, const std::vector<Fram
   Tracker tr(sc.rig, opt);
   if (log) tr.set_association_log(&r.assoc);
   Estimate e;
-  for (const Frame& f : frames)
+  std::string w;
+  for (const Frame& f : frames) {
     if (tr.push(f, &e)) {
       r.est.push_back(e);
       r.idx.push_back(truth_index(sc, e.t));
     }
+    while (tr.take_warning(&w)) r.warnings.push_back(w);
+  }
   r.stats = tr.stats();
   r.final_state = tr.estimator().state();
   r.final_P = tr.estimator().covariance();

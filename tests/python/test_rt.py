@@ -832,9 +832,10 @@ def test_ok_sigma_bounds_what_is_ok_and_says_so(tmp_path, rail):
     ok = {k: sum(s == "OK" for s in v[0]) / len(v[0]) for k, v in st.items()}
     assert ok["3,1"] > 0.9 and ok["50,10"] == pytest.approx(ok["3,1"], abs=0.01)
     assert ok["0.05,1"] == 0.0
-    warn = [ln for ln in st["0.05,1"][1].splitlines() if "uncertainty alone" in ln]
-    assert len(warn) == 1 and "OK bounds of 0.05 mm and 1°" in warn[0] and "--ok-sigma" in warn[0], st["0.05,1"][1]
-    assert "uncertainty alone" not in st["3,1"][1]
+    warn = [ln for ln in st["0.05,1"][1].splitlines() if "warning" in ln and "OK bounds" in ln]
+    assert len(warn) == 1, st["0.05,1"][1]
+    assert "no OK pose for 5 s" in warn[0] and "OK bounds of 0.05 mm and 1°" in warn[0] and "--ok-sigma" in warn[0]
+    assert "OK bounds" not in st["3,1"][1] and "no OK pose" not in st["3,1"][1]
 
 
 def test_status_through_an_occlusion_and_the_coast_limit(tmp_path):

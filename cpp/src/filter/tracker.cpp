@@ -1097,38 +1097,92 @@ void Tracker::count_id_failure(const BlobSet& b, const Identification& id) {
 }
 
 void Tracker::maybe_warn(double t) {
-  // Innovations steadily beyond the noise figures: say once what it means.
+  // Innovations steadily beyond the noise figures, or a σ above the OK
+  // bounds: say once what it means.
   if (!nis_window_.excess) inconsistent_since_ = t;
   if (!warned_inconsistent_ && t - inconsistent_since_ >= kNoPoseWarnAfter && warning_.empty()) {
-    warned_inconsistent_ = true;
-    char msg[320];
-    std::snprintf(msg, sizeof msg,
-                  "innovations inconsistent for %.0f s: NIS per degree of freedom %.2f over the last frames "
-                  "(about 1 when the noise figures hold); the poses are INVALID (inconsistent). Are the blobs "
-                  "noisier than camera.pixel_noise = %.2f px, or has a camera moved since its calibration?",
-                  t - inconsistent_since_, nis_window_.nis_per_dof(), sigma_px_);
-    warning_ = msg;
+    warned_inconsistent_ = warned_not_ok_ = true;  // the stretch without OK poses is said by this
+    char head[96];
+    std::snprintf(head, sizeof head, "innovations inconsistent for %.0f s: ", t - inconsistent_since_);
+    warning_ = head + inconsistency_advice();
   }
   if (!warned_uncertain_ && t - uncertain_since_ >= kNoPoseWarnAfter && warning_.empty()) {
-    warned_uncertain_ = true;
-    const Mat15 P = pose_covariance();  // of the pose last written
-    const double sp = std::sqrt(std::max(P.diagonal().segment<3>(kP).maxCoeff(), 0.0));
-    const double sq = std::sqrt(std::max(P.diagonal().segment<3>(kQ).maxCoeff(), 0.0)) / att_scale_;
-    char msg[400];
-    std::snprintf(msg, sizeof msg,
-                  "poses INVALID for %.0f s for their uncertainty alone: position σ %.1f mm, attitude σ %.2f° "
-                  "against the OK bounds of %.3g mm and %.3g°; the blobs (camera.pixel_noise = %.2f px) at "
-                  "this distance do not determine the pose better. Cameras closer or further apart, a "
-                  "larger marker layout, or wider bounds (--ok-sigma MM,DEG) make them OK.",
-                  t - uncertain_since_, sp * 1e3, sq * 57.29577951308232, opt_.ok_sigma_p * 1e3, opt_.ok_sigma_deg,
-                  sigma_px_);
-    warning_ = msg;
+    warned_uncertain_ = warned_not_ok_ = true;
+    char head[96];
+    std::snprintf(head, sizeof head, "poses INVALID for %.0f s for their uncertainty alone: ", t - uncertain_since_);
+    warning_ = head + uncertainty_advice();
+  }
+  // Poses, but none OK for a while, for whatever reasons: name them.
+  if (!warned_not_ok_ && stats_.poses > 0 && t - not_ok_since_ >= kNoPoseWarnAfter && warning_.empty()) {
+    warned_not_ok_ = true;
+    std::string why;
+    std::uint32_t seen = 0;  // the reasons of a fifth of the poses or more
+    for (std::size_t k = 0; k < not_ok_counts_.size(); ++k) {
+      const std::uint64_t c = not_ok_counts_[k];
+      if (c == 0 || c * 5 < not_ok_poses_) continue;
+      seen |= 1u << k;
+      char b[64];
+      std::snprintf(b, sizeof b, "%s%s %.0f %%", why.empty() ? "" : ", ", reasons_to_string(1u << k).c_str(),
+                    100.0 * static_cast<double>(c) / static_cast<double>(not_ok_poses_));
+      why += b;
+    }
+    // The advice of the likeliest root cause: re-initialising, coasting and
+    // losing the track follow from the others.
+    namespace sr = status_reason;
+    std::string advice;
+    if (seen & sr::kInconsistent) {
+      advice = inconsistency_advice();
+      warned_inconsistent_ = true;
+    } else if (seen & sr::kAmbiguous) {
+      advice = "ambiguous labelings of a symmetric marker layout (see `oitrack rig check`).";
+    } else if (seen & (sr::kDiverged | sr::kClockJump | sr::kDeviceReset | sr::kSaturated | sr::kShock)) {
+      advice = "the pose is held (" +
+               reasons_to_string(seen & (sr::kDiverged | sr::kClockJump | sr::kDeviceReset | sr::kSaturated | sr::kShock)) +
+               ") until the markers are identified again.";
+    } else if (seen & sr::kLost) {
+      advice = "the track is lost and the blobs not identified: " + stats_.no_pose_cause(sigma_px_) + ".";
+    } else if (seen & (sr::kCoasting | sr::kCoastLimit)) {
+      advice = "no camera frame accepted (markers hidden, out of view, or their blobs rejected).";
+    } else {
+      advice = uncertainty_advice();
+      warned_uncertain_ = true;
+    }
+    char head[96];
+    std::snprintf(head, sizeof head, "no OK pose for %.0f s (", t - not_ok_since_);
+    warning_ = head + why + "): " + advice;
   }
   if (warned_ || stats_.poses > 0 || !std::isfinite(first_camera_t_) || t - first_camera_t_ < kNoPoseWarnAfter) return;
   warned_ = true;
   char head[96];
   std::snprintf(head, sizeof head, "no pose %.0f s after the first CAMERA frame: ", t - first_camera_t_);
   warning_ = head + stats_.no_pose_cause(sigma_px_);
+}
+
+std::string Tracker::inconsistency_advice() const {
+  // The gates and the NIS removal drop the worst pairs, so the NIS understates the blobs' noise.
+  const double mean = stats_.nis_dof > 0 ? stats_.nis_sum / static_cast<double>(stats_.nis_dof) : 0.0;
+  const double nis = std::max(nis_window_.nis_per_dof(), mean);
+  char msg[400];
+  std::snprintf(msg, sizeof msg,
+                "NIS per degree of freedom %.2f (about 1 when the noise figures hold); the poses are INVALID "
+                "(inconsistent). Are the blobs noisier than camera.pixel_noise = %.2f px (the accepted innovations "
+                "suggest %.2f px, and the gates drop the worst), or has a camera moved since its calibration?",
+                nis, sigma_px_, sigma_px_ * std::sqrt(std::max(nis, 1.0)));
+  return msg;
+}
+
+std::string Tracker::uncertainty_advice() const {
+  const Mat15 P = pose_covariance();  // of the pose last written
+  const double sp = std::sqrt(std::max(P.diagonal().segment<3>(kP).maxCoeff(), 0.0));
+  const double sq = std::sqrt(std::max(P.diagonal().segment<3>(kQ).maxCoeff(), 0.0)) / att_scale_;
+  char msg[400];
+  std::snprintf(msg, sizeof msg,
+                "position σ %.1f mm, attitude σ %.2f° against the OK bounds of %.3g mm and %.3g°; the blobs "
+                "(camera.pixel_noise = %.2f px) at this distance do not determine the pose better. Cameras "
+                "closer or further apart, a larger marker layout, or wider bounds (--ok-sigma MM,DEG) make "
+                "them OK.",
+                sp * 1e3, sq * 57.29577951308232, opt_.ok_sigma_p * 1e3, opt_.ok_sigma_deg, sigma_px_);
+  return msg;
 }
 
 void Tracker::fill_estimate(const Entry& h, Estimate* out) {
@@ -1195,6 +1249,15 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
   if (nis_fail_run_ > 0 || nis_window_.excess) r |= sr::kInconsistent;
   if (ambiguous_) r |= sr::kAmbiguous;
   out->reasons = r;
+  if (r == 0) {
+    not_ok_since_ = std::numeric_limits<double>::quiet_NaN();
+    not_ok_counts_.fill(0);
+    not_ok_poses_ = 0;
+  } else {
+    if (!(not_ok_since_ <= h.t)) not_ok_since_ = h.t;
+    ++not_ok_poses_;
+    for (std::size_t k = 0; k < not_ok_counts_.size(); ++k) not_ok_counts_[k] += (r >> k) & 1u;
+  }
   if (r & ~sr::kCoasting) {
     out->status = PoseStatus::Invalid;
     ++stats_.status_invalid;

@@ -367,8 +367,13 @@ class Tracker {
 
   /// Never a silent zero: once, kNoPoseWarnAfter s after the first CAMERA
   /// frame with no pose yet, say why; and once each when the innovations, or
-  /// the pose σ against the OK bounds, have kept the poses INVALID that long.
+  /// the pose σ against the OK bounds, have kept the poses INVALID that long,
+  /// or when poses have come but none OK for that long, whatever the reasons.
   void maybe_warn(double t);
+  /// What the warnings say of innovations beyond the noise figures, and of
+  /// a pose σ above the OK bounds.
+  std::string inconsistency_advice() const;
+  std::string uncertainty_advice() const;
 
   void fill_estimate(const Entry& h, Estimate* out);
 
@@ -439,6 +444,11 @@ class Tracker {
   bool warned_inconsistent_ = false;
   double uncertain_since_ = std::numeric_limits<double>::quiet_NaN();  // poses uncertain since (maybe_warn)
   bool warned_uncertain_ = false;
+  // The poses since the last OK one: since when, how many, and how many had each reason bit (maybe_warn).
+  double not_ok_since_ = std::numeric_limits<double>::quiet_NaN();
+  std::uint64_t not_ok_poses_ = 0;
+  std::array<std::uint64_t, 12> not_ok_counts_{};
+  bool warned_not_ok_ = false;
   bool lost_ = false, diverged_ = false;
   NavState last_good_;
   double last_saturated_t_ = -std::numeric_limits<double>::infinity();
