@@ -302,6 +302,7 @@ struct ReplayColumns {
   std::optional<FilterHealthColumns> health;  // with record_health
   std::optional<FinalState> final_state;  // once initialised
   ReplayStats stats;
+  std::vector<std::string> warnings;  // the tracker's one-line warnings, in order
 };
 
 }  // namespace
@@ -466,7 +467,9 @@ void wrap_filter(py::module_& m) {
       .def_readonly("associations", &ReplayColumns::associations)
       .def_readonly("health", &ReplayColumns::health, "a FilterHealth with record_health, else None")
       .def_readonly("final", &ReplayColumns::final_state)
-      .def_readonly("stats", &ReplayColumns::stats, "a ReplayStats");
+      .def_readonly("stats", &ReplayColumns::stats, "a ReplayStats")
+      .def_readonly("warnings", &ReplayColumns::warnings,
+                    "the tracker's one-line warnings, in order (oitrack-rt prints them on stderr)");
 
   m.attr("FLAG_COASTING") = kCoasting;
   m.attr("FLAG_JUST_INITIALISED") = kJustInitialised;
@@ -539,6 +542,7 @@ void wrap_filter(py::module_& m) {
         }
         if (r.initialised) out.final_state.emplace(r.final_t, r.final_state, r.final_P_diag);
         out.stats = ReplayStats{r.decoder, r.tracker, r.kind, r.gravity};
+        out.warnings = std::move(r.warnings);
         return out;
       },
       py::arg("rig_json"), py::arg("data"), py::arg("options") = TrackerOptions{}, py::arg("record_associations") = false,
@@ -553,8 +557,9 @@ reasons (n,) uint32 StatusReason bits; resolver_t, resolver_um; with
 record_associations the (marker, camera, px) pairs used in corrections; with
 record_health a FilterHealth (per camera frame: outcome, counts, batch NIS; per
 kept pair: innovation, S); with record_covariance cov (n,15,15); final:
-the estimator after the last frame (late frames folded in) or None; and stats
-(a ReplayStats: decoder, tracker, filter, gravity). The GIL is released while it runs.)doc");
+the estimator after the last frame (late frames folded in) or None; stats
+(a ReplayStats: decoder, tracker, filter, gravity); and warnings, the tracker's
+one-line warnings (no pose, no OK pose and why). The GIL is released while it runs.)doc");
 }
 
 }  // namespace oitrack::py_bind

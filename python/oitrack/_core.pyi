@@ -3292,6 +3292,11 @@ class ReplayColumns:
     @property
     def w_body(self) -> numpy.typing.NDArray[numpy.float64]:
         ...
+    @property
+    def warnings(self) -> list[str]:
+        """
+        the tracker's one-line warnings, in order (oitrack-rt prints them on stderr)
+        """
 class Rejection:
     """
     An image or view a calibration left out, and why.
@@ -3503,8 +3508,9 @@ def replay(rig_json: str, data: typing.Any, options: TrackerOptions = ..., recor
     record_associations the (marker, camera, px) pairs used in corrections; with
     record_health a FilterHealth (per camera frame: outcome, counts, batch NIS; per
     kept pair: innovation, S); with record_covariance cov (n,15,15); final:
-    the estimator after the last frame (late frames folded in) or None; and stats
-    (a ReplayStats: decoder, tracker, filter, gravity). The GIL is released while it runs.
+    the estimator after the last frame (late frames folded in) or None; stats
+    (a ReplayStats: decoder, tracker, filter, gravity); and warnings, the tracker's
+    one-line warnings (no pose, no OK pose and why). The GIL is released while it runs.
     """
 def rig_validate(text: str, where: str = 'rig') -> str:
     """

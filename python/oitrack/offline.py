@@ -148,6 +148,9 @@ class Trajectory:
     # With record_covariance=True: (n, 15, 15) full error covariance per pose (cov_diag's
     # matrix), else (0, 15, 15).
     cov: Array = field(default_factory=lambda: np.zeros((0, 15, 15)))
+    # The tracker's one-line warnings, in order (no pose, no OK pose, and why),
+    # as oitrack-rt prints them on stderr.
+    warnings: list[str] = field(default_factory=list)
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -345,6 +348,7 @@ def replay(
         health=r.health,
         cov=r.cov,
         final=r.final,
+        warnings=list(r.warnings),
     )
 
 
@@ -403,6 +407,8 @@ def run(args: argparse.Namespace) -> int:
         traj.to_tum(args.out)
     if args.status:
         traj.write_status(sys.stdout if args.status == "-" else args.status)
+    for w in traj.warnings:  # never silent, even with --quiet
+        log.warning("oitrack replay: warning: %s", w)
     if not args.quiet:
         st = traj.stats
         counts = np.bincount(traj.status, minlength=len(PoseStatus)) if len(traj) else np.zeros(len(PoseStatus), int)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from oitrack import cli
+from oitrack.offline import replay
 
 CLI = [sys.executable, "-m", "oitrack.cli"]
 
@@ -91,6 +92,30 @@ def test_replay_summary_follows_q(rail_scenario, tmp_path, capsys):
     assert "oitrack replay: " in err and " poses (riekf); status OK " in err
     assert cli.main(["-q", *args]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_replay_says_why_no_pose_is_ok_even_with_q(tmp_path, capsys):
+    # Blobs of 1 px against a rig of 0.5 px: no pose is OK, and the tracker's
+    # warning (Trajectory.warnings) reaches stderr once, with -q too; a clean
+    # replay says nothing.
+    import json
+
+    from oitrack.sim import ScenarioConfig, simulate
+
+    sc = simulate(ScenarioConfig(kind="rail", duration=10.0, seed=5, pixel_noise=1.0))
+    paths = sc.write(tmp_path / "run")
+    rig = json.loads(paths["rig"].read_text())
+    rig["camera"]["pixel_noise"] = 0.5
+    paths["rig"].write_text(json.dumps(rig))
+    args = ["-q", "replay", "--rig", str(paths["rig"]), "--input", str(paths["stream"]), "--out", str(tmp_path / "o.tum")]
+    assert cli.main(args) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("oitrack replay: warning: no OK pose for 5 s"), err
+    assert "pixel_noise = 0.50 px" in err[0]
+    traj = replay(rig, paths["stream"])
+    assert len(traj.warnings) == 1 and (traj.status == 0).sum() == 0
+    clean = simulate(ScenarioConfig(kind="rail", duration=10.0, seed=5))
+    assert replay(clean.rig, clean.stream).warnings == []
 
 
 def test_join_number_lists():

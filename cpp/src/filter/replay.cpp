@@ -38,7 +38,9 @@ ReplayResult replay(const Rig& rig, const std::uint8_t* data, std::size_t n, con
       r.resolver_t.push_back(f.t);
       r.resolver_um.push_back(f.resolver_um);
     }
-    if (!tracker.push(f, &e)) return;
+    const bool pose = tracker.push(f, &e);
+    for (std::string w; tracker.take_warning(&w);) r.warnings.push_back(w);
+    if (!pose) return;
     r.t.push_back(e.t);
     for (int k = 0; k < 3; ++k) {
       r.p.push_back(e.p[k]);

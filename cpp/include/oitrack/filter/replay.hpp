@@ -6,6 +6,7 @@
 // are at most n/24 poses): no heap per sample.
 #include <cstddef>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "oitrack/filter/tracker.hpp"
@@ -47,6 +48,7 @@ struct ReplayResult {
   CalibrationBlock final_calibration;
   DecoderStats decoder;
   TrackerStats tracker;
+  std::vector<std::string> warnings;  // the tracker's one-line warnings, as oitrack-rt prints them
   EstimatorKind kind = EstimatorKind::RIEKF;
   Vec3 gravity = Vec3::Zero();
 };
