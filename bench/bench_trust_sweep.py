@@ -52,6 +52,8 @@ class Run:
     wrong_ok: int = 0               # OK poses more than WRONG_DEG off
     divergences: int = 0
     warnings: list[str] = field(default_factory=list)
+    longest_not_ok_s: float = 0.0   # the longest stretch of poses none of them OK
+    said: bool = False              # the tracker warned (Trajectory.warnings)
 
 
 def _layout(rng: random.Random) -> tuple[str, list[list[float]] | None]:
@@ -111,6 +113,8 @@ def run_one(index: int) -> Run:
     tr = replay(sc.rig, sc.stream)
     st = tr.stats["tracker"]
     run.poses, run.divergences = len(tr), int(st["divergences"])
+    run.said = bool(tr.warnings)
+    run.warnings += tr.warnings
     if st["summary"].find("no pose:") >= 0:
         run.warnings.append(st["summary"][st["summary"].find("no pose:"):])
     if len(tr) == 0:
@@ -139,6 +143,9 @@ def run_one(index: int) -> Run:
     ok = (tr.status == int(PoseStatus.OK)) & have
     late = tr.t - tr.t[0] > 3.0
     run.ok_share = float(np.mean(ok[late])) if late.any() else 0.0
+    # Never silent: the longest stretch without an OK pose (a warning is due after 5 s).
+    okt = np.concatenate([[tr.t[0]], tr.t[tr.status == int(PoseStatus.OK)], [tr.t[-1]]])
+    run.longest_not_ok_s = float(np.max(np.diff(okt)))
     if ok.any():
         w = int(np.nanargmax(np.where(ok, err, -1.0)))
         run.worst_ok_mm = float(err[w] * 1e3)
@@ -165,6 +172,8 @@ def summarise(runs: list[Run]) -> list[dict]:
             "runs_without_pose": sum(r.poses == 0 for r in rs),
             "runs_below_80pct_ok": sum(r.ok_share < 0.8 for r in rs),
             "divergences": sum(r.divergences for r in rs),
+            # Poses, but 6 s or more without an OK one, and no warning said why.
+            "silent_runs": sum(r.poses > 0 and r.longest_not_ok_s >= 6.0 and not r.said for r in rs),
         })
     return rows
 
@@ -188,11 +197,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{r.index:4d} {r.kind:8s} {r.layout:11s} {r.pixel_noise:3.1f} px: {r.poses:5d} poses, "
                   f"OK {100 * r.ok_share:5.1f} %, {worst}, {r.wrong_ok} wrong", flush=True)
     rows = summarise(runs)
-    print("\npx   runs  worst OK mm  (σ)   wrong OK  no pose  <80 % OK  divergences")
+    print("\npx   runs  worst OK mm  (σ)   wrong OK  no pose  <80 % OK  divergences  silent")
     for row in rows:
         w = "-" if row["worst_ok_mm"] is None else f"{row['worst_ok_mm']:6.2f}  ({row['worst_ok_sigmas']:.1f})"
         print(f"{row['pixel_noise']:3.1f}  {row['runs']:4d}  {w:>16s}  {row['wrong_ok_poses']:6d}  "
-              f"{row['runs_without_pose']:7d}  {row['runs_below_80pct_ok']:8d}  {row['divergences']:11d}")
+              f"{row['runs_without_pose']:7d}  {row['runs_below_80pct_ok']:8d}  {row['divergences']:11d}  "
+              f"{row['silent_runs']:6d}")
     for r in runs:
         if r.poses == 0 and r.warnings:
             print(f"run {r.index} ({r.layout}, {r.kind}): {r.warnings[0]}")
