@@ -42,6 +42,9 @@ def test_a_slice_of_random_units_has_no_wrong_ok_pose(sweep: ModuleType) -> None
     runs = [sweep.run_one(i) for i in range(200)]
     wrong = [(r.index, r.layout, r.pixel_noise, r.wrong_ok) for r in runs if r.wrong_ok > 0]
     assert not wrong
-    # Most are tracked; the runs without a pose say why.
+    # Most are tracked; the runs without a pose say why, and so do those with
+    # poses but a stretch of 6 s or more without an OK one.
     assert sum(r.poses > 0 for r in runs) >= 170
     assert all(r.warnings for r in runs if r.poses == 0)
+    long_not_ok = [r for r in runs if r.poses > 0 and r.longest_not_ok_s >= 6.0]
+    assert long_not_ok and all(r.said for r in long_not_ok), [(r.index, r.longest_not_ok_s) for r in long_not_ok]
