@@ -95,7 +95,6 @@ class BroadTrial:
 
         return {"gyro_noise": dens(self.gyr), "accel_noise": dens(self.acc)}
 
-
     def with_model_imu(
         self,
         *,
@@ -126,9 +125,10 @@ class BroadTrial:
             raise ValueError(f"{self.name}: too few optical samples for splines with knots {knot_s} s apart")
         knots = np.concatenate([[t[0]] * (k + 1), inner, [t[-1]] * (k + 1)])
         p = np.stack([np.interp(t, t[ok], self.opt_pos[ok, i]) for i in range(3)], axis=1)
-        q = np.stack([np.interp(t, t[ok], self.opt_quat[ok, i]) for i in range(4)], axis=1)
-        flips = np.concatenate([[False], np.einsum("ij,ij->i", q[1:], q[:-1]) < 0.0])
-        q *= np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)[:, None]  # one hemisphere, so a spline is valid
+        seen = self.opt_quat[ok]
+        flips = np.concatenate([[False], np.einsum("ij,ij->i", seen[1:], seen[:-1]) < 0.0])
+        seen = seen * np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)[:, None]  # one hemisphere: a spline is valid
+        q = np.stack([np.interp(t, t[ok], seen[:, i]) for i in range(4)], axis=1)
         sp, sq = make_lsq_spline(t, p, knots, k=k, axis=0), make_lsq_spline(t, q, knots, k=k, axis=0)
         p, accel = sp(t), sp(t, 2)
         qs, dq = sq(t), sq(t, 1)

@@ -331,7 +331,7 @@ def test_broad_rotation_trials_against_a_model_exact_imu(broad_dir: Any, name: s
     off the smoothed optical pose, white noise of the rig's densities). The
     real IMU as built comes within 1.6× of that floor. Both are far below
     optical-only hold; the floor's own ratio to it is printed, as the README
-    reports it (it is above ⅕ on these trials)."""
+    reports it (about ⅕ on trial 09, a third on 02)."""
     from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
 
     trial = load_trial(broad_dir / f"{name}.hdf5")
