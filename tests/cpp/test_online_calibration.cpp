@@ -78,6 +78,74 @@ TEST(OnlineCalibration, AtRestAGyroReadingWhoseMeanIsNilTellsNothing) {
   EXPECT_GT(H.col(kErrDim + kCalT).norm(), 100.0);  // px/s (213)
 }
 
+TEST(OnlineCalibration, AFarPriorIsCorrectedFullyWhenIterated) {
+  // A coasted prior 8 cm off in depth with a wide P (as after a long
+  // occlusion): one step linearised there leaves a share of the error (the
+  // projection's Jacobian at the wrong depth); the iterated augmented
+  // correction lands on the markers. Small corrections take one pass and
+  // are bit-identical to the plain update.
+  const Rig rig = verging_rig();
+  NavState truth = moving_state();
+  truth.v.setZero();  // no motion: t_d's rows stay out of it
+  std::vector<MarkerObs> obs;
+  for (int i = 0; i < rig.n_markers(); ++i)
+    for (int c = 0; c < rig.n_cameras(); ++c) {
+      Vec2 px = Vec2::Zero();
+      if (rig.cameras[static_cast<std::size_t>(c)].project(
+              rig.extrinsics[static_cast<std::size_t>(c)].apply(truth.p + truth.q * rig.markers[static_cast<std::size_t>(i)]), &px))
+        obs.push_back(MarkerObs{i, c, px});
+    }
+  ASSERT_EQ(obs.size(), 6u);
+  NavState x0 = truth;
+  x0.p += Vec3(0.01, -0.01, 0.08);
+  Mat15 P0 = Mat15::Identity() * 1e-4;
+  P0.block<3, 3>(kP, kP) = Mat3::Identity() * (0.04 * 0.04);
+  P0.block<3, 3>(kV, kV) = Mat3::Identity() * (0.05 * 0.05);
+  Riekf plain(rig, filter_config()), iter(rig, filter_config());
+  for (Riekf* f : {&plain, &iter}) {
+    ASSERT_TRUE(f->enable_calibration(both_on()));
+    f->initialize(x0, P0, 0.0);
+    f->set_exposure(0.0, x0.bw, x0.bw);
+  }
+  iter.set_iterated(true);
+  ASSERT_TRUE(plain.correct(obs.data(), 6).applied);
+  ASSERT_TRUE(iter.correct(obs.data(), 6).applied);
+  // The markers' frame (p + R b̂: the marker offset shares a single frame's
+  // shift with p) and the fit of the blobs.
+  auto origin_err = [&](const Riekf& f) {
+    return (f.state().p + f.state().q * f.calibration()->marker_offset() - truth.p).norm();
+  };
+  auto fit = [&](const Riekf& f) {
+    double chi2 = 0.0;
+    for (const MarkerObs& o : obs) {
+      Vec2 y = Vec2::Zero();
+      Mat2x19 H;
+      if (f.predict_observation_aug(o.marker, o.camera, &y, &H)) chi2 += (o.px - y).squaredNorm();
+    }
+    return chi2;
+  };
+  const double ep = origin_err(plain), ei = origin_err(iter);
+  std::printf("[far prior, 80 mm in depth] one step leaves %.2f mm (fit %.3g px2), iterated %.3f mm (fit %.3g px2; %llu iterations)\n",
+              ep * 1e3, fit(plain), ei * 1e3, fit(iter), static_cast<unsigned long long>(iter.stats().iterations));
+  EXPECT_GT(ep, 0.005);
+  EXPECT_LT(ei, 0.1 * ep);
+  EXPECT_GT(iter.stats().iterations, 0u);
+  // Small: one pass, the same numbers.
+  Riekf a(rig, filter_config()), b(rig, filter_config());
+  for (Riekf* f : {&a, &b}) {
+    ASSERT_TRUE(f->enable_calibration(both_on()));
+    f->initialize(truth, Mat15::Identity() * 1e-6, 0.0);
+    f->set_exposure(0.0, truth.bw, truth.bw);
+  }
+  b.set_iterated(true);
+  MarkerObs o[1] = {{obs[0].marker, obs[0].camera, obs[0].px + Vec2(0.5, -0.5)}};
+  a.correct(o, 1);
+  b.correct(o, 1);
+  EXPECT_TRUE(a.covariance() == b.covariance());
+  EXPECT_TRUE(a.state().p == b.state().p);
+  EXPECT_TRUE(a.calibration()->c == b.calibration()->c);
+}
+
 TEST(OnlineCalibration, SwitchedOffStatesNeverMove) {
   Riekf f(verging_rig(), filter_config());
   OnlineCalibrationOptions o;  // time offset only

@@ -38,6 +38,17 @@ def test_a_unit_that_once_got_a_wrong_ok_pose(sweep: ModuleType, index: int) -> 
     assert r.wrong_ok == 0, r
 
 
+def test_a_long_occlusion_is_reacquired_without_divergence(sweep: ModuleType) -> None:
+    # 120: a mirror-symmetric trapezoid on the sinusoid, all markers hidden
+    # 1.7 s; the coasted prediction was 12 cm off in depth, and one correction
+    # linearised there left 16 mm of it with a σ of 1 mm: the next frames fell
+    # outside the gates and the track diverged. The correction after a coast
+    # beyond the coast limit is iterated.
+    r = sweep.run_one(120)
+    assert r.occlusions == 1 and r.divergences == 0 and r.wrong_ok == 0, r
+    assert r.ok_share > 0.85, r
+
+
 def test_a_slice_of_random_units_has_no_wrong_ok_pose(sweep: ModuleType) -> None:
     runs = [sweep.run_one(i) for i in range(200)]
     wrong = [(r.index, r.layout, r.pixel_noise, r.wrong_ok) for r in runs if r.wrong_ok > 0]

@@ -493,17 +493,23 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   const NavState before = est_->state();
   const Mat15 P_before = est_->covariance();
   const double t_before = est_->time();
+  // After the IMU alone carried the track beyond the coast limit the
+  // correction is a large jump, and one step linearised at the coasted state
+  // leaves a share of it (the projection's Jacobian at the wrong depth): it is
+  // iterated.
+  const bool jump = t - last_corr_t_ > opt_.coast_limit_s;
+  if (jump) est_->set_iterated(true);
   const CorrectionResult r = est_->correct(obs, n);
+  if (jump) est_->set_iterated(false);
   if (!est_->state().finite() || !kalman::all_finite(est_->covariance())) {
     est_->restore(before, P_before, t_before);
     return false;
   }
   if (!r.applied) return false;
   last_good_ = est_->state();
-  // After the IMU alone carried the track beyond the coast limit, this
-  // correction is a large linearised jump: verified again, as after a
+  // After such a jump the track is verified again, as after a
   // re-initialisation, before a pose is OK.
-  if (t - last_corr_t_ > opt_.coast_limit_s) {
+  if (jump) {
     verified_ = 0;
     converged_ = false;
   }

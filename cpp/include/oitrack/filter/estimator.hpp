@@ -130,6 +130,9 @@ class Estimator {
   /// over that interval (for the markers' velocity ṁ) and its mean over the
   /// camera period before it (the rotation known to be real).
   virtual void set_exposure(double /*time_offset_used*/, const Vec3& /*gyro*/, const Vec3& /*gyro_mean*/) {}
+  /// Iterate the next corrections (Gauss–Newton: re-linearised at each
+  /// iterate, with the prior) where the estimator can; off by default.
+  virtual void set_iterated(bool /*on*/) {}
   /// predict_observation with the augmented rows H = ∂ŷ/∂[δe, e_c] (2×19).
   /// False when the augmentation is off or the marker is behind the camera.
   virtual bool predict_observation_aug(int /*marker*/, int /*camera*/, Vec2* /*y*/, Mat2x19* /*H*/) const {

@@ -142,6 +142,8 @@ class MarkerFilter : public Estimator {
     double trigger_position = 0.01;                // m
   };
   void set_iterations(const Iterations& it) { iter_ = it; }
+  void set_iterated(bool on) override { iter_.max_iterations = on ? kIteratedPasses : 1; }
+  static constexpr int kIteratedPasses = 5;
   const Iterations& iterations() const { return iter_; }
 
   const NavState& state() const override { return x_; }

@@ -191,38 +191,79 @@ bool MarkerFilter<Model>::marker_rows(const NavState& x, const Mat3& R, int mark
 
 template <class Model>
 CorrectionResult MarkerFilter<Model>::correct_augmented(const MarkerObs* obs, int n) {
+  // The joint [δe, e_c] update, iterated as correct() is (set_iterations):
+  // each pass linearises at the last iterate (x_lin, c_lin), with the prior.
   CorrectionResult res;
-  AugmentedBatch batch(cal_.joint(cov()));
-  const Mat3 R = x_.q.toRotationMatrix();
+  NavState x_lin = x_, x_new = x_;
+  CalibrationBlock cal = cal_, c_lin = cal_;
+  Vec19 b = Vec19::Zero();  // [x_lin ⊖ x̂, c_lin − ĉ]
   double nis = 0.0;
   bool ok = true;
-  for (int k = 0; k < n && ok; ++k) {
-    const MarkerObs& o = obs[k];
-    Vec2 y;
-    Mat23 Hp, Hq;
-    Mat2xC Hc;
-    if (o.marker < 0 || o.marker >= rig_.n_markers || o.camera < 0 || o.camera >= rig_.n_cameras ||
-        !o.px.allFinite() || !marker_rows(x_, R, o.marker, o.camera, &y, &Hp, &Hq, &Hc)) {
-      ++res.rejected;
-      continue;
+  for (int it = 0;; ++it) {
+    CorrectionResult pass;
+    AugmentedBatch batch(cal_.joint(cov()));
+    const Mat3 R = x_lin.q.toRotationMatrix();
+    double nis_i = 0.0;
+    bool ok_i = true;
+    // The rows at the iterate: its state and its calibration.
+    std::swap(cal_, c_lin);
+    for (int k = 0; k < n && ok_i; ++k) {
+      const MarkerObs& o = obs[k];
+      Vec2 y;
+      Mat23 Hp, Hq;
+      Mat2xC Hc;
+      if (o.marker < 0 || o.marker >= rig_.n_markers || o.camera < 0 || o.camera >= rig_.n_cameras ||
+          !o.px.allFinite() || !marker_rows(x_lin, R, o.marker, o.camera, &y, &Hp, &Hq, &Hc)) {
+        ++pass.rejected;
+        continue;
+      }
+      Mat2x19 H = Mat2x19::Zero();
+      H.template middleCols<3>(kP) = Hp;
+      H.template middleCols<3>(kQ) = Hq;
+      H.template rightCols<kCalDim>() = Hc;
+      // E = y_m − ŷ(x_i) + H_i b_i  (b_0 = 0 on the first pass: E = y_m − ŷ).
+      ok_i = batch.update(H, o.px - y + H * b, r_pixel_, &nis_i);
+      ++pass.used;
     }
-    Mat2x19 H = Mat2x19::Zero();
-    H.template middleCols<3>(kP) = Hp;
-    H.template middleCols<3>(kQ) = Hq;
-    H.template rightCols<kCalDim>() = Hc;
-    ok = batch.update(H, o.px - y, r_pixel_, &nis);
-    ++res.used;
+    std::swap(cal_, c_lin);
+    if (it == 0) {
+      res = pass;
+      nis = nis_i;
+    } else if (!ok_i || pass.used != res.used) {
+      break;  // the re-linearisation lost observations or failed: keep the previous iterate
+    }
+    ok = ok_i;
+    if (!ok || res.used == 0) break;
+    const Vec19& ci = batch.correction();
+    if (!ci.allFinite()) {
+      ok = it > 0;
+      break;
+    }
+    const Vec19 d = ci - b;
+    const NavState x_next = Model::retract(x_lin, d.template head<kErrDim>());
+    CalibrationBlock c_next = cal_;
+    Mat15 P_next;
+    c_next.split(batch.covariance(), &P_next);
+    c_next.c = c_lin.c + d.template tail<kCalDim>();
+    if (!x_next.finite() || !c_next.finite()) {
+      ok = it > 0;
+      break;
+    }
+    x_new = x_next;
+    cal = c_next;
+    spare() = P_next;
+    if (it + 1 >= iter_.max_iterations) break;
+    const double scale = it == 0 ? 1.0 : 0.01;  // trigger, then convergence at 1 % of it
+    if (!(Model::attitude_angle(d.template head<kErrDim>()) > scale * iter_.trigger_angle ||
+          d.template segment<3>(kP).norm() > scale * iter_.trigger_position))
+      break;
+    x_lin = x_new;
+    c_lin.c = cal.c;
+    b.template head<kErrDim>() = Model::local(x_lin, x_);
+    b.template tail<kCalDim>() = c_lin.c - cal_.c;
+    ++stats_.iterations;
   }
   stats_.rejected_observations += res.rejected;
-  CalibrationBlock cal = cal_;
-  NavState x_new = x_;
-  if (ok && res.used > 0) {
-    const Vec19& d = batch.correction();
-    x_new = Model::retract(x_, d.template head<kErrDim>());
-    cal.split(batch.covariance(), &spare());
-    cal.c += d.template tail<kCalDim>();
-    ok = cal.finite();
-  }
   res = commit(res, ok, x_new, nis, 2 * res.used);
   if (res.applied) cal_ = cal;
   return res;
