@@ -178,7 +178,7 @@ void bind_stats(py::module_& m) {
       .readonly("nis_sum", &S::nis_sum, "sum of the batch NIS of the applied corrections")
       .readonly("nis_dof", &S::nis_dof, "sum of their degrees of freedom")
       .computed("mean_nis_per_dof",
-                [](const S& s) { return s.nis_dof > 0 ? s.nis_sum / static_cast<double>(s.nis_dof) : std::nan(""); },
+                [](const S& s) { return s.mean_nis_per_dof(); },
                 "nis_sum / nis_dof (NaN without corrections)")
       .computed("summary", [](const S& s) { return s.summary(); }, "one line for a log")
       .finish();

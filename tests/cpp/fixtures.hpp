@@ -307,6 +307,18 @@ struct ScenarioOptions {
   Quat q0 = Quat::Identity();
 };
 
+/// The noiseless image of every marker of the pose x in every camera that sees it.
+inline std::vector<MarkerObs> exact_observations(const Rig& rig, const NavState& x) {
+  std::vector<MarkerObs> obs;
+  for (int i = 0; i < rig.n_markers(); ++i)
+    for (int c = 0; c < rig.n_cameras(); ++c) {
+      const Vec3 Xc = rig.extrinsics[static_cast<std::size_t>(c)].apply(x.p + x.q * rig.markers[static_cast<std::size_t>(i)]);
+      Vec2 px;
+      if (rig.cameras[static_cast<std::size_t>(c)].project(Xc, &px)) obs.push_back(MarkerObs{i, c, px});
+    }
+  return obs;
+}
+
 struct FrameData {
   double t;
   std::vector<MarkerObs> obs;
@@ -387,15 +399,8 @@ inline ScenarioData make_scenario(const Rig& rig, const FilterConfig& cfg, const
       FrameData fr;
       fr.t = (k + 1) * dt;
       fr.truth = x;
-      for (int i = 0; i < rig.n_markers(); ++i)
-        for (int c = 0; c < rig.n_cameras(); ++c) {
-          const Extrinsic& e = rig.extrinsics[static_cast<std::size_t>(c)];
-          const Vec3 Xc = e.apply(x.p + x.q * rig.markers[static_cast<std::size_t>(i)]);
-          Vec2 px;
-          if (!rig.cameras[static_cast<std::size_t>(c)].project(Xc, &px)) continue;
-          px += sy * draws<2>(n01, g);
-          fr.obs.push_back(MarkerObs{i, c, px});
-        }
+      fr.obs = exact_observations(rig, x);
+      for (MarkerObs& o : fr.obs) o.px += sy * draws<2>(n01, g);
       d.frames.push_back(fr);
       d.frame_after.push_back(k + 1);
     }

@@ -424,13 +424,7 @@ TYPED_TEST(EstimatorConformance, UpdateMovesTheStateTowardsTheTruth) {
     truth.p = Vec3(0.0, 0.0, 1.0) + 0.05 * randn3(g);
     const Vec15 de = sample(P0, g);
     f.initialize(F::inject(truth, de), P0, 0.0);
-    std::vector<MarkerObs> obs;
-    for (int i = 0; i < rig.n_markers(); ++i)
-      for (int c = 0; c < rig.n_cameras(); ++c) {
-        const Vec3 Xc = rig.extrinsics[static_cast<std::size_t>(c)].apply(truth.p + truth.q * rig.markers[static_cast<std::size_t>(i)]);
-        Vec2 px;
-        if (rig.cameras[static_cast<std::size_t>(c)].project(Xc, &px)) obs.push_back(MarkerObs{i, c, px});
-      }
+    const std::vector<MarkerObs> obs = exact_observations(rig, truth);
     if (obs.size() < 6) continue;
     const Vec15 before = f.error(truth);
     const CorrectionResult r = f.correct(obs.data(), static_cast<int>(obs.size()));

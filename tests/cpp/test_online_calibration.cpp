@@ -87,14 +87,7 @@ TEST(OnlineCalibration, AFarPriorIsCorrectedFullyWhenIterated) {
   const Rig rig = verging_rig();
   NavState truth = moving_state();
   truth.v.setZero();  // no motion: t_d's rows stay out of it
-  std::vector<MarkerObs> obs;
-  for (int i = 0; i < rig.n_markers(); ++i)
-    for (int c = 0; c < rig.n_cameras(); ++c) {
-      Vec2 px = Vec2::Zero();
-      if (rig.cameras[static_cast<std::size_t>(c)].project(
-              rig.extrinsics[static_cast<std::size_t>(c)].apply(truth.p + truth.q * rig.markers[static_cast<std::size_t>(i)]), &px))
-        obs.push_back(MarkerObs{i, c, px});
-    }
+  const std::vector<MarkerObs> obs = exact_observations(rig, truth);
   ASSERT_EQ(obs.size(), 6u);
   NavState x0 = truth;
   x0.p += Vec3(0.01, -0.01, 0.08);

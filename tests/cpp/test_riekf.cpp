@@ -294,14 +294,7 @@ TEST(RiekfUpdate, IteratedCorrectionReachesTheReprojectionMinimum) {
     x0.q = (truth.q * Quat(Eigen::AngleAxisd(20.0 * M_PI / 180.0, randn3(g).normalized()))).normalized();
     x0.p += 0.02 * randn3(g).normalized();
     const Mat15 P0 = diag_cov(0.03, 0.1, 0.4, 0.1, 0.01, true);
-    std::vector<MarkerObs> obs;
-    for (int i = 0; i < rig.n_markers(); ++i)
-      for (int c = 0; c < rig.n_cameras(); ++c) {
-        Vec2 px = Vec2::Zero();
-        if (rig.cameras[static_cast<std::size_t>(c)].project(
-                rig.extrinsics[static_cast<std::size_t>(c)].apply(truth.p + truth.q * rig.markers[static_cast<std::size_t>(i)]), &px))
-          obs.push_back(MarkerObs{i, c, px});
-      }
+    const std::vector<MarkerObs> obs = exact_observations(rig, truth);
     Riekf plain(rig, cfg), iter(rig, cfg);
     Riekf::Iterations it;
     it.max_iterations = 10;

@@ -1166,7 +1166,7 @@ void Tracker::maybe_warn(double t) {
 
 std::string Tracker::inconsistency_advice() const {
   // The gates and the NIS removal drop the worst pairs, so the NIS understates the blobs' noise.
-  const double mean = stats_.nis_dof > 0 ? stats_.nis_sum / static_cast<double>(stats_.nis_dof) : 0.0;
+  const double mean = stats_.nis_dof > 0 ? stats_.mean_nis_per_dof() : 0.0;
   const double nis = std::max(nis_window_.nis_per_dof(), mean);
   char msg[400];
   std::snprintf(msg, sizeof msg,

@@ -15,7 +15,7 @@ std::string TrackerStats::summary() const {
   s += "; corrections " + u(corrections) + " with " + u(observations_used) + " observations";
   if (nis_dof > 0) {
     char b[32];
-    std::snprintf(b, sizeof b, "%.2f", nis_sum / static_cast<double>(nis_dof));
+    std::snprintf(b, sizeof b, "%.2f", mean_nis_per_dof());
     s += " (NIS/dof " + std::string(b) + ")";
   }
   s += "; blobs rejected " + u(blobs_rejected) + ", ambiguous " + u(ambiguous) + ", NIS-removed " + u(nis_removed) +

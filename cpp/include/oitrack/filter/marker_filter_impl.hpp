@@ -158,9 +158,10 @@ bool MarkerFilter<Model>::marker_rows(const NavState& x, const Mat3& R, int mark
   const Extrinsic& ex = rig_.extrinsic(camera);
   Vec3 m = x.p;
   Vec3 mdot = Vec3::Zero();
+  Vec3 r = Vec3::Zero();  // R Bm with the offset: the time offset's rows need it again
   if (aug_) {
     Bm += cal_.marker_offset();
-    const Vec3 r = R * Bm;
+    r = R * Bm;
     mdot = x.v + (R * (gyro_ctx_ - x.bw)).cross(r);
     m += r + (t_ins_ - cal_.time_offset()) * mdot;
   } else {
@@ -176,7 +177,6 @@ bool MarkerFilter<Model>::marker_rows(const NavState& x, const Mat3& R, int mark
       // IMU reads may not move the images); an image that moves, by the
       // rest, less than kTdMinShift σ_px over t_d's prior σ tells nothing of
       // t_d (online_calibration.hpp).
-      const Vec3 r = R * Bm;
       Vec3 real = (R * (gyro_mean_ctx_ - x.bw)).cross(r);
       if (!(x.v.squaredNorm() < 3.0 * cov().template block<3, 3>(kV, kV).trace())) real += x.v;  // 3σ of its rms axis
       if ((*Hp * real).squaredNorm() * td_prior_var_ < kTdMinShift * kTdMinShift * r_pixel_)

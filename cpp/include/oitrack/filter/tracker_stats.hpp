@@ -4,6 +4,7 @@
 // end of a run, and the Python replay result carries every field.
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <string>
 
 #include "oitrack/filter/online_calibration.hpp"
@@ -66,6 +67,11 @@ struct TrackerStats {
   VecC calib = VecC::Zero(), calib_sigma = VecC::Zero();
   double nis_sum = 0.0;                 // Σ batch NIS of the applied corrections
   std::uint64_t nis_dof = 0;            // Σ their degrees of freedom
+
+  /// Σ NIS / Σ dof of the applied corrections; NaN without any.
+  double mean_nis_per_dof() const {
+    return nis_dof > 0 ? nis_sum / static_cast<double>(nis_dof) : std::numeric_limits<double>::quiet_NaN();
+  }
 
   /// One line: the counts, the NIS, the online calibration, why there is no pose.
   std::string summary() const;
