@@ -8,9 +8,10 @@ read-out delay, a CAMERA stamp offset, the IMU a few mm from where the rig
 says, occlusions and a device reset. It reports, per blob-noise level, the
 worst OK pose of a run (mm, and as a multiple of the position σ that pose
 reports), OK poses more than 5° off, runs without any pose and runs below
-80 % OK; writes build/bench_trust_sweep.json (relative to the repository
-root, or --out). The question it answers: does the tracker ever write a wrong
-pose as OK?
+80 % OK, and the tool's scale test failing (every rig is exact about the
+layout and the cameras: a false alarm); writes build/bench_trust_sweep.json
+(relative to the repository root, or --out). The question it answers: does
+the tracker ever write a wrong pose as OK?
 
     python bench/bench_trust_sweep.py [--runs 60] [--start 0] [--jobs 2]
 """
@@ -52,6 +53,7 @@ class Run:
     wrong_ok: int = 0               # OK poses more than WRONG_DEG off
     divergences: int = 0
     warnings: list[str] = field(default_factory=list)
+    scale_failures: int = 0         # times the tool's scale test failed (the rig is exact: false alarms)
     longest_not_ok_s: float = 0.0   # the longest stretch of poses none of them OK
     said: bool = False              # the tracker warned (Trajectory.warnings)
 
@@ -113,6 +115,7 @@ def run_one(index: int) -> Run:
     tr = replay(sc.rig, sc.stream)
     st = tr.stats["tracker"]
     run.poses, run.divergences = len(tr), int(st["divergences"])
+    run.scale_failures = int(st["scale_mismatches"])
     run.said = bool(tr.warnings)
     run.warnings += tr.warnings
     if st["summary"].find("no pose:") >= 0:
@@ -172,6 +175,7 @@ def summarise(runs: list[Run]) -> list[dict]:
             "runs_without_pose": sum(r.poses == 0 for r in rs),
             "runs_below_80pct_ok": sum(r.ok_share < 0.8 for r in rs),
             "divergences": sum(r.divergences for r in rs),
+            "scale_failures": sum(r.scale_failures for r in rs),
             # Poses, but 6 s or more without an OK one, and no warning said why.
             "silent_runs": sum(r.poses > 0 and r.longest_not_ok_s >= 6.0 and not r.said for r in rs),
         })
@@ -197,12 +201,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{r.index:4d} {r.kind:8s} {r.layout:11s} {r.pixel_noise:3.1f} px: {r.poses:5d} poses, "
                   f"OK {100 * r.ok_share:5.1f} %, {worst}, {r.wrong_ok} wrong", flush=True)
     rows = summarise(runs)
-    print("\npx   runs  worst OK mm  (σ)   wrong OK  no pose  <80 % OK  divergences  silent")
+    print("\npx   runs  worst OK mm  (σ)   wrong OK  no pose  <80 % OK  divergences  silent  scale fails")
     for row in rows:
         w = "-" if row["worst_ok_mm"] is None else f"{row['worst_ok_mm']:6.2f}  ({row['worst_ok_sigmas']:.1f})"
         print(f"{row['pixel_noise']:3.1f}  {row['runs']:4d}  {w:>16s}  {row['wrong_ok_poses']:6d}  "
               f"{row['runs_without_pose']:7d}  {row['runs_below_80pct_ok']:8d}  {row['divergences']:11d}  "
-              f"{row['silent_runs']:6d}")
+              f"{row['silent_runs']:6d}  {row['scale_failures']:11d}")
     for r in runs:
         if r.poses == 0 and r.warnings:
             print(f"run {r.index} ({r.layout}, {r.kind}): {r.warnings[0]}")

@@ -72,6 +72,10 @@ void bind_options(py::module_& m) {
       .field("batch_prob", &O::batch_prob, "batch NIS test probability")
       .field("window_nis_prob", &O::window_nis_prob,
              "NIS test over the last 10 tracking corrections together (failed: INVALID, inconsistent); 0: off")
+      .field("scale_test_z", &O::scale_test_z,
+             "z-score of the tool's scale against the rig above which (and a depth error above ok_sigma_p) poses are "
+             "INVALID, miscalibrated; 0: off")
+      .field("scale_test_tau_s", &O::scale_test_tau_s, "s, the long memory of the tool's scale test (its short one: a tenth)")
       .field("coast_after_s", &O::coast_after_s, "s without a correction before FLAG_COASTING")
       .field("lost_after_s", &O::lost_after_s, "s without a correction before identifying again")
       .field("attitude_veto_s", &O::attitude_veto_s,
@@ -175,6 +179,11 @@ void bind_stats(py::module_& m) {
       .readonly("rig_time_offset", &S::rig_time_offset, "the rig's camera.time_offset, s")
       .readonly("calibration", &S::calib, "newest online calibration [time offset s, marker offset x y z m]")
       .readonly("calibration_sigma", &S::calib_sigma, "its standard deviations")
+      .readonly("tool_scale", &S::tool_scale,
+                "the tool's scale in the images against the rig, a fraction (filter/marker_scale.hpp); NaN: not tested")
+      .readonly("tool_scale_sigma", &S::tool_scale_sigma, "its standard deviation")
+      .readonly("tool_scale_depth", &S::tool_scale_depth, "m, the depth error it means at the tool's distance")
+      .readonly("scale_mismatches", &S::scale_mismatches, "times the scale test started to fail (miscalibrated)")
       .readonly("nis_sum", &S::nis_sum, "sum of the batch NIS of the applied corrections")
       .readonly("nis_dof", &S::nis_dof, "sum of their degrees of freedom")
       .computed("mean_nis_per_dof",
@@ -206,6 +215,7 @@ enum class StatusReason : std::uint32_t {
   Inconsistent = status_reason::kInconsistent,
   Shock = status_reason::kShock,
   Uncertain = status_reason::kUncertain,
+  Miscalibrated = status_reason::kMiscalibrated,
 };
 
 /// The filter-health log (filter/filter_health.hpp) as numpy columns.
@@ -328,6 +338,7 @@ void wrap_filter(py::module_& m) {
       .value("INCONSISTENT", StatusReason::Inconsistent)
       .value("SHOCK", StatusReason::Shock)
       .value("UNCERTAIN", StatusReason::Uncertain)
+      .value("MISCALIBRATED", StatusReason::Miscalibrated)
       .finalize();
 
   py::native_enum<EstimatorKind>(m, "EstimatorKind", "enum.Enum", "The estimators (filter/estimator.hpp).")

@@ -2178,6 +2178,7 @@ class StatusReason(enum.IntFlag):
     INCONSISTENT = ...
     INITIALISING = ...
     LOST = ...
+    MISCALIBRATED = ...
     SATURATED = ...
     SHOCK = ...
     UNCERTAIN = ...
@@ -2346,7 +2347,7 @@ class TrackerOptions:
     The tracker's options (filter/tracker.hpp TrackerOptions); 0 means 'from the rig' where noted.
     """
     __hash__: typing.ClassVar[None]  # type: ignore[assignment]
-    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'window_nis_prob', 'coast_after_s', 'lost_after_s', 'attitude_veto_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'init_sigma_ba', 'init_sigma_bw', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'shock_jerk', 'shock_hindsight_jerk', 'calib_sigma_time_offset', 'calib_sigma_imu_position', 'max_hypotheses', 'hypothesis_margin', 'hypothesis_window_s')
+    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'window_nis_prob', 'scale_test_z', 'scale_test_tau_s', 'coast_after_s', 'lost_after_s', 'attitude_veto_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'init_sigma_ba', 'init_sigma_bw', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'shock_jerk', 'shock_hindsight_jerk', 'calib_sigma_time_offset', 'calib_sigma_imu_position', 'max_hypotheses', 'hypothesis_margin', 'hypothesis_window_s')
     @staticmethod
     def from_dict(d: dict) -> TrackerOptions:
         """
@@ -2681,6 +2682,22 @@ class TrackerOptions:
     def rest_gyro_std(self, arg1: float) -> None:
         ...
     @property
+    def scale_test_tau_s(self) -> float:
+        """
+        s, the long memory of the tool's scale test (its short one: a tenth)
+        """
+    @scale_test_tau_s.setter
+    def scale_test_tau_s(self, arg1: float) -> None:
+        ...
+    @property
+    def scale_test_z(self) -> float:
+        """
+        z-score of the tool's scale against the rig above which (and a depth error above ok_sigma_p) poses are INVALID, miscalibrated; 0: off
+        """
+    @scale_test_z.setter
+    def scale_test_z(self, arg1: float) -> None:
+        ...
+    @property
     def shock_hindsight_jerk(self) -> float:
         """
         m/s3, an unexplained frame takes the fastest change of the last max_nis_failures camera periods above this for a shock; 0: off
@@ -2709,7 +2726,7 @@ class TrackerStats:
     The tracker's counters (filter/tracker.hpp TrackerStats), read-only.
     """
     __hash__: typing.ClassVar[None]  # type: ignore[assignment]
-    fields: typing.ClassVar[tuple] = ('imu', 'camera', 'resolver', 'text', 'other', 'imu_out_of_order', 'imu_invalid', 'poses', 'corrections', 'observations_used', 'blobs_rejected', 'ambiguous', 'nis_removed', 'ambiguities_identified', 'attitude_vetoes', 'batches_rejected', 'camera_late', 'camera_too_old', 'camera_pending', 'camera_overflow', 'camera_no_markers', 'camera_reapplied', 'identifications', 'init_attempts', 'reinitialisations', 'reinit_unexplained', 'reacquisitions', 'divergences', 'status_ok', 'status_coasting', 'status_invalid', 'clock_jumps', 'device_resets', 'imu_saturated', 'imu_shocks', 'shocks_in_hindsight', 'id_fail_cameras', 'id_fail_markers', 'id_fail_ambiguous', 'id_fail_geometry', 'id_fail_residual', 'hypothesis_banks', 'hypothesis_decisions', 'hypothesis_decision_s', 'coasting_samples', 'lost_samples', 'rewinds', 'repropagated_samples', 'init_time', 'gravity_estimated', 'gravity', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'rig_time_offset', 'calibration', 'calibration_sigma', 'nis_sum', 'nis_dof', 'mean_nis_per_dof', 'summary')
+    fields: typing.ClassVar[tuple] = ('imu', 'camera', 'resolver', 'text', 'other', 'imu_out_of_order', 'imu_invalid', 'poses', 'corrections', 'observations_used', 'blobs_rejected', 'ambiguous', 'nis_removed', 'ambiguities_identified', 'attitude_vetoes', 'batches_rejected', 'camera_late', 'camera_too_old', 'camera_pending', 'camera_overflow', 'camera_no_markers', 'camera_reapplied', 'identifications', 'init_attempts', 'reinitialisations', 'reinit_unexplained', 'reacquisitions', 'divergences', 'status_ok', 'status_coasting', 'status_invalid', 'clock_jumps', 'device_resets', 'imu_saturated', 'imu_shocks', 'shocks_in_hindsight', 'id_fail_cameras', 'id_fail_markers', 'id_fail_ambiguous', 'id_fail_geometry', 'id_fail_residual', 'hypothesis_banks', 'hypothesis_decisions', 'hypothesis_decision_s', 'coasting_samples', 'lost_samples', 'rewinds', 'repropagated_samples', 'init_time', 'gravity_estimated', 'gravity', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'rig_time_offset', 'calibration', 'calibration_sigma', 'tool_scale', 'tool_scale_sigma', 'tool_scale_depth', 'scale_mismatches', 'nis_sum', 'nis_dof', 'mean_nis_per_dof', 'summary')
     @staticmethod
     def from_dict(d: dict) -> TrackerStats:
         """
@@ -3017,6 +3034,11 @@ class TrackerStats:
         the rig's camera.time_offset, s
         """
     @property
+    def scale_mismatches(self) -> int:
+        """
+        times the scale test started to fail (miscalibrated)
+        """
+    @property
     def shocks_in_hindsight(self) -> int:
         """
         of them, flagged when a frame was unexplained (shock_hindsight_jerk)
@@ -3045,6 +3067,21 @@ class TrackerStats:
     def text(self) -> int:
         """
         TEXT frames
+        """
+    @property
+    def tool_scale(self) -> float:
+        """
+        the tool's scale in the images against the rig, a fraction (filter/marker_scale.hpp); NaN: not tested
+        """
+    @property
+    def tool_scale_depth(self) -> float:
+        """
+        m, the depth error it means at the tool's distance
+        """
+    @property
+    def tool_scale_sigma(self) -> float:
+        """
+        its standard deviation
         """
 class ReplayStats:
     """

@@ -247,6 +247,103 @@ TEST(Association, BatchNisMatchesDenseFormula) {
   }
 }
 
+template <int D>
+void expect_scale_score_is_dense(std::mt19937_64& g) {
+  // a = hᵀS⁻¹ν and I = hᵀS⁻¹h, S = HPHᵀ + σ²I, without the 2n×2n matrix.
+  std::normal_distribution<double> N(0.0, 1.0);
+  using MatD = Eigen::Matrix<double, D, D>;
+  MatD A;
+  for (int j = 0; j < D; ++j)
+    for (int i = 0; i < D; ++i) A(i, j) = N(g);
+  const MatD P = 1e-4 * (A * A.transpose() + MatD::Identity());
+  const int n = 5;
+  Eigen::MatrixXd H(2 * n, D);
+  Eigen::VectorXd nu(2 * n), h(2 * n);
+  for (int i = 0; i < 2 * n; ++i) {
+    for (int j = 0; j < D; ++j) H(i, j) = 300.0 * N(g);
+    nu[i] = N(g);
+    h[i] = 50.0 * N(g);
+  }
+  const double s2 = 0.36;
+  const Eigen::MatrixXd S = H * P * H.transpose() + s2 * Eigen::MatrixXd::Identity(2 * n, 2 * n);
+  const double a = h.dot(S.ldlt().solve(nu)), info = h.dot(S.ldlt().solve(h));
+  const ScaleScore s = scale_score<D>(covariance_sqrt(P), s2, n, [&](int k, Eigen::Matrix<double, 2, D>* Hk, Vec2* v, Vec2* hk) {
+    *Hk = H.middleRows<2>(2 * k);
+    *v = nu.segment<2>(2 * k);
+    *hk = h.segment<2>(2 * k);
+  });
+  EXPECT_NEAR(s.a, a, 1e-7 * std::abs(info));
+  EXPECT_NEAR(s.info, info, 1e-7 * info);
+}
+
+TEST(Association, ScaleScoreMatchesDenseFormula) {
+  std::mt19937_64 g(17);
+  for (int rep = 0; rep < 3; ++rep) {
+    expect_scale_score_is_dense<kErrDim>(g);
+    expect_scale_score_is_dense<kAugDim>(g);
+  }
+}
+
+TEST(Association, ScaleScoreMeasuresAToolScaledAgainstTheRig) {
+  // The blobs of a tool 1 % larger than the rig's layout (about its markers'
+  // centroid), at the predicted pose: the score's estimate a / I is that 1 %.
+  // The rig's own tool: 0.
+  const Rig rig = sim::default_rig();
+  Rig larger = rig;
+  const Vec3 c = rig.marker_centroid();
+  for (Vec3& m : larger.markers) m = c + 1.01 * (m - c);
+  OpticalOnly est(rig, FilterConfig::from_rig(rig)), big(larger, FilterConfig::from_rig(larger));
+  est.initialize(test_pose(), small_P(1e-5, 1e-5), 0.0);
+  big.initialize(test_pose(), small_P(1e-5, 1e-5), 0.0);
+  Associator a;
+  const AssociationResult r = a.associate(est, rig, predicted_blobs(big, larger, 0.0), 0.5);
+  ASSERT_EQ(r.n, 6);
+  EXPECT_NEAR(r.scale.a / r.scale.info, 0.01, 5e-4);
+  const AssociationResult same = a.associate(est, rig, predicted_blobs(est, rig, 0.0), 0.5);
+  ASSERT_EQ(same.n, 6);
+  EXPECT_NEAR(same.scale.a / same.scale.info, 0.0, 1e-9);
+  EXPECT_NEAR(same.scale.info, r.scale.info, 1e-9 * r.scale.info);
+}
+
+TEST(MarkerScale, ForgettingWeighsTheFramesAndZIsUnitNormalUnderTheModel) {
+  // Frames a_k ~ N(0, I_k) (the model): z = A/√V over many runs has unit
+  // variance, in both memories; the estimate of equal frames is a / I
+  // whatever their ages.
+  MarkerScale m;
+  for (int k = 0; k < 50; ++k) m.push(ScaleScore{2.0, 400.0}, 0.04 * k, 5.0);
+  EXPECT_NEAR(m.slow.estimate(), 2.0 / 400.0, 1e-15);
+  EXPECT_NEAR(m.fast.estimate(), 2.0 / 400.0, 1e-15);
+  const double f = std::exp(-0.04 / 5.0);
+  double I = 0.0, V = 0.0;
+  for (int k = 0; k < 50; ++k) {
+    I = f * I + 400.0;
+    V = f * f * V + 400.0;
+  }
+  EXPECT_NEAR(m.slow.sigma(), std::sqrt(V) / I, 1e-12);
+  EXPECT_GT(m.fast.sigma(), 1.2 * m.slow.sigma());  // the short memory: fewer frames
+  std::mt19937_64 g(3);
+  std::normal_distribution<double> N(0.0, 1.0);
+  std::uniform_real_distribution<double> U(1e3, 1e5);
+  double slow2 = 0.0, fast2 = 0.0;
+  const int runs = 2000;
+  for (int r = 0; r < runs; ++r) {
+    MarkerScale s;
+    for (int k = 0; k < 300; ++k) {
+      const double info = U(g);
+      s.push(ScaleScore{std::sqrt(info) * N(g), info}, 0.04 * k, 5.0);
+    }
+    slow2 += s.slow.z() * s.slow.z();
+    fast2 += s.fast.z() * s.fast.z();
+  }
+  EXPECT_NEAR(slow2 / runs, 1.0, 0.1);  // 2000 draws of χ²(1): σ of the mean 0.032
+  EXPECT_NEAR(fast2 / runs, 1.0, 0.1);
+  // A frame without information changes nothing.
+  const MarkerScale before = m;
+  m.push(ScaleScore{}, 10.0, 5.0);
+  EXPECT_EQ(m.slow.A, before.slow.A);
+  EXPECT_EQ(m.t, before.t);
+}
+
 // ---------------------------------------------------------------------------
 // OpticalOnly
 // ---------------------------------------------------------------------------
@@ -1698,6 +1795,61 @@ TEST(PoseStatus, BlobsNoisierThanTheRigSaysAreNeverOk) {
       EXPECT_LT(px, 1.5 * noise) << said;
     }
   }
+}
+
+TEST(PoseStatus, ACameraKnockedAlongItsEpipolarLinesIsMiscalibrated) {
+  // At 10 s camera 1 turns 0.1° about its vertical axis (a knock): its blobs
+  // move 2.3 px along their epipolar lines, so identification, the gates and
+  // both NIS tests still pass, and the stereo depth is millimetres off. The
+  // tool's scale test sees the tool 0.45 % smaller than the rig: the poses are
+  // INVALID (miscalibrated) within seconds, and it is said once. Before the
+  // knock the scale is the rig's and the poses are OK.
+  const sim::ScenarioOutput sc = sim::run_scenario(rail(25.0, 5));
+  std::vector<Frame> frames = frames_of(sc);
+  const Camera& cam = sc.rig.cameras[1];
+  const double d = 0.1 * sim::kDeg, cd = std::cos(d), sd = std::sin(d);
+  edit_blobs(&frames, sc, 10.0, 1e9, [&](RawBlob& b, bool camera0) {
+    if (camera0) return;
+    const double x = (b.x_px() - cam.cx) / cam.fx, y = (b.y_px() - cam.cy) / cam.fy;
+    const double xr = cd * x + sd, zr = -sd * x + cd;  // R_y(d) [x, y, 1]
+    b.x = static_cast<std::uint16_t>(std::lround(16.0 * (cam.fx * xr / zr + cam.cx)));
+    b.y = static_cast<std::uint16_t>(std::lround(16.0 * (cam.fy * y / zr + cam.cy)));
+  });
+  const TrackRun clean = run(sc);
+  const TrackRun r = run_frames(sc, frames, TrackerOptions{});
+  ASSERT_TRUE(all_finite(r));
+  const StatusCount before = count_status(r, sc, 3.0, 10.0), after = count_status(r, sc, 16.0, 25.0);
+  double first = std::nan(""), worst_after = 0.0, worst_clean = 0.0;
+  for (std::size_t k = 0; k < r.est.size(); ++k) {
+    const double t = r.est[k].t - sc.t_start;
+    if (std::isnan(first) && (r.est[k].reasons & status_reason::kMiscalibrated)) first = t;
+    if (t >= 10.0 && r.est[k].status == PoseStatus::Ok)
+      worst_after = std::max(worst_after, (r.est[k].p - sc.p[r.idx[k]]).norm());
+  }
+  (void)count_status(clean, sc, 0.0, 1e9, &worst_clean);
+  std::printf("[knocked camera] OK before %zu/%zu, after 16 s %zu/%zu; miscalibrated from %.2f s; worst OK after "
+              "the knock %.2f mm (no knock: %.2f); tool scale %+.3f ± %.3f %% (no knock %+.3f ± %.3f %%)\n",
+              before.ok, before.n(), after.ok, after.n(), first, worst_after * 1e3, worst_clean * 1e3,
+              100 * r.stats.tool_scale, 100 * r.stats.tool_scale_sigma, 100 * clean.stats.tool_scale,
+              100 * clean.stats.tool_scale_sigma);
+  EXPECT_GE(before.ok * 100, before.n() * 98);
+  EXPECT_EQ(after.ok, 0u);
+  EXPECT_GT(first, 10.0);
+  EXPECT_EQ(r.stats.scale_mismatches, 1u);
+  EXPECT_GT(std::abs(r.stats.tool_scale), 0.003);
+  EXPECT_GT(std::abs(r.stats.tool_scale), 10.0 * r.stats.tool_scale_sigma);
+  ASSERT_FALSE(r.warnings.empty());
+  std::printf("[knocked camera] %s\n", r.warnings[0].c_str());
+  EXPECT_NE(r.warnings[0].find("smaller than the rig's marker layout"), std::string::npos) << r.warnings[0];
+  EXPECT_NE(r.warnings[0].find("Has a camera moved since the stereo calibration"), std::string::npos);
+  // Without the knock: the rig's scale, nothing said.
+  EXPECT_EQ(clean.stats.scale_mismatches, 0u);
+  EXPECT_LT(std::abs(clean.stats.tool_scale), 4.0 * clean.stats.tool_scale_sigma);
+  EXPECT_TRUE(clean.warnings.empty());
+  // Switched off, the knocked poses stay OK.
+  TrackerOptions off;
+  off.scale_test_z = 0.0;
+  EXPECT_GT(count_status(run_frames(sc, frames, off), sc, 16.0, 25.0).ok, after.n() / 2);
 }
 
 TEST(PoseStatus, TapBelowTheShockThresholdIsAShockInHindsight) {

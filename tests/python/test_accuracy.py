@@ -312,7 +312,9 @@ def test_broad_as_built(broad_dir: Any, name: str) -> None:
     st = ri.stats["tracker"]
     print(f"\n[BROAD {name[:2]} as built, {len(ri)} poses] RMSE {ep * 1e3:.2f} mm (optical only {op_p * 1e3:.2f} mm, "
           f"ratio {ep / op_p:.3f}), orientation {eq:.3f} deg (truth clock {dt * 1e3:+.2f} ms); OK {100 * ok.mean():.1f} %, "
-          f"worst OK {err[ok].max() * 1e3:.1f} mm; divergences {st['divergences']}; {st['summary'].split('; ')[-1]}")
+          f"worst OK {err[ok].max() * 1e3:.1f} mm; divergences {st['divergences']}; "
+          f"{next(p for p in st['summary'].split('; ') if p.startswith('online calibration'))}; tool scale "
+          f"{100 * st['tool_scale']:+.3f} ± {100 * st['tool_scale_sigma']:.3f} %")
     # Issue 13 asks for ≤ 1/5 of optical-only hold. Met on the translation
     # trials; on the rotation trials the markers' origin moves little, so
     # optical only holds it well (6.17 / 3.52 mm) and the ratios are 0.28 / 0.41:
@@ -322,6 +324,8 @@ def test_broad_as_built(broad_dir: Any, name: str) -> None:
     assert st["divergences"] == 0
     assert ok.mean() >= 0.90
     assert err[ok].max() <= 0.020
+    # The virtual cameras see the rig's own markers: the tool's scale test agrees.
+    assert st["scale_mismatches"] == 0 and abs(st["tool_scale"]) < 4.0 * st["tool_scale_sigma"]
 
 
 @pytest.mark.parametrize("name", ["09_undisturbed_fast_rotation_with_breaks_B", "02_undisturbed_slow_rotation_B"])

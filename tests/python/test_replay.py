@@ -211,7 +211,7 @@ def test_pose_status_is_a_typed_enum() -> None:
     assert [(s.name, int(s)) for s in PoseStatus] == [("OK", 0), ("COASTING", 1), ("INVALID", 2)]
     assert issubclass(StatusReason, enum.IntFlag)
     assert int(StatusReason.COASTING) == 1 and int(StatusReason.DEVICE_RESET) == 1 << 5
-    assert int(StatusReason.INCONSISTENT) == 1 << 9
+    assert int(StatusReason.INCONSISTENT) == 1 << 9 and int(StatusReason.MISCALIBRATED) == 1 << 12
     assert StatusReason.SATURATED | StatusReason.CLOCK_JUMP == (1 << 2) | (1 << 4)
 
 
@@ -232,6 +232,46 @@ def test_trajectory_has_a_status_and_reasons_per_pose(short_rail: Any) -> None:
         assert t2.status.shape == (len(t2),) and t2.reasons.shape == (len(t2),)
     empty = replay(short_rail.rig, b"")
     assert empty.status.shape == (0,) and empty.reasons.shape == (0,)
+
+
+def test_a_camera_moved_since_its_calibration_makes_the_poses_miscalibrated() -> None:
+    """The rig's stereo.R is 0.1° off about the vertical (a camera knocked
+    after the calibration): the blobs stay on their epipolar lines and pass
+    every NIS test, but the tool looks 0.5 % larger than the rig's layout, a
+    depth error of ~5 mm. The poses are INVALID (miscalibrated), and a
+    warning says what to recalibrate; with the rig as calibrated, OK."""
+    sc = simulate(ScenarioConfig(kind="rail", duration=20.0, seed=3))
+    rig = json.loads(json.dumps(sc.rig))
+    a = np.radians(0.1)
+    yaw = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+    rig["stereo"]["R"] = (yaw @ np.array(rig["stereo"]["R"])).tolist()
+    good, knocked = replay(sc.rig, sc.stream), replay(rig, sc.stream)
+    late = good.t - good.t[0] > 8.0
+    assert np.mean(good.status[late] == PoseStatus.OK) > 0.98
+    late_k = knocked.t - knocked.t[0] > 8.0
+    assert not np.any(knocked.status[late_k] == PoseStatus.OK)
+    assert np.mean((knocked.reasons[late_k] & StatusReason.MISCALIBRATED) != 0) > 0.9
+    said = [w for w in knocked.warnings if "scale contradicts the rig" in w]
+    assert len(said) == 1 and "larger than the rig's marker layout" in said[0]
+    assert "Has a camera moved since the stereo calibration" in said[0]
+    st, st0 = knocked.stats["tracker"], good.stats["tracker"]
+    assert st["tool_scale"] > 0.003 and st["tool_scale"] > 10 * st["tool_scale_sigma"]
+    assert st["tool_scale_depth"] > 0.003 and st["scale_mismatches"] >= 1
+    assert "tool scale against the rig +0." in st["summary"]
+    assert abs(st0["tool_scale"]) < 4 * st0["tool_scale_sigma"] and st0["scale_mismatches"] == 0
+    assert not good.warnings
+    # The test switched off: the knocked poses are OK again, millimetres off.
+    off = replay(rig, sc.stream, scale_test_z=0.0)
+    assert np.mean(off.status[off.t - off.t[0] > 8.0] == PoseStatus.OK) > 0.5
+    # Knocked about the baseline instead, the blobs leave their epipolar lines:
+    # the NIS tests see it (inconsistent), the scale test need not.
+    a = np.radians(0.1)
+    pitch = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+    rig["stereo"]["R"] = (pitch @ np.array(sc.rig["stereo"]["R"])).tolist()
+    across = replay(rig, sc.stream)
+    late_a = across.t - across.t[0] > 8.0
+    assert not np.any(across.status[late_a] == PoseStatus.OK)
+    assert np.mean((across.reasons[late_a] & StatusReason.INCONSISTENT) != 0) > 0.5
 
 
 def test_cli_status_file_mirrors_the_tum_time_column(short_rail: Any, tmp_path: Path,

@@ -57,5 +57,7 @@ def test_a_slice_of_random_units_has_no_wrong_ok_pose(sweep: ModuleType) -> None
     # poses but a stretch of 6 s or more without an OK one.
     assert sum(r.poses > 0 for r in runs) >= 170
     assert all(r.warnings for r in runs if r.poses == 0)
+    # The layouts and cameras are exact: the tool's scale test never fails.
+    assert not [r.index for r in runs if r.scale_failures > 0]
     long_not_ok = [r for r in runs if r.poses > 0 and r.longest_not_ok_s >= 6.0]
     assert long_not_ok and all(r.said for r in long_not_ok), [(r.index, r.longest_not_ok_s) for r in long_not_ok]

@@ -2,6 +2,7 @@
 #include "oitrack/filter/association.hpp"
 
 #include "oitrack/filter/batch_nis.hpp"
+#include "oitrack/model/projection.hpp"
 
 namespace oitrack {
 
@@ -267,7 +268,66 @@ AssociationResult Associator::associate(const Estimator& est, const Rig& rig, co
   int used = 0;
   for (int b = 0; b < blobs.n; ++b) used += used_blob[b];
   res.blobs_rejected = blobs.n - used;
+  if (res.n >= 2) res.scale = scale_score_of(res, est, rig, s2);
   return res;
+}
+
+ScaleScore Associator::scale_score_of(const AssociationResult& res, const Estimator& est, const Rig& rig,
+                                      double s2) const {
+  // h = ∂ŷ/∂λ: the image motion of the markers scaled about their centroid,
+  // J R (B_i − B̄), J = ∂ŷ/∂m at the predicted marker.
+  const NavState& x = est.state();
+  const Mat3 R = x.q.toRotationMatrix();
+  const CalibrationBlock* cal = est.calibration();
+  const Vec3 off = cal ? cal->marker_offset() : Vec3::Zero();
+  const Vec3 centroid = rig.marker_centroid();
+  Vec2 h[kMaxAssociated];
+  for (int k = 0; k < res.n; ++k) {
+    const MarkerObs& o = res.obs[static_cast<std::size_t>(k)];
+    const Vec3& B = rig.markers[static_cast<std::size_t>(o.marker)];
+    Vec2 y;
+    Mat23 J;
+    if (!project_point(rig.cameras[static_cast<std::size_t>(o.camera)],
+                       rig.extrinsics[static_cast<std::size_t>(o.camera)], x.p + R * (B + off), &y, &J))
+      return {};
+    h[k] = J * (R * (B - centroid));
+  }
+  auto nu = [&](int k) { return Vec2(res.obs[static_cast<std::size_t>(k)].px - pred_[obs_pred_[k]].y); };
+  // Rows on the position and attitude (and calibration) columns alone, as
+  // every marker model's are: S needs only that block of P (a quarter of
+  // the work on the augmented state).
+  bool pose_only = true;
+  for (int k = 0; k < res.n && pose_only; ++k) pose_only = pose_rows_only(pred_[obs_pred_[k]].H);
+  constexpr int kPose[6] = {kP, kP + 1, kP + 2, kQ, kQ + 1, kQ + 2};
+  constexpr int kPoseCal[10] = {kP, kP + 1, kP + 2, kQ, kQ + 1, kQ + 2, kErrDim, kErrDim + 1, kErrDim + 2, kErrDim + 3};
+  auto reduced = [&](const auto& P, const auto& cols, auto full_row) {
+    constexpr int K = static_cast<int>(sizeof cols / sizeof cols[0]);
+    Eigen::Matrix<double, K, K> Ps;
+    for (int j = 0; j < K; ++j)
+      for (int i = 0; i < K; ++i) Ps(i, j) = P(cols[i], cols[j]);
+    return scale_score<K>(covariance_sqrt<K>(Ps), s2, res.n, [&](int k, Eigen::Matrix<double, 2, K>* Hs, Vec2* v, Vec2* hk) {
+      const auto& H = full_row(k);
+      for (int j = 0; j < K; ++j) Hs->col(j) = H.col(cols[j]);
+      *v = nu(k);
+      *hk = h[k];
+    });
+  };
+  if (cal) {
+    auto row = [&](int k) -> const Mat2x19& { return pred_[obs_pred_[k]].Ha; };
+    if (pose_only) return reduced(Paug_, kPoseCal, row);
+    return scale_score<kAugDim>(covariance_sqrt(Paug_), s2, res.n, [&](int k, Mat2x19* H, Vec2* v, Vec2* hk) {
+      *H = row(k);
+      *v = nu(k);
+      *hk = h[k];
+    });
+  }
+  auto row = [&](int k) -> const Mat2x15& { return pred_[obs_pred_[k]].H; };
+  if (pose_only) return reduced(est.covariance(), kPose, row);
+  return scale_score<kErrDim>(covariance_sqrt(est.covariance()), s2, res.n, [&](int k, Mat2x15* H, Vec2* v, Vec2* hk) {
+    *H = row(k);
+    *v = nu(k);
+    *hk = h[k];
+  });
 }
 
 void Associator::unuse(const BlobSet& blobs, const MarkerObs& o, int* used_blob) {

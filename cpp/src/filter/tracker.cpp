@@ -75,6 +75,10 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(op
   est_ = new_estimator();
   stats_.rig_time_offset = rig.camera.time_offset;
   stats_.gravity = cfg_.gravity;
+  OITRACK_CHECK(std::isfinite(opt.scale_test_z) && opt.scale_test_z >= 0.0,
+                "Tracker: scale_test_z must be ≥ 0 (0: off).");
+  OITRACK_CHECK(std::isfinite(opt.scale_test_tau_s) && opt.scale_test_tau_s > 0.0,
+                "Tracker: scale_test_tau_s must be positive.");
   OITRACK_CHECK(std::isfinite(opt.coast_limit_s) && opt.coast_limit_s > 0.0,
                 "Tracker: coast_limit_s must be positive.");
   OITRACK_CHECK(std::isfinite(opt.max_imu_gap_s) && opt.max_imu_gap_s > 0.0,
@@ -399,6 +403,7 @@ void Tracker::restore_status(const TrackStatus& s, const NavState& held) {
   last_shock_t_ = s.last_shock_t;
   nis_fail_run_ = s.nis_fail_run;
   nis_window_ = s.nis_window;
+  scale_ = s.scale;
   calib_held_ = s.calib_held;
   calib_P_ = s.calib_P;
   verified_ = s.verified;
@@ -531,6 +536,7 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   if (converged_ && !was_converged) nis_window_.clear();
   if (converged_ && calib_held_) release_calibration();
   if (assoc) push_window(*assoc);
+  if (assoc && converged_) push_scale(assoc->scale, t, count);
   *flags |= kCorrected;
   if (count) {
     ++stats_.corrections;
@@ -556,6 +562,27 @@ void Tracker::push_window(const AssociationResult& a) {
                      if (q < 0.0) q = chi2_quantile(k, p);
                      return q;
                    });
+}
+
+void Tracker::push_scale(const ScaleScore& sc, double t, bool count) {
+  if (!(opt_.scale_test_z > 0.0)) return;
+  scale_.push(sc, t, opt_.scale_test_tau_s);
+  // Failed: either memory at the bounds; passed again: both below 80 % of either.
+  const bool was = scale_.excess;
+  const double share = was ? 0.8 : 1.0;
+  scale_.excess = scale_beyond(scale_.slow, share) || scale_beyond(scale_.fast, share);
+  if (!count) return;
+  if (scale_.excess && !was) ++stats_.scale_mismatches;
+  stats_.tool_scale = scale_.slow.estimate();
+  stats_.tool_scale_sigma = scale_.slow.sigma();
+  stats_.tool_scale_depth = scale_.slow.estimate() * est_->state().p.norm();
+}
+
+bool Tracker::scale_beyond(const ScaleMemory& m, double share) const {
+  // The depth error a stereo pair that sees the tool scaled by 1 + λ makes
+  // at the tool's distance from camera 0 (the frame C's origin): λ d.
+  return std::abs(m.z()) >= share * opt_.scale_test_z &&
+         std::abs(m.estimate()) * est_->state().p.norm() >= share * opt_.ok_sigma_p;
 }
 
 Vec3 Tracker::period_gyro(double t, const Vec3& at) const {
@@ -1118,6 +1145,10 @@ void Tracker::maybe_warn(double t) {
     std::snprintf(head, sizeof head, "poses INVALID for %.0f s for their uncertainty alone: ", t - uncertain_since_);
     warning_ = head + uncertainty_advice();
   }
+  if (!warned_scale_ && scale_.excess && warning_.empty()) {
+    warned_scale_ = true;
+    warning_ = "the tool's scale contradicts the rig: " + scale_advice();
+  }
   // Poses, but none OK for a while, for whatever reasons: name them.
   if (!warned_not_ok_ && stats_.poses > 0 && t - not_ok_since_ >= kNoPoseWarnAfter && warning_.empty()) {
     warned_not_ok_ = true;
@@ -1136,7 +1167,10 @@ void Tracker::maybe_warn(double t) {
     // losing the track follow from the others.
     namespace sr = status_reason;
     std::string advice;
-    if (seen & sr::kInconsistent) {
+    if (seen & sr::kMiscalibrated) {
+      advice = scale_advice();
+      warned_scale_ = true;
+    } else if (seen & sr::kInconsistent) {
       advice = inconsistency_advice();
       warned_inconsistent_ = true;
     } else if (seen & sr::kAmbiguous) {
@@ -1174,6 +1208,21 @@ std::string Tracker::inconsistency_advice() const {
                 "(inconsistent). Are the blobs noisier than camera.pixel_noise = %.2f px (the accepted innovations "
                 "suggest %.2f px, and the gates drop the worst), or has a camera moved since its calibration?",
                 nis, sigma_px_, sigma_px_ * std::sqrt(std::max(nis, 1.0)));
+  return msg;
+}
+
+std::string Tracker::scale_advice() const {
+  // The memory that failed (the long one when both did: the more precise).
+  const ScaleMemory& m = scale_beyond(scale_.slow, 0.8) ? scale_.slow : scale_.fast;
+  const double l = m.estimate(), d = est_->state().p.norm();
+  char msg[600];
+  std::snprintf(msg, sizeof msg,
+                "the blobs show the tool %.2f ± %.2f %% %s than the rig's marker layout (z = %.1f), i.e. a depth "
+                "error of up to %.1f mm at %.2f m against the OK bound of %.3g mm; the poses are INVALID "
+                "(miscalibrated). Has a camera moved since the stereo calibration (`oitrack calibrate stereo`), or "
+                "are the markers not where the rig says (`oitrack calibrate sensor-unit`)?",
+                100.0 * std::abs(l), 100.0 * m.sigma(), l > 0.0 ? "larger" : "smaller", m.z(),
+                1e3 * std::abs(l) * d, d, opt_.ok_sigma_p * 1e3);
   return msg;
 }
 
@@ -1253,6 +1302,7 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
   if (!sigma_only) uncertain_since_ = std::numeric_limits<double>::quiet_NaN();
   else if (!(uncertain_since_ <= h.t)) uncertain_since_ = h.t;
   if (nis_fail_run_ > 0 || nis_window_.excess) r |= sr::kInconsistent;
+  if (scale_.excess) r |= sr::kMiscalibrated;
   if (ambiguous_) r |= sr::kAmbiguous;
   out->reasons = r;
   if (r == 0) {

@@ -48,6 +48,13 @@ std::string TrackerStats::summary() const {
     }
   }
   if (calib_time_offset || calib_imu_position) s += "; " + calibration_summary();
+  if (std::isfinite(tool_scale)) {
+    char b[160];
+    std::snprintf(b, sizeof b, "; tool scale against the rig %+.3f ± %.3f %% (%.1f mm in depth)", 100.0 * tool_scale,
+                  100.0 * tool_scale_sigma, 1e3 * tool_scale_depth);
+    s += b;
+    if (scale_mismatches) s += ", failed " + u(scale_mismatches) + " time(s)";
+  }
   if (poses == 0 && camera > 0) s += "; no pose: " + no_pose_cause(0.0);
   return s;
 }

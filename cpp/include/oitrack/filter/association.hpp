@@ -24,6 +24,9 @@
 // With the online calibration (online_calibration.hpp) the predictions, gates
 // and batch NIS use the augmented rows and the joint 19×19 covariance.
 //
+// The kept set's score for the tool's scale (marker_scale.hpp) comes with it:
+// the tracker tests it over frames.
+//
 // Everything is fixed size: no heap per camera frame.
 #include <algorithm>
 #include <array>
@@ -31,6 +34,7 @@
 #include <limits>
 
 #include "oitrack/filter/estimator.hpp"
+#include "oitrack/filter/marker_scale.hpp"
 #include "oitrack/filter/state.hpp"
 #include "oitrack/model/measurement.hpp"
 #include "oitrack/model/rig.hpp"
@@ -75,6 +79,7 @@ struct AssociationResult {
   double near_d2 = 0.0;     // Σ of their d², each at most 2·gate_chi2
   double nis = 0.0;         // batch NIS of the kept set
   int dof = 0;              // 2·n
+  ScaleScore scale;         // the kept set's score for the tool's scale (marker_scale.hpp)
   bool batch_rejected = false;  // there were pairs but no consistent subset
 };
 
@@ -115,6 +120,8 @@ class Associator {
   };
 
   static void unuse(const BlobSet& blobs, const MarkerObs& o, int* used_blob);
+  /// The kept set's scale score (marker_scale.hpp), after the batch test.
+  ScaleScore scale_score_of(const AssociationResult& res, const Estimator& est, const Rig& rig, double s2) const;
 
   /// Minimum-cost assignment of rows (n ≤ m) to distinct columns of cost_,
   /// Kuhn–Munkres with potentials (shortest augmenting paths), O(n²m).

@@ -46,7 +46,9 @@ double batch_nis_information(const Mat15& L, double sigma2, int n, GetRow&& row)
 
 /// A lower-triangular square root of a covariance, robust to tiny negative
 /// eigenvalues from round-off (falls back to an eigen-decomposition, clamped).
-Mat15 covariance_sqrt(const Mat15& P);
+/// Compiled for D = 6, 10 (the pose block, with the calibration), 15, 19.
+template <int D>
+Eigen::Matrix<double, D, D> covariance_sqrt(const Eigen::Matrix<double, D, D>& P);
 
 /// Whether an observation row pair touches only the position and attitude
 /// blocks (every marker model here; the fast paths below rely on it).

@@ -12,7 +12,11 @@
 //     than five corrections, or position σ > ok_sigma_p or attitude σ >
 //     ok_sigma_deg); since then, while camera frames come, its pose σ is
 //     above those bounds (uncertain: the blobs' noise at that distance does
-//     not determine the pose so well); or the IMU alone has carried it for
+//     not determine the pose so well); the blobs show the tool scaled
+//     against the rig's marker layout, significantly and by a depth error
+//     above ok_sigma_p (miscalibrated: a camera moved since the stereo
+//     calibration, or the markers are not where the rig says;
+//     filter/marker_scale.hpp); or the IMU alone has carried it for
 //     longer than coast_limit_s.
 //   * COASTING: otherwise, when no camera frame was accepted within two
 //     camera periods (the rig's camera.rate_hz).
@@ -45,6 +49,8 @@ constexpr std::uint32_t kLost = 1u << 8;           // track lost: identifying ag
 constexpr std::uint32_t kInconsistent = 1u << 9;   // the last camera frame's innovations failed the NIS test
 constexpr std::uint32_t kShock = 1u << 10;         // an IMU shock (impact) since the last accepted camera frame
 constexpr std::uint32_t kUncertain = 1u << 11;     // converged, but the pose σ is above the OK bounds (ok_sigma_p / ok_sigma_deg)
+constexpr std::uint32_t kMiscalibrated = 1u << 12;  // the tool's scale in the images contradicts the rig (marker_scale.hpp)
+constexpr int kCount = 13;  // the bits above
 }  // namespace status_reason
 
 inline const char* to_string(PoseStatus s) {
@@ -58,11 +64,11 @@ inline const char* to_string(PoseStatus s) {
 
 /// Comma-separated names of the reason bits (for logs and the summary).
 inline std::string reasons_to_string(std::uint32_t r) {
-  static const char* const names[] = {"coasting",      "coast-limit", "saturated", "diverged",
-                                      "clock-jump",    "device-reset", "ambiguous", "initialising",
-                                      "lost",          "inconsistent", "shock",        "uncertain"};
+  static const char* const names[status_reason::kCount] = {
+      "coasting", "coast-limit",  "saturated", "diverged",  "clock-jump", "device-reset", "ambiguous",
+      "initialising", "lost", "inconsistent", "shock", "uncertain", "miscalibrated"};
   std::string s;
-  for (unsigned k = 0; k < sizeof names / sizeof names[0]; ++k)
+  for (int k = 0; k < status_reason::kCount; ++k)
     if (r & (1u << k)) {
       if (!s.empty()) s += ',';
       s += names[k];

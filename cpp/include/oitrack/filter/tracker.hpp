@@ -203,7 +203,7 @@ class Tracker {
   TrackStatus status() const {
     return TrackStatus{last_corr_t_, last_accept_t_, last_saturated_t_, last_shock_t_, nis_fail_run_, verified_,
                        hold_reason_, lost_,          diverged_,         converged_,    ambiguous_,    nis_window_,
-                       calib_held_,  calib_P_};
+                       scale_,       calib_held_,    calib_P_};
   }
   // held: the state stored with s (the held pose when s is a hold).
   void restore_status(const TrackStatus& s, const NavState& held);
@@ -322,6 +322,11 @@ class Tracker {
   /// priors: blobs that do not are no evidence against the state
   /// (reflections while the markers are hidden).
   bool tool_in(const BlobSet& b) const;
+  /// A tracking frame's scale score into the scale test (scale_); count: its
+  /// first application (the statistics).
+  void push_scale(const ScaleScore& sc, double t, bool count);
+  /// Whether memory m fails the scale test at share of its bounds.
+  bool scale_beyond(const ScaleMemory& m, double share) const;
   /// A tracking frame into the NIS window (nis_window_).
   void push_window(const AssociationResult& a);
 
@@ -368,12 +373,14 @@ class Tracker {
   /// Never a silent zero: once, kNoPoseWarnAfter s after the first CAMERA
   /// frame with no pose yet, say why; and once each when the innovations, or
   /// the pose σ against the OK bounds, have kept the poses INVALID that long,
-  /// or when poses have come but none OK for that long, whatever the reasons.
+  /// or when poses have come but none OK for that long, whatever the reasons;
+  /// and once when the tool's scale test first fails (it has its memory).
   void maybe_warn(double t);
-  /// What the warnings say of innovations beyond the noise figures, and of
-  /// a pose σ above the OK bounds.
+  /// What the warnings say of innovations beyond the noise figures, of a
+  /// pose σ above the OK bounds, and of a tool scaled against the rig.
   std::string inconsistency_advice() const;
   std::string uncertainty_advice() const;
+  std::string scale_advice() const;
 
   void fill_estimate(const Entry& h, Estimate* out);
 
@@ -435,6 +442,7 @@ class Tracker {
   double arrival_t_ = 0.0;  // of the camera frame being processed
   int nis_fail_run_ = 0;
   track::NisWindow nis_window_;  // the NIS test over the last frames
+  MarkerScale scale_;            // the tool's scale test over the converged tracking frames
   bool calib_held_ = false;      // hold_calibration
   MatC calib_P_ = MatC::Zero();  // P_cc when it was held
   // χ²(k) at window_nis_prob by k, filled as needed (< 0: not yet): the
@@ -444,10 +452,11 @@ class Tracker {
   bool warned_inconsistent_ = false;
   double uncertain_since_ = std::numeric_limits<double>::quiet_NaN();  // poses uncertain since (maybe_warn)
   bool warned_uncertain_ = false;
+  bool warned_scale_ = false;
   // The poses since the last OK one: since when, how many, and how many had each reason bit (maybe_warn).
   double not_ok_since_ = std::numeric_limits<double>::quiet_NaN();
   std::uint64_t not_ok_poses_ = 0;
-  std::array<std::uint64_t, 12> not_ok_counts_{};
+  std::array<std::uint64_t, status_reason::kCount> not_ok_counts_{};
   bool warned_not_ok_ = false;
   bool lost_ = false, diverged_ = false;
   NavState last_good_;

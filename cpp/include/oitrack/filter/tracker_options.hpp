@@ -17,6 +17,12 @@ struct TrackerOptions {
   // NIS test over the last 10 tracking corrections together (a steady excess:
   // blobs noisier than the rig says); failed: INVALID (inconsistent). 0: off.
   double window_nis_prob = 0.9999;
+  // The tool's scale test (marker_scale.hpp): poses are INVALID
+  // (miscalibrated) while the blobs show the tool scaled against the rig by
+  // a z-score of at least this and by a depth error (the scale × the tool's
+  // distance) above ok_sigma_p. 0: off.
+  double scale_test_z = 5.0;
+  double scale_test_tau_s = 10.0;  // s: the test's long memory (frames weighed e^{−age/τ}); its short one τ/10
   double coast_after_s = 0.1;     // no correction for this long → kCoasting
   double lost_after_s = 0.5;      // no correction for this long → identify again
   // After a plain loss of a converged track the gyro keeps the attitude: an

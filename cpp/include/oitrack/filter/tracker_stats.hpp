@@ -65,6 +65,11 @@ struct TrackerStats {
   bool pose_in_marker_frame = false;  // poses are of the rig's marker frame (p + R b̂)
   double rig_time_offset = 0.0;         // the rig's camera.time_offset, s
   VecC calib = VecC::Zero(), calib_sigma = VecC::Zero();
+  // The tool's scale in the images against the rig (marker_scale.hpp), as
+  // at the last tracking correction: λ̂ (a fraction), its σ, and the depth
+  // error it means at the tool's distance then, m (NaN before the test ran).
+  double tool_scale = std::nan(""), tool_scale_sigma = std::nan(""), tool_scale_depth = std::nan("");
+  std::uint64_t scale_mismatches = 0;   // times the scale test started to fail
   double nis_sum = 0.0;                 // Σ batch NIS of the applied corrections
   std::uint64_t nis_dof = 0;            // Σ their degrees of freedom
 
