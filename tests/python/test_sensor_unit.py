@@ -69,6 +69,13 @@ def test_sensor_unit_recovers_the_markers_within_a_millimetre(rotations: dict,
     assert fig["frames_used"] > 0.9 * fig["frames"]
     assert rig["extra_key"] == {"kept": True}  # every other key kept
     assert "marker 2" in text and f"wrote {out}" in text
+    # The layout is fitted with these cameras: the tracker's scale test agrees with it.
+    from oitrack import replay
+
+    st = replay(rig, sc.stream).stats["tracker"]
+    print(f"[sensor unit] tool scale against the calibrated rig {100 * st['tool_scale']:+.3f} ± "
+          f"{100 * st['tool_scale_sigma']:.3f} %")
+    assert st["scale_mismatches"] == 0 and abs(st["tool_scale"]) < 4.0 * st["tool_scale_sigma"]
 
 
 def _calibration_recording(true_rig: dict, seed: int, tmp: Path) -> Any:
