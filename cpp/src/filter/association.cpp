@@ -298,8 +298,6 @@ ScaleScore Associator::scale_score_of(const AssociationResult& res, const Estima
   // the work on the augmented state).
   bool pose_only = true;
   for (int k = 0; k < res.n && pose_only; ++k) pose_only = pose_rows_only(pred_[obs_pred_[k]].H);
-  constexpr int kPose[6] = {kP, kP + 1, kP + 2, kQ, kQ + 1, kQ + 2};
-  constexpr int kPoseCal[10] = {kP, kP + 1, kP + 2, kQ, kQ + 1, kQ + 2, kErrDim, kErrDim + 1, kErrDim + 2, kErrDim + 3};
   auto reduced = [&](const auto& P, const auto& cols, auto full_row) {
     constexpr int K = static_cast<int>(sizeof cols / sizeof cols[0]);
     Eigen::Matrix<double, K, K> Ps;
@@ -314,7 +312,7 @@ ScaleScore Associator::scale_score_of(const AssociationResult& res, const Estima
   };
   if (cal) {
     auto row = [&](int k) -> const Mat2x19& { return pred_[obs_pred_[k]].Ha; };
-    if (pose_only) return reduced(Paug_, kPoseCal, row);
+    if (pose_only) return reduced(Paug_, kPoseCalCols, row);
     return scale_score<kAugDim>(covariance_sqrt(Paug_), s2, res.n, [&](int k, Mat2x19* H, Vec2* v, Vec2* hk) {
       *H = row(k);
       *v = nu(k);
@@ -322,7 +320,7 @@ ScaleScore Associator::scale_score_of(const AssociationResult& res, const Estima
     });
   }
   auto row = [&](int k) -> const Mat2x15& { return pred_[obs_pred_[k]].H; };
-  if (pose_only) return reduced(est.covariance(), kPose, row);
+  if (pose_only) return reduced(est.covariance(), kPoseCols, row);
   return scale_score<kErrDim>(covariance_sqrt(est.covariance()), s2, res.n, [&](int k, Mat2x15* H, Vec2* v, Vec2* hk) {
     *H = row(k);
     *v = nu(k);

@@ -50,6 +50,12 @@ double batch_nis_information(const Mat15& L, double sigma2, int n, GetRow&& row)
 template <int D>
 Eigen::Matrix<double, D, D> covariance_sqrt(const Eigen::Matrix<double, D, D>& P);
 
+/// The columns such rows touch: the position and attitude blocks, and with the
+/// online calibration its states.
+constexpr int kPoseCols[6] = {kP, kP + 1, kP + 2, kQ, kQ + 1, kQ + 2};
+constexpr int kPoseCalCols[6 + kCalDim] = {kP,     kP + 1,  kP + 2,      kQ,          kQ + 1,
+                                           kQ + 2, kErrDim, kErrDim + 1, kErrDim + 2, kErrDim + 3};
+
 /// Whether an observation row pair touches only the position and attitude
 /// blocks (every marker model here; the fast paths below rely on it).
 inline bool pose_rows_only(const Mat2x15& H) {
@@ -73,12 +79,11 @@ inline Mat2 innovation_covariance(const Mat2x15& H, const Mat15& P) {
 inline Mat2 innovation_covariance(const Mat2x19& H, const Mat19& P) {
   if (!pose_rows_only(H.leftCols<kErrDim>())) return H.lazyProduct(P).lazyProduct(H.transpose());
   constexpr int kS = 6 + kCalDim;
-  constexpr int cols[kS] = {kP, kP + 1, kP + 2, kQ, kQ + 1, kQ + 2, kErrDim, kErrDim + 1, kErrDim + 2, kErrDim + 3};
   Eigen::Matrix<double, 2, kS> Hs;
   Eigen::Matrix<double, kS, kS> Ps;
   for (int j = 0; j < kS; ++j) {
-    Hs.col(j) = H.col(cols[j]);
-    for (int i = 0; i < kS; ++i) Ps(i, j) = P(cols[i], cols[j]);
+    Hs.col(j) = H.col(kPoseCalCols[j]);
+    for (int i = 0; i < kS; ++i) Ps(i, j) = P(kPoseCalCols[i], kPoseCalCols[j]);
   }
   return Hs.lazyProduct(Ps).lazyProduct(Hs.transpose());
 }

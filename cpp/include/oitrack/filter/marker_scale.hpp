@@ -22,6 +22,7 @@
 // with two memories τ (a small error, precisely) and τ/10 (a knock, soon).
 // One frame's a and I come from the information form of S⁻¹ (batch_nis.hpp)
 // with fixed-size matrices: no 2n×2n matrix, no heap.
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -29,15 +30,16 @@
 
 namespace oitrack {
 
-/// One frame's score a = hᵀS⁻¹ν and information I = hᵀS⁻¹h, S = HPHᵀ + σ²I,
-/// with L a square root of P (D × D) and row(k, &H, &ν, &h) the k-th kept
-/// observation (2 × D rows, innovation, ∂ŷ/∂λ). By the matrix inversion lemma
-/// with G = HL and M = σ²I + GᵀG: xᵀS⁻¹y = (xᵀy − (Gᵀx)ᵀM⁻¹(Gᵀy)) / σ².
+/// One frame's score a = hᵀS⁻¹ν and its information I = hᵀS⁻¹h (0: none).
 struct ScaleScore {
   double a = 0.0;
   double info = 0.0;
 };
 
+/// The score of n observations, S = HPHᵀ + σ²I, with L a square root of P
+/// (D × D) and row(k, &H, &ν, &h) the k-th (2 × D rows, innovation, ∂ŷ/∂λ).
+/// By the matrix inversion lemma with G = HL and M = σ²I + GᵀG:
+/// xᵀS⁻¹y = (xᵀy − (Gᵀx)ᵀM⁻¹(Gᵀy)) / σ².
 template <int D, class GetRow>
 ScaleScore scale_score(const Eigen::Matrix<double, D, D>& L, double sigma2, int n, GetRow&& row) {
   using MatD = Eigen::Matrix<double, D, D>;
@@ -92,7 +94,6 @@ struct MarkerScale {
   double t = -std::numeric_limits<double>::infinity();  // the last frame's exposure
   bool excess = false;  // the test failed at the last frame (the tracker's hysteresis)
 
-  void clear() { *this = MarkerScale{}; }
   void push(const ScaleScore& s, double t_frame, double tau) {
     if (!(s.info > 0.0)) return;
     const double age = t_frame > t && std::isfinite(t) ? t_frame - t : 0.0;
