@@ -1,0 +1,70 @@
+"""A stereo pair out of its calibration: what the tracker makes of it.
+
+A simulated 20 s run is replayed with a rig whose stereo extrinsic is off:
+stereo.R turned by a small angle (camera 1 knocked after the calibration)
+about camera 1's vertical axis (its blobs move along their epipolar lines:
+the tool's scale test must see it) or about the baseline (they leave them:
+the NIS tests must), or stereo.T longer by a small fraction (the whole scene
+scaled: the scale test again). Per case: the OK share after 8 s, the OK
+poses' RMSE and worst error, the tool's scale against the rig the summary
+reports, and the first warning. Writes nothing; the question it answers: is
+a pose off by a miscalibrated stereo pair ever OK?
+
+    python bench/bench_stereo_errors.py [--kind rail] [--noise 0.5] [--seed 3]
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+
+import numpy as np
+
+
+def _rotation(axis: str, deg: float) -> np.ndarray:
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    if axis == "vertical":
+        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def main(argv: list[str] | None = None) -> int:
+    from oitrack import PoseStatus
+    from oitrack.offline import replay
+    from oitrack.sim import ScenarioConfig, simulate
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--kind", default="rail", choices=["rail", "handheld", "sinusoid"])
+    ap.add_argument("--noise", type=float, default=0.5, help="blob noise, px (the rig says the same)")
+    ap.add_argument("--seed", type=int, default=3)
+    args = ap.parse_args(argv)
+    sc = simulate(ScenarioConfig(kind=args.kind, duration=20.0, seed=args.seed, pixel_noise=args.noise))
+    print(f"{args.kind}, {args.noise} px; case: OK after 8 s, RMSE / worst of the OK poses, RMSE of all "
+          "after 8 s, tool scale against the rig, first warning")
+    cases = [(axis, deg, f"about the {axis} {deg:4.2f}°") for axis in ("vertical", "baseline")
+             for deg in (0.0, 0.02, 0.05, 0.1, 0.2, 0.5)]
+    cases += [("length", f, f"baseline longer {100 * f:.1f} %") for f in (0.002, 0.005, 0.01)]
+    for axis, amount, name in cases:
+        rig = copy.deepcopy(sc.rig)
+        if axis == "length":
+            rig["stereo"]["T"] = (np.array(rig["stereo"]["T"]) * (1.0 + amount)).tolist()
+        else:
+            rig["stereo"]["R"] = (_rotation(axis, amount) @ np.array(rig["stereo"]["R"])).tolist()
+        tr = replay(rig, sc.stream)
+        st = tr.stats["tracker"]
+        if len(tr) == 0:
+            print(f"{name:25s}: no pose; {tr.warnings[0][:110] if tr.warnings else ''}")
+            continue
+        idx = np.minimum(np.searchsorted(sc.t, tr.t - 1e-7), len(sc.t) - 1)
+        err = np.linalg.norm(tr.p - np.asarray(sc.p)[idx], axis=1) * 1e3
+        late = tr.t - tr.t[0] > 8.0
+        ok = late & (tr.status == int(PoseStatus.OK))
+        fit = f"{np.sqrt(np.mean(err[ok] ** 2)):5.2f} / {err[ok].max():5.2f} mm" if ok.any() else "       -       "
+        rmse = np.sqrt(np.mean(err[late] ** 2))
+        print(f"{name:25s}: OK {100 * ok.sum() / max(late.sum(), 1):5.1f} %, {fit}, all {rmse:5.2f} mm, "
+              f"scale {100 * st['tool_scale']:+.3f} ± {100 * st['tool_scale_sigma']:.3f} %; "
+              f"{tr.warnings[0][:100] if tr.warnings else '(nothing said)'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
