@@ -239,7 +239,9 @@ def test_a_camera_moved_since_its_calibration_makes_the_poses_miscalibrated() ->
     after the calibration): the blobs stay on their epipolar lines and pass
     every NIS test, but the tool looks 0.5 % larger than the rig's layout, a
     depth error of ~5 mm. The poses are INVALID (miscalibrated), and a
-    warning says what to recalibrate; with the rig as calibrated, OK."""
+    warning says what to recalibrate; with the rig as calibrated, OK. Turned
+    about the baseline instead, the NIS tests see it; a baseline too long,
+    the scale test."""
     sc = simulate(ScenarioConfig(kind="rail", duration=20.0, seed=3))
     rig = json.loads(json.dumps(sc.rig))
     a = np.radians(0.1)
@@ -272,6 +274,13 @@ def test_a_camera_moved_since_its_calibration_makes_the_poses_miscalibrated() ->
     late_a = across.t - across.t[0] > 8.0
     assert not np.any(across.status[late_a] == PoseStatus.OK)
     assert np.mean((across.reasons[late_a] & StatusReason.INCONSISTENT) != 0) > 0.5
+    # A baseline 1 % longer than the true one scales the whole scene: the scale test.
+    rig["stereo"]["R"] = sc.rig["stereo"]["R"]
+    rig["stereo"]["T"] = (1.01 * np.array(sc.rig["stereo"]["T"])).tolist()
+    longer = replay(rig, sc.stream)
+    late_l = longer.t - longer.t[0] > 8.0
+    assert not np.any(longer.status[late_l] == PoseStatus.OK)
+    assert np.mean((longer.reasons[late_l] & StatusReason.MISCALIBRATED) != 0) > 0.9
 
 
 def test_cli_status_file_mirrors_the_tum_time_column(short_rail: Any, tmp_path: Path,
