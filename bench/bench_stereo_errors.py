@@ -8,9 +8,12 @@ the NIS tests must), or stereo.T longer by a small fraction (the whole scene
 scaled: the scale test again). Per case: the OK share after 8 s, the OK
 poses' RMSE and worst error, the tool's scale against the rig the summary
 reports, and the first warning. Writes nothing; the question it answers: is
-a pose off by a miscalibrated stereo pair ever OK?
+a pose off by a miscalibrated stereo pair ever OK? With --layout-jitter MM,
+the other side: the stereo pair exact, the rig's markers each off by MM per
+coordinate (eight random draws, as from a drawing), with the scale test on
+and off.
 
-    python bench/bench_stereo_errors.py [--kind rail] [--noise 0.5] [--seed 3]
+    python bench/bench_stereo_errors.py [--kind rail] [--noise 0.5] [--seed 3] [--layout-jitter 0.3]
 """
 from __future__ import annotations
 
@@ -27,6 +30,33 @@ def _rotation(axis: str, deg: float) -> np.ndarray:
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
+def _ok_rmse(tr, sc) -> tuple[float, float]:
+    from oitrack import PoseStatus
+
+    idx = np.minimum(np.searchsorted(sc.t, tr.t - 1e-7), len(sc.t) - 1)
+    err = np.linalg.norm(tr.marker_origin() - np.asarray(sc.p)[idx], axis=1) * 1e3
+    late = tr.t - tr.t[0] > 8.0
+    ok = late & (tr.status == int(PoseStatus.OK))
+    return 100.0 * ok.sum() / max(late.sum(), 1), float(np.sqrt(np.mean(err[ok] ** 2))) if ok.any() else float("nan")
+
+
+def _layout_jitter(sc, sigma: float) -> int:
+    from oitrack.offline import replay
+
+    print(f"the rig's markers off by {sigma * 1e3:.2f} mm per coordinate: OK after 8 s and RMSE of the OK poses, "
+          "the scale test on / off; the tool scale")
+    for draw in range(8):
+        rig = copy.deepcopy(sc.rig)
+        m = np.array(rig["markers"])
+        rig["markers"] = (m + np.random.default_rng(draw).normal(0.0, sigma, m.shape)).tolist()
+        on, off = replay(rig, sc.stream), replay(rig, sc.stream, scale_test_z=0.0)
+        (a, ra), (b, rb) = _ok_rmse(on, sc), _ok_rmse(off, sc)
+        st = on.stats["tracker"]
+        print(f"draw {draw}: OK {a:5.1f} % ({ra:4.2f} mm) / {b:5.1f} % ({rb:4.2f} mm); scale "
+              f"{100 * st['tool_scale']:+.3f} ± {100 * st['tool_scale_sigma']:.3f} %")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     from oitrack import PoseStatus
     from oitrack.offline import replay
@@ -36,8 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--kind", default="rail", choices=["rail", "handheld", "sinusoid"])
     ap.add_argument("--noise", type=float, default=0.5, help="blob noise, px (the rig says the same)")
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--layout-jitter", type=float, default=0.0, metavar="MM",
+                    help="instead: the rig's markers off by this much per coordinate, mm")
     args = ap.parse_args(argv)
     sc = simulate(ScenarioConfig(kind=args.kind, duration=20.0, seed=args.seed, pixel_noise=args.noise))
+    if args.layout_jitter > 0.0:
+        return _layout_jitter(sc, args.layout_jitter * 1e-3)
     print(f"{args.kind}, {args.noise} px; case: OK after 8 s, RMSE / worst of the OK poses, RMSE of all "
           "after 8 s, tool scale against the rig, first warning")
     cases = [(axis, deg, f"about the {axis} {deg:4.2f}°") for axis in ("vertical", "baseline")
