@@ -1838,7 +1838,7 @@ TEST(PoseStatus, ACameraKnockedAlongItsEpipolarLinesIsMiscalibrated) {
   EXPECT_EQ(r.stats.scale_mismatches, 1u);
   EXPECT_GT(std::abs(r.stats.tool_scale), 0.003);
   EXPECT_GT(std::abs(r.stats.tool_scale), 10.0 * r.stats.tool_scale_sigma);
-  ASSERT_FALSE(r.warnings.empty());
+  ASSERT_EQ(r.warnings.size(), 1u);  // the stretch without OK poses is said by it
   std::printf("[knocked camera] %s\n", r.warnings[0].c_str());
   EXPECT_NE(r.warnings[0].find("smaller than the rig's marker layout"), std::string::npos) << r.warnings[0];
   EXPECT_NE(r.warnings[0].find("Has a camera moved since the stereo calibration"), std::string::npos);

@@ -1146,7 +1146,7 @@ void Tracker::maybe_warn(double t) {
     warning_ = head + uncertainty_advice();
   }
   if (!warned_scale_ && scale_.excess && warning_.empty()) {
-    warned_scale_ = true;
+    warned_scale_ = warned_not_ok_ = true;  // the stretch without OK poses is said by this
     warning_ = "the tool's scale contradicts the rig: " + scale_advice();
   }
   // Poses, but none OK for a while, for whatever reasons: name them.
