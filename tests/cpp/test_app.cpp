@@ -1307,6 +1307,14 @@ TEST(AppOptions, PoseFrame) {
   EXPECT_FALSE(parse({"--rig", "r", "--input", "x", "--no-calib-imu-position"}).calib_imu_position);
   EXPECT_TRUE(parse({"--rig", "r", "--input", "x", "--calib-imu-position"}).calib_imu_position);
   EXPECT_FALSE(parse({"--rig", "r", "--input", "x", "--no-calib-time-offset"}).calib_time_offset);
+  EXPECT_TRUE(d.scale_test);
+  EXPECT_FALSE(parse({"--rig", "r", "--input", "x", "--no-scale-test"}).scale_test);
+  try {
+    parse({"--rig", "r", "--input", "x", "--no-scale-test=1"});
+    ADD_FAILURE() << "accepted --no-scale-test=1";
+  } catch (const UsageError& e) {
+    EXPECT_EQ(std::string(e.what()), "--no-scale-test takes no value");
+  }
   try {
     parse({"--rig", "r", "--input", "x", "--pose-frame", "tool"});
     ADD_FAILURE() << "accepted --pose-frame tool";

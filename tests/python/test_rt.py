@@ -838,6 +838,35 @@ def test_ok_sigma_bounds_what_is_ok_and_says_so(tmp_path, rail):
     assert "OK bounds" not in st["3,1"][1] and "no OK pose" not in st["3,1"][1]
 
 
+def test_a_knocked_camera_is_miscalibrated_and_said_once(tmp_path, rail):
+    # The rig's stereo.R 0.1° off about the vertical (a camera moved since the
+    # stereo calibration): no pose OK after the start, one warning naming the
+    # tool's scale and what to recalibrate, the scale in the summary;
+    # --no-scale-test leaves the verdict to the NIS tests, which pass it.
+    rig = json.loads(rail.rig.read_text())
+    a = np.radians(0.1)
+    yaw = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+    rig["stereo"]["R"] = (yaw @ np.array(rig["stereo"]["R"])).tolist()
+    knocked = tmp_path / "knocked.json"
+    knocked.write_text(json.dumps(rig))
+    st = {}
+    for extra in ((), ("--no-scale-test",)):
+        path = tmp_path / f"status{len(extra)}.txt"
+        r = run_rt("--rig", str(knocked), "--input", str(rail.stream), "--status", str(path), *extra)
+        assert r.rc == 0, r.stderr
+        st[extra] = ([s for _, s in read_status(path)], r.stderr)
+    status, err = st[()]
+    assert status.count("OK") == 0
+    warn = [ln for ln in err.splitlines() if "warning" in ln and "scale" in ln]
+    assert len(warn) == 1 and "Has a camera moved since the stereo calibration" in warn[0], err
+    assert "tool scale against the rig +0." in err and "failed 1 time(s)" in err
+    status_off, err_off = st[("--no-scale-test",)]
+    assert status_off.count("OK") > 0.5 * len(status_off)
+    assert "scale contradicts" not in err_off and "tool scale against the rig +0." in err_off
+    r = run_rt("--rig", str(knocked), "--input", str(rail.stream), "--no-scale-test=yes")
+    assert r.rc == 2 and "--no-scale-test takes no value" in r.stderr and r.stdout == ""
+
+
 def test_status_through_an_occlusion_and_the_coast_limit(tmp_path):
     # Markers hidden 5 s … 8 s: OK while tracked, COASTING for the first part of the
     # occlusion, INVALID beyond --coast-limit, OK again after re-acquisition.

@@ -565,12 +565,13 @@ void Tracker::push_window(const AssociationResult& a) {
 }
 
 void Tracker::push_scale(const ScaleScore& sc, double t, bool count) {
-  if (!(opt_.scale_test_z > 0.0)) return;
   scale_.push(sc, t, opt_.scale_test_tau_s);
-  // Failed: either memory at the bounds; passed again: both below 80 % of either.
+  // Failed: either memory at the bounds; passed again: both below 80 % of
+  // either. Off (scale_test_z = 0), the scale is still measured and reported.
   const bool was = scale_.excess;
   const double share = was ? 0.8 : 1.0;
-  scale_.excess = scale_beyond(scale_.slow, share) || scale_beyond(scale_.fast, share);
+  scale_.excess =
+      opt_.scale_test_z > 0.0 && (scale_beyond(scale_.slow, share) || scale_beyond(scale_.fast, share));
   if (!count) return;
   if (scale_.excess && !was) ++stats_.scale_mismatches;
   stats_.tool_scale = scale_.slow.estimate();

@@ -35,6 +35,7 @@ struct Options {
   double ok_sigma_mm = 3.0, ok_sigma_deg = 1.0;  // --ok-sigma MM,DEG → TrackerOptions::ok_sigma_p / ok_sigma_deg
   bool calib_time_offset = true;    // --no-calib-time-offset → TrackerOptions::calib_time_offset
   bool calib_imu_position = true;    // --no-calib-imu-position → TrackerOptions::calib_imu_position
+  bool scale_test = true;            // --no-scale-test → TrackerOptions::scale_test_z = 0
   bool pose_in_marker_frame = true;  // --pose-frame imu|markers → TrackerOptions::pose_in_marker_frame
   bool realtime = false;
   bool queue_handoff = false;  // --handoff queue
@@ -70,6 +71,10 @@ inline const char* usage_text() {
          "                        the summary gives its value; `oitrack calibrate online` writes it)\n"
          "  --no-calib-imu-position  do not estimate the IMU's position relative to the markers\n"
          "                        online (it is on: observable while the tool turns)\n"
+         "  --no-scale-test       do not make poses INVALID (miscalibrated) when the blobs show the\n"
+         "                        tool scaled against the rig (a camera moved since the stereo\n"
+         "                        calibration, or the markers not where the rig says); the summary\n"
+         "                        still gives the scale\n"
          "  --pose-frame F        markers (default): the pose of the body frame as the rig's\n"
          "                        markers define it; imu: of the IMU's own frame as the online\n"
          "                        calibration locates it (INVALID until the tool has turned)\n"
@@ -200,6 +205,9 @@ inline Options parse_options(int argc, const char* const* argv) {
       if (inline_value) throw UsageError(a + " takes no value");
       if (a == "--no-calib-time-offset") o.calib_time_offset = false;
       else o.calib_imu_position = a == "--calib-imu-position";
+    } else if (a == "--no-scale-test") {
+      if (inline_value) throw UsageError("--no-scale-test takes no value");
+      o.scale_test = false;
     } else if (a == "--pose-frame") {
       const std::string v = need("imu or markers");
       if (v != "imu" && v != "markers") throw UsageError("--pose-frame: '" + v + "' is not imu or markers");

@@ -20,7 +20,7 @@ struct TrackerOptions {
   // The tool's scale test (marker_scale.hpp): poses are INVALID
   // (miscalibrated) while the blobs show the tool scaled against the rig by
   // a z-score of at least this and by a depth error (the scale × the tool's
-  // distance) above ok_sigma_p. 0: off.
+  // distance) above ok_sigma_p. 0: off (the scale is still reported).
   double scale_test_z = 5.0;
   double scale_test_tau_s = 10.0;  // s: the test's long memory (frames weighed e^{−age/τ}); its short one τ/10
   double coast_after_s = 0.1;     // no correction for this long → kCoasting
