@@ -1801,7 +1801,7 @@ TEST(PoseStatus, ACameraKnockedAlongItsEpipolarLinesIsMiscalibrated) {
   // At 10 s camera 1 turns 0.1° about its vertical axis (a knock): its blobs
   // move 2.3 px along their epipolar lines, so identification, the gates and
   // both NIS tests still pass, and the stereo depth is millimetres off. The
-  // tool's scale test sees the tool 0.45 % smaller than the rig: the poses are
+  // tool's scale test sees the tool 0.4 % smaller than the rig: the poses are
   // INVALID (miscalibrated) within seconds, and it is said once. Before the
   // knock the scale is the rig's and the poses are OK.
   const sim::ScenarioOutput sc = sim::run_scenario(rail(25.0, 5));
