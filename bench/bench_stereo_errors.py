@@ -30,13 +30,19 @@ def _rotation(axis: str, deg: float) -> np.ndarray:
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def _ok_rmse(tr, sc) -> tuple[float, float]:
+def _errors(tr, sc) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each pose's position error (mm), the poses 8 s after the first, and those of them OK."""
     from oitrack import PoseStatus
 
     idx = np.minimum(np.searchsorted(sc.t, tr.t - 1e-7), len(sc.t) - 1)
     err = np.linalg.norm(tr.marker_origin() - np.asarray(sc.p)[idx], axis=1) * 1e3
     late = tr.t - tr.t[0] > 8.0
-    ok = late & (tr.status == int(PoseStatus.OK))
+    return err, late, late & (tr.status == int(PoseStatus.OK))
+
+
+def _ok_rmse(tr, sc) -> tuple[float, float]:
+    """The OK share after 8 s (%) and the RMSE of those OK poses (mm; NaN without any)."""
+    err, late, ok = _errors(tr, sc)
     return 100.0 * ok.sum() / max(late.sum(), 1), float(np.sqrt(np.mean(err[ok] ** 2))) if ok.any() else float("nan")
 
 
@@ -58,7 +64,6 @@ def _layout_jitter(sc, sigma: float) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from oitrack import PoseStatus
     from oitrack.offline import replay
     from oitrack.sim import ScenarioConfig, simulate
 
@@ -88,13 +93,11 @@ def main(argv: list[str] | None = None) -> int:
         if len(tr) == 0:
             print(f"{name:25s}: no pose; {tr.warnings[0][:110] if tr.warnings else ''}")
             continue
-        idx = np.minimum(np.searchsorted(sc.t, tr.t - 1e-7), len(sc.t) - 1)
-        err = np.linalg.norm(tr.p - np.asarray(sc.p)[idx], axis=1) * 1e3
-        late = tr.t - tr.t[0] > 8.0
-        ok = late & (tr.status == int(PoseStatus.OK))
-        fit = f"{np.sqrt(np.mean(err[ok] ** 2)):5.2f} / {err[ok].max():5.2f} mm" if ok.any() else "       -       "
+        err, late, ok = _errors(tr, sc)
+        share, ok_rmse = _ok_rmse(tr, sc)
+        fit = f"{ok_rmse:5.2f} / {err[ok].max():5.2f} mm" if ok.any() else "       -       "
         rmse = np.sqrt(np.mean(err[late] ** 2))
-        print(f"{name:25s}: OK {100 * ok.sum() / max(late.sum(), 1):5.1f} %, {fit}, all {rmse:5.2f} mm, "
+        print(f"{name:25s}: OK {share:5.1f} %, {fit}, all {rmse:5.2f} mm, "
               f"scale {100 * st['tool_scale']:+.3f} ± {100 * st['tool_scale_sigma']:.3f} %; "
               f"{tr.warnings[0][:100] if tr.warnings else '(nothing said)'}")
     return 0

@@ -1167,6 +1167,7 @@ void Tracker::maybe_warn(double t) {
     // The advice of the likeliest root cause: re-initialising, coasting and
     // losing the track follow from the others.
     namespace sr = status_reason;
+    constexpr std::uint32_t held = sr::kDiverged | sr::kClockJump | sr::kDeviceReset | sr::kSaturated | sr::kShock;
     std::string advice;
     if (seen & sr::kMiscalibrated) {
       advice = scale_advice();
@@ -1176,10 +1177,8 @@ void Tracker::maybe_warn(double t) {
       warned_inconsistent_ = true;
     } else if (seen & sr::kAmbiguous) {
       advice = "ambiguous labelings of a symmetric marker layout (see `oitrack rig check`).";
-    } else if (seen & (sr::kDiverged | sr::kClockJump | sr::kDeviceReset | sr::kSaturated | sr::kShock)) {
-      advice = "the pose is held (" +
-               reasons_to_string(seen & (sr::kDiverged | sr::kClockJump | sr::kDeviceReset | sr::kSaturated | sr::kShock)) +
-               ") until the markers are identified again.";
+    } else if (seen & held) {
+      advice = "the pose is held (" + reasons_to_string(seen & held) + ") until the markers are identified again.";
     } else if (seen & sr::kLost) {
       advice = "the track is lost and the blobs not identified: " + stats_.no_pose_cause(sigma_px_) + ".";
     } else if (seen & (sr::kCoasting | sr::kCoastLimit)) {
