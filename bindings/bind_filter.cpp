@@ -76,6 +76,10 @@ void bind_options(py::module_& m) {
              "z-score of the tool's scale against the rig above which (and a depth error above ok_sigma_p) poses are "
              "INVALID, miscalibrated; 0: off")
       .field("scale_test_tau_s", &O::scale_test_tau_s, "s, the long memory of the tool's scale test (its short one: a tenth)")
+      .field("noise_tolerance", &O::noise_tolerance,
+             "factor by which the blobs may be noisier than the rig's pixel_noise: the filter runs with the noise the "
+             "innovations show, up to this (filter/blob_noise.hpp); 1: the rig's figure as it is")
+      .field("noise_tau_s", &O::noise_tau_s, "s, the memory of the measured blob noise")
       .field("coast_after_s", &O::coast_after_s, "s without a correction before FLAG_COASTING")
       .field("lost_after_s", &O::lost_after_s, "s without a correction before identifying again")
       .field("attitude_veto_s", &O::attitude_veto_s,
@@ -184,6 +188,10 @@ void bind_stats(py::module_& m) {
       .readonly("tool_scale_sigma", &S::tool_scale_sigma, "its standard deviation")
       .readonly("tool_scale_depth", &S::tool_scale_depth, "m, the depth error it means at the tool's distance")
       .readonly("scale_mismatches", &S::scale_mismatches, "times the scale test started to fail (miscalibrated)")
+      .readonly("blob_noise_px", &S::blob_noise_px,
+                "px, the blobs' noise the converged tracking frames show (filter/blob_noise.hpp); NaN: none yet")
+      .readonly("blob_noise_used_px", &S::blob_noise_used_px,
+                "px, the figure the filter ran with last (the rig's pixel_noise up to noise_tolerance times it)")
       .readonly("nis_sum", &S::nis_sum, "sum of the batch NIS of the applied corrections")
       .readonly("nis_dof", &S::nis_dof, "sum of their degrees of freedom")
       .computed("mean_nis_per_dof",

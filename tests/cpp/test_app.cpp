@@ -1324,6 +1324,21 @@ TEST(AppOptions, PoseFrame) {
   EXPECT_NE(std::string(usage_text()).find("--pose-frame F"), std::string::npos);
 }
 
+TEST(AppOptions, NoiseTolerance) {
+  EXPECT_EQ(parse({"--rig", "r", "--input", "x"}).noise_tolerance, TrackerOptions{}.noise_tolerance);
+  EXPECT_EQ(parse({"--rig", "r", "--input", "x", "--noise-tolerance", "1"}).noise_tolerance, 1.0);
+  EXPECT_EQ(parse({"--rig", "r", "--input", "x", "--noise-tolerance=2.5"}).noise_tolerance, 2.5);
+  for (const char* bad : {"0.9", "11", "nan", "x", ""}) {
+    try {
+      parse({"--rig", "r", "--input", "x", "--noise-tolerance", bad});
+      ADD_FAILURE() << "accepted --noise-tolerance " << bad;
+    } catch (const UsageError& e) {
+      EXPECT_EQ(std::string(e.what()), std::string("--noise-tolerance: '") + bad + "' is not a number from 1 to 10");
+    }
+  }
+  EXPECT_NE(std::string(usage_text()).find("--noise-tolerance X"), std::string::npos);
+}
+
 TEST(AppStatusLine, StatusLineAndDatagramCarryTheLinesTime) {
   char line[160];
   const int n = format_tum_line(line, sizeof line, 4294.967297, Vec3(0.1, -0.2, 1.3), Quat(0.9, 0.1, 0.2, 0.3));

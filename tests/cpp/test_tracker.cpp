@@ -15,6 +15,7 @@
 #include "tracker_runs.hpp"
 #include "oitrack/filter/association.hpp"
 #include "oitrack/filter/batch_nis.hpp"
+#include "oitrack/filter/blob_noise.hpp"
 #include "oitrack/filter/optical_only.hpp"
 #include "oitrack/filter/replay.hpp"
 #include "oitrack/filter/riekf.hpp"
@@ -342,6 +343,52 @@ TEST(MarkerScale, ForgettingWeighsTheFramesAndZIsUnitNormalUnderTheModel) {
   m.push(ScaleScore{}, 10.0, 5.0);
   EXPECT_EQ(m.slow.A, before.slow.A);
   EXPECT_EQ(m.t, before.t);
+}
+
+TEST(BlobNoise, MeasuresTheFactorLeavesOneAtOneAndFailsBeyondTheTolerance) {
+  // Frames of 12 dof at 25 Hz whose innovations are k × the rig's noise:
+  // taken with R = k2 ξy², their NIS is (k² / k2) χ²(12).
+  std::mt19937_64 g(11);
+  std::chi_squared_distribution<double> chi2(12.0);
+  auto run = [&](BlobNoise* n, double k, int frames, double t0, double tol, int* at_one, int* excess) {
+    for (int f = 0; f < frames; ++f) {
+      n->push(k * k / n->k2 * chi2(g), 12, t0 + 0.04 * f, 10.0, tol);
+      *at_one += n->k2 == 1.0 ? 1 : 0;
+      *excess += n->excess ? 1 : 0;
+    }
+  };
+  int one = 0, over = 0;
+  BlobNoise right;
+  run(&right, 1.0, 1500, 0.0, 1.5, &one, &over);
+  EXPECT_GE(one, 1500 * 95 / 100);  // the deadband: the rig's figure stays
+  EXPECT_EQ(over, 0);
+  EXPECT_NEAR(right.measured(), 1.0, 0.05);
+
+  BlobNoise noisy;  // 1.4 × the rig's figure: measured, within the tolerance
+  one = over = 0;
+  run(&noisy, 1.4, 750, 0.0, 1.5, &one, &over);
+  EXPECT_LT(one, 10);  // within the first frames (kMinDof) only
+  EXPECT_EQ(over, 0);
+  EXPECT_NEAR(noisy.factor(), 1.4, 0.05);
+
+  BlobNoise beyond;  // 2 ×: the factor at the tolerance, and the excess fails
+  one = over = 0;
+  run(&beyond, 2.0, 750, 0.0, 1.5, &one, &over);
+  EXPECT_EQ(beyond.k2, 2.25);
+  EXPECT_TRUE(beyond.excess);
+  EXPECT_GT(over, 700);
+  one = over = 0;  // the blobs as the rig says again: back within the memory's few τ
+  run(&beyond, 1.0, 1500, 30.0, 1.5, &one, &over);
+  EXPECT_FALSE(beyond.excess);
+  EXPECT_EQ(beyond.k2, 1.0);
+  EXPECT_LT(over, 500);  // 20 s of 60
+
+  BlobNoise off;  // tolerance 1: the rig's figure as it is, the ten-frame test judges
+  one = over = 0;
+  run(&off, 2.0, 750, 0.0, 1.0, &one, &over);
+  EXPECT_EQ(one, 750);
+  EXPECT_EQ(over, 0);
+  EXPECT_NEAR(off.measured(), 2.0, 0.1);
 }
 
 // ---------------------------------------------------------------------------
@@ -1755,12 +1802,14 @@ TEST(PoseStatus, PredictionFailureWithOneMarkerHiddenIsNotCoasting) {
   EXPECT_GE(after.ok * 100, after.n() * 99);
 }
 
-TEST(PoseStatus, BlobsNoisierThanTheRigSaysAreNeverOk) {
-  // The rig says pixel_noise 0.5 px; the blobs have 1 or 2 px. Each frame,
-  // once the gates and the NIS removal have dropped its worst pairs, passes
-  // its own test, and the pose drifts mm off while it looks verified; the
-  // NIS test over the last frames (the removed pairs included) sees the
-  // steady excess: INVALID (inconsistent), never OK. At 0.5 px, OK as usual.
+TEST(PoseStatus, BlobsFarNoisierThanTheRigSaysAreNeverOk) {
+  // The rig says pixel_noise 0.5 px; the blobs have 1 or 2 px, beyond the
+  // tracker's tolerance of 1.5 × (noise_tolerance). Each frame, once the
+  // gates and the NIS removal have dropped its worst pairs, passes its own
+  // test, and the pose drifts mm off while it looks verified; the measured
+  // blob noise and the NIS test over the last frames (the removed pairs
+  // included) see the steady excess: INVALID (inconsistent), never OK. At
+  // 0.5 px, OK as usual, with the rig's figure.
   for (double noise : {0.5, 1.0, 2.0}) {
     sim::ScenarioConfig cfg = rail(20.0, 5);
     cfg.pixel_noise = noise;
@@ -1779,6 +1828,7 @@ TEST(PoseStatus, BlobsNoisierThanTheRigSaysAreNeverOk) {
       EXPECT_GE(c.ok * 100, c.n() * 98);
       EXPECT_LT(worst_ok, 5e-3);
       EXPECT_TRUE(r.warnings.empty()) << r.warnings[0];
+      EXPECT_EQ(r.stats.blob_noise_used_px, 0.5);  // measured within its noise of the rig's: left as it is
     } else {
       EXPECT_EQ(c.ok, 0u) << noise;
       EXPECT_GT(inconsistent, c.n() / 3) << noise;  // the rest: re-identifying after the NIS window failed
@@ -1795,6 +1845,49 @@ TEST(PoseStatus, BlobsNoisierThanTheRigSaysAreNeverOk) {
       EXPECT_LT(px, 1.5 * noise) << said;
     }
   }
+}
+
+TEST(PoseStatus, BlobsSomewhatNoisierThanTheRigSaysAreMeasuredAndOk) {
+  // The rig says 0.5 px, the blobs have 0.7 (a guess 40 % low): the ten-frame
+  // NIS test fails nearly always at the rig's figure, and every pose was
+  // INVALID while each was well within a few σ. The tracker measures the
+  // blobs' noise (blob_noise.hpp), runs the filter with it, and the poses are
+  // OK with the σ it gives; it says once that the rig is low. With the
+  // tolerance at 1 (the rig's figure as it is), the old behaviour.
+  sim::ScenarioConfig cfg = rail(20.0, 5);
+  cfg.pixel_noise = 0.7;
+  sim::ScenarioOutput sc = sim::run_scenario(cfg);
+  sc.rig.camera.pixel_noise = 0.5;
+  const TrackRun r = run(sc);
+  TrackerOptions as_is;
+  as_is.noise_tolerance = 1.0;
+  const TrackRun old = run(sc, as_is);
+  double worst_ok = 0.0, worst_z = 0.0;
+  const StatusCount c = count_status(r, sc, 3.0, 1e9, &worst_ok), c_old = count_status(old, sc, 3.0, 1e9);
+  for (std::size_t k = 0; k < r.est.size(); ++k) {
+    if (r.est[k].status != PoseStatus::Ok) continue;
+    const double sigma = std::sqrt(r.est[k].P_diag.segment<3>(kP).sum());
+    worst_z = std::max(worst_z, (r.est[k].p - sc.p[r.idx[k]]).norm() / sigma);
+  }
+  std::printf("[blobs 0.7 px, rig 0.5] OK %zu/%zu after 3 s (tolerance 1: %zu), worst OK %.2f mm (%.1f σ); "
+              "blob noise %.3f px, filter's %.3f px\n",
+              c.ok, c.n(), c_old.ok, worst_ok * 1e3, worst_z, r.stats.blob_noise_px, r.stats.blob_noise_used_px);
+  for (const std::string& w : r.warnings) std::printf("[blobs 0.7 px, rig 0.5] %s\n", w.c_str());
+  for (const std::string& w : old.warnings) std::printf("[blobs 0.7 px, rig 0.5, tolerance 1] %s\n", w.c_str());
+  EXPECT_GE(c.ok * 100, c.n() * 98);
+  EXPECT_LT(worst_ok, 5e-3);
+  EXPECT_LT(worst_z, 4.5);  // of the σ the pose reports (3-D, as the trust sweep)
+  EXPECT_NEAR(r.stats.blob_noise_px, 0.7, 0.05);
+  EXPECT_NEAR(r.stats.blob_noise_used_px, 0.7, 0.05);
+  ASSERT_EQ(r.warnings.size(), 1u);
+  EXPECT_NE(r.warnings[0].find("noisier than camera.pixel_noise = 0.50 px"), std::string::npos) << r.warnings[0];
+  EXPECT_LT(c_old.ok * 5, c_old.n());  // at the rig's figure: mostly INVALID (inconsistent)
+  EXPECT_EQ(old.stats.blob_noise_used_px, 0.5);
+  // The OK poses between them reset the 'no OK pose for 5 s' clock; the
+  // share over the last seconds says it all the same, once.
+  ASSERT_EQ(old.warnings.size(), 1u);
+  EXPECT_EQ(old.warnings[0].rfind("few OK poses (", 0), 0u) << old.warnings[0];
+  EXPECT_NE(old.warnings[0].find("inconsistent"), std::string::npos) << old.warnings[0];
 }
 
 TEST(PoseStatus, ACameraKnockedAlongItsEpipolarLinesIsMiscalibrated) {

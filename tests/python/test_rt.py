@@ -867,6 +867,38 @@ def test_a_knocked_camera_is_miscalibrated_and_said_once(tmp_path, rail):
     assert r.rc == 2 and "--no-scale-test takes no value" in r.stderr and r.stdout == ""
 
 
+def test_blobs_noisier_than_the_rig_says_are_measured(tmp_path):
+    # Blobs of 0.7 px, the rig saying 0.5: the poses are OK with the noise
+    # the innovations show, one warning says the rig is low and by how much,
+    # the summary gives the measured figure; --noise-tolerance 1 runs on the
+    # rig's figure as it is, and the poses fail the NIS test.
+    case = make_case(tmp_path, "noisy", kind="handheld", duration=12.0, seed=4, pixel_noise=0.7)
+    rig = json.loads(case.rig.read_text())
+    rig["camera"]["pixel_noise"] = 0.5
+    low = tmp_path / "low.json"
+    low.write_text(json.dumps(rig))
+    runs = {}
+    for extra in ((), ("--noise-tolerance", "1")):
+        path = tmp_path / f"status{len(extra)}.txt"
+        r = run_rt("--rig", str(low), "--input", str(case.stream), "--status", str(path), *extra)
+        assert r.rc == 0, r.stderr
+        runs[extra] = ([s for _, s in read_status(path)], r.stderr, r.poses)
+    status, err, poses = runs[()]
+    late = status[len(status) // 3:]
+    assert late.count("OK") >= 0.95 * len(late)
+    ok = np.array([s == "OK" for s in status])
+    assert position_error(case, poses)[ok].max() < 0.005
+    warn = [ln for ln in err.splitlines() if "warning" in ln and "noisier than camera.pixel_noise = 0.50 px" in ln]
+    assert len(warn) == 1, err
+    m = re.search(r"blob noise ([0-9.]+) px by the innovations", err)
+    assert m and abs(float(m.group(1)) - 0.7) < 0.05, err
+    status1, err1, _ = runs[("--noise-tolerance", "1")]
+    assert status1[len(status1) // 3:].count("OK") < 0.3 * len(late)
+    assert "inconsistent" in err1
+    r = run_rt("--rig", str(low), "--input", str(case.stream), "--noise-tolerance", "0.5")
+    assert r.rc == 2 and "--noise-tolerance: '0.5' is not a number from 1 to 10" in r.stderr and r.stdout == ""
+
+
 def test_status_through_an_occlusion_and_the_coast_limit(tmp_path):
     # Markers hidden 5 s … 8 s: OK while tracked, COASTING for the first part of the
     # occlusion, INVALID beyond --coast-limit, OK again after re-acquisition.

@@ -170,6 +170,7 @@ int main(int argc, char** argv) {
     topt.ok_sigma_deg = opt.ok_sigma_deg;
     topt.calib_time_offset = opt.calib_time_offset;
     if (!opt.scale_test) topt.scale_test_z = 0.0;
+    topt.noise_tolerance = opt.noise_tolerance;
     topt.calib_imu_position = opt.calib_imu_position;
     topt.pose_in_marker_frame = opt.pose_in_marker_frame;
     tracker = std::make_unique<Tracker>(rig, topt);

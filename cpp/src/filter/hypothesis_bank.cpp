@@ -70,6 +70,7 @@ void Tracker::seed_hypothesis(const Tracker& parent, int candidate, double t) {
   cfg_ = parent.cfg_;
   gravity_known_ = true;
   sigma_px_ = parent.sigma_px_;
+  noise_ = parent.noise_;  // the blobs are the same
   est_ = new_estimator();
   epoch_ = parent.epoch_;
   first_camera_t_ = parent.first_camera_t_;

@@ -79,6 +79,9 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(op
                 "Tracker: scale_test_z must be ≥ 0 (0: off).");
   OITRACK_CHECK(std::isfinite(opt.scale_test_tau_s) && opt.scale_test_tau_s > 0.0,
                 "Tracker: scale_test_tau_s must be positive.");
+  OITRACK_CHECK(std::isfinite(opt.noise_tolerance) && opt.noise_tolerance >= 1.0 && opt.noise_tolerance <= 10.0,
+                "Tracker: noise_tolerance must be in [1, 10] (1: the rig's pixel_noise as it is).");
+  OITRACK_CHECK(std::isfinite(opt.noise_tau_s) && opt.noise_tau_s > 0.0, "Tracker: noise_tau_s must be positive.");
   OITRACK_CHECK(std::isfinite(opt.coast_limit_s) && opt.coast_limit_s > 0.0,
                 "Tracker: coast_limit_s must be positive.");
   OITRACK_CHECK(std::isfinite(opt.max_imu_gap_s) && opt.max_imu_gap_s > 0.0,
@@ -404,6 +407,8 @@ void Tracker::restore_status(const TrackStatus& s, const NavState& held) {
   nis_fail_run_ = s.nis_fail_run;
   nis_window_ = s.nis_window;
   scale_ = s.scale;
+  if (noise_.k2 != s.noise.k2) est_->set_pixel_noise(sigma_px_ * s.noise.factor());
+  noise_ = s.noise;
   calib_held_ = s.calib_held;
   calib_P_ = s.calib_P;
   verified_ = s.verified;
@@ -537,6 +542,9 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   if (converged_ && calib_held_) release_calibration();
   if (assoc) push_window(*assoc);
   if (assoc && converged_) push_scale(assoc->scale, t, count);
+  // Not in a bank's hypotheses: the wrong pose's larger innovations would
+  // widen its own R, and the bank tells them apart by those innovations.
+  if (assoc && converged_ && !hypothesis_) push_noise(*assoc, t, count);
   *flags |= kCorrected;
   if (count) {
     ++stats_.corrections;
@@ -562,6 +570,18 @@ void Tracker::push_window(const AssociationResult& a) {
                      if (q < 0.0) q = chi2_quantile(k, p);
                      return q;
                    });
+}
+
+void Tracker::push_noise(const AssociationResult& a, double t, bool count) {
+  // As the NIS window counts them: the pairs the batch test removed and the
+  // near misses too, or the gates would hide the excess.
+  const double k2 = noise_.k2;
+  noise_.push(a.nis + a.removed_d2 + a.near_d2, a.dof + 2 * (a.nis_removed + a.near_missed), t, opt_.noise_tau_s,
+              opt_.noise_tolerance);
+  if (noise_.k2 != k2) est_->set_pixel_noise(pixel_noise_used());
+  if (!count) return;
+  stats_.blob_noise_px = sigma_px_ * noise_.measured();
+  stats_.blob_noise_used_px = pixel_noise_used();
 }
 
 void Tracker::push_scale(const ScaleScore& sc, double t, bool count) {
@@ -631,7 +651,7 @@ std::uint32_t Tracker::process_camera(CamEvent& e, const Vec3& gyro) {
   const bool stale = t - last_corr_t_ > opt_.lost_after_s;
   if (stale || track_sigma() > opt_.max_track_sigma) lost_ = true;
   if (!lost_ && !diverged_) {
-    const AssociationResult a = assoc_.associate(*est_, rig_, e.b, sigma_px_);
+    const AssociationResult a = assoc_.associate(*est_, rig_, e.b, pixel_noise_used());
     // The frame's identification, a symmetric layout's candidate picked by
     // the predicted attitude (the gyro keeps it when the accelerometer
     // misleads the gravity hint): searched once, when a rule below needs it.
@@ -1072,7 +1092,7 @@ Identification Tracker::identify(const BlobSet& b, bool priors) const {
     for (std::size_t i = 0; i < rig_.markers.size(); ++i) rig_id_.markers[i] = rig_.markers[i] + off;
   }
   io.unit_facing = unit_facing_;
-  return identify_markers(rig_id_, b, sigma_px_, io);
+  return identify_markers(rig_id_, b, pixel_noise_used(), io);
 }
 
 bool Tracker::pose_sigma_ok(const Mat15& P, const CalibrationBlock* cal, const Quat& q) const {
@@ -1133,9 +1153,10 @@ void Tracker::count_id_failure(const BlobSet& b, const Identification& id) {
 void Tracker::maybe_warn(double t) {
   // Innovations steadily beyond the noise figures, or a σ above the OK
   // bounds: say once what it means.
-  if (!nis_window_.excess) inconsistent_since_ = t;
+  if (!nis_window_.excess && !noise_.excess) inconsistent_since_ = t;
   if (!warned_inconsistent_ && t - inconsistent_since_ >= kNoPoseWarnAfter && warning_.empty()) {
-    warned_inconsistent_ = warned_not_ok_ = true;  // the stretch without OK poses is said by this
+    // The stretch without OK poses, and blobs noisier than the tolerance, are said by this.
+    warned_inconsistent_ = warned_not_ok_ = warned_noise_ = true;
     char head[96];
     std::snprintf(head, sizeof head, "innovations inconsistent for %.0f s: ", t - inconsistent_since_);
     warning_ = head + inconsistency_advice();
@@ -1150,46 +1171,47 @@ void Tracker::maybe_warn(double t) {
     warned_scale_ = warned_not_ok_ = true;  // the stretch without OK poses is said by this
     warning_ = "the tool's scale contradicts the rig: " + scale_advice();
   }
-  // Poses, but none OK for a while, for whatever reasons: name them.
-  if (!warned_not_ok_ && stats_.poses > 0 && t - not_ok_since_ >= kNoPoseWarnAfter && warning_.empty()) {
+  // Blobs noisier than the rig says but within the tolerance: the poses are
+  // OK with the wider σ the measured noise gives, and the rig should say so.
+  if (!(noise_.factor() >= kNoisyFactor) || nis_window_.excess || noise_.excess)
+    noisy_since_ = std::numeric_limits<double>::quiet_NaN();
+  else if (!(noisy_since_ <= t)) noisy_since_ = t;
+  if (!warned_noise_ && !warned_inconsistent_ && t - noisy_since_ >= kNoPoseWarnAfter && warning_.empty()) {
+    warned_noise_ = true;
+    char msg[512];
+    std::snprintf(msg, sizeof msg,
+                  "the blobs are noisier than camera.pixel_noise = %.2f px: the innovations show %.2f px, and the "
+                  "filter runs with that (the tracker accepts up to %.2g × the rig's figure, --noise-tolerance). Set "
+                  "camera.pixel_noise to it in the rig file, or, if the blobs were as the rig says before, has a "
+                  "camera moved since its calibration?",
+                  sigma_px_, sigma_px_ * noise_.measured(), opt_.noise_tolerance);
+    warning_ = msg;
+  }
+  // Poses, but none OK for a while, or few over the last seconds, for
+  // whatever reasons: name them.
+  const bool none = stats_.poses > 0 && t - not_ok_since_ >= kNoPoseWarnAfter;
+  const bool few = std::isfinite(recent_t0_) && t - recent_t0_ >= 2.0 * kNoPoseWarnAfter &&
+                   recent_ok_ < kFewOkShare * recent_poses_;
+  if (!warned_not_ok_ && (none || few) && warning_.empty()) {
     warned_not_ok_ = true;
     std::string why;
-    std::uint32_t seen = 0;  // the reasons of a fifth of the poses or more
+    std::uint32_t seen = 0;  // the reasons of a fifth of the poses not OK or more
+    const double n = none ? static_cast<double>(not_ok_poses_) : recent_poses_ - recent_ok_;
     for (std::size_t k = 0; k < not_ok_counts_.size(); ++k) {
-      const std::uint64_t c = not_ok_counts_[k];
-      if (c == 0 || c * 5 < not_ok_poses_) continue;
+      const double c = none ? static_cast<double>(not_ok_counts_[k]) : recent_counts_[k];
+      if (!(c > 0.0) || c * 5.0 < n) continue;
       seen |= 1u << k;
       char b[64];
       std::snprintf(b, sizeof b, "%s%s %.0f %%", why.empty() ? "" : ", ", reasons_to_string(1u << k).c_str(),
-                    100.0 * static_cast<double>(c) / static_cast<double>(not_ok_poses_));
+                    100.0 * std::min(c / n, 1.0));
       why += b;
     }
-    // The advice of the likeliest root cause: re-initialising, coasting and
-    // losing the track follow from the others.
-    namespace sr = status_reason;
-    constexpr std::uint32_t held = sr::kDiverged | sr::kClockJump | sr::kDeviceReset | sr::kSaturated | sr::kShock;
-    std::string advice;
-    if (seen & sr::kMiscalibrated) {
-      advice = scale_advice();
-      warned_scale_ = true;
-    } else if (seen & sr::kInconsistent) {
-      advice = inconsistency_advice();
-      warned_inconsistent_ = true;
-    } else if (seen & sr::kAmbiguous) {
-      advice = "ambiguous labelings of a symmetric marker layout (see `oitrack rig check`).";
-    } else if (seen & held) {
-      advice = "the pose is held (" + reasons_to_string(seen & held) + ") until the markers are identified again.";
-    } else if (seen & sr::kLost) {
-      advice = "the track is lost and the blobs not identified: " + stats_.no_pose_cause(sigma_px_) + ".";
-    } else if (seen & (sr::kCoasting | sr::kCoastLimit)) {
-      advice = "no camera frame accepted (markers hidden, out of view, or their blobs rejected).";
-    } else {
-      advice = uncertainty_advice();
-      warned_uncertain_ = true;
-    }
     char head[96];
-    std::snprintf(head, sizeof head, "no OK pose for %.0f s (", t - not_ok_since_);
-    warning_ = head + why + "): " + advice;
+    if (none) std::snprintf(head, sizeof head, "no OK pose for %.0f s (", t - not_ok_since_);
+    else
+      std::snprintf(head, sizeof head, "few OK poses (%.0f %% over about the last %.0f s; of the others ",
+                    100.0 * recent_ok_ / recent_poses_, kNoPoseWarnAfter);
+    warning_ = head + why + "): " + not_ok_advice(seen);
   }
   if (warned_ || stats_.poses > 0 || !std::isfinite(first_camera_t_) || t - first_camera_t_ < kNoPoseWarnAfter) return;
   warned_ = true;
@@ -1198,16 +1220,42 @@ void Tracker::maybe_warn(double t) {
   warning_ = head + stats_.no_pose_cause(sigma_px_);
 }
 
+std::string Tracker::not_ok_advice(std::uint32_t seen) {
+  // The advice of the likeliest root cause: re-initialising, coasting and
+  // losing the track follow from the others.
+  namespace sr = status_reason;
+  constexpr std::uint32_t held = sr::kDiverged | sr::kClockJump | sr::kDeviceReset | sr::kSaturated | sr::kShock;
+  if (seen & sr::kMiscalibrated) {
+    warned_scale_ = true;
+    return scale_advice();
+  }
+  if (seen & sr::kInconsistent) {
+    warned_inconsistent_ = warned_noise_ = true;
+    return inconsistency_advice();
+  }
+  if (seen & sr::kAmbiguous) return "ambiguous labelings of a symmetric marker layout (see `oitrack rig check`).";
+  if (seen & held) return "the pose is held (" + reasons_to_string(seen & held) + ") until the markers are identified again.";
+  if (seen & sr::kLost) return "the track is lost and the blobs not identified: " + stats_.no_pose_cause(sigma_px_) + ".";
+  if (seen & (sr::kCoasting | sr::kCoastLimit))
+    return "no camera frame accepted (markers hidden, out of view, or their blobs rejected).";
+  warned_uncertain_ = true;
+  return uncertainty_advice();
+}
+
 std::string Tracker::inconsistency_advice() const {
   // The gates and the NIS removal drop the worst pairs, so the NIS understates the blobs' noise.
   const double mean = stats_.nis_dof > 0 ? stats_.mean_nis_per_dof() : 0.0;
   const double nis = std::max(nis_window_.nis_per_dof(), mean);
-  char msg[400];
+  char msg[600];
   std::snprintf(msg, sizeof msg,
                 "NIS per degree of freedom %.2f (about 1 when the noise figures hold); the poses are INVALID "
-                "(inconsistent). Are the blobs noisier than camera.pixel_noise = %.2f px (the accepted innovations "
-                "suggest %.2f px, and the gates drop the worst), or has a camera moved since its calibration?",
-                nis, sigma_px_, sigma_px_ * std::sqrt(std::max(nis, 1.0)));
+                "(inconsistent). Are the blobs noisier than camera.pixel_noise = %.2f px allows (the accepted "
+                "innovations suggest %.2f px, and the gates drop the worst; the tracker accepts up to %.2g × it, "
+                "--noise-tolerance), or has a camera moved since its calibration?",
+                nis, sigma_px_,
+                std::max(pixel_noise_used() * std::sqrt(std::max(nis, 1.0)),
+                         noise_.dof > 0.0 ? sigma_px_ * noise_.measured() : 0.0),
+                opt_.noise_tolerance);
   return msg;
 }
 
@@ -1301,7 +1349,7 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
   const bool sigma_only = fresh && !sigma_ok && verified_ >= kMinVerified && !(r & ~(sr::kInitialising | sr::kUncertain));
   if (!sigma_only) uncertain_since_ = std::numeric_limits<double>::quiet_NaN();
   else if (!(uncertain_since_ <= h.t)) uncertain_since_ = h.t;
-  if (nis_fail_run_ > 0 || nis_window_.excess) r |= sr::kInconsistent;
+  if (nis_fail_run_ > 0 || nis_window_.excess || noise_.excess) r |= sr::kInconsistent;
   if (scale_.excess) r |= sr::kMiscalibrated;
   if (ambiguous_) r |= sr::kAmbiguous;
   out->reasons = r;
@@ -1314,6 +1362,14 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
     ++not_ok_poses_;
     for (std::size_t k = 0; k < not_ok_counts_.size(); ++k) not_ok_counts_[k] += (r >> k) & 1u;
   }
+  // The same over the last few seconds, leaky: a few OK poses now and then
+  // must not hide that most are not.
+  const double w = std::isfinite(recent_t_) && h.t > recent_t_ ? std::exp(-(h.t - recent_t_) / kNoPoseWarnAfter) : 1.0;
+  if (!std::isfinite(recent_t_)) recent_t0_ = h.t;
+  recent_t_ = std::isfinite(recent_t_) ? std::max(recent_t_, h.t) : h.t;
+  recent_poses_ = w * recent_poses_ + 1.0;
+  recent_ok_ = w * recent_ok_ + (r == 0 ? 1.0 : 0.0);
+  for (std::size_t k = 0; k < recent_counts_.size(); ++k) recent_counts_[k] = w * recent_counts_[k] + ((r >> k) & 1u);
   if (r & ~sr::kCoasting) {
     out->status = PoseStatus::Invalid;
     ++stats_.status_invalid;
@@ -1331,6 +1387,7 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
 
 std::unique_ptr<Estimator> Tracker::new_estimator() {
   std::unique_ptr<Estimator> e = make_estimator(opt_.kind, rig_, cfg_);
+  e->set_pixel_noise(pixel_noise_used());
   calib_on_ = e->enable_calibration(calib_opt_);
   stats_.calib_time_offset = calib_on_ && calib_opt_.time_offset;
   stats_.calib_imu_position = calib_on_ && calib_opt_.imu_position;

@@ -55,6 +55,12 @@ std::string TrackerStats::summary() const {
     s += b;
     if (scale_mismatches) s += ", failed " + u(scale_mismatches) + " time(s)";
   }
+  if (std::isfinite(blob_noise_px)) {
+    char b[96];
+    std::snprintf(b, sizeof b, "; blob noise %.2f px by the innovations (the filter's %.2f px)", blob_noise_px,
+                  blob_noise_used_px);
+    s += b;
+  }
   if (poses == 0 && camera > 0) s += "; no pose: " + no_pose_cause(0.0);
   return s;
 }

@@ -10,6 +10,7 @@
 
 #include "oitrack/error.hpp"
 #include "oitrack/filter/estimator.hpp"
+#include "oitrack/filter/tracker_options.hpp"
 
 namespace oitrack::app {
 
@@ -36,6 +37,7 @@ struct Options {
   bool calib_time_offset = true;    // --no-calib-time-offset → TrackerOptions::calib_time_offset
   bool calib_imu_position = true;    // --no-calib-imu-position → TrackerOptions::calib_imu_position
   bool scale_test = true;            // --no-scale-test → TrackerOptions::scale_test_z = 0
+  double noise_tolerance = TrackerOptions{}.noise_tolerance;  // --noise-tolerance X
   bool pose_in_marker_frame = true;  // --pose-frame imu|markers → TrackerOptions::pose_in_marker_frame
   bool realtime = false;
   bool queue_handoff = false;  // --handoff queue
@@ -75,6 +77,10 @@ inline const char* usage_text() {
          "                        tool scaled against the rig (a camera moved since the stereo\n"
          "                        calibration, or the markers not where the rig says); the summary\n"
          "                        still gives the scale\n"
+         "  --noise-tolerance X   the blobs may be up to X times noisier than the rig's\n"
+         "                        camera.pixel_noise: the filter runs with the noise the\n"
+         "                        innovations show, up to that (default 1.5; 1: the rig's\n"
+         "                        figure as it is; 1 <= X <= 10)\n"
          "  --pose-frame F        markers (default): the pose of the body frame as the rig's\n"
          "                        markers define it; imu: of the IMU's own frame as the online\n"
          "                        calibration locates it (INVALID until the tool has turned)\n"
@@ -208,6 +214,12 @@ inline Options parse_options(int argc, const char* const* argv) {
     } else if (a == "--no-scale-test") {
       if (inline_value) throw UsageError("--no-scale-test takes no value");
       o.scale_test = false;
+    } else if (a == "--noise-tolerance") {
+      const std::string v = need("a factor");
+      double x = 0.0;
+      if (!parse_number(v, &x) || !(x >= 1.0) || x > 10.0)
+        throw UsageError("--noise-tolerance: '" + v + "' is not a number from 1 to 10");
+      o.noise_tolerance = x;
     } else if (a == "--pose-frame") {
       const std::string v = need("imu or markers");
       if (v != "imu" && v != "markers") throw UsageError("--pose-frame: '" + v + "' is not imu or markers");

@@ -133,6 +133,9 @@ class Estimator {
   /// Iterate the next corrections (Gauss–Newton: re-linearised at each
   /// iterate, with the prior) where the estimator can; off by default.
   virtual void set_iterated(bool /*on*/) {}
+  /// The blobs' noise ξy for the next corrections, px (R_d (41); the tracker
+  /// raises it to what the innovations show: blob_noise.hpp).
+  virtual void set_pixel_noise(double px) = 0;
   /// predict_observation with the augmented rows H = ∂ŷ/∂[δe, e_c] (2×19).
   /// False when the augmentation is off or the marker is behind the camera.
   virtual bool predict_observation_aug(int /*marker*/, int /*camera*/, Vec2* /*y*/, Mat2x19* /*H*/) const {

@@ -143,6 +143,10 @@ class MarkerFilter : public Estimator {
   };
   void set_iterations(const Iterations& it) { iter_ = it; }
   void set_iterated(bool on) override { iter_.max_iterations = on ? kIteratedPasses : 1; }
+  void set_pixel_noise(double px) override {
+    cfg_.pixel_noise = px;
+    r_pixel_ = px * px;
+  }
   static constexpr int kIteratedPasses = 5;
   const Iterations& iterations() const { return iter_; }
 

@@ -60,6 +60,7 @@ class OpticalOnly final : public Estimator {
 
   /// Triangulates every marker seen in ≥ 2 cameras and fits the pose to them.
   CorrectionResult correct(const MarkerObs* obs, int n) override;
+  void set_pixel_noise(double px) override { cfg_.pixel_noise = px; }
 
   const NavState& state() const override { return x_; }
   const Mat15& covariance() const override { return P_; }

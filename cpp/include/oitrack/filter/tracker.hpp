@@ -203,7 +203,7 @@ class Tracker {
   TrackStatus status() const {
     return TrackStatus{last_corr_t_, last_accept_t_, last_saturated_t_, last_shock_t_, nis_fail_run_, verified_,
                        hold_reason_, lost_,          diverged_,         converged_,    ambiguous_,    nis_window_,
-                       scale_,       calib_held_,    calib_P_};
+                       scale_,       noise_,         calib_held_,       calib_P_};
   }
   // held: the state stored with s (the held pose when s is a hold).
   void restore_status(const TrackStatus& s, const NavState& held);
@@ -329,6 +329,11 @@ class Tracker {
   bool scale_beyond(const ScaleMemory& m, double share) const;
   /// A tracking frame into the NIS window (nis_window_).
   void push_window(const AssociationResult& a);
+  /// A converged tracking frame into the blobs' noise (noise_); the filter
+  /// takes the factor it gives.
+  void push_noise(const AssociationResult& a, double t, bool count);
+  /// ξy as the filter runs with it: the rig's, times the measured factor.
+  double pixel_noise_used() const { return sigma_px_ * noise_.factor(); }
 
   /// The pose block of P within the bounds of a verified pose.
   bool pose_sigma_ok() const {
@@ -380,6 +385,9 @@ class Tracker {
   /// pose σ above the OK bounds, and of a tool scaled against the rig.
   std::string inconsistency_advice() const;
   std::string uncertainty_advice() const;
+  /// What to do about poses not OK for the reasons seen (status_reason bits);
+  /// marks the warning it stands for as given.
+  std::string not_ok_advice(std::uint32_t seen);
   std::string scale_advice() const;
 
   void fill_estimate(const Entry& h, Estimate* out);
@@ -413,13 +421,15 @@ class Tracker {
 
   static constexpr int kIdentRing = 64;
   static constexpr double kNoPoseWarnAfter = 5.0;  // s
+  static constexpr double kFewOkShare = 0.2;       // fewer OK poses than this share over the last seconds: said once
+  static constexpr double kNoisyFactor = 1.2;      // blobs this much noisier than the rig's ξy: said once
   static constexpr int kMinVerified = 5;           // corrections after a (re-)initialisation before OK
   static constexpr double kShockRing = 0.02;       // s an impact rings the accelerometer (shock in hindsight)
 
   Rig rig_;
   TrackerOptions opt_;
   FilterConfig cfg_;
-  double sigma_px_ = 0.5;
+  double sigma_px_ = 0.5;  // the rig's ξy (or TrackerOptions::pixel_noise)
   std::unique_ptr<Estimator> est_;
   OnlineCalibrationOptions calib_opt_;
   bool calib_on_ = false;
@@ -443,6 +453,7 @@ class Tracker {
   int nis_fail_run_ = 0;
   track::NisWindow nis_window_;  // the NIS test over the last frames
   MarkerScale scale_;            // the tool's scale test over the converged tracking frames
+  BlobNoise noise_;              // the blobs' noise those frames show (the filter's R_d)
   bool calib_held_ = false;      // hold_calibration
   MatC calib_P_ = MatC::Zero();  // P_cc when it was held
   // χ²(k) at window_nis_prob by k, filled as needed (< 0: not yet): the
@@ -453,10 +464,16 @@ class Tracker {
   double uncertain_since_ = std::numeric_limits<double>::quiet_NaN();  // poses uncertain since (maybe_warn)
   bool warned_uncertain_ = false;
   bool warned_scale_ = false;
+  double noisy_since_ = std::numeric_limits<double>::quiet_NaN();  // blobs noisier than the rig since (maybe_warn)
+  bool warned_noise_ = false;
   // The poses since the last OK one: since when, how many, and how many had each reason bit (maybe_warn).
   double not_ok_since_ = std::numeric_limits<double>::quiet_NaN();
   std::uint64_t not_ok_poses_ = 0;
   std::array<std::uint64_t, status_reason::kCount> not_ok_counts_{};
+  // The same, leaky over kNoPoseWarnAfter (maybe_warn: few OK poses), since recent_t0_.
+  double recent_t0_ = std::numeric_limits<double>::quiet_NaN(), recent_t_ = std::numeric_limits<double>::quiet_NaN();
+  double recent_poses_ = 0.0, recent_ok_ = 0.0;
+  std::array<double, status_reason::kCount> recent_counts_{};
   bool warned_not_ok_ = false;
   bool lost_ = false, diverged_ = false;
   NavState last_good_;

@@ -23,6 +23,13 @@ struct TrackerOptions {
   // distance) above ok_sigma_p. 0: off (the scale is still reported).
   double scale_test_z = 5.0;
   double scale_test_tau_s = 10.0;  // s: the test's long memory (frames weighed e^{−age/τ}); its short one τ/10
+  // The blobs may be noisier than the rig's camera.pixel_noise ξy by up to
+  // this factor: the tracker measures the factor from the innovations
+  // (blob_noise.hpp, a memory of noise_tau_s) and runs the filter with it, so
+  // the poses' σ say what the blobs allow. Beyond it the NIS test fails
+  // (INVALID, inconsistent). 1: the rig's figure as it is.
+  double noise_tolerance = 1.5;
+  double noise_tau_s = 10.0;  // s: the measured noise's memory (frames weighed e^{−age/τ})
   double coast_after_s = 0.1;     // no correction for this long → kCoasting
   double lost_after_s = 0.5;      // no correction for this long → identify again
   // After a plain loss of a converged track the gyro keeps the attitude: an

@@ -69,6 +69,10 @@ struct TrackerStats {
   // at the last tracking correction: λ̂ (a fraction), its σ, and the depth
   // error it means at the tool's distance then, m (NaN before the test ran).
   double tool_scale = std::nan(""), tool_scale_sigma = std::nan(""), tool_scale_depth = std::nan("");
+  // The blobs' noise the converged tracking frames show (blob_noise.hpp), px,
+  // and the figure the filter ran with last (the rig's ξy up to
+  // noise_tolerance × it); NaN before such a frame.
+  double blob_noise_px = std::nan(""), blob_noise_used_px = std::nan("");
   std::uint64_t scale_mismatches = 0;   // times the scale test started to fail
   double nis_sum = 0.0;                 // Σ batch NIS of the applied corrections
   std::uint64_t nis_dof = 0;            // Σ their degrees of freedom
