@@ -13,7 +13,17 @@ layout and the cameras: a false alarm); writes build/bench_trust_sweep.json
 (relative to the repository root, or --out). The question it answers: does
 the tracker ever write a wrong pose as OK?
 
-    python bench/bench_trust_sweep.py [--runs 60] [--start 0] [--jobs 2]
+With --broad DIR the units carry a real IMU instead: every run draws one of
+the BROAD trials in DIR (real IMU, optical truth; the IMU where the recording
+has it, mm to cm from the markers' origin, and its clock a few ms off), a
+layout (the module's 25 cm triangle instead of the default one; the others
+at their size or doubled, the virtual cameras standing 2–3.5 m away), the
+blob noise, reflections, the read-out delay, the camera phase and an
+occlusion; the truth is compared on the IMU's clock
+(oitrack.broad.optical_clock_offset). Its JSON goes to
+build/bench_trust_sweep_broad.json.
+
+    python bench/bench_trust_sweep.py [--runs 60] [--start 0] [--jobs 2] [--broad DIR]
 """
 from __future__ import annotations
 
@@ -24,6 +34,7 @@ import random
 import sys
 from collections import defaultdict
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from multiprocessing import Pool
 from pathlib import Path
 
@@ -78,7 +89,6 @@ def _layout(rng: random.Random) -> tuple[str, list[list[float]] | None]:
 def run_one(index: int) -> Run:
     from scipy.spatial.transform import Rotation
 
-    from oitrack import PoseStatus
     from oitrack.offline import replay
     from oitrack.sim import Occlusion, ScenarioConfig, default_rig, simulate
 
@@ -137,14 +147,22 @@ def run_one(index: int) -> Run:
     p_true, q_true = np.asarray(sc.p)[idx[have]], np.asarray(sc.q)[idx[have]]
     # The poses are of the markers' frame: its origin sits at the IMU's less the rig's marker error.
     origin = p_true - Rotation.from_quat(q_true).apply(off)
+    return _score(run, tr, have, origin, Rotation.from_quat(q_true))
+
+
+def _score(run: Run, tr, have: np.ndarray, origin: np.ndarray, rot) -> Run:
+    """The run's figures from its trajectory and the truth (the markers'
+    origin and the attitude) at the poses where `have`."""
+    from oitrack import PoseStatus
+    from scipy.spatial.transform import Rotation
+
     err = np.full(len(tr), np.nan)
     deg = np.full(len(tr), np.nan)
     err[have] = np.linalg.norm(tr.marker_origin()[have] - origin, axis=1)
-    dot = np.abs(np.sum(tr.q[have] * q_true, axis=1))
-    deg[have] = np.degrees(2.0 * np.arccos(np.clip(dot, 0.0, 1.0)))
+    deg[have] = np.degrees((Rotation.from_quat(tr.q[have]) * rot.inv()).magnitude())
     sigma = np.sqrt(np.maximum(tr.cov_diag[:, 0:3], 0.0).sum(axis=1))
     ok = (tr.status == int(PoseStatus.OK)) & have
-    late = tr.t - tr.t[0] > 3.0
+    late = (tr.t - tr.t[0] > 3.0) & have
     run.ok_share = float(np.mean(ok[late])) if late.any() else 0.0
     # Never silent: the longest stretch without an OK pose (a warning is due after 5 s).
     okt = np.concatenate([[tr.t[0]], tr.t[tr.status == int(PoseStatus.OK)], [tr.t[-1]]])
@@ -156,6 +174,51 @@ def run_one(index: int) -> Run:
         run.worst_ok_deg = float(np.nanmax(deg[ok]))
         run.wrong_ok = int(np.sum(deg[ok] > WRONG_DEG))
     return run
+
+
+def run_broad(index: int, trials: list[str]) -> Run:
+    """Unit `index` with a real IMU: a BROAD trial of `trials` (file paths)."""
+    from oitrack.broad import TRACKING_MARKERS, load_trial, optical_clock_offset, to_stream
+    from oitrack.offline import replay
+    from oitrack.sim import Occlusion
+    from scipy.spatial.transform import Rotation, Slerp
+
+    rng = random.Random(5000 + index)
+    path = rng.choice(trials)
+    layout, markers = _layout(rng)
+    size = rng.choice([1.0, 1.0, 2.0])
+    m = TRACKING_MARKERS if markers is None else size * np.asarray(markers)
+    px = rng.choice([0.3, 0.5, 0.5, 1.0, 1.5, 2.0])
+    spurious = rng.choice([0.0, 0.0, 0.5, 2.0])
+    readout = rng.uniform(0.0, 0.09)
+    trial = load_trial(path)
+    occ = []
+    if rng.random() < 0.5:
+        t0 = rng.uniform(20.0, 0.8 * (trial.t[-1] - trial.t[0]))
+        occ.append(Occlusion(t0=t0, t1=t0 + rng.uniform(0.1, 2.0), markers=0xFFFFFFFF, cameras=0xFFFFFFFF))
+    sc = to_stream(trial, markers=m, pixel_noise=px, spurious_rate=spurious, readout_delay=readout, occlusions=occ,
+                   seed=index + 1, camera_phase=rng.uniform(0.0, 0.04))
+    run = Run(index, Path(path).name[:2], layout if markers is not None else "tracking", px, spurious, readout, 0.0,
+              math.nan, len(occ), False)
+    tr = replay(sc.rig, sc.stream)
+    st = tr.stats["tracker"]
+    run.poses, run.divergences = len(tr), int(st["divergences"])
+    run.scale_failures = int(st["scale_mismatches"])
+    run.said = bool(tr.warnings)
+    run.warnings += tr.warnings
+    if len(tr) == 0:
+        return run
+    # The truth on the IMU's clock, where it is (the optical lost the markers now and then).
+    dt = optical_clock_offset(trial)
+    fin = np.isfinite(sc.p).all(axis=1) & np.isfinite(sc.q).all(axis=1)
+    t_true, p_true = np.asarray(sc.t)[fin], np.asarray(sc.p)[fin]
+    t = tr.t + dt
+    j = np.clip(np.searchsorted(t_true, t), 1, len(t_true) - 1)
+    have = (t > t_true[0]) & (t < t_true[-1]) & (t_true[j] - t_true[j - 1] < 0.01)
+    tc = np.clip(t, t_true[0], t_true[-1])
+    origin = np.stack([np.interp(tc, t_true, p_true[:, k]) for k in range(3)], axis=1)[have]
+    rot = Slerp(t_true, Rotation.from_quat(np.asarray(sc.q)[fin]))(tc[have])
+    return _score(run, tr, have, origin, rot)
 
 
 def summarise(runs: list[Run]) -> list[dict]:
@@ -187,15 +250,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=60, help="number of random units (default 60)")
     ap.add_argument("--start", type=int, default=0, help="index of the first (default 0)")
     ap.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
-    ap.add_argument("--out", default=str(REPO / "build" / "bench_trust_sweep.json"), help="JSON output")
+    ap.add_argument("--broad", metavar="DIR", help="units with a real IMU: the BROAD trials (*.hdf5) in DIR")
+    ap.add_argument("--out", help="JSON output (default build/bench_trust_sweep.json, or …_broad.json)")
     args = ap.parse_args(argv)
     if args.runs < 1 or args.jobs < 1:
         ap.error("--runs and --jobs must be at least 1")
+    work = run_one
+    if args.broad:
+        trials = sorted(str(p) for p in Path(args.broad).glob("*.hdf5"))
+        if not trials:
+            ap.error(f"--broad: no BROAD trial (*.hdf5) in {args.broad}")
+        work = partial(run_broad, trials=trials)
+    out = Path(args.out or REPO / "build" / ("bench_trust_sweep_broad.json" if args.broad else "bench_trust_sweep.json"))
 
     indices = range(args.start, args.start + args.runs)
     runs: list[Run] = []
     with Pool(args.jobs) as pool:
-        for r in pool.imap(run_one, indices):
+        for r in pool.imap(work, indices):
             runs.append(r)
             worst = "no OK pose" if r.worst_ok_mm is None else f"worst OK {r.worst_ok_mm:5.2f} mm ({r.worst_ok_sigmas:.1f} σ)"
             print(f"{r.index:4d} {r.kind:8s} {r.layout:11s} {r.pixel_noise:3.1f} px: {r.poses:5d} poses, "
@@ -210,7 +281,6 @@ def main(argv: list[str] | None = None) -> int:
     for r in runs:
         if r.poses == 0 and r.warnings:
             print(f"run {r.index} ({r.layout}, {r.kind}): {r.warnings[0]}")
-    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"benchmark": "trust sweep", "wrong_deg": WRONG_DEG, "summary": rows,
                                "runs": [asdict(r) for r in runs]}, indent=2) + "\n")

@@ -151,6 +151,31 @@ class BroadTrial:
         )
 
 
+def optical_clock_offset(trial: BroadTrial, max_lag: int = 5) -> float:
+    """The optical truth's clock minus the IMU's, s, from the data alone: the
+    lag (up to ``max_lag`` samples either way) that best aligns the gyro's
+    rate with the rate of the optical attitude (cross-correlation of |ω|,
+    refined by a parabola). The optical pose at t + offset matches the IMU
+    at t; in fast rotation a few ms of it are degrees of attitude."""
+    from scipy.spatial.transform import Rotation
+
+    q = trial.opt_quat
+    ok = np.isfinite(q).all(axis=1)
+    R = Rotation.from_quat(np.where(ok[:, None], q, [0.0, 0.0, 0.0, 1.0]))
+    w_opt = np.linalg.norm((R[:-1].inv() * R[1:]).as_rotvec(), axis=1) * trial.rate
+    w_imu = np.linalg.norm(0.5 * (trial.gyr[:-1] + trial.gyr[1:]), axis=1)
+    good = ok[:-1] & ok[1:]
+    if not good.any():
+        raise ValueError(f"{trial.name}: no two consecutive optical samples to align the clocks with")
+    a, b = np.where(good, w_opt - w_opt[good].mean(), 0.0), np.where(good, w_imu - w_imu[good].mean(), 0.0)
+    lags = np.arange(-max_lag, max_lag + 1)
+    c = np.array([np.dot(a[max(k, 0):len(a) + min(k, 0)], b[max(-k, 0):len(b) - max(k, 0)]) for k in lags])
+    m = int(np.argmax(c))
+    den = c[m - 1] - 2.0 * c[m] + c[m + 1] if 0 < m < len(c) - 1 else 0.0
+    frac = 0.5 * (c[m - 1] - c[m + 1]) / den if den < 0.0 else 0.0
+    return float((lags[m] + frac) / trial.rate)
+
+
 def load_trial(path: str | Path) -> BroadTrial:
     """Read a BROAD HDF5 file (needs h5py)."""
     from oitrack._extras import require

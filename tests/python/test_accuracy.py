@@ -251,26 +251,6 @@ def test_broad_fast_translation(broad_dir: Any) -> None:
     assert eq <= 1.0
 
 
-def _optical_clock_offset(trial: Any) -> float:
-    """The optical truth's clock minus the IMU's, s, found independently of
-    the tracker: the lag that best aligns the gyro's rate with the rate of
-    the optical attitude (cross-correlation of |ω|, parabola-refined)."""
-    from scipy.spatial.transform import Rotation
-
-    q = trial.opt_quat
-    ok = np.isfinite(q).all(axis=1)
-    R = Rotation.from_quat(np.where(ok[:, None], q, [0.0, 0.0, 0.0, 1.0]))
-    w_opt = np.linalg.norm((R[:-1].inv() * R[1:]).as_rotvec(), axis=1) * trial.rate
-    w_imu = np.linalg.norm(0.5 * (trial.gyr[:-1] + trial.gyr[1:]), axis=1)
-    good = ok[:-1] & ok[1:]
-    a, b = np.where(good, w_opt - w_opt[good].mean(), 0.0), np.where(good, w_imu - w_imu[good].mean(), 0.0)
-    lags = np.arange(-5, 6)
-    c = np.array([np.dot(a[max(k, 0):len(a) + min(k, 0)], b[max(-k, 0):len(b) - max(k, 0)]) for k in lags])
-    m = int(np.argmax(c))
-    frac = 0.5 * (c[m - 1] - c[m + 1]) / (c[m - 1] - 2.0 * c[m] + c[m + 1]) if 0 < m < len(c) - 1 else 0.0
-    return float((lags[m] + frac) / trial.rate)  # the optical at t + offset matches the IMU at t
-
-
 # One sensor unit as built, for every trial: the broad module's rig (the myon
 # IMU's rest-phase noise figures, the rig's default sensitivity errors, the
 # scalene marker set fixed to the optical body frame) and the tracker's
@@ -292,7 +272,7 @@ def test_broad_as_built(broad_dir: Any, name: str) -> None:
     optical clock's offset, measured from the data alone."""
     from scipy.spatial.transform import Rotation, Slerp
 
-    from oitrack.broad import TRACKING_MARKERS, load_trial, to_stream
+    from oitrack.broad import TRACKING_MARKERS, load_trial, optical_clock_offset, to_stream
 
     trial = load_trial(broad_dir / f"{name}.hdf5")
     sc = to_stream(trial, markers=TRACKING_MARKERS)
@@ -303,7 +283,7 @@ def test_broad_as_built(broad_dir: Any, name: str) -> None:
     i, j = _matched(ri, sc, SETTLE)
     err = np.linalg.norm(ri.p[i] - sc.p[j], axis=1)
     ep, op_p = float(np.sqrt(np.mean(err ** 2))), position_rmse(op, sc)
-    dt = _optical_clock_offset(trial)
+    dt = optical_clock_offset(trial)
     fin = np.isfinite(sc.q).all(axis=1)
     truth_q = Slerp(sc.t[fin], Rotation.from_quat(sc.q[fin]))(np.clip(ri.t[i] + dt, sc.t[fin][0], sc.t[fin][-1]))
     eq_all = (Rotation.from_quat(ri.q[i]) * truth_q.inv()).magnitude()

@@ -57,6 +57,23 @@ def test_load_trial(fast_trial) -> None:
     assert 0.5e-4 < noise["gyro_noise"] < 3e-4 and 1e-3 < noise["accel_noise"] < 6e-3
 
 
+def test_the_optical_clock_offset_is_found_from_the_data(fast_trial) -> None:
+    # The BROAD README: the optical clock is about one sample off the IMU's.
+    # Delaying the optical poses by two more samples moves it by 2 / rate.
+    import dataclasses
+
+    from oitrack import broad
+
+    dt = broad.optical_clock_offset(fast_trial)
+    assert abs(dt) < 2.0 / fast_trial.rate
+    nan = np.full((2, 4), np.nan)
+    late = dataclasses.replace(fast_trial, opt_quat=np.concatenate([nan, fast_trial.opt_quat[:-2]]))
+    assert broad.optical_clock_offset(late) - dt == pytest.approx(2.0 / fast_trial.rate, abs=0.2 / fast_trial.rate)
+    empty = dataclasses.replace(fast_trial, opt_quat=np.full_like(fast_trial.opt_quat, np.nan))
+    with pytest.raises(ValueError, match="no two consecutive optical samples"):
+        broad.optical_clock_offset(empty)
+
+
 def test_imu_agrees_with_the_optical_truth(fast_scenario, fast_trial) -> None:
     """R·acc + g against the second derivative of position, per axis, both
     smoothed over ~70 ms (the README's check), on the decoded stream."""

@@ -61,3 +61,18 @@ def test_a_slice_of_random_units_has_no_wrong_ok_pose(sweep: ModuleType) -> None
     assert not [r.index for r in runs if r.scale_failures > 0]
     long_not_ok = [r for r in runs if r.poses > 0 and r.longest_not_ok_s >= 6.0]
     assert long_not_ok and all(r.said for r in long_not_ok), [(r.index, r.longest_not_ok_s) for r in long_not_ok]
+
+
+def test_units_with_a_real_imu_have_no_wrong_ok_pose(sweep: ModuleType, broad_dir: Path) -> None:
+    # The sweep's --broad units: BROAD's real IMU as built, random layouts,
+    # blob noise, reflections, read-out and occlusions; truth on the IMU's clock.
+    trials = sorted(str(p) for p in broad_dir.glob("*.hdf5"))
+    assert trials
+    runs = [sweep.run_broad(i, trials) for i in range(8)]
+    assert len({r.kind for r in runs}) >= 3  # several trials drawn
+    assert not [(r.index, r.kind, r.layout, r.wrong_ok) for r in runs if r.wrong_ok > 0]
+    assert all(r.poses > 0 for r in runs)
+    assert all(r.said for r in runs if r.longest_not_ok_s >= 6.0)
+    # Where the blobs are as precise as the rig says (0.3–0.5 px), most poses are OK.
+    sharp = [r for r in runs if r.pixel_noise <= 0.5]
+    assert sharp and all(r.ok_share > 0.8 for r in sharp), [(r.index, r.ok_share) for r in sharp]
