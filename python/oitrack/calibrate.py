@@ -572,6 +572,9 @@ def run_gravity(args: argparse.Namespace) -> int:
 # The online calibration is written back only when it is this well determined.
 _ONLINE_MAX_SIGMA_TIME = 0.5e-3  # s
 _ONLINE_MAX_SIGMA_POSITION = 2.0e-3  # m, per axis
+# camera.pixel_noise is raised to the blobs' measured noise when that is this much above it
+# (the measurement's own spread over the tracker's 10 s memory is a few per cent).
+_ONLINE_PIXEL_NOISE_MARGIN = 1.05
 
 
 def run_online(args: argparse.Namespace) -> int:
@@ -579,14 +582,14 @@ def run_online(args: argparse.Namespace) -> int:
 
     text, rig = _read_rig(args.rig)
     data = _read_recording(args.recording)
-    want_t, want_b = not args.no_time_offset, not args.no_imu_position
-    if not (want_t or want_b):
-        raise ValueError("nothing to calibrate: --no-time-offset and --no-imu-position together")
+    want_t, want_b, want_px = not args.no_time_offset, not args.no_imu_position, not args.no_pixel_noise
+    if not (want_t or want_b or want_px):
+        raise ValueError("nothing to calibrate: --no-time-offset, --no-imu-position and --no-pixel-noise together")
     traj = replay(text, data, "riekf", calib_time_offset=want_t, calib_imu_position=want_b)
-    if len(traj) == 0 or traj.calibration.shape[0] == 0:
+    if len(traj) == 0 or ((want_t or want_b) and traj.calibration.shape[0] == 0):
         raise ValueError(f"{args.recording}: the tracker wrote no pose, so there is nothing to calibrate from "
                          f"({traj.stats['tracker']['summary'].split('; ')[-1]})")
-    c, sd = traj.calibration[-1], traj.calibration_sigma[-1]
+    c, sd = (traj.calibration[-1], traj.calibration_sigma[-1]) if want_t or want_b else (np.zeros(4), np.zeros(4))
     problems = []
     if want_t and sd[0] > _ONLINE_MAX_SIGMA_TIME:
         problems.append(f"the time offset is still uncertain (σ {sd[0] * 1e3:.2f} ms > "
@@ -604,6 +607,15 @@ def run_online(args: argparse.Namespace) -> int:
         rig["camera"] = camera
         figures.update({"time_offset_change": _round(float(c[0]), 7), "time_offset_sigma": _round(float(sd[0]), 7),
                         "nominal_time_offset": old_offset})
+    # The blobs' noise the tracking innovations showed (filter/blob_noise.hpp): only ever raised,
+    # since the rig's figure is the floor the tracker keeps.
+    old_px = float(camera.get("pixel_noise", 0.0))
+    blob_px = float(traj.stats["tracker"]["blob_noise_px"])
+    raise_px = want_px and math.isfinite(blob_px) and blob_px > _ONLINE_PIXEL_NOISE_MARGIN * old_px
+    if raise_px:
+        camera["pixel_noise"] = round(blob_px, 3)
+        rig["camera"] = camera
+        figures.update({"pixel_noise_measured": _round(blob_px, 4), "nominal_pixel_noise": old_px})
     old_markers = rig["markers"]
     if want_b:
         rig["markers"] = [_round([float(x) + float(d) for x, d in zip(m, c[1:])], 7) for m in old_markers]
@@ -618,6 +630,10 @@ def run_online(args: argparse.Namespace) -> int:
     if want_b:
         print(f"markers moved by [{', '.join(f'{x * 1e3:+.2f}' for x in c[1:])}] mm in the IMU frame "
               f"(σ [{', '.join(f'{x * 1e3:.2f}' for x in sd[1:])}] mm)")
+    if raise_px:
+        print(f"camera pixel noise: {camera['pixel_noise']:.3f} px, as the blobs showed it (was {old_px:.3f} px)")
+    elif want_px and math.isfinite(blob_px):
+        print(f"camera pixel noise: kept at {old_px:.3f} px (the blobs showed {blob_px:.3f} px)")
     print(f"wrote {out}")
     return 0
 
@@ -770,15 +786,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "e.g. --accel-bias -0.0086,0.012,0")
     p.set_defaults(_calibrate=run_gravity)
 
-    p = sub.add_parser("online", help="the camera time offset and the IMU position, from a recording in motion",
+    p = sub.add_parser("online", help="the camera time offset, the IMU position and the blobs' noise, from a "
+                                      "recording in motion",
                        description="Replay a recording with the tracker's online calibration (the RIEKF with its "
                                    "state augmented by the camera time offset and the IMU's position relative to "
                                    "the markers) and write the converged values back: camera.time_offset and the "
-                                   "markers. Refuses a result that is not well determined (move the tool for the "
-                                   "time offset, turn it about several axes for the IMU position).")
+                                   "markers; and camera.pixel_noise, raised to the blobs' noise the innovations "
+                                   "showed when that is more than 5 %% above it. Refuses a result that is not well "
+                                   "determined (move the tool for the time offset, turn it about several axes for "
+                                   "the IMU position).")
     recording_options(p)
     p.add_argument("--no-time-offset", action="store_true", help="leave camera.time_offset alone")
     p.add_argument("--no-imu-position", action="store_true", help="leave the markers alone")
+    p.add_argument("--no-pixel-noise", action="store_true", help="leave camera.pixel_noise alone")
     p.set_defaults(_calibrate=run_online)
 
 

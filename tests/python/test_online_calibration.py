@@ -114,6 +114,34 @@ def test_calibrate_online_writes_the_rig_back(imperfect_unit: dict, capsys: pyte
     assert e_cal < 2e-3 and e_nom > 10e-3
 
 
+def test_calibrate_online_raises_a_pixel_noise_the_blobs_exceed(tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    # Blobs of 0.7 px, the rig saying 0.5: the rig written back says what the
+    # blobs showed; as the rig says (0.5 px blobs), it is kept; the flag leaves it.
+    for blobs, expect in ((0.5, 0.5), (0.7, 0.7)):
+        sc = simulate(ScenarioConfig(kind="handheld", duration=20.0, seed=3, pixel_noise=blobs))
+        rig = dict(sc.rig, camera=dict(sc.rig["camera"], pixel_noise=0.5))
+        (tmp_path / "rig.json").write_text(json.dumps(rig))
+        (tmp_path / "rec.bin").write_bytes(sc.stream)
+        out = tmp_path / f"out{blobs}.json"
+        rc = main(["calibrate", "online", "--rig", str(tmp_path / "rig.json"), "--recording",
+                   str(tmp_path / "rec.bin"), "--out", str(out), "--no-time-offset", "--no-imu-position"])
+        text = capsys.readouterr().out
+        assert rc == 0, text
+        written = json.loads(out.read_text())
+        assert written["camera"]["pixel_noise"] == pytest.approx(expect, abs=0.04), text
+        assert ("as the blobs showed it" in text) == (blobs > 0.5), text
+        if blobs > 0.5:
+            assert written["calibration"]["online"]["nominal_pixel_noise"] == 0.5
+            # Tracked with the written figure, the blobs' noise needs no widening.
+            again = replay(written, sc.stream)
+            assert again.stats["tracker"]["blob_noise_used_px"] == written["camera"]["pixel_noise"]
+    rc = main(["calibrate", "online", "--rig", str(tmp_path / "rig.json"), "--recording", str(tmp_path / "rec.bin"),
+               "--out", str(tmp_path / "kept.json"), "--no-imu-position", "--no-pixel-noise"])
+    assert rc == 0, capsys.readouterr().err  # the 0.7 px recording, the time offset alone
+    assert json.loads((tmp_path / "kept.json").read_text())["camera"]["pixel_noise"] == 0.5
+
+
 def test_calibrate_online_refuses_what_the_recording_cannot_tell(tmp_path: Path,
                                                                  capsys: pytest.CaptureFixture[str]) -> None:
     # At rest nothing is observable: nothing is written, and the message says what to record.
