@@ -23,7 +23,11 @@ occlusion; the truth is compared on the IMU's clock
 (oitrack.broad.optical_clock_offset). Its JSON goes to
 build/bench_trust_sweep_broad.json.
 
-    python bench/bench_trust_sweep.py [--runs 60] [--start 0] [--jobs 2] [--broad DIR]
+With --rig-noise LO,HI the rig's camera.pixel_noise is off: the blobs' noise
+divided by a factor drawn per run from [LO, HI] (a guess too low above 1),
+the rest of the unit as without it.
+
+    python bench/bench_trust_sweep.py [--runs 60] [--start 0] [--jobs 2] [--broad DIR] [--rig-noise LO,HI]
 """
 from __future__ import annotations
 
@@ -66,6 +70,7 @@ class Run:
     warnings: list[str] = field(default_factory=list)
     scale_failures: int = 0         # times the tool's scale test failed (the rig is exact: false alarms)
     longest_not_ok_s: float = 0.0   # the longest stretch of poses none of them OK
+    rig_noise_factor: float = 1.0   # the blobs' noise over the rig's camera.pixel_noise (--rig-noise)
     said: bool = False              # the tracker warned (Trajectory.warnings)
 
 
@@ -86,7 +91,7 @@ def _layout(rng: random.Random) -> tuple[str, list[list[float]] | None]:
     return kind, [[-r, 0.0, 0.0], [r, 0.0, 0.0], [w2, h, 0.0], [-w2, h, 0.0]]
 
 
-def run_one(index: int) -> Run:
+def run_one(index: int, rig_noise: tuple[float, float] | None = None) -> Run:
     from scipy.spatial.transform import Rotation
 
     from oitrack.offline import replay
@@ -122,7 +127,11 @@ def run_one(index: int) -> Run:
               float(np.linalg.norm(off)), len(occ), reset)
 
     sc = simulate(cfg)
-    tr = replay(sc.rig, sc.stream)
+    rig = sc.rig
+    if rig_noise is not None:  # its own draw: the unit is the same as without it
+        run.rig_noise_factor = random.Random(777 + index).uniform(*rig_noise)
+        rig = dict(rig, camera=dict(rig["camera"], pixel_noise=rig["camera"]["pixel_noise"] / run.rig_noise_factor))
+    tr = replay(rig, sc.stream)
     st = tr.stats["tracker"]
     run.poses, run.divergences = len(tr), int(st["divergences"])
     run.scale_failures = int(st["scale_mismatches"])
@@ -251,11 +260,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--start", type=int, default=0, help="index of the first (default 0)")
     ap.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
     ap.add_argument("--broad", metavar="DIR", help="units with a real IMU: the BROAD trials (*.hdf5) in DIR")
+    ap.add_argument("--rig-noise", metavar="LO,HI",
+                    help="the rig's pixel_noise off: the blobs' divided by a factor drawn from [LO, HI] per run")
     ap.add_argument("--out", help="JSON output (default build/bench_trust_sweep.json, or …_broad.json)")
     args = ap.parse_args(argv)
     if args.runs < 1 or args.jobs < 1:
         ap.error("--runs and --jobs must be at least 1")
     work = run_one
+    if args.rig_noise:
+        try:
+            lo, hi = (float(x) for x in args.rig_noise.split(","))
+        except ValueError:
+            ap.error(f"--rig-noise: '{args.rig_noise}' is not LO,HI")
+        if not 0.0 < lo <= hi:
+            ap.error(f"--rig-noise: '{args.rig_noise}' needs 0 < LO <= HI")
+        if args.broad:
+            ap.error("--rig-noise is for the synthetic units, not with --broad")
+        work = partial(run_one, rig_noise=(lo, hi))
     if args.broad:
         trials = sorted(str(p) for p in Path(args.broad).glob("*.hdf5"))
         if not trials:

@@ -168,7 +168,7 @@ def optical_clock_offset(trial: BroadTrial, max_lag: int = 5) -> float:
     if not good.any():
         raise ValueError(f"{trial.name}: no two consecutive optical samples to align the clocks with")
     a, b = np.where(good, w_opt - w_opt[good].mean(), 0.0), np.where(good, w_imu - w_imu[good].mean(), 0.0)
-    lags = np.arange(-max_lag, max_lag + 1)
+    lags = list(range(-max_lag, max_lag + 1))
     c = np.array([np.dot(a[max(k, 0):len(a) + min(k, 0)], b[max(-k, 0):len(b) - max(k, 0)]) for k in lags])
     m = int(np.argmax(c))
     den = c[m - 1] - 2.0 * c[m] + c[m + 1] if 0 < m < len(c) - 1 else 0.0

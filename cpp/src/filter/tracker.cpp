@@ -579,6 +579,21 @@ void Tracker::push_noise(const AssociationResult& a, double t, bool count) {
   noise_.push(a.nis + a.removed_d2 + a.near_d2, a.dof + 2 * (a.nis_removed + a.near_missed), t, opt_.noise_tau_s,
               opt_.noise_tolerance);
   if (noise_.k2 != k2) est_->set_pixel_noise(pixel_noise_used());
+  if (noise_.k2 > k2) {
+    // The blobs were noisier than the filter took them for: the share of P
+    // their corrections built is too small by the same ratio, and a state
+    // pulled off by them would keep a σ it does not have. P (with the
+    // calibration's rows) grows by that ratio, which keeps it positive and
+    // errs on the safe side where the IMU's share dominates.
+    const double r = noise_.k2 / k2;
+    est_->restore(est_->state(), r * est_->covariance(), est_->time());
+    if (calib_on_) {
+      CalibrationBlock cal = *est_->calibration();
+      cal.Pxc *= r;
+      cal.Pcc *= r;
+      est_->set_calibration(cal);
+    }
+  }
   if (!count) return;
   stats_.blob_noise_px = sigma_px_ * noise_.measured();
   stats_.blob_noise_used_px = pixel_noise_used();
