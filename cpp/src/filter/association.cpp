@@ -2,7 +2,6 @@
 #include "oitrack/filter/association.hpp"
 
 #include "oitrack/filter/batch_nis.hpp"
-#include "oitrack/model/projection.hpp"
 
 namespace oitrack {
 
@@ -275,22 +274,15 @@ AssociationResult Associator::associate(const Estimator& est, const Rig& rig, co
 ScaleScore Associator::scale_score_of(const AssociationResult& res, const Estimator& est, const Rig& rig,
                                       double s2) const {
   // h = ∂ŷ/∂λ: the image motion of the markers scaled about their centroid,
-  // J R (B_i − B̄), J = ∂ŷ/∂m at the predicted marker.
-  const NavState& x = est.state();
-  const Mat3 R = x.q.toRotationMatrix();
+  // J R (B_i − B̄), J = ∂ŷ/∂m at the predicted marker: the prediction's own
+  // position columns (∂m̂/∂e_p = I in every estimator's error definition).
+  const Mat3 R = est.state().q.toRotationMatrix();
   const CalibrationBlock* cal = est.calibration();
-  const Vec3 off = cal ? cal->marker_offset() : Vec3::Zero();
   const Vec3 centroid = rig.marker_centroid();
   Vec2 h[kMaxAssociated];
   for (int k = 0; k < res.n; ++k) {
-    const MarkerObs& o = res.obs[static_cast<std::size_t>(k)];
-    const Vec3& B = rig.markers[static_cast<std::size_t>(o.marker)];
-    Vec2 y;
-    Mat23 J;
-    if (!project_point(rig.cameras[static_cast<std::size_t>(o.camera)],
-                       rig.extrinsics[static_cast<std::size_t>(o.camera)], x.p + R * (B + off), &y, &J))
-      return {};
-    h[k] = J * (R * (B - centroid));
+    const Vec3& B = rig.markers[static_cast<std::size_t>(res.obs[static_cast<std::size_t>(k)].marker)];
+    h[k] = pred_[obs_pred_[k]].H.middleCols<3>(kP) * (R * (B - centroid));
   }
   auto nu = [&](int k) { return Vec2(res.obs[static_cast<std::size_t>(k)].px - pred_[obs_pred_[k]].y); };
   // Rows on the position and attitude (and calibration) columns alone, as

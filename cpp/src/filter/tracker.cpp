@@ -407,8 +407,9 @@ void Tracker::restore_status(const TrackStatus& s, const NavState& held) {
   nis_fail_run_ = s.nis_fail_run;
   nis_window_ = s.nis_window;
   scale_ = s.scale;
-  if (noise_.k2 != s.noise.k2) est_->set_pixel_noise(sigma_px_ * s.noise.factor());
+  const bool noise_changed = noise_.k2 != s.noise.k2;
   noise_ = s.noise;
+  if (noise_changed) est_->set_pixel_noise(pixel_noise_used());
   calib_held_ = s.calib_held;
   calib_P_ = s.calib_P;
   verified_ = s.verified;
