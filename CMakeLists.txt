@@ -53,6 +53,7 @@ set(OITRACK_CORE_SOURCES_A
   cpp/src/sim/sampled_trajectory.cpp)
 set(OITRACK_CORE_SOURCES_B
   cpp/src/optical/identification.cpp
+  cpp/src/optical/pose_profile.cpp
   cpp/src/filter/tracker.cpp
   cpp/src/filter/hypothesis_bank.cpp
   cpp/src/filter/association.cpp

@@ -22,6 +22,7 @@
 #include "oitrack/io/frame_measurements.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/optical/identification.hpp"
+#include "oitrack/optical/pose_profile.hpp"
 #include "oitrack/optical/tool_design.hpp"
 #include "oitrack/sim/scenario.hpp"
 
@@ -304,6 +305,75 @@ TEST(Identification, CovarianceIsConsistent) {
   }
   // E[NEES] = 6; quantisation adds a little to the 0.5 px noise.
   EXPECT_NEAR(nees / n, 6.0, 1.0);
+}
+
+TEST(Identification, ASmallFlatLayoutsTiltCovarianceIsItsProfiles) {
+  // Four markers within 11 × 6 cm and 2 cm deep, 2 px blobs at 0.8–1.5 m (the
+  // trust sweep's units whose tracks started tens of degrees off with a σ of
+  // 2°): refine_pose's σ²(JᵀJ)⁻¹ puts the true tilt far out in its tail (3.7 %
+  // of the poses beyond its 99.9 % ellipsoid); the profile-widened covariance
+  // the identification reports brings a third of them in. The rest, 20–50°
+  // off, are in the other basin of the cost (the mirrored tilt), which no
+  // local covariance reaches.
+  const Rig rig = with_gravity(toed_in_rig(10.0, {Vec3(-0.058, 0.040, -0.015), Vec3(0.043, -0.012, -0.007),
+                                                  Vec3(-0.057, 0.009, -0.021), Vec3(0.023, 0.047, -0.002)}));
+  SceneOptions so;
+  so.noise = 2.0;
+  so.z_min = 0.8;
+  so.z_max = 1.5;
+  std::mt19937 rng(41);
+  const double gate = 16.27;  // χ²₃(0.999)
+  int n = 0, beyond_linear = 0, beyond_profile = 0, widened = 0;
+  while (n < 300) {
+    Scene s;
+    if (!make_scene(rig, rng, so, &s)) continue;
+    IdentifyOptions opt;
+    opt.accel_B = accel_at_rest(s.q);
+    const Identification id = identify_markers(rig, s.blobs, so.noise, opt);
+    if (!id.ok || wrong_labels(s, id) > 0) continue;
+    ++n;
+    const PoseRefinement lin = refine_pose(rig, id.obs.data(), id.n_obs, so.noise, id.q, id.p);
+    ASSERT_TRUE(lin.ok);
+    const Vec3 e = quat_to_rotvec(s.q * id.q.conjugate());
+    const Mat3 Ql = lin.cov.bottomRightCorner<3, 3>(), Qw = id.cov.bottomRightCorner<3, 3>();
+    beyond_linear += e.dot(Ql.ldlt().solve(e)) > gate;
+    beyond_profile += e.dot(Qw.ldlt().solve(e)) > gate;
+    widened += Qw.trace() > 1.2 * Ql.trace();
+    // Never narrower, and the position's share of the tilt moves with it: the
+    // position marginal only grows.
+    // (id.cov is at the identification's own refinement, within 1e-3 of lin's.)
+    const double pl = lin.cov.topLeftCorner<3, 3>().trace(), pw = id.cov.topLeftCorner<3, 3>().trace();
+    EXPECT_GE(Qw.trace(), Ql.trace() * (1.0 - 1e-3));
+    EXPECT_GE(pw, pl * (1.0 - 1e-3));
+  }
+  EXPECT_GT(widened, n / 3);
+  EXPECT_GT(beyond_linear, 8) << "the scenes do not show the linearisation's tail";
+  EXPECT_LE(beyond_profile, 0.7 * beyond_linear) << beyond_linear << " beyond the linearised σ";
+}
+
+TEST(Identification, AWellSeenPosesCovarianceIsBarelyWidened) {
+  // Where the cost is nearly quadratic over the pose's uncertainty (the
+  // example triangle at 0.6–1.8 m, 0.5 px), the profile changes the attitude
+  // variance by the few per cent the projection's curvature gives at 3σ.
+  const Rig rig = with_gravity(toed_in_rig());
+  SceneOptions so;
+  std::mt19937 rng(42);
+  std::vector<double> ratio;
+  while (ratio.size() < 200) {
+    Scene s;
+    if (!make_scene(rig, rng, so, &s)) continue;
+    IdentifyOptions opt;
+    opt.accel_B = accel_at_rest(s.q);
+    const Identification id = identify_markers(rig, s.blobs, so.noise, opt);
+    if (!id.ok) continue;
+    const PoseRefinement lin = refine_pose(rig, id.obs.data(), id.n_obs, so.noise, id.q, id.p);
+    ASSERT_TRUE(lin.ok);
+    ratio.push_back(id.cov.bottomRightCorner<3, 3>().trace() / lin.cov.bottomRightCorner<3, 3>().trace());
+  }
+  std::sort(ratio.begin(), ratio.end());
+  EXPECT_GT(ratio.front(), 1.0 - 1e-3);
+  EXPECT_LT(ratio[ratio.size() / 2], 1.1);
+  EXPECT_LT(ratio[ratio.size() * 9 / 10], 1.5);
 }
 
 TEST(Identification, RejectsWhatCannotBeIdentified) {

@@ -14,6 +14,7 @@
 #include "fixtures.hpp"
 #include "tracker_runs.hpp"
 #include "oitrack/filter/association.hpp"
+#include "oitrack/filter/attitude_drift.hpp"
 #include "oitrack/filter/batch_nis.hpp"
 #include "oitrack/filter/blob_noise.hpp"
 #include "oitrack/filter/optical_only.hpp"
@@ -343,6 +344,39 @@ TEST(MarkerScale, ForgettingWeighsTheFramesAndZIsUnitNormalUnderTheModel) {
   m.push(ScaleScore{}, 10.0, 5.0);
   EXPECT_EQ(m.slow.A, before.slow.A);
   EXPECT_EQ(m.t, before.t);
+}
+
+TEST(AttitudeDrift, IsChiSquareForAConsistentFiltersCorrectionsAndFailsOnAPull) {
+  // Corrections at 25 Hz drawn from their own covariance ΔP (what a
+  // consistent filter's are): d² is χ²(3). A pull of 0.6 of their σ per
+  // frame, always the same way, fails it within a few seconds (at steady
+  // state d² ≈ (0.6 τ/Δt)² / (τ/2Δt) ≈ 54; a pull below ≈ 0.45 σ passes).
+  std::mt19937_64 g(12);
+  std::normal_distribution<double> n01;
+  Mat3 L;
+  L << 2e-3, 0.0, 0.0, 5e-4, 1e-3, 0.0, -3e-4, 2e-4, 4e-4;  // ΔP = LLᵀ, rad²
+  const Mat3 dP = L * L.transpose();
+  auto draw = [&] { return Vec3(L * Vec3(n01(g), n01(g), n01(g))); };
+  const double in = chi2_quantile(3, 0.99999);
+  AttitudeDrift d;
+  double sum = 0.0;
+  int n = 0, beyond = 0;
+  for (int k = 0; k < 20000; ++k) {
+    d.push(draw(), dP, 0.04 * k);
+    if (k < 250) continue;  // a few memories in
+    const double d2 = d.d2();
+    sum += d2;
+    beyond += d2 > in;
+    ++n;
+  }
+  EXPECT_NEAR(sum / n, 3.0, 0.25);
+  EXPECT_EQ(beyond, 0);
+  const Vec3 pull = 0.6 * L.col(0);
+  int k = 0;
+  for (; k < 500 && !(d.d2() > in); ++k) d.push(draw() + pull, dP, 800.0 + 0.04 * k);
+  EXPECT_LT(k, 100) << "no failure within 4 s";
+  d.clear();
+  EXPECT_EQ(d.d2(), 0.0);
 }
 
 TEST(BlobNoise, MeasuresTheFactorLeavesOneAtOneAndFailsBeyondTheTolerance) {

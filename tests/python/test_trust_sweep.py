@@ -32,10 +32,24 @@ def sweep() -> ModuleType:
 # px whose first pose was 14–16° off; the IMU-position calibration soaked up
 # the tilt and the track grew sure of both (8–141 OK poses 5.2–7.6° off);
 # 774 the same with the time offset and a heading (3 poses 5.5° off).
-@pytest.mark.parametrize("index", [839, 677, 431, 725, 876, 774])
+# 866, 1340, 2486, 2646: small layouts at 1.5–2 px (four, equilateral, five,
+# five) that settled 5–8° off with an attitude σ below 1° (17–742 OK poses;
+# 866 started 52° off with a σ of 5°, refine_pose's linearisation). The
+# identification's covariance is now the profile's (optical/pose_profile.hpp);
+# 866, which still settled 6° off with a σ of 0.5°, is caught by the
+# attitude drift test (filter/attitude_drift.hpp).
+@pytest.mark.parametrize("index", [839, 677, 431, 725, 876, 774, 866, 1340, 2486, 2646])
 def test_a_unit_that_once_got_a_wrong_ok_pose(sweep: ModuleType, index: int) -> None:
     r = sweep.run_one(index)
     assert r.wrong_ok == 0, r
+
+
+# The same with the rig's pixel_noise too low (--rig-noise 0.6,1.8): 134, 724,
+# 799 (94–268 OK poses 5–8° off) and 2486 (752).
+@pytest.mark.parametrize("index", [134, 724, 799, 2486])
+def test_a_unit_with_a_low_pixel_noise_that_once_got_a_wrong_ok_pose(sweep: ModuleType, index: int) -> None:
+    r = sweep.run_one(index, (0.6, 1.8))
+    assert r.rig_noise_factor > 0.6 and r.wrong_ok == 0, r
 
 
 def test_a_long_occlusion_is_reacquired_without_divergence(sweep: ModuleType) -> None:

@@ -18,6 +18,15 @@ namespace {
 const double kChi2Attitude999 = chi2_quantile(3, 0.999);    // candidate_by_attitude
 const double kChi2Attitude9999 = chi2_quantile(3, 0.9999);  // the attitude veto
 const double kChi2Pose999 = chi2_quantile(6, 0.999);        // consistent_with_prediction
+// The attitude drift test (attitude_drift.hpp): fails at 1e-5, passes again below 1 %.
+const double kChi2Attitude99999 = chi2_quantile(3, 0.99999);
+const double kChi2Attitude99 = chi2_quantile(3, 0.99);
+// The widest predicted attitude σ against which a pose is judged by its
+// rotation-vector difference. An identified pose's σ is the profile's
+// (optical/pose_profile.hpp), some degrees for a small flat layout: a
+// tighter bound refused every pose after such a start, re-initialising with
+// v = 0 frame after frame.
+constexpr double kJudgeAttitudeSigma = 20.0 * 0.017453292519943295;
 }  // namespace
 
 Mat15 error_jacobian(const Estimator& est) {
@@ -407,6 +416,7 @@ void Tracker::restore_status(const TrackStatus& s, const NavState& held) {
   nis_fail_run_ = s.nis_fail_run;
   nis_window_ = s.nis_window;
   scale_ = s.scale;
+  drift_ = s.drift;
   const bool noise_changed = noise_.k2 != s.noise.k2;
   noise_ = s.noise;
   if (noise_changed) est_->set_pixel_noise(pixel_noise_used());
@@ -455,6 +465,7 @@ void Tracker::enter_hold(std::uint32_t reason, double t) {
   lost_ = true;
   converged_ = false;
   nis_fail_run_ = 0;
+  drift_.clear();
 }
 
 void Tracker::clear_rings() {
@@ -517,6 +528,7 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
     return false;
   }
   if (!r.applied) return false;
+  push_drift(before, P_before, t);
   last_good_ = est_->state();
   // After such a jump the track is verified again, as after a
   // re-initialisation, before a pose is OK.
@@ -539,6 +551,8 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   converged_ = converged_ || (verified_ >= kMinVerified && pose_sigma_ok());
   // The NIS window counts from convergence on: before it the covariance is
   // wide and the innovations look small whatever the blobs' noise.
+  // (Not the drift test: a track that converged degrees off got there by
+  // corrections its P did not allow, and it remembers them.)
   if (converged_ && !was_converged) nis_window_.clear();
   if (converged_ && calib_held_) release_calibration();
   if (assoc) push_window(*assoc);
@@ -571,6 +585,30 @@ void Tracker::push_window(const AssociationResult& a) {
                      if (q < 0.0) q = chi2_quantile(k, p);
                      return q;
                    });
+}
+
+void Tracker::push_drift(const NavState& before, const Mat15& P_before, double t) {
+  const NavState& x = est_->state();
+  // The estimator's attitude error per θ in C at x (its own convention:
+  // RIEKF θ/2 in C, MEKF θ in B), to put its P in C.
+  Mat3 A;
+  const double h = 1e-6;
+  for (int k = 0; k < 3; ++k) {
+    Vec3 e[2];
+    for (int s = 0; s < 2; ++s) {
+      NavState tr = x;
+      tr.q = (quat_exp(Vec3::Unit(k) * (s == 0 ? 0.5 * h : -0.5 * h)) * x.q).normalized();
+      e[s] = est_->error(tr).segment<3>(kQ);
+    }
+    A.col(k) = (e[0] - e[1]) / (2.0 * h);
+  }
+  const Eigen::PartialPivLU<Mat3> lu(A);
+  const Mat3 Ai = lu.inverse();
+  const Mat3 dP = Ai * Mat3(P_before.block<3, 3>(kQ, kQ) - est_->covariance().block<3, 3>(kQ, kQ)) * Ai.transpose();
+  if (!Ai.allFinite() || !dP.allFinite()) return;
+  drift_.push(quat_to_rotvec(x.q * before.q.conjugate()), dP, t);
+  const double d2 = drift_.d2();
+  drift_.excess = drift_.excess ? d2 > kChi2Attitude99 : d2 > kChi2Attitude99999;
 }
 
 void Tracker::push_noise(const AssociationResult& a, double t, bool count) {
@@ -897,7 +935,7 @@ double Tracker::attitude_d2(const Quat& q, const Mat3& cov) const {
   Eigen::Matrix<double, 6, 6> C;
   if (!predicted_pose_cov(&C)) return nan;
   const double sq = std::sqrt(std::max(C.bottomRightCorner<3, 3>().diagonal().maxCoeff(), 0.0));
-  if (!(sq < 5.0 * 0.017453292519943295)) return nan;
+  if (!(sq < kJudgeAttitudeSigma)) return nan;
   const Vec3 d = quat_to_rotvec(q * est_->state().q.conjugate());
   const Eigen::LDLT<Mat3> ldlt(Mat3(C.bottomRightCorner<3, 3>() + cov));
   if (ldlt.info() != Eigen::Success) return nan;
@@ -923,7 +961,7 @@ bool Tracker::consistent_with_prediction(const Identification& id) const {
   if (!predicted_pose_cov(&C)) return false;
   const double sp = std::sqrt(std::max(C.topLeftCorner<3, 3>().diagonal().maxCoeff(), 0.0));
   const double sq = std::sqrt(std::max(C.bottomRightCorner<3, 3>().diagonal().maxCoeff(), 0.0));
-  if (!(sp < opt_.max_track_sigma) || !(sq < 5.0 * 0.017453292519943295)) return false;
+  if (!(sp < opt_.max_track_sigma) || !(sq < kJudgeAttitudeSigma)) return false;
   Eigen::Matrix<double, 6, 1> d;
   d.head<3>() = id.p - x.p;
   d.tail<3>() = quat_to_rotvec(id.q * x.q.conjugate());
@@ -987,6 +1025,7 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
   last_accept_t_ = std::max(t, arrival_t_);
   nis_fail_run_ = 0;
   nis_window_.clear();
+  drift_.clear();
   lost_ = false;
   diverged_ = false;
   veto_since_ = std::numeric_limits<double>::quiet_NaN();
@@ -1259,6 +1298,16 @@ std::string Tracker::not_ok_advice(std::uint32_t seen) {
 }
 
 std::string Tracker::inconsistency_advice() const {
+  if (drift_.excess && !nis_window_.excess && !noise_.excess && nis_fail_run_ == 0) {
+    char msg[512];
+    std::snprintf(msg, sizeof msg,
+                  "the camera frames keep turning the attitude the same way, further than its σ allows (d² = %.1f "
+                  "over the last few seconds against χ²(3)): the track has settled off in attitude, and the poses "
+                  "are INVALID (inconsistent) until its corrections agree with its covariance again. A small or flat "
+                  "marker layout shows its tilt poorly at this distance and blob noise (see `oitrack rig check`).",
+                  drift_.d2());
+    return msg;
+  }
   // The gates and the NIS removal drop the worst pairs, so the NIS understates the blobs' noise.
   const double mean = stats_.nis_dof > 0 ? stats_.mean_nis_per_dof() : 0.0;
   const double nis = std::max(nis_window_.nis_per_dof(), mean);
@@ -1365,7 +1414,7 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
   const bool sigma_only = fresh && !sigma_ok && verified_ >= kMinVerified && !(r & ~(sr::kInitialising | sr::kUncertain));
   if (!sigma_only) uncertain_since_ = std::numeric_limits<double>::quiet_NaN();
   else if (!(uncertain_since_ <= h.t)) uncertain_since_ = h.t;
-  if (nis_fail_run_ > 0 || nis_window_.excess || noise_.excess) r |= sr::kInconsistent;
+  if (nis_fail_run_ > 0 || nis_window_.excess || noise_.excess || drift_.excess) r |= sr::kInconsistent;
   if (scale_.excess) r |= sr::kMiscalibrated;
   if (ambiguous_) r |= sr::kAmbiguous;
   out->reasons = r;

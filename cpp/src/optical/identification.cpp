@@ -6,6 +6,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "oitrack/optical/absolute_orientation.hpp"
+#include "oitrack/optical/pose_profile.hpp"
 #include "oitrack/optical/triangulation.hpp"
 
 namespace oitrack {
@@ -712,11 +713,11 @@ Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pix
   if (!fin.ok) return out;
   c0.q = fin.q;
   c0.p = fin.p;
-  c0.cov = fin.cov;
+  c0.cov = widen_to_profile(rig, c0.obs.data(), c0.n_obs, pixel_noise, fin.q, fin.p, fin.cov);
   c0.rms_px = fin.rms_px;
   out.q = fin.q;
   out.p = fin.p;
-  out.cov = fin.cov;
+  out.cov = c0.cov;
   out.rms_px = fin.rms_px;
   out.markers_found = c0.markers_found;
   out.markers_triangulated = c0.markers_triangulated;

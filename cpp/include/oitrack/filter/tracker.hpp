@@ -203,7 +203,7 @@ class Tracker {
   TrackStatus status() const {
     return TrackStatus{last_corr_t_, last_accept_t_, last_saturated_t_, last_shock_t_, nis_fail_run_, verified_,
                        hold_reason_, lost_,          diverged_,         converged_,    ambiguous_,    nis_window_,
-                       scale_,       noise_,         calib_held_,       calib_P_};
+                       scale_,       noise_,         drift_,            calib_held_,   calib_P_};
   }
   // held: the state stored with s (the held pose when s is a hold).
   void restore_status(const TrackStatus& s, const NavState& held);
@@ -332,6 +332,9 @@ class Tracker {
   /// A converged tracking frame into the blobs' noise (noise_); the filter
   /// takes the factor it gives.
   void push_noise(const AssociationResult& a, double t, bool count);
+  /// An applied correction's attitude part into the drift test (drift_):
+  /// before, P_before the track before it.
+  void push_drift(const NavState& before, const Mat15& P_before, double t);
   /// ξy as the filter runs with it: the rig's, times the measured factor.
   double pixel_noise_used() const { return sigma_px_ * noise_.factor(); }
 
@@ -454,6 +457,7 @@ class Tracker {
   track::NisWindow nis_window_;  // the NIS test over the last frames
   MarkerScale scale_;            // the tool's scale test over the converged tracking frames
   BlobNoise noise_;              // the blobs' noise those frames show (the filter's R_d)
+  AttitudeDrift drift_;          // the attitude corrections since the (re-)initialisation
   bool calib_held_ = false;      // hold_calibration
   MatC calib_P_ = MatC::Zero();  // P_cc when it was held
   // χ²(k) at window_nis_prob by k, filled as needed (< 0: not yet): the
