@@ -27,6 +27,22 @@ const double kChi2Attitude99 = chi2_quantile(3, 0.99);
 // tighter bound refused every pose after such a start, re-initialising with
 // v = 0 frame after frame.
 constexpr double kJudgeAttitudeSigma = 20.0 * 0.017453292519943295;
+
+// ∂(the estimator's attitude error)/∂θ (θ in C, q = exp(θ/2)∗q̂) at x.
+Mat3 attitude_error_jacobian(const Estimator& est, const NavState& x) {
+  Mat3 A;
+  const double h = 1e-6;
+  for (int k = 0; k < 3; ++k) {
+    Vec3 e[2];
+    for (int s = 0; s < 2; ++s) {
+      NavState tr = x;
+      tr.q = (quat_exp(Vec3::Unit(k) * (s == 0 ? 0.5 * h : -0.5 * h)) * x.q).normalized();
+      e[s] = est.error(tr).segment<3>(kQ);
+    }
+    A.col(k) = (e[0] - e[1]) / (2.0 * h);
+  }
+  return A;
+}
 }  // namespace
 
 Mat15 error_jacobian(const Estimator& est) {
@@ -116,6 +132,21 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(op
     tr.q = quat_exp(Vec3(0.5 * th, 0.0, 0.0));
     const double e = est_->error(tr).segment<3>(kQ).norm();
     att_scale_ = e > 0.0 && std::isfinite(e) ? e / th : 1.0;
+    // Its frame: e_θ = c·θ (θ in C) or c·R̂ᵀθ (in B), at an attitude away
+    // from the identity; otherwise the Jacobian is taken at each use.
+    NavState x0;
+    x0.q = rotvec_to_quat(Vec3(0.3, -0.6, 0.9));
+    est_->initialize(x0, Mat15::Identity(), 0.0);
+    const Mat3 A = attitude_error_jacobian(*est_, x0);
+    const Mat3 AR = A * x0.q.toRotationMatrix();
+    const double cw = A.trace() / 3.0, cb = AR.trace() / 3.0;
+    if (std::abs(cw) > 1e-6 && (A - cw * Mat3::Identity()).norm() < 1e-5 * std::abs(cw)) {
+      att_frame_ = AttitudeFrame::World;
+      att_factor_ = cw;
+    } else if (std::abs(cb) > 1e-6 && (AR - cb * Mat3::Identity()).norm() < 1e-5 * std::abs(cb)) {
+      att_frame_ = AttitudeFrame::Body;
+      att_factor_ = cb;
+    }
     est_ = new_estimator();
   }
 
@@ -589,21 +620,13 @@ void Tracker::push_window(const AssociationResult& a) {
 
 void Tracker::push_drift(const NavState& before, const Mat15& P_before, double t) {
   const NavState& x = est_->state();
-  // The estimator's attitude error per θ in C at x (its own convention:
-  // RIEKF θ/2 in C, MEKF θ in B), to put its P in C.
-  Mat3 A;
-  const double h = 1e-6;
-  for (int k = 0; k < 3; ++k) {
-    Vec3 e[2];
-    for (int s = 0; s < 2; ++s) {
-      NavState tr = x;
-      tr.q = (quat_exp(Vec3::Unit(k) * (s == 0 ? 0.5 * h : -0.5 * h)) * x.q).normalized();
-      e[s] = est_->error(tr).segment<3>(kQ);
-    }
-    A.col(k) = (e[0] - e[1]) / (2.0 * h);
+  // The estimator's attitude error in C (att_frame_, found at construction).
+  Mat3 Ai;
+  switch (att_frame_) {
+    case AttitudeFrame::World: Ai = Mat3::Identity() / att_factor_; break;
+    case AttitudeFrame::Body: Ai = x.q.toRotationMatrix() / att_factor_; break;
+    default: Ai = Eigen::PartialPivLU<Mat3>(attitude_error_jacobian(*est_, x)).inverse();
   }
-  const Eigen::PartialPivLU<Mat3> lu(A);
-  const Mat3 Ai = lu.inverse();
   const Mat3 dP = Ai * Mat3(P_before.block<3, 3>(kQ, kQ) - est_->covariance().block<3, 3>(kQ, kQ)) * Ai.transpose();
   if (!Ai.allFinite() || !dP.allFinite()) return;
   drift_.push(quat_to_rotvec(x.q * before.q.conjugate()), dP, t);

@@ -490,6 +490,10 @@ class Tracker {
   bool ambiguous_ = false;
   double cam_period2_ = 0.08;  // two camera periods, s
   double att_scale_ = 1.0;     // the estimator's attitude error per radian
+  // The frame of the estimator's attitude error (push_drift): c·θ in C, c·R̂ᵀθ, or neither.
+  enum class AttitudeFrame : std::uint8_t { World, Body, Other };
+  AttitudeFrame att_frame_ = AttitudeFrame::Other;
+  double att_factor_ = 1.0;    // c
   std::uint32_t epoch_ = 0;    // device resets seen
   double first_camera_t_ = std::numeric_limits<double>::quiet_NaN();
   bool warned_ = false;
