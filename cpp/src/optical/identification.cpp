@@ -19,22 +19,7 @@ PoseRefinement refine_pose(const Rig& rig, const MarkerObs* obs, int n, double p
   if (n < 3 || !(pixel_noise > 0.0)) return out;
   const double s2 = pixel_noise * pixel_noise;
   auto evaluate = [&](const Quat& q, const Vec3& p, Mat6* H, Vec6* g, double* cost) {
-    const Mat3 R = q.toRotationMatrix();
-    if (H) H->setZero();
-    if (g) g->setZero();
-    *cost = 0.0;
-    for (int k = 0; k < n; ++k) {
-      Vec2 px;
-      Eigen::Matrix<double, 2, 6> J;
-      if (!detail::project_marker(rig, obs[k].marker, obs[k].camera, R, p, &px, H ? &J : nullptr)) return false;
-      const Vec2 r = obs[k].px - px;
-      *cost += r.squaredNorm();
-      if (H) {
-        H->noalias() += J.transpose() * J;
-        g->noalias() += J.transpose() * r;
-      }
-    }
-    return std::isfinite(*cost);
+    return detail::reprojection_cost(rig, obs, n, q.toRotationMatrix(), p, cost, H, g);
   };
   Mat6 H;
   Vec6 g;

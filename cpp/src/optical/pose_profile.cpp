@@ -36,27 +36,14 @@ struct ChartCost {
 
   bool operator()(const Vec6& z, double* cost, Mat6* H = nullptr, Vec6* g = nullptr) const {
     const Mat3 R = (rotvec_to_quat(z.tail<3>()) * q0).normalized().toRotationMatrix();
-    const Vec3 p = p0 + z.head<3>();
-    Mat3 Jl = Mat3::Identity();
-    if (H) {
-      Jl = left_jacobian(z.tail<3>());
-      H->setZero();
-      g->setZero();
+    if (!detail::reprojection_cost(rig, obs, n, R, p0 + z.head<3>(), cost, H, g)) return false;
+    if (H) {  // from the left perturbation at R to the chart: J_z = J·diag(I, J_l(θ))
+      Mat6 T = Mat6::Identity();
+      T.bottomRightCorner<3, 3>() = left_jacobian(z.tail<3>());
+      *H = (T.transpose() * *H * T).eval();
+      *g = (T.transpose() * *g).eval();
     }
-    *cost = 0.0;
-    for (int k = 0; k < n; ++k) {
-      Vec2 px;
-      Eigen::Matrix<double, 2, 6> J;
-      if (!detail::project_marker(rig, obs[k].marker, obs[k].camera, R, p, &px, H ? &J : nullptr)) return false;
-      const Vec2 r = obs[k].px - px;
-      *cost += r.squaredNorm();
-      if (H) {
-        J.rightCols<3>() = (J.rightCols<3>() * Jl).eval();
-        H->noalias() += J.transpose() * J;
-        g->noalias() += J.transpose() * r;
-      }
-    }
-    return std::isfinite(*cost);
+    return true;
   }
 };
 

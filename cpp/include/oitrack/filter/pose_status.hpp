@@ -7,7 +7,8 @@
 //     not a reading) until the next identified frame re-initialises; the
 //     track is lost (identifying again); the IMU was saturated since the last
 //     accepted camera frame; the last frame's innovations failed the NIS
-//     test; the filter has not converged since its (re-)initialisation or
+//     test, or the corrections keep turning the attitude one way beyond their
+//     covariance (filter/attitude_drift.hpp); the filter has not converged since its (re-)initialisation or
 //     since the IMU alone carried it beyond coast_limit_s (fewer
 //     than five corrections, or position σ > ok_sigma_p or attitude σ >
 //     ok_sigma_deg); since then, while camera frames come, its pose σ is
@@ -46,7 +47,7 @@ constexpr std::uint32_t kDeviceReset = 1u << 5;    // the device restarted: pose
 constexpr std::uint32_t kAmbiguous = 1u << 6;      // identification left several poses (symmetric tool)
 constexpr std::uint32_t kInitialising = 1u << 7;   // (re-)initialised, the filter has not converged yet
 constexpr std::uint32_t kLost = 1u << 8;           // track lost: identifying again
-constexpr std::uint32_t kInconsistent = 1u << 9;   // the last camera frame's innovations failed the NIS test
+constexpr std::uint32_t kInconsistent = 1u << 9;   // the NIS tests failed (or the blobs' noise, or the attitude drift test)
 constexpr std::uint32_t kShock = 1u << 10;         // an IMU shock (impact) since the last accepted camera frame
 constexpr std::uint32_t kUncertain = 1u << 11;     // converged, but the pose σ is above the OK bounds (ok_sigma_p / ok_sigma_deg)
 constexpr std::uint32_t kMiscalibrated = 1u << 12;  // the tool's scale in the images contradicts the rig (marker_scale.hpp)

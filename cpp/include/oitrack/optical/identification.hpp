@@ -55,7 +55,10 @@
 //
 // Pose perturbation (as the RIEKF's right-invariant error): q_true = exp(θ/2)∗q̂
 // with θ a rotation vector in C (δ = θ/2), p_true = p̂ + δp; cov is that of
-// [δp; θ].
+// [δp; θ]. A unique result's cov is the profile's (optical/pose_profile.hpp):
+// as wide as the reprojection cost leaves the attitude, where that is wider
+// than the linearisation says; an ambiguous result's candidates keep the
+// linearised one (a bank tells them apart by their innovations).
 //
 // Fixed size, no heap; the search is bounded (`max_seeds`), and a search cut
 // short never claims a unique pose.
@@ -196,6 +199,30 @@ inline bool project_marker(const Rig& rig, int m, int c, const Mat3& R, const Ve
     J->rightCols<3>() = -JR * skew(Rm);  // d(R m)/dθ = −[R m]× for R ← exp(θ)R
   }
   return true;
+}
+
+/// The reprojection cost Σ‖y − ŷ‖² of obs[0 .. n) at the pose (R, p), with the
+/// Gauss–Newton normal equations JᵀJ and Jᵀr in [δp; θ] if H and g are given.
+/// false when a marker is behind a camera or the cost is not finite.
+inline bool reprojection_cost(const Rig& rig, const MarkerObs* obs, int n, const Mat3& R, const Vec3& p, double* cost,
+                              Mat6* H = nullptr, Vec6* g = nullptr) {
+  if (H) {
+    H->setZero();
+    g->setZero();
+  }
+  *cost = 0.0;
+  for (int k = 0; k < n; ++k) {
+    Vec2 px;
+    Eigen::Matrix<double, 2, 6> J;
+    if (!project_marker(rig, obs[k].marker, obs[k].camera, R, p, &px, H ? &J : nullptr)) return false;
+    const Vec2 r = obs[k].px - px;
+    *cost += r.squaredNorm();
+    if (H) {
+      H->noalias() += J.transpose() * J;
+      g->noalias() += J.transpose() * r;
+    }
+  }
+  return std::isfinite(*cost);
 }
 
 }  // namespace detail
