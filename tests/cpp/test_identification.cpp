@@ -312,9 +312,9 @@ TEST(Identification, ASmallFlatLayoutsTiltCovarianceIsItsProfiles) {
   // trust sweep's units whose tracks started tens of degrees off with a σ of
   // 2°): refine_pose's σ²(JᵀJ)⁻¹ puts the true tilt far out in its tail (3.7 %
   // of the poses beyond its 99.9 % ellipsoid); the profile-widened covariance
-  // the identification reports brings a third of them in. The rest, 20–50°
-  // off, are in the other basin of the cost (the mirrored tilt), which no
-  // local covariance reaches.
+  // the identification reports brings a third of them in. The rest are
+  // 20–53° off, 5 of 7 in the cost's other basin (the mirrored tilt), which
+  // no local covariance reaches.
   const Rig rig = with_gravity(toed_in_rig(10.0, {Vec3(-0.058, 0.040, -0.015), Vec3(0.043, -0.012, -0.007),
                                                   Vec3(-0.057, 0.009, -0.021), Vec3(0.023, 0.047, -0.002)}));
   SceneOptions so;
