@@ -284,19 +284,36 @@ TEST(Identification, FourMarkersOneHiddenUsesTheSingleCameraBlob) {
   EXPECT_GT(with_single, 0.9 * ok);  // the marker seen by one camera is associated too
 }
 
-TEST(Identification, CovarianceIsConsistent) {
-  const Rig rig = with_gravity(toed_in_rig());
-  SceneOptions so;
-  std::mt19937 rng(26);
-  double nees = 0.0;
-  int n = 0;
-  while (n < 400) {
+// The first n scenes (seeded) that identify_markers, with the gravity hint,
+// identifies uniquely, and with right labels only if asked.
+struct Identified {
+  Scene s;
+  Identification id;
+};
+std::vector<Identified> identified_scenes(const Rig& rig, const SceneOptions& so, unsigned seed, std::size_t n,
+                                          bool right_labels_only = false) {
+  std::mt19937 rng(seed);
+  std::vector<Identified> out;
+  while (out.size() < n) {
     Scene s;
     if (!make_scene(rig, rng, so, &s)) continue;
     IdentifyOptions opt;
     opt.accel_B = accel_at_rest(s.q);
-    const Identification id = identify_markers(rig, s.blobs, so.noise, opt);
-    if (!id.ok) continue;
+    Identification id = identify_markers(rig, s.blobs, so.noise, opt);
+    if (!id.ok || (right_labels_only && wrong_labels(s, id) > 0)) continue;
+    out.push_back(Identified{s, id});
+  }
+  return out;
+}
+
+TEST(Identification, CovarianceIsConsistent) {
+  const Rig rig = with_gravity(toed_in_rig());
+  SceneOptions so;
+  double nees = 0.0;
+  int n = 0;
+  for (const Identified& r : identified_scenes(rig, so, 26, 400)) {
+    const Scene& s = r.s;
+    const Identification& id = r.id;
     Eigen::Matrix<double, 6, 1> e;
     e.head<3>() = s.p - id.p;
     e.tail<3>() = quat_to_rotvec(s.q * id.q.conjugate());  // q_true = exp(θ/2)∗q̂
@@ -321,16 +338,11 @@ TEST(Identification, ASmallFlatLayoutsTiltCovarianceIsItsProfiles) {
   so.noise = 2.0;
   so.z_min = 0.8;
   so.z_max = 1.5;
-  std::mt19937 rng(41);
   const double gate = 16.27;  // χ²₃(0.999)
   int n = 0, beyond_linear = 0, beyond_profile = 0, widened = 0;
-  while (n < 300) {
-    Scene s;
-    if (!make_scene(rig, rng, so, &s)) continue;
-    IdentifyOptions opt;
-    opt.accel_B = accel_at_rest(s.q);
-    const Identification id = identify_markers(rig, s.blobs, so.noise, opt);
-    if (!id.ok || wrong_labels(s, id) > 0) continue;
+  for (const Identified& r : identified_scenes(rig, so, 41, 300, true)) {
+    const Scene& s = r.s;
+    const Identification& id = r.id;
     ++n;
     const PoseRefinement lin = refine_pose(rig, id.obs.data(), id.n_obs, so.noise, id.q, id.p);
     ASSERT_TRUE(lin.ok);
@@ -357,15 +369,9 @@ TEST(Identification, AWellSeenPosesCovarianceIsBarelyWidened) {
   // variance by the few per cent the projection's curvature gives at 3σ.
   const Rig rig = with_gravity(toed_in_rig());
   SceneOptions so;
-  std::mt19937 rng(42);
   std::vector<double> ratio;
-  while (ratio.size() < 200) {
-    Scene s;
-    if (!make_scene(rig, rng, so, &s)) continue;
-    IdentifyOptions opt;
-    opt.accel_B = accel_at_rest(s.q);
-    const Identification id = identify_markers(rig, s.blobs, so.noise, opt);
-    if (!id.ok) continue;
+  for (const Identified& r : identified_scenes(rig, so, 42, 200)) {
+    const Identification& id = r.id;
     const PoseRefinement lin = refine_pose(rig, id.obs.data(), id.n_obs, so.noise, id.q, id.p);
     ASSERT_TRUE(lin.ok);
     ratio.push_back(id.cov.bottomRightCorner<3, 3>().trace() / lin.cov.bottomRightCorner<3, 3>().trace());

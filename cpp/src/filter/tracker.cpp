@@ -28,21 +28,6 @@ const double kChi2Attitude99 = chi2_quantile(3, 0.99);
 // v = 0 frame after frame.
 constexpr double kJudgeAttitudeSigma = 20.0 * 0.017453292519943295;
 
-// ∂(the estimator's attitude error)/∂θ (θ in C, q = exp(θ/2)∗q̂) at x.
-Mat3 attitude_error_jacobian(const Estimator& est, const NavState& x) {
-  Mat3 A;
-  const double h = 1e-6;
-  for (int k = 0; k < 3; ++k) {
-    Vec3 e[2];
-    for (int s = 0; s < 2; ++s) {
-      NavState tr = x;
-      tr.q = (quat_exp(Vec3::Unit(k) * (s == 0 ? 0.5 * h : -0.5 * h)) * x.q).normalized();
-      e[s] = est.error(tr).segment<3>(kQ);
-    }
-    A.col(k) = (e[0] - e[1]) / (2.0 * h);
-  }
-  return A;
-}
 }  // namespace
 
 Mat15 error_jacobian(const Estimator& est) {
@@ -104,7 +89,8 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(op
                 "Tracker: scale_test_z must be ≥ 0 (0: off).");
   OITRACK_CHECK(std::isfinite(opt.scale_test_tau_s) && opt.scale_test_tau_s > 0.0,
                 "Tracker: scale_test_tau_s must be positive.");
-  OITRACK_CHECK(std::isfinite(opt.noise_tolerance) && opt.noise_tolerance >= 1.0 && opt.noise_tolerance <= 10.0,
+  OITRACK_CHECK(std::isfinite(opt.noise_tolerance) && opt.noise_tolerance >= 1.0 &&
+                    opt.noise_tolerance <= TrackerOptions::kMaxNoiseTolerance,
                 "Tracker: noise_tolerance must be in [1, 10] (1: the rig's pixel_noise as it is).");
   OITRACK_CHECK(std::isfinite(opt.noise_tau_s) && opt.noise_tau_s > 0.0, "Tracker: noise_tau_s must be positive.");
   OITRACK_CHECK(std::isfinite(opt.coast_limit_s) && opt.coast_limit_s > 0.0,
@@ -137,7 +123,7 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(op
     NavState x0;
     x0.q = rotvec_to_quat(Vec3(0.3, -0.6, 0.9));
     est_->initialize(x0, Mat15::Identity(), 0.0);
-    const Mat3 A = attitude_error_jacobian(*est_, x0);
+    const Mat3 A = error_jacobian(*est_).block<3, 3>(kQ, kQ);
     const Mat3 AR = A * x0.q.toRotationMatrix();
     const double cw = A.trace() / 3.0, cb = AR.trace() / 3.0;
     if (std::abs(cw) > 1e-6 && (A - cw * Mat3::Identity()).norm() < 1e-5 * std::abs(cw)) {
@@ -625,7 +611,7 @@ void Tracker::push_drift(const NavState& before, const Mat15& P_before, double t
   switch (att_frame_) {
     case AttitudeFrame::World: Ai = Mat3::Identity() / att_factor_; break;
     case AttitudeFrame::Body: Ai = x.q.toRotationMatrix() / att_factor_; break;
-    default: Ai = Eigen::PartialPivLU<Mat3>(attitude_error_jacobian(*est_, x)).inverse();
+    default: Ai = Eigen::PartialPivLU<Mat3>(Mat3(error_jacobian(*est_).block<3, 3>(kQ, kQ))).inverse();
   }
   const Mat3 dP = Ai * Mat3(P_before.block<3, 3>(kQ, kQ) - est_->covariance().block<3, 3>(kQ, kQ)) * Ai.transpose();
   if (!Ai.allFinite() || !dP.allFinite()) return;

@@ -217,7 +217,7 @@ inline Options parse_options(int argc, const char* const* argv) {
     } else if (a == "--noise-tolerance") {
       const std::string v = need("a factor");
       double x = 0.0;
-      if (!parse_number(v, &x) || !(x >= 1.0) || x > 10.0)
+      if (!parse_number(v, &x) || !(x >= 1.0) || x > TrackerOptions::kMaxNoiseTolerance)
         throw UsageError("--noise-tolerance: '" + v + "' is not a number from 1 to 10");
       o.noise_tolerance = x;
     } else if (a == "--pose-frame") {

@@ -29,6 +29,7 @@ struct TrackerOptions {
   // the poses' σ say what the blobs allow. Beyond it the NIS test fails
   // (INVALID, inconsistent). 1: the rig's figure as it is.
   double noise_tolerance = 1.5;
+  static constexpr double kMaxNoiseTolerance = 10.0;  // noise_tolerance's upper bound (the Tracker's and oitrack-rt's checks)
   double noise_tau_s = 10.0;  // s: the measured noise's memory (frames weighed e^{−age/τ})
   double coast_after_s = 0.1;     // no correction for this long → kCoasting
   double lost_after_s = 0.5;      // no correction for this long → identify again
