@@ -96,8 +96,6 @@ void bind_options(py::module_& m) {
       .field("rest_gyro_std", &O::rest_gyro_std, "rad/s per axis; 0: max(3 gyro_noise sqrt(rate), 0.005)")
       .field("rest_accel_std", &O::rest_accel_std, "m/s2 per axis; 0: max(3 accel_noise sqrt(rate), 0.05)")
       .field("init_sigma_v", &O::init_sigma_v, "m/s, prior on v at initialisation")
-      .field("init_sigma_ba", &O::init_sigma_ba, "m/s2, prior on the accelerometer bias")
-      .field("init_sigma_bw", &O::init_sigma_bw, "rad/s, prior on the gyro bias")
       .field("pixel_noise", &O::pixel_noise, "px; 0: the rig's")
       .field("accel_noise", &O::accel_noise, "0: the rig's")
       .field("gyro_noise", &O::gyro_noise, "0: the rig's")

@@ -2347,7 +2347,7 @@ class TrackerOptions:
     The tracker's options (filter/tracker.hpp TrackerOptions); 0 means 'from the rig' where noted.
     """
     __hash__: typing.ClassVar[None]  # type: ignore[assignment]
-    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'window_nis_prob', 'scale_test_z', 'scale_test_tau_s', 'noise_tolerance', 'noise_tau_s', 'coast_after_s', 'lost_after_s', 'attitude_veto_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'init_sigma_ba', 'init_sigma_bw', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'shock_jerk', 'shock_hindsight_jerk', 'calib_sigma_time_offset', 'calib_sigma_imu_position', 'max_hypotheses', 'hypothesis_margin', 'hypothesis_window_s')
+    fields: typing.ClassVar[tuple] = ('filter', 'history_s', 'max_imu_rate_hz', 'max_camera_rate_hz', 'gate_chi2', 'ambiguity_margin', 'batch_prob', 'window_nis_prob', 'scale_test_z', 'scale_test_tau_s', 'noise_tolerance', 'noise_tau_s', 'coast_after_s', 'lost_after_s', 'attitude_veto_s', 'coast_limit_s', 'ok_sigma_p', 'ok_sigma_deg', 'max_imu_gap_s', 'max_track_sigma', 'max_nis_failures', 'diverge_sigma_p', 'diverge_sigma_v', 'rest_duration_s', 'rest_gyro_std', 'rest_accel_std', 'init_sigma_v', 'pixel_noise', 'accel_noise', 'gyro_noise', 'accel_bias_walk', 'gyro_bias_walk', 'calib_time_offset', 'calib_imu_position', 'pose_in_marker_frame', 'shock_jerk', 'shock_hindsight_jerk', 'calib_sigma_time_offset', 'calib_sigma_imu_position', 'max_hypotheses', 'hypothesis_margin', 'hypothesis_window_s')
     @staticmethod
     def from_dict(d: dict) -> TrackerOptions:
         """
@@ -2544,22 +2544,6 @@ class TrackerOptions:
         """
     @hypothesis_window_s.setter
     def hypothesis_window_s(self, arg1: float) -> None:
-        ...
-    @property
-    def init_sigma_ba(self) -> float:
-        """
-        m/s2, prior on the accelerometer bias
-        """
-    @init_sigma_ba.setter
-    def init_sigma_ba(self, arg1: float) -> None:
-        ...
-    @property
-    def init_sigma_bw(self) -> float:
-        """
-        rad/s, prior on the gyro bias
-        """
-    @init_sigma_bw.setter
-    def init_sigma_bw(self, arg1: float) -> None:
         ...
     @property
     def init_sigma_v(self) -> float:

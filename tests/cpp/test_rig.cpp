@@ -447,6 +447,26 @@ TEST(RigRanges, SensitivityErrorsAreOptionalAndReachTheFilter) {
                   {"'imu.accel_sensitivity_error'", "outside the plausible range"});
 }
 
+TEST(RigRanges, BiasSigmasAreOptionalAndRoundTrip) {
+  // Absent: the consumer-MEMS defaults (30 mg, 1 °/s), not written back.
+  const Rig plain = Rig::from_json(spec());
+  EXPECT_DOUBLE_EQ(plain.imu.accel_bias_sigma, ImuSpec{}.accel_bias_sigma);
+  EXPECT_DOUBLE_EQ(plain.imu.gyro_bias_sigma, ImuSpec{}.gyro_bias_sigma);
+  EXPECT_FALSE(plain.to_json()["imu"].contains("accel_bias_sigma"));
+  EXPECT_FALSE(plain.to_json()["imu"].contains("gyro_bias_sigma"));
+  const Rig cheap = Rig::from_json(with([](json& j) {
+    j["imu"]["accel_bias_sigma"] = 1.2;
+    j["imu"]["gyro_bias_sigma"] = 0.05;
+  }));
+  EXPECT_DOUBLE_EQ(cheap.imu.accel_bias_sigma, 1.2);
+  EXPECT_DOUBLE_EQ(Rig::from_json(cheap.to_json()).imu.accel_bias_sigma, 1.2);
+  EXPECT_DOUBLE_EQ(Rig::from_json(cheap.to_json()).imu.gyro_bias_sigma, 0.05);
+  expect_rejected(with([](json& j) { j["imu"]["accel_bias_sigma"] = 0.0; }),
+                  {"'imu.accel_bias_sigma'", "a zero prior would fix the bias at 0"});
+  expect_rejected(with([](json& j) { j["imu"]["gyro_bias_sigma"] = 2.0; }),
+                  {"'imu.gyro_bias_sigma'", "outside the plausible range"});
+}
+
 TEST(RigRanges, GyroAndAccelRangeAreOptionalAndRoundTrip) {
   // Absent: the int16 default, and a rewrite does not add them.
   const Rig plain = Rig::from_json(spec());

@@ -283,6 +283,52 @@ def test_a_camera_moved_since_its_calibration_makes_the_poses_miscalibrated() ->
     assert np.mean((longer.reasons[late_l] & StatusReason.MISCALIBRATED) != 0) > 0.9
 
 
+def _attitude_error_deg(sc: Any, tr: Trajectory) -> Any:
+    from scipy.spatial.transform import Rotation
+
+    sent = np.flatnonzero(np.asarray(sc.imu_sent))
+    idx = sent[len(sent) - len(tr):]
+    return np.degrees((Rotation.from_quat(tr.q) * Rotation.from_quat(np.asarray(sc.q)[idx]).inv()).magnitude())
+
+
+def test_an_accelerometer_bias_outside_its_prior_makes_the_poses_inconsistent() -> None:
+    """filter/bias_prior.hpp. The rig's markers turned 12° about the IMU (the
+    IMU mounted tilted): the blobs fix the markers' attitude, 12° off the
+    IMU's, and the filter holds the gravity it cannot explain, 2 m/s², as an
+    accelerometer bias. Nothing else fails; the bias, 7σ out of its prior, is
+    the tell, and the poses are INVALID (inconsistent) with a warning that
+    says so. A unit whose accelerometer really is 1.5 m/s² off looks the same
+    to the test until its rig says so (imu.accel_bias_sigma); then its poses
+    are OK and right."""
+    from scipy.spatial.transform import Rotation
+
+    sc = simulate(ScenarioConfig(kind="rail", duration=20.0, seed=3))
+    rig = json.loads(json.dumps(sc.rig))
+    rig["markers"] = Rotation.from_rotvec([np.radians(12.0), 0.0, 0.0]).apply(np.asarray(rig["markers"])).tolist()
+    tilted = replay(rig, sc.stream)
+    late = tilted.t - tilted.t[0] > 8.0
+    assert np.all(_attitude_error_deg(sc, tilted)[late] > 10.0)  # the blobs' attitude, wrong for the IMU
+    assert not np.any(tilted.status == PoseStatus.OK)
+    assert np.mean((tilted.reasons[late] & StatusReason.INCONSISTENT) != 0) > 0.9
+    said = [w for w in tilted.warnings if "accelerometer bias estimate" in w]
+    assert len(said) == 1 and "settled off in attitude" in said[0] and "imu.accel_bias_sigma" in said[0]
+
+    cfg = ScenarioConfig(kind="rail", duration=20.0, seed=3)
+    cfg.accel_bias = (0.3, -1.5, 0.2)
+    poor = simulate(cfg)
+    flagged = replay(poor.rig, poor.stream)
+    late = flagged.t - flagged.t[0] > 8.0
+    assert not np.any(flagged.status[late] == PoseStatus.OK)
+    assert any("imu.accel_bias_sigma" in w for w in flagged.warnings)
+    rig = json.loads(json.dumps(poor.rig))
+    rig["imu"]["accel_bias_sigma"] = 1.0
+    told = replay(rig, poor.stream)
+    late = told.t - told.t[0] > 8.0
+    assert np.mean(told.status[late] == PoseStatus.OK) > 0.98 and not told.warnings
+    assert np.max(_attitude_error_deg(poor, told)[told.status == PoseStatus.OK]) < 1.0
+    assert abs(told.accel_bias[-1, 1] + 1.5) < 0.05
+
+
 def test_cli_status_file_mirrors_the_tum_time_column(short_rail: Any, tmp_path: Path,
                                                      capsys: pytest.CaptureFixture[str]) -> None:
     from oitrack.cli import main

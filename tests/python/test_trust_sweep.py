@@ -37,8 +37,11 @@ def sweep() -> ModuleType:
 # 866 started 52° off with a σ of 5°, refine_pose's linearisation). The
 # identification's covariance is now the profile's (optical/pose_profile.hpp);
 # 866, which still settled 6° off with a σ of 0.5°, is caught by the
-# attitude drift test (filter/attitude_drift.hpp).
-@pytest.mark.parametrize("index", [839, 677, 431, 725, 876, 774, 866, 1340, 2486, 2646])
+# attitude drift test (filter/attitude_drift.hpp). 913: a 5 cm four-marker
+# tool at 2 px, a sinusoid among reflections; its attitude swung 12° off while
+# its σ fell to 0.5°, and the accelerometer bias took the gravity (1.7 m/s²,
+# 299 OK poses 5–5.6° off): the bias test (filter/bias_prior.hpp).
+@pytest.mark.parametrize("index", [839, 677, 431, 725, 876, 774, 866, 1340, 2486, 2646, 913])
 def test_a_unit_that_once_got_a_wrong_ok_pose(sweep: ModuleType, index: int) -> None:
     r = sweep.run_one(index)
     assert r.wrong_ok == 0, r

@@ -434,6 +434,7 @@ void Tracker::restore_status(const TrackStatus& s, const NavState& held) {
   nis_window_ = s.nis_window;
   scale_ = s.scale;
   drift_ = s.drift;
+  bias_ = s.bias;
   const bool noise_changed = noise_.k2 != s.noise.k2;
   noise_ = s.noise;
   if (noise_changed) est_->set_pixel_noise(pixel_noise_used());
@@ -514,8 +515,8 @@ Mat15 Tracker::prior_std(const Eigen::Matrix<double, 6, 6>& pose_cov) const {
   S.block<3, 3>(kQ, kP) = pose_cov.bottomLeftCorner<3, 3>();
   S.block<3, 3>(kQ, kQ) = pose_cov.bottomRightCorner<3, 3>();
   S.block<3, 3>(kV, kV) = Mat3::Identity() * (opt_.init_sigma_v * opt_.init_sigma_v);
-  S.block<3, 3>(kBA, kBA) = Mat3::Identity() * (opt_.init_sigma_ba * opt_.init_sigma_ba);
-  S.block<3, 3>(kBW, kBW) = Mat3::Identity() * (opt_.init_sigma_bw * opt_.init_sigma_bw);
+  S.block<3, 3>(kBA, kBA) = Mat3::Identity() * (rig_.imu.accel_bias_sigma * rig_.imu.accel_bias_sigma);
+  S.block<3, 3>(kBW, kBW) = Mat3::Identity() * (rig_.imu.gyro_bias_sigma * rig_.imu.gyro_bias_sigma);
   return S;
 }
 
@@ -618,6 +619,7 @@ void Tracker::push_drift(const NavState& before, const Mat15& P_before, double t
   drift_.push(quat_to_rotvec(x.q * before.q.conjugate()), dP, t);
   const double d2 = drift_.d2();
   drift_.excess = drift_.excess ? d2 > kChi2Attitude99 : d2 > kChi2Attitude99999;
+  bias_.update(x.ba, t, rig_.imu.accel_bias_sigma, cfg_.accel_bias_walk, kChi2Attitude99999, kChi2Attitude99);
 }
 
 void Tracker::push_noise(const AssociationResult& a, double t, bool count) {
@@ -983,8 +985,8 @@ bool Tracker::consistent_with_prediction(const Identification& id) const {
 
 bool Tracker::biases_plausible() const {
   const NavState& x = est_->state();
-  return x.ba.allFinite() && x.bw.allFinite() && x.ba.cwiseAbs().maxCoeff() < 4.0 * opt_.init_sigma_ba &&
-         x.bw.cwiseAbs().maxCoeff() < 4.0 * opt_.init_sigma_bw;
+  return x.ba.allFinite() && x.bw.allFinite() && !bias_.excess && x.ba.cwiseAbs().maxCoeff() < 4.0 * rig_.imu.accel_bias_sigma &&
+         x.bw.cwiseAbs().maxCoeff() < 4.0 * rig_.imu.gyro_bias_sigma;
 }
 
 void Tracker::initialise_from(const Identification& id, double t, bool keep, std::uint32_t* flags) {
@@ -992,10 +994,12 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
   x0.p = id.p;
   x0.q = id.q.normalized();
   Mat15 S = prior_std(id.cov);
+  bool kept = false;
   if (initialized_ && keep) {
     const NavState& x = est_->state();
     Mat15 Ps;
     if (x.finite() && standard_covariance(&Ps)) {
+      kept = true;
       x0.ba = x.ba;
       x0.bw = x.bw;
       S.block<3, 3>(kBA, kBA) = Ps.block<3, 3>(kBA, kBA);
@@ -1035,6 +1039,7 @@ void Tracker::initialise_from(const Identification& id, double t, bool keep, std
   nis_fail_run_ = 0;
   nis_window_.clear();
   drift_.clear();
+  if (!kept) bias_.reset(t);
   lost_ = false;
   diverged_ = false;
   veto_since_ = std::numeric_limits<double>::quiet_NaN();
@@ -1317,6 +1322,19 @@ std::string Tracker::inconsistency_advice() const {
                   drift_.d2());
     return msg;
   }
+  if (bias_.excess && !nis_window_.excess && !noise_.excess && nis_fail_run_ == 0) {
+    const Vec3 ba = est_->state().ba;
+    char msg[600];
+    std::snprintf(msg, sizeof msg,
+                  "the accelerometer bias estimate (%.2f, %.2f, %.2f) m/s² lies far outside its prior (σ %.2g m/s² "
+                  "per axis, d² = %.1f against χ²(3)): the track has most likely settled off in attitude and holds "
+                  "the gravity it cannot explain as a bias, so the poses are INVALID (inconsistent) until the "
+                  "estimate is plausible again. A small or flat marker layout shows its tilt poorly (see `oitrack "
+                  "rig check`); an accelerometer whose bias is really that large needs a wider prior "
+                  "in the rig (imu.accel_bias_sigma).",
+                  ba.x(), ba.y(), ba.z(), rig_.imu.accel_bias_sigma, bias_.d2);
+    return msg;
+  }
   // The gates and the NIS removal drop the worst pairs, so the NIS understates the blobs' noise.
   const double mean = stats_.nis_dof > 0 ? stats_.mean_nis_per_dof() : 0.0;
   const double nis = std::max(nis_window_.nis_per_dof(), mean);
@@ -1423,7 +1441,8 @@ void Tracker::fill_estimate(const Entry& h, Estimate* out) {
   const bool sigma_only = fresh && !sigma_ok && verified_ >= kMinVerified && !(r & ~(sr::kInitialising | sr::kUncertain));
   if (!sigma_only) uncertain_since_ = std::numeric_limits<double>::quiet_NaN();
   else if (!(uncertain_since_ <= h.t)) uncertain_since_ = h.t;
-  if (nis_fail_run_ > 0 || nis_window_.excess || noise_.excess || drift_.excess) r |= sr::kInconsistent;
+  if (nis_fail_run_ > 0 || nis_window_.excess || noise_.excess || drift_.excess || bias_.excess)
+    r |= sr::kInconsistent;
   if (scale_.excess) r |= sr::kMiscalibrated;
   if (ambiguous_) r |= sr::kAmbiguous;
   out->reasons = r;

@@ -423,6 +423,12 @@ Rig Rig::from_json(const json& j, const std::string& where) {
   if (imu.contains("accel_sensitivity_error"))
     rig.imu.accel_sensitivity_error =
         rig_ranged(imu, "accel_sensitivity_error", where, "imu", 0.0, L::max_sensitivity_error, "(a fraction)");
+  if (imu.contains("accel_bias_sigma"))
+    rig.imu.accel_bias_sigma = rig_ranged(imu, "accel_bias_sigma", where, "imu", L::min_bias_sigma,
+                                          L::max_accel_bias_sigma, "m/s²", "a zero prior would fix the bias at 0");
+  if (imu.contains("gyro_bias_sigma"))
+    rig.imu.gyro_bias_sigma = rig_ranged(imu, "gyro_bias_sigma", where, "imu", L::min_bias_sigma,
+                                         L::max_gyro_bias_sigma, "rad/s", "a zero prior would fix the bias at 0");
 
   const json& cam = rig_need(j, "camera", where, "");
   rig.camera.rate_hz = rig_ranged(cam, "rate_hz", where, "camera", L::min_camera_rate, L::max_camera_rate, "Hz");
@@ -580,6 +586,10 @@ json Rig::to_json() const {
     ij["gyro_sensitivity_error"] = imu.gyro_sensitivity_error;
   if (imu.accel_sensitivity_error != defaults.accel_sensitivity_error || ij.contains("accel_sensitivity_error"))
     ij["accel_sensitivity_error"] = imu.accel_sensitivity_error;
+  if (imu.accel_bias_sigma != defaults.accel_bias_sigma || ij.contains("accel_bias_sigma"))
+    ij["accel_bias_sigma"] = imu.accel_bias_sigma;
+  if (imu.gyro_bias_sigma != defaults.gyro_bias_sigma || ij.contains("gyro_bias_sigma"))
+    ij["gyro_bias_sigma"] = imu.gyro_bias_sigma;
   j["imu"] = ij;
   json kj = old_obj("camera");
   kj["rate_hz"] = camera.rate_hz;

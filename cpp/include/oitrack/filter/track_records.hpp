@@ -11,6 +11,7 @@
 #include <Eigen/Core>
 
 #include "oitrack/filter/attitude_drift.hpp"
+#include "oitrack/filter/bias_prior.hpp"
 #include "oitrack/filter/blob_noise.hpp"
 #include "oitrack/filter/marker_scale.hpp"
 #include "oitrack/filter/online_calibration.hpp"
@@ -78,6 +79,7 @@ struct Status {
   MarkerScale scale;  // the tool's scale seen by the tracking corrections
   BlobNoise noise;    // the blobs' noise they show
   AttitudeDrift drift;  // the attitude corrections' test
+  BiasPrior bias;       // the accelerometer bias against its prior
   // The online calibration held since the (re-)initialisation, until the
   // track converged (its covariance then, calib_P, put back).
   bool calib_held = false;

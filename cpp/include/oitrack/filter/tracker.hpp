@@ -27,8 +27,8 @@
 // Initialisation
 //   * From the first CAMERA frame whose markers identify_markers finds in ≥ 2
 //     cameras (triangulation + Umeyama): p̂, q̂ from the fit; v̂ = 0 with σ
-//     init_sigma_v; â_b = 0 with σ init_sigma_ba; ω̂_b = 0 with σ
-//     init_sigma_bw (or the mean gyro at rest, see below). P₀ is built in a
+//     init_sigma_v; â_b = 0 with σ imu.accel_bias_sigma; ω̂_b = 0 with σ
+//     imu.gyro_bias_sigma (or the mean gyro at rest, see below). P₀ is built in a
 //     standard perturbation (p = p̂ + δp, v = v̂ + δv, q = exp(θ/2)∗q̂ with θ in
 //     C, biases additive in B) from the identification's covariance of [p; θ]
 //     and these priors, and mapped to the estimator's own error definition by
@@ -203,7 +203,7 @@ class Tracker {
   TrackStatus status() const {
     return TrackStatus{last_corr_t_, last_accept_t_, last_saturated_t_, last_shock_t_, nis_fail_run_, verified_,
                        hold_reason_, lost_,          diverged_,         converged_,    ambiguous_,    nis_window_,
-                       scale_,       noise_,         drift_,            calib_held_,   calib_P_};
+                       scale_,       noise_,         drift_,            bias_,         calib_held_,   calib_P_};
   }
   // held: the state stored with s (the held pose when s is a hold).
   void restore_status(const TrackStatus& s, const NavState& held);
@@ -458,6 +458,7 @@ class Tracker {
   MarkerScale scale_;            // the tool's scale test over the converged tracking frames
   BlobNoise noise_;              // the blobs' noise those frames show (the filter's R_d)
   AttitudeDrift drift_;          // the attitude corrections since the (re-)initialisation
+  BiasPrior bias_;               // the accelerometer bias estimate against its prior
   bool calib_held_ = false;      // hold_calibration
   MatC calib_P_ = MatC::Zero();  // P_cc when it was held
   // χ²(k) at window_nis_prob by k, filled as needed (< 0: not yet): the

@@ -47,8 +47,6 @@ struct TrackerOptions {
   double rest_gyro_std = 0.0;     // rad/s per axis; 0: max(3 ξω √rate, 0.005)
   double rest_accel_std = 0.0;    // m/s² per axis; 0: max(3 ξa √rate, 0.05)
   double init_sigma_v = 0.5;      // m/s, prior on v at initialisation
-  double init_sigma_ba = 0.3;     // m/s², prior on the accelerometer bias
-  double init_sigma_bw = 0.0175;  // rad/s (1 °/s), prior on the gyro bias
   double pixel_noise = 0.0;       // px; 0: the rig's ξy
   // Pose status (tracker-cli.md "Pose status").
   double coast_limit_s = 0.5;     // IMU-only beyond this since the last accepted camera frame → INVALID

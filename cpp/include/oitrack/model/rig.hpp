@@ -82,6 +82,14 @@ struct ImuSpec {
   static constexpr double kDefaultSensitivityError = 0.01;
   double gyro_sensitivity_error = kDefaultSensitivityError;
   double accel_sensitivity_error = kDefaultSensitivityError;
+  // Optional `imu.accel_bias_sigma` (m/s²) / `imu.gyro_bias_sigma` (rad/s):
+  // the spread of the biases at switch-on, per axis (a datasheet's initial
+  // bias tolerance, or a unit's measured run-to-run spread), the filter's
+  // prior on them. The tracker also judges its accelerometer bias estimate
+  // against it (filter/bias_prior.hpp). The defaults are a consumer MEMS
+  // IMU's: 0.3 m/s² (30 mg) and 1 °/s.
+  double accel_bias_sigma = 0.3;
+  double gyro_bias_sigma = 0.0175;
 };
 
 struct CameraSpec {
@@ -120,6 +128,8 @@ struct RigLimits {
   static constexpr double max_gyro_noise = 1.0, max_accel_noise = 10.0;
   static constexpr double max_gyro_bias_walk = 1.0, max_accel_bias_walk = 10.0;
   static constexpr double max_sensitivity_error = 0.2;
+  static constexpr double min_bias_sigma = 1e-6;  // m/s² or rad/s: a prior of zero would fix the bias
+  static constexpr double max_accel_bias_sigma = 5.0, max_gyro_bias_sigma = 0.5;  // m/s², rad/s
   static constexpr double min_pixel_noise = 1e-6, max_pixel_noise = 100.0;
   static constexpr double max_time_offset = 0.1;  // s, the protocol's lateness window
   static constexpr double min_gravity = 9.0, max_gravity = 10.6;  // m/s²
