@@ -14,6 +14,7 @@
 #include <functional>
 #include <string>
 #include <random>
+#include <tuple>
 #include <vector>
 
 #include "fixtures.hpp"
@@ -659,6 +660,65 @@ TEST(Identification, AMirrorSymmetricToolIsNeverUniqueNotEvenInANoisyFrame) {
               trials, unique, ambiguous, contested);
   EXPECT_EQ(unique, 0);
   EXPECT_GT(ambiguous, trials / 2);
+}
+
+TEST(Identification, AUniquePoseOfASymmetricToolIsCheckedAgainstItsTwin) {
+  // A frame of trust-sweep unit 1439: a flat mirror-symmetric trapezoid, its
+  // IMU 10 mm behind the markers' plane (no facing prior), 2 px blobs, one
+  // marker hidden in camera 0 and a reflection there. Its two poses (180°
+  // about the mirror line, which stood vertical: gravity cannot tell them
+  // apart) explain these blobs alike, but the search, exploring blob subsets
+  // in its own order, reached one labeling and not the other and called the
+  // pose unique (the track it started was 180° off, and OK). Checked against
+  // the layout's symmetries (symmetries_of), the frame is ambiguous: the pose
+  // and its twin. The same holds with the blobs moved by up to ±1 px.
+  Rig rig = sim::default_rig();
+  rig.markers = {{-0.052682, -0.002431, 0.010248},
+                 {0.074043, -0.002431, 0.010248},
+                 {0.052724, 0.069216, 0.010248},
+                 {-0.031362, 0.069216, 0.010248}};
+  rig.gravity = Vec3(0.0, 9.81, 0.0);
+  rig.validate("unit 1439");
+  const std::vector<MarkerSymmetry> sym = symmetries_of(check_tool_design(rig, 0.0));
+  ASSERT_EQ(sym.size(), 1u);
+  BlobSet frame;
+  for (const auto& [c, x, y] : std::vector<std::tuple<int, double, double>>{{0, 505.875, 313.4375},
+                                                                          {0, 375.3125, 310.0625},
+                                                                          {0, 816.875, 653.4375},
+                                                                          {0, 532.3125, 416.0},
+                                                                          {1, 510.1875, 311.6875},
+                                                                          {1, 631.6875, 317.875},
+                                                                          {1, 485.125, 416.8125},
+                                                                          {1, 658.1875, 414.3125}})
+    frame.push(c, Vec2(x, y));
+  IdentifyOptions alone;
+  alone.accel_B = Vec3(-0.05256, 9.41685, -0.08965);
+  IdentifyOptions checked = alone;
+  checked.symmetries = sym.data();
+  checked.n_symmetries = static_cast<int>(sym.size());
+  std::mt19937 rng(59);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int unique_alone = 0, unique = 0, twins = 0;
+  const int trials = 100;
+  for (int k = 0; k < trials; ++k) {
+    BlobSet b = frame;
+    if (k > 0)
+      for (int i = 0; i < b.n; ++i) b.blobs[static_cast<std::size_t>(i)].px += fixtures::draws<2>(u, rng);
+    unique_alone += identify_markers(rig, b, 2.0, alone).ok;
+    const Identification id = identify_markers(rig, b, 2.0, checked);
+    unique += id.ok;
+    twins += id.ambiguous && id.n_candidates == 2 &&
+             std::abs(quat_angle(id.candidates[1].q * id.candidates[0].q.conjugate()) - M_PI) < 0.05;
+    if (k == 0) {
+      EXPECT_TRUE(id.ambiguous);
+      EXPECT_LT(std::abs(id.candidates[1].chi2 - id.candidates[0].chi2), 0.01);  // a twin: the same fit
+    }
+  }
+  std::printf("unit 1439's frame and %d variants: unique by the search alone %d, with the twins checked %d; "
+              "ambiguous as the pose and its 180-degree twin %d\n", trials - 1, unique_alone, unique, twins);
+  EXPECT_GT(unique_alone, 0);  // what the check is for
+  EXPECT_EQ(unique, 0);
+  EXPECT_GE(twins, unique_alone);
 }
 
 TEST(Identification, TheUnitsFacingHoldsForARigCopyTheCalibrationMoved) {

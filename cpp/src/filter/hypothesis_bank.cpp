@@ -49,7 +49,7 @@ void Tracker::start_bank() {
   o.max_hypotheses = 0;
   bank_.clear();
   for (int i = 0; i < k; ++i) {
-    bank_.push_back(std::make_unique<Tracker>(rig_, o));
+    bank_.push_back(std::unique_ptr<Tracker>(new Tracker(rig_, o, &symmetries_)));
     bank_.back()->seed_hypothesis(*this, i, bank_t_);
     bank_out_[static_cast<std::size_t>(i)] = false;
   }

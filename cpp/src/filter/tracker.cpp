@@ -10,6 +10,7 @@
 
 #include "oitrack/filter/covariance_kernels.hpp"
 #include "oitrack/io/frame_measurements.hpp"
+#include "oitrack/optical/tool_design.hpp"
 
 namespace oitrack {
 
@@ -52,7 +53,8 @@ Mat15 error_jacobian(const Estimator& est) {
   return J;
 }
 
-Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(opt) {
+Tracker::Tracker(const Rig& rig, const TrackerOptions& opt, const std::vector<MarkerSymmetry>* symmetries)
+    : rig_(rig), opt_(opt) {
   window_quantile_.fill(-1.0);
   OITRACK_CHECK(rig.n_cameras() >= 2, "Tracker: the rig needs at least two cameras.");
   OITRACK_CHECK(rig.n_markers() >= 3, "Tracker: the rig needs at least three markers.");
@@ -81,6 +83,10 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt) : rig_(rig), opt_(op
   calib_opt_.sigma_time_offset = opt.calib_sigma_time_offset;
   calib_opt_.sigma_imu_position = opt.calib_sigma_imu_position;
   rig_id_ = rig_;
+  if (symmetries)
+    symmetries_ = *symmetries;
+  else if (rig_.n_markers() <= kToolDesignMaxMarkers)
+    symmetries_ = symmetries_of(check_tool_design(rig_, 0.0));
   unit_facing_ = marker_facing(rig_);
   est_ = new_estimator();
   stats_.rig_time_offset = rig.camera.time_offset;
@@ -1161,6 +1167,8 @@ Identification Tracker::identify(const BlobSet& b, bool priors) const {
     for (std::size_t i = 0; i < rig_.markers.size(); ++i) rig_id_.markers[i] = rig_.markers[i] + off;
   }
   io.unit_facing = unit_facing_;
+  io.symmetries = symmetries_.data();
+  io.n_symmetries = static_cast<int>(symmetries_.size());
   return identify_markers(rig_id_, b, pixel_noise_used(), io);
 }
 

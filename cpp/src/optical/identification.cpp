@@ -507,6 +507,40 @@ inline bool same_pose(const IdHypothesis& a, const IdHypothesis& b, int nm, int 
   return std::isfinite(d2) && d2 < gate;
 }
 
+/// A twin closer than this to the pose is that pose.
+constexpr double kSamePoseRad = 0.035;
+
+/// The twin of candidate c (refined to fin) under symmetry sym: the same
+/// blobs taken for the relabeled markers, refined from the pose that maps
+/// them there (exact for an exact symmetry). False when that fails.
+inline bool twin_of(const Rig& rig, const MarkerSymmetry& sym, const PoseCandidate& c, const PoseRefinement& fin,
+                    double pixel_noise, int iterations, PoseCandidate* tw) {
+  const int nm = static_cast<int>(rig.markers.size());
+  Vec3 t = Vec3::Zero();
+  for (int i = 0; i < nm; ++i)
+    t += rig.markers[static_cast<std::size_t>(sym.perm[static_cast<std::size_t>(i)])] -
+         sym.R * rig.markers[static_cast<std::size_t>(i)];
+  t /= nm;
+  const Mat3 R2 = fin.q.toRotationMatrix() * sym.R.transpose();
+  *tw = c;
+  for (int k = 0; k < c.n_obs; ++k) {
+    MarkerObs& o = tw->obs[static_cast<std::size_t>(k)];
+    if (o.marker < 0 || o.marker >= nm) return false;
+    o.marker = sym.perm[static_cast<std::size_t>(o.marker)];
+  }
+  const PoseRefinement r = refine_pose(rig, tw->obs.data(), tw->n_obs, pixel_noise, Quat(R2).normalized(),
+                                       fin.p - R2 * t, iterations, true);
+  if (!r.ok) return false;
+  tw->q = r.q;
+  tw->p = r.p;
+  tw->cov = r.cov;
+  tw->rms_px = r.rms_px;
+  // The same blobs, unexplained and missing alike: the fits differ by χ² alone.
+  tw->chi2 = c.chi2 + (r.chi2 - fin.chi2);
+  tw->score = c.score + (r.chi2 - fin.chi2);
+  return true;
+}
+
 }  // namespace detail
 
 Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pixel_noise,
@@ -698,8 +732,26 @@ Identification identify_markers(const Rig& rig, const BlobSet& blobs, double pix
   if (!fin.ok) return out;
   c0.q = fin.q;
   c0.p = fin.p;
-  c0.cov = widen_to_profile(rig, c0.obs.data(), c0.n_obs, pixel_noise, fin.q, fin.p, fin.cov);
   c0.rms_px = fin.rms_px;
+  // Its twins under the layout's symmetries, which the search may not have
+  // reached: where one explains the blobs as well (within the ambiguity
+  // margin) and the priors allow it, the frame is ambiguous; the candidates
+  // keep the linearised covariance (as above).
+  for (int s = 0; s < opt.n_symmetries && out.n_candidates < kMaxPoseCandidates; ++s) {
+    PoseCandidate tw;
+    if (!detail::twin_of(rig, opt.symmetries[s], c0, fin, pixel_noise, opt.max_iterations, &tw) ||
+        !(tw.score <= c0.score + opt.ambiguity_margin) || quat_angle(tw.q * fin.q.conjugate()) < detail::kSamePoseRad)
+      continue;
+    const double att_sigma = std::sqrt(std::max(tw.cov.bottomRightCorner<3, 3>().trace(), 0.0));
+    if (S.plausible(tw.q.toRotationMatrix(), tw.p, std::min(3.0 * att_sigma, 0.5)))
+      out.candidates[static_cast<std::size_t>(out.n_candidates++)] = tw;
+  }
+  if (out.n_candidates > 1) {
+    c0.cov = fin.cov;
+    out.ambiguous = true;
+    return out;
+  }
+  c0.cov = widen_to_profile(rig, c0.obs.data(), c0.n_obs, pixel_noise, fin.q, fin.p, fin.cov);
   out.q = fin.q;
   out.p = fin.p;
   out.cov = c0.cov;

@@ -54,7 +54,9 @@ ToolDesignReport check_tool_design(const Rig& rig, double distance_m) {
   ToolDesignReport r;
   const int n = rig.n_markers();
   if (n < 3) throw RigError("check_tool_design: the rig has " + std::to_string(n) + " markers; a pose needs at least 3.");
-  if (n > 12) throw RigError("check_tool_design: " + std::to_string(n) + " markers; the check handles at most 12.");
+  if (n > kToolDesignMaxMarkers)
+    throw RigError("check_tool_design: " + std::to_string(n) + " markers; the check handles at most " +
+                   std::to_string(kToolDesignMaxMarkers) + ".");
   if (rig.n_cameras() < 2) throw RigError("check_tool_design: the rig needs two cameras to triangulate.");
   if (!(distance_m > 0.0)) distance_m = typical_working_distance(rig);
   if (!std::isfinite(distance_m)) throw Error("check_tool_design: the working distance must be a positive number.");
@@ -258,6 +260,18 @@ ToolDesignReport check_tool_design(const Rig& rig, double distance_m) {
     r.warnings.push_back(buf);
   }
   return r;
+}
+
+std::vector<MarkerSymmetry> symmetries_of(const ToolDesignReport& report) {
+  std::vector<MarkerSymmetry> out;
+  for (const ToolLabeling& l : report.labelings) {
+    if (!l.symmetry || l.perm.size() > static_cast<std::size_t>(kMaxMarkers)) continue;
+    MarkerSymmetry s;
+    std::copy(l.perm.begin(), l.perm.end(), s.perm.begin());
+    s.R = Eigen::AngleAxisd(l.angle_rad, l.axis).toRotationMatrix();
+    out.push_back(s);
+  }
+  return out;
 }
 
 std::vector<std::string> tool_design_warnings(const Rig& rig, double distance_m) {

@@ -128,7 +128,7 @@ Mat15 error_jacobian(const Estimator& est);
 
 class Tracker {
  public:
-  Tracker(const Rig& rig, const TrackerOptions& opt = {});
+  Tracker(const Rig& rig, const TrackerOptions& opt = {}) : Tracker(rig, opt, nullptr) {}
 
   Tracker(const Tracker&) = delete;
   Tracker& operator=(const Tracker&) = delete;
@@ -168,6 +168,11 @@ class Tracker {
   Mat15 pose_covariance() const;
 
  private:
+  // symmetries: the layout's, when known (a bank's hypotheses take their
+  // parent's); null: found from the rig (tool_design.hpp), at most 0.2 s for
+  // 12 markers.
+  Tracker(const Rig& rig, const TrackerOptions& opt, const std::vector<MarkerSymmetry>* symmetries);
+
   using TrackStatus = track::Status;
   using Entry = track::Entry;
   using CamEvent = track::CamEvent;
@@ -438,6 +443,7 @@ class Tracker {
   bool calib_on_ = false;
   double veto_since_ = std::numeric_limits<double>::quiet_NaN();  // first attitude veto since the loss
   mutable Rig rig_id_;  // the rig identification uses (markers moved by the calibration)
+  std::vector<MarkerSymmetry> symmetries_;  // the layout's, which its identification checks (tool_design.hpp)
   MarkerFacing unit_facing_;  // of rig_ (the rig file), whatever the calibration moves
   CalibrationBlock anchor_cal_;
   Associator assoc_;

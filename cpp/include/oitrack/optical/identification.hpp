@@ -87,6 +87,16 @@ enum class FacingPrior {
   Front,  // the sensor unit's front (front_B) faces the cameras (within about 95°)
 };
 
+/// A relabeling under which the layout maps onto itself, or nearly: marker i,
+/// turned by R and moved by t (B; t the fit's, from the markers at hand),
+/// lands where marker perm[i] is. For a pose (R̂, p̂) the twin is
+/// (R̂Rᵀ, p̂ − R̂Rᵀt), which takes the blob of marker i for marker perm[i].
+/// optical/tool_design.hpp finds them (ToolLabeling, symmetries_of).
+struct MarkerSymmetry {
+  std::array<int, kMaxMarkers> perm{};
+  Mat3 R = Mat3::Identity();
+};
+
 struct IdentifyOptions {
   double epipolar_px = 3.0;       // gate on the distance to the epipolar line, px (at least 4σ is used)
   // The rig's own marker error: geometry_tol_m bounds it at geometry_sigma
@@ -125,6 +135,12 @@ struct IdentifyOptions {
   Vec3 accel_B = Vec3::Zero();
   std::optional<Vec3> gravity_C;  // overrides rig.gravity for that test
   double gravity_tol_rad = 0.5;   // ≈ 29°: lets a hand-held unit accelerate by ≈ 5 m/s²
+  // The layout's (near-)symmetries (MarkerSymmetry, above; the caller keeps
+  // them). A unique pose is checked against its twin under each: the search
+  // need not have reached the twin's labeling (it explores the blob subsets
+  // in its own order), yet the twin explains the same blobs as well.
+  const MarkerSymmetry* symmetries = nullptr;
+  int n_symmetries = 0;
 };
 
 constexpr int kMaxPoseCandidates = 8;

@@ -29,6 +29,7 @@
 #include "oitrack/error.hpp"
 #include "oitrack/model/geometry.hpp"
 #include "oitrack/model/rig.hpp"
+#include "oitrack/optical/identification.hpp"
 
 namespace oitrack {
 
@@ -84,8 +85,17 @@ inline double typical_working_distance(const Rig& rig) {
   return s;
 }
 
+/// The most markers check_tool_design takes (its relabeling search is a
+/// backtracking over permutations).
+constexpr int kToolDesignMaxMarkers = 12;
+
 /// The design report of the rig's markers at distance_m (≤ 0: typical_working_distance).
 ToolDesignReport check_tool_design(const Rig& rig, double distance_m);
+
+/// The layout's exact symmetries in a report (ToolLabeling::symmetry), as
+/// identify_markers checks a unique pose against them. (A near-symmetry's
+/// twin differs in the blobs; the search scores it on its own.)
+std::vector<MarkerSymmetry> symmetries_of(const ToolDesignReport& report);
 
 /// The warning lines of check_tool_design (distance_m ≤ 0: typical_working_distance).
 std::vector<std::string> tool_design_warnings(const Rig& rig, double distance_m = 0.0);
