@@ -8,14 +8,14 @@
 // (the innovation decomposition: scalar rows applied one after another to a
 // copy of P, kalman::ScalarBatch — 2n cheap rank-1 steps on the SIMD kernel).
 // Rows with support beyond the position and attitude blocks use the
-// information form instead: with P = LLᵀ and G = HL, S = GGᵀ + σ²I and, by
-// the matrix inversion lemma,
+// information form instead (information_form.hpp):
 //   νᵀS⁻¹ν = (νᵀν − (Gᵀν)ᵀ(σ²I₁₅ + GᵀG)⁻¹(Gᵀν)) / σ².
 #include <limits>
 
 #include <Eigen/Cholesky>
 
 #include "oitrack/filter/augmented_batch.hpp"
+#include "oitrack/filter/information_form.hpp"
 #include "oitrack/filter/online_calibration.hpp"
 #include "oitrack/filter/scalar_batch.hpp"
 #include "oitrack/filter/state.hpp"
@@ -26,21 +26,18 @@ namespace oitrack {
 /// comment), with L a square root of P (covariance_sqrt).
 template <class GetRow>
 double batch_nis_information(const Mat15& L, double sigma2, int n, GetRow&& row) {
-  Mat15 GtG = Mat15::Zero();
+  InformationForm<kErrDim> inf;
   Vec15 Gtv = Vec15::Zero();
   double vtv = 0.0;
   for (int k = 0; k < n; ++k) {
     Mat2x15 H;
     Vec2 nu;
     row(k, &H, &nu);
-    // Small fixed-size products: lazyProduct keeps Eigen from its GEMM path.
-    const Mat2x15 G = H.lazyProduct(L);
-    GtG.noalias() += G.transpose().lazyProduct(G);
+    const Mat2x15 G = inf.add(H, L);
     Gtv.noalias() += G.transpose().lazyProduct(nu);
     vtv += nu.squaredNorm();
   }
-  GtG.diagonal().array() += sigma2;
-  const Vec15 s = GtG.ldlt().solve(Gtv);
+  const Vec15 s = inf.factor(sigma2).solve(Gtv);
   return (vtv - Gtv.dot(s)) / sigma2;
 }
 

@@ -20,13 +20,15 @@
 // too. Over frames with forgetting (weights w_k = e^{−(t − t_k)/τ}):
 //   λ̂ = Σw_k a_k / Σw_k I_k,   σ(λ̂) = √(Σw_k² I_k) / Σw_k I_k,   z = λ̂ / σ,
 // with two memories τ (a small error, precisely) and τ/10 (a knock, soon).
-// One frame's a and I come from the information form of S⁻¹ (batch_nis.hpp)
-// with fixed-size matrices: no 2n×2n matrix, no heap.
+// One frame's a and I come from the information form of S⁻¹
+// (information_form.hpp): no 2n×2n matrix, no heap.
 #include <algorithm>
 #include <cmath>
 #include <limits>
 
 #include <Eigen/Cholesky>
+
+#include "oitrack/filter/information_form.hpp"
 
 namespace oitrack {
 
@@ -37,30 +39,25 @@ struct ScaleScore {
 };
 
 /// The score of n observations, S = HPHᵀ + σ²I, with L a square root of P
-/// (D × D) and row(k, &H, &ν, &h) the k-th (2 × D rows, innovation, ∂ŷ/∂λ).
-/// By the matrix inversion lemma with G = HL and M = σ²I + GᵀG:
-/// xᵀS⁻¹y = (xᵀy − (Gᵀx)ᵀM⁻¹(Gᵀy)) / σ².
+/// (D × D) and row(k, &H, &ν, &h) the k-th (2 × D rows, innovation, ∂ŷ/∂λ),
+/// in the information form (information_form.hpp).
 template <int D, class GetRow>
 ScaleScore scale_score(const Eigen::Matrix<double, D, D>& L, double sigma2, int n, GetRow&& row) {
-  using MatD = Eigen::Matrix<double, D, D>;
   using VecD = Eigen::Matrix<double, D, 1>;
-  MatD GtG = MatD::Zero();
+  InformationForm<D> inf;
   VecD Gtv = VecD::Zero(), Gth = VecD::Zero();
   double htv = 0.0, hth = 0.0;
   for (int k = 0; k < n; ++k) {
     Eigen::Matrix<double, 2, D> H;
     Eigen::Vector2d nu, h;
     row(k, &H, &nu, &h);
-    const Eigen::Matrix<double, 2, D> G = H.lazyProduct(L);
-    GtG.noalias() += G.transpose().lazyProduct(G);
+    const Eigen::Matrix<double, 2, D> G = inf.add(H, L);
     Gtv.noalias() += G.transpose().lazyProduct(nu);
     Gth.noalias() += G.transpose().lazyProduct(h);
     htv += h.dot(nu);
     hth += h.squaredNorm();
   }
-  GtG.diagonal().array() += sigma2;
-  const Eigen::LDLT<MatD> M(GtG);
-  const VecD Mh = M.solve(Gth);
+  const VecD Mh = inf.factor(sigma2).solve(Gth);
   ScaleScore s;
   s.a = (htv - Mh.dot(Gtv)) / sigma2;
   s.info = (hth - Mh.dot(Gth)) / sigma2;
