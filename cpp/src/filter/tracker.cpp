@@ -19,9 +19,10 @@ namespace {
 const double kChi2Attitude999 = chi2_quantile(3, 0.999);    // candidate_by_attitude
 const double kChi2Attitude9999 = chi2_quantile(3, 0.9999);  // the attitude veto
 const double kChi2Pose999 = chi2_quantile(6, 0.999);        // consistent_with_prediction
-// The attitude drift test (attitude_drift.hpp): fails at 1e-5, passes again below 1 %.
-const double kChi2Attitude99999 = chi2_quantile(3, 0.99999);
-const double kChi2Attitude99 = chi2_quantile(3, 0.99);
+// The attitude drift and bias tests (attitude_drift.hpp, bias_prior.hpp), χ²(3):
+// they fail at 1e-5 and pass again below 1 %.
+const double kChi2TestFail = chi2_quantile(3, 0.99999);
+const double kChi2TestPass = chi2_quantile(3, 0.99);
 // The widest predicted attitude σ against which a pose is judged by its
 // rotation-vector difference. An identified pose's σ is the profile's
 // (optical/pose_profile.hpp), some degrees for a small flat layout: a
@@ -553,6 +554,7 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   }
   if (!r.applied) return false;
   push_drift(before, P_before, t);
+  bias_.update(est_->state().ba, t, rig_.imu.accel_bias_sigma, cfg_.accel_bias_walk, kChi2TestFail, kChi2TestPass);
   last_good_ = est_->state();
   // After such a jump the track is verified again, as after a
   // re-initialisation, before a pose is OK.
@@ -624,8 +626,7 @@ void Tracker::push_drift(const NavState& before, const Mat15& P_before, double t
   if (!Ai.allFinite() || !dP.allFinite()) return;
   drift_.push(quat_to_rotvec(x.q * before.q.conjugate()), dP, t);
   const double d2 = drift_.d2();
-  drift_.excess = drift_.excess ? d2 > kChi2Attitude99 : d2 > kChi2Attitude99999;
-  bias_.update(x.ba, t, rig_.imu.accel_bias_sigma, cfg_.accel_bias_walk, kChi2Attitude99999, kChi2Attitude99);
+  drift_.excess = drift_.excess ? d2 > kChi2TestPass : d2 > kChi2TestFail;
 }
 
 void Tracker::push_noise(const AssociationResult& a, double t, bool count) {
@@ -991,7 +992,8 @@ bool Tracker::consistent_with_prediction(const Identification& id) const {
 
 bool Tracker::biases_plausible() const {
   const NavState& x = est_->state();
-  return x.ba.allFinite() && x.bw.allFinite() && !bias_.excess && x.ba.cwiseAbs().maxCoeff() < 4.0 * rig_.imu.accel_bias_sigma &&
+  return x.ba.allFinite() && x.bw.allFinite() && !bias_.excess &&
+         x.ba.cwiseAbs().maxCoeff() < 4.0 * rig_.imu.accel_bias_sigma &&
          x.bw.cwiseAbs().maxCoeff() < 4.0 * rig_.imu.gyro_bias_sigma;
 }
 
@@ -1320,7 +1322,9 @@ std::string Tracker::not_ok_advice(std::uint32_t seen) {
 }
 
 std::string Tracker::inconsistency_advice() const {
-  if (drift_.excess && !nis_window_.excess && !noise_.excess && nis_fail_run_ == 0) {
+  // The drift and bias tests speak only when the innovations themselves pass.
+  const bool innovations_pass = !nis_window_.excess && !noise_.excess && nis_fail_run_ == 0;
+  if (drift_.excess && innovations_pass) {
     char msg[512];
     std::snprintf(msg, sizeof msg,
                   "the camera frames keep turning the attitude the same way, further than its σ allows (d² = %.1f "
@@ -1330,7 +1334,7 @@ std::string Tracker::inconsistency_advice() const {
                   drift_.d2());
     return msg;
   }
-  if (bias_.excess && !nis_window_.excess && !noise_.excess && nis_fail_run_ == 0) {
+  if (bias_.excess && innovations_pass) {
     const Vec3 ba = est_->state().ba;
     char msg[600];
     std::snprintf(msg, sizeof msg,
