@@ -1021,7 +1021,6 @@ TEST(ToolDesign, EquilateralTriangleIsThreeFoldSymmetric) {
   EXPECT_EQ(turns, 2);
   EXPECT_EQ(flips, 3);
   EXPECT_TRUE(any_contains(r.warnings, "3-fold symmetric")) << r.warnings.size();
-  EXPECT_EQ(tool_design_warnings(toed_in_rig(10.0, tri), 1.5), r.warnings);
 }
 
 TEST(ToolDesign, RigFileExampleTriangleIsNearSymmetric) {

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <numeric>
 #include <random>
 #include <string>
@@ -24,6 +25,7 @@
 #include "oitrack/io/frame_measurements.hpp"
 #include "oitrack/io/wire_decoder.hpp"
 #include "oitrack/io/wire_encoder.hpp"
+#include "oitrack/optical/tool_design.hpp"
 #include "oitrack/sim/scenario.hpp"
 
 namespace test_tracker {  // one namespace per test file: the files also build as one unity translation unit
@@ -550,6 +552,29 @@ TEST(Tracker, RailAccuracyRiekf) {
   // A pose for every IMU frame after the initialisation.
   EXPECT_EQ(r.stats.poses, r.est.size());
   EXPECT_GE(r.est.size(), sc.t.size() - 10);
+}
+
+TEST(Tracker, RunsTheToolDesignCheckOnceAndTracksARigTheCheckCannotJudge) {
+  const Rig tri = equilateral_rig();
+  const Tracker t(tri);
+  EXPECT_TRUE(t.tool_design_skipped().empty()) << t.tool_design_skipped();
+  EXPECT_EQ(t.tool_design_warnings(), check_tool_design(tri, 0.0).warnings);
+  bool said = false;
+  for (const std::string& w : t.tool_design_warnings()) said |= w.find("3-fold symmetric") != std::string::npos;
+  EXPECT_TRUE(said);
+
+  // Camera 1 beside camera 0 looking the other way: no point ahead of both
+  // for the check's noise figure. The check says why it did not run; the
+  // tracker is built.
+  Rig facing = sim::default_rig();
+  facing.extrinsics[1].R = Eigen::AngleAxisd(M_PI, Vec3::UnitY()).toRotationMatrix();
+  facing.extrinsics[1].T = Vec3(0.25, 0.0, 0.0);
+  facing.validate("back-to-back cameras");
+  EXPECT_THROW(check_tool_design(facing, 0.0), Error);
+  std::unique_ptr<Tracker> f;
+  ASSERT_NO_THROW(f = std::make_unique<Tracker>(facing));
+  EXPECT_NE(f->tool_design_skipped().find("not seen by two"), std::string::npos) << f->tool_design_skipped();
+  EXPECT_TRUE(f->tool_design_warnings().empty());
 }
 
 TEST(Tracker, EveryEstimatorKindTracks) {

@@ -228,6 +228,20 @@ def test_bad_rig_is_one_line_exit_2_no_output(tmp_path, rail):
     assert "markers" in run_rt("--rig", str(tmp_path / "schema.json"), "--input", str(rail.stream)).stderr
 
 
+def test_a_rig_the_tool_design_check_cannot_judge_still_runs(tmp_path, rail):
+    # Camera 1 beside camera 0 looking the other way: the check finds no point
+    # ahead of both cameras; the tracker says so once and runs to the end.
+    rig = json.loads(rail.rig.read_text())
+    rig["stereo"] = {"R": [[-1, 0, 0], [0, 1, 0], [0, 0, -1]], "T": [0.25, 0.0, 0.0]}
+    path = tmp_path / "back_to_back.json"
+    path.write_text(json.dumps(rig))
+    r = run_rt("--rig", str(path), "--input", str(rail.stream))
+    assert r.rc == 0, r.stderr
+    assert r.stderr.count("note: tool-design check skipped: ") == 1, r.stderr
+    assert "not seen by two of them" in r.stderr
+    assert "summary: end of input" in r.stderr
+
+
 def test_input_that_cannot_be_opened_is_exit_2(tmp_path, rail):
     for inp in (str(tmp_path / "nope.bin"), str(tmp_path)):
         r = run_rt("--rig", str(rail.rig), "--input", inp)

@@ -48,11 +48,25 @@ def test_a_unit_that_once_got_a_wrong_ok_pose(sweep: ModuleType, index: int) -> 
 
 
 # The same with the rig's pixel_noise too low (--rig-noise 0.6,1.8): 134, 724,
-# 799 (94–268 OK poses 5–8° off) and 2486 (752).
-@pytest.mark.parametrize("index", [134, 724, 799, 2486])
+# 799 (94–268 OK poses 5–8° off) and 2486 (752). 2037: a 5 cm four-marker tool
+# whose device reset re-initialised it 39° off (the frame's σ 12°); it settled
+# 13° off with a σ of 1.3°, and the bias test held it until the bias shrank
+# (21 OK poses 5.9° off): since a test's onset widens the attitude and bias σ
+# (Tracker::widen_attitude), the filter converges again.
+@pytest.mark.parametrize("index", [134, 724, 799, 2486, 2037])
 def test_a_unit_with_a_low_pixel_noise_that_once_got_a_wrong_ok_pose(sweep: ModuleType, index: int) -> None:
     r = sweep.run_one(index, (0.6, 1.8))
     assert r.rig_noise_factor > 0.6 and r.wrong_ok == 0, r
+
+
+def test_a_track_that_settled_off_after_a_device_reset_converges_again(sweep: ModuleType) -> None:
+    # 406: five markers on the rail at 2 px; after its device reset the track
+    # settled off with too small an attitude σ, and the drift test held it
+    # INVALID to the end (24 % OK). The test's onset gives the attitude and the
+    # accelerometer bias their σ back, and the blobs pull the track home.
+    r = sweep.run_one(406)
+    assert r.reset and r.wrong_ok == 0, r
+    assert r.ok_share > 0.8, r
 
 
 def test_a_long_occlusion_is_reacquired_without_divergence(sweep: ModuleType) -> None:

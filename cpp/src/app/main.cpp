@@ -176,11 +176,9 @@ int main(int argc, char** argv) {
     tracker = std::make_unique<Tracker>(rig, topt);
     // The tool-design check of `oitrack rig check`: a symmetric or
     // near-symmetric marker layout is said before any pose.
-    try {
-      for (const std::string& w : tool_design_warnings(rig)) say("warning: tool design: " + w);
-    } catch (const Error& e) {
-      say(std::string("note: tool-design check skipped: ") + e.what());
-    }
+    for (const std::string& w : tracker->tool_design_warnings()) say("warning: tool design: " + w);
+    if (!tracker->tool_design_skipped().empty())
+      say("note: tool-design check skipped: " + tracker->tool_design_skipped());
     if (!out.open(opt.output, sig_fd)) return stopped_before_start(sig_fd, "the output '" + opt.output + "'");
     out.allow_buffering(!input.live());
     if (!opt.status.empty()) {

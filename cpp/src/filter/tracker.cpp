@@ -84,10 +84,17 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt, const std::vector<Ma
   calib_opt_.sigma_time_offset = opt.calib_sigma_time_offset;
   calib_opt_.sigma_imu_position = opt.calib_sigma_imu_position;
   rig_id_ = rig_;
-  if (symmetries)
+  if (symmetries) {
     symmetries_ = *symmetries;
-  else if (rig_.n_markers() <= kToolDesignMaxMarkers)
-    symmetries_ = symmetries_of(check_tool_design(rig_, 0.0));
+  } else {
+    try {
+      const ToolDesignReport report = check_tool_design(rig_, 0.0);
+      symmetries_ = symmetries_of(report);
+      design_warnings_ = report.warnings;
+    } catch (const Error& e) {
+      design_skipped_ = e.what();
+    }
+  }
   unit_facing_ = marker_facing(rig_);
   est_ = new_estimator();
   stats_.rig_time_offset = rig.camera.time_offset;
@@ -554,7 +561,9 @@ bool Tracker::apply_correction(const MarkerObs* obs, int n, double t, Correction
   }
   if (!r.applied) return false;
   push_drift(before, P_before, t);
+  const bool bias_was = bias_.excess;
   bias_.update(est_->state().ba, t, rig_.imu.accel_bias_sigma, cfg_.accel_bias_walk, kChi2TestFail, kChi2TestPass);
+  if (bias_.excess && !bias_was) widen_attitude(est_->state().ba.norm() / cfg_.gravity.norm(), attitude_to_c());
   last_good_ = est_->state();
   // After such a jump the track is verified again, as after a
   // re-initialisation, before a pose is OK.
@@ -613,20 +622,33 @@ void Tracker::push_window(const AssociationResult& a) {
                    });
 }
 
+Mat3 Tracker::attitude_to_c() const {
+  switch (att_frame_) {
+    case AttitudeFrame::World: return Mat3::Identity() / att_factor_;
+    case AttitudeFrame::Body: return est_->state().q.toRotationMatrix() / att_factor_;
+    default: return Eigen::PartialPivLU<Mat3>(Mat3(error_jacobian(*est_).block<3, 3>(kQ, kQ))).inverse();
+  }
+}
+
+void Tracker::widen_attitude(double theta, const Mat3& Ai) {
+  const double b = std::min(cfg_.gravity.norm() * theta, rig_.imu.accel_bias_sigma);
+  const Mat3 A = Eigen::PartialPivLU<Mat3>(Ai).inverse();
+  Mat15 P = est_->covariance();
+  P.block<3, 3>(kQ, kQ) += theta * theta * A * A.transpose();
+  P.block<3, 3>(kBA, kBA) += b * b * Mat3::Identity();
+  if (std::isfinite(theta) && P.allFinite()) est_->restore(est_->state(), P, est_->time());
+}
+
 void Tracker::push_drift(const NavState& before, const Mat15& P_before, double t) {
   const NavState& x = est_->state();
-  // The estimator's attitude error in C (att_frame_, found at construction).
-  Mat3 Ai;
-  switch (att_frame_) {
-    case AttitudeFrame::World: Ai = Mat3::Identity() / att_factor_; break;
-    case AttitudeFrame::Body: Ai = x.q.toRotationMatrix() / att_factor_; break;
-    default: Ai = Eigen::PartialPivLU<Mat3>(Mat3(error_jacobian(*est_).block<3, 3>(kQ, kQ))).inverse();
-  }
+  const Mat3 Ai = attitude_to_c();
   const Mat3 dP = Ai * Mat3(P_before.block<3, 3>(kQ, kQ) - est_->covariance().block<3, 3>(kQ, kQ)) * Ai.transpose();
   if (!Ai.allFinite() || !dP.allFinite()) return;
   drift_.push(quat_to_rotvec(x.q * before.q.conjugate()), dP, t);
   const double d2 = drift_.d2();
+  const bool was = drift_.excess;
   drift_.excess = drift_.excess ? d2 > kChi2TestPass : d2 > kChi2TestFail;
+  if (drift_.excess && !was) widen_attitude(drift_.s.norm(), Ai);
 }
 
 void Tracker::push_noise(const AssociationResult& a, double t, bool count) {

@@ -274,8 +274,4 @@ std::vector<MarkerSymmetry> symmetries_of(const ToolDesignReport& report) {
   return out;
 }
 
-std::vector<std::string> tool_design_warnings(const Rig& rig, double distance_m) {
-  return check_tool_design(rig, distance_m).warnings;
-}
-
 }  // namespace oitrack

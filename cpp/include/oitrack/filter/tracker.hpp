@@ -153,6 +153,12 @@ class Tracker {
   /// The online calibration block, nullptr when it is off (or unsupported).
   const CalibrationBlock* calibration() const { return calib_on_ ? est_->calibration() : nullptr; }
   const Rig& rig() const { return rig_; }
+  /// The tool-design check of the rig's markers (optical/tool_design.hpp, at
+  /// the cameras' typical working distance), run once at construction: its
+  /// warning lines, and why it could not run (empty when it ran). A rig the
+  /// check cannot judge is still tracked, without its symmetries.
+  const std::vector<std::string>& tool_design_warnings() const { return design_warnings_; }
+  const std::string& tool_design_skipped() const { return design_skipped_; }
   /// Capacity of the IMU history ring (entries).
   std::size_t history_capacity() const { return hist_.capacity(); }
   /// Optional log of every association used in a correction (heap: for tests
@@ -170,7 +176,7 @@ class Tracker {
  private:
   // symmetries: the layout's, when known (a bank's hypotheses take their
   // parent's); null: found from the rig (tool_design.hpp), at most 0.2 s for
-  // 12 markers.
+  // 12 markers, with the check's warnings.
   Tracker(const Rig& rig, const TrackerOptions& opt, const std::vector<MarkerSymmetry>* symmetries);
 
   using TrackStatus = track::Status;
@@ -340,6 +346,15 @@ class Tracker {
   /// An applied correction's attitude part into the drift test (drift_):
   /// before, P_before the track before it.
   void push_drift(const NavState& before, const Mat15& P_before, double t);
+  /// Maps the estimator's attitude error to a rotation vector in C (att_frame_).
+  Mat3 attitude_to_c() const;
+  /// The drift or the bias test began to fail: the attitude σ is too small
+  /// (a track that settled off after a poor start), and so is that of the
+  /// accelerometer bias, which holds the tilt against gravity. P gets back
+  /// theta rad on the attitude (Ai: attitude_to_c()) and its specific force
+  /// g·theta, at most the bias prior, on the bias; a positive block added
+  /// keeps P, with the calibration's rows, positive.
+  void widen_attitude(double theta, const Mat3& Ai);
   /// ξy as the filter runs with it: the rig's, times the measured factor.
   double pixel_noise_used() const { return sigma_px_ * noise_.factor(); }
 
@@ -444,6 +459,8 @@ class Tracker {
   double veto_since_ = std::numeric_limits<double>::quiet_NaN();  // first attitude veto since the loss
   mutable Rig rig_id_;  // the rig identification uses (markers moved by the calibration)
   std::vector<MarkerSymmetry> symmetries_;  // the layout's, which its identification checks (tool_design.hpp)
+  std::vector<std::string> design_warnings_;
+  std::string design_skipped_;
   MarkerFacing unit_facing_;  // of rig_ (the rig file), whatever the calibration moves
   CalibrationBlock anchor_cal_;
   Associator assoc_;

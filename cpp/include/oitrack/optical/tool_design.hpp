@@ -97,7 +97,4 @@ ToolDesignReport check_tool_design(const Rig& rig, double distance_m);
 /// twin differs in the blobs; the search scores it on its own.)
 std::vector<MarkerSymmetry> symmetries_of(const ToolDesignReport& report);
 
-/// The warning lines of check_tool_design (distance_m ≤ 0: typical_working_distance).
-std::vector<std::string> tool_design_warnings(const Rig& rig, double distance_m = 0.0);
-
 }  // namespace oitrack
