@@ -25,9 +25,11 @@ build/bench_trust_sweep_broad.json.
 
 With --rig-noise LO,HI the rig's camera.pixel_noise is off: the blobs' noise
 divided by a factor drawn per run from [LO, HI] (a guess too low above 1),
-the rest of the unit as without it.
+the rest of the unit as without it. With --no-gravity the rigs have no
+`gravity`: the tracker estimates it while the unit rests at the start (the
+sinusoid never rests: its runs have no pose, and say why).
 
-    python bench/bench_trust_sweep.py [--runs 60] [--start 0] [--jobs 2] [--broad DIR] [--rig-noise LO,HI]
+    python bench/bench_trust_sweep.py [--runs 60] [--start 0] [--jobs 2] [--broad DIR] [--rig-noise LO,HI] [--no-gravity]
 """
 from __future__ import annotations
 
@@ -91,7 +93,7 @@ def _layout(rng: random.Random) -> tuple[str, list[list[float]] | None]:
     return kind, [[-r, 0.0, 0.0], [r, 0.0, 0.0], [w2, h, 0.0], [-w2, h, 0.0]]
 
 
-def run_one(index: int, rig_noise: tuple[float, float] | None = None) -> Run:
+def run_one(index: int, rig_noise: tuple[float, float] | None = None, no_gravity: bool = False) -> Run:
     from scipy.spatial.transform import Rotation
 
     from oitrack.offline import replay
@@ -126,6 +128,7 @@ def run_one(index: int, rig_noise: tuple[float, float] | None = None) -> Run:
     run = Run(index, kind, layout, cfg.pixel_noise, cfg.spurious_rate, cfg.readout_delay, cfg.camera_stamp_offset,
               float(np.linalg.norm(off)), len(occ), reset)
 
+    cfg.gravity_in_rig = not no_gravity
     sc = simulate(cfg)
     rig = sc.rig
     if rig_noise is not None:  # its own draw: the unit is the same as without it
@@ -262,11 +265,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--broad", metavar="DIR", help="units with a real IMU: the BROAD trials (*.hdf5) in DIR")
     ap.add_argument("--rig-noise", metavar="LO,HI",
                     help="the rig's pixel_noise off: the blobs' divided by a factor drawn from [LO, HI] per run")
+    ap.add_argument("--no-gravity", action="store_true",
+                    help="rigs without gravity: the tracker estimates it while the unit rests at the start")
     ap.add_argument("--out", help="JSON output (default build/bench_trust_sweep.json, or …_broad.json)")
     args = ap.parse_args(argv)
     if args.runs < 1 or args.jobs < 1:
         ap.error("--runs and --jobs must be at least 1")
-    work = run_one
+    rig_noise = None
     if args.rig_noise:
         try:
             lo, hi = (float(x) for x in args.rig_noise.split(","))
@@ -274,9 +279,10 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--rig-noise: '{args.rig_noise}' is not LO,HI")
         if not 0.0 < lo <= hi:
             ap.error(f"--rig-noise: '{args.rig_noise}' needs 0 < LO <= HI")
-        if args.broad:
-            ap.error("--rig-noise is for the synthetic units, not with --broad")
-        work = partial(run_one, rig_noise=(lo, hi))
+        rig_noise = (lo, hi)
+    if args.broad and (args.rig_noise or args.no_gravity):
+        ap.error("--rig-noise and --no-gravity are for the synthetic units, not with --broad")
+    work = partial(run_one, rig_noise=rig_noise, no_gravity=args.no_gravity)
     if args.broad:
         trials = sorted(str(p) for p in Path(args.broad).glob("*.hdf5"))
         if not trials:

@@ -174,6 +174,7 @@ void bind_stats(py::module_& m) {
       .readonly("repropagated_samples", &S::repropagated_samples, "")
       .readonly("init_time", &S::init_time, "device time of the first initialisation (NaN: none)")
       .readonly("gravity_estimated", &S::gravity_estimated, "gravity was estimated at rest")
+      .readonly("gravity_in_rig", &S::gravity_in_rig, "the rig gives gravity (else it is estimated at rest)")
       .readonly("gravity", &S::gravity, "G in C used by the filter, m/s2")
       .readonly("calib_time_offset", &S::calib_time_offset, "the time-offset calibration ran")
       .readonly("calib_imu_position", &S::calib_imu_position, "the IMU-position calibration ran")

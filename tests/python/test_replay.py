@@ -171,6 +171,34 @@ def test_gravity_is_estimated_at_rest_when_the_rig_has_none() -> None:
     assert np.degrees(np.arccos(g @ sc.gravity / np.linalg.norm(g) / np.linalg.norm(sc.gravity))) < 5.0
 
 
+def test_a_near_symmetric_tool_without_gravity_never_rests_on_a_coin_toss() -> None:
+    # Three LEDs about 120° apart and one raised in the middle, 5 cm across at
+    # 2 px, the rig without gravity: most frames are ambiguous. A lone unique
+    # frame during the rest (the wrong labeling, 120° off) used to fix the
+    # gravity estimate, and with it the track: 157 OK poses 120° off. Now the
+    # rest needs its pose on four times as many frames as it left ambiguous;
+    # no pose, and the warning says what is missing.
+    from scipy.spatial.transform import Rotation
+
+    from oitrack.sim import default_rig
+
+    rig = default_rig()
+    rig["markers"] = [[0.03, 0.0, 0.0], [-0.02, 0.025, 0.0], [-0.015, -0.03, 0.0], [0.0, 0.0, 0.012]]
+    cfg = ScenarioConfig(kind="rail", duration=8.0, seed=4, gravity_in_rig=False, pixel_noise=2.0,
+                         accel_bias=[0.0, 0.0, 0.0])
+    cfg.rig = rig
+    sc = simulate(cfg)
+    tr = replay(sc.rig, sc.stream)
+    ok = tr.status == 0
+    if ok.any():
+        idx = np.searchsorted(sc.t, tr.t[ok] - 1e-7)
+        err = (Rotation.from_quat(tr.q[ok]) * Rotation.from_quat(np.asarray(sc.q)[idx]).inv()).magnitude()
+        assert np.degrees(err).max() < 5.0
+    else:
+        assert any("the rig has no gravity" in w for w in tr.warnings), tr.warnings
+    assert not tr.stats["tracker"]["gravity_in_rig"]
+
+
 def test_to_tum_and_cli(short_rail: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from oitrack.cli import main
 

@@ -73,6 +73,7 @@ Tracker::Tracker(const Rig& rig, const TrackerOptions& opt, const std::vector<Ma
   if (opt.pixel_noise > 0.0) cfg_.pixel_noise = opt.pixel_noise;
   sigma_px_ = cfg_.pixel_noise;
   gravity_known_ = rig.gravity.has_value();
+  stats_.gravity_in_rig = gravity_known_;
   OITRACK_CHECK(std::isfinite(opt.calib_sigma_time_offset) && opt.calib_sigma_time_offset > 0.0 &&
                     opt.calib_sigma_time_offset <= 0.1,
                 "Tracker: calib_sigma_time_offset must be in (0, 0.1] s.");
@@ -1089,6 +1090,8 @@ void Tracker::try_initialise(const BlobSet& b, std::uint32_t* flags, bool count)
   if (id.ambiguous && gravity_known_) resolve_ambiguity(id, b.t, count);
   if (!unique_pose(id)) {
     count_id_failure(b, id);
+    if (!gravity_known_ && (id.ambiguous || id.contested))
+      ambiguous_t_[static_cast<std::size_t>(ambiguous_head_++ % kIdentRing)] = b.t;
     maybe_warn(b.t);
     return;
   }
@@ -1137,8 +1140,45 @@ bool Tracker::rest_update(const ImuSample& u, double* t_init) {
     ++used;
   }
   if (used > 0 && chi2 > chi2_quantile(6 * used, 0.99999)) return false;
+  // Without the rig's gravity nothing later tells a wrong labeling from the
+  // right one: a rest with frames left ambiguous (a near-symmetric layout,
+  // whose lone unique frame is a coin toss) must show its one pose on at
+  // least four times as many.
+  int ambiguous = 0;
+  for (int k = 0; k < std::min(ambiguous_head_, kIdentRing); ++k)
+    if (ambiguous_t_[static_cast<std::size_t>((ambiguous_head_ - 1 - k) % kIdentRing)] >= t0) ++ambiguous;
+  if (4 * ambiguous > used + 1) return false;
+  // The unit rested: the identified poses in the window are independent
+  // looks at one pose. Their information-weighted mean (about the newest)
+  // fixes G_C's direction, which no later frame corrects, to a σ √n smaller
+  // than one frame's attitude (degrees for a small or flat layout).
+  Eigen::Matrix<double, 6, 6> info = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> eta = Eigen::Matrix<double, 6, 1>::Zero();
+  for (int k = 0; k < ni; ++k) {
+    const IdentRecord& r = idents_[static_cast<std::size_t>((ident_head_ - 1 - k) % kIdentRing)];
+    if (r.t < t0) break;
+    const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(r.cov);
+    if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) continue;
+    const Eigen::Matrix<double, 6, 6> W = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+    Eigen::Matrix<double, 6, 1> d;
+    d.head<3>() = r.p - ref.p;
+    d.tail<3>() = quat_to_rotvec(r.q * ref.q.conjugate());
+    info += W;
+    eta += W * d;
+  }
+  Identification at_rest = last_ident_;
+  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> info_ldlt(info);
+  if (info_ldlt.info() == Eigen::Success && info_ldlt.vectorD().minCoeff() > 0.0) {
+    const Eigen::Matrix<double, 6, 1> mean = info_ldlt.solve(eta);
+    const Eigen::Matrix<double, 6, 6> cov = info_ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+    if (mean.allFinite() && cov.allFinite()) {
+      at_rest.p = ref.p + mean.head<3>();
+      at_rest.q = (rotvec_to_quat(mean.tail<3>()) * ref.q).normalized();
+      at_rest.cov = 0.5 * (cov + cov.transpose());
+    }
+  }
   // At rest: G_C = −R(q̂)·mean specific force; ω̂_b = mean gyro.
-  cfg_.gravity = -(last_ident_.q.normalized() * ma);
+  cfg_.gravity = -(at_rest.q.normalized() * ma);
   est_ = new_estimator();
   stats_.gravity = cfg_.gravity;
   stats_.gravity_estimated = true;
@@ -1151,7 +1191,7 @@ bool Tracker::rest_update(const ImuSample& u, double* t_init) {
   // Initialise at the identified frame when the history still holds the IMU
   // samples after it; otherwise at the newest sample (the unit is at rest).
   const double t_at = (ti >= hist_[0].t) ? ti : u.t;
-  initialise_from(last_ident_, t_at, false, &flags);
+  initialise_from(at_rest, t_at, false, &flags);
   initialized_ = true;
   stats_.init_time = t_at;
   next_flags_ |= kJustInitialised | flags;

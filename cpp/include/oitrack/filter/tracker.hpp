@@ -537,6 +537,8 @@ class Tracker {
   int ident_head_ = 0;
   Identification last_ident_{};
   bool have_last_ident_ = false;
+  std::array<double, kIdentRing> ambiguous_t_{};  // frames left ambiguous before gravity is known (ring)
+  int ambiguous_head_ = 0;
   Vec3 rest_bw_ = Vec3::Zero();
   double rest_bw_sigma_ = 0.0;
   bool have_rest_bw_ = false;

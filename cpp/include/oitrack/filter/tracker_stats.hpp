@@ -59,6 +59,7 @@ struct TrackerStats {
   std::uint64_t repropagated_samples = 0;
   double init_time = std::nan("");      // device time of the (first) initialisation
   bool gravity_estimated = false;
+  bool gravity_in_rig = false;          // the rig gives G (else it is estimated at rest)
   Vec3 gravity = Vec3::Zero();          // G in C used by the filter
   // Online calibration (tracker options calib_*): the newest estimate.
   bool calib_time_offset = false, calib_imu_position = false;
