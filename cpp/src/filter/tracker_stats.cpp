@@ -99,7 +99,7 @@ std::string TrackerStats::no_pose_cause(double pixel_noise) const {
       if (hypothesis_banks > 0) why += "; a bank of pose hypotheses waits for a motion that tells them apart (a rotation not about the symmetry axis)";
       else if (!gravity_in_rig && !gravity_estimated)
         why += "; the rig has no gravity, so the accelerometer cannot pick one: give the rig its gravity "
-               "(`oitrack calibrate gravity`), or rest the unit where every frame identifies it";
+               "(`oitrack calibrate gravity`), or rest the unit where its frames identify it";
       break;
     case 3: why = "no labeling of the blobs matches the rig's marker geometry (check `markers` and the stereo calibration)"; break;
     case 4: why = std::string("the best labeling's reprojection residuals are above the gate") + px; break;
