@@ -178,8 +178,6 @@ def test_a_near_symmetric_tool_without_gravity_never_rests_on_a_coin_toss() -> N
     # gravity estimate, and with it the track: 157 OK poses 120° off. Now the
     # rest needs its pose on four times as many frames as it left ambiguous;
     # no pose, and the warning says what is missing.
-    from scipy.spatial.transform import Rotation
-
     from oitrack.sim import default_rig
 
     rig = default_rig()
@@ -191,9 +189,7 @@ def test_a_near_symmetric_tool_without_gravity_never_rests_on_a_coin_toss() -> N
     tr = replay(sc.rig, sc.stream)
     ok = tr.status == 0
     if ok.any():
-        idx = np.searchsorted(sc.t, tr.t[ok] - 1e-7)
-        err = (Rotation.from_quat(tr.q[ok]) * Rotation.from_quat(np.asarray(sc.q)[idx]).inv()).magnitude()
-        assert np.degrees(err).max() < 5.0
+        assert _attitude_error_deg(sc, tr)[ok].max() < 5.0
     else:
         assert any("the rig has no gravity" in w for w in tr.warnings), tr.warnings
     assert not tr.stats["tracker"]["gravity_in_rig"]

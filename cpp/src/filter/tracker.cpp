@@ -637,7 +637,7 @@ void Tracker::widen_attitude(double theta, const Mat3& Ai) {
   Mat15 P = est_->covariance();
   P.block<3, 3>(kQ, kQ) += theta * theta * A * A.transpose();
   P.block<3, 3>(kBA, kBA) += b * b * Mat3::Identity();
-  if (std::isfinite(theta) && P.allFinite()) est_->restore(est_->state(), P, est_->time());
+  if (P.allFinite()) est_->restore(est_->state(), P, est_->time());  // a NaN or infinite theta: nothing
 }
 
 void Tracker::push_drift(const NavState& before, const Mat15& P_before, double t) {
@@ -1125,17 +1125,22 @@ bool Tracker::rest_update(const ImuSample& u, double* t_init) {
   // The identified poses in the window must agree (the unit did not move).
   if (!have_last_ident_ || last_ident_t() < t0) return false;
   const int ni = std::min(ident_head_, kIdentRing);
-  int used = 0;
-  double chi2 = 0.0;
   const IdentRecord& ref = idents_[static_cast<std::size_t>((ident_head_ - 1) % kIdentRing)];
-  for (int k = 0; k < ni; ++k) {
-    const IdentRecord& r = idents_[static_cast<std::size_t>((ident_head_ - 1 - k) % kIdentRing)];
-    if (r.t < t0) break;
-    if (k == 0) continue;
-    Eigen::Matrix<double, 6, 1> d;
+  // The window's records, newest first, and each one's pose offset from the newest.
+  const auto record = [&](int k) -> const IdentRecord& {
+    return idents_[static_cast<std::size_t>((ident_head_ - 1 - k) % kIdentRing)];
+  };
+  const auto offset = [&](const IdentRecord& r) {
+    Vec6 d;
     d.head<3>() = r.p - ref.p;
     d.tail<3>() = quat_to_rotvec(r.q * ref.q.conjugate());
-    const Eigen::Matrix<double, 6, 6> S = 4.0 * (r.cov + ref.cov);
+    return d;
+  };
+  int used = 0;
+  double chi2 = 0.0;
+  for (int k = 1; k < ni && record(k).t >= t0; ++k) {
+    const Vec6 d = offset(record(k));
+    const Mat6 S = 4.0 * (record(k).cov + ref.cov);
     chi2 += d.dot(S.ldlt().solve(d));
     ++used;
   }
@@ -1152,25 +1157,20 @@ bool Tracker::rest_update(const ImuSample& u, double* t_init) {
   // looks at one pose. Their information-weighted mean (about the newest)
   // fixes G_C's direction, which no later frame corrects, to a σ √n smaller
   // than one frame's attitude (degrees for a small or flat layout).
-  Eigen::Matrix<double, 6, 6> info = Eigen::Matrix<double, 6, 6>::Zero();
-  Eigen::Matrix<double, 6, 1> eta = Eigen::Matrix<double, 6, 1>::Zero();
-  for (int k = 0; k < ni; ++k) {
-    const IdentRecord& r = idents_[static_cast<std::size_t>((ident_head_ - 1 - k) % kIdentRing)];
-    if (r.t < t0) break;
-    const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(r.cov);
+  Mat6 info = Mat6::Zero();
+  Vec6 eta = Vec6::Zero();
+  for (int k = 0; k <= used; ++k) {
+    const Eigen::LDLT<Mat6> ldlt(record(k).cov);
     if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) continue;
-    const Eigen::Matrix<double, 6, 6> W = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
-    Eigen::Matrix<double, 6, 1> d;
-    d.head<3>() = r.p - ref.p;
-    d.tail<3>() = quat_to_rotvec(r.q * ref.q.conjugate());
+    const Mat6 W = ldlt.solve(Mat6::Identity());
     info += W;
-    eta += W * d;
+    eta += W * offset(record(k));
   }
   Identification at_rest = last_ident_;
-  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> info_ldlt(info);
+  const Eigen::LDLT<Mat6> info_ldlt(info);
   if (info_ldlt.info() == Eigen::Success && info_ldlt.vectorD().minCoeff() > 0.0) {
-    const Eigen::Matrix<double, 6, 1> mean = info_ldlt.solve(eta);
-    const Eigen::Matrix<double, 6, 6> cov = info_ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+    const Vec6 mean = info_ldlt.solve(eta);
+    const Mat6 cov = info_ldlt.solve(Mat6::Identity());
     if (mean.allFinite() && cov.allFinite()) {
       at_rest.p = ref.p + mean.head<3>();
       at_rest.q = (rotvec_to_quat(mean.tail<3>()) * ref.q).normalized();
